@@ -1,0 +1,237 @@
+r"""Fisher information of the adversary who watches the state-action chain (DESIGN §5).
+
+The adversary observes y_k = (x_k, u_k), a Markov chain on M = |X||U| states with
+(eq:AugTrans)
+
+    A[(i,u),(j,u')] = mu(u'|j) P_ij(u),        index m = i*|U| + u  (pi.ravel() order)
+
+and stationary law pi(i,u) (when pi satisfies the balance constraints of eq:LPPrim).
+
+Every closed form below is, as a function of pi with P fixed,
+
+    log det F = a * sum_j log pi_X(j) + b * sum_{i,u} log pi(i,u) + kappa(P)
+
+with coefficients (a, b, kappa) per form (see :func:`logdet_coefficients`):
+
+=============================  ============  ===========  ======================
+form / block                   a             b            kappa(P)
+=============================  ============  ===========  ======================
+exact (free entries of A)      |X||U|^2      -1           -|U| sum log P
+paper (eq:detFIM1)             |X||U|^2       0           -|U| sum log P
+structured, block "policy"     2|U| - 1      -1            0
+structured, block "transition" 0             |X| - 1      -sum log P
+structured, block "both"       2|U| - 1      |X| - 2      -sum log P
+=============================  ============  ===========  ======================
+
+* exact: F is block diagonal over m with blocks pi_m (diag(1/A_mn) + 11^T/A_mM), so
+  log det F = sum_m [(M-1) log pi_m - sum_n log A_mn].
+* paper: eq:detFIM puts the exponent M (not M-1) on pi_m; the result differs from the exact
+  form by exactly sum log pi(i,u). It is not the determinant of any FIM.
+* structured theta = (mu, P): the mu block is sum_j [(|U|-1) log pi_X(j) - sum_u log mu(u|j)],
+  the P block sum_{i,u} [(|X|-1) log pi(i,u) - sum_j log P_ij(u)].
+
+Deterministic plans (some pi(i,u) = 0) are handled explicitly, never as NaN: the exact form
+and the policy block are +inf (the adversary learns a deterministic plan exactly), the
+transition and "both" blocks are -inf (rows of unused actions carry no information), the
+paper's form stays finite. pi_X(j) > 0 for every j whenever P > 0 and pi is in the
+occupation polytope.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+Form = Literal["exact", "paper", "structured"]
+Block = Literal["both", "policy", "transition"]
+
+FORMS: tuple[str, ...] = ("exact", "paper", "structured")
+BLOCKS: tuple[str, ...] = ("both", "policy", "transition")
+
+#: Tolerance on sum(pi) = 1 and on the balance constraints when logdet(check=True).
+BALANCE_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class LogdetCoefficients:
+    """log det F(pi) = a * sum_j log pi_X(j) + b * sum log pi(i,u) + kappa (P fixed)."""
+
+    a: float
+    b: float
+    kappa: float
+    needs_positive_P: bool
+
+
+@dataclass(frozen=True)
+class AugmentedChain:
+    """The adversary's chain (eq:AugTrans).
+
+    A : (M, M) with M = X*U, row m = i*U + u, column n = j*U + u'.
+    stationary : (M,) stationary law of A (computed from A, not copied from pi).
+    policy : (X, U) mu(u|j) = pi(j,u) / pi_X(j).
+    """
+
+    A: np.ndarray
+    stationary: np.ndarray
+    policy: np.ndarray
+
+
+def _check_form(form: str, block: str) -> None:
+    if form not in FORMS:
+        raise ValueError(f"unknown Fisher form {form!r}; expected one of {FORMS}")
+    if block not in BLOCKS:
+        raise ValueError(f"unknown Fisher block {block!r}; expected one of {BLOCKS}")
+
+
+def _as_pi_P(pi: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pi = np.asarray(pi, dtype=float)
+    P = np.asarray(P, dtype=float)
+    if P.ndim != 3 or P.shape[1] != P.shape[2]:
+        raise ValueError(f"P must have shape (U, X, X), got {P.shape}")
+    if pi.shape != (P.shape[1], P.shape[0]):
+        raise ValueError(f"pi must have shape (X, U) = {(P.shape[1], P.shape[0])}, got {pi.shape}")
+    return pi, P
+
+
+def _require_positive_P(P: np.ndarray, form: str, block: str) -> None:
+    if np.any(P <= 0):
+        u, i, j = (int(k) for k in np.argwhere(P <= 0)[0])
+        raise ValueError(
+            f"Fisher form {form!r} (block {block!r}) needs every P_ij(u) > 0: "
+            f"P[{u}, {i}, {j}] = {P[u, i, j]!r} (the FIM has log P terms)"
+        )
+
+
+def logdet_coefficients(
+    P: np.ndarray, form: Form = "exact", block: Block = "both"
+) -> LogdetCoefficients:
+    """Coefficients (a, b, kappa) of log det F as a function of pi (table in the module doc).
+
+    ``block`` applies to ``form="structured"`` only. Raises ValueError when the form needs
+    P > 0 and P has a zero entry.
+    """
+    _check_form(form, block)
+    P = np.asarray(P, dtype=float)
+    n_actions, n_states, _ = P.shape
+    if form == "structured" and block == "policy":
+        return LogdetCoefficients(2 * n_actions - 1, -1.0, 0.0, needs_positive_P=False)
+    _require_positive_P(P, form, block)
+    sum_log_P = float(np.sum(np.log(P)))
+    if form == "exact":
+        return LogdetCoefficients(n_states * n_actions**2, -1.0, -n_actions * sum_log_P, True)
+    if form == "paper":
+        return LogdetCoefficients(n_states * n_actions**2, 0.0, -n_actions * sum_log_P, True)
+    if block == "transition":
+        return LogdetCoefficients(0.0, n_states - 1.0, -sum_log_P, True)
+    return LogdetCoefficients(2 * n_actions - 1.0, n_states - 2.0, -sum_log_P, True)
+
+
+def _check_polytope(pi: np.ndarray, P: np.ndarray) -> None:
+    if np.any(pi < -BALANCE_TOL):
+        i, u = (int(k) for k in np.argwhere(pi < -BALANCE_TOL)[0])
+        raise ValueError(f"pi[{i}, {u}] = {pi[i, u]!r} is negative")
+    total = pi.sum()
+    if abs(total - 1.0) > BALANCE_TOL:
+        raise ValueError(f"pi sums to {total!r}, not 1 (tolerance {BALANCE_TOL:g})")
+    inflow = np.einsum("uij,iu->j", P, pi)
+    gap = np.abs(pi.sum(axis=1) - inflow)
+    if np.any(gap > BALANCE_TOL):
+        j = int(np.argmax(gap))
+        raise ValueError(
+            f"pi is not stationary for P: balance of state {j} is off by {gap[j]:.3g} "
+            f"(tolerance {BALANCE_TOL:g}); the closed forms assume pi is A's stationary law"
+        )
+
+
+def logdet(
+    pi: np.ndarray,
+    P: np.ndarray,
+    form: Form = "exact",
+    block: Block = "both",
+    *,
+    check: bool = True,
+) -> float:
+    """log det of the adversary's per-sample FIM, in closed form.
+
+    pi : (X, U) occupation measure (eq:LPPrim), stationary for P.
+    P : (U, X, X) conditional transition tensor.
+    form : "exact" (free entries of A; default), "paper" (eq:detFIM1, named as the paper's),
+        or "structured" (theta = (mu, P)) with ``block`` "both", "policy" or "transition".
+    check : verify that pi lies in the occupation polytope of P (tolerance BALANCE_TOL).
+
+    Returns a float; +inf or -inf for deterministic plans as the module doc says.
+    """
+    pi, P = _as_pi_P(pi, P)
+    coef = logdet_coefficients(P, form, block)
+    if check:
+        _check_polytope(pi, P)
+    pi_x = pi.sum(axis=1)
+    if np.any(pi_x <= 0):
+        raise ValueError(
+            f"state {int(np.argmin(pi_x))} has pi_X = {pi_x.min()!r}: an unvisited state has "
+            "no Fisher information (P must be positive for pi_X > 0)"
+        )
+    value = coef.a * float(np.sum(np.log(pi_x))) + coef.kappa
+    if coef.b != 0.0:
+        if np.any(pi <= 0):
+            return float(np.sign(-coef.b) * np.inf)
+        value += coef.b * float(np.sum(np.log(pi)))
+    return value
+
+
+def logdet_grad(
+    pi: np.ndarray, P: np.ndarray, form: Form = "exact", block: Block = "both"
+) -> np.ndarray:
+    """Gradient of :func:`logdet` with respect to pi (X, U), P fixed.
+
+    d/dpi(i,u) = a / pi_X(i) + b / pi(i,u). Entries where pi(i,u) <= 0 and b != 0 are
+    +-inf (the same sign as the jump of logdet there).
+    """
+    pi, P = _as_pi_P(pi, P)
+    coef = logdet_coefficients(P, form, block)
+    pi_x = pi.sum(axis=1, keepdims=True)
+    grad = np.broadcast_to(coef.a / pi_x, pi.shape).copy()
+    if coef.b != 0.0:
+        with np.errstate(divide="ignore"):
+            grad += np.where(pi > 0, coef.b / np.where(pi > 0, pi, 1.0), np.sign(coef.b) * np.inf)
+    return grad
+
+
+def policy_from_occupation(pi: np.ndarray) -> np.ndarray:
+    """mu(u|i) = pi(i,u) / sum_u pi(i,u) (X, U); a state with no mass gets the uniform policy."""
+    pi = np.asarray(pi, dtype=float)
+    pi_x = pi.sum(axis=1, keepdims=True)
+    uniform = np.full_like(pi, 1.0 / pi.shape[1])
+    return np.where(pi_x > 0, pi / np.where(pi_x > 0, pi_x, 1.0), uniform)
+
+
+def stationary_distribution(A: np.ndarray) -> np.ndarray:
+    """Stationary law of a unichain stochastic matrix A (M, M): solve pi (I - A) = 0, sum 1.
+
+    Solved as a least-squares system with the normalisation appended, so it works for chains
+    with transient states (their mass is 0 up to rounding).
+    """
+    A = np.asarray(A, dtype=float)
+    M = A.shape[0]
+    lhs = np.vstack([(np.eye(M) - A).T, np.ones((1, M))])
+    rhs = np.zeros(M + 1)
+    rhs[-1] = 1.0
+    law, *_ = np.linalg.lstsq(lhs, rhs, rcond=None)
+    law = np.clip(law, 0.0, None)
+    return law / law.sum()
+
+
+def augmented_chain(pi: np.ndarray, P: np.ndarray) -> AugmentedChain:
+    """The state-action chain A (eq:AugTrans) of plan pi (X, U) and transitions P (U, X, X).
+
+    A[(i,u),(j,u')] = mu(u'|j) P_ij(u) with m = i*U + u; its stationary law is computed from
+    A itself (it equals pi.ravel() when pi is stationary for P).
+    """
+    pi, P = _as_pi_P(pi, P)
+    mu = policy_from_occupation(pi)
+    n_states, n_actions = pi.shape
+    # A[i, u, j, u'] = P[u, i, j] * mu[j, u']
+    A = np.einsum("uij,jv->iujv", P, mu).reshape(n_states * n_actions, n_states * n_actions)
+    return AugmentedChain(A=A, stationary=stationary_distribution(A), policy=mu)

@@ -1,0 +1,1 @@
+"""Physical layer: space-time clutter, adaptive weights, detectors (paper Sec. V, DESIGN §3)."""

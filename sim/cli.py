@@ -1,0 +1,62 @@
+"""The `mfrsim` command line (DESIGN §8).
+
+Each subcommand lives in its own module under `sim.commands` and exposes
+``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; modules are imported
+only when their subcommand runs, so ``mfrsim --help`` stays fast.
+
+Exit codes (all subcommands):
+  0  success
+  1  the work ran but failed (solver did not converge, a run died, a check failed)
+  2  bad usage or bad input (unknown option, invalid scenario, unreadable file)
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: subcommand name -> module under sim.commands
+COMMANDS: dict[str, str] = {
+    "plan": "plan",
+}
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class InputError(Exception):
+    """Bad user input; the message names the file, field and bad value. Exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from sim import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="mfrsim",
+        description="Multifunction-radar simulator: STAP, tracking, Fisher-masked MDP control.",
+    )
+    parser.add_argument("--version", action="version", version=f"mfrsim {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(f"sim.commands.{module_name}")
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except InputError as exc:
+        print(f"mfrsim {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"mfrsim {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

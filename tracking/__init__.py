@@ -1,0 +1,1 @@
+"""Tracking layer: measurements, Kalman filters, association, track management (DESIGN §4)."""
