@@ -8,3 +8,14 @@ Implements the paper's Sec. "Fisher Information for a Markov Decision Process" a
 from . import fisher as fisher
 from .mdp import MDP as MDP
 from .mdp import random_mdp as random_mdp
+from .paper import PaperModelConfig as PaperModelConfig
+from .paper import paper_cost as paper_cost
+from .paper import paper_model as paper_model
+from .paper import paper_transitions as paper_transitions
+from .plan import PlanLP as PlanLP
+from .plan import PlanResult as PlanResult
+from .plan import PlanSolverError as PlanSolverError
+from .plan import RVIResult as RVIResult
+from .plan import relative_value_iteration as relative_value_iteration
+from .plan import solve_plan as solve_plan
+from .plan import stationary_occupation as stationary_occupation
