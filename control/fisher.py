@@ -30,11 +30,25 @@ structured, block "both"       2|U| - 1      |X| - 2      -sum log P
 * structured theta = (mu, P): the mu block is sum_j [(|U|-1) log pi_X(j) - sum_u log mu(u|j)],
   the P block sum_{i,u} [(|X|-1) log pi(i,u) - sum_j log P_ij(u)].
 
-Deterministic plans (some pi(i,u) = 0) are handled explicitly, never as NaN: the exact form
-and the policy block are +inf (the adversary learns a deterministic plan exactly), the
-transition and "both" blocks are -inf (rows of unused actions carry no information), the
-paper's form stays finite. pi_X(j) > 0 for every j whenever P > 0 and pi is in the
-occupation polytope.
+Deterministic plans (some pi(i,u) = 0) are handled explicitly, never as NaN: the value is
+the limit of the closed form along any path of interior plans, i.e. sign(-b) * inf. So the
+exact form and the policy block are +inf (the adversary learns a deterministic plan
+exactly), the transition block is -inf (rows of unused actions carry no information), the
+"both" block is -inf for |X| >= 3 (b = |X| - 2 > 0; finite for |X| = 2, where the two
+blocks' divergences cancel), and the paper's form stays finite. pi_X(j) > 0 for every j
+whenever P > 0 and pi is in the occupation polytope.
+
+The FIM matrices themselves (:func:`fim`) are built for interior plans only (every
+parameter strictly inside its simplex); at a deterministic plan the parameters on the
+boundary have infinite information and the unused rows of P zero information, and
+:func:`fim` raises a ValueError that says so instead of returning inf/NaN entries.
+
+Parameter order of :func:`fim`:
+
+* params="A": the M(M-1) free entries a_mn = A[m, n], n = 0..M-2 (the last column is
+  1 - sum of the others), index m*(M-1) + n.
+* params="structured": first mu(u|j) for u = 0..U-2 (index j*(U-1) + u), then
+  P_ij(u) for j = 0..X-2 (index X(U-1) + (i*U + u)*(X-1) + j).
 """
 
 from __future__ import annotations
@@ -46,9 +60,11 @@ import numpy as np
 
 Form = Literal["exact", "paper", "structured"]
 Block = Literal["both", "policy", "transition"]
+Params = Literal["A", "structured"]
 
 FORMS: tuple[str, ...] = ("exact", "paper", "structured")
 BLOCKS: tuple[str, ...] = ("both", "policy", "transition")
+PARAMS: tuple[str, ...] = ("A", "structured")
 
 #: Tolerance on sum(pi) = 1 and on the balance constraints when logdet(check=True).
 BALANCE_TOL = 1e-6
@@ -235,3 +251,97 @@ def augmented_chain(pi: np.ndarray, P: np.ndarray) -> AugmentedChain:
     # A[i, u, j, u'] = P[u, i, j] * mu[j, u']
     A = np.einsum("uij,jv->iujv", P, mu).reshape(n_states * n_actions, n_states * n_actions)
     return AugmentedChain(A=A, stationary=stationary_distribution(A), policy=mu)
+
+
+def _categorical_fim(weight: float, p: np.ndarray) -> np.ndarray:
+    """FIM of ``weight`` draws of a categorical p (K,) in its K-1 free entries:
+    weight (diag(1/p_n) + 11^T / p_K), n < K (Takeuchi 2009; 1/p_K, not the paper's 1/a_1n)."""
+    return weight * (np.diag(1.0 / p[:-1]) + 1.0 / p[-1])
+
+
+def _require_interior(name: str, values: np.ndarray) -> None:
+    if np.any(values <= 0):
+        idx = tuple(int(k) for k in np.argwhere(values <= 0)[0])
+        raise ValueError(
+            f"fim: {name}[{', '.join(map(str, idx))}] = {values[idx]!r} is not > 0; the FIM "
+            "matrix exists only for interior plans (a deterministic plan puts parameters on "
+            "the simplex boundary). Use logdet(), which returns the +-inf limit."
+        )
+
+
+def fim(
+    pi: np.ndarray,
+    P: np.ndarray,
+    params: Params = "A",
+    *,
+    check: bool = True,
+) -> np.ndarray:
+    """The adversary's per-sample Fisher information matrix (parameter order: module doc).
+
+    pi : (X, U) occupation measure, stationary for P, every entry > 0.
+    P : (U, X, X), every entry > 0.
+    params : "A" (the M(M-1) free entries of the chain A, eq:AugTrans; block diagonal with
+        blocks pi_m (diag(1/A_mn) + 11^T/A_mM)) or "structured" (theta = (mu, P):
+        X(U-1) + XU(X-1) parameters, block diagonal with mu blocks
+        pi_X(j) (diag(1/mu) + 11^T/mu_U) and P blocks pi(i,u) (diag(1/P_i.(u)) + 11^T/P_iX(u))).
+    check : verify that pi lies in the occupation polytope of P.
+
+    Returns the (r, r) symmetric matrix; slogdet of it equals :func:`logdet` with
+    form="exact" (params="A") or form="structured", block="both".
+    """
+    pi, P = _as_pi_P(pi, P)
+    if params not in PARAMS:
+        raise ValueError(f"unknown FIM parameterisation {params!r}; expected one of {PARAMS}")
+    if check:
+        _check_polytope(pi, P)
+    _require_interior("pi", pi)
+    _require_interior("P", P)
+    n_states, n_actions = pi.shape
+    if params == "A":
+        chain = augmented_chain(pi, P)
+        blocks = [_categorical_fim(w, row) for w, row in zip(pi.ravel(), chain.A, strict=True)]
+    else:
+        mu = policy_from_occupation(pi)
+        pi_x = pi.sum(axis=1)
+        blocks = [_categorical_fim(pi_x[j], mu[j]) for j in range(n_states)]
+        blocks += [
+            _categorical_fim(pi[i, u], P[u, i]) for i in range(n_states) for u in range(n_actions)
+        ]
+    return _block_diag(blocks)
+
+
+def _block_diag(blocks: list[np.ndarray]) -> np.ndarray:
+    sizes = [b.shape[0] for b in blocks]
+    out = np.zeros((sum(sizes), sum(sizes)))
+    start = 0
+    for b, k in zip(blocks, sizes, strict=True):
+        out[start : start + k, start : start + k] = b
+        start += k
+    return out
+
+
+def structured_jacobian(pi: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Jacobian J = d a / d theta (M(M-1), X(U-1) + XU(X-1)) of the free entries of A
+    (eq:AugTrans, A[(i,u),(j,u')] = mu(u'|j) P_ij(u)) with respect to theta = (mu, P) in the
+    free parameters of :func:`fim` (so that fim(params="structured") = J^T fim(params="A") J).
+    """
+    pi, P = _as_pi_P(pi, P)
+    mu = policy_from_occupation(pi)
+    n_states, n_actions = pi.shape
+    M = n_states * n_actions
+    # dA[i,u,j,u', theta] over the full M x M matrix, then drop the last column n = M-1.
+    d_mu = np.zeros((n_states, n_actions, n_states, n_actions, n_states, n_actions - 1))
+    d_P = np.zeros((n_states, n_actions, n_states, n_actions, n_states, n_actions, n_states - 1))
+    for j in range(n_states):
+        for v in range(n_actions - 1):
+            # mu(v|j) free, mu(U-1|j) = 1 - sum_v mu(v|j)
+            d_mu[:, :, j, v, j, v] = P[:, :, j].T
+            d_mu[:, :, j, n_actions - 1, j, v] = -P[:, :, j].T
+    for i in range(n_states):
+        for u in range(n_actions):
+            for k in range(n_states - 1):
+                # P_ik(u) free, P_i,X-1(u) = 1 - sum_k P_ik(u)
+                d_P[i, u, k, :, i, u, k] = mu[k]
+                d_P[i, u, n_states - 1, :, i, u, k] = -mu[n_states - 1]
+    J = np.concatenate([d_mu.reshape(M, M, -1), d_P.reshape(M, M, -1)], axis=2)  # (M, M, r_theta)
+    return J[:, :-1, :].reshape(M * (M - 1), -1)
