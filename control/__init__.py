@@ -6,6 +6,12 @@ Implements the paper's Sec. "Fisher Information for a Markov Decision Process" a
 """
 
 from . import fisher as fisher
+from .fit import CostFit as CostFit
+from .fit import PaperModelFit as PaperModelFit
+from .fit import TransitionFit as TransitionFit
+from .fit import fit_costs as fit_costs
+from .fit import fit_paper_model as fit_paper_model
+from .fit import fit_transitions as fit_transitions
 from .mdp import MDP as MDP
 from .mdp import random_mdp as random_mdp
 from .paper import PaperModelConfig as PaperModelConfig
