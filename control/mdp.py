@@ -89,7 +89,7 @@ class MDP:
 def _first_bad(name: str, a: np.ndarray, bad: np.ndarray, what: str) -> None:
     if np.any(bad):
         idx = tuple(int(k) for k in np.argwhere(bad)[0])
-        raise ValueError(f"MDP: {name}[{', '.join(map(str, idx))}] = {a[idx]!r} {what}")
+        raise ValueError(f"MDP: {name}[{', '.join(map(str, idx))}] = {float(a[idx])!r} {what}")
 
 
 def random_mdp(

@@ -24,6 +24,7 @@ For unichain MDPs the LP optimum equals the RVI average cost (Puterman 1994, Thm
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import cvxpy as cp
@@ -114,9 +115,7 @@ class PlanLP:
         S = np.kron(np.eye(n_states), np.ones((1, n_actions)))
         self._balance = (S - self._Pt) @ self._pi == 0
         self._norm = cp.sum(self._pi) == 1
-        self._problem = cp.Problem(
-            cp.Minimize(self._c @ self._pi), [self._balance, self._norm]
-        )
+        self._problem = cp.Problem(cp.Minimize(self._c @ self._pi), [self._balance, self._norm])
 
     def solve(self, mdp: MDP, *, purify_tol: float = 1e-6, **settings: float) -> PlanResult:
         """Solve for ``mdp``; extra keyword settings go to Clarabel. Raises PlanSolverError."""
@@ -128,16 +127,23 @@ class PlanLP:
         self._c.value = mdp.c.ravel()
         self._Pt.value = np.transpose(mdp.P, (2, 1, 0)).reshape(self.n_states, -1)
         opts = {**CLARABEL_SETTINGS, **settings}
-        try:
-            self._problem.solve(solver=cp.CLARABEL, **opts)
-        except cp.error.SolverError as exc:
-            raise PlanSolverError(f"eq:LPPrim: Clarabel failed: {exc}") from exc
+        # cvxpy warns "Solution may be inaccurate" for inaccurate statuses; those raise below
+        # with the status, so the warning is recorded into the error instead of emitted.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                self._problem.solve(solver=cp.CLARABEL, **opts)
+            except cp.error.SolverError as exc:
+                raise PlanSolverError(f"eq:LPPrim: Clarabel failed: {exc}") from exc
         status = self._problem.status
         if status != cp.OPTIMAL:
+            notes = "; ".join(str(w.message) for w in caught)
             raise PlanSolverError(
                 f"eq:LPPrim: solver status {status!r} (expected 'optimal'); "
-                "is the MDP unichain and are the costs finite?"
+                f"is the MDP unichain and are the costs finite? {notes}".rstrip()
             )
+        for w in caught:  # an optimal solve's warnings are passed on unchanged
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         lp_cost = float(self._problem.value)
         raw = np.asarray(self._pi.value, dtype=float).reshape(self.n_states, self.n_actions)
         # Dual signs: cvxpy's Lagrangian is c.pi + y_bal.(S - Pt) pi + y_norm (sum pi - 1), so
@@ -180,12 +186,12 @@ def stationary_occupation(P: np.ndarray, policy: np.ndarray) -> np.ndarray:
     lhs = np.vstack([(np.eye(n_states) - P_mu).T, np.ones((1, n_states))])
     rhs = np.zeros(n_states + 1)
     rhs[-1] = 1.0
-    pi_x, *_ = np.linalg.lstsq(lhs, rhs, rcond=None)
+    pi_x, _, rank, _ = np.linalg.lstsq(lhs, rhs, rcond=None)
     resid = np.abs(lhs @ pi_x - rhs).max()
-    if resid > 1e-9:
+    if rank < n_states or resid > 1e-9:
         raise ValueError(
-            f"stationary_occupation: no unique stationary law (residual {resid:.3g}); "
-            "the policy's chain is not unichain"
+            f"stationary_occupation: no unique stationary law (rank {rank} of {n_states}, "
+            f"residual {resid:.3g}); the policy's chain is not unichain"
         )
     pi_x = np.clip(pi_x, 0.0, None)
     pi_x /= pi_x.sum()
