@@ -116,7 +116,7 @@ def _require_positive_P(P: np.ndarray, form: str, block: str) -> None:
         u, i, j = (int(k) for k in np.argwhere(P <= 0)[0])
         raise ValueError(
             f"Fisher form {form!r} (block {block!r}) needs every P_ij(u) > 0: "
-            f"P[{u}, {i}, {j}] = {P[u, i, j]!r} (the FIM has log P terms)"
+            f"P[{u}, {i}, {j}] = {float(P[u, i, j])!r} (the FIM has log P terms)"
         )
 
 
@@ -147,10 +147,10 @@ def logdet_coefficients(
 def _check_polytope(pi: np.ndarray, P: np.ndarray) -> None:
     if np.any(pi < -BALANCE_TOL):
         i, u = (int(k) for k in np.argwhere(pi < -BALANCE_TOL)[0])
-        raise ValueError(f"pi[{i}, {u}] = {pi[i, u]!r} is negative")
+        raise ValueError(f"pi[{i}, {u}] = {float(pi[i, u])!r} is negative")
     total = pi.sum()
     if abs(total - 1.0) > BALANCE_TOL:
-        raise ValueError(f"pi sums to {total!r}, not 1 (tolerance {BALANCE_TOL:g})")
+        raise ValueError(f"pi sums to {float(total)!r}, not 1 (tolerance {BALANCE_TOL:g})")
     inflow = np.einsum("uij,iu->j", P, pi)
     gap = np.abs(pi.sum(axis=1) - inflow)
     if np.any(gap > BALANCE_TOL):
@@ -186,8 +186,8 @@ def logdet(
     pi_x = pi.sum(axis=1)
     if np.any(pi_x <= 0):
         raise ValueError(
-            f"state {int(np.argmin(pi_x))} has pi_X = {pi_x.min()!r}: an unvisited state has "
-            "no Fisher information (P must be positive for pi_X > 0)"
+            f"state {int(np.argmin(pi_x))} has pi_X = {float(pi_x.min())!r}: an unvisited state "
+            "has no Fisher information (P must be positive for pi_X > 0)"
         )
     value = coef.a * float(np.sum(np.log(pi_x))) + coef.kappa
     if coef.b != 0.0:
@@ -263,7 +263,7 @@ def _require_interior(name: str, values: np.ndarray) -> None:
     if np.any(values <= 0):
         idx = tuple(int(k) for k in np.argwhere(values <= 0)[0])
         raise ValueError(
-            f"fim: {name}[{', '.join(map(str, idx))}] = {values[idx]!r} is not > 0; the FIM "
+            f"fim: {name}[{', '.join(map(str, idx))}] = {float(values[idx])!r} is not > 0; the FIM "
             "matrix exists only for interior plans (a deterministic plan puts parameters on "
             "the simplex boundary). Use logdet(), which returns the +-inf limit."
         )
