@@ -1,1 +1,47 @@
-"""Physical layer: space-time clutter, adaptive weights, detectors (paper Sec. V, DESIGN §3)."""
+"""Physical layer: space-time clutter, adaptive weights, detectors (paper Sec. V, DESIGN §3).
+
+Implements the fast timescale of the paper's Sec. "Radar-Jammer Interaction": Ward-model
+airborne clutter (MIT LL TR-1015), barrage jammers and thermal noise; optimal and adaptive
+SINR, always with the interference-plus-noise covariance R_u; SMI, loaded and low-rank
+adaptive processing from K training cells; ANMF/ACE, Kelly's GLRT, AMF and the paper's
+LR-ANMF detector with closed-form or calibrated thresholds. See docs/physical.md.
+
+Conventions: snapshots have length NM, pulse-major with the element index fastest
+(``v = b(omega) kron a(vartheta)``); powers are normalised to the thermal noise per element
+per pulse; ``sample_covariance`` returns R_hat = S/K.
+"""
+
+from .adaptive import brennan_rank as brennan_rank
+from .adaptive import clutter_subspace as clutter_subspace
+from .adaptive import estimate_rank as estimate_rank
+from .adaptive import low_rank_weights as low_rank_weights
+from .adaptive import marchenko_pastur_edge as marchenko_pastur_edge
+from .adaptive import sample_covariance as sample_covariance
+from .adaptive import smi_weights as smi_weights
+from .config import ArrayConfig as ArrayConfig
+from .config import ClutterConfig as ClutterConfig
+from .config import JammerConfig as JammerConfig
+from .config import PlatformConfig as PlatformConfig
+from .config import Scene as Scene
+from .config import WaveformConfig as WaveformConfig
+from .covariance import CachedCovariance as CachedCovariance
+from .covariance import ClutterPatches as ClutterPatches
+from .covariance import CovarianceCache as CovarianceCache
+from .covariance import clutter_covariance as clutter_covariance
+from .covariance import clutter_patches as clutter_patches
+from .covariance import icm_taper as icm_taper
+from .covariance import interference_covariance as interference_covariance
+from .covariance import jammer_covariance as jammer_covariance
+from .epoch import TargetSINR as TargetSINR
+from .epoch import target_sinr as target_sinr
+from .sinr import adaptive_sinr as adaptive_sinr
+from .sinr import optimal_sinr as optimal_sinr
+from .sinr import sinr_loss as sinr_loss
+from .sinr import smi_loss_draw as smi_loss_draw
+from .sinr import smi_loss_mean as smi_loss_mean
+from .sinr import swerling_amplitudes as swerling_amplitudes
+from .sinr import target_snr as target_snr
+from .steering import clutter_doppler as clutter_doppler
+from .steering import radial_velocity_to_doppler as radial_velocity_to_doppler
+from .steering import spatial_frequency as spatial_frequency
+from .steering import steering_vector as steering_vector

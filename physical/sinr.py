@@ -1,0 +1,132 @@
+"""Output SINR: optimal and adaptive, SMI loss, and target SNR from the radar equation.
+
+Every SINR uses the interference-plus-noise covariance R_u (DESIGN §3), never a covariance
+that contains the target. The paper's rho = z^H R^{-1} z with R = R_t + R_c + sigma^2 I
+(Sec. "Radar-Jammer Interaction") equals rho_u / (1 + rho_u) for a rank-one target; here
+rho = sigma_t^2 v^H R_u^{-1} v.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._checks import as_covariance, last_dim
+from .config import Scene
+from .covariance import _look_spatial_frequency, pattern_gain, radar_constant
+from .steering import spatial_frequency
+
+SWERLING_CASES = (0, 1, 2, 3, 4)
+
+
+def optimal_sinr(R: np.ndarray, v: np.ndarray, *, target_power: float = 1.0) -> np.ndarray:
+    r"""Optimal output SINR rho = sigma_t^2 v^H R_u^{-1} v (Brennan & Reed 1973).
+
+    R : (..., NM, NM) complex, interference-plus-noise covariance R_u (noise power 1)
+    v : (..., NM) complex, target signal vector (pulse-major); broadcast against R
+    target_power : sigma_t^2, the target's power per element per pulse (its SNR)
+    Returns (...,) float, linear. Raises ValueError if R is not Hermitian positive definite.
+    """
+    R = as_covariance(R, "optimal_sinr: R")
+    v = last_dim(v, R.shape[-1], "optimal_sinr: v")
+    Rinv_v = np.linalg.solve(R, v[..., None])[..., 0]  # R^{-1} v; never form R^{-1}
+    return target_power * np.real(np.einsum("...i,...i->...", v.conj(), Rinv_v))
+
+
+def adaptive_sinr(
+    R: np.ndarray, w: np.ndarray, v: np.ndarray, *, target_power: float = 1.0
+) -> np.ndarray:
+    r"""Output SINR of weights w: sigma_t^2 |w^H v|^2 / (w^H R_u w), with the TRUE R_u.
+
+    R : (..., NM, NM) true interference-plus-noise covariance
+    w : (..., NM) weights (any scale); v : (..., NM) target signal vector
+    Returns (...,) float, linear.
+    """
+    R = as_covariance(R, "adaptive_sinr: R", check_pd=False)
+    n = R.shape[-1]
+    w = last_dim(w, n, "adaptive_sinr: w")
+    v = last_dim(v, n, "adaptive_sinr: v")
+    num = np.abs(np.einsum("...i,...i->...", w.conj(), v)) ** 2
+    den = np.real(np.einsum("...i,...ij,...j->...", w.conj(), R, w))
+    return target_power * num / den
+
+
+def sinr_loss(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Clairvoyant SINR loss L = v^H R_u^{-1} v / (v^H v) (noise power 1): 1 in white
+    noise, the notch at the clutter ridge (Ward eq. 95). (...,) float, linear."""
+    v = np.asarray(v)
+    return optimal_sinr(R, v) / np.real(np.einsum("...i,...i->...", v.conj(), v))
+
+
+def smi_loss_mean(n: int, K: int) -> float:
+    """Reed-Mallett-Brennan mean SMI loss E[rho_SMI / rho_opt] = (K + 2 - n) / (K + 1)."""
+    if K < n:
+        raise ValueError(f"smi_loss_mean: needs K >= n (K = {K}, n = NM = {n})")
+    return (K + 2 - n) / (K + 1)
+
+
+def smi_loss_draw(n: int, K: int, *, rng: np.random.Generator, size=None) -> np.ndarray:
+    """Draw SMI losses rho_SMI / rho_opt ~ Beta(K - n + 2, n - 1) (Reed, Mallett &
+    Brennan 1974), exact for w = S^{-1} v with K i.i.d. Gaussian target-free training
+    snapshots and any R_u, v. Cost O(1) per draw."""
+    if K < n:
+        raise ValueError(f"smi_loss_draw: needs K >= n (K = {K}, n = NM = {n})")
+    if n == 1:
+        return np.ones(size)
+    return rng.beta(K - n + 2, n - 1, size=size)
+
+
+def target_snr(
+    scene: Scene,
+    *,
+    range_m: float,
+    rcs_m2: float,
+    azimuth_deg: float,
+    look_azimuth_deg: float | None = None,
+    elevation_deg: float | None = None,
+) -> float:
+    """Target SNR per element per pulse from the radar equation (linear).
+
+    SNR = P_t tau G_t g lambda^2 sigma / ((4 pi)^3 k T0 F L_s R^4), with the same element
+    and transmit patterns as the clutter (transmit beam at ``look_azimuth_deg``, default
+    the target's azimuth). ``elevation_deg`` defaults to the depression of the ground at
+    that range (a low-flying or ground target). Integration over NM adds the array and
+    pulse gain: in white noise the optimal output SINR is NM * SNR.
+    """
+    if not (math.isfinite(range_m) and range_m > 0):
+        raise ValueError(f"target_snr: range_m must be > 0, got {range_m!r}")
+    if not (math.isfinite(rcs_m2) and rcs_m2 >= 0):
+        raise ValueError(f"target_snr: rcs_m2 must be >= 0, got {rcs_m2!r}")
+    look = azimuth_deg if look_azimuth_deg is None else look_azimuth_deg
+    h = scene.platform.altitude_m
+    el = -math.asin(min(h / range_m, 1.0)) if elevation_deg is None else math.radians(elevation_deg)
+    az = math.radians(azimuth_deg)
+    th = spatial_frequency(scene, az, el)
+    vl = _look_spatial_frequency(scene, range_m, look)
+    g = float(pattern_gain(scene, np.asarray(az), np.asarray(th), vl))
+    return radar_constant(scene) * g * rcs_m2 / range_m**4
+
+
+def swerling_amplitudes(
+    case: int, *, n_pulses: int, rng: np.random.Generator, size: tuple[int, ...] = ()
+) -> np.ndarray:
+    """Complex target amplitudes per pulse, E|a_m|^2 = 1: (*size, M) complex.
+
+    0: constant RCS, random phase; 1: RCS exponential, constant over the CPI; 2: RCS
+    exponential and independent from pulse to pulse; 3: RCS chi^2 with 4 degrees of freedom
+    (Gamma(2, 1/2)) per CPI; 4: the same per pulse. Pulse-to-pulse cases (2, 4) also draw
+    an independent phase per pulse, which spreads the target's Doppler.
+    """
+    if case not in SWERLING_CASES:
+        raise ValueError(f"swerling case must be one of {SWERLING_CASES}, got {case!r}")
+    per_pulse = case in (2, 4)
+    shape = (*size, n_pulses) if per_pulse else (*size, 1)
+    phase = np.exp(2j * np.pi * rng.random(shape))
+    if case == 0:
+        power = np.ones(shape)
+    elif case in (1, 2):
+        power = rng.exponential(1.0, shape)
+    else:
+        power = rng.gamma(2.0, 0.5, shape)
+    return np.broadcast_to(np.sqrt(power) * phase, (*size, n_pulses)).copy()
