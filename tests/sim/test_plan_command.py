@@ -1,0 +1,66 @@
+"""`mfrsim plan`: the README's main-job command."""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import control
+from sim.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = str(ROOT / "scenarios" / "paper.toml")
+
+
+def test_plan_prints_table_cost_status_and_every_logdet(capsys, tmp_path):
+    out_json = tmp_path / "plan.json"
+    assert main(["plan", PAPER, "--json", str(out_json)]) == 0
+    out = capsys.readouterr().out
+    plan = control.solve_plan(control.paper_model())
+    assert f"average cost       {plan.cost:.12f}" in out
+    assert "solver status      optimal" in out
+    for label in ("exact", "paper (eq:detFIM1)", "structured mu+P", "structured mu (policy)"):
+        assert label in out
+    assert "+inf" in out and "-inf" in out  # the deterministic plan, shown honestly
+    summary = json.loads(out_json.read_text())
+    assert summary["logdet"]["LP plan"]["exact (free entries of A)"] == "+inf"
+    uniform = control.stationary_occupation(control.paper_model().P, np.full((10, 4), 0.25))
+    expected = control.fisher.logdet(uniform, control.paper_model().P, "exact")
+    assert float(summary["logdet"]["uniform plan"]["exact (free entries of A)"]) == (
+        pytest.approx(expected, rel=1e-5)
+    )
+    assert summary["cost"] == pytest.approx(plan.cost, abs=1e-12)
+
+
+def test_plan_options_override_the_scenario(capsys):
+    assert main(["plan", PAPER, "--chi", "5", "--sinr-point", "left"]) == 0
+    out = capsys.readouterr().out
+    cost = control.solve_plan(control.paper_model(chi=5.0, sinr_point="left")).cost
+    assert f"average cost       {cost:.12f}" in out
+    assert "chi = 5 dB, bin SINR = left" in out
+
+
+@pytest.mark.parametrize(
+    ("body", "match"),
+    [
+        ('[control]\nmodel = "paper"\n[control.paper]\nchi = -2.0\n',
+         r"bad\.toml: control\.paper\.chi = -2\.0: .*chi must be > 0"),
+        ('[control]\nmodel = "paper"\n[control.paper]\nchii = 3.0\n',
+         r"unknown key control\.paper\.chii = 3\.0"),
+        ('[control]\nmodel = "empirical"\n', r"control\.model = 'empirical'"),
+        ("[radar]\n", r"missing \[control\] table"),
+        ("[control\n", r"invalid TOML"),
+    ],
+)  # fmt: skip
+def test_bad_scenarios_exit_2_naming_file_key_and_value(tmp_path, capsys, body, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(body)
+    assert main(["plan", str(path)]) == 2
+    assert re.search(match, capsys.readouterr().err)
+
+
+def test_bad_option_value_exits_2(capsys):
+    assert main(["plan", PAPER, "--chi", "0"]) == 2
+    assert "chi must be > 0" in capsys.readouterr().err
