@@ -1,0 +1,82 @@
+r"""chi^2 gating and global-nearest-neighbour (GNN) association.
+
+A track-measurement pair (i, j) is *gated* when its Mahalanobis distance
+d^2_ij = y' S^-1 y is below gamma_m = chi2.ppf(P_G, m), m the gate dimension (2 or 3)
+(Bar-Shalom et al. 2001, Sec. 5.4.2; Blackman & Popoli, *Design and Analysis of Modern
+Tracking Systems*, 1999, Sec. 6.3). GNN picks the assignment (each track and measurement
+used at most once) that maximises sum over assigned pairs of (gamma_m - d^2_ij), i.e. the
+classical "assign with cost d^2, leave unassigned with cost gamma" problem. It is solved
+with ``scipy.optimize.linear_sum_assignment`` on the cost min(d^2 - gamma, 0); pairs with
+cost 0 are not assignments. The problem splits into connected components of the gating
+graph, solved independently (exactly the same optimum, much faster for many targets).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.stats import chi2
+
+
+@dataclass(frozen=True)
+class GNNAssociator:
+    """Global nearest neighbour with a chi^2 gate of probability gate_probability."""
+
+    gate_probability: float = 0.999
+
+    def __post_init__(self) -> None:
+        p = self.gate_probability
+        if not (math.isfinite(p) and 0.0 < p < 1.0):
+            raise ValueError(f"gate_probability must lie in (0, 1), got {p!r}")
+
+    def threshold(self, dim: int) -> float:
+        """gamma = chi2.ppf(gate_probability, dim)."""
+        return float(chi2.ppf(self.gate_probability, dim))
+
+    def assign(
+        self, n_tracks: int, n_meas: int, i: np.ndarray, j: np.ndarray, d2: np.ndarray,
+        dims: np.ndarray,
+    ) -> list[tuple[int, int]]:
+        """Optimal GNN assignment over candidate pairs.
+
+        i, j : (K,) track and measurement indices of candidate pairs (unique pairs)
+        d2 : (K,) squared Mahalanobis distances;  dims : (K,) gate dimension of each pair
+        Returns the assigned (track, measurement) pairs sorted by track index.
+        """
+        i = np.asarray(i, dtype=np.intp)
+        j = np.asarray(j, dtype=np.intp)
+        d2 = np.asarray(d2, dtype=float)
+        u, inv = np.unique(np.asarray(dims, dtype=int), return_inverse=True)
+        gam = np.array([self.threshold(int(m)) for m in u])[inv]
+        keep = d2 < gam
+        i, j, cost = i[keep], j[keep], (d2 - gam)[keep]
+        if len(i) == 0:
+            return []
+        g = coo_matrix(
+            (np.ones(len(i)), (i, n_tracks + j)), shape=(n_tracks + n_meas,) * 2
+        )
+        _, labels = connected_components(g, directed=False)
+        comp = labels[i]
+        order = np.argsort(comp, kind="stable")
+        out: list[tuple[int, int]] = []
+        bounds = np.flatnonzero(np.diff(comp[order])) + 1
+        for sel in np.split(order, bounds):
+            ti, mj, c = i[sel], j[sel], cost[sel]
+            if len(sel) == 1:
+                out.append((int(ti[0]), int(mj[0])))
+                continue
+            ut, ri = np.unique(ti, return_inverse=True)
+            um, ci = np.unique(mj, return_inverse=True)
+            C = np.zeros((len(ut), len(um)))
+            C[ri, ci] = c
+            rows, cols = linear_sum_assignment(C)
+            for r, k in zip(rows, cols, strict=True):
+                if C[r, k] < 0.0:
+                    out.append((int(ut[r]), int(um[k])))
+        out.sort()
+        return out

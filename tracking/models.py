@@ -1,0 +1,100 @@
+r"""Motion models: constant velocity (default) and nearly constant acceleration, 2-D.
+
+State ordering follows filterpy's ``order_by_dim=True`` with ``block_size=2``:
+
+* :class:`ConstantVelocity`             x = [x, vx, y, vy]            (m, m/s)
+* :class:`NearlyConstantAcceleration`   x = [x, vx, ax, y, vy, ay]    (m, m/s, m/s^2)
+
+Process noise is filterpy's ``Q_discrete_white_noise`` (piecewise-constant white noise,
+Bar-Shalom, Li & Kirubarajan, *Estimation with Applications to Tracking and Navigation*,
+2001, Sec. 6.3.3 (CV, "discrete white noise acceleration", p. 273) and Sec. 6.3.3/6.3.4
+(CA, "discrete Wiener process acceleration", p. 274)): per axis Q = G G^T q with
+G = [dt^2/2, dt] (CV, q = accel variance) or G = [dt^2/2, dt, 1] (CA, q = variance of the
+acceleration increment per step). Its ``var`` argument is a variance (filterpy 2.0 keeps
+the 1.x signature ``Q_discrete_white_noise(dim, dt, var, block_size, order_by_dim)``).
+
+Irregular revisits: this discrete model is not time-consistent (two predictions of dt/2
+do not give one of dt), so the tracker always predicts from a track's last update straight
+to the measurement time, one interval, never chaining coast predictions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+
+
+def _check_dt(dt: float) -> float:
+    dt = float(dt)
+    if not math.isfinite(dt) or dt <= 0.0:
+        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    return dt
+
+
+@dataclass(frozen=True)
+class ConstantVelocity:
+    """Nearly-constant-velocity model, x = [x, vx, y, vy], accel_std_mps2 = sqrt(q)."""
+
+    accel_std_mps2: float = 5.0
+
+    dim_x = 4
+    position_index = (0, 2)
+    velocity_index = (1, 3)
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.accel_std_mps2) or self.accel_std_mps2 < 0:
+            raise ValueError(f"accel_std_mps2 must be finite and >= 0, got {self.accel_std_mps2!r}")
+
+    def F(self, dt: float) -> np.ndarray:
+        dt = _check_dt(dt)
+        f = np.array([[1.0, dt], [0.0, 1.0]])
+        return np.kron(np.eye(2), f)
+
+    def Q(self, dt: float) -> np.ndarray:
+        dt = _check_dt(dt)
+        return Q_discrete_white_noise(dim=2, dt=dt, var=self.accel_std_mps2**2, block_size=2)
+
+    def from_position_velocity(self, pos, vel) -> np.ndarray:
+        return np.array([pos[0], vel[0], pos[1], vel[1]], dtype=float)
+
+
+@dataclass(frozen=True)
+class NearlyConstantAcceleration:
+    """Nearly-constant-acceleration model, x = [x, vx, ax, y, vy, ay].
+
+    accel_increment_std_mps2 : sqrt(q), std of the acceleration change over one interval.
+    accel_std_mps2 : prior std of the acceleration at track initiation.
+    """
+
+    accel_increment_std_mps2: float = 2.0
+    accel_std_mps2: float = 20.0
+
+    dim_x = 6
+    position_index = (0, 3)
+    velocity_index = (1, 4)
+
+    def __post_init__(self) -> None:
+        for name in ("accel_increment_std_mps2", "accel_std_mps2"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+
+    def F(self, dt: float) -> np.ndarray:
+        dt = _check_dt(dt)
+        f = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+        return np.kron(np.eye(2), f)
+
+    def Q(self, dt: float) -> np.ndarray:
+        dt = _check_dt(dt)
+        return Q_discrete_white_noise(
+            dim=3, dt=dt, var=self.accel_increment_std_mps2**2, block_size=2
+        )
+
+    def from_position_velocity(self, pos, vel) -> np.ndarray:
+        return np.array([pos[0], vel[0], 0.0, pos[1], vel[1], 0.0], dtype=float)
+
+
+MotionModel = ConstantVelocity | NearlyConstantAcceleration

@@ -1,0 +1,443 @@
+r"""Multi-target tracker: gating, GNN association, Kalman updates, M-of-N, deletion.
+
+One verb, :meth:`Tracker.step` (measurements of one dwell / scan / epoch, time t). Parts
+are passed to the constructor (Stone Soup style): the motion model, the measurement model
+(EKF in polar or converted-measurement KF), the associator, the initiator, the
+track-management rules and the classifier.
+
+Per step:
+1. validate everything (t > previous t, each measurement time in (t_prev, t], finite
+   numbers, covariances); nothing is changed if anything is wrong;
+2. predict each track from its *last update* to each measurement time (one interval;
+   the discrete-white-noise model is not time-consistent, so coasts are never chained);
+3. gate (chi^2 on the innovation, with a conservative k-d-tree pre-gate in Cartesian
+   space) and assign by GNN (:mod:`tracking.association`);
+4. update assigned tracks with filterpy, count a miss for every unassigned track the dwell
+   looked at (``visited``), coast the others;
+5. confirm tentative tracks with M hits in their first N opportunities, delete tentative
+   tracks that can no longer make it, confirmed tracks after ``max_misses`` consecutive
+   misses, and any track whose predicted position std exceeds ``max_position_std_m``;
+6. start a tentative track on each unassigned measurement (optionally only those outside
+   every confirmed track's gate); track ids are 1, 2, 3, ... in order of creation, and
+   within a step in measurement order, so runs are reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .association import GNNAssociator
+from .classify import BayesClassifier
+from .filters import (
+    ConvertedKF,
+    MeasurementArrays,
+    MeasurementModel,
+    PolarEKF,
+    innovations,
+    mahalanobis_sq,
+    unbiased_conversion,
+    update_one,
+    uses_rr_in_gate,
+)
+from .measurement import Measurement, check_covariance
+from .models import ConstantVelocity, MotionModel
+
+Status = Literal["tentative", "confirmed"]
+
+#: Safety factor on the Cartesian pre-gate radius (covers linearisation differences).
+PREGATE_FACTOR = 1.5
+
+
+@dataclass(frozen=True)
+class MeasurementInitiator:
+    """Start a track from one measurement.
+
+    Position and its covariance: the unbiased converted measurement. Velocity: the radial
+    component (relative to the ground) from range-rate when measured, with variance
+    sigma_rdot^2; the unknown components have mean 0 and std ``speed_std_mps``.
+    exclude_gated_by_confirmed : do not start tracks on measurements inside the gate of a
+        confirmed track (they are most likely split or extra detections of that target).
+    """
+
+    speed_std_mps: float = 300.0
+    exclude_gated_by_confirmed: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.speed_std_mps) and self.speed_std_mps > 0):
+            raise ValueError(f"speed_std_mps must be finite and > 0, got {self.speed_std_mps!r}")
+
+    def initiate(self, meas: Measurement, motion: MotionModel) -> tuple[np.ndarray, np.ndarray]:
+        zc, Rc = unbiased_conversion(
+            np.array([meas.range_m]), np.array([meas.azimuth_rad]),
+            np.array([math.sqrt(meas.R[0, 0])]), np.array([math.sqrt(meas.R[1, 1])]),
+            np.array([meas.sensor_position_m]),
+        )
+        u = np.array([math.cos(meas.azimuth_rad), math.sin(meas.azimuth_rad)])
+        w = np.array([-u[1], u[0]])
+        s2 = self.speed_std_mps**2
+        if meas.has_range_rate:
+            vr = meas.range_rate_mps + float(u @ np.asarray(meas.sensor_velocity_mps))
+            vel = vr * u
+            Pv = meas.R[2, 2] * np.outer(u, u) + s2 * np.outer(w, w)
+        else:
+            vel = np.zeros(2)
+            Pv = s2 * np.eye(2)
+        x = motion.from_position_velocity(zc[0], vel)
+        P = np.zeros((motion.dim_x, motion.dim_x))
+        pi, vi = list(motion.position_index), list(motion.velocity_index)
+        P[np.ix_(pi, pi)] = Rc[0]
+        P[np.ix_(vi, vi)] = Pv
+        if motion.dim_x == 6:  # nearly-constant acceleration: prior on acceleration
+            for k in (2, 5):
+                P[k, k] = motion.accel_std_mps2**2
+        return x, P
+
+
+@dataclass(frozen=True)
+class TrackManagement:
+    """M-of-N confirmation and deletion rules."""
+
+    confirm_m: int = 2
+    confirm_n: int = 3
+    max_misses: int = 3
+    max_position_std_m: float = math.inf
+
+    def __post_init__(self) -> None:
+        m, n = self.confirm_m, self.confirm_n
+        if int(m) != m or int(n) != n or not (1 <= m <= n):
+            raise ValueError(f"need integers 1 <= confirm_m <= confirm_n, got {m!r}, {n!r}")
+        if int(self.max_misses) != self.max_misses or self.max_misses < 1:
+            raise ValueError(f"max_misses must be an integer >= 1, got {self.max_misses!r}")
+        if not self.max_position_std_m > 0:
+            raise ValueError(f"max_position_std_m must be > 0, got {self.max_position_std_m!r}")
+
+
+@dataclass(frozen=True)
+class Track:
+    """A track at the time of the step that returned it.
+
+    x (dx,), P (dx, dx) : state and covariance predicted to ``time_s`` (equal to the
+        posterior when the track was updated at time_s); ordering as the motion model.
+    status : "tentative" or "confirmed"
+    class_posterior : (C,) over ``class_names`` (None without a classifier)
+    innovation, innovation_cov : y (m,) and S (m, m) of this step's update (None when the
+        track was not updated in this step); nis = y' S^-1 y.
+    """
+
+    track_id: int
+    status: Status
+    time_s: float
+    x: np.ndarray = field(repr=False)
+    P: np.ndarray = field(repr=False)
+    position_index: tuple[int, int]
+    velocity_index: tuple[int, int]
+    last_update_s: float
+    hits: int
+    opportunities: int
+    consecutive_misses: int
+    class_names: tuple[str, ...] = ()
+    class_posterior: np.ndarray | None = field(default=None, repr=False)
+    innovation: np.ndarray | None = field(default=None, repr=False)
+    innovation_cov: np.ndarray | None = field(default=None, repr=False)
+    nis: float | None = None
+
+    @property
+    def updated(self) -> bool:
+        return self.innovation is not None
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.x[list(self.position_index)]
+
+    @property
+    def velocity_mps(self) -> np.ndarray:
+        return self.x[list(self.velocity_index)]
+
+    @property
+    def position_cov(self) -> np.ndarray:
+        return self.P[np.ix_(self.position_index, self.position_index)]
+
+    @property
+    def most_likely_class(self) -> str | None:
+        if self.class_posterior is None:
+            return None
+        return self.class_names[int(np.argmax(self.class_posterior))]
+
+
+@dataclass
+class _Record:
+    track_id: int
+    x: np.ndarray
+    P: np.ndarray
+    last_update_s: float
+    status: Status
+    hits: int
+    opportunities: int
+    consecutive_misses: int
+    rcs_ll: np.ndarray
+    y: np.ndarray | None = None
+    S: np.ndarray | None = None
+    nis: float | None = None
+
+
+Visited = None | Iterable[int] | Callable[[np.ndarray], np.ndarray]
+
+
+class Tracker:
+    """Multi-target GNN tracker (see the module docstring for what one step does)."""
+
+    def __init__(
+        self,
+        *,
+        motion: MotionModel | None = None,
+        measurement_model: MeasurementModel | None = None,
+        associator: GNNAssociator | None = None,
+        initiator: MeasurementInitiator | None = None,
+        management: TrackManagement | None = None,
+        classifier: BayesClassifier | None = None,
+    ) -> None:
+        self.motion = motion if motion is not None else ConstantVelocity()
+        self.measurement_model = measurement_model if measurement_model is not None else PolarEKF()
+        self.associator = associator if associator is not None else GNNAssociator()
+        self.initiator = initiator if initiator is not None else MeasurementInitiator()
+        self.management = management if management is not None else TrackManagement()
+        self.classifier = classifier
+        if not isinstance(self.measurement_model, PolarEKF | ConvertedKF):
+            raise TypeError(
+                f"measurement_model must be PolarEKF or ConvertedKF, got {self.measurement_model!r}"
+            )
+        self.time_s: float | None = None
+        self.deleted_ids: tuple[int, ...] = ()
+        self._records: dict[int, _Record] = {}
+        self._next_id = 1
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def tracks(self) -> tuple[Track, ...]:
+        """The live tracks at the last step's time (empty before the first step)."""
+        if self.time_s is None:
+            return ()
+        return tuple(self._snapshot(r, self.time_s) for r in self._records.values())
+
+    def step(
+        self, measurements: Sequence[Measurement], t: float, *, visited: Visited = None
+    ) -> tuple[Track, ...]:
+        """Process the measurements of one dwell/scan and return the live tracks at t.
+
+        measurements : Measurement objects with time_s in (previous t, t]
+        t : time of this step (s), strictly after the previous step's
+        visited : which existing tracks this step's dwells looked at (an unassigned visited
+            track scores a miss; others coast). None = all; an iterable of track ids; or a
+            callable mapping predicted positions (n, 2) at t to a bool mask (n,).
+        """
+        meas, t = self._validate(measurements, t)
+        recs = list(self._records.values())
+        model, motion = self.measurement_model, self.motion
+        pidx, vidx = motion.position_index, motion.velocity_index
+        n, M = len(recs), len(meas)
+        ma = MeasurementArrays.from_measurements(meas) if M else None
+        if ma is not None and not (np.all(np.isfinite(ma.z)) and np.all(np.isfinite(ma.R))):
+            bad = int(np.flatnonzero(~np.isfinite(ma.z).all(1) | ~np.isfinite(ma.R).all((1, 2)))[0])
+            raise ValueError(f"measurement {bad} has a non-finite value: {meas[bad]!r}")
+        # predicted positions at t, for `visited` and deletion by covariance growth
+        x_t, P_t = self._predict_all(recs, t)
+        visited_mask = self._resolve_visited(visited, recs, x_t)
+
+        # ---- gating ------------------------------------------------------------------
+        pi_, pj, pd2, pdim = [], [], [], []
+        if n and M:
+            zc, Rc = ma.cartesian()
+            lam_R = np.linalg.eigvalsh(Rc)[:, -1]
+            gmax = self.associator.threshold(3)
+            for tau in np.unique(ma.time_s):
+                J = np.flatnonzero(ma.time_s == tau)
+                xp, Pp = self._predict_all(recs, float(tau))
+                lam_P = np.linalg.eigvalsh(Pp[:, list(pidx)][:, :, list(pidx)])[:, -1]
+                radius = PREGATE_FACTOR * np.sqrt(gmax * (lam_P + lam_R[J].max()))
+                tree = cKDTree(zc[J])
+                hits = tree.query_ball_point(xp[:, list(pidx)], r=radius)
+                ii = np.repeat(np.arange(n), [len(h) for h in hits])
+                if len(ii) == 0:
+                    continue
+                jj = J[np.concatenate([np.asarray(h, dtype=np.intp) for h in hits])]
+                rr = ma.has_rr[jj] & uses_rr_in_gate(model)
+                for with_rr in (False, True):
+                    sel = rr == with_rr
+                    if not np.any(sel):
+                        continue
+                    a, b = ii[sel], jj[sel]
+                    y, S = innovations(model, xp[a], Pp[a], ma, b, pidx, vidx, with_rr=with_rr)
+                    pi_.append(a)
+                    pj.append(b)
+                    pd2.append(mahalanobis_sq(y, S))
+                    pdim.append(np.full(len(a), 3 if with_rr else 2))
+        if pi_:
+            pi_a, pj_a = np.concatenate(pi_), np.concatenate(pj)
+            pd2_a, pdim_a = np.concatenate(pd2), np.concatenate(pdim)
+        else:
+            pi_a = pj_a = np.zeros(0, dtype=np.intp)
+            pd2_a, pdim_a = np.zeros(0), np.zeros(0, dtype=int)
+        pairs = self.associator.assign(n, M, pi_a, pj_a, pd2_a, pdim_a)
+
+        # ---- updates (computed on copies; committed at the end) ----------------------
+        mg = self.management
+        new: dict[int, _Record] = {}
+        assigned_meas = {j for _, j in pairs}
+        assigned = dict(pairs)
+        for k, rec in enumerate(recs):
+            r = _Record(**{**rec.__dict__, "y": None, "S": None, "nis": None})
+            if k in assigned:
+                m = meas[assigned[k]]
+                dt = m.time_s - rec.last_update_s
+                x, P, y, S = update_one(
+                    model, rec.x, rec.P, motion.F(dt), motion.Q(dt), m, pidx, vidx
+                )
+                check_covariance(f"updated covariance of track {rec.track_id}", P)
+                r.x, r.P, r.last_update_s = x, P, m.time_s
+                r.y, r.S = np.asarray(y, float).ravel(), np.asarray(S, float)
+                r.nis = float(mahalanobis_sq(r.y[None], r.S[None])[0])
+                r.hits += 1
+                r.opportunities += 1
+                r.consecutive_misses = 0
+                if self.classifier is not None and m.rcs_m2 is not None:
+                    r.rcs_ll = r.rcs_ll + self.classifier.rcs_log_likelihood(m.rcs_m2)
+            elif visited_mask[k]:
+                r.opportunities += 1
+                r.consecutive_misses += 1
+            within_n = r.opportunities <= mg.confirm_n
+            if r.status == "tentative" and within_n and r.hits >= mg.confirm_m:
+                r.status = "confirmed"
+            new[r.track_id] = r
+        deleted = []
+        for k, r in enumerate(list(new.values())):
+            if r.status == "tentative":
+                dead = r.hits + max(mg.confirm_n - r.opportunities, 0) < mg.confirm_m
+            else:
+                dead = r.consecutive_misses >= mg.max_misses
+            if not dead and math.isfinite(mg.max_position_std_m) and k not in assigned:
+                Ppos = P_t[k][np.ix_(pidx, pidx)]
+                dead = float(np.linalg.eigvalsh(Ppos)[-1]) > mg.max_position_std_m**2
+            if dead:
+                deleted.append(r.track_id)
+                del new[r.track_id]
+
+        # ---- initiation --------------------------------------------------------------
+        blocked: set[int] = set()
+        if self.initiator.exclude_gated_by_confirmed and len(pi_a):
+            conf = np.array([recs[i].status == "confirmed" for i in pi_a])
+            thr = np.where(pdim_a == 3, self.associator.threshold(3), self.associator.threshold(2))
+            blocked = set(pj_a[conf & (pd2_a < thr)].tolist())
+        next_id = self._next_id
+        n_classes = len(self.classifier.classes) if self.classifier is not None else 0
+        for j, m in enumerate(meas):
+            if j in assigned_meas or j in blocked:
+                continue
+            x, P = self.initiator.initiate(m, motion)
+            check_covariance(f"initial covariance from measurement {j}", P, strict=True)
+            rcs_ll = np.zeros(n_classes)
+            if self.classifier is not None and m.rcs_m2 is not None:
+                rcs_ll = self.classifier.rcs_log_likelihood(m.rcs_m2)
+            status: Status = "confirmed" if mg.confirm_m == 1 else "tentative"
+            new[next_id] = _Record(next_id, x, P, m.time_s, status, 1, 1, 0, rcs_ll)
+            next_id += 1
+
+        # ---- commit ------------------------------------------------------------------
+        self._records = new
+        self._next_id = next_id
+        self.time_s = t
+        self.deleted_ids = tuple(deleted)
+        return self.tracks
+
+    # ------------------------------------------------------------------ helpers
+
+    def _validate(self, measurements, t) -> tuple[list[Measurement], float]:
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"t must be a number, got {t!r}") from None
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t!r}")
+        if self.time_s is not None and t <= self.time_s:
+            raise ValueError(
+                f"dt must be > 0: step time t={t!r} is not after the previous step {self.time_s!r}"
+            )
+        meas = list(measurements)
+        for k, m in enumerate(meas):
+            if not isinstance(m, Measurement):
+                raise TypeError(
+                    f"measurement {k} must be a tracking.Measurement, got {type(m).__name__}"
+                )
+            if m.time_s > t or (self.time_s is not None and m.time_s <= self.time_s):
+                raise ValueError(
+                    f"measurement {k} has time_s={m.time_s!r} outside (previous step "
+                    f"{self.time_s!r}, t={t!r}]"
+                )
+            if isinstance(self.measurement_model, ConvertedKF) and m.covariance is not None:
+                if m.covariance[0, 1] != 0.0:
+                    raise ValueError(
+                        f"measurement {k}: ConvertedKF needs uncorrelated range and azimuth "
+                        f"errors, got covariance[0, 1] = {m.covariance[0, 1]!r}"
+                    )
+        return meas, t
+
+    def _predict_all(self, recs: list[_Record], t: float) -> tuple[np.ndarray, np.ndarray]:
+        dx = self.motion.dim_x
+        X = np.empty((len(recs), dx))
+        P = np.empty((len(recs), dx, dx))
+        for k, r in enumerate(recs):
+            dt = t - r.last_update_s
+            if dt > 0:
+                F = self.motion.F(dt)
+                X[k] = F @ r.x                                   # x = F x
+                P[k] = F @ r.P @ F.T + self.motion.Q(dt)         # P = F P F' + Q
+            else:
+                X[k], P[k] = r.x, r.P
+        return X, P
+
+    def _resolve_visited(self, visited, recs, x_t) -> np.ndarray:
+        n = len(recs)
+        if visited is None:
+            return np.ones(n, dtype=bool)
+        if callable(visited):
+            pidx = list(self.motion.position_index)
+            mask = np.asarray(visited(x_t[:, pidx].reshape(n, 2)))
+            if mask.shape != (n,) or mask.dtype != bool:
+                raise ValueError(
+                    f"visited(positions) must return a bool array of shape ({n},), got "
+                    f"{mask.dtype} {mask.shape}"
+                )
+            return mask
+        ids = set(int(i) for i in visited)
+        unknown = ids - {r.track_id for r in recs}
+        if unknown:
+            raise ValueError(f"visited names unknown track ids {sorted(unknown)}")
+        return np.array([r.track_id in ids for r in recs], dtype=bool)
+
+    def _snapshot(self, r: _Record, t: float) -> Track:
+        if t > r.last_update_s:
+            dt = t - r.last_update_s
+            F = self.motion.F(dt)
+            x, P = F @ r.x, F @ r.P @ F.T + self.motion.Q(dt)
+        else:
+            x, P = r.x.copy(), r.P.copy()
+        post = None
+        names: tuple[str, ...] = ()
+        if self.classifier is not None:
+            vi = list(self.motion.velocity_index)
+            post = self.classifier.posterior(r.rcs_ll, x[vi], P[np.ix_(vi, vi)])
+            names = self.classifier.names
+        return Track(
+            track_id=r.track_id, status=r.status, time_s=t, x=x, P=P,
+            position_index=tuple(self.motion.position_index),
+            velocity_index=tuple(self.motion.velocity_index),
+            last_update_s=r.last_update_s, hits=r.hits, opportunities=r.opportunities,
+            consecutive_misses=r.consecutive_misses, class_names=names,
+            class_posterior=post, innovation=r.y, innovation_cov=r.S, nis=r.nis,
+        )
