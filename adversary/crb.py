@@ -125,7 +125,7 @@ class CRBComparison:
             "n_entries_outside": self.n_entries_outside,
             "runs_with_unvisited_rows": self.runs_with_unvisited_rows,
             "max_abs_bias": float(np.abs(self.bias).max()),
-            "consistent": self.consistent,
+            "consistent": bool(self.consistent),
         }
 
 
@@ -211,7 +211,7 @@ def crb_comparison(
             n_cov=n_cov,
             bias=th.mean(axis=0) - theta,
             trace_ratio=t,
-            trace_ratio_interval=(t - z * se, t + z * se),
+            trace_ratio_interval=(float(t - z * se), float(t + z * se)),
             trace_ratio_chi2_interval=(float(chi2_iv[0]), float(chi2_iv[1])),
             entry_ratio=ratio,
             entry_bounds=(float(bounds[0]), float(bounds[1])),
