@@ -70,9 +70,8 @@ def read_paper_config(path: Path) -> control.PaperModelConfig:
     model = table.get("model", "paper")
     if model != "paper":
         raise InputError(f"{path}: control.model = {model!r}; `mfrsim plan` supports 'paper'")
-    unknown = sorted(set(table) - {"model", "paper"})
-    if unknown:
-        raise InputError(f"{path}: unknown key control.{unknown[0]} = {table[unknown[0]]!r}")
+    # Other [control] keys (Fisher form, masking budget, ...) belong to the scenario loader
+    # (sim/scenario.py) and do not change the LP plan; they are not checked here.
     paper = table.get("paper", {})
     if not isinstance(paper, dict):
         raise InputError(f"{path}: control.paper must be a table, got {paper!r}")
