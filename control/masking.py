@@ -1,0 +1,374 @@
+r"""Masked sensing plans: minimise the adversary's Fisher information (eq:ECCMLog1, DESIGN §5).
+
+Two ways to pose the total-cost perturbation problem over the occupation polytope Pi:
+
+* budget (what users think in, "20 % more cost"):
+      min_{pi in Pi} L(pi)   s.t.  c0 . pi <= (1 + b) c0 . pi0,
+  with L = scale * log det F(form) = a sum_j log pi_X(j) + b_L sum log pi(i,u) + kappa;
+  the constraint's multiplier lambda = -dL*/d(cost) is reported, and with it the gamma of
+  eq:ECCMLog1 at which this plan is stationary: gamma = 2 (c0 . pi - c0 . pi0) / lambda.
+* gamma (eq:ECCMLog1 with the library's scaling):
+      min_{pi in Pi} (c0 . (pi - pi0))^2 + gamma L(pi).
+
+Default solver: the convex–concave procedure (:mod:`control.masking_ccp`) from documented
+starts, keeping the best: "pi0" (linearise the concave part at the unmasked plan), "uniform"
+(at the uniform-policy plan), and "warm" (a caller's point, e.g. the previous point of a
+front). For a concave L (b_L = 0: the paper's form) every CCP step is an LP and each run ends
+with :func:`control.masking_edges.edge_search`. Every result carries a KKT residual computed
+afresh from the gradient at the answer (:func:`kkt_residual`).
+
+Forms: "exact" (default), "paper", "structured" with block "policy". Structured "transition"
+and "both" have b_L > 0: log det -> -inf as the plan becomes deterministic, so their
+minimiser is the unmasked plan itself; they are accepted only with a floor pi >= pi_min > 0,
+and the result says whether the floor binds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+
+import numpy as np
+from scipy.optimize import linprog, lsq_linear
+
+from .masking_ccp import CCPSolver, newton_polish
+from .masking_common import (
+    DC,
+    check_pi0,
+    dc_coefficients,
+    logdet_all_forms,
+    polytope,
+    uniform_policy_plan,
+)
+from .masking_edges import edge_search
+from .mdp import MDP
+
+#: A result whose KKT residual exceeds this is reported as not converged.
+KKT_TOL = 1e-5
+#: Relative slack under which the budget counts as active (and the bound pi >= pi_min).
+ACTIVE_TOL = 1e-7
+
+
+@dataclass(frozen=True, eq=False)
+class MaskingResult:
+    """A masked plan and its numbers.
+
+    pi : (X, U) occupation measure; policy : (X, U) mu(u|i).
+    objective : the value minimised (budget: L; gamma: (c0.(pi-pi0))^2 + gamma L).
+    logdet : L (scale * log det F in the chosen form); logdet_forms : log det F in every form.
+    cost, cost_perturbation : c0 . pi and (c0 . pi - c0 . pi0) / (c0 . pi0).
+    budget : the b asked for (None in gamma mode); budget_active : c0 . pi = (1+b) c0 . pi0.
+    multiplier : lambda of the budget constraint (>= 0; NaN in gamma mode).
+    gamma : eq:ECCMLog1's gamma (given in gamma mode; 2 Delta / lambda in budget mode).
+    kkt_residual : ||grad + multipliers||_inf / max(1, ||grad||_inf) at pi.
+    status, converged, iterations : of the best run; start : which documented start won.
+    pi_min, floor_binds : the floor and whether some pi(i,u) sits on it.
+    """
+
+    pi: np.ndarray
+    policy: np.ndarray
+    objective: float
+    logdet: float
+    logdet_forms: dict[str, float]
+    cost: float
+    cost_perturbation: float
+    budget: float | None
+    budget_active: bool
+    multiplier: float
+    gamma: float
+    kkt_residual: float
+    status: str
+    converged: bool
+    iterations: int
+    solver: str
+    start: str
+    form: str
+    block: str
+    pi_min: float = 0.0
+    floor_binds: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+def kkt_residual(
+    poly, x: np.ndarray, grad: np.ndarray, *, budget_cost: float | None, pi_min: float = 0.0
+) -> tuple[float, float]:
+    """Stationarity residual of min f s.t. x in Pi (and c0 . x <= budget_cost), x >= pi_min.
+
+    Finds multipliers nu (free, equalities), lambda >= 0 (budget, if active) and s >= 0
+    (bounds at pi_min) minimising ||grad + E^T nu_E + 1 nu_1 + lambda c - s|| by bounded
+    least squares and returns (||residual||_inf / max(1, ||grad||_inf), lambda).
+    grad : (X*U,) gradient of the objective at x.
+    """
+    cols = [poly.E.T, np.ones((poly.n, 1))]
+    lo = [np.full(poly.n_states + 1, -np.inf)]
+    active_budget = budget_cost is not None and poly.c @ x >= budget_cost * (1 - ACTIVE_TOL)
+    if active_budget:
+        cols.append(poly.c[:, None])
+        lo.append(np.zeros(1))
+    at_bound = np.flatnonzero(x <= pi_min + 1e-9)
+    if at_bound.size:
+        cols.append(-np.eye(poly.n)[:, at_bound])
+        lo.append(np.zeros(at_bound.size))
+    M = np.hstack(cols)
+    lower = np.concatenate(lo)
+    fit = lsq_linear(M, -grad, bounds=(lower, np.full(lower.size, np.inf)), method="bvls")
+    r = grad + M @ fit.x
+    lam = float(fit.x[poly.n_states + 1]) if active_budget else 0.0
+    return float(np.max(np.abs(r)) / max(1.0, float(np.max(np.abs(grad))))), lam
+
+
+class MaskingProblem:
+    """eq:ECCMLog1 for one MDP, unmasked plan and Fisher form; solve by budget or by gamma.
+
+    mdp : the MDP (P, c0). pi0 : (X, U) the unmasked plan (a vertex from eq:LPPrim).
+    form, block : the Fisher form (:func:`control.fisher.logdet_coefficients`).
+    coefficients : (a, b) to use instead of the form's, e.g. (1, 0) for eq:ECCMLog1 as
+        printed; kappa is then 0 and ``form`` is reported as "custom".
+    scale : multiplies the form's coefficients.
+    pi_min : floor on pi(i,u); required (> 0) when b > 0 (ill-posed otherwise).
+    """
+
+    def __init__(
+        self,
+        mdp: MDP,
+        pi0: np.ndarray,
+        *,
+        form: str = "exact",
+        block: str = "both",
+        coefficients: tuple[float, float] | None = None,
+        scale: float = 1.0,
+        pi_min: float = 0.0,
+    ) -> None:
+        self.mdp = mdp
+        self.pi0, self.cost0 = check_pi0(mdp, pi0)
+        if coefficients is None:
+            self.dc = dc_coefficients(mdp.P, form, block, scale=scale)
+        else:
+            a, b = (float(v) for v in coefficients)
+            self.dc, form, block = DC(a, b, 0.0), "custom", "-"
+        self.form, self.block = form, block
+        if not (np.isfinite(pi_min) and 0.0 <= pi_min < 1.0 / (mdp.n_states * mdp.n_actions)):
+            raise ValueError(
+                f"pi_min = {pi_min!r} must be in [0, 1/(X U)) = [0, "
+                f"{1.0 / (mdp.n_states * mdp.n_actions):.4g})"
+            )
+        if self.dc.b > 0 and pi_min == 0.0:
+            raise ValueError(
+                f"Fisher form {form!r} block {block!r} is ill-posed for masking: its "
+                f"coefficient b = {self.dc.b:g} > 0 on sum log pi(i,u) sends log det F to -inf "
+                "as the plan becomes deterministic, so its minimiser is the unmasked plan "
+                "itself; give a floor pi_min > 0 (its activity is reported) or use form "
+                "'exact', 'paper' or block 'policy'"
+            )
+        self.pi_min = float(pi_min)
+        self.poly = polytope(mdp)
+        if np.any(mdp.P <= 0) and self.dc.a > 0:
+            self._check_states_always_visited()
+        self.concave = self.dc.b == 0.0 and self.dc.a > 0.0 and self.pi_min == 0.0
+        self._budget_solver = CCPSolver(
+            self.poly, self.dc, cost0=self.cost0, mode="budget", pi_min=self.pi_min
+        )
+        self._gamma_solver: CCPSolver | None = None
+        self._starts = {
+            "pi0": self.pi0.ravel(),
+            "uniform": uniform_policy_plan(mdp).ravel(),
+        }
+
+    def _check_states_always_visited(self) -> None:
+        """With zeros in P, a state may be left unvisited (pi_X(j) = 0, log det -> -inf)."""
+        A, rhs = self.poly.equality(drop_redundant=False)
+        for j in range(self.mdp.n_states):
+            res = linprog(self.poly.S[j], A_eq=A, b_eq=rhs, bounds=(0, None), method="highs")
+            if res.status == 0 and res.fun <= 1e-12:
+                raise ValueError(
+                    f"P has zero entries and state {j} can be left unvisited (min pi_X({j}) = "
+                    f"{res.fun:.3g}): the Fisher form {self.form!r} needs pi_X > 0; use a P "
+                    "with positive entries (e.g. a Dirichlet-smoothed estimate)"
+                )
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _result(self, x, run, *, budget, gamma, start, solver, edge_moves=None) -> MaskingResult:
+        X, U = self.mdp.n_states, self.mdp.n_actions
+        x = np.clip(np.asarray(x, dtype=float), 0.0, None)
+        x = x / x.sum()
+        pi = x.reshape(X, U)
+        cost = float(self.poly.c @ x)
+        delta = cost - self.cost0
+        L = self.dc.value(x, X)
+        gL = self.dc.grad(x, X)
+        if budget is None and gamma == 0.0:  # no budget: min L over the polytope
+            bc, grad, objective = None, gL, L
+        elif budget is None:
+            bc = None
+            grad = 2.0 * delta * self.poly.c + gamma * gL
+            objective = delta**2 + gamma * L
+        else:
+            bc = (1.0 + budget) * self.cost0
+            grad = gL
+            objective = L
+        res, lam = kkt_residual(self.poly, x, grad, budget_cost=bc, pi_min=self.pi_min)
+        active = bc is not None and cost >= bc * (1 - ACTIVE_TOL)
+        if budget is not None:
+            gamma = 2.0 * delta / lam if lam > 0 else np.inf
+            multiplier = lam
+        elif gamma == 0.0:
+            multiplier = 0.0
+        else:
+            multiplier = np.nan
+        gap = float(np.max(np.abs(self.poly.E @ x)))
+        excess = 0.0 if bc is None else max(0.0, cost / bc - 1.0)
+        converged = bool(run.converged and res <= KKT_TOL and gap <= 1e-8 and excess <= 1e-8)
+        status = run.status if run.converged else f"not converged: {run.status}"
+        if run.converged and not converged:
+            status = (
+                f"not converged: KKT residual {res:.3g} (tol {KKT_TOL:g}), balance gap "
+                f"{gap:.3g}, budget excess {excess:.3g} (tol 1e-8)"
+            )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            policy = np.where(pi.sum(1, keepdims=True) > 0, pi / pi.sum(1, keepdims=True), 1 / U)
+        extra = {} if edge_moves is None else {"edge_moves": int(edge_moves)}
+        return MaskingResult(
+            pi=pi, policy=policy, objective=float(objective), logdet=float(L),
+            logdet_forms=logdet_all_forms(pi, self.mdp.P), cost=cost,
+            cost_perturbation=delta / self.cost0, budget=budget, budget_active=bool(active),
+            multiplier=float(multiplier), gamma=float(gamma), kkt_residual=res, status=status,
+            converged=converged, iterations=run.iterations, solver=solver, start=start,
+            form=self.form, block=self.block, pi_min=self.pi_min,
+            floor_binds=bool(self.pi_min > 0 and np.any(x <= self.pi_min * (1 + 1e-6))),
+            extra=extra,
+        )
+
+    def _ccp_then_newton(self, solver, x0, budget_cost, gamma, max_iter):
+        """CCP to a loose tolerance (1e-7), then Newton on the KKT equations when the answer
+        is interior (b < 0); if Newton fails, CCP continues to its tight tolerance (1e-9).
+        Returns (CCPRun, x)."""
+        kw = {"budget_cost": budget_cost} if solver.mode == "budget" else {"gamma": gamma}
+        if self.dc.b >= 0:
+            run = solver.run(x0, max_iter=max_iter, **kw)
+            return run, run.x
+        run = solver.run(x0, max_iter=max_iter, rtol=1e-7, **kw)
+        if run.converged:
+            xp = newton_polish(self.poly, self.dc, run.x, budget_cost=budget_cost, gamma=gamma,
+                               cost0=self.cost0)
+            if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-9 * max(
+                1.0, abs(run.objective)
+            ):
+                return run, xp
+        more = solver.run(run.x, max_iter=max_iter, **kw)
+        more = replace(more, iterations=run.iterations + more.iterations)
+        return more, more.x
+
+    def _starts_with(self, warm: np.ndarray | None) -> dict[str, np.ndarray]:
+        starts = dict(self._starts)
+        if warm is not None:
+            starts = {"warm": np.asarray(warm, dtype=float).ravel(), **starts}
+        return starts
+
+    def _best_budget(self, budget_cost, warm, budget, max_iter) -> MaskingResult:
+        best, best_key = None, None
+        for name, x0 in self._starts_with(warm).items():
+            run, x = self._ccp_then_newton(self._budget_solver, x0, budget_cost, None, max_iter)
+            moves = None
+            if self.concave:
+                edge = edge_search(self.mdp, self.dc, run.x, budget_cost=budget_cost)
+                if self.dc.value(edge.x, self.mdp.n_states) <= run.objective:
+                    x, moves = edge.x, edge.moves
+            res = self._result(x, run, budget=budget, gamma=None, start=name, solver="ccp",
+                               edge_moves=moves)
+            key = (not res.converged, res.objective)
+            if best is None or key < best_key:
+                best, best_key = res, key
+        return best
+
+    # -- public -----------------------------------------------------------------------------
+    @cached_property
+    def unconstrained(self) -> MaskingResult:
+        """The minimiser of L over the whole polytope (no budget), by the same solver."""
+        best, best_key = None, None
+        for name, x0 in self._starts.items():
+            run, x = self._ccp_then_newton(self._budget_solver, x0, None, None, 300)
+            if self.concave:
+                x = edge_search(self.mdp, self.dc, run.x, budget_cost=None).x
+            res = self._result(x, run, budget=None, gamma=0.0, start=name, solver="ccp")
+            key = (not res.converged, res.logdet)
+            if best is None or key < best_key:
+                best, best_key = res, key
+        return best
+
+    @property
+    def b_max(self) -> float:
+        """Largest budget that still lowers L: the cost perturbation of :attr:`unconstrained`."""
+        return self.unconstrained.cost_perturbation
+
+    def check_budget(self, budget: float) -> float:
+        budget = float(budget)
+        if not (np.isfinite(budget) and budget > 0):
+            raise ValueError(f"budget b = {budget!r} must be > 0 (a relative cost increase)")
+        b_max = self.b_max
+        if budget > b_max * (1 + 1e-9):
+            raise ValueError(
+                f"budget b = {budget:.6g} exceeds b_max = {b_max:.6g}, the cost perturbation "
+                f"of the unconstrained minimiser of log det F (form {self.form!r}): a larger "
+                "budget does not lower log det F any further"
+            )
+        return min(budget, b_max)
+
+    def solve_budget(
+        self, budget: float, *, warm_start: np.ndarray | None = None, max_iter: int = 300
+    ) -> MaskingResult:
+        """min L s.t. c0 . pi <= (1 + budget) c0 . pi0, budget in (0, b_max]."""
+        budget = self.check_budget(budget)
+        return self._best_budget((1.0 + budget) * self.cost0, warm_start, budget, max_iter)
+
+    def solve_gamma(
+        self, gamma: float, *, warm_start: np.ndarray | None = None, max_iter: int = 300
+    ) -> MaskingResult:
+        """eq:ECCMLog1: min (c0 . (pi - pi0))^2 + gamma L, gamma > 0."""
+        gamma = float(gamma)
+        if not (np.isfinite(gamma) and gamma > 0):
+            raise ValueError(f"gamma = {gamma!r} must be > 0 (the weight of log det F)")
+        if self._gamma_solver is None:
+            self._gamma_solver = CCPSolver(
+                self.poly, self.dc, cost0=self.cost0, mode="gamma", pi_min=self.pi_min
+            )
+        best, best_key = None, None
+        for name, x0 in self._starts_with(warm_start).items():
+            run, x = self._ccp_then_newton(self._gamma_solver, x0, None, gamma, max_iter)
+            res = self._result(x, run, budget=None, gamma=gamma, start=name, solver="ccp")
+            key = (not res.converged, res.objective)
+            if best is None or key < best_key:
+                best, best_key = res, key
+        return best
+
+    def front(self, budgets: np.ndarray) -> list[MaskingResult]:
+        """The trade-off front: :meth:`solve_budget` at each budget (sorted ascending), each
+        warm-started from its predecessor (the documented starts are tried as well)."""
+        out, warm = [], None
+        for b in np.sort(np.asarray(budgets, dtype=float)):
+            res = self.solve_budget(b, warm_start=warm)
+            out.append(res)
+            warm = res.pi
+        return out
+
+
+def mask_budget(mdp: MDP, pi0: np.ndarray, budget: float, **problem) -> MaskingResult:
+    """Masked plan at cost budget ``budget`` (e.g. 0.2 = 20 % more cost); ``problem`` are
+    :class:`MaskingProblem` keywords (form, block, coefficients, scale, pi_min)."""
+    return MaskingProblem(mdp, pi0, **problem).solve_budget(budget)
+
+
+def mask_gamma(mdp: MDP, pi0: np.ndarray, gamma: float, **problem) -> MaskingResult:
+    """Masked plan of eq:ECCMLog1 at weight ``gamma`` (library scaling gamma * L)."""
+    return MaskingProblem(mdp, pi0, **problem).solve_gamma(gamma)
+
+
+def masking_front(
+    mdp: MDP, pi0: np.ndarray, *, n_points: int = 30, budgets: np.ndarray | None = None,
+    **problem,
+) -> list[MaskingResult]:
+    """log det F against budget: ``budgets`` or ``n_points`` budgets spread geometrically over
+    [b_max/100, b_max], warm-started."""
+    prob = MaskingProblem(mdp, pi0, **problem)
+    if budgets is None:
+        budgets = prob.b_max * np.geomspace(1e-2, 1.0, n_points)
+    return prob.front(budgets)
