@@ -165,6 +165,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'form':>27} " + " ".join(f"{k:>16}" for k in columns))
     for label, _, _ in LOGDET_ROWS:
         print(f"{label:>27} " + " ".join(f"{_fmt(col[label]):>16}" for col in columns.values()))
+    exact, paper = "exact (free entries of A)", "paper (eq:detFIM1)"
+    gaps = [col[paper] - col[exact] for col in columns.values()]
+    print(f"{'paper - exact = sum log pi':>27} " + " ".join(f"{_fmt(g):>16}" for g in gaps))
     print(f"{'average cost':>27} " + " ".join(f"{v:16.9f}" for v in costs.values()))
 
     if args.json is not None:
