@@ -10,3 +10,16 @@ try:
     __version__ = version("mfrsim")
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0.0.0+local"
+
+from .fieldspec import ConfigError as ConfigError
+from .mcapload import RunLog as RunLog
+from .mcapload import load_log as load_log
+from .mcaplog import Recorder as Recorder
+from .mcapschemas import SchemaRegistry as SchemaRegistry
+from .mcapschemas import TopicSchema as TopicSchema
+from .mcapschemas import default_registry as default_registry
+from .scenario import Scenario as Scenario
+from .scenario_io import add_scenario_arguments as add_scenario_arguments
+from .scenario_io import load_scenario as load_scenario
+from .scenario_io import scenario_from_args as scenario_from_args
+from .scenario_io import scenario_to_toml as scenario_to_toml

@@ -19,6 +19,7 @@ import sys
 #: subcommand name -> module under sim.commands
 COMMANDS: dict[str, str] = {
     "plan": "plan",
+    "validate": "validate",
 }
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
