@@ -9,9 +9,10 @@ Two ways for a polar detection to enter the filter (DESIGN §4, issue 7 scope 1)
   (``"ignore"``). The azimuth residual is wrapped to (-pi, pi].
 * :class:`ConvertedKF`: filterpy ``KalmanFilter`` on the *unbiased converted measurement*
   (Mo Longbin, Song Xiaoquan, Zhou Yiyu, Sun Zhong Kang, Y. Bar-Shalom, "Unbiased converted
-  measurements for tracking", IEEE Trans. AES 34(3), 1998, eqs. (6) and (13)):
-  z_c = s + r/lambda (cos az, sin az) with lambda = exp(-sigma_az^2/2), and covariance
-  evaluated at the measured values,
+  measurements for tracking", IEEE Trans. AES 34(3), 1998): z_c = s + r/lambda (cos az,
+  sin az) with lambda = exp(-sigma_az^2/2), and the covariance in the measured-value form of
+  Duan, Han & Li ("Comments on 'Unbiased converted measurements for tracking'", IEEE Trans.
+  AES 40(4), 2004),
 
       R11 = (lambda^-2 - 2) r^2 cos^2 az + (r^2 + sigma_r^2)(1 + lambda^4 cos 2az)/2
       R22 = (lambda^-2 - 2) r^2 sin^2 az + (r^2 + sigma_r^2)(1 - lambda^4 cos 2az)/2
@@ -114,16 +115,20 @@ def unbiased_conversion(r, az, sigma_r, sigma_az, sensor_pos):
     Returns z (n, 2) metres and R (n, 2, 2) m^2.
     """
     r, az = np.asarray(r, float), np.asarray(az, float)
-    lam = np.exp(-0.5 * np.square(sigma_az))        # E[cos(n_az)] for Gaussian n_az
+    s2a, s2r = np.square(sigma_az), np.square(sigma_r)
+    lam = np.exp(-0.5 * s2a)                       # E[cos(n_az)] for Gaussian n_az
     lam4 = lam**4                                  # E[cos(2 n_az)]
-    c, s = np.cos(az), np.sin(az)
-    z = np.asarray(sensor_pos, float) + (r / lam)[:, None] * np.stack([c, s], axis=-1)
-    a = (lam**-2 - 2.0) * r * r
-    b = 0.5 * (r * r + np.square(sigma_r))
-    R = np.empty(r.shape + (2, 2))
-    R[:, 0, 0] = a * c * c + b * (1.0 + lam4 * np.cos(2 * az))
-    R[:, 1, 1] = a * s * s + b * (1.0 - lam4 * np.cos(2 * az))
-    R[:, 0, 1] = R[:, 1, 0] = a * c * s + b * lam4 * np.sin(2 * az)
+    u = np.stack([np.cos(az), np.sin(az)], axis=-1)
+    z = np.asarray(sensor_pos, float) + (r / lam)[:, None] * u
+    # The published form cancels terms of size r^2 to leave ~ r^2 sigma_az^2. Rewritten
+    # with cos 2az = 2 cos^2 az - 1 it is exactly
+    #   R = (alpha r^2 + lambda^4 sigma_r^2) u u' + (r^2 + sigma_r^2)(1 - lambda^4)/2 I,
+    # alpha = lambda^-2 - 2 + lambda^4 = expm1(s2a) + expm1(-2 s2a)  (no cancellation).
+    alpha = np.expm1(s2a) + np.expm1(-2.0 * s2a)
+    iso = 0.5 * (r * r + s2r) * -np.expm1(-2.0 * s2a)
+    R = (alpha * r * r + lam4 * s2r)[:, None, None] * (u[:, :, None] * u[:, None, :])
+    R[:, 0, 0] += iso
+    R[:, 1, 1] += iso
     return z, R
 
 

@@ -189,6 +189,23 @@ class _Record:
 Visited = None | Iterable[int] | Callable[[np.ndarray], np.ndarray]
 
 
+def _check_arrays(ma: MeasurementArrays, meas: list[Measurement]) -> None:
+    """Re-check stacked measurements (a frozen dataclass can still be forced)."""
+    ok = np.isfinite(ma.z).all(1) & np.isfinite(ma.R).all((1, 2))
+    ok &= np.isfinite(ma.sensor_pos).all(1) & np.isfinite(ma.sensor_vel).all(1) & (ma.z[:, 0] > 0)
+    if not ok.all():
+        bad = int(np.flatnonzero(~ok)[0])
+        raise ValueError(f"measurement {bad} has a non-finite or invalid value: {meas[bad]!r}")
+    sym = np.abs(ma.R - np.swapaxes(ma.R, 1, 2)).max((1, 2)) <= 1e-9 * np.abs(ma.R).max((1, 2))
+    pd = np.linalg.eigvalsh(0.5 * (ma.R + np.swapaxes(ma.R, 1, 2)))[:, 0] > 0
+    if not (sym & pd).all():
+        bad = int(np.flatnonzero(~(sym & pd))[0])
+        raise ValueError(
+            f"measurement {bad} covariance must be symmetric positive definite, got "
+            f"{meas[bad].R!r}"
+        )
+
+
 class Tracker:
     """Multi-target GNN tracker (see the module docstring for what one step does)."""
 
@@ -243,9 +260,8 @@ class Tracker:
         pidx, vidx = motion.position_index, motion.velocity_index
         n, M = len(recs), len(meas)
         ma = MeasurementArrays.from_measurements(meas) if M else None
-        if ma is not None and not (np.all(np.isfinite(ma.z)) and np.all(np.isfinite(ma.R))):
-            bad = int(np.flatnonzero(~np.isfinite(ma.z).all(1) | ~np.isfinite(ma.R).all((1, 2)))[0])
-            raise ValueError(f"measurement {bad} has a non-finite value: {meas[bad]!r}")
+        if ma is not None:
+            _check_arrays(ma, meas)
         # predicted positions at t, for `visited` and deletion by covariance growth
         x_t, P_t = self._predict_all(recs, t)
         visited_mask = self._resolve_visited(visited, recs, x_t)

@@ -1,0 +1,80 @@
+"""GNN association against exhaustive enumeration on constructed cases."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+import tracking
+
+
+def _brute_force(d2, gamma):
+    """Best sum of (gamma - d2) over partial one-to-one assignments inside the gate."""
+    T, M = d2.shape
+    best, best_set = 0.0, frozenset()
+    for k in range(0, min(T, M) + 1):
+        for rows in itertools.combinations(range(T), k):
+            for cols in itertools.permutations(range(M), k):
+                if all(d2[r, c] < gamma for r, c in zip(rows, cols, strict=True)):
+                    v = sum(gamma - d2[r, c] for r, c in zip(rows, cols, strict=True))
+                    if v > best + 1e-12:
+                        best, best_set = v, frozenset(zip(rows, cols, strict=True))
+    return best, best_set
+
+
+def _dense_pairs(d2):
+    T, M = d2.shape
+    i, j = np.meshgrid(np.arange(T), np.arange(M), indexing="ij")
+    return i.ravel(), j.ravel(), d2.ravel()
+
+
+def test_gnn_beats_greedy_nearest_neighbour_on_the_textbook_case():
+    # Track 0 is closest to measurement 0, but giving it away leaves track 1 nothing:
+    # greedy NN scores (g-1) + 0, GNN assigns 0->1 and 1->0 for (g-2) + (g-2) > g-1.
+    a = tracking.GNNAssociator(gate_probability=0.99)
+    g = a.threshold(2)
+    d2 = np.array([[1.0, 2.0], [2.0, g + 1.0]])
+    i, j, d = _dense_pairs(d2)
+    assert a.assign(2, 2, i, j, d, np.full(4, 2)) == [(0, 1), (1, 0)]
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_gnn_equals_exhaustive_search_on_random_cases(seed):
+    rng = np.random.default_rng(seed)
+    T, M = rng.integers(1, 5), rng.integers(1, 6)
+    a = tracking.GNNAssociator(gate_probability=0.95)
+    g = a.threshold(2)
+    d2 = rng.uniform(0, 1.6 * g, size=(T, M))
+    i, j, d = _dense_pairs(d2)
+    got = a.assign(T, M, i, j, d, np.full(T * M, 2))
+    best, best_set = _brute_force(d2, g)
+    value = sum(g - d2[r, c] for r, c in got)
+    assert value == pytest.approx(best, abs=1e-9)
+    assert set(got) == best_set   # continuous random costs: the optimum is unique
+
+
+def test_components_give_the_same_answer_as_one_dense_problem():
+    # two far-apart clusters in one call vs each cluster on its own
+    rng = np.random.default_rng(5)
+    a = tracking.GNNAssociator(gate_probability=0.99)
+    g = a.threshold(3)
+    d2a = rng.uniform(0, 1.3 * g, size=(3, 4))
+    d2b = rng.uniform(0, 1.3 * g, size=(2, 2))
+    big = np.full((5, 6), np.inf)
+    big[:3, :4], big[3:, 4:] = d2a, d2b
+    i, j, d = _dense_pairs(big)
+    keep = np.isfinite(d)
+    got = a.assign(5, 6, i[keep], j[keep], d[keep], np.full(keep.sum(), 3))
+    _, sa = _brute_force(d2a, g)
+    _, sb = _brute_force(d2b, g)
+    assert set(got) == sa | {(r + 3, c + 4) for r, c in sb}
+
+
+def test_gate_thresholds_are_chi_square_quantiles():
+    from scipy.stats import chi2
+
+    a = tracking.GNNAssociator(gate_probability=0.999)
+    assert a.threshold(2) == pytest.approx(-2 * np.log(0.001))     # chi2_2 closed form
+    assert a.threshold(3) == pytest.approx(chi2.ppf(0.999, 3))
+    with pytest.raises(ValueError, match="gate_probability"):
+        tracking.GNNAssociator(gate_probability=1.0)

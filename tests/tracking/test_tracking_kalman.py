@@ -1,0 +1,148 @@
+"""The filterpy-backed filters against hand-written Kalman filters (algebra: 1e-12)."""
+
+import numpy as np
+import pytest
+
+import tracking
+from tracking.filters import (
+    MeasurementArrays,
+    innovations,
+    polar_h,
+    polar_jacobian,
+    update_one,
+    wrap_angle,
+)
+
+
+def assert_cov_close(A, B, tol=1e-12):
+    """|A_ij - B_ij| <= tol sqrt(B_ii B_jj): relative to the scale of each entry."""
+    d = np.sqrt(np.abs(np.diag(B)))
+    np.testing.assert_array_less(np.abs(A - B), tol * np.outer(d, d) + 1e-300)
+
+
+def _meas(r, az, t, *, rr=None, sensor=(0.0, 0.0), svel=(0.0, 0.0)):
+    return tracking.Measurement(
+        range_m=r, azimuth_rad=az, time_s=t, sigma_range_m=15.0, sigma_azimuth_rad=4e-3,
+        range_rate_mps=rr, sigma_range_rate_mps=None if rr is None else 0.7,
+        sensor_position_m=sensor, sensor_velocity_mps=svel,
+    )
+
+
+def test_cv_and_nca_process_noise_match_bar_shalom_closed_forms():
+    dt, q = 0.37, 2.5**2
+    Q = tracking.ConstantVelocity(accel_std_mps2=2.5).Q(dt)
+    blk = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])   # BLK (6.3.3-5)
+    np.testing.assert_allclose(Q, np.kron(np.eye(2), blk), rtol=1e-14)
+    Qa = tracking.NearlyConstantAcceleration(accel_increment_std_mps2=1.5).Q(dt)
+    g = np.array([dt**2 / 2, dt, 1.0])                                   # Wiener accel.
+    np.testing.assert_allclose(Qa, np.kron(np.eye(2), 1.5**2 * np.outer(g, g)), rtol=1e-14)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="dt must be"):
+            tracking.ConstantVelocity().F(bad)
+
+
+def test_converted_filter_matches_hand_written_kalman_filter():
+    rng = np.random.default_rng(3)
+    motion = tracking.ConstantVelocity(accel_std_mps2=3.0)
+    model = tracking.ConvertedKF()
+    x = np.array([12e3, -150.0, 4e3, 60.0])
+    A = rng.standard_normal((4, 4))
+    P = A @ A.T + np.diag([400.0, 100.0, 400.0, 100.0])
+    for dt in (0.5, 1.7, 0.05):                                  # irregular intervals
+        m = _meas(12.5e3 + rng.normal() * 20, 0.32 + rng.normal() * 1e-3, 0.0)
+        F, Q = motion.F(dt), motion.Q(dt)
+        xf, Pf, yf, Sf = update_one(model, x, P, F, Q, m, (0, 2), (1, 3))
+        # hand-written: predict, unbiased conversion, update in the simple form
+        xp = F @ x
+        Pp = F @ P @ F.T + Q
+        sa, sr = m.sigma_azimuth_rad, m.sigma_range_m
+        lam = np.exp(-(sa**2) / 2)
+        c, s = np.cos(m.azimuth_rad), np.sin(m.azimuth_rad)
+        z = m.range_m / lam * np.array([c, s])
+        a, b = (lam**-2 - 2) * m.range_m**2, 0.5 * (m.range_m**2 + sr**2)
+        l4, c2, s2 = lam**4, np.cos(2 * m.azimuth_rad), np.sin(2 * m.azimuth_rad)
+        # Duan et al. (2004) as published; its r^2-sized terms cancel to ~1e-11 relative
+        R_pub = np.array([[a * c * c + b * (1 + l4 * c2), a * c * s + b * l4 * s2],
+                          [a * c * s + b * l4 * s2, a * s * s + b * (1 - l4 * c2)]])
+        # the same written without cancellation (alpha = lam^-2 - 2 + lam^4)
+        al = np.expm1(sa**2) + np.expm1(-2 * sa**2)
+        u = np.array([c, s])
+        R = (al * m.range_m**2 + l4 * sr**2) * np.outer(u, u) \
+            + b * -np.expm1(-2 * sa**2) * np.eye(2)
+        assert_cov_close(R, R_pub, tol=1e-9)
+        H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+        y = z - H @ xp
+        S = H @ Pp @ H.T + R
+        K = Pp @ H.T @ np.linalg.inv(S)
+        xh = xp + K @ y
+        IKH = np.eye(4) - K @ H
+        Ph = IKH @ Pp @ IKH.T + K @ R @ K.T    # Joseph form
+        np.testing.assert_allclose(xf, xh, rtol=1e-12, atol=1e-12 * np.abs(xh).max())
+        assert_cov_close(Pf, Ph)
+        assert_cov_close(Sf, S)
+        # the simple form (I - KH) P agrees to rounding amplified by the conditioning of S
+        assert_cov_close(Pf, (np.eye(4) - K @ H) @ Pp, tol=1e-9)
+        np.testing.assert_allclose(yf, y, rtol=1e-12)
+        x, P = xf, 0.5 * (Pf + Pf.T)
+
+
+def test_polar_ekf_matches_hand_written_ekf_with_moving_sensor_and_range_rate():
+    motion = tracking.ConstantVelocity(accel_std_mps2=1.0)
+    model = tracking.PolarEKF()
+    x = np.array([-5e3, 80.0, 9e3, -20.0])
+    P = np.diag([300.0, 40.0, 300.0, 40.0]) ** 2 / 100
+    sensor, svel = np.array([1e3, -2e3]), np.array([150.0, 10.0])
+    dt = 0.8
+    F, Q = motion.F(dt), motion.Q(dt)
+    xp, Pp = F @ x, F @ P @ F.T + Q
+    d = xp[[0, 2]] - sensor
+    r = np.hypot(*d)
+    # measurement just across the +-pi cut from the prediction exercises angle wrapping
+    m = _meas(r + 10, np.arctan2(d[1], d[0]) + 2e-3, 0.0, rr=5.0, sensor=sensor, svel=svel)
+    xf, Pf, yf, Sf = update_one(model, x, P, F, Q, m, (0, 2), (1, 3))
+    dv = xp[[1, 3]] - svel
+    h = np.array([r, np.arctan2(d[1], d[0]), d @ dv / r])
+    H = np.array([
+        [d[0] / r, 0, d[1] / r, 0],
+        [-d[1] / r**2, 0, d[0] / r**2, 0],
+        [dv[0] / r - d[0] * (d @ dv) / r**3, d[0] / r, dv[1] / r - d[1] * (d @ dv) / r**3, d[1] / r],
+    ])
+    y = m.z - h
+    y[1] = (y[1] + np.pi) % (2 * np.pi) - np.pi
+    S = H @ Pp @ H.T + m.R
+    K = Pp @ H.T @ np.linalg.inv(S)
+    IKH = np.eye(4) - K @ H
+    Ph = IKH @ Pp @ IKH.T + K @ m.R @ K.T      # Joseph form
+    np.testing.assert_allclose(xf, xp + K @ y, rtol=1e-12)
+    assert_cov_close(Pf, Ph)
+    assert_cov_close(Sf, S)
+
+
+def test_polar_jacobian_matches_central_differences():
+    rng = np.random.default_rng(11)
+    x = rng.normal(size=(5, 4)) * [3e3, 100, 3e3, 100]
+    sp, sv = rng.normal(size=(5, 2)) * 500, rng.normal(size=(5, 2)) * 50
+    H = polar_jacobian(x, sp, sv, (0, 2), (1, 3))
+    for k in range(4):
+        e = np.zeros(4)
+        e[k] = 1e-5 * max(1.0, np.abs(x[:, k]).max())
+        fd = (polar_h(x + e, sp, sv, (0, 2), (1, 3)) - polar_h(x - e, sp, sv, (0, 2), (1, 3)))
+        fd[:, 1] = wrap_angle(fd[:, 1])
+        np.testing.assert_allclose(H[:, :, k], fd / (2 * e[k]), rtol=1e-6, atol=1e-12)
+
+
+@pytest.mark.parametrize("model", [tracking.PolarEKF(), tracking.ConvertedKF()])
+def test_batched_gating_innovation_equals_filterpy_update_innovation(model):
+    motion = tracking.ConstantVelocity()
+    x = np.array([7e3, -100.0, -3e3, 50.0])
+    P = np.diag([900.0, 400.0, 900.0, 400.0])
+    m = _meas(7.7e3, -0.41, 0.0, rr=-80.0)
+    F, Q = motion.F(1.0), motion.Q(1.0)
+    _, _, y1, S1 = update_one(model, x, P, F, Q, m, (0, 2), (1, 3))
+    ma = MeasurementArrays.from_measurements([m])
+    xp, Pp = (F @ x)[None], (F @ P @ F.T + Q)[None]
+    y2, S2 = innovations(model, xp, Pp, ma, np.array([0]), (0, 2), (1, 3),
+                         with_rr=isinstance(model, tracking.PolarEKF))
+    k = len(y1)
+    np.testing.assert_allclose(y2[0, :k], y1, rtol=1e-12)
+    assert_cov_close(S2[0, :k, :k], S1)
