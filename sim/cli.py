@@ -20,6 +20,7 @@ import sys
 COMMANDS: dict[str, str] = {
     "plan": "plan",
     "validate": "validate",
+    "study": "study",
 }
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2

@@ -1,0 +1,198 @@
+"""Aggregating a study: per-replicate CSV, per-point JSON summary with confidence bands,
+plots against each swept parameter (DESIGN §8).
+
+Across the seeds of a point, each quantity gets its mean, sample standard deviation, standard
+error and a 95 % confidence interval for the mean, mean +- t_{0.975, n-1} * sem (Student t;
+no interval with one seed). Missing values (a quantity that is undefined at a point, e.g.
+an infinite log det) are left out and counted in ``n``. Summaries hold results only (no
+wall-clock times, no absolute paths): the same study file and seed give the same bytes.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from .study_spec import StudySpec, Task, point_parameters
+
+
+def _stats(values: Sequence[float | None]) -> dict[str, Any]:
+    x = np.array([v for v in values if v is not None], dtype=float)
+    n = int(x.size)
+    out: dict[str, Any] = {"n": n, "n_missing": len(values) - n}
+    if n == 0:
+        return {**out, "mean": None, "std": None, "sem": None, "ci95": None}
+    mean = float(x.mean())
+    if n == 1:
+        return {**out, "mean": mean, "std": None, "sem": None, "ci95": None}
+    std = float(x.std(ddof=1))
+    sem = std / math.sqrt(n)
+    half = float(stats.t.ppf(0.975, n - 1)) * sem
+    return {**out, "mean": mean, "std": std, "sem": sem, "ci95": [mean - half, mean + half]}
+
+
+def aggregate(
+    spec: StudySpec,
+    tasks: Sequence[Task],
+    records: dict[str, dict],
+    failed: dict[str, str] | None = None,
+) -> dict:
+    """The study summary (JSON-ready) from the finished records."""
+    from .study_points import POINT_FUNCTIONS
+
+    failed = failed or {}
+    points = []
+    by_point: dict[int, list[Task]] = {}
+    for t in sorted(tasks, key=lambda t: (t.point_index, t.replicate)):
+        by_point.setdefault(t.point_index, []).append(t)
+    for p, params in enumerate(point_parameters(spec)):
+        ts = by_point.get(p, [])
+        recs = [records[t.key] for t in ts if t.key in records]
+        qstats = {
+            q: _stats([r["result"]["quantities"].get(q) for r in recs]) for q in spec.quantities
+        }
+        points.append(
+            {
+                "index": p,
+                "params": params,
+                "seeds": [t.seed for t in ts],
+                "done": len(recs),
+                "failed": sum(t.key in failed for t in ts),
+                "quantities": qstats,
+            }
+        )
+    return {
+        "study": spec.name,
+        "description": spec.description,
+        "point_function": spec.point,
+        "base_scenario": spec.base_scenario.name,
+        "study_seed": spec.seed,
+        "seeds_per_point": spec.seeds_per_point,
+        "sweep_mode": spec.sweep_mode,
+        "parameters": {k: list(v) for k, v in spec.parameters.items()},
+        "overrides": spec.overrides,
+        "analysis": POINT_FUNCTIONS[spec.point].settings(spec.analysis),
+        "quantities": list(spec.quantities),
+        "n_tasks": len(tasks),
+        "n_done": sum(t.key in records for t in tasks),
+        "n_failed": sum(t.key in failed for t in tasks),
+        "points": points,
+    }
+
+
+def results_csv(spec: StudySpec, tasks: Sequence[Task], records: dict[str, dict]) -> str:
+    """One row per finished (point, replicate): point, replicate, seed, swept values,
+    quantities (empty cell = undefined)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    keys = list(spec.parameters)
+    w.writerow(["point", "replicate", "seed", *keys, *spec.quantities])
+    for t in sorted(tasks, key=lambda t: (t.point_index, t.replicate)):
+        rec = records.get(t.key)
+        if rec is None:
+            continue
+        params = dict(t.params)
+        q = rec["result"]["quantities"]
+        w.writerow(
+            [
+                t.point_index,
+                t.replicate,
+                t.seed,
+                *(params[k] for k in keys),
+                *("" if q.get(n) is None else repr(float(q[n])) for n in spec.quantities),
+            ]
+        )
+    return buf.getvalue()
+
+
+def write_outputs(
+    out_dir: Path,
+    spec: StudySpec,
+    tasks: Sequence[Task],
+    records: dict,
+    failed: dict[str, str] | None = None,
+    *,
+    plots: bool = True,
+) -> dict:
+    """Write DIR/results.csv, DIR/summary.json and DIR/plots/*.png; return the summary."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = aggregate(spec, tasks, records, failed)
+    (out_dir / "results.csv").write_text(results_csv(spec, tasks, records))
+    (out_dir / "summary.json").write_text(
+        json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n"
+    )
+    if plots:
+        plot_summary(summary, out_dir / "plots")
+    return summary
+
+
+def _numeric(values: Sequence[Any]) -> bool:
+    return all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+
+
+def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
+    """One PNG per swept parameter: a panel per quantity, mean against the parameter with
+    its 95 % band across seeds, one line per combination of the other swept values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plot_dir.mkdir(parents=True, exist_ok=True)
+    params = summary["parameters"]
+    quantities = summary["quantities"]
+    written = []
+    for key, values in params.items():
+        others = [k for k in params if k != key]
+        groups: dict[tuple, list[dict]] = {}
+        for pt in summary["points"]:
+            g = tuple(pt["params"][k] for k in others)
+            groups.setdefault(g, []).append(pt)
+        ncol = min(3, len(quantities))
+        nrow = math.ceil(len(quantities) / ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False)
+        numeric = _numeric(values)
+        for ax, q in zip(axes.ravel(), quantities, strict=False):
+            for g, pts in groups.items():
+                pts = sorted(pts, key=lambda pt: values.index(pt["params"][key]))
+                x = np.array(
+                    [
+                        pt["params"][key] if numeric else values.index(pt["params"][key])
+                        for pt in pts
+                    ],
+                    dtype=float,
+                )
+                st = [pt["quantities"][q] for pt in pts]
+                m = np.array([np.nan if s["mean"] is None else s["mean"] for s in st])
+                lo = np.array([np.nan if s["ci95"] is None else s["ci95"][0] for s in st])
+                hi = np.array([np.nan if s["ci95"] is None else s["ci95"][1] for s in st])
+                label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in zip(others, g, strict=True))
+                (line,) = ax.plot(x, m, marker="o", label=label or None)
+                ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+            ax.set_title(q, fontsize=9)
+            ax.set_xlabel(key)
+            if not numeric:
+                ax.set_xticks(range(len(values)), [str(v) for v in values])
+            ax.grid(alpha=0.3)
+        for ax in axes.ravel()[len(quantities) :]:
+            ax.set_visible(False)
+        if others and len(groups) > 1:
+            axes.ravel()[0].legend(fontsize=7)
+        fig.suptitle(
+            f"{summary['study']}: mean and 95% band over {summary['seeds_per_point']} seed(s)",
+            fontsize=10,
+        )
+        fig.tight_layout()
+        path = plot_dir / f"vs_{key.replace('.', '_')}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written

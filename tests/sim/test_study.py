@@ -1,0 +1,174 @@
+"""Running studies: identical results for any backend and worker count, resumption after an
+interruption, outputs, CLI (sim.study, sim.study_exec, sim.study_report, mfrsim study)."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from sim.cli import main
+from sim.study import run_study
+from sim.study_exec import run_tasks
+from sim.study_report import _stats
+from sim.study_spec import build_tasks, load_study
+
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml"
+
+STUDY = f"""
+[study]
+name = "tiny"
+scenario = "{PAPER}"
+point = "paper-model"
+seed = 11
+seeds_per_point = 2
+quantities = ["logdet_exact", "logdet_paper", "adversary_tv_policy", "masked_cost_ratio",
+              "fit_chi_db", "robust_cost_std"]
+
+[sweep]
+[sweep.parameters]
+"control.paper.chi" = [5.0, 10.0, 20.0]
+
+[analysis]
+exploration_visits = 40
+adversary_epochs = 200
+posterior_draws = 4
+"""
+
+OUTPUTS = ("summary.json", "results.csv")
+
+
+@pytest.fixture(scope="module")
+def study_file(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("study") / "tiny.toml"
+    p.write_text(STUDY)
+    return p
+
+
+@pytest.fixture(scope="module")
+def reference(study_file, tmp_path_factory) -> Path:
+    """The study on a one-worker process pool."""
+    out = tmp_path_factory.mktemp("ref")
+    res = run_study(study_file, out, workers=1, plots=False)
+    assert res.outcome.computed == 6 and not res.outcome.failed
+    return out
+
+
+def _points(d: Path) -> dict[str, str]:
+    return {p.name: p.read_text() for p in sorted((d / "points").glob("*.json"))}
+
+
+def _same(a: Path, b: Path) -> None:
+    for name in OUTPUTS:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert _points(a) == _points(b)
+
+
+@pytest.mark.slow
+def test_two_workers_and_dask_give_identical_results(study_file, reference, tmp_path):
+    res = run_study(study_file, tmp_path / "w2", workers=2, batch_size=1, plots=False)
+    assert res.outcome.computed == 6
+    _same(reference, tmp_path / "w2")
+
+    from dask.distributed import Client, LocalCluster
+
+    # one thread per worker: the point functions record warnings via catch_warnings, which
+    # is process-global state, and the BLAS should stay single-threaded anyway
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        res = run_study(study_file, tmp_path / "dask", dask=client, plots=False)
+    assert res.outcome.computed == 6
+    _same(reference, tmp_path / "dask")
+
+
+@pytest.mark.slow
+def test_interrupted_study_resumes_without_recomputing(study_file, reference, tmp_path):
+    spec = load_study(study_file)
+    tasks = build_tasks(spec)
+    out = tmp_path / "run"
+    seen = []
+
+    def interrupt_after_two(rec):
+        seen.append(rec["key"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_tasks(
+            tasks,
+            point=spec.point,
+            analysis=spec.analysis,
+            out_dir=out,
+            workers=2,
+            batch_size=1,
+            progress=False,
+            on_record=interrupt_after_two,
+        )
+    done = _points(out)
+    assert set(done) == {f"{k}.json" for k in seen}  # exactly the finished points are stored
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")}
+
+    res = run_study(study_file, out, workers=2, plots=False)
+    assert res.outcome.reused == 2 and res.outcome.computed == 4
+    for p in (out / "points").glob("*.json"):  # finished points were not rewritten
+        if p.name in stamps:
+            assert p.stat().st_mtime_ns == stamps[p.name]
+    _same(reference, out)
+    # a third run computes nothing
+    assert run_study(study_file, out, workers=1, plots=False).outcome.computed == 0
+
+
+def test_summary_content_and_statistics(reference):
+    summary = json.loads((reference / "summary.json").read_text())
+    assert summary["n_done"] == 6 and summary["base_scenario"] == "paper.toml"
+    text = (reference / "summary.json").read_text()
+    assert str(PAPER.parent) not in text  # no absolute paths
+    rows = (reference / "results.csv").read_text().splitlines()
+    assert len(rows) == 7 and rows[0].startswith("point,replicate,seed,control.paper.chi,")
+    for pt in summary["points"]:
+        vals = [float(r.split(",")[4]) for r in rows[1:] if r.split(",")[0] == str(pt["index"])]
+        st = pt["quantities"]["logdet_exact"]
+        lo, hi = stats.t.interval(0.95, len(vals) - 1, loc=np.mean(vals), scale=stats.sem(vals))
+        np.testing.assert_allclose([st["mean"], *st["ci95"]], [np.mean(vals), lo, hi], rtol=1e-12)
+        # the cost fit sees the exact c0 of the point's chi, the masked plan uses the budget
+        assert pt["quantities"]["fit_chi_db"]["mean"] == pytest.approx(
+            pt["params"]["control.paper.chi"], rel=1e-6
+        )
+        assert pt["quantities"]["masked_cost_ratio"]["mean"] <= 1.2 + 1e-6
+
+
+def test_stats_with_missing_and_single_values():
+    assert _stats([None, 2.0]) == {
+        "n": 1,
+        "n_missing": 1,
+        "mean": 2.0,
+        "std": None,
+        "sem": None,
+        "ci95": None,
+    }
+    assert _stats([None])["mean"] is None
+
+
+@pytest.mark.slow
+def test_cli_quick_run_plots_and_bad_file(study_file, tmp_path, capsys):
+    out = tmp_path / "cli"
+    rc = main(
+        ["study", str(study_file), "--out", str(out), "--workers", "1", "--quick", "--no-progress"]
+    )
+    assert rc == 0
+    assert (out / "summary.json").is_file() and (
+        out / "plots" / "vs_control_paper_chi.png"
+    ).is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seeds_per_point"] == 1 and len(summary["points"]) == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text(STUDY.replace('point = "paper-model"', 'point = "x"'))
+    assert main(["study", str(bad), "--out", str(tmp_path / "b")]) == 2
+    assert "study.point: 'x' is not one of" in capsys.readouterr().err
+    shutil.rmtree(out)
