@@ -143,24 +143,40 @@ def _check_stochastic(name: str, C: np.ndarray) -> np.ndarray:
 class _RowSampler:
     """Inverse-CDF draws from rows of a stochastic matrix W (R, K), vectorised over rows.
 
-    Row r's cumulative sums are stored offset by r in one sorted array, so
-    ``searchsorted(flat, r + v, side="right") - r*K`` is the outcome of uniform v in row r.
+    ``draw(r, v)`` is the first outcome k with cumsum(W[r])[k] > v, i.e.
+    ``np.searchsorted(np.cumsum(W[r]), v, side="right")``, with the cumulative sum set to
+    exactly 1 from the last positive entry on (so zero-probability outcomes are never
+    drawn). It starts from a guide table (Chen & Asau 1974: the answer for v = b/K, b = 0..K-1)
+    and steps forward; the expected number of steps is below 2.
     """
 
     def __init__(self, W: np.ndarray) -> None:
         W = np.asarray(W, dtype=float)
         n_rows, K = W.shape
         cum = np.cumsum(W, axis=1)
-        cum /= cum[:, -1:]
         last = K - 1 - np.argmax(W[:, ::-1] > 0, axis=1)  # last outcome with W > 0
         cum[np.arange(K)[None, :] >= last[:, None]] = 1.0
-        self.flat = (cum + np.arange(n_rows)[:, None]).ravel()
+        grid = np.arange(K) / K
+        guide = np.array([np.searchsorted(c, grid, side="right") for c in cum])
+        self.cum = cum.ravel()
+        self.guide = guide.ravel()
         self.K = K
         self.last = last
 
     def draw(self, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
-        g = np.searchsorted(self.flat, rows + v, side="right")
-        return np.minimum(g - rows * self.K, self.last[rows])
+        rows, v = np.broadcast_arrays(rows, v)
+        shape = rows.shape
+        rows = rows.ravel()
+        v = v.ravel()
+        K = self.K
+        base = rows * K
+        bucket = np.minimum((v * K).astype(np.int64), K - 1)
+        idx = self.guide[base + bucket]
+        todo = np.flatnonzero(self.cum[base + idx] <= v)
+        while todo.size:  # terminates: cum = 1 > v at the last positive outcome
+            idx[todo] += 1
+            todo = todo[self.cum[base[todo] + idx[todo]] <= v[todo]]
+        return idx.reshape(shape)
 
 
 def _check_policy(policy: np.ndarray, n_states: int, n_actions: int) -> np.ndarray:
@@ -219,33 +235,63 @@ def sample_trajectory(
 
 
 def _walk(joint: _RowSampler, x0: int, v: np.ndarray, X: int) -> np.ndarray:
-    """Outcomes o_k = u_k*X + x_{k+1}, k = 0..n-1, of the chain started at x0 (blocked)."""
+    """Outcomes o_k = u_k*X + x_{k+1}, k = 0..n-1, of the chain started at x0 (blocked).
+
+    Pass 1 runs, per block, one walker from every start state. Walkers of a block share
+    their uniforms, so once they meet (checked every 4 steps) they move together (coupling):
+    from then on the block's path does not depend on its start, is recorded, and is followed
+    by one walker. Pass 2 replays each block from its true start only up to that meeting
+    time. Blocks that never coalesce (e.g. periodic chains) keep all X walkers and are
+    replayed in full, so the result never depends on coalescence, only the cost does.
+    """
     n = v.size
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    L = max(1, math.isqrt(n))  # block length; B = ceil(n / L) blocks
+    L = max(1, math.isqrt(n) // 8)  # block length; B = ceil(n / L) blocks
     B = -(-n // L)
     vb = np.zeros(B * L)
     vb[:n] = v
-    vb = vb.reshape(B, L)  # padded uniforms of the last block are never used for output
-    # pass 1: end state of every block from every start state
-    ends = np.broadcast_to(np.arange(X), (B, X)).copy()
+    vt = np.ascontiguousarray(vb.reshape(B, L).T)  # (L, B); padding is never output
+    out = np.empty((L, B), dtype=np.int64)
+    tau = np.full(B, L, dtype=np.int64)  # steps of block b that depend on its start
+    ends = np.empty((B, X), dtype=np.int64)  # block start state -> end state
+    open_idx = np.arange(B)
+    walkers = np.broadcast_to(np.arange(X), (B, X)).copy()
+    met_idx = np.zeros(0, dtype=np.int64)
+    met_state = np.zeros(0, dtype=np.int64)
     for t in range(L):
-        ends = joint.draw(ends, vb[:, t : t + 1]) % X
+        if met_state.size:
+            o = joint.draw(met_state, vt[t][met_idx])
+            out[t, met_idx] = o
+            met_state = o % X
+        if open_idx.size:
+            walkers = joint.draw(walkers, vt[t][open_idx][:, None]) % X
+            if t % 4 == 3 and t < L - 1:
+                met = np.all(walkers == walkers[:, :1], axis=1)
+                if met.any():
+                    tau[open_idx[met]] = t + 1
+                    met_idx = np.concatenate([met_idx, open_idx[met]])
+                    met_state = np.concatenate([met_state, walkers[met, 0]])
+                    open_idx, walkers = open_idx[~met], walkers[~met]
+    ends[open_idx] = walkers
+    ends[met_idx] = met_state[:, None]
     # chain the block start states
     starts = np.empty(B, dtype=np.int64)
     s = x0
+    ends_list = ends.tolist()
     for b in range(B):
         starts[b] = s
-        s = ends[b, s]
-    # pass 2: replay each block from its true start
-    out = np.empty((B, L), dtype=np.int64)
-    cur = starts
-    for t in range(L):
-        o = joint.draw(cur, vb[:, t])
-        out[:, t] = o
-        cur = o % X
-    return out.ravel()[:n]
+        s = ends_list[b][s]
+    # pass 2: replay each block from its true start for its first tau_b steps
+    order = np.argsort(-tau, kind="stable")
+    n_active = np.searchsorted(-tau[order], -np.arange(L), side="left")  # tau_b > t
+    cur = starts[order]
+    for t in range(int(tau.max())):
+        act = order[: n_active[t]]
+        o = joint.draw(cur[: n_active[t]], vt[t][act])
+        out[t, act] = o
+        cur[: n_active[t]] = o % X
+    return out.T.ravel()[:n]
 
 
 def observe(

@@ -22,7 +22,7 @@ def _sequential(mdp, mu, n, v, x0):
     return np.array(xs), np.array(us)
 
 
-@pytest.mark.parametrize("n", [0, 1, 2, 7, 100, 1001])
+@pytest.mark.parametrize("n", [0, 1, 2, 7, 100, 1001, 20_000])
 def test_blocked_sampler_equals_sequential_draw_for_draw(n):
     rng = np.random.default_rng(11)
     mdp = random_mdp(4, 3, rng)
@@ -49,6 +49,19 @@ def test_sampler_handles_zero_probabilities():
     x0 = int(np.searchsorted(np.cumsum(law), v[0], side="right"))
     xs, us = _sequential(mdp, mu, 5000, v, x0)
     np.testing.assert_array_equal(traj.states, xs)
+    np.testing.assert_array_equal(traj.actions, us)
+
+
+def test_periodic_chain_that_never_coalesces():
+    # x -> x+1 mod 3 whatever the action: walkers from different starts never meet, so the
+    # sampler must fall back to the full start -> end maps
+    P = np.stack([np.roll(np.eye(3), 1, axis=1)] * 2)
+    mdp = MDP(P, np.zeros((3, 2)))
+    mu = np.array([[0.5, 0.5], [0.2, 0.8], [0.9, 0.1]])
+    traj = adv.sample_trajectory(mdp, mu, 20_000, np.random.default_rng(8), initial_state=1)
+    np.testing.assert_array_equal(traj.states, (1 + np.arange(20_001)) % 3)
+    v = np.random.default_rng(8).random(20_002)
+    xs, us = _sequential(mdp, mu, 20_000, v, 1)
     np.testing.assert_array_equal(traj.actions, us)
 
 
