@@ -50,11 +50,14 @@ class PlanResult:
     """A sensing plan from :func:`solve_plan`.
 
     pi : (X, U) occupation measure (purified vertex when ``purified``).
-    policy : (X, U) mu(u|i) = pi(i,u) / pi_X(i).
+    policy : (X, U) mu(u|i) = pi(i,u) / pi_X(i); at states the plan never visits
+        (pi_X = 0) the action that is optimal there (policy improvement with the plan's exact
+        relative values), one-hot.
     cost : average cost sum c * pi of the returned ``pi``.
     status : cvxpy status string ("optimal"; other statuses raise).
     lp_cost : the LP's objective value as returned by the solver (before purification).
-    bias : (X,) relative values h from the balance duals, h[ref_state] = 0.
+    bias : (X,) relative values h from the balance duals, h[0] = 0 (unique on the states
+        the plan visits; at unvisited states the dual is only an upper bound).
     gain : average cost g from the normalisation dual (equals ``cost`` at optimum).
     deterministic : every state's mass is on one action (within ``purify_tol``).
     purified : ``pi`` was replaced by the exact vertex of the deterministic policy.
@@ -177,7 +180,8 @@ def stationary_occupation(P: np.ndarray, policy: np.ndarray) -> np.ndarray:
     """Occupation measure pi (X, U) of a stationary policy mu (X, U) under P (U, X, X).
 
     Solves pi_X (I - P_mu) = 0, sum pi_X = 1 with P_mu[i, j] = sum_u mu(u|i) P_ij(u), then
-    pi(i,u) = pi_X(i) mu(u|i). Requires P_mu unichain (a unique stationary law).
+    pi(i,u) = pi_X(i) mu(u|i). Requires P_mu unichain (a unique stationary law); states
+    outside its recurrent class get exactly 0.
     """
     P = np.asarray(P, dtype=float)
     policy = np.asarray(policy, dtype=float)
@@ -193,9 +197,56 @@ def stationary_occupation(P: np.ndarray, policy: np.ndarray) -> np.ndarray:
             f"stationary_occupation: no unique stationary law (rank {rank} of {n_states}, "
             f"residual {resid:.3g}); the policy's chain is not unichain"
         )
-    pi_x = np.clip(pi_x, 0.0, None)
+    # Transient states have exactly zero mass: keep only the closed class reachable (through
+    # P_mu > 0) from the state with the largest mass, so rounding residue (~1e-16) is not
+    # mistaken for a visited state.
+    recurrent = np.zeros(n_states, dtype=bool)
+    frontier = [int(np.argmax(pi_x))]
+    recurrent[frontier] = True
+    while frontier:
+        reach = np.any(P_mu[frontier] > 0, axis=0) & ~recurrent
+        recurrent |= reach
+        frontier = list(np.flatnonzero(reach))
+    pi_x = np.where(recurrent, np.clip(pi_x, 0.0, None), 0.0)
     pi_x /= pi_x.sum()
     return pi_x[:, None] * policy
+
+
+def evaluate_policy(P: np.ndarray, c: np.ndarray, policy: np.ndarray) -> tuple[float, np.ndarray]:
+    """Gain g and relative values h (h[0] = 0) of a stationary policy mu (X, U).
+
+    Solves the Poisson equation g + h(i) = c_mu(i) + sum_j P_mu(i,j) h(j) (Puterman 1994,
+    §8.2) with c_mu(i) = sum_u mu(u|i) c(i,u); requires P_mu unichain.
+    """
+    P = np.asarray(P, dtype=float)
+    policy = np.asarray(policy, dtype=float)
+    n_states = P.shape[1]
+    P_mu = np.einsum("iu,uij->ij", policy, P)
+    c_mu = np.sum(policy * np.asarray(c, dtype=float), axis=1)
+    # unknowns (h_1..h_{X-1}, g) with h_0 = 0: (I - P_mu) h + g 1 = c_mu
+    lhs = np.concatenate([(np.eye(n_states) - P_mu)[:, 1:], np.ones((n_states, 1))], axis=1)
+    sol = np.linalg.solve(lhs, c_mu)
+    return float(sol[-1]), np.concatenate([[0.0], sol[:-1]])
+
+
+def _improve_unvisited(mdp: MDP, policy: np.ndarray, unvisited: np.ndarray) -> np.ndarray:
+    """Policy-improvement steps (Howard) restricted to the states the plan never visits.
+
+    Changing the action of an unvisited state leaves the recurrent class, pi and the cost
+    unchanged, so only those rows are improved, until no strict improvement remains.
+    """
+    policy = policy.copy()
+    eye = np.eye(mdp.n_actions)
+    for _ in range(mdp.n_states + 1):
+        _, h = evaluate_policy(mdp.P, mdp.c, policy)
+        q = mdp.c + np.einsum("uij,j->iu", mdp.P, h)
+        tol = 1e-12 * max(1.0, float(np.abs(q).max()))
+        current = np.sum(policy * q, axis=1)
+        better = unvisited & (current > q.min(axis=1) + tol)
+        if not np.any(better):
+            break
+        policy[better] = eye[np.argmin(q[better], axis=1)]
+    return policy
 
 
 def _finish(
@@ -208,31 +259,33 @@ def _finish(
     purify_tol: float,
     solver_stats: dict,
 ) -> PlanResult:
+    from .fisher import policy_from_occupation  # local: fisher imports nothing from here
+
+    eye = np.eye(mdp.n_actions)
     raw = np.clip(raw, 0.0, None)
     raw /= raw.sum()
     pi_x = raw.sum(axis=1)
-    actions = np.argmax(raw, axis=1)
-    # States with (numerically) no mass are transient: take the greedy action of the duals.
+    # States with (numerically) no mass are not visited by the plan: start from the greedy
+    # action of the LP duals there (improved below with the plan's exact relative values).
+    unvisited = pi_x <= purify_tol * pi_x.max()
     q = mdp.c + np.einsum("uij,j->iu", mdp.P, bias)
-    transient = pi_x <= purify_tol * pi_x.max()
-    actions = np.where(transient, np.argmin(q, axis=1), actions)
+    actions = np.where(unvisited, np.argmin(q, axis=1), np.argmax(raw, axis=1))
     share = raw[np.arange(mdp.n_states), actions] / np.where(pi_x > 0, pi_x, 1.0)
-    deterministic = bool(np.all(share[~transient] >= 1.0 - purify_tol))
-    purified = False
-    pi = raw
+    deterministic = bool(np.all(share[~unvisited] >= 1.0 - purify_tol))
+    pi, purified = raw, False
+    policy = policy_from_occupation(raw)
+    policy[unvisited] = eye[actions[unvisited]]
     if deterministic:
-        onehot = np.eye(mdp.n_actions)[actions]
-        vertex = stationary_occupation(mdp.P, onehot)
+        policy = eye[actions]
+        vertex = stationary_occupation(mdp.P, policy)
         vertex_cost = float(np.sum(mdp.c * vertex))
-        scale = max(1.0, abs(lp_cost))
-        if abs(vertex_cost - lp_cost) <= 1e-6 * scale:
+        if abs(vertex_cost - lp_cost) <= 1e-6 * max(1.0, abs(lp_cost)):
             pi, purified = vertex, True
-    from .fisher import policy_from_occupation  # local: fisher imports nothing from here
-
-    policy = policy_from_occupation(pi)
-    policy.setflags(write=False)
-    pi.setflags(write=False)
-    bias.setflags(write=False)
+            unvisited = vertex.sum(axis=1) == 0.0
+    if np.any(unvisited):
+        policy = _improve_unvisited(mdp, policy, unvisited)
+    for a in (policy, pi, bias):
+        a.setflags(write=False)
     return PlanResult(
         pi=pi,
         policy=policy,

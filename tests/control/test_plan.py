@@ -110,3 +110,19 @@ def test_stationary_occupation_rejects_a_multichain_policy():
     P = np.stack([np.eye(2), np.eye(2)])
     with pytest.raises(ValueError, match="not unichain"):
         stationary_occupation(P, np.array([[1.0, 0.0], [1.0, 0.0]]))
+
+
+@pytest.mark.parametrize("seed", [0, 2, 8, 17])
+def test_sparse_unichain_mdps_with_transient_states(seed):
+    # ~70 % zeros, state 0 reachable from everywhere: unichain and aperiodic; the optimal
+    # plan leaves some states transient (pi_X = 0), whose action comes from the LP duals
+    rng = np.random.default_rng(seed)
+    P = rng.dirichlet(np.full(8, 0.5), size=(3, 8)) * (rng.random((3, 8, 8)) < 0.3)
+    P[:, :, 0] += 0.05
+    P /= P.sum(axis=2, keepdims=True)
+    mdp = MDP(P, rng.uniform(size=(8, 3)))
+    plan = solve_plan(mdp)
+    rvi = relative_value_iteration(mdp)
+    assert plan.purified and np.any(plan.pi.sum(axis=1) == 0)
+    np.testing.assert_allclose(plan.cost, rvi.cost, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(plan.actions, rvi.actions)
