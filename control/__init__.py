@@ -22,6 +22,7 @@ from .plan import PlanLP as PlanLP
 from .plan import PlanResult as PlanResult
 from .plan import PlanSolverError as PlanSolverError
 from .plan import RVIResult as RVIResult
+from .plan import evaluate_policy as evaluate_policy
 from .plan import relative_value_iteration as relative_value_iteration
 from .plan import solve_plan as solve_plan
 from .plan import stationary_occupation as stationary_occupation
