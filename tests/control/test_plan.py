@@ -9,6 +9,7 @@ from control import (
     MDP,
     PlanLP,
     PlanSolverError,
+    evaluate_policy,
     paper_model,
     random_mdp,
     relative_value_iteration,
@@ -126,3 +127,13 @@ def test_sparse_unichain_mdps_with_transient_states(seed):
     assert plan.purified and np.any(plan.pi.sum(axis=1) == 0)
     np.testing.assert_allclose(plan.cost, rvi.cost, rtol=0, atol=1e-8)
     np.testing.assert_array_equal(plan.actions, rvi.actions)
+
+
+def test_evaluate_policy_gain_is_the_stationary_cost_and_h_solves_poisson():
+    mdp = random_mdp(6, 3, np.random.default_rng(9))
+    mu = np.random.default_rng(10).dirichlet(np.ones(3), size=6)
+    g, h = evaluate_policy(mdp.P, mdp.c, mu)
+    np.testing.assert_allclose(g, np.sum(mdp.c * stationary_occupation(mdp.P, mu)), atol=1e-13)
+    P_mu = np.einsum("iu,uij->ij", mu, mdp.P)
+    np.testing.assert_allclose(g + h, np.sum(mu * mdp.c, axis=1) + P_mu @ h, atol=1e-13)
+    assert h[0] == 0.0
