@@ -20,6 +20,7 @@ the cost-sliced polytope; :mod:`control.masking_edges` then searches neighbourin
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -104,7 +105,9 @@ class CCPSolver:
         self._vex_b.value = scale * self.dc.convex_b
         self._vex_a.value = scale * self.dc.convex_a
         try:
-            self._problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
+            with warnings.catch_warnings():  # an inaccurate answer is checked below instead
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                self._problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
         except cp.SolverError as exc:
             return None, f"solver_error: {exc}", np.nan
         status = self._problem.status
@@ -141,6 +144,8 @@ class CCPSolver:
             top = float(np.max(self._ctil)) + 1.0  # no budget: a bound that never binds
             self._B.value = top if budget_cost is None else budget_cost / self.cost0 - 1.0
         x = np.asarray(x_start, dtype=float).copy()
+        if self.pi_min > 0:  # linearise at a point of the floored box (pi0 has zeros)
+            x = np.maximum(x, self.pi_min)
         f = self.objective(x, gamma)
         lam, quiet, status = np.nan, 0, "max_iter"
         for k in range(1, max_iter + 1):
