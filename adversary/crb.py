@@ -86,6 +86,9 @@ class CRBComparison:
     entry_ratio : (p,) N Cov_hat_kk / crb_kk; entry_bounds : Bonferroni (lo, hi);
     n_entries_outside : entries outside entry_bounds
     runs_with_unvisited_rows : runs where some row had no visit (asymptotics not reached)
+    min_expected_count : smallest expected count N pi_m a_mn behind any parameter; the
+        normal approximation behind F^{-1} needs it >> 1 (rare transitions such as the
+        paper model's P ~ 1e-11 entries never reach it)
     """
 
     params: str
@@ -104,6 +107,7 @@ class CRBComparison:
     entry_bounds: tuple[float, float]
     n_entries_outside: int
     runs_with_unvisited_rows: int
+    min_expected_count: float
 
     @property
     def consistent(self) -> bool:
@@ -124,6 +128,7 @@ class CRBComparison:
             "entry_bounds": list(self.entry_bounds),
             "n_entries_outside": self.n_entries_outside,
             "runs_with_unvisited_rows": self.runs_with_unvisited_rows,
+            "min_expected_count": self.min_expected_count,
             "max_abs_bias": float(np.abs(self.bias).max()),
             "consistent": bool(self.consistent),
         }
@@ -177,6 +182,16 @@ def crb_comparison(
         for p in params:
             thetas[p].append(parameter_vector(est, p))
     z = stats.norm.ppf(0.5 + level / 2.0)
+    # expected counts behind each parameter: N pi_m A_mn (A); N pi_X mu and N pi P (theta)
+    expected = {
+        "A": n_steps * pi.ravel()[:, None] * truth.A,
+        "structured": np.concatenate(
+            [
+                (n_steps * pi).ravel(),
+                (n_steps * pi[:, :, None] * np.transpose(mdp.P, (1, 0, 2))).ravel(),
+            ]
+        ),
+    }
     out = {}
     for p in params:
         F = fim(pi, mdp.P, params=p)
@@ -217,6 +232,7 @@ def crb_comparison(
             entry_bounds=(float(bounds[0]), float(bounds[1])),
             n_entries_outside=outside,
             runs_with_unvisited_rows=int(unvisited),
+            min_expected_count=float(expected[p].min()),
         )
     return out
 

@@ -54,6 +54,7 @@ def test_crb_trace_statistic_within_its_sampling_interval(small_mdp, small_polic
     for params in ("A", "structured"):
         c = res[params]
         assert c.runs_with_unvisited_rows == 0
+        assert c.min_expected_count > 20  # rarest transition: ~25 expected counts
         assert c.consistent, (params, c.trace_ratio, c.trace_ratio_interval)
         lo, hi = c.trace_ratio_chi2_interval
         assert lo <= c.trace_ratio <= hi
