@@ -12,8 +12,9 @@ Two ways to pose the total-cost perturbation problem over the occupation polytop
 
 Default solver: the convex–concave procedure (:mod:`control.masking_ccp`) from documented
 starts, keeping the best: "pi0" (linearise the concave part at the unmasked plan), "uniform"
-(at the uniform-policy plan), and "warm" (a caller's point, e.g. the previous point of a
-front). For a concave L (b_L = 0: the paper's form) every CCP step is an LP and each run ends
+(at the uniform-policy plan), "warm" (a caller's point, e.g. the previous point of a
+front) and, for the concave form, "random-k" (plans of seeded random policies). For a
+concave L (b_L = 0: the paper's form) every CCP step is an LP and each run ends
 with :func:`control.masking_edges.edge_search`. Every result carries a KKT residual computed
 afresh from the gradient at the answer (:func:`kkt_residual`).
 
@@ -37,6 +38,7 @@ from .masking_common import (
     check_pi0,
     dc_coefficients,
     logdet_all_forms,
+    occupation_from_policy,
     polytope,
     uniform_policy_plan,
 )
@@ -45,6 +47,9 @@ from .mdp import MDP
 
 #: A result whose KKT residual exceeds this is reported as not converged.
 KKT_TOL = 1e-5
+#: Extra random CCP starts for a concave objective, and their fixed seed.
+CONCAVE_RANDOM_STARTS = 10
+RANDOM_START_SEED = 20200407
 #: Relative slack under which the budget counts as active (and the bound pi >= pi_min).
 ACTIVE_TOL = 1e-7
 
@@ -126,6 +131,9 @@ class MaskingProblem:
         printed; kappa is then 0 and ``form`` is reported as "custom".
     scale : multiplies the form's coefficients.
     pi_min : floor on pi(i,u); required (> 0) when b > 0 (ill-posed otherwise).
+    n_random_starts : extra CCP starts, the plans of Dirichlet(1) random policies drawn
+        from the fixed seed RANDOM_START_SEED (reproducible); default CONCAVE_RANDOM_STARTS
+        for the concave (paper's) form, whose CCP/edge search stops at local optima, else 0.
     """
 
     def __init__(
@@ -138,6 +146,7 @@ class MaskingProblem:
         coefficients: tuple[float, float] | None = None,
         scale: float = 1.0,
         pi_min: float = 0.0,
+        n_random_starts: int | None = None,
     ) -> None:
         self.mdp = mdp
         self.pi0, self.cost0 = check_pi0(mdp, pi0)
@@ -173,6 +182,13 @@ class MaskingProblem:
             "pi0": self.pi0.ravel(),
             "uniform": uniform_policy_plan(mdp).ravel(),
         }
+        if n_random_starts is None:
+            n_random_starts = CONCAVE_RANDOM_STARTS if self.concave else 0
+        if n_random_starts:
+            rng = np.random.default_rng(RANDOM_START_SEED)
+            mus = rng.dirichlet(np.ones(mdp.n_actions), size=(n_random_starts, mdp.n_states))
+            for k, pi in enumerate(occupation_from_policy(mdp.P, mus)):
+                self._starts[f"random-{k}"] = pi.ravel()
 
     def _check_states_always_visited(self) -> None:
         """With zeros in P, a state may be left unvisited (pi_X(j) = 0, log det -> -inf)."""
