@@ -61,7 +61,6 @@ def run_study(
     outcome = run_tasks(
         tasks,
         point=spec.point,
-        analysis=spec.analysis,
         out_dir=out,
         workers=workers,
         dask=dask,

@@ -101,12 +101,13 @@ def _record(task: Task, result: dict) -> dict:
     }
 
 
-def run_batch(point: str, analysis: dict, batch: list[tuple[str, dict, int]]) -> list[tuple]:
-    """Run a batch in a worker: [(key, scenario, seed)] -> [(key, result | None, error | None)]."""
+def run_batch(point: str, batch: list[tuple[str, dict, int, dict]]) -> list[tuple]:
+    """Run a batch in a worker: [(key, scenario, seed, analysis)] ->
+    [(key, result | None, error traceback | None)]."""
     from .study_points import run_task
 
     out = []
-    for key, scenario, seed in batch:
+    for key, scenario, seed, analysis in batch:
         try:
             out.append((key, run_task(point, scenario, seed, analysis), None))
         except Exception:  # a failing point is reported, the others go on
@@ -136,7 +137,6 @@ def run_tasks(
     tasks: Sequence[Task],
     *,
     point: str,
-    analysis: dict,
     out_dir: str | Path,
     workers: int = 1,
     dask: Any = None,
@@ -167,7 +167,7 @@ def run_tasks(
     by_key = {t.key: t for t in pending}
     failed: dict[str, str] = {}
     batches = _batches(pending, workers, batch_size)
-    payloads = [[(t.key, t.scenario, t.seed) for t in b] for b in batches]
+    payloads = [[(t.key, t.scenario, t.seed, t.analysis) for t in b] for b in batches]
 
     from tqdm import tqdm
 
@@ -196,19 +196,19 @@ def run_tasks(
         if not payloads:
             pass
         elif dask is None:
-            _run_pool(payloads, point, analysis, workers, collect)
+            _run_pool(payloads, point, workers, collect)
         else:
-            _run_dask(payloads, point, analysis, workers, dask, collect)
+            _run_dask(payloads, point, workers, dask, collect)
     finally:
         bar.close()
     return RunOutcome(records=records, computed=len(records) - reused, reused=reused, failed=failed)
 
 
-def _run_pool(payloads, point, analysis, workers, collect) -> None:
+def _run_pool(payloads, point, workers, collect) -> None:
     single_blas_thread_env()  # before the pool spawns: workers import numpy single-threaded
     ctx = get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_batch, point, analysis, p) for p in payloads}
+        futures = {pool.submit(run_batch, point, p) for p in payloads}
         try:
             while futures:
                 done, futures = wait(futures, return_when=FIRST_COMPLETED)
@@ -249,7 +249,7 @@ def dask_client(address: str, workers: int):
         raise StudyRunError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
 
 
-def _run_dask(payloads, point, analysis, workers, dask, collect) -> None:
+def _run_dask(payloads, point, workers, dask, collect) -> None:
     own = isinstance(dask, str)
     client = dask_client(dask, workers) if own else dask
     try:
@@ -257,7 +257,7 @@ def _run_dask(payloads, point, analysis, workers, dask, collect) -> None:
 
         if own:
             client.run(_init_worker)
-        futures = [client.submit(run_batch, point, analysis, p, pure=False) for p in payloads]
+        futures = [client.submit(run_batch, point, p, pure=False) for p in payloads]
         try:
             for fut in as_completed(futures):
                 collect(fut.result())

@@ -191,8 +191,13 @@ def analyse_empirical(
     *,
     rng_adversary: np.random.Generator,
     rng_posterior: np.random.Generator,
+    truth: control.MDP | None = None,
 ) -> dict:
     """Steps 1-6 of the module doc. counts (U, X, X), c_hat (X, U), sinr_db (X,) dB.
+
+    truth : the true MDP when it is known (paper-model point): the masked *policy* is then
+    also evaluated on it (quantities ``true_*``: its cost relative to the true optimum, its
+    exact log det F, and the gap to the log det the radar computed on P_hat).
 
     Returns {"quantities": {name: float | None}, "details": {...}} (JSON-ready).
     """
@@ -256,6 +261,19 @@ def analyse_empirical(
     q["robust_logdet_q05"] = _f(np.quantile(finite, 0.05)) if finite.size else None
     q["robust_logdet_q95"] = _f(np.quantile(finite, 0.95)) if finite.size else None
     q["min_visits"] = _f(counts.sum(axis=-1).min())
+    if truth is not None:
+        pi_true = _stationary_occupation(np.asarray(truth.P), mu)
+        opt_true = control.solve_plan(truth).cost
+        q["true_masked_cost_ratio"] = _f(np.sum(truth.c * pi_true) / opt_true)
+        q["true_plan_cost_ratio"] = _f(
+            np.sum(truth.c * _stationary_occupation(np.asarray(truth.P), plan.policy)) / opt_true
+        )
+        f_form, f_block = LOGDET_FORMS[form]
+        ld_true = fisher.logdet(pi_true, truth.P, f_form, f_block, check=False)
+        q["true_logdet"] = _f(ld_true)
+        q["logdet_bias"] = (
+            _f(q[f"logdet_{form}"] - ld_true) if q[f"logdet_{form}"] is not None else None
+        )
     details = {
         "sinr_db": [float(s) for s in sinr_db],
         "visits": counts.sum(axis=-1).T.astype(int).tolist(),
@@ -303,12 +321,19 @@ def paper_point(scenario: dict, seed: int, analysis: dict) -> dict:
         settings,
         rng_adversary=rng_adv,
         rng_posterior=rng_post,
+        truth=mdp,
     )
 
 
 PAPER_POINT = PointFunction(
     name="paper-model",
-    quantities=COMMON_QUANTITIES,
+    quantities=(
+        *COMMON_QUANTITIES,
+        "true_masked_cost_ratio",
+        "true_plan_cost_ratio",
+        "true_logdet",
+        "logdet_bias",
+    ),
     defaults={**ANALYSIS_DEFAULTS, "exploration_visits": 200},
     resolve=_resolve_paper,
     run=paper_point,

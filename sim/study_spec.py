@@ -29,9 +29,11 @@ gets, the pipeline settings and the quantities to report::
     overrides = { "control.exploration_epochs" = 400 }
     analysis = { posterior_draws = 8 }
 
-Key paths are dotted paths into the scenario's TOML tables; which keys exist is the
-scenario schema's business (the point function validates each resolved scenario, and the
-error names the study file and the key).
+Key paths are dotted paths into the scenario's TOML tables (an integer segment indexes an
+array of tables: ``targets.0.rcs_db``); a swept key ``analysis.NAME`` sets the point
+function's setting NAME instead (e.g. the exploration budget of the paper-model point).
+Which keys exist is the scenario schema's business: the point function validates each
+resolved scenario, and the error names the study file and the key.
 
 Seeds: replicate r of point p runs with the seed
 ``SeedSequence(entropy=study.seed, spawn_key=(p, r)).generate_state(2, uint32)`` (a
@@ -55,6 +57,8 @@ from typing import Any
 import numpy as np
 
 SWEEP_MODES = ("grid", "list")
+#: swept keys with this prefix set the point function's [analysis] settings, not the scenario
+ANALYSIS_PREFIX = "analysis."
 _STUDY_KEYS = {"name", "description", "scenario", "point", "seed", "seeds_per_point", "quantities"}
 _TOP_KEYS = {"study", "sweep", "overrides", "analysis", "quick"}
 _QUICK_KEYS = {"seeds_per_point", "parameters", "overrides", "analysis"}
@@ -111,6 +115,7 @@ class Task:
     scenario: dict
     seed: int
     key: str
+    analysis: dict = field(default_factory=dict)
 
 
 def _err(path: Path, key: str, msg: str) -> StudyFileError:
@@ -212,7 +217,19 @@ def load_study(path: str | Path) -> StudySpec:
     for k in spec.parameters:
         if k in spec.overrides:
             raise _err(path, f"overrides.{k}", "is also swept in [sweep.parameters]")
+    _check_analysis_sweep(spec, spec.parameters, "sweep.parameters")
     return spec
+
+
+def _check_analysis_sweep(spec: StudySpec, params: Mapping[str, tuple], where: str) -> None:
+    from .study_points import POINT_FUNCTIONS
+
+    pf = POINT_FUNCTIONS[spec.point]
+    for k, values in params.items():
+        if k.startswith(ANALYSIS_PREFIX):
+            name = k[len(ANALYSIS_PREFIX) :]
+            for v in values:
+                pf.check_analysis({name: v}, where=f"study {spec.path.name}: {where}.analysis")
 
 
 def _positive_int(path: Path, key: str, v: Any) -> int:
@@ -289,6 +306,7 @@ def quick_spec(spec: StudySpec) -> StudySpec:
         analysis, where=f"study {spec.path.name}: quick.analysis"
     )
     spp = _positive_int(spec.path, "quick.seeds_per_point", q.get("seeds_per_point", 1))
+    _check_analysis_sweep(spec, params, "quick.parameters")
     return replace(
         spec, parameters=params, overrides=overrides, analysis=analysis, seeds_per_point=spp
     )
@@ -307,16 +325,26 @@ def point_parameters(spec: StudySpec) -> list[dict[str, Any]]:
 
 
 def set_key(table: dict, key: str, value: Any) -> None:
-    """Set dotted ``key`` in nested ``table`` (creating sub-tables); errors if a prefix of
-    the path is not a table."""
+    """Set dotted ``key`` in nested ``table`` (creating sub-tables; an integer segment indexes
+    an existing array); raises KeyError naming the part of the path that cannot be set."""
     parts = key.split(".")
-    node = table
-    for depth, part in enumerate(parts[:-1]):
-        nxt = node.setdefault(part, {})
-        if not isinstance(nxt, dict):
-            raise KeyError(f"{'.'.join(parts[: depth + 1])} is a value, not a table")
-        node = nxt
-    node[parts[-1]] = copy.deepcopy(value)
+    node: Any = table
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = ".".join(parts[: depth + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise KeyError(f"{where}: index {part!r} is not in an array of {len(node)}")
+            part = int(part)
+        elif not isinstance(node, dict):
+            raise KeyError(f"{'.'.join(parts[:depth])} is a value, not a table")
+        if last:
+            node[part] = copy.deepcopy(value)
+        else:
+            if isinstance(node, dict):
+                node = node.setdefault(part, {})
+            else:
+                node = node[part]
 
 
 def point_seed(study_seed: int, point_index: int, replicate: int) -> int:
@@ -346,7 +374,16 @@ def build_tasks(spec: StudySpec) -> list[Task]:
     tasks = []
     for p, params in enumerate(point_parameters(spec)):
         scen = copy.deepcopy(spec.base)
-        for where, kv in (("overrides", spec.overrides), ("sweep.parameters", params)):
+        analysis = dict(spec.analysis)
+        scen_params = {k: v for k, v in params.items() if not k.startswith(ANALYSIS_PREFIX)}
+        analysis.update(
+            {
+                k[len(ANALYSIS_PREFIX) :]: v
+                for k, v in params.items()
+                if k.startswith(ANALYSIS_PREFIX)
+            }
+        )
+        for where, kv in (("overrides", spec.overrides), ("sweep.parameters", scen_params)):
             for k, v in kv.items():
                 try:
                     set_key(scen, k, v)
@@ -362,16 +399,8 @@ def build_tasks(spec: StudySpec) -> list[Task]:
             ) from None
         for r in range(spec.seeds_per_point):
             seed = point_seed(spec.seed, p, r)
-            tasks.append(
-                Task(
-                    p,
-                    r,
-                    tuple(params.items()),
-                    resolved,
-                    seed,
-                    task_key(spec.point, spec.analysis, resolved, seed),
-                )
-            )
+            key = task_key(spec.point, analysis, resolved, seed)
+            tasks.append(Task(p, r, tuple(params.items()), resolved, seed, key, analysis))
     return tasks
 
 

@@ -103,7 +103,6 @@ def test_interrupted_study_resumes_without_recomputing(study_file, reference, tm
         run_tasks(
             tasks,
             point=spec.point,
-            analysis=spec.analysis,
             out_dir=out,
             workers=2,
             batch_size=1,

@@ -145,3 +145,30 @@ def test_invalid_swept_value_names_point_and_key(tmp_path):
 def test_missing_file_error(tmp_path):
     with pytest.raises(StudyFileError, match="does not exist"):
         load_study(tmp_path / "nope.toml")
+
+
+def test_analysis_keys_can_be_swept_and_are_checked(tmp_path):
+    text = GOOD.replace(
+        '"control.paper.sinr_point" = ["centre", "left"]',
+        '"analysis.exploration_visits" = [10, 20]',
+    ).replace("exploration_visits = 30", "posterior_draws = 3")
+    tasks = build_tasks(load_study(_write(tmp_path, text)))
+    assert [t.analysis["exploration_visits"] for t in tasks[:4]] == [10, 10, 20, 20]
+    assert all(t.analysis["posterior_draws"] == 3 for t in tasks)
+    assert "analysis" not in tasks[0].scenario  # not a scenario key
+    bad = text.replace("[10, 20]", "[10, 0]")
+    with pytest.raises(StudyFileError, match=r"analysis.exploration_visits: must be >= 1, got 0"):
+        load_study(_write(tmp_path, bad))
+
+
+def test_set_key_tables_and_arrays():
+    from sim.study_spec import set_key
+
+    t = {"targets": [{"rcs_db": 1.0}, {"rcs_db": 2.0}], "run": 3}
+    set_key(t, "targets.1.rcs_db", 5.0)
+    set_key(t, "environment.cnr_db", 30.0)
+    assert t["targets"][1]["rcs_db"] == 5.0 and t["environment"] == {"cnr_db": 30.0}
+    with pytest.raises(KeyError, match="targets.2: index '2' is not in an array of 2"):
+        set_key(t, "targets.2.rcs_db", 1.0)
+    with pytest.raises(KeyError, match="run is a value, not a table"):
+        set_key(t, "run.seed", 1)
