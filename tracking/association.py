@@ -15,12 +15,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.stats import chi2
+
+
+@lru_cache(maxsize=64)
+def _chi2_ppf(p: float, dim: int) -> float:
+    return float(chi2.ppf(p, dim))
 
 
 @dataclass(frozen=True)
@@ -36,7 +42,7 @@ class GNNAssociator:
 
     def threshold(self, dim: int) -> float:
         """gamma = chi2.ppf(gate_probability, dim)."""
-        return float(chi2.ppf(self.gate_probability, dim))
+        return _chi2_ppf(self.gate_probability, int(dim))
 
     def assign(
         self, n_tracks: int, n_meas: int, i: np.ndarray, j: np.ndarray, d2: np.ndarray,
@@ -57,6 +63,9 @@ class GNNAssociator:
         i, j, cost = i[keep], j[keep], (d2 - gam)[keep]
         if len(i) == 0:
             return []
+        if len(np.unique(i)) == len(i) and len(np.unique(j)) == len(j):
+            # no track or measurement in two gated pairs: every pair is its own component
+            return sorted(zip(i.tolist(), j.tolist(), strict=True))
         g = coo_matrix(
             (np.ones(len(i)), (i, n_tracks + j)), shape=(n_tracks + n_meas,) * 2
         )

@@ -22,9 +22,36 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
+
+
+def _check_dts(dts) -> np.ndarray:
+    dts = np.asarray(dts, dtype=float)
+    if dts.ndim != 1 or not np.all(np.isfinite(dts)) or np.any(dts <= 0.0):
+        raise ValueError(f"dt must be finite and > 0, got {dts!r}")
+    return dts
+
+
+@lru_cache(maxsize=4)
+def _unit_Q(dim: int) -> np.ndarray:
+    return Q_discrete_white_noise(dim=dim, dt=1.0, var=1.0, block_size=1)
+
+
+def _batch_Q(dim: int, dts: np.ndarray, var: float, powers: np.ndarray) -> np.ndarray:
+    """Q(dt) for many dt: filterpy's per-axis coefficients at dt = 1 times dt**powers.
+
+    Every entry of Q_discrete_white_noise is (coefficient) * dt**(power) * var, so this
+    equals the direct call (tests check it to rounding) without a block_diag per track.
+    """
+    coef = _unit_Q(dim)
+    blk = var * coef[None] * dts[:, None, None] ** powers[None]
+    out = np.zeros((len(dts), 2 * dim, 2 * dim))
+    out[:, :dim, :dim] = blk
+    out[:, dim:, dim:] = blk
+    return out
 
 
 def _check_dt(dt: float) -> float:
@@ -56,6 +83,18 @@ class ConstantVelocity:
     def Q(self, dt: float) -> np.ndarray:
         dt = _check_dt(dt)
         return Q_discrete_white_noise(dim=2, dt=dt, var=self.accel_std_mps2**2, block_size=2)
+
+    def F_batch(self, dts) -> np.ndarray:
+        """(n, 4, 4) transition matrices for dt (n,)."""
+        dts = _check_dts(dts)
+        F = np.tile(np.eye(4), (len(dts), 1, 1))
+        F[:, 0, 1] = F[:, 2, 3] = dts
+        return F
+
+    def Q_batch(self, dts) -> np.ndarray:
+        """(n, 4, 4) Q_discrete_white_noise(2, dt, q, block_size=2) for dt (n,)."""
+        powers = np.array([[4.0, 3.0], [3.0, 2.0]])   # G = [dt^2/2, dt]
+        return _batch_Q(2, _check_dts(dts), self.accel_std_mps2**2, powers)
 
     def from_position_velocity(self, pos, vel) -> np.ndarray:
         return np.array([pos[0], vel[0], pos[1], vel[1]], dtype=float)
@@ -92,6 +131,20 @@ class NearlyConstantAcceleration:
         return Q_discrete_white_noise(
             dim=3, dt=dt, var=self.accel_increment_std_mps2**2, block_size=2
         )
+
+    def F_batch(self, dts) -> np.ndarray:
+        """(n, 6, 6) transition matrices for dt (n,)."""
+        dts = _check_dts(dts)
+        F = np.tile(np.eye(6), (len(dts), 1, 1))
+        for o in (0, 3):
+            F[:, o, o + 1] = F[:, o + 1, o + 2] = dts
+            F[:, o, o + 2] = 0.5 * dts * dts
+        return F
+
+    def Q_batch(self, dts) -> np.ndarray:
+        """(n, 6, 6) Q_discrete_white_noise(3, dt, q, block_size=2) for dt (n,)."""
+        powers = np.array([[4.0, 3.0, 2.0], [3.0, 2.0, 1.0], [2.0, 1.0, 0.0]])  # G=[dt^2/2,dt,1]
+        return _batch_Q(3, _check_dts(dts), self.accel_increment_std_mps2**2, powers)
 
     def from_position_velocity(self, pos, vel) -> np.ndarray:
         return np.array([pos[0], vel[0], 0.0, pos[1], vel[1], 0.0], dtype=float)

@@ -241,7 +241,9 @@ class Tracker:
         """The live tracks at the last step's time (empty before the first step)."""
         if self.time_s is None:
             return ()
-        return tuple(self._snapshot(r, self.time_s) for r in self._records.values())
+        recs = list(self._records.values())
+        X, P = self._predict_all(recs, self.time_s)
+        return tuple(self._snapshot(r, x, p) for r, x, p in zip(recs, X, P, strict=True))
 
     def step(
         self, measurements: Sequence[Measurement], t: float, *, visited: Visited = None
@@ -307,15 +309,26 @@ class Tracker:
         new: dict[int, _Record] = {}
         assigned_meas = {j for _, j in pairs}
         assigned = dict(pairs)
+        if pairs:
+            dts = np.array([meas[j].time_s - recs[i].last_update_s for i, j in pairs])
+            FQ = dict(zip(assigned, zip(motion.F_batch(dts), motion.Q_batch(dts), strict=True),
+                          strict=True))
+            upd = {
+                i: update_one(model, recs[i].x, recs[i].P, *FQ[i], meas[j], pidx, vidx)
+                for i, j in pairs
+            }
+            Ps = np.array([u[1] for u in upd.values()])
+            if not np.all(np.isfinite(Ps)) or np.linalg.eigvalsh(Ps)[:, 0].min() < -1e-9 * (
+                np.abs(Ps).max()
+            ):
+                bad = [recs[i].track_id for i, u in upd.items()
+                       if not np.all(np.isfinite(u[1])) or np.linalg.eigvalsh(u[1])[0] < 0]
+                raise ValueError(f"update left a non-PSD covariance on tracks {bad}")
         for k, rec in enumerate(recs):
             r = _Record(**{**rec.__dict__, "y": None, "S": None, "nis": None})
             if k in assigned:
                 m = meas[assigned[k]]
-                dt = m.time_s - rec.last_update_s
-                x, P, y, S = update_one(
-                    model, rec.x, rec.P, motion.F(dt), motion.Q(dt), m, pidx, vidx
-                )
-                check_covariance(f"updated covariance of track {rec.track_id}", P)
+                x, P, y, S = upd[k]
                 r.x, r.P, r.last_update_s = x, P, m.time_s
                 r.y, r.S = np.asarray(y, float).ravel(), np.asarray(S, float)
                 r.nis = float(mahalanobis_sq(r.y[None], r.S[None])[0])
@@ -404,17 +417,18 @@ class Tracker:
         return meas, t
 
     def _predict_all(self, recs: list[_Record], t: float) -> tuple[np.ndarray, np.ndarray]:
+        """All tracks predicted from their last update to t: (n, dx), (n, dx, dx)."""
         dx = self.motion.dim_x
-        X = np.empty((len(recs), dx))
-        P = np.empty((len(recs), dx, dx))
-        for k, r in enumerate(recs):
-            dt = t - r.last_update_s
-            if dt > 0:
-                F = self.motion.F(dt)
-                X[k] = F @ r.x                                   # x = F x
-                P[k] = F @ r.P @ F.T + self.motion.Q(dt)         # P = F P F' + Q
-            else:
-                X[k], P[k] = r.x, r.P
+        if not recs:
+            return np.zeros((0, dx)), np.zeros((0, dx, dx))
+        X = np.array([r.x for r in recs])
+        P = np.array([r.P for r in recs])
+        dts = t - np.array([r.last_update_s for r in recs])
+        go = dts > 0
+        if np.any(go):
+            F = self.motion.F_batch(dts[go])
+            X[go] = np.einsum("nij,nj->ni", F, X[go])                       # x = F x
+            P[go] = F @ P[go] @ np.swapaxes(F, 1, 2) + self.motion.Q_batch(dts[go])  # FPF'+Q
         return X, P
 
     def _resolve_visited(self, visited, recs, x_t) -> np.ndarray:
@@ -436,13 +450,8 @@ class Tracker:
             raise ValueError(f"visited names unknown track ids {sorted(unknown)}")
         return np.array([r.track_id in ids for r in recs], dtype=bool)
 
-    def _snapshot(self, r: _Record, t: float) -> Track:
-        if t > r.last_update_s:
-            dt = t - r.last_update_s
-            F = self.motion.F(dt)
-            x, P = F @ r.x, F @ r.P @ F.T + self.motion.Q(dt)
-        else:
-            x, P = r.x.copy(), r.P.copy()
+    def _snapshot(self, r: _Record, x: np.ndarray, P: np.ndarray) -> Track:
+        t = self.time_s
         post = None
         names: tuple[str, ...] = ()
         if self.classifier is not None:

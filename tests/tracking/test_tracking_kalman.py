@@ -105,7 +105,8 @@ def test_polar_ekf_matches_hand_written_ekf_with_moving_sensor_and_range_rate():
     H = np.array([
         [d[0] / r, 0, d[1] / r, 0],
         [-d[1] / r**2, 0, d[0] / r**2, 0],
-        [dv[0] / r - d[0] * (d @ dv) / r**3, d[0] / r, dv[1] / r - d[1] * (d @ dv) / r**3, d[1] / r],
+        [dv[0] / r - d[0] * (d @ dv) / r**3, d[0] / r,
+         dv[1] / r - d[1] * (d @ dv) / r**3, d[1] / r],
     ])
     y = m.z - h
     y[1] = (y[1] + np.pi) % (2 * np.pi) - np.pi
@@ -146,3 +147,23 @@ def test_batched_gating_innovation_equals_filterpy_update_innovation(model):
     k = len(y1)
     np.testing.assert_allclose(y2[0, :k], y1, rtol=1e-12)
     assert_cov_close(S2[0, :k, :k], S1)
+
+
+@pytest.mark.parametrize(
+    "motion, dim",
+    [(tracking.ConstantVelocity(accel_std_mps2=1.7), 2),
+     (tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.6), 3)],
+)
+def test_batched_models_equal_direct_filterpy_calls(motion, dim):
+    from filterpy.common import Q_discrete_white_noise
+
+    dts = np.array([0.01, 0.4, 1.0, 3.3, 17.0])
+    var = (motion.accel_std_mps2 if dim == 2 else motion.accel_increment_std_mps2) ** 2
+    Qb, Fb = motion.Q_batch(dts), motion.F_batch(dts)
+    for k, dt in enumerate(dts):
+        np.testing.assert_allclose(
+            Qb[k], Q_discrete_white_noise(dim=dim, dt=dt, var=var, block_size=2), rtol=1e-14)
+        np.testing.assert_allclose(Qb[k], motion.Q(dt), rtol=1e-14)
+        np.testing.assert_array_equal(Fb[k], motion.F(dt))
+    with pytest.raises(ValueError, match="dt must be"):
+        motion.Q_batch(np.array([1.0, 0.0]))

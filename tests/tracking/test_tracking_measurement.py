@@ -96,5 +96,6 @@ def test_unbiased_conversion_is_unbiased_and_its_covariance_matches_monte_carlo(
     # r^2 (1 - lambda^4)^2 / 2 per entry (expand E[r_m^2 cos^2], E[cos 2 az_m] = lambda^4 cos 2az);
     # plus the sampling error of C (5 standard errors, sqrt((C00 C11 + C01^2)/n)).
     lam4 = np.exp(-2 * sa**2)
-    atol = 0.5 * r0**2 * (1 - lam4) ** 2 * 1.05 + 5 * np.sqrt((C[0, 0] * C[1, 1] + C[0, 1] ** 2) / n)
+    se = np.sqrt((C[0, 0] * C[1, 1] + C[0, 1] ** 2) / n)
+    atol = 0.5 * r0**2 * (1 - lam4) ** 2 * 1.05 + 5 * se
     np.testing.assert_allclose(R.mean(0), C, rtol=0.0, atol=atol)
