@@ -19,6 +19,7 @@ import sys
 #: subcommand name -> module under sim.commands
 COMMANDS: dict[str, str] = {
     "plan": "plan",
+    "mask": "mask",
     "validate": "validate",
     "study": "study",
 }
