@@ -20,7 +20,7 @@ from .masking import mask_gamma as mask_gamma
 from .masking import masking_front as masking_front
 from .masking_edges import enumerate_edges as enumerate_edges
 from .masking_multistart import MultistartResult as MultistartResult
-from .masking_multistart import multistart as masking_multistart
+from .masking_multistart import masking_multistart as masking_multistart
 from .maxent import MaxEntropyResult as MaxEntropyResult
 from .maxent import entropy as entropy
 from .maxent import max_entropy_plan as max_entropy_plan

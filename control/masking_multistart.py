@@ -44,7 +44,7 @@ class _Run:
         self.x, self.status, self.converged, self.iterations = x, status, converged, iterations
 
 
-def multistart(
+def masking_multistart(
     problem: MaskingProblem,
     *,
     rng: np.random.Generator,

@@ -7,7 +7,7 @@ import pytest
 import control
 from control.masking import MaskingProblem
 from control.masking_edges import enumerate_edges
-from control.masking_multistart import multistart
+from control.masking_multistart import masking_multistart as multistart
 
 
 def _no_worse(f, f_ref):
