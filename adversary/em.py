@@ -6,7 +6,8 @@ o_k with probability B[y_k, o_k] = Cs[x_k, x~_k] Ca[u_k, u~_k] (known). The coun
 is biased (it estimates the chain of the misread labels); EM maximises the likelihood of
 the observed sequence in the structured parameters theta = (mu, P) and an initial law rho:
 
-* E-step: scaled forward–backward (Rabiner 1989, eqs. 92–93), expected transition counts
+* E-step: scaled forward–backward (Rabiner 1989, Sec. V.A), blocked for small M (see
+  :func:`_propagate`), giving the expected transition counts
   xi[m, n] = sum_k P(y_k = m, y_{k+1} = n | o) and gamma_0 = P(y_0 | o);
 * M-step: because log A_mn = log mu(u'|j) + log P_ij(u), the expected complete-data
   log-likelihood factorises and P_hat, mu_hat are the row-normalised marginals of xi (as in
@@ -36,27 +37,74 @@ def _structured_A(mu: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.einsum("uij,jv->iujv", P, mu).reshape(X * U, X * U)
 
 
+#: Above this many hidden states the blocked products (M^3 per step) cost more than the
+#: per-step loop (M^2 per step plus Python overhead) and the loop is used.
+BLOCKED_MAX_STATES = 16
+
+
+def _propagate(start: np.ndarray, A: np.ndarray, w: np.ndarray, transpose: bool) -> np.ndarray:
+    """Directions of v_0 = start, v_k = v_{k-1} G_k, each normalised to sum 1.
+
+    G_k = A diag(w_k) (``transpose=False``) or diag(w_k) A^T (``transpose=True``);
+    w : (n, M). Returns (n+1, M). For small M the sequence is cut into blocks whose prefix
+    products are formed for all blocks at once (batched matmul, rescaled every step), then
+    chained, so the Python loop runs over the block length, not over n.
+    """
+    n, M = w.shape
+    out = np.empty((n + 1, M))
+    v = start / start.sum()
+    out[0] = v
+    At = A.T
+    if M > BLOCKED_MAX_STATES or n < 64:
+        for k in range(n):
+            v = (v @ A) * w[k] if not transpose else (v * w[k]) @ At
+            v = v / v.sum()
+            out[k + 1] = v
+        return out
+    chunk = max(256, 200_000 // (M * M))  # steps per chunk: ~1.6 MB of products (cache)
+    for k0 in range(0, n, chunk):
+        wc = w[k0 : k0 + chunk]
+        C = wc.shape[0]
+        L = max(1, int(np.sqrt(C)))
+        B = -(-C // L)
+        G = np.broadcast_to(np.eye(M), (B * L, M, M)).copy()  # identity padding
+        G[:C] = A[None] * wc[:, None, :] if not transpose else wc[:, :, None] * At[None]
+        G = G.reshape(B, L, M, M)
+        prod = np.empty((B, L, M, M))
+        run = G[:, 0]
+        run = run / run.sum(axis=(1, 2), keepdims=True)
+        prod[:, 0] = run
+        for t in range(1, L):
+            run = run @ G[:, t]
+            run = run / run.sum(axis=(1, 2), keepdims=True)
+            prod[:, t] = run
+        starts = np.empty((B, M))
+        for b in range(B):
+            starts[b] = v
+            v = v @ prod[b, L - 1]
+            v = v / v.sum()
+        dirs = np.einsum("bm,btmn->btn", starts, prod).reshape(B * L, M)[:C]
+        out[k0 + 1 : k0 + 1 + C] = dirs / dirs.sum(axis=1, keepdims=True)
+    return out
+
+
 def forward_backward(
     A: np.ndarray, rho: np.ndarray, Bo: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Scaled forward-backward of an HMM with per-step emission likelihoods Bo (n+1, M).
 
+    Rabiner's scaled variables: alpha_hat_k = P(y_k | o_0..o_k), c_k = p(o_k | o_0..o_{k-1}),
+    beta_hat_k fixed by sum_m alpha_hat_k(m) beta_hat_k(m) = 1 (his scaling makes it so), so
+    beta_hat only needs its direction, propagated backwards like alpha.
     Returns xi (M, M) = sum_k P(y_k=m, y_{k+1}=n | o), gamma_0 (M,) and log p(o).
     """
-    T, M = Bo.shape
-    alpha = np.empty((T, M))
-    c = np.empty(T)
-    a = rho * Bo[0]
-    c[0] = a.sum()
-    alpha[0] = a / c[0]
-    for k in range(1, T):
-        a = (alpha[k - 1] @ A) * Bo[k]
-        c[k] = a.sum()
-        alpha[k] = a / c[k]
-    beta = np.empty((T, M))
-    beta[-1] = 1.0
-    for k in range(T - 2, -1, -1):
-        beta[k] = A @ (Bo[k + 1] * beta[k + 1]) / c[k + 1]
+    a0 = rho * Bo[0]
+    alpha = _propagate(a0, A, Bo[1:], transpose=False)
+    c = np.empty(Bo.shape[0])
+    c[0] = a0.sum()
+    c[1:] = ((alpha[:-1] @ A) * Bo[1:]).sum(axis=1)
+    back = _propagate(np.ones(A.shape[0]), A, Bo[1:][::-1], transpose=True)[::-1]
+    beta = back / np.sum(alpha * back, axis=1, keepdims=True)
     xi = A * (alpha[:-1].T @ (Bo[1:] * beta[1:] / c[1:, None]))
     return xi, alpha[0] * beta[0], float(np.log(c).sum())
 

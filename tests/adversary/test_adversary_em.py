@@ -81,3 +81,39 @@ def test_em_log_likelihood_matches_brute_force_on_a_short_sequence():
         post0[path[0]] += p
     assert loglik == pytest.approx(np.log(total), rel=1e-12)
     np.testing.assert_allclose(gamma0, post0 / total, rtol=1e-12)
+
+
+def _scaled_forward_backward(A, rho, Bo):
+    """Reference: Rabiner's scaled recursions, one step at a time."""
+    T, M = Bo.shape
+    alpha, beta, c = np.empty((T, M)), np.empty((T, M)), np.empty(T)
+    a = rho * Bo[0]
+    c[0] = a.sum()
+    alpha[0] = a / c[0]
+    for k in range(1, T):
+        a = (alpha[k - 1] @ A) * Bo[k]
+        c[k] = a.sum()
+        alpha[k] = a / c[k]
+    beta[-1] = 1.0
+    for k in range(T - 2, -1, -1):
+        beta[k] = A @ (Bo[k + 1] * beta[k + 1]) / c[k + 1]
+    xi = A * (alpha[:-1].T @ (Bo[1:] * beta[1:] / c[1:, None]))
+    return xi, alpha[0] * beta[0], np.log(c).sum()
+
+
+@pytest.mark.parametrize("blocked", [True, False])
+def test_blocked_forward_backward_equals_the_scaled_recursions(blocked, monkeypatch):
+    from adversary import em
+
+    if not blocked:
+        monkeypatch.setattr(em, "BLOCKED_MAX_STATES", 0)
+    rng = np.random.default_rng(3)
+    M, n = 6, 3000
+    A = rng.dirichlet(np.ones(M), size=M)
+    rho = rng.dirichlet(np.ones(M))
+    Bo = rng.dirichlet(np.ones(M) * 3, size=M)[:, rng.integers(0, M, n + 1)].T
+    xi, g0, ll = em.forward_backward(A, rho, Bo)
+    xi_r, g0_r, ll_r = _scaled_forward_backward(A, rho, Bo)
+    np.testing.assert_allclose(xi, xi_r, rtol=1e-9)
+    np.testing.assert_allclose(g0, g0_r, rtol=1e-9)
+    assert ll == pytest.approx(ll_r, rel=1e-12)
