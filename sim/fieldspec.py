@@ -238,11 +238,19 @@ def build(
             if f.default is MISSING and f.default_factory is MISSING:
                 issues.append(Issue(source, _join(path, name), MISSING, "required key"))
             continue
+        value = data[name]
         hook = getattr(cls, "_coerce_" + name, None)
         if hook is not None:
-            v = hook(data[name], _join(path, name), source, issues)
+            v = hook(value, _join(path, name), source, issues)
         else:
-            v = coerce(th[name], data[name], _join(path, name), source, issues)
+            base, _ = _split_optional(th[name])
+            if is_spec_class(base) and isinstance(value, Mapping):
+                # A partial sub-table edits its default: missing keys keep the values of
+                # the default instance the parent supplies (e.g. one key of a radar mode).
+                dflt = f.default_factory() if f.default_factory is not MISSING else f.default
+                if dflt is not MISSING and dflt is not None:
+                    value = {**plain(dflt), **value}
+            v = coerce(th[name], value, _join(path, name), source, issues)
         if v is not MISSING:
             kwargs[name] = v
     if len(issues) > n_before:
@@ -256,6 +264,19 @@ def build(
         obj = MISSING
     if own and issues:
         raise ConfigError(issues)
+    return obj
+
+
+def plain(obj: Any) -> Any:
+    """Dataclass -> nested dicts/lists of TOML values (``None`` fields dropped)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {
+            f.name: plain(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if f.init and getattr(obj, f.name) is not None
+        }
+    if isinstance(obj, tuple | list):
+        return [plain(v) for v in obj]
     return obj
 
 
@@ -299,7 +320,8 @@ def _check_value(name: str, value: Any, tp: Any, fs: FieldSpec) -> list[Issue]:
             return [Issue("", name, value, f"must be {type_name(tp)} (a tuple)")]
         n = len(value)
         if fs.min_len is not None and n < fs.min_len or fs.max_len is not None and n > fs.max_len:
-            out.append(Issue("", name, list(value), f"must have {fs.range_text()}"))
+            lens = FieldSpec(min_len=fs.min_len, max_len=fs.max_len).range_text()
+            out.append(Issue("", name, list(value), f"must have {lens}"))
         items = [(f"{name}[{k}]", v) for k, v in enumerate(value)]
     else:
         items = [(name, value)]

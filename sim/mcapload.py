@@ -7,17 +7,21 @@
 
 How a damaged file is read (DESIGN §7): the seeking and time-ordered readers of ``mcap``
 need the summary at the end of the file, which a killed writer never wrote. The loader
-walks the records once, front to back (``mcap.stream_reader.StreamReader`` with
-``emit_chunks=True``), decodes each chunk as a whole with its CRC checked, and stops at
-the first record that is cut short or does not decode. Everything before that point is
-kept; :class:`Recovery` says how many messages and chunks that is, at which byte the
-reading stopped and why. A chunk is all or nothing: the open chunk of a killed writer is
-lost, every closed (flushed) chunk is recovered. The loader never raises on a damaged
-file; only a file that is not MCAP at all (wrong magic bytes) or missing is an error.
+walks the records once, front to back, and decodes each chunk as a whole with its CRC
+checked (``mcap.stream_reader.breakup_chunk``); it stops at the first record that is cut
+short, has an unknown opcode, or does not parse to exactly its declared length. (It walks
+the records itself rather than through ``StreamReader``, which skips unknown opcodes
+silently: a damaged opcode byte would drop a whole chunk without a word.) Everything
+before that point is kept; :class:`Recovery` says how many messages and chunks that is,
+at which byte the reading stopped and why. A chunk is all or nothing: the open chunk of
+a killed writer is lost, every closed (flushed) chunk is recovered. The loader never
+raises on a damaged file; only a missing file or one that is not MCAP at all (wrong
+magic bytes) is an error.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from collections.abc import Iterator
@@ -26,8 +30,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
 from mcap.writer import MCAP0_MAGIC
 
 from sim.mcaplog import META_END, META_RUN, META_SCENARIO
@@ -211,25 +217,22 @@ def load_log(path: str | os.PathLike[str]) -> RunLog:
         if len(magic) < len(MCAP0_MAGIC):
             error = "file ends inside the magic bytes"
         else:
-            reader = StreamReader(f, skip_magic=True, emit_chunks=True, record_size_limit=file_size)
-            records = reader.records
-            while True:
-                try:
-                    record = next(records)
-                    end = f.tell()
-                    if end > file_size:  # pragma: no cover - defensive
-                        raise EOFError("record runs past the end of the file")
-                    if isinstance(record, Chunk):
-                        inner = breakup_chunk(record, validate_crc=True)
-                    else:
-                        inner = [record]
-                except StopIteration:
+            for kind, record, end in _walk(f, good, file_size):
+                if kind == "error":
+                    error = record
                     break
-                except Exception as exc:  # noqa: BLE001 - any damage ends reading
-                    error = _describe(exc)
-                    break
+                if kind == "skip":
+                    good = end
+                    continue
                 if isinstance(record, Chunk):
+                    try:
+                        inner = breakup_chunk(record, validate_crc=True)
+                    except Exception as exc:  # noqa: BLE001 - any damage ends reading
+                        error = f"chunk at byte {good} does not decode ({_describe(exc)})"
+                        break
                     n_chunks += 1
+                else:
+                    inner = [record]
                 for r in inner:
                     if isinstance(r, Schema):
                         schemas[r.id] = r
@@ -249,13 +252,11 @@ def load_log(path: str | os.PathLike[str]) -> RunLog:
                         metadata[r.name] = dict(r.metadata)
                     elif isinstance(r, Footer):
                         complete = True
-                    elif isinstance(r, DataEnd):
-                        pass
                 good = end
                 if complete:
                     break
             if not complete and error is None:
-                error = "file ends without a footer"
+                error = "file ends without a footer (the writer did not finish)"
     by_topic: dict[str, list[LogMessage]] = {}
     for m in messages:
         by_topic.setdefault(m.topic, []).append(m)
@@ -289,6 +290,73 @@ def load_log(path: str | os.PathLike[str]) -> RunLog:
         undecodable=undecodable,
     )
     return RunLog(metadata, topics, tuple(messages), recovery, by_topic)
+
+
+#: Records the loader parses (the others our writer emits are indexes, skipped after a
+#: length check). Anything else means damage: mcap's own readers skip unknown opcodes
+#: silently, which would drop a chunk whose opcode byte was hit without a word.
+_PARSED = {
+    Opcode.HEADER: Header,
+    Opcode.FOOTER: Footer,
+    Opcode.SCHEMA: Schema,
+    Opcode.CHANNEL: Channel,
+    Opcode.CHUNK: Chunk,
+    Opcode.METADATA: Metadata,
+    Opcode.DATA_END: DataEnd,
+}
+_SKIPPED = {
+    Opcode.MESSAGE_INDEX,
+    Opcode.CHUNK_INDEX,
+    Opcode.METADATA_INDEX,
+    Opcode.STATISTICS,
+    Opcode.SUMMARY_OFFSET,
+    Opcode.ATTACHMENT,
+    Opcode.ATTACHMENT_INDEX,
+    Opcode.MESSAGE,
+}
+
+
+def _walk(f: Any, start: int, file_size: int) -> Iterator[tuple[str, Any, int]]:
+    """Yield ("record", record, end) or ("skip", None, end) front to back, ("error", text, pos)
+    at the first damage.
+
+    Each record is opcode (1 byte), length (8 bytes little-endian), body; the body must be
+    complete and must parse to exactly its declared length.
+    """
+    pos = start
+    while True:
+        head = f.read(9)
+        if not head:
+            return  # clean end at a record boundary (no footer: caller reports it)
+        if len(head) < 9:
+            yield "error", f"record cut short at byte {pos} (file truncated)", pos
+            return
+        opcode, length = head[0], int.from_bytes(head[1:], "little")
+        if opcode not in _PARSED and opcode not in _SKIPPED and opcode != Opcode.MESSAGE:
+            yield "error", f"unknown record opcode 0x{opcode:02x} at byte {pos} (damaged)", pos
+            return
+        if length > file_size - pos - 9:
+            yield "error", f"record cut short at byte {pos} (file truncated)", pos
+            return
+        body = f.read(length)
+        end = pos + 9 + length
+        if opcode in _PARSED or opcode == Opcode.MESSAGE:
+            stream = ReadDataStream(io.BytesIO(body))
+            try:
+                if opcode == Opcode.MESSAGE:  # unchunked files
+                    record = Message.read(stream, length)
+                else:
+                    record = _PARSED[opcode].read(stream)
+            except Exception as exc:  # noqa: BLE001 - any damage ends reading
+                yield "error", f"record at byte {pos} does not parse ({_describe(exc)})", pos
+                return
+            if stream.count != length:
+                yield "error", f"record at byte {pos} has a wrong length (damaged)", pos
+                return
+            yield "record", record, end
+        else:
+            yield "skip", None, end
+        pos = end
 
 
 def _describe(exc: BaseException) -> str:

@@ -26,7 +26,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from sim.fieldspec import ConfigError, Issue, build, is_spec_class
+from sim.fieldspec import ConfigError, Issue, build, is_spec_class, plain
 from sim.scenario import Scenario
 
 SET_SOURCE, SEED_SOURCE = "--set", "--seed"
@@ -224,19 +224,7 @@ def load_scenario(
 # -- writing --------------------------------------------------------------------------------
 def to_plain(obj: Any) -> Any:
     """Dataclass -> nested dicts/lists of TOML values (None fields dropped)."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        out = {}
-        for f in dataclasses.fields(obj):
-            if not f.init:
-                continue
-            v = getattr(obj, f.name)
-            if v is None:
-                continue
-            out[f.name] = to_plain(v)
-        return out
-    if isinstance(obj, tuple | list):
-        return [to_plain(v) for v in obj]
-    return obj
+    return plain(obj)
 
 
 def _toml_value(v: Any) -> str:
