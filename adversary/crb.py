@@ -40,7 +40,7 @@ from control import MDP, stationary_occupation
 from control.fisher import fim
 
 from .error import TrueModel, estimation_error
-from .estimate import estimate_mle
+from .estimate import estimate_bayes, estimate_mle
 from .trajectory import _check_policy, sample_trajectory
 
 PARAMS = ("A", "structured")
@@ -249,7 +249,11 @@ class ErrorCurve:
     tv_sum_crb : (K,) delta-method half-normal prediction (module docstring)
     mean_unvisited : (K,) mean number of unvisited rows of the component
     tv_slope : least-squares slope of log tv_sum_mean on log N (-1/2 when consistent at
-        the CRB rate)
+        the CRB rate; NaN when the error is exactly 0, e.g. a deterministic policy)
+    estimator : "mle" or "bayes" (with ``prior``)
+    crb_available : False when the FIM matrix does not exist (a zero in pi or P, e.g. a
+        deterministic or partly deterministic plan); the CRB predictions are then NaN and
+        ``crb_reason`` says why
     """
 
     component: str
@@ -264,11 +268,22 @@ class ErrorCurve:
     tv_sum_crb: np.ndarray
     mean_unvisited: np.ndarray
     tv_slope: float
+    estimator: str = "mle"
+    prior: float | None = None
+    crb_available: bool = True
+    crb_reason: str = ""
 
     def to_dict(self) -> dict:
-        return {
-            k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()
-        }
+        """JSON-ready; NaN becomes None."""
+
+        def clean(v):
+            if isinstance(v, np.ndarray):
+                return [clean(x) for x in v.tolist()]
+            if isinstance(v, float) and not np.isfinite(v):
+                return None
+            return v
+
+        return {k: clean(v) for k, v in self.__dict__.items()}
 
 
 def _row_sigmas(crb: np.ndarray, n_rows: int, row_len: int) -> np.ndarray:
@@ -291,11 +306,17 @@ def error_curve(
     rng: np.random.Generator,
     component: str = "P",
     unvisited: str = "uniform",
+    estimator: str = "mle",
+    prior: float = 1.0,
 ) -> ErrorCurve:
-    """Monte Carlo estimation error of the MLE at each N against the CRB prediction.
+    """Monte Carlo estimation error at each N against the CRB prediction.
 
     n_steps : sequence of sample sizes N (transitions); n_runs : runs per N.
     component : "A" (free entries of A), "P" or "policy" (blocks of the structured theta).
+    unvisited : convention of the TV sums (see :func:`estimation_error`).
+    estimator : "mle" (the bound applies) or "bayes" (Dirichlet ``prior``; biased, shown
+        against the same first-order prediction). Plans with zeros (masked or
+        deterministic) are allowed: the Monte Carlo runs, the CRB prediction is NaN.
     """
     ns = np.asarray(n_steps, dtype=int)
     if ns.ndim != 1 or ns.size < 1 or np.any(ns < 1):
@@ -304,15 +325,26 @@ def error_curve(
     truth, pi = _truth(mdp, policy)
     X, U = mdp.n_states, mdp.n_actions
     params, sl = _component_slice(component, X, U)
-    crb = np.linalg.inv(fim(pi, mdp.P, params=params))[sl, sl]
-    theta = parameter_vector(truth, params)[sl]
+    if estimator not in ("mle", "bayes"):
+        raise ValueError(f"estimator must be 'mle' or 'bayes', got {estimator!r}")
+    if unvisited not in ("uniform", "exclude"):
+        raise ValueError(f"unvisited must be 'uniform' or 'exclude', got {unvisited!r}")
     n_rows, row_len = {"A": (X * U, X * U), "P": (X * U, X), "policy": (X, U)}[component]
-    sigma_sum = _row_sigmas(crb, n_rows, row_len).sum()
+    try:
+        crb = np.linalg.inv(fim(pi, mdp.P, params=params))[sl, sl]
+        trace, sigma_sum, reason = float(np.trace(crb)), _row_sigmas(crb, n_rows, row_len).sum(), ""
+    except ValueError as exc:  # a zero in pi or P: no FIM matrix
+        trace, sigma_sum, reason = float("nan"), float("nan"), str(exc)
+    theta = parameter_vector(truth, params)[sl]
     sq, sq_se, tv, tv_se, unv = [], [], [], [], []
     for N in ns:
         e2, e_tv, e_unv = [], [], []
         for _ in range(n_runs):
-            est = estimate_mle(sample_trajectory(mdp, truth.policy, int(N), rng), X, U)
+            traj = sample_trajectory(mdp, truth.policy, int(N), rng)
+            if estimator == "mle":
+                est = estimate_mle(traj, X, U)
+            else:
+                est = estimate_bayes(traj, X, U, prior=prior)
             e2.append(float(np.sum((parameter_vector(est, params)[sl] - theta) ** 2)))
             err = getattr(estimation_error(est, truth, unvisited), component)
             e_tv.append(err.tv_sum)
@@ -323,7 +355,9 @@ def error_curve(
         tv_se.append(np.std(e_tv, ddof=1) / np.sqrt(n_runs))
         unv.append(np.mean(e_unv))
     tv = np.asarray(tv)
-    slope = float(np.polyfit(np.log(ns), np.log(tv), 1)[0]) if ns.size > 1 else float("nan")
+    slope = float("nan")
+    if ns.size > 1 and np.all(tv > 0):
+        slope = float(np.polyfit(np.log(ns), np.log(tv), 1)[0])
     return ErrorCurve(
         component=component,
         unvisited=unvisited,
@@ -331,10 +365,14 @@ def error_curve(
         n_runs=int(n_runs),
         sq_error_mean=np.asarray(sq),
         sq_error_se=np.asarray(sq_se),
-        sq_error_crb=np.trace(crb) / ns,
+        sq_error_crb=trace / ns,
         tv_sum_mean=tv,
         tv_sum_se=np.asarray(tv_se),
         tv_sum_crb=0.5 * np.sqrt(2.0 / (np.pi * ns)) * sigma_sum,
         mean_unvisited=np.asarray(unv),
         tv_slope=slope,
+        estimator=estimator,
+        prior=prior if estimator == "bayes" else None,
+        crb_available=not reason,
+        crb_reason=reason,
     )

@@ -124,3 +124,31 @@ def test_bad_arguments(small_mdp, small_policy):
         )
     with pytest.raises(ValueError, match="component"):
         adv.error_curve(small_mdp, small_policy, [10], n_runs=2, rng=rng, component="mu")
+
+
+def test_error_curve_for_a_plan_with_zeros_reports_no_crb(small_mdp):
+    # a deterministic plan (as the LP returns): the FIM matrix does not exist, the Monte
+    # Carlo still runs, rows (i, u) of unused actions are unvisited and counted
+    mu = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    c = adv.error_curve(
+        small_mdp,
+        mu,
+        [200, 800],
+        n_runs=5,
+        rng=np.random.default_rng(0),
+        component="P",
+        unvisited="exclude",
+        estimator="bayes",
+        prior=0.5,
+    )
+    assert not c.crb_available and "interior" in c.crb_reason
+    assert np.all(np.isnan(c.sq_error_crb)) and np.all(np.isnan(c.tv_sum_crb))
+    assert np.all(c.mean_unvisited == 3)  # the 3 unused (state, action) rows
+    d = c.to_dict()
+    json.dumps(d, allow_nan=False)
+    assert d["sq_error_crb"] == [None, None] and d["prior"] == 0.5
+    # the policy is learnt exactly from any sample of a deterministic plan
+    cp = adv.error_curve(
+        small_mdp, mu, [100], n_runs=3, rng=np.random.default_rng(1), component="policy"
+    )
+    assert cp.tv_sum_mean[0] == 0.0

@@ -107,3 +107,22 @@ def test_estimate_to_dict_is_json(small_mdp, small_policy):
         np.testing.assert_allclose(d["P"], est.P)
         assert d["n_transitions"] == 50
         assert d["method"] in ("mle", "bayes")
+
+
+@pytest.mark.slow
+def test_credible_intervals_cover_at_their_level_for_large_n(small_mdp, small_policy):
+    # Bernstein-von Mises: at N = 4000 (every row seen >= 500 times) the 90 % intervals of
+    # P cover the truth in about 90 % of runs. Per entry, coverage over R = 300 runs is
+    # Binomial(300, 0.9): s.d. 0.017; accept within 4.5 s.d. (Bonferroni over 18 entries
+    # at family level ~1e-4), leaving room for O(1/sqrt(N pi)) skewness.
+    R = 300
+    rng = np.random.default_rng(12)
+    hits = np.zeros_like(small_mdp.P)
+    for _ in range(R):
+        est = adv.estimate_bayes(
+            adv.sample_trajectory(small_mdp, small_policy, 4000, rng), 3, 2, prior=0.5, level=0.9
+        )
+        lo, hi = est.intervals["P"]
+        hits += (lo <= small_mdp.P) & (small_mdp.P <= hi)
+    cover = hits / R
+    assert np.all(np.abs(cover - 0.9) < 4.5 * np.sqrt(0.9 * 0.1 / R)), cover
