@@ -8,12 +8,14 @@ order, as in :mod:`control.fisher`).
 
 Sampling is vectorised. Given x_k the pair (u_k, x_{k+1}) is drawn jointly by inverse CDF
 from the row T[x_k] of the joint table T[i, u*X + j] = mu(u|i) P_ij(u), with one uniform per
-step. All rows' cumulative tables are stored in one sorted array (row i offset by i), so one
-``np.searchsorted`` draws from mixed rows. The sequential dependence is broken into B blocks
-of L steps: pass 1 runs every block from every possible start state at once (B x X walkers)
-to get each block's start->end map, the block starts are then chained (B scalar steps), and
-pass 2 replays each block from its true start (B walkers). The result is identical, draw for
-draw, to the sequential inverse-CDF sampler fed the same uniforms (tests check this).
+step (a guide table in front of the cumulative table draws from mixed rows in one pass). The
+sequential dependence is broken into B blocks of L ~ sqrt(n)/8 steps: pass 1 runs every
+block from every start state at once; walkers sharing uniforms coalesce, after which the
+block's path no longer depends on its start and is recorded directly. The block starts are
+then chained (B scalar steps) and pass 2 replays each block from its true start up to its
+coalescence time (blocks that never coalesce, e.g. periodic chains, are replayed in full).
+The result is identical, draw for draw, to the sequential inverse-CDF sampler fed the same
+uniforms (tests check this).
 """
 
 from __future__ import annotations
@@ -156,7 +158,8 @@ class _RowSampler:
         cum = np.cumsum(W, axis=1)
         last = K - 1 - np.argmax(W[:, ::-1] > 0, axis=1)  # last outcome with W > 0
         cum[np.arange(K)[None, :] >= last[:, None]] = 1.0
-        grid = np.arange(K) / K
+        # guide[r, b] <= the answer for every v >= b/K, even when v*K rounds up to b
+        grid = np.arange(K) / K * (1.0 - 1e-9)
         guide = np.array([np.searchsorted(c, grid, side="right") for c in cum])
         self.cum = cum.ravel()
         self.guide = guide.ravel()
