@@ -1,0 +1,280 @@
+r"""One decision epoch k of the slow timescale (DESIGN §2): the action's dwells, the
+detections, the tracker update, the measured SINR and the resources spent.
+
+What each mode (action u) does in its epoch
+-------------------------------------------
+An epoch lasts ``epoch_s`` and is cut into frames of the mode's ``revisit_s``
+(floor(epoch_s / revisit_s) frames, at least one). In each frame the scene is sampled, the
+frame's dwells run on it, the tracker steps once, and the scene flies on to the next frame.
+
+* **scan** modes raster over their ``n_beams`` beam positions (uniform in spatial frequency
+  across the scan sector), one CPI of M pulses per position, all range bins processed.
+  A target seen in several overlapping beams of a frame gives one detection (the strongest;
+  beam-to-beam centroiding).
+* **track** modes put a cluster of ``n_beams`` beams (half a beamwidth apart) on each
+  confirmed track, least recently updated first, processing the range gate
+  +-track_gate_m around its predicted range.
+
+Fine modes transmit on the whole array (N_tx = N), coarse modes on half of it (a spoiled
+beam twice as wide). The dwells of an epoch may use at most the epoch's timeline
+(``epoch_s``; each dwell costs ``dwell_s``): dwells that do not fit are dropped.
+
+Measured SINR (the state)
+-------------------------
+rho_k (dB) is the adaptive output SINR (DESIGN §3: sigma_t^2 |w^H v|^2 / (w^H R_u w), with
+the target's mean RCS at its current aspect) averaged in dB
+* scan modes: over the targets detected in the epoch (false alarms carry no target and are
+  left out);
+* track modes: over the revisited tracks, each contributing the highest adaptive SINR of
+  the targets its dwell illuminates, or ``sinr_floor_db`` when it illuminates none (a lost
+  or false track);
+and rho_k = ``sinr_floor_db`` when the epoch has no detection (scan) or no confirmed track
+(track). The state is rho_k binned on the scenario's grid (values outside are clipped to
+the first / last bin).
+
+Resource use and C_u (eq:Cost)
+------------------------------
+C_u,k = w_time T_k / epoch_s + w_energy E_k / E_max, with T_k the sum of the epoch's dwell
+times (radar time used), E_k = sum of M P_mode tau (energy radiated) and
+E_max = P_max tau f_r epoch_s the energy of transmitting at the largest mode power through
+the whole epoch. So C_u is in [0, 1] and measured, not typed in; c(i,u) uses its mean over
+the epochs with (x_k, u_k) = (i, u).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import tracking
+
+from .dwell import DwellPhysics, TargetGeometry, target_geometry
+from .scene import Scene
+
+
+@dataclass(frozen=True)
+class EpochConfig:
+    """Slow-timescale settings. Units in the field names."""
+
+    epoch_s: float = 1.0
+    sinr_floor_db: float = 0.0
+    weight_time: float = 0.5
+    weight_energy: float = 0.5
+    fidelity: str = "cheap"
+
+    def __post_init__(self) -> None:
+        if not self.epoch_s > 0:
+            raise ValueError(f"EpochConfig: epoch_s = {self.epoch_s!r} must be > 0")
+        if min(self.weight_time, self.weight_energy) < 0 or \
+                not math.isclose(self.weight_time + self.weight_energy, 1.0):
+            raise ValueError(f"EpochConfig: weight_time = {self.weight_time!r} and "
+                             f"weight_energy = {self.weight_energy!r} must be >= 0 and sum to 1")
+        if self.fidelity not in ("cheap", "full"):
+            raise ValueError(f"EpochConfig: fidelity = {self.fidelity!r} not 'cheap' or 'full'")
+
+
+@dataclass(frozen=True)
+class Detection:
+    """A detection as logged: true target id (-1 for a false alarm) and what was measured."""
+
+    dwell: int
+    target_id: int
+    range_m: float
+    azimuth_rad: float
+    range_rate_mps: float
+    sinr_db: float
+
+
+@dataclass(frozen=True)
+class DwellLog:
+    """One CPI: frame, look direction, pulses, the illuminated targets and SINRs (dB)."""
+
+    frame: int
+    look_rad: float
+    n_pulses: int
+    track_id: int
+    target_ids: tuple[int, ...]
+    snr_db: tuple[float, ...]
+    sinr_opt_db: tuple[float, ...]
+    sinr_db: tuple[float, ...]
+    detected: tuple[bool, ...]
+    n_false_alarms: int
+
+
+@dataclass(frozen=True)
+class EpochResult:
+    """What one epoch produced (see the module doc for the definitions)."""
+
+    t_s: float
+    action: int
+    sinr_db: float
+    time_used_s: float
+    energy_j: float
+    resource_cost: float
+    dwells: tuple[DwellLog, ...]
+    detections: tuple[Detection, ...]
+    tracks: tuple[tracking.Track, ...] = field(repr=False)
+    n_true_targets: int = 0
+
+
+def _db(x: float) -> float:
+    return 10.0 * math.log10(max(x, 1e-30))
+
+
+class EpochRunner:
+    """Runs one epoch of a given action on the scene, the physics and the tracker."""
+
+    def __init__(self, physics: DwellPhysics, config: EpochConfig,
+                 tracker: tracking.Tracker) -> None:
+        self.physics, self.config, self.tracker = physics, config, tracker
+        env = physics.env
+        h = physics.radar.scene.platform.altitude_m
+        far = math.hypot(max(abs(x) for x in env.surveillance_x_m), env.surveillance_y_m[1])
+        self._fa_range = (math.hypot(env.surveillance_y_m[0], h), math.hypot(far, h))
+        self._p_max = max(m.peak_power_w for m in physics.modes)
+
+    def _track_plan(self, mode: int, t_s: float, plat: np.ndarray):
+        """[(look, range window, track id)] of this frame's track dwells, oldest first."""
+        phys = self.physics
+        h = phys.radar.scene.platform.altitude_m
+        conf = [tr for tr in self.tracker.tracks if tr.status == "confirmed"]
+        conf.sort(key=lambda tr: (tr.last_update_s, tr.track_id))
+        plan = []
+        for tr in conf:
+            pos = tr.position_m + tr.velocity_mps * (t_s - tr.time_s)
+            rel = pos - plat[:2]
+            az = math.atan2(rel[0], rel[1])                # array azimuth
+            if abs(az) >= math.radians(89.0):
+                continue                                    # behind or end-fire
+            r = math.hypot(float(np.hypot(*rel)), h)
+            gate = phys.radar.track_gate_m
+            for look in phys.track_cluster(mode, az):
+                plan.append((look, (r - gate, r + gate), tr.track_id))
+        return plan
+
+    def run(self, scene: Scene, action: int, rng: np.random.Generator,
+            scene_rng: np.random.Generator) -> EpochResult:
+        """The epoch of ``action`` starting at the scene's current time; the scene is
+        advanced by ``epoch_s`` (frame by frame)."""
+        phys, cfg = self.physics, self.config
+        radar, m = phys.radar, phys.modes[action]
+        t0 = scene.t_s
+        n_frames = max(1, int(math.floor(cfg.epoch_s / m.revisit_s + 1e-9)))
+        frame_dt = cfg.epoch_s / n_frames
+        dwells: list[DwellLog] = []
+        dets: list[Detection] = []
+        track_sinrs: list[float] = []
+        n_dwells = 0
+        n_true = 0
+        for f in range(n_frames):
+            state = scene.state()
+            n_true = max(n_true, int(state.target_id.size))
+            t = state.t_s
+            geom = target_geometry(state, radar)
+            if m.kind == "scan":
+                plan = [(float(lk), None, -1) for lk in phys.beam_grid(action)]
+            else:
+                plan = self._track_plan(action, t, state.platform_pos_m)
+            fit = int(math.floor((cfg.epoch_s - n_dwells * m.dwell_s) / m.dwell_s + 1e-9))
+            plan = plan[:max(fit, 0)]
+            n_dwells += len(plan)
+            best: dict[int, tuple[float, Detection, tracking.Measurement]] = {}
+            meas: list[tracking.Measurement] = []
+            per_track: dict[int, float] = {}
+            for look, window, track_id in plan:
+                rets, n_fa = phys.dwell(state, geom, mode=action, look_rad=look,
+                                        range_window_m=window, fidelity=cfg.fidelity, rng=rng)
+                for r_ in rets:
+                    if r_.detected and (r_.target_id not in best
+                                        or r_.sinr > best[r_.target_id][0]):
+                        det, mz = self._measure(geom, r_.index, r_.target_id, r_.sinr, action,
+                                                look, len(dwells), t, state, rng)
+                        best[r_.target_id] = (r_.sinr, det, mz)
+                for _ in range(n_fa):
+                    det, mz = self._false_alarm(action, look, window, len(dwells), t, state, rng)
+                    dets.append(det)
+                    meas.append(mz)
+                if m.kind == "track":
+                    val = max((_db(r_.sinr) for r_ in rets), default=cfg.sinr_floor_db)
+                    per_track[track_id] = max(per_track.get(track_id, -np.inf), val)
+                dwells.append(DwellLog(
+                    frame=f, look_rad=look, n_pulses=m.n_pulses, track_id=track_id,
+                    target_ids=tuple(r_.target_id for r_ in rets),
+                    snr_db=tuple(_db(r_.snr) for r_ in rets),
+                    sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
+                    sinr_db=tuple(_db(r_.sinr) for r_ in rets),
+                    detected=tuple(r_.detected for r_ in rets), n_false_alarms=n_fa))
+            for tid in sorted(best):
+                dets.append(best[tid][1])
+                meas.append(best[tid][2])
+            track_sinrs.extend(per_track[k] for k in sorted(per_track))
+            visited = None if m.kind == "scan" else sorted(per_track)
+            tracks = self.tracker.step(meas, t, visited=visited)
+            scene.advance(frame_dt, scene_rng)
+        if m.kind == "scan":
+            vals = [d.sinr_db for d in dets if d.target_id >= 0]
+        else:
+            vals = track_sinrs
+        sinr_db = float(np.mean(vals)) if vals else cfg.sinr_floor_db
+        n_p = n_dwells * m.n_pulses
+        time_used = n_dwells * m.dwell_s
+        energy = n_p * m.peak_power_w * radar.pulse_width_s
+        e_max = self._p_max * radar.pulse_width_s * radar.prf_hz * cfg.epoch_s
+        cost_u = cfg.weight_time * time_used / cfg.epoch_s + cfg.weight_energy * energy / e_max
+        return EpochResult(t_s=t0, action=action, sinr_db=sinr_db, time_used_s=time_used,
+                           energy_j=energy, resource_cost=cost_u, dwells=tuple(dwells),
+                           detections=tuple(dets), tracks=tracks, n_true_targets=n_true)
+
+    def _sensor(self, state) -> tuple[tuple[float, float], tuple[float, float]]:
+        p, v = state.platform_pos_m, state.platform_vel_mps
+        return (float(p[0]), float(p[1])), (float(v[0]), float(v[1]))
+
+    def _measure(self, geom: TargetGeometry, k: int, target_id: int, sinr: float, mode: int,
+                 look: float, d_idx: int, t: float, state, rng: np.random.Generator):
+        radar = self.physics.radar
+        bw = self.physics.beamwidth_rad(mode, look)
+        cpi = self.physics.modes[mode].n_pulses / radar.prf_hz
+        s_r = tracking.range_sigma_m(bandwidth_hz=radar.bandwidth_hz, sinr_linear=sinr)
+        s_a = tracking.azimuth_sigma_rad(beamwidth_rad=bw, sinr_linear=sinr)
+        s_v = tracking.range_rate_sigma_mps(wavelength_m=radar.wavelength_m, cpi_s=cpi,
+                                            sinr_linear=sinr)
+        # the tracker is 2-D: the measured range is the ground range (the altitude is known
+        # to the radar from its elevation beam; DESIGN §4 tracks in the plane)
+        ground = math.sqrt(max(geom.range_m[k] ** 2
+                               - (state.target_pos_m[k, 2] - state.platform_pos_m[2]) ** 2, 1.0))
+        r_m = ground + s_r * rng.standard_normal()
+        az = float(geom.global_azimuth_rad[k]) + s_a * rng.standard_normal()
+        # ground-plane range-rate (targets and platform fly level): d|r_g|/dt = rdot R / r_g
+        rdot = float(geom.range_rate_mps[k] * geom.range_m[k] / ground) \
+            + s_v * rng.standard_normal()
+        pos, vel = self._sensor(state)
+        mz = tracking.measurement_from_detection(
+            range_m=max(r_m, 1.0), azimuth_rad=az, time_s=t, sinr_linear=sinr,
+            bandwidth_hz=radar.bandwidth_hz, beamwidth_rad=bw, wavelength_m=radar.wavelength_m,
+            cpi_s=cpi, range_rate_mps=rdot, sensor_position_m=pos, sensor_velocity_mps=vel)
+        return Detection(d_idx, target_id, r_m, az, rdot, _db(sinr)), mz
+
+    def _false_alarm(self, mode: int, look: float, window, d_idx: int, t: float, state,
+                     rng: np.random.Generator):
+        """A noise crossing: uniform range in the processed window, uniform angle in the
+        transmit main lobe, output SNR -ln(Pfa) + Exp(1) - 1 (exponential tail)."""
+        radar = self.physics.radar
+        lo, hi = window if window is not None else self._fa_range
+        r_m = rng.uniform(lo, hi)
+        d = radar.spacing_wavelengths
+        n_tx = self.physics.modes[mode].tx_elements
+        u = d * math.sin(look) + rng.uniform(-1.0, 1.0) / n_tx
+        az_arr = math.asin(max(-1.0, min(1.0, u / d)))
+        az = math.pi / 2 - az_arr                                     # array -> global frame
+        sinr = max(-math.log(radar.pfa) + rng.exponential() - 1.0, 1.0)
+        bw = self.physics.beamwidth_rad(mode, look)
+        cpi = self.physics.modes[mode].n_pulses / radar.prf_hz
+        rdot = rng.uniform(-0.25, 0.25) * radar.wavelength_m * radar.prf_hz
+        pos, vel = self._sensor(state)
+        mz = tracking.measurement_from_detection(
+            range_m=r_m, azimuth_rad=az, time_s=t, sinr_linear=sinr,
+            bandwidth_hz=radar.bandwidth_hz, beamwidth_rad=bw, wavelength_m=radar.wavelength_m,
+            cpi_s=cpi, range_rate_mps=rdot, sensor_position_m=pos, sensor_velocity_mps=vel)
+        return Detection(d_idx, -1, r_m, az, rdot, _db(sinr)), mz
