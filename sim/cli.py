@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "mask": "mask",
     "validate": "validate",
     "study": "study",
+    "run": "run",
 }
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
