@@ -131,6 +131,15 @@ class RunLog:
     def scenario_toml(self) -> str | None:
         return self.metadata.get(META_SCENARIO, {}).get("toml")
 
+    def scenario(self) -> Any:
+        """The run's :class:`sim.Scenario`, parsed from the ``scenario`` metadata (or None)."""
+        text = self.scenario_toml
+        if text is None:
+            return None
+        from sim.scenario_io import parse_toml_text, scenario_from_dict
+
+        return scenario_from_dict(parse_toml_text(text, "<log>"), source="<log>")
+
     def records(self, topic: str) -> list[dict[str, Any]]:
         """The decoded messages of ``topic`` (dicts, file order); [] for an unknown topic."""
         return [m.data for m in self._by_topic.get(topic, [])]

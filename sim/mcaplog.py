@@ -31,6 +31,7 @@ What the recorder guarantees:
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import threading
@@ -74,7 +75,7 @@ def encode_message(message: Mapping[str, Any]) -> bytes:
 def time_ns(time_s: float) -> int:
     """Simulation time in seconds -> integer ns (rounded); must be finite and >= 0."""
     t = float(time_s)
-    if not np.isfinite(t) or t < 0:
+    if not math.isfinite(t) or t < 0:
         raise ValueError(f"simulation time {time_s!r} s must be finite and >= 0")
     return int(round(t * 1e9))
 
@@ -157,6 +158,25 @@ class Recorder:
         self._old_sigterm: Any = None
         self.message_count = 0
         self.flush_count = 0
+
+    @classmethod
+    def from_scenario(cls, path: str | os.PathLike[str], scenario: Any, **kw: Any) -> Recorder:
+        """A recorder for one run of ``scenario`` (a :class:`sim.Scenario`).
+
+        Writes the resolved scenario as TOML and its seed into the metadata and takes
+        chunk size and compression from ``[run]``; ``kw`` overrides any other setting.
+        The engine flushes every ``run.log_flush_every_epochs`` epochs with :meth:`flush`.
+        """
+        from sim.scenario_io import scenario_to_toml
+
+        settings: dict[str, Any] = {
+            "scenario_toml": scenario_to_toml(scenario),
+            "seed": scenario.run.seed,
+            "chunk_size_bytes": scenario.run.log_chunk_size_bytes,
+            "compression": scenario.run.log_compression,
+        }
+        settings.update(kw)
+        return cls(path, **settings)
 
     # -- lifecycle ------------------------------------------------------------------
     def __enter__(self) -> Recorder:

@@ -307,7 +307,7 @@ class ModesSection:
     )
     coarse_scan: ModeSection = spec(
         doc="coarse scanning: fewer beams, short CPI",
-        default_factory=lambda: ModeSection(8, 16, 5e3, 3e-3, 0.1),
+        default_factory=lambda: ModeSection(8, 20, 5e3, 3e-3, 0.1),
     )
     fine_track: ModeSection = spec(
         doc="fine tracking: a beam cluster per track, long CPI",
@@ -592,6 +592,22 @@ class JammerSection:
                 )
             )
         return out
+
+    def direction_deg(self, platform_position_m: tuple[float, float, float]) -> tuple[float, float]:
+        """(azimuth, elevation) in degrees seen from the platform (frame of the module doc).
+
+        Azimuth from broadside (+y), positive towards +x: atan2(dx, dy); elevation
+        atan2(dz, horizontal distance), negative below the platform's horizon.
+        """
+        dx, dy, dz = (a - b for a, b in zip(self.position_m, platform_position_m, strict=True))
+        return math.degrees(math.atan2(dx, dy)), math.degrees(math.atan2(dz, math.hypot(dx, dy)))
+
+    def to_config(self, platform_position_m: tuple[float, float, float]) -> Any:
+        """``physical.JammerConfig`` as seen from ``platform_position_m`` (m)."""
+        from physical import JammerConfig
+
+        az, el = self.direction_deg(platform_position_m)
+        return JammerConfig(azimuth_deg=az, jnr_db=self.jnr_db, elevation_deg=el)
 
     def is_on(self, t_s: float) -> bool | None:
         """On at ``t_s`` for "always"/"intervals"; ``None`` for "telegraph" (random)."""

@@ -330,3 +330,15 @@ def test_not_an_mcap_file_is_a_clear_error(tmp_path):
     f.write_bytes(b"hello world, not mcap")
     with pytest.raises(ValueError, match=r"x.mcap: not an MCAP file"):
         load_log(f)
+
+
+def test_from_scenario_logs_the_resolved_scenario(tmp_path):
+    from sim import load_scenario
+
+    s = load_scenario(None, overrides=["radar.array.n_elements=16"], seed=77)
+    f = tmp_path / "run.mcap"
+    with Recorder.from_scenario(f, s, flush_interval_s=None) as rec:
+        rec.write("/control/epoch", example_messages(0)["/control/epoch"], time_s=0.0)
+    log = load_log(f)
+    assert log.seed == 77
+    assert log.scenario() == s

@@ -13,13 +13,14 @@ import control
 import physical
 from sim import Scenario, load_scenario, scenario_to_toml
 from sim.cli import InputError, main
-from sim.scenario_docs import DOC_PATH, scenarios_markdown
+from sim.scenario_docs import DEFAULT_PATH, DOC_PATH, default_toml, scenarios_markdown
 from sim.scenario_io import parse_override, scenario_from_args, scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_default_toml_is_the_default_scenario():
+    assert DEFAULT_PATH.read_text() == default_toml(), "run python -m sim.scenario_docs"
     assert load_scenario(ROOT / "scenarios" / "default.toml") == Scenario()
     assert load_scenario(None) == Scenario()
 
@@ -79,7 +80,7 @@ def test_overrides_and_seed_apply():
         None,
         overrides=[
             "radar.array.n_elements=16",
-            "radar.modes.coarse_scan.n_beams=20",
+            "radar.modes.coarse_scan.n_beams=24",
             "targets.1.rcs_class=helicopter",
             "control.masking.budget=0.5",
             "environment.jammers.0.jnr_db=50",
@@ -88,7 +89,7 @@ def test_overrides_and_seed_apply():
     )
     d = Scenario()
     assert s.radar.array.n_elements == 16
-    assert s.radar.modes.coarse_scan.n_beams == 20
+    assert s.radar.modes.coarse_scan.n_beams == 24
     assert s.targets[1].rcs_class == "helicopter" and s.targets[0] == d.targets[0]
     assert s.control.masking.budget == 0.5
     assert s.environment.jammers[0].jnr_db == 50.0
@@ -248,3 +249,15 @@ def test_docs_list_every_key_of_every_section():
     keys |= {f.name for f in dataclasses.fields(control.PaperModelConfig)}
     for k in keys:
         assert f"| `{k}` |" in text, k
+
+
+def test_jammer_direction_and_physical_config():
+    from sim.scenario_sections import JammerSection
+
+    j = JammerSection("j", (1000.0, 1000.0, 0.0), 30.0)
+    az, el = j.direction_deg((0.0, 0.0, 1000.0))
+    # 45 deg towards +x from broadside; 1000 m below over sqrt(2) km: atan(-1/sqrt 2)
+    assert az == pytest.approx(45.0, abs=1e-12)
+    assert el == pytest.approx(math.degrees(math.atan(-1 / math.sqrt(2))), abs=1e-12)
+    cfg = j.to_config((0.0, 0.0, 1000.0))
+    assert isinstance(cfg, physical.JammerConfig) and cfg.jnr_db == 30.0

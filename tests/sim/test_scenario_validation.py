@@ -59,12 +59,12 @@ CASES: list[tuple[str, str, str, str]] = [
         "radar.modes.fine_scan.dwell_s",
         "must be >= one CPI n_pulses / prf_hz = 0.005333 s",
     ),
-    # 16 beams x 3 ms = 48 ms.
+    # 20 beams x 3 ms = 60 ms.
     (
         "frame-longer-than-revisit",
         "[radar.modes.coarse_scan]\nrevisit_s = 0.01",
         "radar.modes.coarse_scan.revisit_s",
-        "must be >= n_beams * dwell_s = 0.048 s",
+        "must be >= n_beams * dwell_s = 0.06 s",
     ),
     # 120 deg / 4 beams = 30 deg spacing > 8.46 deg beamwidth -> 15 beams needed.
     (
