@@ -35,6 +35,7 @@ Point functions (registry :data:`POINT_FUNCTIONS`):
 from __future__ import annotations
 
 import copy
+import json
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
@@ -89,10 +90,12 @@ ANALYSIS_DEFAULTS: dict[str, Any] = {
 _ANALYSIS_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "prior_alpha": (lambda v: v > 0, "> 0"),
     "masking_budget": (lambda v: v >= 0, ">= 0"),
-    "masking_form": (lambda v: v in ("exact", "policy"), "'exact' or 'policy'"),
+    "masking_form": (lambda v: v in ("exact", "paper", "policy"), "'exact', 'paper' or 'policy'"),
     "adversary_epochs": (lambda v: v >= 1, ">= 1"),
     "posterior_draws": (lambda v: v >= 2, ">= 2"),
     "exploration_visits": (lambda v: v >= 1, ">= 1"),
+    "min_pair_visits": (lambda v: v >= 1, ">= 1"),
+    "warmup_epochs": (lambda v: v >= 0, ">= 0"),
 }
 
 
@@ -232,15 +235,22 @@ def analyse_empirical(
     q["adversary_tv_P"] = _f(err.P.tv_mean)
     q["adversary_tv_A"] = _f(err.A.tv_mean)
 
-    fit = control.fit_paper_model(counts, c_hat, sinr_db)
-    fs = fit.summary()
-    q["fit_tv_mean"] = fs["tv_mean"]
-    q["fit_tv_max"] = fs["tv_max"]
-    q["fit_deviance_per_df"] = _f(fit.transitions.deviance / max(fit.transitions.df, 1))
-    q["fit_p_value"] = fs["p_value"]
-    q["fit_chi_db"] = _f(fit.costs.chi_db)
-    q["fit_cost_r2"] = fs["cost_r2"]
-    q["fit_K_max"] = _f(np.nanmax(fit.transitions.K))
+    try:
+        fit = control.fit_paper_model(counts, c_hat, sinr_db)
+    except ValueError as exc:  # e.g. one reachable state: eq:TransProb is then unidentifiable
+        fit, fs = None, {"error": str(exc)}
+    if fit is not None:
+        fs = fit.summary()
+        q["fit_tv_mean"] = fs["tv_mean"]
+        q["fit_tv_max"] = fs["tv_max"]
+        q["fit_deviance_per_df"] = _f(fit.transitions.deviance / max(fit.transitions.df, 1))
+        q["fit_p_value"] = fs["p_value"]
+        q["fit_chi_db"] = _f(fit.costs.chi_db)
+        q["fit_cost_r2"] = fs["cost_r2"]
+        q["fit_K_max"] = _f(np.nanmax(fit.transitions.K))
+    else:
+        for k in ("tv_mean", "tv_max", "deviance_per_df", "p_value", "chi_db", "cost_r2", "K_max"):
+            q[f"fit_{k}"] = None
 
     D = int(settings["posterior_draws"])
     draws = rng_posterior.gamma(post[None, ...].repeat(D, axis=0))
@@ -339,7 +349,106 @@ PAPER_POINT = PointFunction(
     run=paper_point,
 )
 
-POINT_FUNCTIONS: dict[str, PointFunction] = {PAPER_POINT.name: PAPER_POINT}
+# ----------------------------------------------------------------------------- engine
+
+#: scenario control.fisher_form -> the analysis' masking form (forms that masking accepts
+#: without a floor; the structured P blocks need pi_min > 0 and are refused here)
+_SCENARIO_FORMS = {"exact": "exact", "paper": "paper", "structured_mu": "policy"}
+
+
+def _resolve_engine(scenario: dict) -> dict:
+    from .scenario_io import scenario_from_dict, to_plain
+
+    scn = scenario_from_dict(scenario, source="study point")
+    if scn.control.model != "empirical":
+        raise ValueError(
+            f"control.model = {scn.control.model!r}: the engine point needs 'empirical' "
+            "(use point = 'paper-model' for the paper's model)"
+        )
+    if scn.control.fisher_form not in _SCENARIO_FORMS:
+        raise ValueError(
+            f"control.fisher_form = {scn.control.fisher_form!r} cannot be masked without a "
+            f"floor pi_min; use one of {sorted(_SCENARIO_FORMS)}"
+        )
+    plain = to_plain(scn)
+    plain.get("run", {}).pop("seed", None)  # the study's per-point seed replaces run.seed
+    return json.loads(json.dumps(plain))  # tuples -> lists: the canonical, hashable form
+
+
+def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
+    """The engine point: the scenario's physics explores (sim.engine.Engine.explore, for
+    ``run.exploration_epochs`` epochs after ``warmup_epochs``), sim.empirical estimates the
+    empirical MDP (Dirichlet prior ``control.dirichlet_prior``, chi ``control.chi_db``,
+    rarely visited bins merged), then :func:`analyse_empirical` with the masking budget and
+    Fisher form of the scenario's ``[control]``. The bin SINR used by the parametric fit is
+    the bin centre of each reachable bin."""
+    from .empirical import StateGrid, estimate_empirical_mdp
+    from .engine import Engine
+    from .scenario_io import scenario_from_dict
+
+    settings = ENGINE_POINT.settings(analysis)
+    data = copy.deepcopy(scenario)
+    data.setdefault("run", {})["seed"] = int(seed) % (2**63)
+    scn = scenario_from_dict(data, source="study point")
+    eng = Engine(scn)
+    eng.warm_up(int(settings["warmup_epochs"]))
+    recs = eng.explore(scn.run.exploration_epochs, rule=scn.run.exploration)
+    bins_seq = np.array([recs[0].state_bin] + [r.next_bin for r in recs])
+    actions = np.array([r.action for r in recs] + [recs[-1].action])
+    c = scn.control
+    emp = estimate_empirical_mdp(
+        bins_seq,
+        actions,
+        np.array([r.sinr_db for r in recs]),
+        np.array([r.resource_cost for r in recs]),
+        n_bins=c.n_states,
+        action_labels=tuple(c.actions),
+        alpha=c.dirichlet_prior,
+        chi=c.chi_db,
+        min_pair_visits=int(settings["min_pair_visits"]),
+    )
+    grid = StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
+    settings = {
+        **settings,
+        "prior_alpha": c.dirichlet_prior,
+        "masking_budget": c.masking.budget,
+        "masking_form": _SCENARIO_FORMS[c.fisher_form],
+    }
+    rng_adv, rng_post = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)[1:]
+    )
+    out = analyse_empirical(
+        emp.counts,
+        emp.cost,
+        grid.centres_db[emp.bins],
+        settings,
+        rng_adversary=rng_adv,
+        rng_posterior=rng_post,
+    )
+    out["quantities"]["reachable_states"] = float(emp.n_states)
+    out["quantities"]["sinr_mean_db"] = _f(np.mean([r.sinr_db for r in recs]))
+    out["details"]["bins"] = emp.bins.tolist()
+    out["details"]["bin_visits"] = emp.bin_visits.tolist()
+    return out
+
+
+ENGINE_POINT = PointFunction(
+    name="engine",
+    quantities=(*COMMON_QUANTITIES, "reachable_states", "sinr_mean_db"),
+    defaults={
+        "adversary_epochs": ANALYSIS_DEFAULTS["adversary_epochs"],
+        "posterior_draws": ANALYSIS_DEFAULTS["posterior_draws"],
+        "min_pair_visits": 5,
+        "warmup_epochs": 4,
+    },
+    resolve=_resolve_engine,
+    run=engine_point,
+)
+
+POINT_FUNCTIONS: dict[str, PointFunction] = {
+    PAPER_POINT.name: PAPER_POINT,
+    ENGINE_POINT.name: ENGINE_POINT,
+}
 
 
 def run_task(point: str, scenario: dict, seed: int, analysis: dict) -> dict:

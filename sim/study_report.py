@@ -77,6 +77,7 @@ def aggregate(
         "study_seed": spec.seed,
         "seeds_per_point": spec.seeds_per_point,
         "sweep_mode": spec.sweep_mode,
+        "linked": [list(g) for g in spec.linked],
         "parameters": {k: list(v) for k, v in spec.parameters.items()},
         "overrides": spec.overrides,
         "analysis": POINT_FUNCTIONS[spec.point].settings(spec.analysis),
@@ -150,8 +151,12 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     params = summary["parameters"]
     quantities = summary["quantities"]
     written = []
+    together = {k: set(params) if summary["sweep_mode"] == "list" else {k} for k in params}
+    for g in summary.get("linked", []):
+        for k in g:
+            together[k] = set(g)
     for key, values in params.items():
-        others = [k for k in params if k != key]
+        others = [k for k in params if k not in together[key]]
         groups: dict[tuple, list[dict]] = {}
         for pt in summary["points"]:
             g = tuple(pt["params"][k] for k in others)

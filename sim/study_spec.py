@@ -76,6 +76,7 @@ class StudySpec:
     base : the base scenario's TOML tables (read with tomllib).
     point : point-function name; seed : study seed (>= 0); seeds_per_point : >= 1.
     sweep_mode : "grid" or "list"; parameters : key path -> tuple of values (file order).
+    linked : groups of keys ([[sweep.linked]] tables) that vary together as one grid axis.
     overrides : key path -> value, applied to every point.
     analysis : point-function settings; quantities : names reported in CSV and plots.
     quick : the [quick] table (applied by :func:`quick_spec`).
@@ -95,6 +96,7 @@ class StudySpec:
     analysis: dict[str, Any]
     quantities: tuple[str, ...]
     quick: dict[str, Any] = field(default_factory=dict)
+    linked: tuple[tuple[str, ...], ...] = ()
 
     @property
     def swept_keys(self) -> tuple[str, ...]:
@@ -183,13 +185,33 @@ def load_study(path: str | Path) -> StudySpec:
     sweep = raw.get("sweep", {})
     if not isinstance(sweep, dict):
         raise _err(path, "[sweep]", "must be a table")
-    extra = set(sweep) - {"mode", "parameters"}
+    extra = set(sweep) - {"mode", "parameters", "linked"}
     if extra:
-        raise _err(path, f"sweep.{sorted(extra)[0]}", "unknown key; expected 'mode', 'parameters'")
+        raise _err(
+            path,
+            f"sweep.{sorted(extra)[0]}",
+            "unknown key; expected 'mode', 'parameters', 'linked'",
+        )
     mode = sweep.get("mode", "grid")
     if mode not in SWEEP_MODES:
         raise _err(path, "sweep.mode", f"{mode!r} is not one of {SWEEP_MODES}")
     params = _parameters(path, "sweep.parameters", sweep.get("parameters", {}), mode)
+    linked_raw = sweep.get("linked", [])
+    if not isinstance(linked_raw, list) or not all(isinstance(t, dict) for t in linked_raw):
+        raise _err(path, "sweep.linked", "must be an array of tables [[sweep.linked]]")
+    linked = []
+    for n, table in enumerate(linked_raw):
+        group = _parameters(path, f"sweep.linked[{n}]", table, "list")
+        if not group:
+            raise _err(path, f"sweep.linked[{n}]", "is empty")
+        for k, v in group.items():
+            if k in params:
+                raise _err(path, f"sweep.linked[{n}].{k}", "is swept twice")
+            params[k] = v
+        linked.append(tuple(group))
+    if mode == "list" and len({len(v) for v in params.values()}) > 1:
+        lens = {k: len(v) for k, v in params.items()}
+        raise _err(path, "sweep", f"mode 'list' needs equal-length lists, got lengths {lens}")
     overrides = _key_values(path, "overrides", raw.get("overrides", {}))
     analysis = raw.get("analysis", {})
     if not isinstance(analysis, dict):
@@ -208,6 +230,7 @@ def load_study(path: str | Path) -> StudySpec:
         seed=seed,
         seeds_per_point=spp,
         sweep_mode=mode,
+        linked=tuple(linked),
         parameters=params,
         overrides=overrides,
         analysis=dict(analysis),
@@ -274,7 +297,7 @@ def _parameters(path: Path, where: str, table: Any, mode: str) -> dict[str, tupl
         out[k] = tuple(v)
     if mode == "list" and len({len(v) for v in out.values()}) > 1:
         lens = {k: len(v) for k, v in out.items()}
-        raise _err(path, where, f"mode 'list' needs equal-length lists, got lengths {lens}")
+        raise _err(path, where, f"keys that vary together need equal-length lists, got {lens}")
     return out
 
 
@@ -307,21 +330,47 @@ def quick_spec(spec: StudySpec) -> StudySpec:
     )
     spp = _positive_int(spec.path, "quick.seeds_per_point", q.get("seeds_per_point", 1))
     _check_analysis_sweep(spec, params, "quick.parameters")
+    for g in _axes(spec, params):
+        if len({len(params[k]) for k in g}) > 1:
+            raise _err(
+                spec.path,
+                "quick.parameters",
+                f"keys {list(g)} vary together and need "
+                f"equal-length lists, got {[len(params[k]) for k in g]}",
+            )
     return replace(
         spec, parameters=params, overrides=overrides, analysis=analysis, seeds_per_point=spp
     )
 
 
+def _axes(spec: StudySpec, params: Mapping[str, tuple]) -> list[tuple[str, ...]]:
+    """Groups of keys varied together: list mode one group; grid mode each linked group and
+    each other key on its own, in file order."""
+    if spec.sweep_mode == "list":
+        return [tuple(params)] if params else []
+    in_group = {k: g for g in spec.linked for k in g}
+    axes: list[tuple[str, ...]] = []
+    for k in params:
+        g = in_group.get(k, (k,))
+        if g not in axes:
+            axes.append(g)
+    return axes
+
+
 def point_parameters(spec: StudySpec) -> list[dict[str, Any]]:
-    """The sweep's points in a fixed order (grid: last key fastest; list: zip)."""
-    keys = list(spec.parameters)
-    if not keys:
+    """The sweep's points in a fixed order (grid: Cartesian product over the axes, the last
+    axis fastest; list and linked groups: zipped)."""
+    axes = _axes(spec, spec.parameters)
+    if not axes:
         return [{}]
-    if spec.sweep_mode == "grid":
-        combos = itertools.product(*(spec.parameters[k] for k in keys))
-    else:
-        combos = zip(*(spec.parameters[k] for k in keys), strict=True)
-    return [dict(zip(keys, c, strict=True)) for c in combos]
+    columns = [list(zip(*(spec.parameters[k] for k in g), strict=True)) for g in axes]
+    points = []
+    for combo in itertools.product(*columns):
+        pt: dict[str, Any] = {}
+        for g, values in zip(axes, combo, strict=True):
+            pt.update(zip(g, values, strict=True))
+        points.append({k: pt[k] for k in spec.parameters})
+    return points
 
 
 def set_key(table: dict, key: str, value: Any) -> None:

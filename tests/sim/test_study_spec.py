@@ -172,3 +172,25 @@ def test_set_key_tables_and_arrays():
         set_key(t, "targets.2.rcs_db", 1.0)
     with pytest.raises(KeyError, match="run is a value, not a table"):
         set_key(t, "run.seed", 1)
+
+
+def test_linked_keys_vary_together_on_one_grid_axis(tmp_path):
+    text = (
+        GOOD
+        + """
+[[sweep.linked]]
+"control.paper.sinr_min_db" = [0.0, 5.0]
+"control.paper.sinr_max_db" = [35.0, 40.0]
+"""
+    )
+    spec = load_study(_write(tmp_path, text))
+    pts = point_parameters(spec)
+    assert len(pts) == 3 * 2 * 2
+    assert all(
+        (p["control.paper.sinr_min_db"], p["control.paper.sinr_max_db"])
+        in {(0.0, 35.0), (5.0, 40.0)}
+        for p in pts
+    )
+    bad = text.replace("[35.0, 40.0]", "[35.0, 40.0, 45.0]")
+    with pytest.raises(StudyFileError, match=r"sweep.linked\[0\]: keys that vary together"):
+        load_study(_write(tmp_path, bad))
