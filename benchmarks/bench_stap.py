@@ -1,0 +1,114 @@
+"""STAP fast path against a plain per-bin loop (issue 6): N = M = 16, K = 512, 500 bins.
+
+Both paths run in this process on the same simulated CPI (Ward clutter, beta = 1, a
+jammer, targets, one in the training cells of others) with the four detectors (LR-ANMF at
+a fixed rank, ANMF, AMF, Kelly). Prints the median wall time of each path over
+``--repeats`` runs, their ratio, the largest difference of the statistics (absolute for the
+bounded ANMF/Kelly/LR-ANMF, relative to the map's largest value for the AMF), and the
+achieved GFLOP/s of each path against a large complex matrix multiply on this machine.
+
+    python benchmarks/bench_stap.py [--repeats 3] [--bins 500]
+"""
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import physical as ph  # noqa: E402
+
+
+def flops_plain(n: int, K: int, D: int, r: int) -> float:
+    """Real flops of one plain bin: S (8 K n^2), Cholesky (4/3 n^3), solves (8 n^2 (1+D)),
+    Hermitian eigh (about 4 x 9 n^3 for complex, counted as tridiagonal reduction + QR)."""
+    return 8 * K * n**2 + 4 / 3 * n**3 + 8 * n**2 * (1 + D) + 36 * n**3 / 1.0
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--bins", type=int, default=500)
+    p.add_argument("--profile", action="store_true", help="profile the fast path only")
+    args = p.parse_args()
+    N = M = 16
+    n, K, G = N * M, 512, 2
+    base = ph.Scene(array=ph.ArrayConfig(n_elements=N), waveform=ph.WaveformConfig(n_pulses=M))
+    scene = ph.Scene(
+        array=base.array,
+        waveform=base.waveform,
+        platform=ph.PlatformConfig(velocity_mps=50.0 / base.beta),  # beta = 1
+        clutter=ph.ClutterConfig(gamma_db=-10.0),
+        jammers=(ph.JammerConfig(azimuth_deg=-30.0, jnr_db=30.0),),
+    )
+    n_total = args.bins + K + 2 * G + 2
+    first = K // 2 + G + 1
+    bins = np.arange(first, first + args.bins)
+    targets = tuple(
+        ph.TargetConfig(range_bin=int(b), azimuth_deg=0.0, doppler=0.25, snr_db=-10.0)
+        for b in bins[(np.array([0.02, 0.4, 0.406, 0.8]) * bins.size).astype(int)]
+    )
+    rng = np.random.default_rng(6)
+    cpi = ph.simulate_cpi(scene, first_range_m=40e3, n_bins=n_total, rng=rng, targets=targets)
+    lam = np.linalg.eigvalsh(ph.interference_covariance(scene, float(cpi.ranges_m[bins[0]])))
+    # LR-ANMF rank from the measured eigen-spectrum of the first bin's R_hat (fixed after)
+    win = ph.training_window(n_total, int(bins[0]), K=K, guard_cells=G)
+    r = ph.estimate_rank(np.linalg.eigvalsh(ph.sample_covariance(cpi.data[win])), K=K)
+    brennan = ph.brennan_rank(N, M, scene.beta) + M * len(scene.jammers)
+    kw = dict(
+        n_elements=N, n_pulses=M, spatial_freq=0.0, training_cells=K, guard_cells=G, bins=bins,
+        detectors=("lr-anmf", "anmf", "amf", "kelly"), rank=r,
+    )  # fmt: skip
+    if args.profile:
+        import cProfile
+
+        cProfile.runctx("ph.process_cpi(cpi.data, fast=True, **kw)", globals(), locals(),
+                        sort="cumtime")  # fmt: skip
+        return 0
+    times: dict[bool, list[float]] = {False: [], True: []}
+    res = {}
+    for _ in range(args.repeats):
+        for fast in (True, False):
+            t0 = time.perf_counter()
+            res[fast] = ph.process_cpi(cpi.data, fast=fast, **kw)
+            times[fast].append(time.perf_counter() - t0)
+    # matmul reference: complex 1024^3, 8 real flops per complex MAC
+    A = (rng.standard_normal((1024, 1024)) + 1j * rng.standard_normal((1024, 1024))).astype(complex)
+    mm = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        A @ A
+        mm.append(time.perf_counter() - t0)
+    mm_gflops = 8 * 1024**3 / statistics.median(mm) / 1e9
+    t_plain, t_fast = statistics.median(times[False]), statistics.median(times[True])
+    D = res[True].dopplers.size
+    gf_plain = flops_plain(n, K, D, r) * args.bins / t_plain / 1e9
+    print(f"N = M = {N}, NM = {n}, K = {K}, guard = {G}, bins = {args.bins}, rank r = {r}, "
+          f"(Brennan + M per jammer: {brennan}), cond(R_u) = {lam[-1] / lam[0]:.2e}, "
+          f"OPENBLAS_NUM_THREADS = {os.environ['OPENBLAS_NUM_THREADS']}")  # fmt: skip
+    print(f"plain per-bin loop : median {t_plain:8.3f} s  ({args.repeats} runs)")
+    print(f"fast path          : median {t_fast:8.3f} s  (fallbacks {res[True].fallbacks}, "
+          f"S^-1 refactorisations {res[True].refactorisations})")  # fmt: skip
+    print(f"speed-up           : {t_plain / t_fast:8.1f} x")
+    for d, a in res[True].statistics.items():
+        b = res[False].statistics[d]
+        diff = np.max(np.abs(a - b)) / (np.max(np.abs(b)) if d == "amf" else 1.0)
+        kind = "relative to max" if d == "amf" else "absolute"
+        print(f"max |fast - plain| {d:8s}: {diff:.2e} ({kind})")
+    print(f"large matmul       : {mm_gflops:8.2f} GFLOP/s (complex 1024^3)")
+    print(f"plain loop achieves: {gf_plain:8.2f} GFLOP/s = {gf_plain / mm_gflops:.0%} of matmul")
+    dets = sorted({(x.range_bin, x.detector) for x in res[True].detections})
+    print(f"detections (bin, detector) at Pfa 1e-6: {dets}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
