@@ -69,6 +69,59 @@ class Estimate:
     prior: dict | None = None
     info: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        for name in (
+            "transition_counts",
+            "A",
+            "P",
+            "policy",
+            "occupation",
+            "A_row_counts",
+            "policy_row_counts",
+        ):
+            arr = np.array(getattr(self, name), dtype=float)  # own copy, then read-only
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        M = self.n_states * self.n_actions
+        shapes = {
+            "transition_counts": (M, M),
+            "A": (M, M),
+            "P": (self.n_actions, self.n_states, self.n_states),
+            "policy": (self.n_states, self.n_actions),
+            "occupation": (self.n_states, self.n_actions),
+            "A_row_counts": (M,),
+            "policy_row_counts": (self.n_states,),
+        }
+        for name, shape in shapes.items():
+            if getattr(self, name).shape != shape:
+                raise ValueError(
+                    f"Estimate.{name} must have shape {shape}, got {getattr(self, name).shape}"
+                )
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Estimate:
+        """Inverse of :meth:`to_dict` (e.g. for an estimate read back from an MCAP log)."""
+        intervals = d.get("intervals")
+        return cls(
+            method=d["method"],
+            n_states=int(d["n_states"]),
+            n_actions=int(d["n_actions"]),
+            n_transitions=int(d["n_transitions"]),
+            transition_counts=np.asarray(d["transition_counts"], dtype=float),
+            A=np.asarray(d["A"], dtype=float),
+            P=np.asarray(d["P"], dtype=float),
+            policy=np.asarray(d["policy"], dtype=float),
+            occupation=np.asarray(d["occupation"], dtype=float),
+            A_row_counts=np.asarray(d["A_row_counts"], dtype=float),
+            policy_row_counts=np.asarray(d["policy_row_counts"], dtype=float),
+            intervals=None
+            if intervals is None
+            else {k: np.asarray(v, dtype=float) for k, v in intervals.items()},
+            credible_level=d.get("credible_level"),
+            prior=d.get("prior"),
+            info=dict(d.get("info", {})),
+        )
+
     @property
     def P_row_counts(self) -> np.ndarray:
         """(U, X) visits of row (i, u) of P, i.e. A_row_counts reshaped and transposed."""

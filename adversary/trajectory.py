@@ -80,6 +80,11 @@ class Trajectory:
         """JSON-ready form {"states": [...], "actions": [...]}."""
         return {"states": self.states.tolist(), "actions": self.actions.tolist()}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> Trajectory:
+        """Inverse of :meth:`to_dict`."""
+        return cls(np.asarray(d["states"]), np.asarray(d["actions"]))
+
 
 def check_labels(traj: Trajectory, n_states: int | None, n_actions: int | None) -> None:
     """Raise ValueError when a state or action label is out of range."""

@@ -107,6 +107,14 @@ def test_estimate_to_dict_is_json(small_mdp, small_policy):
         np.testing.assert_allclose(d["P"], est.P)
         assert d["n_transitions"] == 50
         assert d["method"] in ("mle", "bayes")
+        back = adv.Estimate.from_dict(d)
+        for name in ("A", "P", "policy", "transition_counts", "A_row_counts"):
+            np.testing.assert_array_equal(getattr(back, name), getattr(est, name))
+        if est.intervals is not None:
+            np.testing.assert_array_equal(back.intervals["P"], est.intervals["P"])
+        assert not back.P.flags.writeable
+    t2 = adv.Trajectory.from_dict(json.loads(json.dumps(traj.to_dict())))
+    np.testing.assert_array_equal(t2.states, traj.states)
 
 
 @pytest.mark.slow
