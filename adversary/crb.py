@@ -52,6 +52,7 @@ def parameter_vector(model, params: str = "A") -> np.ndarray:
 
     model : anything with ``A`` (M, M), ``P`` (U, X, X) and ``policy`` (X, U), e.g. an
         :class:`Estimate` or a :class:`TrueModel`.
+    params : "A" (M(M-1) entries) or "structured" (X(U-1) + XU(X-1) entries).
     """
     if params == "A":
         return np.asarray(model.A)[:, :-1].ravel()
@@ -166,6 +167,7 @@ def crb_comparison(
         the FIM matrix exists only there).
     n_steps : N transitions per run; n_runs : R independent runs (each started in steady
         state); rng : source of every run; params : which parameterisations to compare.
+    level : level of the sampling intervals (e.g. 0.95).
     Returns {params: CRBComparison}.
     """
     _check_run_args(n_steps, n_runs, level)
@@ -311,7 +313,9 @@ def error_curve(
 ) -> ErrorCurve:
     """Monte Carlo estimation error at each N against the CRB prediction.
 
-    n_steps : sequence of sample sizes N (transitions); n_runs : runs per N.
+    mdp, policy : the radar's MDP and plan mu (X, U).
+    n_steps : sequence of sample sizes N (transitions); n_runs : runs per N; rng : source
+        of every run.
     component : "A" (free entries of A), "P" or "policy" (blocks of the structured theta).
     unvisited : convention of the TV sums (see :func:`estimation_error`).
     estimator : "mle" (the bound applies) or "bayes" (Dirichlet ``prior``; biased, shown

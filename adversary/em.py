@@ -120,6 +120,10 @@ def estimate_em(
 ) -> Estimate:
     """EM estimate of (mu, P) from a misread trajectory with a known :class:`Confusion`.
 
+    observed : the misread trajectory (e.g. from :func:`observe`); n_states, n_actions :
+    |X| and |U|; confusion : the known confusion matrices; max_iter : iteration cap;
+    tol : stop when no entry of (mu, P) changes by more than this.
+
     Returns an Estimate with method "em": ``transition_counts`` are the expected hidden
     counts xi, ``A`` = A(mu_hat, P_hat) (structured), ``info`` holds iterations,
     log-likelihood and whether it converged. Raises ValueError for a bad confusion shape.

@@ -140,6 +140,7 @@ def estimation_error(
 ) -> ErrorReport:
     """Total-variation errors of an :class:`Estimate` against the truth (module docstring).
 
+    estimate : from estimate_mle / estimate_bayes / estimate_em; truth : :class:`TrueModel`.
     unvisited : "uniform" (unvisited rows scored as 1/K) or "exclude" (left out, counted).
     """
     if unvisited not in UNVISITED:

@@ -153,7 +153,10 @@ class Estimate:
 
 
 def transition_counts(trajectory: Trajectory, n_states: int, n_actions: int) -> np.ndarray:
-    """(M, M) float N[m, n] of the augmented chain, counted with one np.bincount."""
+    """(M, M) float N[m, n] of the augmented chain, counted with one np.bincount.
+
+    trajectory : y_0..y_n; n_states, n_actions : |X| and |U| (labels must be in range).
+    """
     if not isinstance(trajectory, Trajectory):
         raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
     check_labels(trajectory, n_states, n_actions)
@@ -180,7 +183,10 @@ def marginal_counts(N: np.ndarray, n_states: int, n_actions: int) -> tuple[np.nd
 def estimate_from_counts(
     N: np.ndarray, n_states: int, n_actions: int, *, method: str = "mle", info: dict | None = None
 ) -> Estimate:
-    """The count MLE from transition counts N (M, M) (module docstring)."""
+    """The count MLE from transition counts N (M, M) (module docstring).
+
+    n_states, n_actions : |X| and |U| (M = X*U); method : label stored in the Estimate;
+    info : extra diagnostics stored with it."""
     N = np.asarray(N, dtype=float)
     M = n_states * n_actions
     if N.shape != (M, M):
@@ -255,6 +261,7 @@ def estimate_bayes(
 ) -> Estimate:
     """Dirichlet-posterior estimate: posterior means and equal-tailed credible intervals.
 
+    trajectory : y_0..y_n; n_states, n_actions : |X| and |U|.
     prior : one concentration for every row of A, P and mu, or a :class:`DirichletPrior`.
     level : credible level of the marginal intervals, 0 < level < 1.
     The posterior of each row is Dirichlet(counts + alpha); ``A``, ``P`` and ``policy`` are
