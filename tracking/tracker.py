@@ -41,11 +41,10 @@ from .filters import (
     PolarEKF,
     innovations,
     mahalanobis_sq,
-    unbiased_conversion,
     update_one,
     uses_rr_in_gate,
 )
-from .measurement import Measurement, check_covariance
+from .measurement import Measurement
 from .models import ConstantVelocity, MotionModel
 
 Status = Literal["tentative", "confirmed"]
@@ -73,30 +72,40 @@ class MeasurementInitiator:
             raise ValueError(f"speed_std_mps must be finite and > 0, got {self.speed_std_mps!r}")
 
     def initiate(self, meas: Measurement, motion: MotionModel) -> tuple[np.ndarray, np.ndarray]:
-        zc, Rc = unbiased_conversion(
-            np.array([meas.range_m]), np.array([meas.azimuth_rad]),
-            np.array([math.sqrt(meas.R[0, 0])]), np.array([math.sqrt(meas.R[1, 1])]),
-            np.array([meas.sensor_position_m]),
-        )
-        u = np.array([math.cos(meas.azimuth_rad), math.sin(meas.azimuth_rad)])
-        w = np.array([-u[1], u[0]])
+        """State (dx,) and covariance (dx, dx) of a track started on one measurement."""
+        X, P = self.initiate_batch(MeasurementArrays.from_measurements([meas]), motion)
+        return X[0], P[0]
+
+    def initiate_batch(
+        self, ma: MeasurementArrays, motion: MotionModel
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """States (k, dx) and covariances (k, dx, dx) for k stacked measurements."""
+        k = len(ma.time_s)
+        zc, Rc = ma.cartesian()
+        az = ma.z[:, 1]
+        u = np.stack([np.cos(az), np.sin(az)], -1)
+        w = np.stack([-u[:, 1], u[:, 0]], -1)
         s2 = self.speed_std_mps**2
-        if meas.has_range_rate:
-            vr = meas.range_rate_mps + float(u @ np.asarray(meas.sensor_velocity_mps))
-            vel = vr * u
-            Pv = meas.R[2, 2] * np.outer(u, u) + s2 * np.outer(w, w)
-        else:
-            vel = np.zeros(2)
-            Pv = s2 * np.eye(2)
-        x = motion.from_position_velocity(zc[0], vel)
-        P = np.zeros((motion.dim_x, motion.dim_x))
+        has = ma.has_rr
+        # radial ground velocity = rdot + u . v_sensor (measured), cross-range unknown
+        vr = np.where(has, ma.z[:, 2] + np.einsum("ki,ki->k", u, ma.sensor_vel), 0.0)
+        vel = vr[:, None] * u
+        uu, ww = u[:, :, None] * u[:, None, :], w[:, :, None] * w[:, None, :]
+        Pv = np.where(has[:, None, None], ma.R[:, 2, 2][:, None, None] * uu + s2 * ww,
+                      s2 * np.eye(2)[None])
+        dx = motion.dim_x
         pi, vi = list(motion.position_index), list(motion.velocity_index)
-        P[np.ix_(pi, pi)] = Rc[0]
-        P[np.ix_(vi, vi)] = Pv
-        if motion.dim_x == 6:  # nearly-constant acceleration: prior on acceleration
-            for k in (2, 5):
-                P[k, k] = motion.accel_std_mps2**2
-        return x, P
+        X = np.zeros((k, dx))
+        X[:, pi] = zc
+        X[:, vi] = vel
+        P = np.zeros((k, dx, dx))
+        P[:, pi[0], pi[0]], P[:, pi[0], pi[1]] = Rc[:, 0, 0], Rc[:, 0, 1]
+        P[:, pi[1], pi[0]], P[:, pi[1], pi[1]] = Rc[:, 1, 0], Rc[:, 1, 1]
+        P[:, vi[0], vi[0]], P[:, vi[0], vi[1]] = Pv[:, 0, 0], Pv[:, 0, 1]
+        P[:, vi[1], vi[0]], P[:, vi[1], vi[1]] = Pv[:, 1, 0], Pv[:, 1, 1]
+        if dx == 6:  # nearly-constant acceleration: prior on the acceleration
+            P[:, 2, 2] = P[:, 5, 5] = motion.accel_std_mps2**2
+        return X, P
 
 
 @dataclass(frozen=True)
@@ -365,16 +374,23 @@ class Tracker:
             blocked = set(pj_a[conf & (pd2_a < thr)].tolist())
         next_id = self._next_id
         n_classes = len(self.classifier.classes) if self.classifier is not None else 0
-        for j, m in enumerate(meas):
-            if j in assigned_meas or j in blocked:
-                continue
-            x, P = self.initiator.initiate(m, motion)
-            check_covariance(f"initial covariance from measurement {j}", P, strict=True)
+        start = [j for j in range(M) if j not in assigned_meas and j not in blocked]
+        if start:
+            sub = MeasurementArrays(*(getattr(ma, f)[start] for f in (
+                "z", "R", "has_rr", "sensor_pos", "sensor_vel", "time_s")))
+            X0, P0 = self.initiator.initiate_batch(sub, motion)
+            pd = np.linalg.eigvalsh(P0)[:, 0] > 0
+            if not pd.all():
+                bad = start[int(np.flatnonzero(~pd)[0])]
+                raise ValueError(f"initial covariance from measurement {bad} is not positive "
+                                 f"definite: {P0[int(np.flatnonzero(~pd)[0])]!r}")
+        status: Status = "confirmed" if mg.confirm_m == 1 else "tentative"
+        for q, j in enumerate(start):
+            m = meas[j]
             rcs_ll = np.zeros(n_classes)
             if self.classifier is not None and m.rcs_m2 is not None:
                 rcs_ll = self.classifier.rcs_log_likelihood(m.rcs_m2)
-            status: Status = "confirmed" if mg.confirm_m == 1 else "tentative"
-            new[next_id] = _Record(next_id, x, P, m.time_s, status, 1, 1, 0, rcs_ll)
+            new[next_id] = _Record(next_id, X0[q], P0[q], m.time_s, status, 1, 1, 0, rcs_ll)
             next_id += 1
 
         # ---- commit ------------------------------------------------------------------

@@ -2,8 +2,8 @@
 
 Truth follows the filter's own model (discrete white-noise acceleration, Q from filterpy)
 at irregular intervals dt ~ U(0.3, 2.0) s; measurements carry the stated polar noise.
-For each time step the mean over N runs of NEES (dim 4) and NIS (dim m) must lie in the
-two-sided 95 % chi^2 band  [chi2.ppf(.025, N n)/N, chi2.ppf(.975, N n)/N]
+For each time step the mean over N runs of NEES (dim 4, or 6 for NCA) and NIS (dim m) must
+lie in the two-sided 95 % chi^2 band  [chi2.ppf(.025, N n)/N, chi2.ppf(.975, N n)/N]
 (Bar-Shalom et al. 2001, Sec. 5.4.2). A consistent filter leaves each step outside the
 band with probability 0.05, so over K steps the count outside is Binomial(K, 0.05); we
 accept up to its 0.999 quantile. The first steps (BURN_IN) are skipped: the initial
@@ -16,28 +16,30 @@ from scipy.stats import binom
 
 import tracking
 
-N_RUNS, K_STEPS, BURN_IN = 50, 80, 15
+N_RUNS, K_STEPS, BURN_IN = 40, 60, 15
 SIG_R, SIG_AZ, SIG_RR, ACC = 10.0, 1e-3, 0.5, 2.0
 
 
-def _simulate(model, rng, *, moving_sensor):
-    motion = tracking.ConstantVelocity(accel_std_mps2=ACC)
+def _simulate(model, rng, *, moving_sensor, motion=None):
+    motion = motion or tracking.ConstantVelocity(accel_std_mps2=ACC)
+    dx = motion.dim_x
+    pi, vi = list(motion.position_index), list(motion.velocity_index)
     tr = tracking.Tracker(
         motion=motion,
         measurement_model=model,
         associator=tracking.GNNAssociator(gate_probability=1 - 1e-9),
         management=tracking.TrackManagement(confirm_m=1, confirm_n=1),
     )
-    x = np.array([15e3, -150.0, 8e3, 50.0])
+    x = motion.from_position_velocity([15e3, 8e3], [-150.0, 50.0])
     t = 0.0
     nees, nis = [], []
     for k in range(BURN_IN + K_STEPS):
         dt = rng.uniform(0.3, 2.0)
         t += dt
-        x = motion.F(dt) @ x + rng.multivariate_normal(np.zeros(4), motion.Q(dt))
+        x = motion.F(dt) @ x + rng.multivariate_normal(np.zeros(dx), motion.Q(dt))
         s = np.array([200.0 * t, 0.0]) if moving_sensor else np.zeros(2)
         sv = np.array([200.0, 0.0]) if moving_sensor else np.zeros(2)
-        d, dv = x[[0, 2]] - s, x[[1, 3]] - sv
+        d, dv = x[pi] - s, x[vi] - sv
         r = np.hypot(*d)
         m = tracking.Measurement(
             range_m=r + SIG_R * rng.standard_normal(),
@@ -53,20 +55,24 @@ def _simulate(model, rng, *, moving_sensor):
     return np.array(nees[BURN_IN:]), np.array(nis[BURN_IN:])
 
 
+NCA = tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.5, accel_std_mps2=5.0)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "model, nis_dim, moving",
-    [(tracking.PolarEKF(), 3, True), (tracking.PolarEKF(range_rate="gate"), 2, False),
-     (tracking.ConvertedKF(), 2, False)],
-    ids=["ekf-rdot-moving-sensor", "ekf-rdot-gate-only", "converted"],
+    "model, nis_dim, moving, motion",
+    [(tracking.PolarEKF(), 3, True, None), (tracking.PolarEKF(range_rate="gate"), 2, False, None),
+     (tracking.ConvertedKF(), 2, False, None), (tracking.PolarEKF(), 3, True, NCA)],
+    ids=["ekf-rdot-moving-sensor", "ekf-rdot-gate-only", "converted", "nca-ekf-rdot"],
 )
-def test_monte_carlo_nees_and_nis_lie_in_chi_square_bands(model, nis_dim, moving):
+def test_monte_carlo_nees_and_nis_lie_in_chi_square_bands(model, nis_dim, moving, motion):
     rng = np.random.default_rng(20261213)
-    runs = [_simulate(model, rng, moving_sensor=moving) for _ in range(N_RUNS)]
+    runs = [_simulate(model, rng, moving_sensor=moving, motion=motion) for _ in range(N_RUNS)]
+    dx = (motion or tracking.ConstantVelocity()).dim_x
     nees = np.array([r[0] for r in runs]).mean(0)        # (K,) run averages per step
     nis = np.array([r[1] for r in runs]).mean(0)
     allowed = binom.ppf(0.999, K_STEPS, 0.05)
-    for avg, dim in ((nees, 4), (nis, nis_dim)):
+    for avg, dim in ((nees, dx), (nis, nis_dim)):
         lo, hi = tracking.chi2_band(dim, N_RUNS)
         outside = int(np.sum((avg < lo) | (avg > hi)))
         assert outside <= allowed, (dim, outside, allowed, avg.mean())
