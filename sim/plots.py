@@ -65,7 +65,8 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     x = np.arange(mean.size)
     fig, ax = plt.subplots(figsize=(9, 3.5))
     ax.bar(x, mean, color="0.8", label="predicted mean")
-    ax.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="none", ecolor="k", lw=0.8,
+    yerr = [np.maximum(mean - lo, 0), np.maximum(hi - mean, 0)]
+    ax.errorbar(x, mean, yerr=yerr, fmt="none", ecolor="k", lw=0.8,
                 label=f"{100 * pred['level']:.0f} % predictive interval")
     ax.plot(x, real, "r.", label="realised")
     ax.set_xlabel("(state, action) index i*U + u")

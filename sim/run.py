@@ -381,8 +381,9 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
             recorder.open()
         summary = _pipeline(scenario, recorder, tm, progress, fidelity, n_draws, level,
                             min_pair_visits)
+        t_end = summary.pop("_t_end_s")
         if recorder is not None:
-            recorder.write("/run/summary", {"summary": summary}, time_s=summary["_t_end_s"])
+            recorder.write("/run/summary", {"summary": summary}, time_s=t_end)
     except BaseException as exc:
         if recorder is not None:
             status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
@@ -390,7 +391,6 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
         raise
     if recorder is not None:
         recorder.close("complete")
-    summary.pop("_t_end_s")
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
         if plots:

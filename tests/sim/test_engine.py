@@ -1,0 +1,197 @@
+"""Engine pieces against independent references: the Markov-order G test against scipy's
+log-likelihood contingency test, the empirical MDP against direct counting, the dwell
+physics against closed forms (noise-only SINR = NM * SNR, Reed-Mallett-Brennan loss)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import adversary
+import control
+from sim import load_scenario
+from sim.empirical import (
+    StateGrid,
+    c_rho,
+    estimate_empirical_mdp,
+    markov_order_test,
+    reachable_bins,
+)
+from sim.engine import Engine
+
+SMALL = "scenarios/test-small.toml"
+
+
+def _reference_G(s, a, X, U):
+    """Sum over (i,u) of scipy's G statistic of the (previous state x next state) table."""
+    G, dof = 0.0, 0
+    for i in range(X):
+        for u in range(U):
+            sel = (s[1:-1] == i) & (a[1:-1] == u)
+            tab = np.zeros((X, X))
+            np.add.at(tab, (s[:-2][sel], s[2:][sel]), 1)
+            tab = tab[tab.sum(1) > 0][:, tab.sum(0) > 0]
+            if min(tab.shape) < 2:
+                continue
+            g, _, d, _ = stats.chi2_contingency(tab, correction=False, lambda_="log-likelihood")
+            G += g
+            dof += d
+    return G, dof
+
+
+def test_markov_test_matches_contingency_reference_and_accepts_a_markov_chain():
+    rng = np.random.default_rng(3)
+    mdp = control.random_mdp(4, 2, rng, concentration=2.0)
+    traj = adversary.sample_trajectory(mdp, np.full((4, 2), 0.5), 4000, rng)
+    res = markov_order_test(traj.states, traj.actions, 4, 2)
+    G, dof = _reference_G(traj.states, traj.actions, 4, 2)
+    assert res.statistic == pytest.approx(G, rel=1e-9)
+    assert res.dof == dof
+    # a true first-order chain: p is uniform under H0; with this seed it is not below 1 %
+    assert res.p_value > 0.01
+
+
+def test_markov_test_rejects_a_second_order_chain():
+    rng = np.random.default_rng(4)
+    n = 3000
+    s = np.zeros(n, dtype=int)
+    s[:2] = 0, 1
+    for k in range(2, n):  # x_k repeats x_{k-2} with probability 0.8
+        s[k] = s[k - 2] if rng.random() < 0.8 else rng.integers(3)
+    res = markov_order_test(s, np.zeros(n, dtype=int), 3, 1)
+    assert res.p_value < 1e-6
+
+
+def test_state_grid_and_cost_closed_forms():
+    g = StateGrid(10, 0.0, 35.0)
+    np.testing.assert_allclose(g.centres_db, 1.75 + 3.5 * np.arange(10))
+    np.testing.assert_array_equal(g.bin([-5.0, 0.0, 3.49, 3.5, 34.9, 40.0]), [0, 0, 0, 1, 9, 9])
+    np.testing.assert_allclose(c_rho([0.0, 10.0], 10.0), [1.0, 1.0 - math.tanh(1.0)])
+    with pytest.raises(ValueError, match="chi"):
+        c_rho(1.0, 0.0)
+
+
+def test_reachable_bins_merge_rare_bins_into_the_nearest():
+    reach, bmap = reachable_bins(np.array([1, 100, 3, 2, 100, 0]), 2, 50)
+    np.testing.assert_array_equal(reach, [1, 4])
+    np.testing.assert_array_equal(bmap, [0, 0, 0, 1, 1, 1])  # bin 2 ties -> lower
+    with pytest.raises(ValueError, match="longer exploration"):
+        reachable_bins(np.array([1, 2]), 2, 50)
+
+
+def test_empirical_mdp_counts_posterior_and_costs_match_direct_computation():
+    rng = np.random.default_rng(5)
+    n, U, nb = 3000, 2, 4
+    bins = rng.integers(nb, size=n + 1)
+    acts = np.arange(n + 1) % U
+    sinr = rng.uniform(0, 30, n)
+    cu = rng.uniform(0.1, 1, n)
+    emp = estimate_empirical_mdp(
+        bins,
+        acts,
+        sinr,
+        cu,
+        n_bins=nb,
+        action_labels=("a", "b"),
+        alpha=0.5,
+        level=0.9,
+        chi=10.0,
+        min_pair_visits=50,
+    )
+    N = np.zeros((U, nb, nb))
+    for k in range(n):
+        N[acts[k], bins[k], bins[k + 1]] += 1
+    np.testing.assert_array_equal(emp.counts, N)
+    np.testing.assert_allclose(emp.P, (N + 0.5) / (N.sum(2, keepdims=True) + 2.0), rtol=1e-12)
+    assert np.all((emp.P_lower <= emp.P) & (emp.P <= emp.P_upper))
+    sel = (bins[:-1] == 2) & (acts[:-1] == 1)
+    ref = np.mean((1 - np.tanh(sinr[sel] / 10.0)) * cu[sel])
+    assert emp.cost[2, 1] == pytest.approx(ref, rel=1e-12)
+    assert emp.pair_counts[2, 1] == sel.sum()
+    draws = emp.draw_P(rng, 4000)  # Dirichlet draws: mean = posterior mean
+    se = np.sqrt(emp.P * (1 - emp.P) / (N.sum(2, keepdims=True) + 2.0) / 4000)
+    assert np.all(np.abs(draws.mean(0) - emp.P) < 5 * se + 1e-12)
+
+
+@pytest.fixture(scope="module")
+def engine():
+    return Engine(load_scenario(SMALL))
+
+
+def test_noise_only_optimal_sinr_is_nm_times_snr():
+    scn = load_scenario(
+        SMALL, overrides=["environment.clutter.enabled=false", "environment.jammers=[]"]
+    )
+    eng = Engine(scn)
+    st = eng.scene.state()
+    from sim.dwell import target_geometry
+
+    g = target_geometry(st, eng.radar)
+    found = 0
+    for look in eng.physics.beam_grid(0):
+        rets, _ = eng.physics.dwell(
+            st,
+            g,
+            mode=0,
+            look_rad=look,
+            range_window_m=None,
+            fidelity="cheap",
+            rng=np.random.default_rng(0),
+        )
+        for r in rets:  # v^H I^{-1} v = NM exactly
+            nm = eng.radar.n_elements * eng.modes[0].n_pulses
+            assert r.sinr_opt == pytest.approx(nm * r.snr, rel=1e-9)
+            found += 1
+    assert found > 0
+
+
+@pytest.mark.parametrize("fidelity", ["cheap", "full"])
+def test_adaptive_loss_follows_reed_mallett_brennan(engine, fidelity):
+    """Mean rho_SMI / rho_opt = (K - NM + 2) / (K + 1); the full-CPI mode computes it from
+    simulated training data, the cheap mode draws it: both must agree with the closed form
+    (std of the Beta loss / sqrt(n), 5 sigma)."""
+    from sim.dwell import target_geometry
+
+    st = engine.scene.state()
+    g = target_geometry(st, engine.radar)
+    mode = 1
+    look = float(engine.physics.snap_look(float(g.azimuth_rad[0])))
+    rng = np.random.default_rng(11)
+    losses = []
+    n = 300 if fidelity == "cheap" else 120
+    while len(losses) < n:
+        rets, _ = engine.physics.dwell(
+            st, g, mode=mode, look_rad=look, range_window_m=None, fidelity=fidelity, rng=rng
+        )
+        losses += [r.sinr / r.sinr_opt for r in rets if r.index == 0]
+    K = engine.radar.training_cells
+    nm = engine.radar.n_elements * engine.modes[mode].n_pulses
+    a, b = K - nm + 2, nm - 1
+    mean, sd = a / (a + b), math.sqrt(a * b / ((a + b) ** 2 * (a + b + 1)))
+    assert abs(np.mean(losses) - mean) < 5 * sd / math.sqrt(n)
+
+
+def test_scene_targets_fly_and_stay_in_the_region(engine):
+    from sim.scene import Scene
+
+    scn = engine.scenario
+    sc = Scene(scn, np.random.default_rng(1))
+    rng = np.random.default_rng(2)
+    env = scn.environment
+    for _ in range(300):
+        sc.advance(1.0, rng)
+        st = sc.state()
+        x_rel = st.target_pos_m[:, 0] - st.platform_pos_m[0]
+        assert np.all((x_rel >= env.surveillance_x_m[0]) & (x_rel <= env.surveillance_x_m[1]))
+        assert np.all(
+            (st.target_pos_m[:, 1] >= env.surveillance_y_m[0])
+            & (st.target_pos_m[:, 1] <= env.surveillance_y_m[1])
+        )
+    assert st.platform_pos_m[0] == pytest.approx(300 * scn.platform.velocity_mps)
+    assert st.target_id.max() >= len(scn.targets)  # some targets were reborn
+
+
+def test_engine_rejects_bad_actions(engine):
+    with pytest.raises(ValueError, match="action"):
+        engine.step(7, "exploration")

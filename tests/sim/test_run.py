@@ -1,0 +1,86 @@
+"""`mfrsim run` end to end on a small scenario: same seed -> identical summary and log
+payloads; every message validates against the schema stored in the file; the results API;
+the empirical MDP's counts agree with the logged epochs."""
+
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+
+from sim import load_log, load_scenario
+from sim.cli import main
+from sim.run import engine_registry, load_run, run_scenario
+
+OVERRIDES = ["run.exploration_epochs=120", "run.closed_loop_epochs=60"]
+
+
+def _run(out, seed=0):
+    scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES, seed=seed)
+    return run_scenario(scn, out, validate=True, plots=False, min_pair_visits=3, n_draws=20)
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    a, b = tmp_path_factory.mktemp("a"), tmp_path_factory.mktemp("b")
+    _run(a)
+    _run(b)
+    return a, b
+
+
+def _payloads(path):
+    log = load_log(path / "run.mcap")
+    return [(m.topic, m.log_time_ns, json.dumps(m.data, sort_keys=True)) for m in log.messages]
+
+
+@pytest.mark.slow
+def test_same_seed_gives_identical_summary_and_messages(two_runs):
+    a, b = two_runs
+    assert (a / "summary.json").read_bytes() == (b / "summary.json").read_bytes()
+    assert _payloads(a) == _payloads(b)
+
+
+@pytest.mark.slow
+def test_every_message_validates_against_the_schema_in_the_file(two_runs):
+    a, _ = two_runs
+    log = load_log(a / "run.mcap")
+    reg = engine_registry()
+    topics = {m.topic for m in log.messages}
+    assert {"/physical/dwells", "/physical/detections", "/tracking/tracks", "/control/epoch",
+            "/control/mdp", "/control/plan", "/adversary/estimate", "/run/summary"} <= topics
+    for m in log.messages:
+        jsonschema.Draft202012Validator(reg[m.topic].schema).validate(m.data)
+
+
+@pytest.mark.slow
+def test_logged_epochs_rebuild_the_empirical_counts(two_runs):
+    a, _ = two_runs
+    res = load_run(a)
+    s = res.summary
+    epochs = [m.data for m in res.log.messages if m.topic == "/control/epoch"
+              and m.data["phase"] == "exploration"]
+    bmap = np.array(s["empirical_mdp"]["bin_map"])
+    N = np.zeros_like(res.counts)
+    for e in epochs:
+        N[e["action"], bmap[e["state"]], bmap[e["next_state"]]] += 1
+    np.testing.assert_array_equal(N, res.counts)
+    assert res.P.shape == res.counts.shape
+    np.testing.assert_allclose(res.policy("masked").sum(axis=1), 1.0, atol=1e-9)
+    logged = [m.data["summary"] for m in res.log.messages if m.topic == "/run/summary"]
+    assert logged == [s]
+
+
+def test_cli_run_writes_outputs_and_rejects_bad_input(tmp_path, capsys):
+    rc = main(["run", "scenarios/test-small.toml", "--out", str(tmp_path), "--no-progress",
+               "--min-pair-visits", "2", "--set", "run.exploration_epochs=40",
+               "--set", "run.closed_loop_epochs=20", "--no-log"])
+    assert rc == 0
+    assert (tmp_path / "summary.json").is_file()
+    assert {p.name for p in tmp_path.glob("*.png")} == {
+        "sinr.png", "transitions.png", "plans.png", "occupation.png"}
+    assert main(["run", "scenarios/test-small.toml", "--set", "run.epoch_s=-1"]) == 2
+
+
+def test_load_run_rejects_a_directory_without_summary(tmp_path):
+    with pytest.raises(FileNotFoundError, match="summary.json"):
+        load_run(tmp_path)
