@@ -99,12 +99,13 @@ def test_interrupted_study_resumes_without_recomputing(study_file, reference, tm
         if len(seen) == 2:
             raise KeyboardInterrupt
 
+    # interrupt the process pool (as Ctrl-C would) after two finished points
     with pytest.raises(KeyboardInterrupt):
         run_tasks(
             tasks,
             point=spec.point,
             out_dir=out,
-            workers=2,
+            workers=1,
             batch_size=1,
             progress=False,
             on_record=interrupt_after_two,
@@ -113,14 +114,23 @@ def test_interrupted_study_resumes_without_recomputing(study_file, reference, tm
     assert set(done) == {f"{k}.json" for k in seen}  # exactly the finished points are stored
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")}
 
-    res = run_study(study_file, out, workers=2, plots=False)
-    assert res.outcome.reused == 2 and res.outcome.computed == 4
-    for p in (out / "points").glob("*.json"):  # finished points were not rewritten
-        if p.name in stamps:
-            assert p.stat().st_mtime_ns == stamps[p.name]
-    _same(reference, out)
-    # a third run computes nothing
-    assert run_study(study_file, out, workers=1, plots=False).outcome.computed == 0
+    from dask.distributed import Client, LocalCluster
+
+    # resume on the other backend (in-process Dask: no process start-up in the test)
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        res = run_study(study_file, out, dask=client, plots=False)
+        assert res.outcome.reused == 2 and res.outcome.computed == 4
+        for p in (out / "points").glob("*.json"):  # finished points were not rewritten
+            if p.name in stamps:
+                assert p.stat().st_mtime_ns == stamps[p.name]
+        _same(reference, out)
+        # a third run computes nothing
+        assert run_study(study_file, out, dask=client, plots=False).outcome.computed == 0
 
 
 def test_summary_content_and_statistics(reference):
@@ -171,3 +181,53 @@ def test_cli_quick_run_plots_and_bad_file(study_file, tmp_path, capsys):
     assert main(["study", str(bad), "--out", str(tmp_path / "b")]) == 2
     assert "study.point: 'x' is not one of" in capsys.readouterr().err
     shutil.rmtree(out)
+
+
+SMALL = Path(__file__).resolve().parents[2] / "scenarios" / "test-small.toml"
+
+
+@pytest.mark.slow
+def test_engine_point_runs_the_physics_pipeline(tmp_path):
+    from sim.study_points import run_task
+
+    text = f"""
+[study]
+scenario = "{SMALL}"
+point = "engine"
+seed = 3
+quantities = ["logdet_exact", "reachable_states", "sinr_mean_db"]
+[overrides]
+"run.exploration_epochs" = 24
+"control.n_states" = 4
+# a small array and few pulses (NM = 16) keep the physics cheap in a unit test
+"radar.array.n_elements" = 4
+"radar.modes.fine_scan.n_pulses" = 4
+"radar.modes.coarse_scan.n_pulses" = 4
+"radar.modes.fine_track.n_pulses" = 4
+"radar.modes.coarse_track.n_pulses" = 4
+"radar.processing.training_cells" = 64
+"environment.clutter.n_patches" = 30
+[analysis]
+adversary_epochs = 100
+posterior_draws = 3
+min_pair_visits = 2
+warmup_epochs = 1
+"""
+    f = tmp_path / "engine.toml"
+    f.write_text(text)
+    (task,) = build_tasks(load_study(f))
+    assert "seed" not in task.scenario["run"]  # the study's seed replaces run.seed
+    out = run_task("engine", task.scenario, task.seed, task.analysis)
+    q = out["quantities"]
+    visits = np.asarray(out["details"]["bin_visits"])
+    assert visits.sum() == 24 and q["reachable_states"] == len(out["details"]["bins"])
+    assert 1 <= q["reachable_states"] <= 4
+    assert q["masked_cost_ratio"] <= 1.2 + 1e-6  # test-small.toml: control.masking.budget 0.2
+    # a scenario that the engine point cannot mask names the key
+    bad = text.replace(
+        '"control.n_states" = 4',
+        '"control.fisher_form" = "structured_p"\n"control.masking.pi_min" = 0.001',
+    )
+    f.write_text(bad)
+    with pytest.raises(Exception, match="control.fisher_form = 'structured_p' cannot be masked"):
+        build_tasks(load_study(f))
