@@ -86,8 +86,10 @@ def _beta_average(a: float, b: float, c: float, L: int) -> float:
                         - L * math.log1p(c * u))  # fmt: skip
 
     mode = min(max((a - 1) / (a + b - 2), 1e-6), 1 - 1e-6) if a + b > 2 else 0.5
-    val = quad(f, 0.0, mode, limit=200, epsabs=0.0, epsrel=1e-12)[0]
-    return val + quad(f, mode, 1.0, limit=200, epsabs=0.0, epsrel=1e-12)[0]
+    sd = math.sqrt(a * b / ((a + b) ** 2 * (a + b + 1)))
+    lo, hi = max(0.0, mode - 60 * sd), min(1.0, mode + 60 * sd)  # Beta mass beyond: < 1e-25
+    val = quad(f, lo, mode, limit=200, epsabs=0.0, epsrel=1e-11)[0]
+    return val + quad(f, mode, hi, limit=200, epsabs=0.0, epsrel=1e-11)[0]
 
 
 def detection_threshold(
@@ -131,7 +133,7 @@ def detection_threshold(
 class CalibratedThreshold:
     """A threshold from :func:`calibrate_threshold`.
 
-    threshold : eta; ci_low, ci_high : its bootstrap 90 % interval; pfa : the target;
+    threshold : eta; ci_low, ci_high : its bootstrap interval (``ci_level``); pfa : target;
     pfa_ci : the Pfa range implied by the interval under the fitted tail (lower, upper);
     n_samples, n_exceedances : Monte Carlo sizes; shape, scale : the GPD fit xi, sigma
     of y = -log(1 - t) (bounded statistics) or y = t above the tail's start.
@@ -148,9 +150,14 @@ class CalibratedThreshold:
     scale: float
 
 
-def _tail_quantile(y: np.ndarray, u: float, p_u: float, pfa: float) -> tuple[float, float, float]:
+def _tail_quantile(
+    y: np.ndarray, u: float, p_u: float, pfa: float, model: str
+) -> tuple[float, float, float]:
     exc = y[y > u] - u
-    xi, _, sigma = genpareto.fit(exc, floc=0.0)
+    if model == "exponential":
+        xi, sigma = 0.0, float(np.mean(exc))  # MLE of the exponential scale
+    else:
+        xi, _, sigma = genpareto.fit(exc, floc=0.0)
     if abs(xi) < 1e-9:
         q = u + sigma * math.log(p_u / pfa)
     else:
@@ -167,6 +174,8 @@ def calibrate_threshold(
     tail_fraction: float = 0.01,
     bounded: bool = True,
     n_bootstrap: int = 100,
+    tail_model: str = "gpd",
+    ci_level: float = 0.95,
 ) -> CalibratedThreshold:
     """Threshold for a small Pfa (down to ~1e-6) from H0 samples and a fitted tail.
 
@@ -175,12 +184,21 @@ def calibrate_threshold(
     y = -log(1 - t) (for Kelly and the LR-ANMF y is exactly exponential); take u, the
     (1 - tail_fraction) empirical quantile, fit a generalised Pareto law to the excesses
     y - u by maximum likelihood, and solve p_u (1 + xi (y - u)/sigma)^(-1/xi) = pfa.
-    The error is stated as a 90 % bootstrap interval (resampling the H0 draws), and as
-    the Pfa range that interval implies under the fitted tail. With the defaults, the
-    tail starts at 1e-2 and holds 2000 points; extrapolating four decades to 1e-6 the
-    Pfa is typically within a factor 1.5 (see tests/physical/test_threshold.py).
+    The error is stated as a ``ci_level`` bootstrap interval (resampling the H0 draws), and as
+    the Pfa range that interval implies under the fitted tail. ``tail_model="exponential"``
+    fixes xi = 0 (exact for Kelly and the known-subspace LR-ANMF, whose y is exponential;
+    asymptotically right for ANMF), which removes the shape's uncertainty. With the
+    defaults the tail starts at 1e-2 and holds 2000 points; extrapolated four decades to
+    1e-6 the achieved Pfa is within a factor ~1.3 (exponential) or ~2-3 (GPD) of the target
+    (tests/physical/test_detect.py checks both against closed forms).
     """
     pfa = check_pfa(pfa)
+    if tail_model not in ("gpd", "exponential"):
+        raise ValueError(
+            f"calibrate_threshold: tail_model must be 'gpd' or 'exponential', got {tail_model!r}"
+        )
+    if not 0 < ci_level < 1:
+        raise ValueError(f"calibrate_threshold: ci_level must lie in (0, 1), got {ci_level!r}")
     if not 0 < tail_fraction < 1 or pfa >= tail_fraction:
         raise ValueError(
             f"calibrate_threshold: need 0 < pfa < tail_fraction < 1, got pfa={pfa}, "
@@ -192,13 +210,13 @@ def calibrate_threshold(
     y = -np.log1p(-np.clip(t, 0, 1 - 1e-16)) if bounded else t
     u = float(np.quantile(y, 1 - tail_fraction))
     p_u = float(np.mean(y > u))
-    q, xi, sigma = _tail_quantile(y, u, p_u, pfa)
+    q, xi, sigma = _tail_quantile(y, u, p_u, pfa, tail_model)
     boots = []
     for _ in range(n_bootstrap):
         yb = y[rng.integers(0, y.size, y.size)]
         ub = float(np.quantile(yb, 1 - tail_fraction))
-        boots.append(_tail_quantile(yb, ub, float(np.mean(yb > ub)), pfa)[0])
-    lo, hi = np.quantile(boots, [0.05, 0.95])
+        boots.append(_tail_quantile(yb, ub, float(np.mean(yb > ub)), pfa, tail_model)[0])
+    lo, hi = np.quantile(boots, [(1 - ci_level) / 2, (1 + ci_level) / 2])
 
     def surv(yq: float) -> float:
         z = max(1 + xi * (yq - u) / sigma, 0.0)
