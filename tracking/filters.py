@@ -150,14 +150,17 @@ class MeasurementArrays:
     @staticmethod
     def from_measurements(meas: list[Measurement]) -> MeasurementArrays:
         M = len(meas)
-        z = np.zeros((M, 3))
-        R = np.tile(np.eye(3), (M, 1, 1))
-        has = np.zeros(M, dtype=bool)
+        has = np.array([m.range_rate_mps is not None for m in meas], dtype=bool).reshape(M)
+        z = np.array([(m.range_m, m.azimuth_rad, m.range_rate_mps or 0.0) for m in meas],
+                     dtype=float).reshape(M, 3)
+        sig = np.array([(m.sigma_range_m, m.sigma_azimuth_rad, m.sigma_range_rate_mps or 1.0)
+                        for m in meas], dtype=float).reshape(M, 3)
+        R = np.zeros((M, 3, 3))
+        R[:, [0, 1, 2], [0, 1, 2]] = sig**2          # rdot entry 1 where absent
         for k, m in enumerate(meas):
-            d = 3 if m.has_range_rate else 2
-            z[k, :d] = m.z
-            R[k, :d, :d] = m.R
-            has[k] = m.has_range_rate
+            if m.covariance is not None:
+                d = 3 if has[k] else 2
+                R[k, :d, :d] = m.covariance
         sp = np.array([m.sensor_position_m for m in meas], dtype=float).reshape(M, 2)
         sv = np.array([m.sensor_velocity_mps for m in meas], dtype=float).reshape(M, 2)
         t = np.array([m.time_s for m in meas], dtype=float)
@@ -287,3 +290,43 @@ def update_one(model: MeasurementModel, x, P, F, Q, meas: Measurement, pidx, vid
     kf.predict(F=F, Q=Q)
     kf.update(zc[0], R=Rc[0], H=H)
     return kf.x, kf.P, kf.y, kf.S
+
+
+def update_batch(
+    model: MeasurementModel, xp: np.ndarray, Pp: np.ndarray, ma: MeasurementArrays,
+    j: np.ndarray, pidx, vidx,
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Update predicted tracks xp (k, dx), Pp (k, dx, dx) with measurements ma[j] (k,).
+
+    The same filterpy update as :func:`update_one` (one reused filter object per
+    measurement size), with h(x) and its Jacobian evaluated for all k pairs at once.
+    Returns [(x, P, y, S)] per pair.
+    """
+    k, dim_x = xp.shape
+    sp, sv = ma.sensor_pos[j], ma.sensor_vel[j]
+    out = []
+    if isinstance(model, PolarEKF):
+        hx = polar_h(xp, sp, sv, pidx, vidx)
+        Hs = polar_jacobian(xp, sp, sv, pidx, vidx)
+        use_rr = ma.has_rr[j] & (model.range_rate == "update")
+        filters = {m: ExtendedKalmanFilter(dim_x=dim_x, dim_z=m) for m in (2, 3)}
+        for q in range(k):
+            m = 3 if use_rr[q] else 2
+            ekf = filters[m]
+            ekf.x, ekf.P = xp[q].copy(), Pp[q].copy()
+            H, h = Hs[q, :m], hx[q, :m]
+            ekf.update(ma.z[j[q], :m], lambda _x, H=H: H, lambda _x, h=h: h,
+                       R=ma.R[j[q], :m, :m], residual=_ekf_residual)
+            out.append((ekf.x, ekf.P, ekf.y, ekf.S))
+        return out
+    zc, Rc = unbiased_conversion(
+        ma.z[j, 0], ma.z[j, 1], np.sqrt(ma.R[j, 0, 0]), np.sqrt(ma.R[j, 1, 1]), sp
+    )
+    H = np.zeros((2, dim_x))
+    H[0, pidx[0]] = H[1, pidx[1]] = 1.0
+    kf = KalmanFilter(dim_x=dim_x, dim_z=2)
+    for q in range(k):
+        kf.x, kf.P = xp[q].copy(), Pp[q].copy()
+        kf.update(zc[q], R=Rc[q], H=H)
+        out.append((kf.x, kf.P, kf.y, kf.S))
+    return out

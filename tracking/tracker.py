@@ -41,7 +41,7 @@ from .filters import (
     PolarEKF,
     innovations,
     mahalanobis_sq,
-    update_one,
+    update_batch,
     uses_rr_in_gate,
 )
 from .measurement import Measurement
@@ -320,12 +320,15 @@ class Tracker:
         assigned = dict(pairs)
         if pairs:
             dts = np.array([meas[j].time_s - recs[i].last_update_s for i, j in pairs])
-            FQ = dict(zip(assigned, zip(motion.F_batch(dts), motion.Q_batch(dts), strict=True),
-                          strict=True))
-            upd = {
-                i: update_one(model, recs[i].x, recs[i].P, *FQ[i], meas[j], pidx, vidx)
-                for i, j in pairs
-            }
+            ia = np.array([i for i, _ in pairs])
+            ja = np.array([j for _, j in pairs])
+            F, Q = motion.F_batch(dts), motion.Q_batch(dts)
+            X0 = np.array([recs[i].x for i in ia])
+            P0 = np.array([recs[i].P for i in ia])
+            xp = np.einsum("nij,nj->ni", F, X0)                     # x = F x
+            Pp = F @ P0 @ np.swapaxes(F, 1, 2) + Q                   # P = F P F' + Q
+            res = update_batch(model, xp, Pp, ma, ja, pidx, vidx)
+            upd = dict(zip(ia.tolist(), res, strict=True))
             Ps = np.array([u[1] for u in upd.values()])
             if not np.all(np.isfinite(Ps)) or np.linalg.eigvalsh(Ps)[:, 0].min() < -1e-9 * (
                 np.abs(Ps).max()

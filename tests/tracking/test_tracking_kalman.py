@@ -167,3 +167,31 @@ def test_batched_models_equal_direct_filterpy_calls(motion, dim):
         np.testing.assert_array_equal(Fb[k], motion.F(dt))
     with pytest.raises(ValueError, match="dt must be"):
         motion.Q_batch(np.array([1.0, 0.0]))
+
+
+@pytest.mark.parametrize(
+    "model", [tracking.PolarEKF(), tracking.PolarEKF(range_rate="gate"), tracking.ConvertedKF()]
+)
+def test_tracker_batch_update_equals_single_track_filterpy_path(model):
+    from tracking.filters import update_batch
+
+    rng = np.random.default_rng(9)
+    motion = tracking.ConstantVelocity(accel_std_mps2=2.0)
+    k = 6
+    xs = rng.normal(size=(k, 4)) * [8e3, 100, 8e3, 100] + [20e3, 0, 0, 0]
+    Ps = np.array([np.diag(rng.uniform(50, 500, 4)) for _ in range(k)])
+    dts = rng.uniform(0.2, 3.0, k)
+    meas = [_meas(float(np.hypot(x[0], x[2])) + 30, float(np.arctan2(x[2], x[0])) + 1e-3, 0.0,
+                  rr=None if q % 2 else 12.0, sensor=(100.0, -50.0), svel=(30.0, 5.0))
+            for q, x in enumerate(xs)]
+    F, Q = motion.F_batch(dts), motion.Q_batch(dts)
+    xp = np.einsum("nij,nj->ni", F, xs)
+    Pp = F @ Ps @ np.swapaxes(F, 1, 2) + Q
+    ma = MeasurementArrays.from_measurements(meas)
+    got = update_batch(model, xp, Pp, ma, np.arange(k), (0, 2), (1, 3))
+    for q in range(k):
+        ref = update_one(model, xs[q], Ps[q], F[q], Q[q], meas[q], (0, 2), (1, 3))
+        np.testing.assert_allclose(got[q][0], ref[0], rtol=1e-12)
+        assert_cov_close(got[q][1], ref[1])
+        np.testing.assert_allclose(got[q][2], ref[2], rtol=1e-9, atol=1e-9)
+        assert_cov_close(got[q][3], ref[3])
