@@ -16,6 +16,7 @@ and tuples of them (TOML arrays of tables).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -113,7 +114,8 @@ class Issue:
 
     def __str__(self) -> str:
         shown = "(missing)" if self.value is MISSING else _short(self.value)
-        return f"{self.source}: {self.path or '(top level)'} = {shown}: {self.rule}"
+        where = f"{self.source}: " if self.source else ""
+        return f"{where}{self.path or '(top level)'} = {shown}: {self.rule}"
 
 
 def _short(v: Any) -> str:
@@ -130,7 +132,9 @@ class ConfigError(ValueError):
 
 
 # -- type handling -------------------------------------------------------------------------
+@functools.cache
 def hints(cls: type) -> dict[str, Any]:
+    """Resolved field annotations of ``cls`` (cached: classes do not change)."""
     return typing.get_type_hints(cls)
 
 
@@ -300,6 +304,9 @@ def check(obj: Any) -> None:
         if fs is None:
             continue
         value = getattr(obj, f.name)
+        if isinstance(value, list):  # programmatic lists become the declared tuples
+            value = _tupleize(value)
+            object.__setattr__(obj, f.name, value)
         found.extend(_check_value(f.name, value, th[f.name], fs))
     if not found:
         rules = getattr(obj, "_consistency", None)
@@ -309,11 +316,44 @@ def check(obj: Any) -> None:
         raise ConfigError(found)
 
 
+def _tupleize(value: Any) -> Any:
+    return tuple(_tupleize(v) for v in value) if isinstance(value, list | tuple) else value
+
+
+def _type_ok(tp: Any, value: Any) -> bool:
+    """Does an already-built value have type ``tp`` (programmatic construction)?"""
+    base, opt = _split_optional(tp)
+    if value is None:
+        return opt
+    if is_spec_class(base):
+        return isinstance(value, base)
+    if typing.get_origin(base) is tuple:
+        if not isinstance(value, tuple):
+            return False
+        args = typing.get_args(base)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_type_ok(args[0], v) for v in value)
+        return len(value) == len(args) and all(
+            _type_ok(a, v) for a, v in zip(args, value, strict=True)
+        )
+    if base is bool:
+        return isinstance(value, bool)
+    if base is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if base is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if base is str:
+        return isinstance(value, str)
+    return True  # e.g. ``object``: checked by the owner's own rules
+
+
 def _check_value(name: str, value: Any, tp: Any, fs: FieldSpec) -> list[Issue]:
     out: list[Issue] = []
     base, opt = _split_optional(tp)
     if value is None:
         return [] if opt else [Issue("", name, value, f"must be {type_name(tp)}")]
+    if not _type_ok(tp, value):
+        return [Issue("", name, value, f"must be {type_name(tp)}")]
     items: Iterable[tuple[str, Any]]
     if typing.get_origin(base) is tuple:
         if not isinstance(value, tuple):

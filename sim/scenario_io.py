@@ -257,7 +257,9 @@ def _emit(table: dict[str, Any], prefix: str, lines: list[str], docs: dict[str, 
     for k, v in table.items():
         name = f"{prefix}.{k}" if prefix else k
         if _is_table(v):
-            lines += ["", f"[{name}]"]
+            has_scalars = any(not _is_table(x) and not _is_table_array(x) for x in v.values())
+            if has_scalars or not v:  # a table holding only sub-tables needs no header
+                lines += ["", f"[{name}]"]
             _emit(v, name, lines, docs)
         elif _is_table_array(v):
             for item in v:

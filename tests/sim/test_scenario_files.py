@@ -129,6 +129,8 @@ def test_later_override_wins_and_seed_is_last():
             'environment.jammers.0.schedule="intervals"',
             "environment.jammers.0.on_intervals_s=[[0.0, 10.5], [20, 30]]",
         ],
+        ['description="quote \\" backslash \\\\ tab\\t newline\\n unicode \u00e9\u03c7 \U0001f4e1"',
+         "name=x=y"],
         [
             "environment.clutter.enabled=false",
             "radar.processing.rank=fixed",

@@ -433,3 +433,16 @@ def test_programmatic_construction_validates_too():
 
     with pytest.raises(ValueError, match=r"n_pulses = 1: must be >= 2 and <= 256 \(pulses\)"):
         ModeSection(1, 4, 1e3, 1e-3, 1.0)
+
+
+def test_programmatic_types_are_checked_and_lists_become_tuples():
+    from sim.scenario_sections import ArraySection, JammerSection, RadarSection
+
+    with pytest.raises(ValueError, match=r"^array = 'x': must be table$"):
+        RadarSection(array="x")
+    with pytest.raises(ValueError, match=r"^n_elements = True: must be int$"):
+        ArraySection(n_elements=True)
+    a = ArraySection(gain_errors_db=[0.5] * 12)
+    assert a.gain_errors_db == (0.5,) * 12
+    j = JammerSection("j", [0.0, 2e4, 1.0], 3.0, "intervals", [[0.0, 1.0], [2.0, 3.0]])
+    assert j.on_intervals_s == ((0.0, 1.0), (2.0, 3.0)) and hash(j)
