@@ -1,0 +1,155 @@
+"""CPI simulation and processing: data statistics, fast path = plain loop, reports, errors."""
+
+import math
+
+import numpy as np
+import pytest
+
+import physical as ph
+
+
+def scene(n_el=4, m=6, **clutter):
+    base = ph.Scene(array=ph.ArrayConfig(n_elements=n_el), waveform=ph.WaveformConfig(n_pulses=m))
+    return ph.Scene(
+        array=base.array,
+        waveform=base.waveform,
+        platform=ph.PlatformConfig(velocity_mps=50.0 / base.beta, crab_deg=3.0),
+        clutter=ph.ClutterConfig(gamma_db=-15.0, **clutter),
+        jammers=(ph.JammerConfig(azimuth_deg=-50.0, jnr_db=20.0),),
+    )
+
+
+def test_simulated_bin_has_the_interference_covariance():
+    """Whitened sample covariance of T independent draws of one bin ~ I: every entry within
+    5/sqrt(T) (an entry's standard deviation is 1/sqrt(T))."""
+    s = scene(4, 4, icm="gaussian", icm_velocity_std_mps=0.3)
+    R = ph.interference_covariance(s, 25e3, look_azimuth_deg=10.0)
+    L = np.linalg.cholesky(R)
+    rng = np.random.default_rng(5)
+    T = 3000
+    X = np.concatenate([
+        ph.simulate_cpi(s, first_range_m=25e3, n_bins=1, rng=rng, look_azimuth_deg=10.0).data
+        for _ in range(T)
+    ])  # fmt: skip
+    W = np.linalg.solve(L, X.T)  # whitened snapshots (NM, T)
+    C = W @ W.conj().T / T
+    assert np.max(np.abs(C - np.eye(16))) < 5 / math.sqrt(T)
+
+
+def test_compound_gaussian_texture_has_gamma_moments_and_scales_the_clutter():
+    nu = 0.8
+    s = scene(4, 4, texture_shape=nu)
+    cpi = ph.simulate_cpi(s, first_range_m=25e3, n_bins=4000, rng=np.random.default_rng(8))
+    tau = cpi.texture
+    # Gamma(nu, 1/nu): mean 1, variance 1/nu; CLT bounds with 5 standard errors
+    assert abs(tau.mean() - 1) < 5 * math.sqrt(1 / nu / tau.size)
+    assert abs(tau.var() * nu - 1) < 0.25
+    # clutter power follows the texture: the hottest decile is far above the coldest
+    p = np.sum(np.abs(cpi.data) ** 2, axis=1)
+    hot, cold = tau > np.quantile(tau, 0.9), tau < np.quantile(tau, 0.1)
+    assert p[hot].mean() > 10 * p[cold].mean()
+
+
+def test_targets_are_injected_with_their_signal_vector():
+    s = scene()
+    t = ph.TargetConfig(range_bin=3, azimuth_deg=12.0, doppler=0.2, snr_db=30.0)
+    a = ph.simulate_cpi(s, first_range_m=25e3, n_bins=6, rng=np.random.default_rng(1))
+    b = ph.simulate_cpi(s, first_range_m=25e3, n_bins=6, rng=np.random.default_rng(1), targets=(t,))
+    diff = b.data - a.data
+    assert np.allclose(diff[[0, 1, 2, 4, 5]], 0)
+    el = -math.asin(s.platform.altitude_m / b.ranges_m[3])
+    th = 0.5 * math.cos(el) * math.sin(math.radians(12.0))
+    v = ph.steering_vector(th, 0.2, n_elements=4, n_pulses=6)
+    # Swerling 0: the injected signal is sqrt(SNR) e^{j phi} v
+    c = np.vdot(v, diff[3]) / np.vdot(v, v)
+    np.testing.assert_allclose(abs(c), 10**1.5, rtol=1e-12)
+    np.testing.assert_allclose(diff[3], c * v, atol=1e-9)
+
+
+def test_training_window_excludes_guard_cells_and_keeps_k_cells():
+    for b in (0, 3, 50, 97, 99):
+        w = ph.training_window(100, b, K=20, guard_cells=2)
+        assert w.size == 20 and np.unique(w).size == 20
+        assert np.all(np.abs(w - b) > 2) and w.min() >= 0 and w.max() < 100
+    w = ph.training_window(100, 50, K=20, guard_cells=2)
+    assert list(w) == list(range(38, 48)) + list(range(53, 63))
+    with pytest.raises(ValueError, match="fewer than K"):
+        ph.training_window(20, 10, K=20, guard_cells=2)
+
+
+@pytest.mark.parametrize("rank", ["auto", 12])
+def test_fast_path_gives_the_plain_loop_statistics(rank):
+    s = scene(4, 6)
+    rng = np.random.default_rng(2)
+    targets = (
+        ph.TargetConfig(range_bin=70, azimuth_deg=0.0, doppler=0.25, snr_db=0.0),
+        ph.TargetConfig(range_bin=73, azimuth_deg=0.0, doppler=0.25, snr_db=0.0),
+    )
+    cpi = ph.simulate_cpi(s, first_range_m=25e3, n_bins=160, rng=rng, targets=targets)
+    kw = dict(
+        n_elements=4, n_pulses=6, spatial_freq=0.0, training_cells=48, bins=np.arange(30, 130),
+        detectors=("lr-anmf", "anmf", "amf", "kelly"), rank=rank, refresh=16,
+    )  # fmt: skip
+    fast = ph.process_cpi(cpi.data, fast=True, **kw)
+    plain = ph.process_cpi(cpi.data, fast=False, **kw)
+    np.testing.assert_array_equal(fast.ranks, plain.ranks)
+    for d in kw["detectors"]:
+        scale = np.max(plain.statistics[d]) if d == "amf" else 1.0
+        assert np.max(np.abs(fast.statistics[d] - plain.statistics[d])) < 1e-9 * scale, d
+    assert {(x.range_bin, x.detector) for x in fast.detections} == {
+        (x.range_bin, x.detector) for x in plain.detections
+    }
+
+
+def test_process_cpi_reports_a_strong_target_with_its_sinr():
+    s = scene(4, 6)
+    rng = np.random.default_rng(4)
+    t = ph.TargetConfig(range_bin=80, azimuth_deg=0.0, doppler=0.25, snr_db=5.0)
+    cpi = ph.simulate_cpi(s, first_range_m=25e3, n_bins=160, rng=rng, targets=(t,))
+    res = ph.process_cpi(
+        cpi.data, n_elements=4, n_pulses=6, spatial_freq=0.0, training_cells=96,
+        bins=np.arange(60, 100), detectors=("anmf", "lr-anmf"), pfa=1e-6,
+        dopplers=np.arange(8) / 8 - 0.5,
+    )  # fmt: skip
+    hits = [d for d in res.detections if d.range_bin == 80 and abs(d.doppler - 0.25) < 1e-12]
+    assert {d.detector for d in hits} == {"anmf", "lr-anmf"}
+    # the estimate |w^H x|^2 / (w^H R_hat w) - 1 against the clairvoyant optimal SINR:
+    R = ph.interference_covariance(s, float(cpi.ranges_m[80]))
+    opt = float(ph.optimal_sinr(R, cpi.target_signals[0]))
+    for d in hits:
+        assert 0.3 * opt < d.sinr_estimate < 1.5 * opt, (d, opt)
+
+
+def test_a_target_in_the_training_cells_lowers_the_smi_statistic():
+    s = scene(4, 6)
+    cut = ph.TargetConfig(range_bin=80, azimuth_deg=0.0, doppler=0.25, snr_db=-5.0)
+    others = tuple(
+        ph.TargetConfig(range_bin=b, azimuth_deg=0.0, doppler=0.25, snr_db=10.0)
+        for b in (70, 75, 86, 90)
+    )
+    kw = dict(n_elements=4, n_pulses=6, spatial_freq=0.0, training_cells=48, bins=np.array([80]),
+              detectors=("anmf",), dopplers=np.array([0.25]))  # fmt: skip
+    clean = ph.simulate_cpi(s, first_range_m=25e3, n_bins=160, rng=np.random.default_rng(9),
+                            targets=(cut,))  # fmt: skip
+    dirty = ph.simulate_cpi(s, first_range_m=25e3, n_bins=160, rng=np.random.default_rng(9),
+                            targets=(cut, *others))  # fmt: skip
+    a = ph.process_cpi(clean.data, **kw).statistics["anmf"][0, 0]
+    b = ph.process_cpi(dirty.data, **kw).statistics["anmf"][0, 0]
+    assert b < 0.5 * a  # self-nulling: the weights cancel the target's steering direction
+
+
+def test_process_cpi_bad_input_gets_clear_errors():
+    x = np.zeros((100, 24), complex)
+    kw = dict(n_elements=4, n_pulses=6, spatial_freq=0.0)
+    with pytest.raises(ValueError, match=r"data must be \(B, NM = 24\)"):
+        ph.process_cpi(np.zeros((100, 20)), training_cells=48, **kw)
+    with pytest.raises(ValueError, match="K = 16 training cells < NM = 24 without loading"):
+        ph.process_cpi(x, training_cells=16, detectors=("anmf",), **kw)
+    with pytest.raises(ValueError, match="no closed-form threshold"):
+        ph.process_cpi(x, training_cells=16, detectors=("anmf",), loading=1.0, **kw)
+    with pytest.raises(ValueError, match="rank must lie"):
+        ph.process_cpi(x, training_cells=48, rank=30, **kw)
+    with pytest.raises(ValueError, match="unknown detector"):
+        ph.process_cpi(x, training_cells=48, detectors=("glrt",), **kw)
+    with pytest.raises(ValueError, match="exactly one of snr_db and rcs_m2"):
+        ph.TargetConfig(range_bin=1, azimuth_deg=0.0, doppler=0.1)
