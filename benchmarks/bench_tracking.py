@@ -16,8 +16,10 @@ GNN associators) over a ``DistanceHypothesiser(Mahalanobis, missed_distance=sqrt
 ``ExtendedKalmanPredictor/Updater``, ``MultiMeasurementInitiator(min_points=2)`` and
 ``UpdateTimeStepsDeleter(3)``. Differences that remain: Stone Soup's ConstantVelocity has
 continuous-white-noise Q (ours discrete, filterpy), and its k-d tree pre-gates in
-(bearing, range) space with a fixed radius. Timed: the wall time of each step after the
-first two (initiation), median over steps; steps/s = 1 / median.
+(bearing, range) space with a fixed radius. Timed: the CPU time of the process
+(``time.process_time``; both trackers are single-threaded, and CPU time is robust to the
+other work on a shared 2-core machine) of each step after the first two (initiation),
+median over steps; steps/s = 1 / median.
 Stone Soup is a benchmark-time peer only (``pip install stonesoup``), never a dependency.
 """
 
@@ -78,9 +80,9 @@ def run_ours(scans, *, range_rate: str):
         for row in z]) for t, z in scans]          # built untimed, like the peer's Detections
     times, n_conf = [], []
     for t, meas in frames:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         out = tr.step(meas, t)
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
         n_conf.append(sum(x.status == "confirmed" for x in out))
     return times, n_conf
 
@@ -130,9 +132,9 @@ def run_stonesoup(scans):
     it = iter(tracker)
     times = []
     for _ in frames:
-        s = time.perf_counter()
+        s = time.process_time()
         _, tracks = next(it)
-        times.append(time.perf_counter() - s)
+        times.append(time.process_time() - s)
     return times, len(tracks)
 
 
@@ -170,7 +172,7 @@ def main() -> int:
             conf = f"{c_ours[-1]} / - after scan {n_ours}"
         print(f"{n:8d} {dets:16.0f} {ours:15.2f} {ours_rr:12.2f} {peer_s} {ratio}   {conf}",
               flush=True)
-    print("steps/s = 1 / median wall time of a step over scans 3..; ratio = ours (no rdot) "
+    print("steps/s = 1 / median CPU time of a step over scans 3..; ratio = ours (no rdot) "
           "/ Stone Soup")
     return 0
 
