@@ -106,11 +106,21 @@ def main() -> int:
     n = args.messages
     msgs = make_messages(n)
     encoded = [(tp, encode_message(m), int(round(t * 1e9))) for tp, m, t in msgs]
-    rows: dict[str, list[float]] = {"raw": [], "ours": [], "ours_validate": [], "load": []}
+    rows: dict[str, list[float]] = {
+        "raw": [],
+        "encode": [],
+        "ours": [],
+        "ours_validate": [],
+        "load": [],
+    }
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "bench.mcap"
         for _ in range(args.repeats):
             rows["raw"].append(raw_mcap(p, encoded))
+            t0 = time.perf_counter()
+            for _, msg, _ in msgs:
+                encode_message(msg)
+            rows["encode"].append(time.perf_counter() - t0)
             rows["ours"].append(recorder(p, msgs, validate=False))
             size = p.stat().st_size
             t0 = time.perf_counter()
@@ -131,6 +141,10 @@ def main() -> int:
     print(
         f"  sim.Recorder.write (dict -> JSON):  {rate['ours']:>10.0f} msg/s  "
         f"(ratio ours/raw time {med['ours'] / med['raw']:.2f})"
+    )
+    print(
+        f"  JSON encoding alone (encode_message): {rate['encode']:>8.0f} msg/s  "
+        f"(raw + encoding = {(med['raw'] + med['encode']) / med['raw']:.2f} x raw time)"
     )
     print(
         f"  sim.Recorder.write, validate=True:  {rate['ours_validate']:>10.0f} msg/s  "
