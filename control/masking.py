@@ -255,24 +255,40 @@ class MaskingProblem:
         )
 
     def _ccp_then_newton(self, solver, x0, budget_cost, gamma, max_iter):
-        """CCP to a loose tolerance (1e-7), then Newton on the KKT equations when the answer
-        is interior (b < 0); if Newton fails, CCP continues to its tight tolerance (1e-9).
+        """CCP in chunks of 8, 16, 32, ... steps (loose tolerance 1e-7); after each chunk,
+        when the answer is interior (b < 0), Newton on the KKT equations. Newton's point is
+        kept when it solves them, passes the second-order check (reduced Hessian positive
+        definite: a strict local minimum) and does not raise the objective by more than
+        1e-7 relative (the chunk's tolerance). If CCP
+        converges and Newton still fails, CCP continues to its tight tolerance (1e-9).
         Returns (CCPRun, x)."""
         kw = {"budget_cost": budget_cost} if solver.mode == "budget" else {"gamma": gamma}
         if self.dc.b >= 0:
             run = solver.run(x0, max_iter=max_iter, **kw)
             return run, run.x
-        run = solver.run(x0, max_iter=max_iter, rtol=1e-7, **kw)
-        if run.converged:
-            xp = newton_polish(self.poly, self.dc, run.x, budget_cost=budget_cost, gamma=gamma,
+        done, x, chunk = 0, x0, 8
+        while True:
+            run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
+            done += run.iterations
+            x = run.x
+            if run.status.startswith("subproblem"):
+                return replace(run, iterations=done), x
+            xp = newton_polish(self.poly, self.dc, x, budget_cost=budget_cost, gamma=gamma,
                                cost0=self.cost0)
-            if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-9 * max(
+            # CCP's point may sit over the budget or off balance by the solver's tolerance,
+            # which lowers its objective by ~1e-9 relative: compare at CCP's tolerance
+            if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-7 * max(
                 1.0, abs(run.objective)
             ):
-                return run, xp
-        more = solver.run(run.x, max_iter=max_iter, **kw)
-        more = replace(more, iterations=run.iterations + more.iterations)
-        return more, more.x
+                return replace(run, converged=True, status="converged (CCP + Newton)",
+                               iterations=done), xp
+            if run.converged or done >= max_iter:
+                break
+            chunk *= 2
+        if done >= max_iter:
+            return replace(run, iterations=done), x
+        more = solver.run(x, max_iter=max_iter - done, **kw)
+        return replace(more, iterations=done + more.iterations), more.x
 
     def _starts_with(self, warm: np.ndarray | None) -> dict[str, np.ndarray]:
         starts = dict(self._starts)
@@ -287,7 +303,9 @@ class MaskingProblem:
             moves = None
             if self.concave:
                 edge = edge_search(self.mdp, self.dc, run.x, budget_cost=budget_cost)
-                if self.dc.value(edge.x, self.mdp.n_states) <= run.objective:
+                # the edge point is exact; the LP's vertex is only as exact as Clarabel
+                ev = self.dc.value(edge.x, self.mdp.n_states)
+                if ev <= run.objective + 1e-9 * max(1.0, abs(run.objective)):
                     x, moves = edge.x, edge.moves
             res = self._result(x, run, budget=budget, gamma=None, start=name, solver="ccp",
                                edge_moves=moves)

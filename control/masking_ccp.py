@@ -25,16 +25,17 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
+from scipy.linalg import null_space
 
 from .masking_common import DC, Polytope
 
 #: Clarabel settings for the convex subproblems (tighter than its defaults, so that the
 #: CCP's objective decrease is not buried in solver noise).
 CLARABEL_SETTINGS = {
-    "tol_gap_abs": 1e-10,
-    "tol_gap_rel": 1e-10,
-    "tol_feas": 1e-10,
-    "max_iter": 400,
+    "tol_gap_abs": 1e-9,
+    "tol_gap_rel": 1e-9,
+    "tol_feas": 1e-9,
+    "max_iter": 200,
 }
 
 
@@ -68,7 +69,8 @@ class CCPSolver:
         n = poly.n
         x = cp.Variable(n, name="pi")
         self._w = cp.Parameter(n, name="w")
-        cons = [poly.E @ x == 0, cp.sum(x) == 1, x >= pi_min]
+        A_eq, b_eq = poly.equality(drop_redundant=True)  # a redundant row hurts accuracy
+        cons = [A_eq @ x == b_eq, x >= pi_min]
         vex_b = cp.Parameter(nonneg=True, name="vex_b")
         vex_a = cp.Parameter(nonneg=True, name="vex_a")
         self._vex_b, self._vex_a = vex_b, vex_a
@@ -122,7 +124,7 @@ class CCPSolver:
             if excess > 1e-5 * max(self._B.value, 1e-12):
                 return None, f"{status} with the budget violated by {excess:.3g}", np.nan
         gap = np.max(np.abs(self.poly.E @ x_new))
-        if gap > 1e-5:
+        if gap > 1e-4:
             return None, f"{status} with the balance violated by {gap:.3g}", np.nan
         return x_new, str(status), lam
 
@@ -178,7 +180,8 @@ def newton_polish(
     the budget is active (|c . x / budget_cost - 1| <= 1e-6); f = L (gamma None) or
     (c . x - cost0)^2 + gamma L. Hessian of L: -a S^T diag(1/pi_X^2) S - b diag(1/pi^2).
     Steps are halved to keep x > 0 and to decrease the residual. Returns the polished x, or
-    None when Newton does not reach a residual below 1e-12 (relative) or lam turns < 0.
+    None when Newton does not reach a residual below 1e-12 (relative), lam turns < 0, or the
+    Hessian is not positive definite on the tangent space of the constraints (a saddle).
     """
     x = np.asarray(x, dtype=float).copy()
     if np.any(x <= 0):
@@ -232,5 +235,9 @@ def newton_polish(
     if np.max(np.abs(r)) > 1e-12 * scale:
         return None
     if active and mult[-1] < 0:
+        return None
+    # second-order sufficient condition: H positive definite on the tangent space of G
+    Z = null_space(G)
+    if Z.shape[1] and np.linalg.eigvalsh(Z.T @ H @ Z)[0] <= 0:
         return None
     return x
