@@ -342,3 +342,18 @@ def test_from_scenario_logs_the_resolved_scenario(tmp_path):
     log = load_log(f)
     assert log.seed == 77
     assert log.scenario() == s
+
+
+def test_runlog_doc_lists_every_layer_topic_and_metadata_key(tmp_path):
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "runlog.md").read_text()
+    for topic in default_registry():
+        assert f"| `{topic}` |" in text, topic
+    f = tmp_path / "r.mcap"
+    write_run(f, n_epochs=1)
+    meta = load_log(f).metadata
+    for name, keys in meta.items():
+        assert f"`{name}`" in text, name
+        for k in keys:
+            assert f"`{k}`" in text, (name, k)

@@ -135,6 +135,7 @@ def _small_log(path: Path) -> list[dict]:
     return msgs
 
 
+@pytest.mark.slow  # ~2400 loads of a 2.4 kB file: ~2 s idle, longer on a loaded machine
 def test_cut_at_every_byte_offset_recovers_exactly_the_complete_chunks(tmp_path):
     full = tmp_path / "full.mcap"
     msgs = _small_log(full)
