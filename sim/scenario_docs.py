@@ -40,7 +40,7 @@ takes the default below, so an empty file is the default scenario, which
 PRF 3 kHz, three targets, three terrain regions, one jammer). Units are in the key names
 and in the tables. Frame: metres, flat earth, z up; at t = 0 the platform is above the
 origin flying along +x, and its side-looking array looks towards +y; azimuth is measured
-from broadside, positive towards +x.
+from broadside, positive towards +x. A file without `name` takes its file name (stem) as name.
 
 With `control.model = "paper"` the MDP is the paper's parametric model built from
 `[control.paper]` (`control.PaperModelConfig`, table at the end) and the physics sections

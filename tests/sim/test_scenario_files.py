@@ -263,3 +263,11 @@ def test_jammer_direction_and_physical_config():
     assert el == pytest.approx(math.degrees(math.atan(-1 / math.sqrt(2))), abs=1e-12)
     cfg = j.to_config((0.0, 0.0, 1000.0))
     assert isinstance(cfg, physical.JammerConfig) and cfg.jnr_db == 30.0
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "scenarios").glob("*.toml")), ids=lambda p: p.name
+)
+def test_every_scenario_file_validates(path):
+    s = load_scenario(path)
+    assert scenario_from_dict(tomllib.loads(scenario_to_toml(s))) == s
