@@ -119,7 +119,7 @@ def process_cpi(
     thresholds: dict[str, float] | None = None,
     fast: bool = True,
     subspace_tol: float = 1e-11,
-    oversample: int = 6,
+    oversample: int = 2,
     max_sweeps: int = 30,
     refresh: int = 64,
 ) -> CPIResult:
@@ -269,11 +269,13 @@ def _warm_subspace(R_hat, Q0, rank, K, oversample, tol, max_sweeps, degree=4):
 
     Q0 (n, r0 + p) is the previous bin's block. One Rayleigh-Ritz step on R_hat Q0, then
     sweeps of Chebyshev-filtered subspace iteration (Zhou & Saad 2007) on the not yet
-    converged (active) columns only, deflated against the locked ones; a column is locked
-    when its residual is below tol * gap / sqrt(r). Residual check: accepted when
-    ||R_hat U - U Theta||_F < max(tol * gap, 8 eps theta_1 sqrt(n r)) (Davis-Kahan:
-    sin of the subspace angle <= that / gap, with gap = theta_r - theta_{r+1} from the Ritz
-    values; the second term is the rounding floor that a full eigh has too). Returns
+    converged (active) columns only, deflated against the locked ones. Residual check: a
+    Ritz pair (theta_i, q_i) with residual res_i = ||R_hat q_i - theta_i q_i|| has
+    ||P_unwanted q_i|| <= res_i / (theta_i - lambda_{r+1}) (Davis-Kahan for one vector;
+    lambda_{r+1} estimated by theta_{r+1}); the subspace is accepted when the root sum of
+    squares of these angle bounds, less each vector's rounding floor
+    8 eps theta_1 sqrt(n) / (theta_i - theta_{r+1}) (which a full eigh has too), is below
+    ``tol``; a vector is locked when its own bound is below tol / (2 sqrt(r)). Returns
     ((U, Q), r), or (None, None) so that the caller falls back to a full eigendecomposition.
     """
     n = R_hat.shape[0]
@@ -292,17 +294,18 @@ def _warm_subspace(R_hat, Q0, rank, K, oversample, tol, max_sweeps, degree=4):
     if r >= Q.shape[1]:
         return None, None
     locked = 0
-    # residuals cannot fall below the rounding floor of a product with R_hat, ~eps ||R|| sqrt(n)
-    floor = 8.0 * np.finfo(float).eps * theta[0] * np.sqrt(n)
+    eps = np.finfo(float).eps
     for _ in range(max_sweeps):
         res = np.linalg.norm(Y[:, :r] - Q[:, :r] * theta[:r], axis=0)
-        gap = theta[r - 1] - theta[r]
-        if gap <= 0:
+        gaps = theta[:r] - theta[r]  # theta_i - (estimate of lambda_{r+1})
+        if gaps[-1] <= 0:
             return None, None
-        bound = max(tol * gap, floor * np.sqrt(r))
-        if np.sqrt(np.sum(res**2)) < bound:  # residual check: Y = R_hat Q exactly
+        # ||P_unwanted q_i|| <= res_i / (theta_i - lambda_{r+1}); rounding floor of R_hat q_i
+        angle = res / gaps
+        floor = 8.0 * eps * theta[0] * np.sqrt(n) / gaps
+        if np.sqrt(np.sum(np.maximum(angle - floor, 0.0) ** 2)) < tol:  # residual check
             return (Q[:, :r], Q[:, : min(r + oversample, Q.shape[1])]), r
-        ok = res < max(tol * gap / (2.0 * np.sqrt(r)), floor)
+        ok = angle < np.maximum(tol / (2.0 * np.sqrt(r)), floor)
         locked = max(locked, int(np.argmin(ok)) if not ok.all() else r)
         QL, YL = Q[:, :locked], Y[:, :locked]
 
