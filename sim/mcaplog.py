@@ -21,8 +21,11 @@ What the recorder guarantees:
   recovers in full; at most the open chunk is lost.
 * **Clean close.** ``__exit__`` always finishes the file (summary, footer), also on an
   exception and on Ctrl-C (``KeyboardInterrupt``); with ``handle_sigterm=True`` SIGTERM
-  is turned into the same path. A final ``run_end`` metadata record says ``complete``,
-  ``interrupted`` or ``error`` (with the exception's type and message).
+  is turned into the same path. While the file is open (main thread, Python's default
+  SIGINT handler in place), a Ctrl-C that arrives inside mcap's writer is held until the
+  writer call returns, so it never leaves a half-written record behind. A final
+  ``run_end`` metadata record says ``complete``, ``interrupted`` or ``error`` (with the
+  exception's type and message).
 * **JSON encoding** of numpy arrays and scalars (``ndarray.tolist()``, ``.item()``). JSON
   has no NaN or infinity: such a value is an error naming the topic; write ``None``
   (``null``) for "no value", as the layer schemas allow.
@@ -155,7 +158,9 @@ class Recorder:
         self._validators: dict[str, Any] = {}
         self._since_flush = 0
         self._last_flush = 0.0
-        self._old_sigterm: Any = None
+        self._old_handlers: dict[int, Any] = {}
+        self._in_writer = False
+        self._pending_signal: int | None = None
         self.message_count = 0
         self.flush_count = 0
 
@@ -221,8 +226,13 @@ class Recorder:
             self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
         self._file.flush()
         self._last_flush = time.monotonic()
-        if self._handle_sigterm and threading.current_thread() is threading.main_thread():
-            self._old_sigterm = signal.signal(signal.SIGTERM, _sigterm_to_interrupt)
+        if threading.current_thread() is threading.main_thread():
+            # Ctrl-C (and SIGTERM if asked) inside mcap's writer would leave a half-written
+            # record in the open chunk: defer it to the end of the writer call.
+            if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                self._old_handlers[signal.SIGINT] = signal.signal(signal.SIGINT, self._on_signal)
+            if self._handle_sigterm:
+                self._old_handlers[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._on_signal)
 
     def close(self, status: str = "complete", error: str = "") -> None:
         """Write ``run_end`` metadata, finish the MCAP (summary, footer) and close the file.
@@ -232,10 +242,8 @@ class Recorder:
         """
         if self._file is None:
             return
+        self._in_writer = True
         try:
-            if self._old_sigterm is not None:
-                signal.signal(signal.SIGTERM, self._old_sigterm)
-                self._old_sigterm = None
             assert self._writer is not None
             self._writer.flush()
             end = {"status": status, "messages": str(self.message_count)}
@@ -247,6 +255,22 @@ class Recorder:
             self._file.close()
             self._file = None
             self._writer = None
+            self._in_writer = False
+            for signum, old in self._old_handlers.items():
+                signal.signal(signum, old)
+            self._old_handlers.clear()
+        self._raise_pending()
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        if self._in_writer:
+            self._pending_signal = signum
+            return
+        raise KeyboardInterrupt(_signal_text(signum))
+
+    def _raise_pending(self) -> None:
+        if self._pending_signal is not None:
+            signum, self._pending_signal = self._pending_signal, None
+            raise KeyboardInterrupt(_signal_text(signum))
 
     # -- writing --------------------------------------------------------------------
     def register(self, topic_schema: TopicSchema, *, replace: bool = False) -> None:
@@ -300,11 +324,17 @@ class Recorder:
             ) from None
         if self._validate:
             self._check(topic, data)
-        ch = self._channel(topic)
-        seq = self._sequence[topic]
-        self._sequence[topic] = seq + 1
-        self._writer.add_message(ch, int(t_ns), data, int(t_ns), sequence=seq)
-        self.message_count += 1
+        self._in_writer = True
+        try:
+            ch = self._channel(topic)
+            seq = self._sequence[topic]
+            self._sequence[topic] = seq + 1
+            self._writer.add_message(ch, int(t_ns), data, int(t_ns), sequence=seq)
+            self.message_count += 1
+        finally:
+            self._in_writer = False
+        if self._pending_signal is not None:
+            self._raise_pending()
         self._since_flush += 1
         if (self._flush_every is not None and self._since_flush >= self._flush_every) or (
             self._flush_interval is not None
@@ -328,11 +358,16 @@ class Recorder:
         """Close the open chunk and push everything to the OS (no fsync)."""
         if self._writer is None:
             return
-        self._writer.flush()
+        self._in_writer = True
+        try:
+            self._writer.flush()
+        finally:
+            self._in_writer = False
         self._since_flush = 0
         self._last_flush = time.monotonic()
         self.flush_count += 1
+        self._raise_pending()
 
 
-def _sigterm_to_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
+def _signal_text(signum: int) -> str:
+    return signal.Signals(signum).name

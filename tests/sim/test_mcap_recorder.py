@@ -357,3 +357,31 @@ def test_runlog_doc_lists_every_layer_topic_and_metadata_key(tmp_path):
         assert f"`{name}`" in text, name
         for k in keys:
             assert f"`{k}`" in text, (name, k)
+
+
+def test_ctrl_c_inside_the_mcap_writer_is_deferred_to_the_end_of_the_call(tmp_path):
+    """A SIGINT delivered while mcap's Writer.add_message runs must not cut a record."""
+    import os
+    import signal
+
+    f = tmp_path / "r.mcap"
+    msgs = [example_messages(k)["/control/epoch"] for k in range(3)]
+    with pytest.raises(KeyboardInterrupt, match="SIGINT"):
+        with Recorder(f, flush_interval_s=None) as rec:
+            rec.write("/control/epoch", msgs[0], time_s=0.0)
+            real = rec._writer.add_message
+            state = {"inside": None}
+
+            def interrupted_add_message(*a, **kw):
+                os.kill(os.getpid(), signal.SIGINT)  # handler runs here, mid-call
+                state["inside"] = True  # reached: the interrupt did not stop this call
+                return real(*a, **kw)
+
+            rec._writer.add_message = interrupted_add_message
+            rec.write("/control/epoch", msgs[1], time_s=1.0)
+            rec.write("/control/epoch", msgs[2], time_s=2.0)  # never reached
+    assert state["inside"] is True
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    log = load_log(f)
+    assert log.recovery.complete and log.recovery.status == "interrupted"
+    assert log.records("/control/epoch") == [_plain(m) for m in msgs[:2]]
