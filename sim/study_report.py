@@ -146,6 +146,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     plot_dir.mkdir(parents=True, exist_ok=True)
     params = summary["parameters"]
@@ -184,6 +185,10 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
                 ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
             ax.set_title(q, fontsize=9)
             ax.set_xlabel(key)
+            if numeric and min(values) > 0 and max(values) / min(values) >= 10:
+                ax.set_xscale("log")  # geometric sweeps (budgets, sample sizes)
+                ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+                ax.set_xticks(list(values), [f"{v:g}" for v in values])
             if not numeric:
                 ax.set_xticks(range(len(values)), [str(v) for v in values])
             ax.grid(alpha=0.3)
@@ -195,7 +200,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
             f"{summary['study']}: mean and 95% band over {summary['seeds_per_point']} seed(s)",
             fontsize=10,
         )
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
         path = plot_dir / f"vs_{key.replace('.', '_')}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
