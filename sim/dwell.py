@@ -58,7 +58,7 @@ from .scene import SceneState
 FIDELITIES = ("cheap", "full")
 #: ring-covariance cache: ranges are rounded to this grid (m), looks to 1/(4N) in
 #: spatial frequency (see the module doc); entries kept per (mode, gamma, jammers)
-RING_SPACING_M = 2000.0
+RING_SPACING_M = 4000.0
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ class RadarConfig:
     scan_sector_deg: tuple[float, float]
     track_gate_m: float = 1500.0
     ring_spacing_m: float = RING_SPACING_M
-    cache_size: int = 96
+    cache_size: int = 256
 
     @property
     def n_elements(self) -> int:
@@ -264,72 +264,95 @@ class DwellPhysics:
     def dwell(self, state: SceneState, geom: TargetGeometry, *, mode: int, look_rad: float,
               range_window_m: tuple[float, float] | None, fidelity: str,
               rng: np.random.Generator) -> tuple[list[TargetReturn], int]:
-        """Run one CPI of ``mode`` looking at array azimuth ``look_rad``.
+        """One CPI of ``mode`` looking at array azimuth ``look_rad`` (see :meth:`frame`).
 
-        range_window_m : (min, max) slant range processed, or None for all range bins.
-        Returns (illuminated targets, number of false alarms).
+        Returns (illuminated targets, number of false alarms)."""
+        rets, n_fa = self.frame(state, geom, mode=mode, looks_rad=[look_rad],
+                                windows_m=[range_window_m], fidelity=fidelity, rng=rng)
+        return rets[0], int(n_fa[0])
+
+    def frame(self, state: SceneState, geom: TargetGeometry, *, mode: int,
+              looks_rad, windows_m, fidelity: str, rng: np.random.Generator
+              ) -> tuple[list[list[TargetReturn]], np.ndarray]:
+        """The CPIs of one frame: D looks of ``mode`` on the same scene snapshot.
+
+        looks_rad : (D,) array azimuths; windows_m : D entries, each (min, max) slant range
+        processed or None for all range bins.
+        Returns (per dwell the illuminated targets, (D,) numbers of false alarms). The
+        targets of a dwell are those inside its transmit main lobe (|vartheta - vartheta_L|
+        < 1/N_tx) and its range window.
         """
         if fidelity not in FIDELITIES:
             raise ValueError(f"fidelity = {fidelity!r} not one of {FIDELITIES}")
         r, m = self.radar, self.modes[mode]
+        looks = np.asarray(looks_rad, dtype=float).reshape(-1)
+        D = looks.size
         d = r.spacing_wavelengths
-        du = geom.spatial_freq - d * math.sin(look_rad)
-        lit = np.abs(du) < 1.0 / m.tx_elements                       # transmit main lobe
-        if range_window_m is not None:
-            lit &= (geom.range_m >= range_window_m[0]) & (geom.range_m <= range_window_m[1])
+        du = geom.spatial_freq[None, :] - d * np.sin(looks)[:, None]          # (D, T)
+        lit = np.abs(du) < 1.0 / m.tx_elements                                # main lobe
+        for k, w in enumerate(windows_m):
+            if w is not None:
+                lit[k] &= (geom.range_m >= w[0]) & (geom.range_m <= w[1])
         jams = tuple((round(float(az), 1), float(jnr)) for az, jnr, on in zip(
             state.jammer_azimuth_deg, state.jammer_jnr_db, state.jammer_on, strict=True) if on)
-        out: list[TargetReturn] = []
         nm = r.n_elements * m.n_pulses
         K = r.training_cells
         h = r.scene.platform.altitude_m
-        for t in np.flatnonzero(lit):
-            rng_m = float(geom.range_m[t])
-            ring = max(round(rng_m / r.ring_spacing_m) * r.ring_spacing_m, h * 1.05)
-            cache = self._cache(mode, self._gamma_db(ring, look_rad), jams)
-            h0, m0 = cache.hits, cache.misses
-            cov = cache.get(ring, look_azimuth_deg=math.degrees(look_rad))
-            self.cache_hits += cache.hits - h0
-            self.cache_misses += cache.misses - m0
+        dwell_idx, tgt = np.nonzero(lit)                                      # dwell-major
+        n = dwell_idx.size
+        out: list[list[TargetReturn]] = [[] for _ in range(D)]
+        if n:
+            rng_m = geom.range_m[tgt]
+            ring = np.maximum(np.round(rng_m / r.ring_spacing_m) * r.ring_spacing_m, h * 1.05)
             # two-way pattern: N_tx-element transmit aperture, element pattern f = |cos phi|
-            f = abs(math.cos(float(geom.azimuth_rad[t])))
-            af = abs(np.sum(np.exp(2j * np.pi * du[t] * np.arange(m.tx_elements)))) ** 2
+            f = np.abs(np.cos(geom.azimuth_rad[tgt]))
+            af = np.abs(np.exp(2j * np.pi * du[dwell_idx, tgt][:, None]
+                               * np.arange(m.tx_elements)).sum(axis=1)) ** 2
             snr = (self._k_per_w * m.peak_power_w * f**4 * af / m.tx_elements
-                   * float(state.target_rcs_m2[t]) / rng_m**4)
-            omega = float(physical.radial_velocity_to_doppler(cache.scene,
-                                                               -geom.range_rate_mps[t]))
-            v = physical.steering_vector(geom.spatial_freq[t], omega, n_elements=r.n_elements,
-                                         n_pulses=m.n_pulses)
-            L = cov.cholesky
-            y = solve_triangular(L, v, lower=True)                    # L^{-1} v
-            sinr_opt = snr * float(np.real(np.vdot(y, y)))            # sigma^2 v^H R_u^-1 v
-            g = _fluctuation(int(state.target_swerling[t]), rng)      # |amplitude|^2, mean 1
+                   * state.target_rcs_m2[tgt] / rng_m**4)
+            omega = physical.radial_velocity_to_doppler(r.scene, -geom.range_rate_mps[tgt])
+            V = physical.steering_vector(geom.spatial_freq[tgt], omega,
+                                         n_elements=r.n_elements, n_pulses=m.n_pulses)
+            g = _fluctuation(state.target_swerling[tgt], rng)                # (n,)
             if fidelity == "cheap":
-                loss = float(physical.smi_loss_draw(nm, K, rng=rng))  # RMB loss factor
-                sinr = sinr_opt * loss
-                # AMF with known output noise: |sqrt(rho g) e^{j phi} + n|^2, n ~ CN(0, 1)
-                z = math.sqrt(sinr * g) + (rng.standard_normal() + 1j * rng.standard_normal()) \
-                    / math.sqrt(2.0)
-                detected = abs(z) ** 2 > -math.log(r.pfa)
-            else:
-                sinr, detected = _full_cpi(L, cov.covariance, v, snr, g, K, r.pfa, rng)
-            out.append(TargetReturn(int(state.target_id[t]), int(t), snr, sinr_opt,
-                                    float(sinr), bool(detected)))
+                loss = np.asarray(physical.smi_loss_draw(nm, K, rng=rng, size=n), dtype=float)
+                noise = (rng.standard_normal(n) + 1j * rng.standard_normal(n)) / math.sqrt(2)
+            for q in range(n):
+                look = float(looks[dwell_idx[q]])
+                cache = self._cache(mode, self._gamma_db(float(ring[q]), look), jams)
+                h0, m0 = cache.hits, cache.misses
+                cov = cache.get(float(ring[q]), look_azimuth_deg=math.degrees(look))
+                self.cache_hits += cache.hits - h0
+                self.cache_misses += cache.misses - m0
+                y = solve_triangular(cov.cholesky, V[q], lower=True, check_finite=False)
+                sinr_opt = float(snr[q]) * float(np.real(np.vdot(y, y)))  # sigma^2 v^H R^-1 v
+                if fidelity == "cheap":
+                    sinr = sinr_opt * float(loss[q])                      # RMB loss factor
+                    # AMF, known output noise: |sqrt(rho g) + n|^2 > -ln Pfa, n ~ CN(0, 1)
+                    z = math.sqrt(sinr * g[q]) + noise[q]
+                    detected = abs(z) ** 2 > -math.log(r.pfa)
+                else:
+                    sinr, detected = _full_cpi(cov.cholesky, cov.covariance, V[q],
+                                               float(snr[q]), float(g[q]), K, r.pfa, rng)
+                t = int(tgt[q])
+                out[int(dwell_idx[q])].append(TargetReturn(
+                    int(state.target_id[t]), t, float(snr[q]), sinr_opt, float(sinr),
+                    bool(detected)))
         bin_m = 299_792_458.0 / (2 * r.bandwidth_hz)
-        n_cells = r.n_range_bins if range_window_m is None else max(
-            1, int((range_window_m[1] - range_window_m[0]) / bin_m))
-        n_fa = int(rng.binomial(n_cells * m.n_pulses, r.pfa))
+        cells = np.array([r.n_range_bins if w is None else max(1, int((w[1] - w[0]) / bin_m))
+                          for w in windows_m], dtype=np.int64)
+        n_fa = rng.binomial(cells * m.n_pulses, r.pfa)
         return out, n_fa
 
 
-def _fluctuation(swerling: int, rng: np.random.Generator) -> float:
-    """Echo power factor of one CPI, mean 1: Swerling 0 steady, 1/2 exponential,
-    3/4 chi^2 with 4 degrees of freedom (cases 2 and 4 are drawn per CPI, not per pulse)."""
-    if swerling == 0:
-        return 1.0
-    if swerling in (1, 2):
-        return float(rng.exponential())
-    return float(rng.gamma(2.0, 0.5))
+def _fluctuation(swerling: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Echo power factors of one CPI, mean 1, per target: Swerling 0 steady, 1/2
+    exponential, 3/4 chi^2 with 4 degrees of freedom (cases 2 and 4 are drawn per CPI, not
+    per pulse: a CPI-level approximation of the pulse-to-pulse cases)."""
+    sw = np.asarray(swerling)
+    e = rng.exponential(size=sw.shape)
+    gm = rng.gamma(2.0, 0.5, size=sw.shape)
+    return np.where(sw == 0, 1.0, np.where(sw <= 2, e, gm))
 
 
 def _full_cpi(L: np.ndarray, R: np.ndarray, v: np.ndarray, snr: float, g: float, K: int,

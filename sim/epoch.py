@@ -3,9 +3,12 @@ detections, the tracker update, the measured SINR and the resources spent.
 
 What each mode (action u) does in its epoch
 -------------------------------------------
-An epoch lasts ``epoch_s`` and is cut into frames of the mode's ``revisit_s``
-(floor(epoch_s / revisit_s) frames, at least one). In each frame the scene is sampled, the
-frame's dwells run on it, the tracker steps once, and the scene flies on to the next frame.
+An epoch is one decision period of ``epoch_s`` seconds. With ``frames = "one"`` (the
+default) the action's dwells form one *frame* at the start of the epoch, and the scene then
+flies on for the rest of it; with ``frames = "revisit"`` the epoch is cut into
+floor(epoch_s / revisit_s) frames (at least one), one every ``revisit_s``. In each frame the
+scene is sampled, the frame's dwells run on it, the tracker steps once, and the scene flies
+on to the next frame.
 
 * **scan** modes raster over their ``n_beams`` beam positions (uniform in spatial frequency
   across the scan sector), one CPI of M pulses per position, all range bins processed.
@@ -16,8 +19,8 @@ frame's dwells run on it, the tracker steps once, and the scene flies on to the 
   +-track_gate_m around its predicted range.
 
 Fine modes transmit on the whole array (N_tx = N), coarse modes on half of it (a spoiled
-beam twice as wide). The dwells of an epoch may use at most the epoch's timeline
-(``epoch_s``; each dwell costs ``dwell_s``): dwells that do not fit are dropped.
+beam twice as wide). A frame's dwells must fit in the mode's ``revisit_s`` (each dwell
+costs ``dwell_s``): dwells that do not fit are dropped (oldest tracks are served first).
 
 Measured SINR (the state)
 -------------------------
@@ -34,11 +37,14 @@ the first / last bin).
 
 Resource use and C_u (eq:Cost)
 ------------------------------
-C_u,k = w_time T_k / epoch_s + w_energy E_k / E_max, with T_k the sum of the epoch's dwell
-times (radar time used), E_k = sum of M P_mode tau (energy radiated) and
-E_max = P_max tau f_r epoch_s the energy of transmitting at the largest mode power through
-the whole epoch. So C_u is in [0, 1] and measured, not typed in; c(i,u) uses its mean over
-the epochs with (x_k, u_k) = (i, u).
+C_u,k = w_time T_k / T_ref + w_energy E_k / (P_max tau f_r T_ref), with T_k the sum of the
+epoch's dwell times (radar time used), E_k = sum of M P_mode tau (energy radiated), P_max
+the largest mode power and T_ref = n_frames * revisit_s the radar time the mode's frames
+are entitled to: the first term is the mode's share of the radar timeline when its frames
+repeat every ``revisit_s``, the second its share of the largest energy the transmitter can
+radiate in that time. C_u is measured, not typed in (track modes spend in proportion to
+the number of confirmed tracks); c(i,u) uses its mean over the epochs with (x_k, u_k) =
+(i, u).
 """
 
 from __future__ import annotations
@@ -50,7 +56,7 @@ import numpy as np
 
 import tracking
 
-from .dwell import DwellPhysics, TargetGeometry, target_geometry
+from .dwell import DwellPhysics, TargetGeometry, TargetReturn, target_geometry
 from .scene import Scene
 
 
@@ -63,8 +69,11 @@ class EpochConfig:
     weight_time: float = 0.5
     weight_energy: float = 0.5
     fidelity: str = "cheap"
+    frames: str = "one"
 
     def __post_init__(self) -> None:
+        if self.frames not in ("one", "revisit"):
+            raise ValueError(f"EpochConfig: frames = {self.frames!r} not 'one' or 'revisit'")
         if not self.epoch_s > 0:
             raise ValueError(f"EpochConfig: epoch_s = {self.epoch_s!r} must be > 0")
         if min(self.weight_time, self.weight_energy) < 0 or \
@@ -157,12 +166,15 @@ class EpochRunner:
     def run(self, scene: Scene, action: int, rng: np.random.Generator,
             scene_rng: np.random.Generator) -> EpochResult:
         """The epoch of ``action`` starting at the scene's current time; the scene is
-        advanced by ``epoch_s`` (frame by frame)."""
+        advanced by ``epoch_s`` (frame by frame, module doc)."""
         phys, cfg = self.physics, self.config
         radar, m = phys.radar, phys.modes[action]
         t0 = scene.t_s
-        n_frames = max(1, int(math.floor(cfg.epoch_s / m.revisit_s + 1e-9)))
-        frame_dt = cfg.epoch_s / n_frames
+        if cfg.frames == "one":
+            n_frames, frame_dt = 1, cfg.epoch_s
+        else:
+            n_frames = max(1, int(math.floor(cfg.epoch_s / m.revisit_s + 1e-9)))
+            frame_dt = cfg.epoch_s / n_frames
         dwells: list[DwellLog] = []
         dets: list[Detection] = []
         track_sinrs: list[float] = []
@@ -177,22 +189,22 @@ class EpochRunner:
                 plan = [(float(lk), None, -1) for lk in phys.beam_grid(action)]
             else:
                 plan = self._track_plan(action, t, state.platform_pos_m)
-            fit = int(math.floor((cfg.epoch_s - n_dwells * m.dwell_s) / m.dwell_s + 1e-9))
-            plan = plan[:max(fit, 0)]
+            fit = int(math.floor(m.revisit_s / m.dwell_s + 1e-9))
+            plan = plan[:fit]
             n_dwells += len(plan)
-            best: dict[int, tuple[float, Detection, tracking.Measurement]] = {}
+            best: dict[int, tuple[float, TargetReturn, float, int]] = {}
             meas: list[tracking.Measurement] = []
             per_track: dict[int, float] = {}
-            for look, window, track_id in plan:
-                rets, n_fa = phys.dwell(state, geom, mode=action, look_rad=look,
-                                        range_window_m=window, fidelity=cfg.fidelity, rng=rng)
+            frame_rets, frame_fa = phys.frame(
+                state, geom, mode=action, looks_rad=[p[0] for p in plan],
+                windows_m=[p[1] for p in plan], fidelity=cfg.fidelity, rng=rng)
+            for (look, window, track_id), rets, n_fa in zip(plan, frame_rets, frame_fa,
+                                                            strict=True):
                 for r_ in rets:
                     if r_.detected and (r_.target_id not in best
                                         or r_.sinr > best[r_.target_id][0]):
-                        det, mz = self._measure(geom, r_.index, r_.target_id, r_.sinr, action,
-                                                look, len(dwells), t, state, rng)
-                        best[r_.target_id] = (r_.sinr, det, mz)
-                for _ in range(n_fa):
+                        best[r_.target_id] = (r_.sinr, r_, look, len(dwells))
+                for _ in range(int(n_fa)):
                     det, mz = self._false_alarm(action, look, window, len(dwells), t, state, rng)
                     dets.append(det)
                     meas.append(mz)
@@ -207,8 +219,11 @@ class EpochRunner:
                     sinr_db=tuple(_db(r_.sinr) for r_ in rets),
                     detected=tuple(r_.detected for r_ in rets), n_false_alarms=n_fa))
             for tid in sorted(best):
-                dets.append(best[tid][1])
-                meas.append(best[tid][2])
+                sinr, r_, look, d_idx = best[tid]
+                det, mz = self._measure(geom, r_.index, tid, sinr, action, look, d_idx, t,
+                                        state, rng)
+                dets.append(det)
+                meas.append(mz)
             track_sinrs.extend(per_track[k] for k in sorted(per_track))
             visited = None if m.kind == "scan" else sorted(per_track)
             tracks = self.tracker.step(meas, t, visited=visited)
@@ -221,8 +236,9 @@ class EpochRunner:
         n_p = n_dwells * m.n_pulses
         time_used = n_dwells * m.dwell_s
         energy = n_p * m.peak_power_w * radar.pulse_width_s
-        e_max = self._p_max * radar.pulse_width_s * radar.prf_hz * cfg.epoch_s
-        cost_u = cfg.weight_time * time_used / cfg.epoch_s + cfg.weight_energy * energy / e_max
+        t_ref = n_frames * m.revisit_s
+        e_max = self._p_max * radar.pulse_width_s * radar.prf_hz * t_ref
+        cost_u = cfg.weight_time * time_used / t_ref + cfg.weight_energy * energy / e_max
         return EpochResult(t_s=t0, action=action, sinr_db=sinr_db, time_used_s=time_used,
                            energy_j=energy, resource_cost=cost_u, dwells=tuple(dwells),
                            detections=tuple(dets), tracks=tracks, n_true_targets=n_true)

@@ -38,7 +38,7 @@ import numpy as np
 
 import adversary
 import control
-from control.masking import mask_budget  # not yet re-exported by control/__init__.py
+from control.masking import MaskingProblem  # not yet re-exported by control/__init__.py
 
 from .empirical import EmpiricalMDP, estimate_empirical_mdp, markov_order_test
 from .engine import Engine, EpochRecord
@@ -181,12 +181,17 @@ def solve_plans(emp: EmpiricalMDP, masking) -> dict[str, Any]:
     if masking.problem == "none":
         out["masked"] = out["unmasked"]
         return out
-    m = mask_budget(mdp, p0.pi, masking.budget, pi_min=masking.pi_min)
+    prob = MaskingProblem(mdp, p0.pi, pi_min=masking.pi_min)
+    b_max = prob.b_max
+    clipped = masking.budget > b_max
+    # a budget beyond b_max cannot lower log det F further: the unconstrained minimiser
+    m = prob.unconstrained if clipped else prob.solve_budget(masking.budget)
     if not m.converged:
         raise RuntimeError(f"masking did not converge (status {m.status!r}, KKT residual "
                            f"{m.kkt_residual:.3g})")
     out["masked"] = {"pi": m.pi, "policy": m.policy, "cost": float(m.cost),
-                     "info": {"status": m.status, "budget": m.budget,
+                     "info": {"status": m.status, "budget": masking.budget,
+                              "b_max": float(b_max), "budget_clipped_to_b_max": bool(clipped),
                               "budget_active": bool(m.budget_active),
                               "multiplier": _finite_or_str(m.multiplier),
                               "kkt_residual": float(m.kkt_residual), "form": m.form,
