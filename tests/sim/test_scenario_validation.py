@@ -367,7 +367,7 @@ def test_cases_are_distinct_and_at_least_thirty():
 
 
 @pytest.mark.parametrize(
-    ("text", "path", "rule"), [c[1:] for c in CASES[::7]], ids=[c[0] for c in CASES[::7]]
+    ("text", "path", "rule"), [c[1:] for c in CASES], ids=[c[0] for c in CASES]
 )
 def test_cli_reports_without_traceback_and_exits_2(tmp_path, capsys, text, path, rule):
     f = tmp_path / "bad.toml"
