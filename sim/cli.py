@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "validate": "validate",
     "study": "study",
     "run": "run",
+    "paper": "paper",
 }
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
