@@ -195,3 +195,18 @@ def test_tracker_batch_update_equals_single_track_filterpy_path(model):
         assert_cov_close(got[q][1], ref[1])
         np.testing.assert_allclose(got[q][2], ref[2], rtol=1e-9, atol=1e-9)
         assert_cov_close(got[q][3], ref[3])
+
+
+def test_tracker_updates_at_the_measurement_time_and_predicts_to_the_step_time():
+    motion = tracking.ConstantVelocity(accel_std_mps2=2.0)
+    model = tracking.PolarEKF()
+    tr = tracking.Tracker(motion=motion, measurement_model=model,
+                          management=tracking.TrackManagement(confirm_m=1, confirm_n=1))
+    (t1,) = tr.step([_meas(10e3, 0.3, 1.0, rr=-50.0)], 1.0)
+    m2 = _meas(10e3 - 40, 0.3005, 1.7, rr=-49.0)          # dwell at 1.7 inside (1, 2.5]
+    (t2,) = tr.step([m2], 2.5)
+    x, P, _, _ = update_one(model, t1.x, t1.P, motion.F(0.7), motion.Q(0.7), m2, (0, 2), (1, 3))
+    F, Q = motion.F(0.8), motion.Q(0.8)                     # then coast 1.7 -> 2.5
+    assert t2.last_update_s == 1.7 and t2.time_s == 2.5
+    np.testing.assert_allclose(t2.x, F @ x, rtol=1e-12)
+    assert_cov_close(t2.P, F @ P @ F.T + Q)
