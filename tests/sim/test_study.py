@@ -1,8 +1,10 @@
 """Running studies: identical results for any backend and worker count, resumption after an
 interruption, outputs, CLI (sim.study, sim.study_exec, sim.study_report, mfrsim study)."""
 
+import contextlib
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +13,7 @@ from scipy import stats
 
 from sim.cli import main
 from sim.study import run_study
-from sim.study_exec import run_tasks
+from sim.study_exec import StudyRunError, dask_client, run_tasks
 from sim.study_report import _stats
 from sim.study_spec import build_tasks, load_study
 
@@ -66,25 +68,44 @@ def _same(a: Path, b: Path) -> None:
     assert _points(a) == _points(b)
 
 
-@pytest.mark.slow
-def test_two_workers_and_dask_give_identical_results(study_file, reference, tmp_path):
-    res = run_study(study_file, tmp_path / "w2", workers=2, batch_size=1, plots=False)
-    assert res.outcome.computed == 6
-    _same(reference, tmp_path / "w2")
-
-    from dask.distributed import Client, LocalCluster
-
-    # one thread per worker: the point functions record warnings via catch_warnings, which
-    # is process-global state, and the BLAS should stay single-threaded anyway
+@contextlib.contextmanager
+def in_process_dask():
+    """A Dask client on an in-process LocalCluster (no process start-up in the tests), or
+    None when the optional 'dask' extra is not installed. One thread per worker: a point
+    records its warnings with catch_warnings, which is process-global state."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        yield None
+        return
     with (
         LocalCluster(
             n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
         ) as cluster,
         Client(cluster) as client,
     ):
+        yield client
+
+
+@pytest.mark.slow
+def test_two_workers_give_identical_results(study_file, reference, tmp_path):
+    res = run_study(study_file, tmp_path / "w2", workers=2, batch_size=1, plots=False)
+    assert res.outcome.computed == 6
+    _same(reference, tmp_path / "w2")
+
+
+def test_dask_local_cluster_gives_identical_results(study_file, reference, tmp_path):
+    pytest.importorskip("dask.distributed", reason="the optional 'dask' extra is not installed")
+    with in_process_dask() as client:
         res = run_study(study_file, tmp_path / "dask", dask=client, plots=False)
     assert res.outcome.computed == 6
     _same(reference, tmp_path / "dask")
+
+
+def test_missing_dask_extra_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)  # import now raises ImportError
+    with pytest.raises(StudyRunError, match="needs the optional 'dask' extra"):
+        dask_client("local", 1)
 
 
 @pytest.mark.slow
@@ -114,15 +135,8 @@ def test_interrupted_study_resumes_without_recomputing(study_file, reference, tm
     assert set(done) == {f"{k}.json" for k in seen}  # exactly the finished points are stored
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")}
 
-    from dask.distributed import Client, LocalCluster
-
-    # resume on the other backend (in-process Dask: no process start-up in the test)
-    with (
-        LocalCluster(
-            n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
-        ) as cluster,
-        Client(cluster) as client,
-    ):
+    # resume on the other backend when Dask is installed (else on the pool again)
+    with in_process_dask() as client:
         res = run_study(study_file, out, dask=client, plots=False)
         assert res.outcome.reused == 2 and res.outcome.computed == 4
         for p in (out / "points").glob("*.json"):  # finished points were not rewritten
