@@ -23,3 +23,8 @@ from .scenario_io import add_scenario_arguments as add_scenario_arguments
 from .scenario_io import load_scenario as load_scenario
 from .scenario_io import scenario_from_args as scenario_from_args
 from .scenario_io import scenario_to_toml as scenario_to_toml
+from .study import StudyResult as StudyResult
+from .study import run_study as run_study
+from .study_spec import StudyFileError as StudyFileError
+from .study_spec import StudySpec as StudySpec
+from .study_spec import load_study as load_study
