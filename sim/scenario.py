@@ -190,12 +190,18 @@ class ControlSection:
         try:
             return PaperModelConfig(**kw)
         except (ValueError, TypeError) as exc:
-            issues.append(Issue(source, path, _short_table(value), str(exc)))
+            issues.append(Issue(source, path, dict(value), str(exc)))
             return MISSING
-
-
-def _short_table(t: dict[str, Any]) -> str:
-    return "{" + ", ".join(sorted(t)) + "}"
+        except Exception as exc:  # noqa: BLE001 - another layer's check: report, never crash
+            issues.append(
+                Issue(
+                    source,
+                    path,
+                    dict(value),
+                    f"rejected by control.PaperModelConfig ({type(exc).__name__}: {exc})",
+                )
+            )
+            return MISSING
 
 
 @dataclass(frozen=True)

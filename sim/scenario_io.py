@@ -165,14 +165,19 @@ def scenario_from_dict(
     return result
 
 
+def _inside(path: str, outer: str) -> bool:
+    return path == outer or path.startswith(outer + ".") or path.startswith(outer + "[")
+
+
 def _attribute(issue: Issue, overridden: Sequence[tuple[str, str]]) -> Issue:
+    """Issues at or below an overridden key come from the command line; an issue about a
+    table that an override edited (e.g. a whole ``[control.paper]`` rejected), from both."""
     for path, src in overridden:
-        if (
-            issue.path == path
-            or issue.path.startswith(path + ".")
-            or issue.path.startswith(path + "[")
-        ):
+        if _inside(issue.path, path):
             return dataclasses.replace(issue, source=src)
+    for path, src in overridden:
+        if issue.path and _inside(path, issue.path):
+            return dataclasses.replace(issue, source=f"{issue.source} + {src}")
     return issue
 
 

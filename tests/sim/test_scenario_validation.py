@@ -7,11 +7,15 @@ the 3 dB beamwidth of a uniform 12-element half-wavelength array is 0.886/6 rad 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from sim.cli import main
 from sim.fieldspec import ConfigError
 from sim.scenario_io import load_scenario
+
+ROOT_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 # (id, TOML text, key path, start of the rule). The source is the file name.
 CASES: list[tuple[str, str, str, str]] = [
@@ -446,3 +450,56 @@ def test_programmatic_types_are_checked_and_lists_become_tuples():
     assert a.gain_errors_db == (0.5,) * 12
     j = JammerSection("j", [0.0, 2e4, 1.0], 3.0, "intervals", [[0.0, 1.0], [2.0, 3.0]])
     assert j.on_intervals_s == ((0.0, 1.0), (2.0, 3.0)) and hash(j)
+
+
+def _leaf_paths(node, prefix=()):
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _leaf_paths(v, (*prefix, k))
+    elif isinstance(node, list) and node and isinstance(node[0], dict):
+        for k, v in enumerate(node):
+            yield from _leaf_paths(v, (*prefix, k))
+    else:
+        yield prefix
+
+
+def test_random_bad_values_never_raise_anything_but_a_config_error():
+    """Seeded fuzz: any value at any key gives a valid scenario or a ConfigError."""
+    import copy
+
+    import numpy as np
+
+    import control
+    from sim.scenario import Scenario
+    from sim.scenario_io import scenario_from_dict, to_plain
+
+    base = to_plain(Scenario())
+    base["control"]["paper"] = to_plain(control.PaperModelConfig())  # fuzz its keys too
+    paths = list(_leaf_paths(base))
+    pool = ["x", -1, 0, 1, 2.5, -1e-9, 1e300, True, [], [1.0], [[1.0, 2.0]], {"a": 1}, [-5, 5]]
+    rng = np.random.default_rng(8)
+    n_errors = 0
+    for _ in range(400):
+        data = copy.deepcopy(base)
+        for _ in range(int(rng.integers(1, 4))):
+            path = paths[int(rng.integers(len(paths)))]
+            node = data
+            for seg in path[:-1]:
+                node = node[seg]
+            node[path[-1]] = copy.deepcopy(pool[int(rng.integers(len(pool)))])
+        try:
+            scenario_from_dict(data, source="fuzz")
+        except ConfigError as exc:
+            n_errors += 1
+            assert exc.issues and all(str(i).startswith("fuzz: ") for i in exc.issues)
+    assert n_errors > 300  # most random values are invalid somewhere
+
+
+def test_a_table_rejected_by_its_layer_is_attributed_to_file_and_override():
+    with pytest.raises(ConfigError) as info:
+        load_scenario(ROOT_SCENARIOS / "paper.toml", overrides=["control.paper.K_i=3"])
+    (issue,) = info.value.issues
+    assert (
+        issue.source == f"{ROOT_SCENARIOS / 'paper.toml'} + --set" and issue.path == "control.paper"
+    )
+    assert issue.rule == "PaperModelConfig: K_i must be a list, got 3"
