@@ -157,12 +157,14 @@ def run_tasks(
     store = PointStore(Path(out_dir))
     records: dict[str, dict] = {}
     pending: list[Task] = []
+    queued: set[str] = set()
     for t in tasks:
         rec = store.load(t.key)
         if rec is not None and rec.get("key") == t.key:
             records[t.key] = rec
-        elif t.key not in {p.key for p in pending}:
+        elif t.key not in queued:
             pending.append(t)
+            queued.add(t.key)
     reused = len(records)
     by_key = {t.key: t for t in pending}
     failed: dict[str, str] = {}

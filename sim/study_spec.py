@@ -50,7 +50,7 @@ import json
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -305,8 +305,6 @@ def quick_spec(spec: StudySpec) -> StudySpec:
     """The --quick variant: the [quick] table's values, else first and last value of every
     swept parameter and one seed."""
     q = spec.quick
-    from dataclasses import replace
-
     params = dict(spec.parameters)
     if "parameters" in q:
         qp = _parameters(spec.path, "quick.parameters", q["parameters"], spec.sweep_mode)
@@ -314,8 +312,6 @@ def quick_spec(spec: StudySpec) -> StudySpec:
             if k not in params:
                 raise _err(spec.path, f"quick.parameters.{k}", "is not swept in [sweep.parameters]")
         params.update(qp)
-    elif spec.sweep_mode == "grid":
-        params = {k: (v[0], v[-1]) if len(v) > 1 else v for k, v in params.items()}
     else:
         params = {k: (v[0], v[-1]) if len(v) > 1 else v for k, v in params.items()}
     overrides = {
