@@ -255,7 +255,7 @@ class MaskingProblem:
         )
 
     def _ccp_then_newton(self, solver, x0, budget_cost, gamma, max_iter):
-        """CCP in chunks of 8, 16, 32, ... steps (loose tolerance 1e-7); after each chunk,
+        """CCP in chunks of 4, 8, 16, ... steps (loose tolerance 1e-7); after each chunk,
         when the answer is interior (b < 0), Newton on the KKT equations. Newton's point is
         kept when it solves them, passes the second-order check (reduced Hessian positive
         definite: a strict local minimum) and does not raise the objective by more than
@@ -266,7 +266,7 @@ class MaskingProblem:
         if self.dc.b >= 0:
             run = solver.run(x0, max_iter=max_iter, **kw)
             return run, run.x
-        done, x, chunk = 0, x0, 8
+        done, x, chunk = 0, x0, 4
         while True:
             run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
             done += run.iterations
@@ -290,15 +290,22 @@ class MaskingProblem:
         more = solver.run(x, max_iter=max_iter - done, **kw)
         return replace(more, iterations=done + more.iterations), more.x
 
-    def _starts_with(self, warm: np.ndarray | None) -> dict[str, np.ndarray]:
+    def _starts_with(
+        self, warm: np.ndarray | None, names: tuple[str, ...] | None = None
+    ) -> dict[str, np.ndarray]:
         starts = dict(self._starts)
+        if names is not None:
+            unknown = set(names) - set(starts)
+            if unknown:
+                raise ValueError(f"unknown starts {sorted(unknown)}; known: {list(starts)}")
+            starts = {k: v for k, v in starts.items() if k in names}
         if warm is not None:
             starts = {"warm": np.asarray(warm, dtype=float).ravel(), **starts}
         return starts
 
-    def _best_budget(self, budget_cost, warm, budget, max_iter) -> MaskingResult:
+    def _best_budget(self, budget_cost, warm, budget, max_iter, names=None) -> MaskingResult:
         best, best_key = None, None
-        for name, x0 in self._starts_with(warm).items():
+        for name, x0 in self._starts_with(warm, names).items():
             run, x = self._ccp_then_newton(self._budget_solver, x0, budget_cost, None, max_iter)
             moves = None
             if self.concave:
@@ -348,11 +355,21 @@ class MaskingProblem:
         return min(budget, b_max)
 
     def solve_budget(
-        self, budget: float, *, warm_start: np.ndarray | None = None, max_iter: int = 300
+        self,
+        budget: float,
+        *,
+        warm_start: np.ndarray | None = None,
+        starts: tuple[str, ...] | None = None,
+        max_iter: int = 300,
     ) -> MaskingResult:
-        """min L s.t. c0 . pi <= (1 + budget) c0 . pi0, budget in (0, b_max]."""
+        """min L s.t. c0 . pi <= (1 + budget) c0 . pi0, budget in (0, b_max].
+
+        warm_start : (X, U) an extra start ("warm"); starts : names of the documented
+        starts to try (default all: "pi0", "uniform", and "random-k" if any)."""
         budget = self.check_budget(budget)
-        return self._best_budget((1.0 + budget) * self.cost0, warm_start, budget, max_iter)
+        return self._best_budget(
+            (1.0 + budget) * self.cost0, warm_start, budget, max_iter, starts
+        )
 
     def solve_gamma(
         self, gamma: float, *, warm_start: np.ndarray | None = None, max_iter: int = 300
@@ -374,12 +391,18 @@ class MaskingProblem:
                 best, best_key = res, key
         return best
 
-    def front(self, budgets: np.ndarray) -> list[MaskingResult]:
+    def front(
+        self, budgets: np.ndarray, *, starts: tuple[str, ...] | None = None
+    ) -> list[MaskingResult]:
         """The trade-off front: :meth:`solve_budget` at each budget (sorted ascending), each
-        warm-started from its predecessor (the documented starts are tried as well)."""
+        warm-started from its predecessor. ``starts``: the documented starts tried besides
+        the warm one; default ("pi0",) for a DC objective, all for a concave one (whose
+        edge search has local optima). Every point still carries its KKT check."""
+        if starts is None and not self.concave:
+            starts = ("pi0",)
         out, warm = [], None
         for b in np.sort(np.asarray(budgets, dtype=float)):
-            res = self.solve_budget(b, warm_start=warm)
+            res = self.solve_budget(b, warm_start=warm, starts=starts)
             out.append(res)
             warm = res.pi
         return out
