@@ -74,12 +74,14 @@ def main() -> int:
                         sort="cumtime")  # fmt: skip
         return 0
     times: dict[bool, list[float]] = {False: [], True: []}
+    cpu: dict[bool, list[float]] = {False: [], True: []}
     res = {}
     for _ in range(args.repeats):
         for fast in (True, False):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res[fast] = ph.process_cpi(cpi.data, fast=fast, **kw)
             times[fast].append(time.perf_counter() - t0)
+            cpu[fast].append(time.process_time() - c0)
     # matmul reference: complex 1024^3, 8 real flops per complex MAC
     A = (rng.standard_normal((1024, 1024)) + 1j * rng.standard_normal((1024, 1024))).astype(complex)
     mm = []
@@ -94,10 +96,14 @@ def main() -> int:
     print(f"N = M = {N}, NM = {n}, K = {K}, guard = {G}, bins = {args.bins}, rank r = {r}, "
           f"(Brennan + M per jammer: {brennan}), cond(R_u) = {lam[-1] / lam[0]:.2e}, "
           f"OPENBLAS_NUM_THREADS = {os.environ['OPENBLAS_NUM_THREADS']}")  # fmt: skip
-    print(f"plain per-bin loop : median {t_plain:8.3f} s  ({args.repeats} runs)")
-    print(f"fast path          : median {t_fast:8.3f} s  (fallbacks {res[True].fallbacks}, "
-          f"S^-1 refactorisations {res[True].refactorisations})")  # fmt: skip
-    print(f"speed-up           : {t_plain / t_fast:8.1f} x")
+    c_plain, c_fast = statistics.median(cpu[False]), statistics.median(cpu[True])
+    print(f"plain per-bin loop : median {t_plain:8.3f} s wall, {c_plain:8.3f} s CPU "
+          f"({args.repeats} runs)")  # fmt: skip
+    print(f"fast path          : median {t_fast:8.3f} s wall, {c_fast:8.3f} s CPU "
+          f"(fallbacks {res[True].fallbacks}, S^-1 refactorisations "
+          f"{res[True].refactorisations})")  # fmt: skip
+    print(f"speed-up           : {t_plain / t_fast:8.1f} x wall, {c_plain / c_fast:.1f} x CPU "
+          f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")  # fmt: skip
     for d, a in res[True].statistics.items():
         b = res[False].statistics[d]
         diff = np.max(np.abs(a - b)) / (np.max(np.abs(b)) if d == "amf" else 1.0)

@@ -36,7 +36,6 @@ from .data import CPIData as CPIData
 from .data import TargetConfig as TargetConfig
 from .data import gaussian_snapshots as gaussian_snapshots
 from .data import simulate_cpi as simulate_cpi
-from .detect import DETECTORS as DETECTORS
 from .detect import amf as amf
 from .detect import anmf as anmf
 from .detect import kelly_glrt as kelly_glrt
@@ -62,3 +61,6 @@ from .threshold import CalibratedThreshold as CalibratedThreshold
 from .threshold import calibrate_threshold as calibrate_threshold
 from .threshold import detection_threshold as detection_threshold
 from .threshold import false_alarm_probability as false_alarm_probability
+
+#: scenario-file names of the detectors -> their functions (all take x, R_hat, V; kelly also K)
+DETECTORS = {"anmf": anmf, "amf": amf, "kelly": kelly_glrt, "lr-anmf": lr_anmf}

@@ -21,7 +21,7 @@ from scipy.linalg import solve_triangular
 from ._checks import last_dim
 from .adaptive import clutter_subspace
 
-DETECTORS = ("anmf", "amf", "kelly", "lr-anmf")
+DETECTOR_NAMES = ("anmf", "amf", "kelly", "lr-anmf")
 
 
 def _cells(x: np.ndarray, V: np.ndarray, n: int, who: str) -> tuple[np.ndarray, np.ndarray]:

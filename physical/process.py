@@ -217,7 +217,7 @@ def process_cpi(
                     Sinv = cho_solve(cho_factor(S, lower=True), np.eye(n))
                     refacts += 1
                 Y = K * (Sinv @ rhs)  # R_hat^{-1} rhs
-                for _ in range(2):  # iterative refinement: error x ||I - Sinv S|| per step
+                for _ in range(1):  # iterative refinement: error x ||I - Sinv S|| per step
                     Y = Y + K * (Sinv @ (rhs - R_hat @ Y))
             qvx = V.conj() @ Y[:, 0]
             qvv = np.real(np.einsum("di,id->d", V.conj(), Y[:, 1:]))
