@@ -349,6 +349,7 @@ class RunTimings:
     control_s: float = 0.0
     prediction_s: float = 0.0
     logging_s: float = 0.0
+    tracking_s: float = 0.0
     n_epochs: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -408,6 +409,16 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
 def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
               min_pair_visits) -> dict:
     eng = Engine(scn, fidelity=fidelity)
+    track_step = eng.tracker.step
+
+    def timed_track_step(*a, **kw):
+        t0 = time.perf_counter()
+        try:
+            return track_step(*a, **kw)
+        finally:
+            tm.tracking_s += time.perf_counter() - t0
+
+    eng.tracker.step = timed_track_step
     lg = _EpochLogger(recorder, eng.action_labels)
     eng.on_epoch = lg
     U = eng.n_actions
