@@ -56,6 +56,7 @@ class CostMaskingResult:
     cost_change : sum (c - c0)^2 (the printed penalty without gamma1).
     logdet_forms : log det F of pi in every form (control.fisher).
     iterations, converged, status; term : the Fisher term's name.
+    iterates : the (c, pi) behind each entry of ``history``.
     """
 
     c: np.ndarray
@@ -80,6 +81,7 @@ class CostMaskingResult:
     term: str
     gamma1: float
     gamma2: float
+    iterates: tuple = ()
 
 
 def cost_step(pi: np.ndarray, c0: np.ndarray, target: float, gamma1: float) -> np.ndarray:
@@ -165,10 +167,12 @@ def mask_costs(
                              term=term).total
 
     history, eps = [J(c, pi)], []
+    its = [(c, pi)]
     converged, status = False, "max_iter"
     for _k in range(int(max_iter)):
         c_new = cost_step(pi, c0, target, gamma1)                      # line 7
         history.append(J(c_new, pi))
+        its.append((c_new, pi))
         poly = replace(base, c=c_new.ravel())
         solver = CCPSolver(poly, dc, cost0=target, mode="gamma")        # line 8
         run = solver.run(pi.ravel(), gamma=gamma2)
@@ -186,6 +190,7 @@ def mask_costs(
         e = float(np.sum((c_new - c) ** 2) + np.sum((pi_new - pi) ** 2))  # line 9
         c, pi = c_new, pi_new
         history.append(J(c, pi))
+        its.append((c, pi))
         eps.append(e)
         if e <= tol:
             converged, status = True, f"converged: eps {e:.3g} <= tol {tol:g}"
@@ -211,5 +216,5 @@ def mask_costs(
         cost=cost, cost_perturbation=(cost - target) / target, perturbed_cost_gap=d,
         cost_change=float(np.sum((c - c0) ** 2)), logdet_forms=logdet_all_forms(pi, mdp.P),
         iterations=len(eps), converged=converged, status=status, term=term.name,
-        gamma1=gamma1, gamma2=gamma2,
+        gamma1=gamma1, gamma2=gamma2, iterates=tuple(its),
     )

@@ -76,6 +76,7 @@ class TransitionMaskingResult:
     cost, cost_perturbation : c0 . pi and its relative change from c0 . pi0.
     transition_perturbation : sum |P - P0| (the paper's l1 sum; TV per row is half).
     logdet_forms : log det F of (pi, P) in every form.
+    iterates : the (pi, P) behind each entry of ``history``.
     """
 
     P: np.ndarray
@@ -103,6 +104,7 @@ class TransitionMaskingResult:
     term: str
     gamma1: float
     gamma2: float
+    iterates: tuple = ()
 
 
 class TransitionStep:
@@ -233,6 +235,8 @@ def mask_transitions(
     gamma2: float,
     fisher: str = "exact",
     init: str = "uniform",
+    P_init: np.ndarray | None = None,
+    pi_init: np.ndarray | None = None,
     rng: np.random.Generator | None = None,
     tol: float = 1e-7,
     max_iter: int = 100,
@@ -244,7 +248,8 @@ def mask_transitions(
     fisher : "exact", "paper" (gamma2 log det F of that form, P-dependence included) or
         "literal" (eq:ECCMLogTransition's term as printed).
     init : "uniform" (P0 and the uniform-policy plan) or "random" (Dirichlet(1) rows of P
-        and a Dirichlet(1) policy's plan under it; needs rng).
+        and a Dirichlet(1) policy's plan under it; needs rng). P_init and pi_init (given
+        together; pi_init stationary for P_init, P_init > 0) override it.
     tol : threshold on the paper's eps (l1 norm of the step).
     """
     gamma1, gamma2 = float(gamma1), float(gamma2)
@@ -269,12 +274,21 @@ def mask_transitions(
     dc = DC(term.a, term.b, 0.0)
     step_P = TransitionStep(P0, -term.p)
     P, pi = _initial(mdp, init, rng)
+    if (P_init is None) != (pi_init is None):
+        raise ValueError("give P_init and pi_init together (pi_init stationary for P_init)")
+    if P_init is not None:
+        P = MDP(P_init, c0).P.copy()
+        if np.any(P <= 0):
+            raise ValueError(f"P_init has an entry <= 0 (min {float(P.min())!r})")
+        pi, _ = check_pi0(MDP(P, np.ones_like(c0)), pi_init)
+        pi = np.array(pi, dtype=float)
 
     def J(pi, P):
         return eccm_log_transition(pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1,
                                    gamma2=gamma2, term=term).total
 
     history, eps = [J(pi, P)], []
+    its = [(pi, P)]
     converged, status = False, "max_iter"
     for _k in range(int(max_iter)):
         P_new, st = step_P.solve(pi, gamma1, gamma2)                      # line 8
@@ -284,6 +298,7 @@ def mask_transitions(
         if balance_gap(pi, P_new) > 1e-7 or J(pi, P_new) > J(pi, P):
             P_new = P  # the solver's answer must be feasible and no worse than P_{k-1}
         history.append(J(pi, P_new))
+        its.append((pi, P_new))
         poly = polytope(MDP(P_new, c0))                                   # line 9
         solver = CCPSolver(poly, dc, cost0=cost0, mode="gamma")
         run = solver.run(pi.ravel(), gamma=gamma2)
@@ -301,6 +316,7 @@ def mask_transitions(
         e = float(np.sum(np.abs(P_new - P)) + np.sum(np.abs(pi_new - pi)))  # line 10
         P, pi = P_new, pi_new
         history.append(J(pi, P))
+        its.append((pi, P))
         eps.append(e)
         if e <= tol:
             converged, status = True, f"converged: eps {e:.3g} <= tol {tol:g}"
@@ -322,4 +338,5 @@ def mask_transitions(
         transition_perturbation=transition_perturbation(P, P0),
         logdet_forms=logdet_all_forms(pi, P), iterations=len(eps), converged=converged,
         status=status, term=term.name, gamma1=gamma1, gamma2=gamma2,
+        iterates=tuple(its),
     )

@@ -1,0 +1,92 @@
+"""`mfrsim paper --quick`: every listed output, summaries without times or paths, and the
+printed table's evaluation against an independent recomputation."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import control
+from sim import paper
+from sim.cli import EXIT_BAD_INPUT, main
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    code = main(["paper", "--quick", "--out", str(out), "--no-progress"])
+    return code, out
+
+
+@pytest.mark.slow
+def test_quick_run_writes_every_output(quick_run):
+    code, out = quick_run
+    assert code == 0
+    for name in paper.OUTPUTS:
+        path = out / name
+        assert path.is_file() and path.stat().st_size > 0, name
+        if name.endswith(".png"):
+            assert path.read_bytes()[:8] == PNG_MAGIC
+        if name.endswith(".csv"):
+            with open(path) as f:
+                assert len(list(csv.DictReader(f))) >= 2, name
+    text = (out / "summary.json").read_text()
+    assert str(out) not in text and "/tmp" not in text      # no absolute paths
+    assert "elapsed" not in text and "seconds" not in text  # no wall-clock times
+    s = json.loads(text)
+    cfg = paper.quick_config()
+    # Fig. FIMvPert: several chi, both library forms and the literal eq:ECCMLog1 sweep
+    assert set(s["fimvpert"]["by_chi"]) == {f"chi={c:g}" for c in cfg.chis}
+    for per_chi in s["fimvpert"]["by_chi"].values():
+        assert len(per_chi) == 3
+    # Table: each form by CCP, best-of-N and averaged multistart, plus the printed table
+    methods = {(p["form"], p["method"].split("-of-")[0]) for p in s["table"]["plans"]}
+    assert methods == {(f, m) for f in paper.TABLE_FORMS
+                       for m in ("ccp", "slsqp-best", "slsqp-average")}
+    # Algorithms 1 and 2 over the grids, monotone
+    assert len(s["state_action"]["rows"]) == len(cfg.cost_gamma1) * len(cfg.cost_gamma2)
+    assert len(s["transition"]["rows"]) == len(cfg.trans_gamma1) * len(cfg.trans_gamma2)
+    assert s["state_action"]["all_monotone"] and s["transition"]["all_monotone"]
+    # Comparison: every plan at every N, both unvisited-row conventions stated
+    rows = s["comparison"]["rows"]
+    assert {(r["plan"], r["n"]) for r in rows} == {
+        (p, n) for p in paper.COMPARISON_PLANS for n in cfg.sample_sizes}
+    assert set(s["comparison"]["unvisited_conventions"]) == {"uniform", "exclude"}
+    for name in ("fisher-exact", "fisher-paper", "maxent"):  # equal cost
+        assert s["comparison"]["plans"][name]["cost_perturbation"] == pytest.approx(
+            cfg.comparison_budget, rel=1e-6)
+    # every CSV row names its objective
+    with open(out / "state_action.csv") as f:
+        assert all("exact" in r["objective"] for r in csv.DictReader(f))
+
+
+def test_printed_table_cost_perturbation_is_recomputed_independently():
+    ev = paper.printed_table_evaluation(10.0)["centre"]
+    mdp = control.paper_model(chi=10.0)
+    mu = paper.PRINTED_TABLE / paper.PRINTED_TABLE.sum(1, keepdims=True)
+    # stationary law of P_mu by power iteration (a second route to the occupation measure)
+    P_mu = np.einsum("iu,uij->ij", mu, mdp.P)
+    p = np.full(mdp.n_states, 1.0 / mdp.n_states)
+    for _ in range(20000):
+        p = p @ P_mu
+    cost = float(np.sum(p[:, None] * mu * mdp.c))
+    lp = control.relative_value_iteration(mdp).cost  # optimal average cost by RVI, not LP
+    assert ev["cost"] == pytest.approx(cost, rel=1e-9)
+    assert ev["cost_perturbation"] == pytest.approx((cost - lp) / lp, rel=1e-5)
+
+
+def test_comparison_is_reproducible_from_the_seed():
+    cfg = paper.quick_config(sample_sizes=(50,), n_reps=2)
+    a, _ = paper.comparison(cfg)
+    b, _ = paper.comparison(cfg)
+    assert a == b
+
+
+def test_out_that_is_a_file_is_bad_input(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["paper", "--quick", "--out", str(f), "--no-progress"]) == EXIT_BAD_INPUT
+    assert "not a directory" in capsys.readouterr().err
