@@ -245,3 +245,20 @@ warmup_epochs = 1
     f.write_text(bad)
     with pytest.raises(Exception, match="control.fisher_form = 'structured_p' cannot be masked"):
         build_tasks(load_study(f))
+
+
+def test_shipped_paper_study_quick_variant_runs(tmp_path):
+    # the shipped study's --quick variant end to end (in-process Dask when installed, else
+    # the pool): 2 points, one seed
+    study = Path(__file__).resolve().parents[2] / "scenarios" / "studies" / "paper_exploration.toml"
+    with in_process_dask() as client:
+        res = run_study(study, tmp_path, quick=True, dask=client, plots=False)
+    assert res.outcome.computed == 2 and not res.outcome.failed
+    pts = res.summary["points"]
+    assert [p["params"]["analysis.exploration_visits"] for p in pts] == [25, 200]
+    for p in pts:
+        q = p["quantities"]
+        assert q["masked_cost_ratio"]["mean"] <= 1.2 + 1e-6
+        assert (
+            q["true_logdet"]["mean"] > q["logdet_exact"]["mean"]
+        )  # the bias docs/studies.md reads
