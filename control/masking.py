@@ -42,7 +42,7 @@ from .masking_common import (
     polytope,
     uniform_policy_plan,
 )
-from .masking_edges import edge_search
+from .masking_edges import edge_search, edge_search_gamma
 from .mdp import MDP
 
 #: A result whose KKT residual exceeds this is reported as not converged.
@@ -385,6 +385,14 @@ class MaskingProblem:
         best, best_key = None, None
         for name, x0 in self._starts_with(warm_start).items():
             run, x = self._ccp_then_newton(self._gamma_solver, x0, None, gamma, max_iter)
+            if self.concave:  # the minimiser lies on an edge: search the edges around x
+                edge = edge_search_gamma(self.mdp, self.dc, x, gamma=gamma, cost0=self.cost0)
+                f_run = self._gamma_solver.objective(x, gamma)
+                if self._gamma_solver.objective(edge.x, gamma) <= f_run + 1e-9 * max(
+                    1.0, abs(f_run)
+                ):
+                    x = edge.x
+                    run = replace(run, converged=True, status="converged (CCP + edges)")
             res = self._result(x, run, budget=None, gamma=gamma, start=name, solver="ccp")
             key = (not res.converged, res.objective)
             if best is None or key < best_key:

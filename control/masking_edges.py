@@ -253,3 +253,71 @@ def enumerate_edges(mdp: MDP, dc: DC, budget_costs: np.ndarray) -> EnumeratedFro
         pis = deterministic_occupation(mdp.P, D[[int(kA), int(kB)]])
         x[q] = ((1.0 - t) * pis[0] + t * pis[1]).ravel()
     return EnumeratedFront(best, x, n_plans, n_edges)
+
+
+#: Grid on each edge for the gamma form's one-dimensional search (refined afterwards).
+EDGE_GRID = 65
+
+
+def _gamma_on_edges(pxA, pxB, cA, cB, a, gamma, cost0, t_grid):
+    """min over t of phi(t) = (c(t) - cost0)^2 + gamma a sum log px(t) on each edge, on a
+    grid: returns (value (K,), t (K,))."""
+    t = t_grid[None, :, None]
+    px = (1.0 - t) * pxA[:, None, :] + t * pxB[:, None, :]  # (K, G, X)
+    cost = (1.0 - t_grid)[None, :] * cA[:, None] + t_grid[None, :] * cB[:, None]
+    with np.errstate(divide="ignore"):
+        phi = (cost - cost0) ** 2 + gamma * a * np.sum(np.log(px), axis=2)
+    k = np.argmin(phi, axis=1)
+    idx = np.arange(phi.shape[0])
+    return phi[idx, k], t_grid[k]
+
+
+def edge_search_gamma(
+    mdp: MDP, dc: DC, x_start: np.ndarray, *, gamma: float, cost0: float, max_moves: int = 500
+) -> EdgePoint:
+    """eq:ECCMLog1 with a concave L: min (c0 . pi - cost0)^2 + gamma L over the edges.
+
+    On a cost slice the quadratic is constant and L concave, so the minimiser lies on an
+    edge; on one edge phi(t) is a one-dimensional function, searched on EDGE_GRID points and
+    refined by bounded Brent (scipy minimize_scalar). Moves as in :func:`edge_search`.
+    ``value`` of the result is phi - gamma kappa.
+    """
+    from scipy.optimize import minimize_scalar
+
+    _check_concave(dc)
+    X, U = mdp.n_states, mdp.n_actions
+    c = np.asarray(mdp.c, dtype=float)
+    grid = np.linspace(0.0, 1.0, EDGE_GRID)
+    dA, dB = _point_from_x(np.asarray(x_start, dtype=float), X, U)
+    dB = dA.copy() if dB is None else dB
+    cur_val, moves = np.inf, 0
+    for _ in range(max_moves + 1):
+        cand_a, cand_b = _pairs_around(dA, None if np.array_equal(dA, dB) else dB, U)
+        cand_a, cand_b = np.vstack([dA[None], cand_a]), np.vstack([dB[None], cand_b])
+        piA, piB = deterministic_occupation(mdp.P, cand_a), deterministic_occupation(mdp.P, cand_b)
+        vals, _ = _gamma_on_edges(piA.sum(2), piB.sum(2), np.einsum("kiu,iu->k", piA, c),
+                                  np.einsum("kiu,iu->k", piB, c), dc.a, gamma, cost0, grid)
+        if moves == 0:
+            cur_val = vals[0]
+        k = int(np.argmin(vals))
+        if not vals[k] < cur_val - 1e-13 * max(1.0, abs(cur_val)):
+            break
+        moves += 1
+        cur_val, dA, dB = vals[k], cand_a[k], cand_b[k]
+    piA = deterministic_occupation(mdp.P, dA[None])[0]
+    piB = deterministic_occupation(mdp.P, dB[None])[0]
+
+    def phi(t: float) -> float:
+        px = ((1.0 - t) * piA + t * piB).sum(axis=1)
+        cost = float(np.sum(c * ((1.0 - t) * piA + t * piB)))
+        return (cost - cost0) ** 2 + gamma * dc.a * float(np.sum(np.log(px)))
+
+    t0 = float(grid[np.argmin([phi(t) for t in grid])])
+    h = 1.0 / (EDGE_GRID - 1)
+    lo, hi = max(0.0, t0 - h), min(1.0, t0 + h)
+    best_t = t0
+    if hi > lo:
+        r = minimize_scalar(phi, bounds=(lo, hi), method="bounded", options={"xatol": 1e-14})
+        best_t = min((t0, lo, hi, float(r.x)), key=phi)
+    x = ((1.0 - best_t) * piA + best_t * piB).ravel()
+    return EdgePoint(x, float(phi(best_t)), dA.copy(), dB.copy(), best_t, moves)

@@ -49,14 +49,20 @@ def _fmt(x: float) -> str:
     return f"{x:+.8g}" if np.isfinite(x) else ("+inf" if x > 0 else "-inf")
 
 
+def _num(x: float) -> float | str:
+    """A JSON number, or "+inf"/"-inf" (JSON has no infinities)."""
+    return float(x) if np.isfinite(x) else ("+inf" if x > 0 else "-inf")
+
+
 def _result_summary(res) -> dict:
     return {
         "status": res.status, "converged": res.converged, "solver": res.solver,
         "start": res.start, "iterations": res.iterations, "objective": res.objective,
-        "logdet": res.logdet, "logdet_forms": {k: _fmt(v) for k, v in res.logdet_forms.items()},
+        "logdet": _num(res.logdet),
+        "logdet_forms": {k: _num(v) for k, v in res.logdet_forms.items()},
         "cost": res.cost, "cost_perturbation": res.cost_perturbation,
         "budget_active": res.budget_active, "multiplier": res.multiplier,
-        "gamma": res.gamma, "kkt_residual": res.kkt_residual, "pi_min": res.pi_min,
+        "gamma": _num(res.gamma), "kkt_residual": res.kkt_residual, "pi_min": res.pi_min,
         "floor_binds": res.floor_binds, "policy": res.policy.tolist(),
     }
 
@@ -136,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
                 "max_entropy": {"entropy": maxent.entropy,
                                 "cost_perturbation": maxent.cost_perturbation,
                                 "policy": maxent.policy.tolist(),
-                                "logdet_forms": {k: _fmt(v)
+                                "logdet_forms": {k: _num(v)
                                                  for k, v in maxent.logdet_forms.items()}},
                 "front": [{"budget": r.budget, "logdet": r.logdet, "converged": r.converged,
                            "multiplier": r.multiplier} for r in front],
