@@ -151,8 +151,10 @@ def estimate_em(
             )
         loglik_prev = loglik
         xP, xmu = marginal_counts(xi, n_states, n_actions)
-        P_new = xP / xP.sum(axis=2, keepdims=True)
-        mu_new = xmu / xmu.sum(axis=1, keepdims=True)
+        # a hidden row with no expected visit (e.g. a state never observed when states are
+        # read without error) keeps the uniform guess, as in the count MLE
+        P_new = _normalise_rows(xP)
+        mu_new = _normalise_rows(xmu)
         change = max(np.abs(P_new - P).max(), np.abs(mu_new - mu).max())
         P, mu, rho = P_new, mu_new, gamma0 / gamma0.sum()
         if change < tol:

@@ -117,3 +117,16 @@ def test_blocked_forward_backward_equals_the_scaled_recursions(blocked, monkeypa
     np.testing.assert_allclose(xi, xi_r, rtol=1e-9)
     np.testing.assert_allclose(g0, g0_r, rtol=1e-9)
     assert ll == pytest.approx(ll_r, rel=1e-12)
+
+
+def test_em_keeps_the_uniform_guess_for_a_state_never_observed():
+    # states read without error and state 2 never seen: its hidden rows have no expected
+    # visit, so (as in the count MLE) they hold 1/K with zero row count, never NaN
+    conf = adv.Confusion(actions=CA)
+    seen = adv.Trajectory([0, 1, 0, 1, 1, 0], [0, 1, 1, 0, 0, 1])
+    em = adv.estimate_em(seen, 3, 2, conf)
+    assert em.info["converged"]
+    np.testing.assert_array_equal(em.P[:, 2], np.full((2, 3), 1 / 3))
+    np.testing.assert_array_equal(em.policy[2], [0.5, 0.5])
+    assert em.policy_row_counts[2] == 0 and np.all(em.P_row_counts[:, 2] == 0)
+    assert np.all(np.isfinite(em.A))
