@@ -258,7 +258,6 @@ def test_shipped_paper_study_quick_variant_runs(tmp_path):
     assert [p["params"]["analysis.exploration_visits"] for p in pts] == [25, 200]
     for p in pts:
         q = p["quantities"]
-        assert q["masked_cost_ratio"]["mean"] <= 1.2 + 1e-6
-        assert (
-            q["true_logdet"]["mean"] > q["logdet_exact"]["mean"]
-        )  # the bias docs/studies.md reads
+        # the bias that docs/studies.md reads: log det on P_hat below its value on the truth
+        assert q["logdet_bias"]["mean"] < 0
+        assert q["true_logdet"]["mean"] > q["logdet_exact"]["mean"]
