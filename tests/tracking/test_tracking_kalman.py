@@ -89,7 +89,8 @@ def test_converted_filter_matches_hand_written_kalman_filter():
 def test_polar_ekf_matches_hand_written_ekf_with_moving_sensor_and_range_rate():
     motion = tracking.ConstantVelocity(accel_std_mps2=1.0)
     model = tracking.PolarEKF()
-    x = np.array([-5e3, 80.0, 9e3, -20.0])
+    # predicted line of sight 5e-4 rad below +pi (target almost due -x of the sensor)
+    x = np.array([-9e3, 80.0, -1979.0, -20.0])
     P = np.diag([300.0, 40.0, 300.0, 40.0]) ** 2 / 100
     sensor, svel = np.array([1e3, -2e3]), np.array([150.0, 10.0])
     dt = 0.8
@@ -97,8 +98,11 @@ def test_polar_ekf_matches_hand_written_ekf_with_moving_sensor_and_range_rate():
     xp, Pp = F @ x, F @ P @ F.T + Q
     d = xp[[0, 2]] - sensor
     r = np.hypot(*d)
-    # measurement just across the +-pi cut from the prediction exercises angle wrapping
-    m = _meas(r + 10, np.arctan2(d[1], d[0]) + 2e-3, 0.0, rr=5.0, sensor=sensor, svel=svel)
+    # the measurement lies 2e-3 rad further on, across the +-pi cut, and is reported wrapped
+    # (near -pi): the residual must be wrapped back to +2e-3, not read as -2 pi + 2e-3
+    az_m = float(wrap_angle(np.arctan2(d[1], d[0]) + 2e-3))
+    assert az_m < -3.0
+    m = _meas(r + 10, az_m, 0.0, rr=5.0, sensor=sensor, svel=svel)
     xf, Pf, yf, Sf = update_one(model, x, P, F, Q, m, (0, 2), (1, 3))
     dv = xp[[1, 3]] - svel
     h = np.array([r, np.arctan2(d[1], d[0]), d @ dv / r])
