@@ -118,6 +118,7 @@ class TransitionStep:
         U, X, _ = P0.shape
         self.shape = (U, X, X)
         self.P0 = np.asarray(P0, dtype=float)
+        self.p_weight = float(p_weight)
         R = cp.Variable((U * X, X), name="P")
         self._w = cp.Parameter(U * X, nonneg=True, name="w")
         self._px = cp.Parameter(X, name="px")
@@ -136,14 +137,24 @@ class TransitionStep:
         U, X, _ = self.shape
         self._w.value = np.clip(pi.T.ravel(), 0.0, None)  # w[(u, i)] = pi(i, u)
         self._px.value = pi.sum(axis=1)
-        self._g1.value, self._g2.value = gamma1, gamma2
-        try:
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                self._problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
-        except cp.SolverError as exc:
-            return None, f"solver_error: {exc}"
-        st = self._problem.status
+        # the argmin does not change when the objective is divided by its largest weight,
+        # which keeps Clarabel's tolerances meaningful from gamma ~ 1e-5 to 1e1
+        scale = max(gamma1, gamma2 * self.p_weight, 1e-300)
+        self._g1.value, self._g2.value = gamma1 / scale, gamma2 / scale
+        st = None
+        for settings in (CLARABEL_SETTINGS, {}):  # tight first, Clarabel's defaults second
+            try:
+                with warnings.catch_warnings():
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                    self._problem.solve(solver=cp.CLARABEL, **settings)
+            except cp.SolverError as exc:
+                st = f"solver_error: {exc}"
+                continue
+            st = self._problem.status
+            if st in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+                break
+        if st is None or st.startswith("solver_error"):
+            return None, st
         if st not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._R.value is None:
             return None, str(st)
         R = np.clip(np.asarray(self._R.value, dtype=float), 1e-300, None)

@@ -65,7 +65,8 @@ class PaperRunConfig:
     log1_gammas : gamma values of eq:ECCMLog1 as printed (the paper: 1e-3 .. 1e-1).
     table_budget, table_chi : the Table's budget (relative) and chi.
     n_starts : SLSQP multistart starts per form (form -> N).
-    cost_gamma1, cost_gamma2 : Algorithm 1 grid (the paper: 1e-2..1e2 and 1e-3..1e3).
+    cost_gamma1, cost_gamma2 : Algorithm 1 grid (the paper: 1e-2..1e2 and 1e-3..1e3; gamma2
+        here also spans three decades below, where the exact form's scale trades).
     trans_gamma1, trans_gamma2 : Algorithm 2 grid (the paper: 1e-4..1e1 and 1e-5..1e1).
     fisher : Fisher term of Algorithms 1 and 2 ("exact", "paper" or "literal").
     comparison_budget, sample_sizes, n_reps : Fig. Comparison.
@@ -80,7 +81,7 @@ class PaperRunConfig:
     n_starts: tuple[tuple[str, int], ...] = (
         ("exact", 30), ("paper", 200), ("structured-policy", 30))
     cost_gamma1: tuple[float, ...] = (1e-2, 1e-1, 1.0, 1e1, 1e2)
-    cost_gamma2: tuple[float, ...] = (1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3)
+    cost_gamma2: tuple[float, ...] = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3)
     trans_gamma1: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1)
     trans_gamma2: tuple[float, ...] = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1)
     fisher: str = "exact"
