@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "study": "study",
     "run": "run",
     "paper": "paper",
+    "replay": "replay",
 }
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
