@@ -160,7 +160,8 @@ def _form_kw(form: str) -> dict:
 
 # --- Fig. FIMvPert ---------------------------------------------------------------------------
 def fimvpert(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
-    """Rows: chi, objective, budget, gamma, cost_perturbation, log det (exact, paper),
+    """Rows: chi, objective, budget, gamma, cost_perturbation (relative), cost_increase
+    (absolute, c0 . pi - c0 . pi0), log det (exact, paper),
     literal eq:ECCMLog1 Fisher term sum log pi_X, kkt_residual, converged."""
     rows = []
     for chi in cfg.chis:
@@ -186,8 +187,9 @@ def fimvpert(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
 def _fim_row(chi, objective, r, budget, gamma) -> dict:
     return {
         "chi": chi, "objective": objective, "budget": float(budget), "gamma": float(gamma),
-        "cost_perturbation": r.cost_perturbation, "logdet_exact": r.logdet_forms["exact"],
-        "logdet_paper": r.logdet_forms["paper"],
+        "cost_perturbation": r.cost_perturbation,
+        "cost_increase": r.cost - r.cost / (1.0 + r.cost_perturbation),
+        "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
         "literal_fisher_sum_log_piX": float(np.sum(np.log(r.pi.sum(axis=1)))),
         "n_randomised_states": int(np.sum(r.policy.max(axis=1) < 1 - 1e-6)),
         "kkt_residual": r.kkt_residual, "converged": bool(r.converged),
@@ -441,6 +443,7 @@ def _fim_summary(rows: list[dict]) -> dict:
         d = out.setdefault(key, {})
         lst = d.setdefault(r["objective"], [])
         lst.append({"cost_perturbation": r["cost_perturbation"],
+                    "cost_increase": r["cost_increase"],
                     "logdet_exact": r["logdet_exact"], "logdet_paper": r["logdet_paper"],
                     "n_randomised_states": r["n_randomised_states"],
                     "converged": r["converged"]})
