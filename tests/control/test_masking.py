@@ -158,3 +158,14 @@ def test_polytope_matrices_hold_for_stationary_plans(small):
     pi = control.stationary_occupation(mdp.P, np.full((5, 3), 1 / 3))
     poly = polytope(mdp)
     np.testing.assert_allclose(poly.E @ pi.ravel(), 0.0, atol=1e-12)
+
+
+def test_policy_block_refuses_a_p_that_lets_a_state_go_unvisited():
+    # action 1 returns to state 0 from everywhere, so "always action 1" never visits states
+    # 1 and 2: pi_X can be 0 there and the policy block's a sum log pi_X is unbounded below
+    X = 3
+    P = np.stack([np.full((X, X), 1 / X), np.tile(np.eye(X)[0], (X, 1))])
+    mdp = control.MDP(P, np.array([[1.0, 2.0], [1.0, 2.0], [1.0, 2.0]]))
+    pi0 = control.solve_plan(mdp).pi
+    with pytest.raises(ValueError, match=r"state 1 can be left unvisited"):
+        MaskingProblem(mdp, pi0, form="structured", block="policy")

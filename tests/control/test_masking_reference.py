@@ -94,3 +94,42 @@ def test_multistart_rejects_bad_arguments():
         multistart(prob, rng=rng, gamma=0.0)
     with pytest.raises(ValueError, match="n_starts = 0"):
         multistart(prob, rng=rng, budget=0.5 * prob.b_max, n_starts=0)
+
+
+def test_gamma_form_paper_matches_brute_force_over_all_edges():
+    # eq:ECCMLog1 with the concave paper form: at fixed cost the quadratic is constant, so
+    # the minimiser lies on an edge. Reference: every edge of a 5x3 model (3^5 plans) on a
+    # 4001-point grid, then bounded Brent on the best edges -- no CCP, no local search.
+    from scipy.optimize import minimize_scalar
+
+    mdp = control.random_mdp(5, 3, np.random.default_rng(12))
+    prob = MaskingProblem(mdp, control.solve_plan(mdp).pi, form="paper")
+    a, cost0 = prob.dc.a, prob.cost0
+    D = np.array(np.meshgrid(*[range(3)] * 5, indexing="ij")).reshape(5, -1).T
+    pis = np.array([control.stationary_occupation(mdp.P, np.eye(3)[d]) for d in D])
+    code = {tuple(d): k for k, d in enumerate(D)}
+    pairs = [(k, code[tuple(np.where(np.arange(5) == s, v, d))])
+             for k, d in enumerate(D) for s in range(5) for v in range(d[s] + 1, 3)]
+    A, B = np.array(pairs).T
+    t = np.linspace(0, 1, 4001)
+    for gamma in (1e-4, 1e-3, 1e-2):
+        def phi(tt, i, j, gamma=gamma):
+            pi = (1 - tt) * pis[i] + tt * pis[j]
+            return (np.sum(mdp.c * pi) - cost0) ** 2 + gamma * a * np.sum(np.log(pi.sum(1)))
+
+        cost = np.einsum("kiu,iu->k", pis, mdp.c)
+        px = pis.sum(axis=2)
+        grid = ((1 - t)[None] * cost[A, None] + t[None] * cost[B, None] - cost0) ** 2 + (
+            gamma * a * np.sum(np.log((1 - t)[None, :, None] * px[A, None]
+                                      + t[None, :, None] * px[B, None]), axis=2))
+        best = np.inf
+        for e in np.argsort(grid.min(axis=1))[:5]:
+            t0 = t[np.argmin(grid[e])]
+            r = minimize_scalar(phi, bounds=(max(0, t0 - 1e-3), min(1, t0 + 1e-3)),
+                                args=(A[e], B[e]), method="bounded",
+                                options={"xatol": 1e-14})
+            best = min(best, r.fun, grid[e].min())
+        ours = prob.solve_gamma(gamma)
+        f = ours.objective - gamma * prob.dc.kappa
+        assert ours.converged
+        assert abs(f - best) <= 1e-6 * max(1.0, abs(best)), (gamma, f, best)
