@@ -202,8 +202,9 @@ def logdet_grad(
 ) -> np.ndarray:
     """Gradient of :func:`logdet` with respect to pi (X, U), P fixed.
 
+    pi, P, form, block : as in :func:`logdet` (no polytope check here).
     d/dpi(i,u) = a / pi_X(i) + b / pi(i,u). Entries where pi(i,u) <= 0 and b != 0 are
-    +-inf (the same sign as the jump of logdet there).
+    sign(b) * inf (the limit of b / pi(i,u) as pi(i,u) -> 0+).
     """
     pi, P = _as_pi_P(pi, P)
     coef = logdet_coefficients(P, form, block)
@@ -324,6 +325,8 @@ def structured_jacobian(pi: np.ndarray, P: np.ndarray) -> np.ndarray:
     """Jacobian J = d a / d theta (M(M-1), X(U-1) + XU(X-1)) of the free entries of A
     (eq:AugTrans, A[(i,u),(j,u')] = mu(u'|j) P_ij(u)) with respect to theta = (mu, P) in the
     free parameters of :func:`fim` (so that fim(params="structured") = J^T fim(params="A") J).
+
+    pi : (X, U) plan (only mu = pi / pi_X enters); P : (U, X, X).
     """
     pi, P = _as_pi_P(pi, P)
     mu = policy_from_occupation(pi)

@@ -102,6 +102,9 @@ def random_mdp(
 ) -> MDP:
     """A random MDP with Dirichlet(concentration) rows (all entries > 0) and U(0, 1) costs.
 
+    n_states, n_actions : |X| and |U|; rng : the only source of randomness.
+    concentration : symmetric Dirichlet parameter of every row of P (> 0).
+    labels : optional action labels (|U| of them).
     Every P entry is positive, so the MDP is unichain and every Fisher form is finite; used
     by the tests as a fixture.
     """

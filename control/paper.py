@@ -11,7 +11,7 @@ represents a bin; :class:`PaperModelConfig` makes it a setting (``sinr_point``: 
 
 Facts (DESIGN §5): row i of eq:TransProb is proportional to exp(-K_i t_u rho_j,dB), so it
 does not depend on rho_i, and a uniform shift of the bin SINRs cancels: ``sinr_point``
-changes c0 only. P0 has entries as small as ~1.6e-11 (K_10 t_4 * 31.5 dB = 24.8 nepers),
+changes c0 only. P0 has entries as small as ~1.5e-11 (K_10 t_4 * 31.5 dB = 24.8 nepers),
 so the softmax is evaluated as exp(logit - logsumexp(logits)).
 """
 
@@ -127,14 +127,16 @@ class PaperModelConfig:
 
 
 def paper_cost(config: PaperModelConfig) -> np.ndarray:
-    """c0 (X, U) of eq:Cost: (1 - tanh(rho_i,dB / chi)) C_u."""
+    """c0 (X, U) of eq:Cost: (1 - tanh(rho_i,dB / chi)) C_u, for a :class:`PaperModelConfig`
+    ``config`` (rho_i from its ``sinr_point``)."""
     c_rho = 1.0 - np.tanh(config.bin_sinr_db() / config.chi)
     return c_rho[:, None] * np.asarray(config.C_u)[None, :]
 
 
 def paper_transitions(config: PaperModelConfig) -> np.ndarray:
-    """P0 (U, X, X) of eq:TransProb, evaluated as a log-softmax over j (no overflow/underflow
-    to 0 for the paper's constants: the smallest entry is ~1.6e-11)."""
+    """P0 (U, X, X) of eq:TransProb for a :class:`PaperModelConfig` ``config``, evaluated as a
+    log-softmax over j (no overflow/underflow to 0 for the paper's constants: the smallest
+    entry is ~1.5e-11)."""
     rho = config.bin_sinr_db()
     K = np.asarray(config.K_i)
     t = np.asarray(config.t_u)

@@ -121,7 +121,8 @@ class PlanLP:
         self._problem = cp.Problem(cp.Minimize(self._c @ self._pi), [self._balance, self._norm])
 
     def solve(self, mdp: MDP, *, purify_tol: float = 1e-6, **settings: float) -> PlanResult:
-        """Solve for ``mdp``; extra keyword settings go to Clarabel. Raises PlanSolverError."""
+        """Solve for ``mdp`` (same sizes as the LP was built for); ``purify_tol`` and the
+        extra keyword settings (Clarabel's) as in :func:`solve_plan`. Raises PlanSolverError."""
         if (mdp.n_states, mdp.n_actions) != (self.n_states, self.n_actions):
             raise ValueError(
                 f"PlanLP built for (X, U) = ({self.n_states}, {self.n_actions}), "
@@ -311,6 +312,7 @@ def relative_value_iteration(
 ) -> RVIResult:
     """Average-cost relative value iteration (Puterman 1994, §8.5.5), independent of the LP.
 
+    mdp : the MDP (unichain for the average cost to be state independent).
     tol : stop when span(T h - h) < tol (absolute, in cost units); then |g - cost| < tol/2.
     tau : aperiodicity transform P_tau = tau P + (1 - tau) I, 0 < tau <= 1 (tau = 1: none).
     ref_state : state whose relative value is pinned to 0.

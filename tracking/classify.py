@@ -34,7 +34,15 @@ RcsModel = Literal["swerling1", "swerling3", "lognormal"]
 
 @dataclass(frozen=True)
 class TargetClass:
-    """A target class. rcs_m2 is the mean (Swerling) or median (log-normal) RCS."""
+    """A target class.
+
+    name : unique label
+    rcs_m2 : mean (Swerling) or median (log-normal) RCS [m^2], > 0
+    speed_min_mps, speed_max_mps : the class's speed range [m/s], 0 <= min < max
+    rcs_model : "swerling1" (exponential, default), "swerling3" (chi^2_4) or "lognormal"
+    rcs_log_std_db : log-normal spread [dB] (used by "lognormal" only), > 0
+    prior : prior weight (normalised over the classifier's classes), > 0
+    """
 
     name: str
     rcs_m2: float

@@ -237,12 +237,15 @@ def measurement_from_detection(
 ) -> Measurement:
     """A :class:`Measurement` whose accuracies follow from SINR, waveform and array.
 
+    range_m, azimuth_rad, time_s : the detection (see :class:`Measurement`)
     sinr_linear : linear (not dB) output SINR of the detection.
     bandwidth_hz : waveform bandwidth B (sets sigma_R).
     beamwidth_rad : half-power beamwidth; or give n_elements, element_spacing_m and
         wavelength_m (and optionally scan_angle_rad off broadside) to derive it.
     range_rate_mps : measured range-rate; needs wavelength_m and cpi_s (CPI length) for
         its accuracy. Leave None for a dwell without Doppler.
+    rcs_m2, sensor_position_m, sensor_velocity_mps, detection_id : passed to
+        :class:`Measurement` unchanged.
     """
     if beamwidth_rad is None:
         if n_elements is None or element_spacing_m is None or wavelength_m is None:

@@ -83,7 +83,10 @@ def _cut_cost(X, Y, c, p):
 
 
 def ospa(X, Y, c: float, p: float = 2.0) -> float:
-    """OSPA distance between point sets X (m, d) and Y (n, d) (rows are points)."""
+    """OSPA distance between point sets X (m, d) and Y (n, d) (rows are points).
+
+    c : cut-off distance (> 0, units of the points); p : order (>= 1).
+    """
     _check_cp(c, p)
     X, Y = _points("X", X), _points("Y", Y)
     m, n = len(X), len(Y)
@@ -130,7 +133,11 @@ def gospa_decomposition(X, Y, c: float, p: float = 2.0) -> GospaDecomposition:
 
 
 def gospa(X, Y, c: float, p: float = 2.0, *, alpha: float = 2.0) -> float:
-    """GOSPA distance between X (m, d) and Y (n, d); alpha in (0, 2], default 2."""
+    """GOSPA distance between X (m, d) and Y (n, d) (rows are points).
+
+    c : cut-off distance (> 0); p : order (>= 1); alpha in (0, 2], default 2 (the value
+    for which GOSPA splits into localisation, missed and false parts).
+    """
     _check_cp(c, p)
     if not (0 < alpha <= 2):
         raise ValueError(f"alpha must lie in (0, 2], got {alpha!r}")

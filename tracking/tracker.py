@@ -110,7 +110,16 @@ class MeasurementInitiator:
 
 @dataclass(frozen=True)
 class TrackManagement:
-    """M-of-N confirmation and deletion rules."""
+    """M-of-N confirmation and deletion rules.
+
+    confirm_m, confirm_n : a tentative track is confirmed with confirm_m hits in its first
+        confirm_n opportunities (its initiating detection counts as hit and opportunity 1),
+        and deleted as soon as that can no longer happen; 1 <= confirm_m <= confirm_n.
+    max_misses : a confirmed track is deleted after this many consecutive misses (>= 1).
+    max_position_std_m : delete a track not updated in a step whose predicted position
+        std (sqrt of the largest eigenvalue of its position covariance at t) exceeds this
+        [m]; inf (default) disables the rule.
+    """
 
     confirm_m: int = 2
     confirm_n: int = 3
@@ -131,9 +140,17 @@ class TrackManagement:
 class Track:
     """A track at the time of the step that returned it.
 
+    track_id : 1, 2, 3, ... in order of creation
+    time_s : the step time t [s]
     x (dx,), P (dx, dx) : state and covariance predicted to ``time_s`` (equal to the
         posterior when the track was updated at time_s); ordering as the motion model.
+    position_index, velocity_index : indices of (x, y) and (vx, vy) in x
+    last_update_s : time of the measurement that last updated the track [s]
+    hits, opportunities : detections associated, and dwells that looked at the track
+        (hits plus misses; coasting while not visited is no opportunity)
+    consecutive_misses : misses since the last hit
     status : "tentative" or "confirmed"
+    class_names : names of the classifier's classes (empty without a classifier)
     class_posterior : (C,) over ``class_names`` (None without a classifier)
     innovation, innovation_cov : y (m,) and S (m, m) of this step's update (None when the
         track was not updated in this step); nis = y' S^-1 y.
@@ -216,7 +233,16 @@ def _check_arrays(ma: MeasurementArrays, meas: list[Measurement]) -> None:
 
 
 class Tracker:
-    """Multi-target GNN tracker (see the module docstring for what one step does)."""
+    """Multi-target GNN tracker (see the module docstring for what one step does).
+
+    Parts (keyword-only; each defaults to the part's own defaults):
+    motion : ConstantVelocity (default) or NearlyConstantAcceleration
+    measurement_model : PolarEKF (default; range-rate in the update) or ConvertedKF
+    associator : GNNAssociator (chi^2 gate probability, default 0.999)
+    initiator : MeasurementInitiator (how a track starts from one measurement)
+    management : TrackManagement (M-of-N confirmation, deletion rules)
+    classifier : BayesClassifier, or None (default) for no class posterior
+    """
 
     def __init__(
         self,
