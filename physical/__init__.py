@@ -32,6 +32,8 @@ from .covariance import clutter_patches as clutter_patches
 from .covariance import icm_taper as icm_taper
 from .covariance import interference_covariance as interference_covariance
 from .covariance import jammer_covariance as jammer_covariance
+from .covariance import pattern_gain as pattern_gain
+from .covariance import radar_constant as radar_constant
 from .data import CPIData as CPIData
 from .data import TargetConfig as TargetConfig
 from .data import gaussian_snapshots as gaussian_snapshots

@@ -6,13 +6,14 @@ Two paths compute the same statistics:
   (O(K n^2)), a Cholesky factor for the SMI detectors (O(n^3/3)) and a full
   eigendecomposition for the LR-ANMF (O(n^3)); n = NM;
 * fast (``fast=True``): S is updated from one bin to the next by the few cells that enter
-  and leave the training window (O(k n^2), k ~ 4); S^{-1} by the Woodbury identity with one
-  step of iterative refinement of every solve and a residual check on a probe vector
-  (re-factorised when the check fails or every ``refresh`` bins); the clutter subspace by
-  subspace iteration with Rayleigh-Ritz warm-started from the previous bin's
-  (O(n^2 (r + p)) per sweep); S itself is re-summed every ``refresh`` bins so rounding
-  errors do not accumulate, accepted when the Davis-Kahan bound
-  ||residual||_F / (Ritz gap) < ``subspace_tol`` and otherwise replaced by a full eigh.
+  and leave the training window (O(k n^2), k ~ 4) and re-summed every ``refresh`` bins so
+  that rounding errors do not accumulate; S^{-1} by the Woodbury identity, every solve
+  refined once (iterative refinement with S), with a residual check on a probe vector
+  (re-factorised when ||S S^{-1} p - p|| > 1e-6 ||p||, and every ``refresh`` bins); the
+  clutter subspace by Chebyshev-filtered subspace iteration warm-started from the previous
+  bin's block of r + ``oversample`` vectors (O(n^2 (r + p)) per product), accepted by the
+  residual (Davis-Kahan) check of :func:`_warm_subspace` with ``subspace_tol`` and otherwise
+  replaced by a full eigh (counted in ``CPIResult.fallbacks``).
 
 Training window of bin b: ``guard_cells`` G on each side excluded, K/2 cells below and K/2
 above (moved to the other side at the edges of the data).
