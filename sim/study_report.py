@@ -14,6 +14,7 @@ import csv
 import io
 import json
 import math
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,44 @@ def _stats(values: Sequence[float | None]) -> dict[str, Any]:
     sem = std / math.sqrt(n)
     half = float(stats.t.ppf(0.975, n - 1)) * sem
     return {**out, "mean": mean, "std": std, "sem": sem, "ci95": [mean - half, mean + half]}
+
+
+def _fit_stats(recs: Sequence[dict]) -> dict[str, Any] | None:
+    """Mean and std across seeds of the fitted K_i (per SINR bin; engine points fit only
+    their reachable bins), t_u, C_u and chi (eq:TransProb, eq:Cost; max t_u = t_max)."""
+    fits = [(r["result"]["details"].get("fit", {}), r["result"]["details"]) for r in recs]
+    fits = [(f, d) for f, d in fits if "K" in f]
+    if not fits:
+        return None
+    n_bins = max(len(d.get("bin_visits", f["K"])) for f, d in fits)
+    K = np.full((len(fits), n_bins), np.nan)
+    for n, (f, d) in enumerate(fits):
+        bins = d.get("bins", list(range(len(f["K"]))))
+        K[n, bins] = [np.nan if v is None else v for v in f["K"]]
+
+    def col(name: str) -> np.ndarray:
+        return np.array([[np.nan if v is None else v for v in f[name]] for f, _ in fits])
+
+    def ms(a: np.ndarray) -> dict[str, list]:
+        with warnings.catch_warnings():  # all-NaN columns (unreachable bins) -> None
+            warnings.simplefilter("ignore", RuntimeWarning)
+            m, sd = np.nanmean(a, axis=0), np.nanstd(a, axis=0, ddof=1) if len(a) > 1 else None
+        out = {"mean": [None if not np.isfinite(v) else float(v) for v in m]}
+        out["std"] = None if sd is None else [None if not np.isfinite(v) else float(v) for v in sd]
+        return out
+
+    chi = np.array([f["chi_db"] for f, _ in fits], dtype=float)
+    return {
+        "t_max": fits[0][0]["t_max"],
+        "K": ms(K),
+        "t": ms(col("t")),
+        "C_u": ms(col("C_u")),
+        "chi_db": {
+            "mean": float(chi.mean()),
+            "std": float(chi.std(ddof=1)) if chi.size > 1 else None,
+        },
+        "positive": [bool(f["positive"]) for f, _ in fits],
+    }
 
 
 def aggregate(
@@ -67,6 +106,7 @@ def aggregate(
                 "done": len(recs),
                 "failed": sum(t.key in failed for t in ts),
                 "quantities": qstats,
+                "fit": _fit_stats(recs),
             }
         )
     return {
@@ -202,6 +242,34 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
         )
         fig.tight_layout(rect=(0, 0, 1, 0.97))
         path = plot_dir / f"vs_{key.replace('.', '_')}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    fitted = [pt for pt in summary["points"] if pt.get("fit")]
+    if fitted:
+        fig, axes = plt.subplots(1, 3, figsize=(13.0, 3.6))
+        for pt in fitted[:24]:
+            label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in pt["params"].items())
+            for ax, name in zip(axes, ("K", "t", "C_u"), strict=True):
+                m = np.array([np.nan if v is None else v for v in pt["fit"][name]["mean"]])
+                ax.plot(np.arange(m.size), m, marker=".", label=label or None)
+        for ax, name, xl in zip(
+            axes, ("K_i", "t_u", "C_u"), ("state (SINR bin)", "action", "action"), strict=True
+        ):
+            ax.set_title(f"fitted {name} (mean over seeds)", fontsize=9)
+            ax.set_xlabel(xl)
+            ax.grid(alpha=0.3)
+            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        handles, labels = axes[0].get_legend_handles_labels()
+        if len(fitted) > 1 and labels:
+            fig.legend(handles, labels, loc="center right", fontsize=6, frameon=False)
+        fig.suptitle(
+            f"{summary['study']}: the paper's model fitted to each point "
+            f"(max t_u = {fitted[0]['fit']['t_max']:g})",
+            fontsize=10,
+        )
+        fig.tight_layout(rect=(0, 0, 0.8 if len(fitted) > 1 else 1, 0.93))
+        path = plot_dir / "fit_parameters.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)

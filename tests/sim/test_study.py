@@ -164,6 +164,10 @@ def test_summary_content_and_statistics(reference):
             pt["params"]["control.paper.chi"], rel=1e-6
         )
         assert pt["quantities"]["masked_cost_ratio"]["mean"] <= 1.2 + 1e-6
+        # aggregated fitted parameters: chi exact, K per bin, t normalised to max 1
+        fit = pt["fit"]
+        assert fit["chi_db"]["mean"] == pytest.approx(pt["params"]["control.paper.chi"], rel=1e-6)
+        assert len(fit["K"]["mean"]) == 10 and max(fit["t"]["mean"]) == pytest.approx(1.0)
 
 
 def test_stats_with_missing_and_single_values():
