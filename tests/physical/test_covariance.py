@@ -203,3 +203,29 @@ def test_bad_input_gets_clear_errors():
         ph.optimal_sinr(np.eye(3), np.ones(4))
     with pytest.raises(ValueError, match="K = 3 training cells < NM = 4"):
         ph.sample_covariance(np.ones((3, 4)))
+
+
+def test_rank_estimated_from_the_sample_spectrum():
+    """White noise: no eigenvalue of R_hat clears 1.5 x the Marchenko-Pastur edge; strong
+    integer-beta clutter: exactly Brennan's count does; with a jammer, the true rank (the
+    jammer adds up to M dimensions, fewer where its subspace overlaps the clutter's)."""
+    rng = np.random.default_rng(7)
+    n_el, m, K = 4, 6, 200
+    n = n_el * m
+
+    def draws(R):
+        W = (rng.standard_normal((K, n)) + 1j * rng.standard_normal((K, n))) / np.sqrt(2)
+        return W @ np.linalg.cholesky(R).T
+
+    lam = np.linalg.eigvalsh(ph.sample_covariance(draws(np.eye(n))))
+    assert ph.estimate_rank(lam, K=K) == 0
+    s = scene_with_beta(1, n=n_el, m=m, clutter=ph.ClutterConfig(gamma_db=10.0))
+    lam = np.linalg.eigvalsh(ph.sample_covariance(draws(ph.interference_covariance(s, 20e3))))
+    assert ph.estimate_rank(lam, K=K) == ph.brennan_rank(n_el, m, 1) == 9
+    sj = scene_with_beta(1, n=n_el, m=m, clutter=ph.ClutterConfig(gamma_db=10.0),
+                         jammers=(ph.JammerConfig(azimuth_deg=-60.0, jnr_db=30.0),))  # fmt: skip
+    Rj = ph.interference_covariance(sj, 20e3)
+    true_rank = int(np.sum(np.linalg.eigvalsh(Rj) > 1 + 1e-6))  # 14: jammer and clutter overlap
+    assert 9 < true_rank <= 9 + m
+    lam = np.linalg.eigvalsh(ph.sample_covariance(draws(Rj)))
+    assert ph.estimate_rank(lam, K=K) == true_rank
