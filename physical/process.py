@@ -69,7 +69,9 @@ class Detection:
 @dataclass(frozen=True, eq=False)
 class CPIResult:
     """statistics[det] : (B_t, D) for the bins under test ``bins`` and ``dopplers``;
-    thresholds[det]; detections; ranks (B_t,) LR-ANMF ranks used; fallbacks : bins where
+    thresholds[det] (NaN for the LR-ANMF with ``rank="auto"``: its closed-form threshold
+    then follows each bin's rank and is reported in each Detection); detections;
+    sinr_estimates[det] (B_t, D); ranks (B_t,) LR-ANMF ranks used; fallbacks : bins where
     the fast path fell back to a full eigendecomposition; refactorisations : of S^{-1}."""
 
     bins: np.ndarray
