@@ -23,6 +23,7 @@ function of its scenario and seed, and aggregation orders tasks by (point, repli
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -49,6 +50,22 @@ def single_blas_thread_env() -> None:
     """Set one BLAS/OpenMP thread in this process's environment (inherited by children)."""
     for name in BLAS_ENV:
         os.environ[name] = "1"
+
+
+@contextlib.contextmanager
+def _children_single_blas_thread():
+    """One BLAS thread in the environment while child processes start, then restore the
+    caller's environment (the children keep the copy they inherited)."""
+    saved = {name: os.environ.get(name) for name in BLAS_ENV}
+    single_blas_thread_env()
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def _init_worker() -> None:
@@ -207,10 +224,11 @@ def run_tasks(
 
 
 def _run_pool(payloads, point, workers, collect) -> None:
-    single_blas_thread_env()  # before the pool spawns: workers import numpy single-threaded
     ctx = get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_batch, point, p) for p in payloads}
+        # the workers start during the submissions: they import numpy single-threaded
+        with _children_single_blas_thread():
+            futures = {pool.submit(run_batch, point, p) for p in payloads}
         try:
             while futures:
                 done, futures = wait(futures, return_when=FIRST_COMPLETED)
@@ -239,11 +257,11 @@ def dask_client(address: str, workers: int):
         raise StudyRunError(
             f"--dask needs the optional 'dask' extra (pip install 'mfrsim[dask]'): {exc}"
         ) from None
-    single_blas_thread_env()
     if address == "local":
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-        )
+        with _children_single_blas_thread():  # the worker processes start here
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            )
         return Client(cluster)
     try:
         return Client(address, timeout="10s")
@@ -257,8 +275,6 @@ def _run_dask(payloads, point, workers, dask, collect) -> None:
     try:
         from dask.distributed import as_completed
 
-        if own:
-            client.run(_init_worker)
         futures = [client.submit(run_batch, point, p, pure=False) for p in payloads]
         try:
             for fut in as_completed(futures):

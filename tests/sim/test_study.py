@@ -98,8 +98,13 @@ def test_dask_local_cluster_gives_identical_results(study_file, reference, tmp_p
     pytest.importorskip("dask.distributed", reason="the optional 'dask' extra is not installed")
     with in_process_dask() as client:
         res = run_study(study_file, tmp_path / "dask", dask=client, plots=False)
-    assert res.outcome.computed == 6
-    _same(reference, tmp_path / "dask")
+        assert res.outcome.computed == 6
+        _same(reference, tmp_path / "dask")
+        # the same cluster reached by its scheduler address (what --dask ADDRESS does)
+        address = client.scheduler.address
+        res = run_study(study_file, tmp_path / "addr", dask=address, batch_size=4, plots=False)
+        assert res.outcome.computed == 6
+        _same(reference, tmp_path / "addr")
 
 
 def test_missing_dask_extra_is_a_clear_error(monkeypatch):
