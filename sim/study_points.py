@@ -438,8 +438,8 @@ ENGINE_POINT = PointFunction(
     defaults={
         "adversary_epochs": ANALYSIS_DEFAULTS["adversary_epochs"],
         "posterior_draws": ANALYSIS_DEFAULTS["posterior_draws"],
-        "min_pair_visits": 5,
-        "warmup_epochs": 4,
+        "min_pair_visits": 50,  # as mfrsim run (sim.run.run_scenario)
+        "warmup_epochs": 8,  # 2 |U| for the default four actions, as mfrsim run
     },
     resolve=_resolve_engine,
     run=engine_point,
