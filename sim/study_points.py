@@ -462,4 +462,22 @@ def run_task(point: str, scenario: dict, seed: int, analysis: dict) -> dict:
         warnings.simplefilter("always")
         result = POINT_FUNCTIONS[point].run(scenario, seed, analysis)
     result["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
-    return result
+    return _json_safe(result)
+
+
+def _json_safe(x: Any) -> Any:
+    """Plain JSON values: numpy scalars/arrays to Python, non-finite floats to None (the
+    point files are written with allow_nan=False)."""
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    if isinstance(x, bool | np.bool_):
+        return bool(x)
+    if isinstance(x, int | np.integer):
+        return int(x)
+    if isinstance(x, float | np.floating):
+        return float(x) if np.isfinite(x) else None
+    return x
