@@ -271,8 +271,7 @@ class MaskingProblem:
             run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
             done += run.iterations
             x = run.x
-            if run.status.startswith("subproblem"):
-                return replace(run, iterations=done), x
+            failed = run.status.startswith("subproblem")
             xp = newton_polish(self.poly, self.dc, x, budget_cost=budget_cost, gamma=gamma,
                                cost0=self.cost0)
             # CCP's point may sit over the budget or off balance by the solver's tolerance,
@@ -282,6 +281,8 @@ class MaskingProblem:
             ):
                 return replace(run, converged=True, status="converged (CCP + Newton)",
                                iterations=done), xp
+            if failed:  # a CCP step failed and Newton could not finish from its last point
+                return replace(run, iterations=done), x
             if run.converged or done >= max_iter:
                 break
             chunk *= 2

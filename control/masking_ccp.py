@@ -37,6 +37,14 @@ CLARABEL_SETTINGS = {
     "tol_feas": 1e-9,
     "max_iter": 200,
 }
+#: Fallback for a step whose answer failed or broke the constraints.
+TIGHT_SETTINGS = {
+    "tol_gap_abs": 1e-10,
+    "tol_gap_rel": 1e-10,
+    "tol_feas": 1e-10,
+    "max_iter": 400,
+    "static_regularization_constant": 1e-9,
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,14 +110,22 @@ class CCPSolver:
         return float((self.poly.c @ x - self.cost0) ** 2 + gamma * L)
 
     def _step(self, x: np.ndarray, gamma: float) -> tuple[np.ndarray | None, str, float]:
+        """One CCP step from x; on a failed or inaccurate-and-infeasible answer, the step is
+        solved once more with TIGHT_SETTINGS. Returns (x_new or None, status, lambda)."""
         scale = 1.0 if self.mode == "budget" else gamma
         self._w.value = scale * self.dc.concave_grad(x, self.poly.n_states)
         self._vex_b.value = scale * self.dc.convex_b
         self._vex_a.value = scale * self.dc.convex_a
+        out = self._solve(CLARABEL_SETTINGS)
+        if out[0] is None:
+            out = self._solve(TIGHT_SETTINGS)
+        return out
+
+    def _solve(self, settings: dict) -> tuple[np.ndarray | None, str, float]:
         try:
             with warnings.catch_warnings():  # an inaccurate answer is checked below instead
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                self._problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
+                self._problem.solve(solver=cp.CLARABEL, **settings)
         except cp.SolverError as exc:
             return None, f"solver_error: {exc}", np.nan
         status = self._problem.status
