@@ -166,7 +166,12 @@ def target_geometry(state: SceneState, radar: RadarConfig) -> TargetGeometry:
 
 @dataclass(frozen=True)
 class TargetReturn:
-    """One illuminated target in one dwell (linear SINRs, SNR per element per pulse)."""
+    """One illuminated target in one dwell (linear SINRs, SNR per element per pulse).
+
+    sinr : adaptive output SINR with the target's mean RCS at its aspect (DESIGN §3);
+    fluctuation : the CPI's echo power factor g (Swerling, mean 1), so ``sinr *
+    fluctuation`` is the SINR of this CPI's echo.
+    """
 
     target_id: int
     index: int
@@ -174,6 +179,11 @@ class TargetReturn:
     sinr_opt: float
     sinr: float
     detected: bool
+    fluctuation: float = 1.0
+
+    @property
+    def sinr_cpi(self) -> float:
+        return self.sinr * self.fluctuation
 
 
 class DwellPhysics:
@@ -337,7 +347,7 @@ class DwellPhysics:
                 t = int(tgt[q])
                 out[int(dwell_idx[q])].append(TargetReturn(
                     int(state.target_id[t]), t, float(snr[q]), sinr_opt, float(sinr),
-                    bool(detected)))
+                    bool(detected), float(g[q])))
         bin_m = 299_792_458.0 / (2 * r.bandwidth_hz)
         cells = np.array([r.n_range_bins if w is None else max(1, int((w[1] - w[0]) / bin_m))
                           for w in windows_m], dtype=np.int64)

@@ -82,7 +82,7 @@ class Engine:
     """Scene, physics, tracker and epochs of one scenario and seed (module doc)."""
 
     def __init__(self, scenario, *, on_epoch: OnEpoch | None = None,
-                 fidelity: str | None = None) -> None:
+                 fidelity: str | None = None, background: str | None = None) -> None:
         self.scenario = scenario
         seqs = np.random.SeedSequence(scenario.seed).spawn(len(SUBSYSTEMS))
         self.rng = {name: np.random.default_rng(s) for name, s in zip(SUBSYSTEMS, seqs,
@@ -91,8 +91,15 @@ class Engine:
         fid = FIDELITY[scenario.run.fidelity] if fidelity is None else fidelity
         c = scenario.control
         self.grid = StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
-        self.epoch_config = EpochConfig(epoch_s=scenario.run.epoch_s,
-                                        sinr_floor_db=c.no_detection_sinr_db, fidelity=fid)
+        labels = [m.name for m in self.modes]
+        if background is not None and (background not in labels
+                                       or self.modes[labels.index(background)].kind != "scan"):
+            raise ValueError(f"background = {background!r} is not a scan action of "
+                             f"{labels}")
+        self.background = background
+        self.epoch_config = EpochConfig(
+            epoch_s=scenario.run.epoch_s, sinr_floor_db=c.no_detection_sinr_db, fidelity=fid,
+            background_mode=None if background is None else labels.index(background))
         self.physics = DwellPhysics(self.radar, self.modes, scenario.environment)
         self.scene = Scene(scenario, self.rng["scene"])
         self.tracker = tracking.Tracker()

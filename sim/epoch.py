@@ -18,6 +18,11 @@ on to the next frame.
   confirmed track, least recently updated first, processing the range gate
   +-track_gate_m around its predicted range.
 
+Background search (``background_mode``, default in ``mfrsim run``: the coarse-scan raster):
+every frame also runs that scan mode's raster; its detections feed the tracker (so tracks
+are created whatever the plan) but not the measured SINR, and its resources are not in
+C_u (they are the same for every action).
+
 Fine modes transmit on the whole array (N_tx = N), coarse modes on half of it (a spoiled
 beam twice as wide). A frame's dwells must fit in the mode's ``revisit_s`` (each dwell
 costs ``dwell_s``): dwells that do not fit are dropped (oldest tracks are served first).
@@ -49,6 +54,7 @@ the number of confirmed tracks); c(i,u) uses its mean over the epochs with (x_k,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -70,6 +76,7 @@ class EpochConfig:
     weight_energy: float = 0.5
     fidelity: str = "cheap"
     frames: str = "one"
+    background_mode: int | None = None
 
     def __post_init__(self) -> None:
         if self.frames not in ("one", "revisit"):
@@ -86,7 +93,8 @@ class EpochConfig:
 
 @dataclass(frozen=True)
 class Detection:
-    """A detection as logged: true target id (-1 for a false alarm) and what was measured."""
+    """A detection as logged: true target id (-1 for a false alarm) and what was measured;
+    ``background`` marks detections of the background search raster."""
 
     dwell: int
     target_id: int
@@ -94,6 +102,7 @@ class Detection:
     azimuth_rad: float
     range_rate_mps: float
     sinr_db: float
+    background: bool = False
 
 
 @dataclass(frozen=True)
@@ -110,6 +119,7 @@ class DwellLog:
     sinr_db: tuple[float, ...]
     detected: tuple[bool, ...]
     n_false_alarms: int
+    background: bool = False
 
 
 @dataclass(frozen=True)
@@ -226,10 +236,15 @@ class EpochRunner:
                 meas.append(mz)
             track_sinrs.extend(per_track[k] for k in sorted(per_track))
             visited = None if m.kind == "scan" else sorted(per_track)
+            if cfg.background_mode is not None:
+                bg_dets, bg_meas = self._background(state, geom, f, t, dwells, rng)
+                dets.extend(bg_dets)
+                meas.extend(bg_meas)
+                visited = None                    # the raster covers every track
             tracks = self.tracker.step(meas, t, visited=visited)
             scene.advance(frame_dt, scene_rng)
         if m.kind == "scan":
-            vals = [d.sinr_db for d in dets if d.target_id >= 0]
+            vals = [d.sinr_db for d in dets if d.target_id >= 0 and not d.background]
         else:
             vals = track_sinrs
         sinr_db = float(np.mean(vals)) if vals else cfg.sinr_floor_db
@@ -242,6 +257,41 @@ class EpochRunner:
         return EpochResult(t_s=t0, action=action, sinr_db=sinr_db, time_used_s=time_used,
                            energy_j=energy, resource_cost=cost_u, dwells=tuple(dwells),
                            detections=tuple(dets), tracks=tracks, n_true_targets=n_true)
+
+    def _background(self, state, geom: TargetGeometry, f: int, t: float,
+                    dwells: list[DwellLog], rng: np.random.Generator):
+        """The background search raster of every epoch (module doc): the scan mode
+        ``background_mode`` once over its beam grid; its detections feed the tracker only."""
+        phys, b = self.physics, self.config.background_mode
+        mb = phys.modes[b]
+        looks = [float(lk) for lk in phys.beam_grid(b)]
+        rets_all, fa_all = phys.frame(state, geom, mode=b, looks_rad=looks,
+                                      windows_m=[None] * len(looks),
+                                      fidelity=self.config.fidelity, rng=rng)
+        best: dict[int, tuple[float, TargetReturn, float, int]] = {}
+        dets, meas = [], []
+        for look, rets, n_fa in zip(looks, rets_all, fa_all, strict=True):
+            for r_ in rets:
+                if r_.detected and (r_.target_id not in best or r_.sinr > best[r_.target_id][0]):
+                    best[r_.target_id] = (r_.sinr, r_, look, len(dwells))
+            for _ in range(int(n_fa)):
+                det, mz = self._false_alarm(b, look, None, len(dwells), t, state, rng)
+                dets.append(dataclasses.replace(det, background=True))
+                meas.append(mz)
+            dwells.append(DwellLog(
+                frame=f, look_rad=look, n_pulses=mb.n_pulses, track_id=-1,
+                target_ids=tuple(r_.target_id for r_ in rets),
+                snr_db=tuple(_db(r_.snr) for r_ in rets),
+                sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
+                sinr_db=tuple(_db(r_.sinr) for r_ in rets),
+                detected=tuple(r_.detected for r_ in rets), n_false_alarms=int(n_fa),
+                background=True))
+        for tid in sorted(best):
+            sinr, r_, look, d_idx = best[tid]
+            det, mz = self._measure(geom, r_.index, tid, sinr, b, look, d_idx, t, state, rng)
+            dets.append(dataclasses.replace(det, background=True))
+            meas.append(mz)
+        return dets, meas
 
     def _sensor(self, state) -> tuple[tuple[float, float], tuple[float, float]]:
         p, v = state.platform_pos_m, state.platform_vel_mps

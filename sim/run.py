@@ -89,14 +89,15 @@ def engine_registry() -> SchemaRegistry:
             "targets": _arr({"type": "integer"}), "snr_db": _arr(_num()),
             "sinr_opt_db": _arr(_num()), "sinr_db": _arr(_num()),
             "detected": _arr({"type": "boolean"}),
-            "n_false_alarms": {"type": "integer", "minimum": 0}}))}),
+            "n_false_alarms": {"type": "integer", "minimum": 0},
+            "background": {"type": "boolean"}}))}),
         "every CPI of one epoch: look, pulses, illuminated targets and their SINRs"))
     reg.register(TopicSchema("/physical/detections", 2, _obj({
         "epoch": {"type": "integer", "minimum": 0},
         "detections": _arr(_obj({
             "dwell": {"type": "integer", "minimum": 0}, "target": {"type": ["integer", "null"]},
             "range_m": _num(), "azimuth_deg": _num(), "range_rate_mps": _num(),
-            "sinr_db": _num()}))}),
+            "sinr_db": _num(), "background": {"type": "boolean"}}))}),
         "the epoch's detections (global azimuth, ground range); target null = false alarm"),
         replace=True)
     reg.register(TopicSchema("/control/epoch", 2, _obj({
@@ -314,13 +315,14 @@ class _EpochLogger:
                                            "sinr_opt_db": list(d.sinr_opt_db),
                                            "sinr_db": list(d.sinr_db),
                                            "detected": list(d.detected),
-                                           "n_false_alarms": d.n_false_alarms}
+                                           "n_false_alarms": d.n_false_alarms,
+                                           "background": d.background}
                                            for d in res.dwells]}, time_s=t)
         rec.write("/physical/detections", {"epoch": k, "detections": [{
             "dwell": d.dwell, "target": None if d.target_id < 0 else d.target_id,
             "range_m": d.range_m, "azimuth_deg": math.degrees(d.azimuth_rad),
-            "range_rate_mps": d.range_rate_mps, "sinr_db": d.sinr_db}
-            for d in res.detections]}, time_s=t)
+            "range_rate_mps": d.range_rate_mps, "sinr_db": d.sinr_db,
+            "background": d.background} for d in res.detections]}, time_s=t)
         rec.write("/tracking/tracks", {"epoch": k, "tracks": [{
             "id": tr.track_id, "status": tr.status, "state": tr.x.tolist(),
             "covariance_diag": np.diag(tr.P).tolist(), "class": tr.most_likely_class,
@@ -359,13 +361,18 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
                  progress: Callable[[str, int], Callable[[], None]] | None = None,
                  scenario_toml: str | None = None, fidelity: str | None = None,
                  n_draws: int = 200, level: float = 0.99, min_pair_visits: int = 50,
-                 ) -> tuple[dict[str, Any], RunTimings]:
+                 background: str | None = "auto") -> tuple[dict[str, Any], RunTimings]:
     """Run the whole pipeline (module doc); returns (summary, timings).
 
     out_dir : where run.mcap, summary.json and the plots go (None: write nothing).
     log, plots : override ``run.log`` / ``run.plots``. validate : check every message
     against its schema while writing. progress(phase, n) -> tick callable (progress bars).
+    background : a scan action run as a background search raster in every epoch
+        (:class:`sim.epoch.EpochConfig`), None for none, or "auto": "coarse_scan" when it
+        is one of the scenario's actions (the default; docs/engine.md says why).
     """
+    if background == "auto":
+        background = "coarse_scan" if "coarse_scan" in scenario.control.actions else None
     t_start = time.perf_counter()
     tm = RunTimings()
     rc = scenario.run
@@ -386,7 +393,7 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
         if recorder is not None:
             recorder.open()
         summary = _pipeline(scenario, recorder, tm, progress, fidelity, n_draws, level,
-                            min_pair_visits)
+                            min_pair_visits, background)
         t_end = summary.pop("_t_end_s")
         if recorder is not None:
             recorder.write("/run/summary", {"summary": summary}, time_s=t_end)
@@ -407,8 +414,8 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
 
 
 def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
-              min_pair_visits) -> dict:
-    eng = Engine(scn, fidelity=fidelity)
+              min_pair_visits, background) -> dict:
+    eng = Engine(scn, fidelity=fidelity, background=background)
     track_step = eng.tracker.step
 
     def timed_track_step(*a, **kw):
@@ -524,6 +531,7 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
         "summary_version": SUMMARY_VERSION,
         "scenario": scn.name, "seed": scn.seed,
         "fidelity": eng.epoch_config.fidelity,
+        "background_search": background,
         "n_epochs": {ph: len(records[ph]) for ph in records},
         "state_grid": {"n_bins": eng.grid.n_bins, "lo_db": eng.grid.lo_db,
                        "hi_db": eng.grid.hi_db},

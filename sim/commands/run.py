@@ -29,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-log", action="store_true", help="do not write run.mcap")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--background-search", default="auto", metavar="ACTION",
+                        help="scan action run as a background raster in every epoch so that "
+                             "tracks are created whatever the plan: 'auto' (coarse_scan if it "
+                             "is an action; default) or 'none'")
     parser.add_argument("--min-pair-visits", type=int, default=50,
                         help="a SINR bin is reachable when explored >= this many times per "
                              "action (default 50); rarer bins merge into the nearest")
@@ -63,12 +67,17 @@ def run(args: argparse.Namespace) -> int:
     if scn.control.model != "empirical":
         raise InputError(f"control.model = {scn.control.model!r}: `mfrsim run` needs the "
                          "empirical model (use `mfrsim plan` for the paper's model)")
+    bg = args.background_search
+    if bg not in ("auto", "none") and bg not in scn.control.actions:
+        raise InputError(f"--background-search {bg!r}: expected 'auto', 'none' or one of the "
+                         f"scan actions {list(a for a in scn.control.actions if 'scan' in a)}")
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
     try:
         summary, tm = run_scenario(
             scn, out, log=scn.run.log and not args.no_log,
             plots=scn.run.plots and not args.no_plots, progress=_progress(not args.no_progress),
-            scenario_toml=scenario_to_toml(scn), min_pair_visits=args.min_pair_visits)
+            scenario_toml=scenario_to_toml(scn), min_pair_visits=args.min_pair_visits,
+            background=None if args.background_search == "none" else args.background_search)
     except (ValueError, RuntimeError) as exc:
         print(f"mfrsim run: failed: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -77,6 +86,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"scenario {summary['scenario']!r} seed {summary['seed']} -> {out}")
     print(f"reachable SINR bins {emp['bins']} of {summary['state_grid']['n_bins']}; "
           f"fewest transitions behind a (state, action) pair: {summary['min_pair_count']}")
+    if len(emp["bins"]) < 2:
+        print("warning: a single SINR bin is reachable (visits per bin "
+              f"{emp['bin_visits']}): the scenario's physics gives the controller nothing to "
+              "choose between; see docs/engine.md for scenarios/engine.toml", file=sys.stderr)
     mt = summary["markov_test"]
     print(f"Markov order test (1 vs 2): G = {mt['statistic']:.1f}, dof {mt['dof']}, "
           f"p = {mt['p_value']:.3f}")
