@@ -306,7 +306,21 @@ def _empirical(log: RunLog, scn, epochs, labels, cfg: ReplaySettings, missing: l
         info = {"source": "logged (/control/mdp)", "n_exploration_epochs": int(ex["epoch"].size),
                 "counts_match_exploration_epochs": (None if rebuilt is None else
                                                     bool(np.array_equal(rebuilt,
-                                                                        mdp["counts"])))}
+                                                                        mdp["counts"]))),
+                "P_rebuilt_equals_logged": None}
+        if rebuilt is not None and ex["epoch"].size >= 1:
+            # P re-estimated from the epochs as `mfrsim run` does (adversary.estimate_bayes).
+            # Equal values; it is then used instead of the logged copy because the run's
+            # log det F was computed on this array, and numpy's sums over it follow its
+            # memory layout: the last bit of a log det can depend on it.
+            bins_seq, acts = state_sequence(ex, last_action="zero")
+            est = adversary.estimate_bayes(
+                adversary.Trajectory(mdp["bin_map"][bins_seq], acts), X, len(labels),
+                prior=adversary.DirichletPrior(P=mdp["alpha"]), level=mdp["level"])
+            same = bool(est.P.shape == mdp["P"].shape and np.array_equal(est.P, mdp["P"]))
+            info["P_rebuilt_equals_logged"] = same
+            if same:
+                mdp["P"] = est.P
     else:
         missing.append("/control/mdp (the empirical MDP) was not recovered")
         if scn is None or ex["epoch"].size < 2:
