@@ -98,3 +98,38 @@ def test_bad_input(small):
         control.mask_transitions(zero, control.solve_plan(zero).pi, gamma1=1.0, gamma2=1.0)
     with pytest.raises(ValueError, match="together"):
         control.mask_transitions(mdp, plan.pi, gamma1=1.0, gamma2=1.0, P_init=mdp.P)
+
+
+def test_joint_residual_detects_that_the_bcd_point_is_not_jointly_stationary():
+    """The balance constraint couples pi and P, so a BCD fixed point need not be a KKT
+    point of eq:ECCMLogTransition. Independent check of the reported residual_joint: with
+    the plan written as mu (softmax logits) and pi the stationary law of P under mu (always
+    feasible), a central-difference gradient step in the logits of P lowers J."""
+    from scipy.special import softmax
+
+    mdp = control.paper_model()
+    plan = control.solve_plan(mdp)
+    g1, g2 = 1e-2, 1e-3
+    r = control.mask_transitions(mdp, plan.pi, gamma1=g1, gamma2=g2)
+    assert r.converged and r.residual <= 1e-4 and r.residual_joint > 0.1
+    term = control.library_term("exact", mdp.n_states, mdp.n_actions)
+
+    def J(phi):
+        P = softmax(phi, axis=2)
+        pi = control.stationary_occupation(P, r.policy)
+        return control.eccm_log_transition(pi, P, c0=mdp.c, pi0=plan.pi, P0=mdp.P,
+                                           gamma1=g1, gamma2=g2, term=term).total
+
+    phi0 = np.log(r.P)
+    free = ~(np.abs(r.P - mdp.P) <= 1e-6).any(axis=2)  # rows off the l1 kinks: J smooth
+    grad = np.zeros_like(phi0)
+    h = 1e-6
+    for u, i in zip(*np.nonzero(free), strict=True):
+        for j in range(mdp.n_states):
+            e = np.zeros_like(phi0)
+            e[u, i, j] = h
+            grad[u, i, j] = (J(phi0 + e) - J(phi0 - e)) / (2 * h)
+    step = 1e-3 / np.max(np.abs(grad))
+    drop = J(phi0) - J(phi0 - step * grad)
+    # first order: drop ~ step * ||grad||^2; a stationary point would give O(step^2)
+    assert drop > 0.5 * step * np.sum(grad**2) > 1e-6
