@@ -18,6 +18,10 @@ from .mcaplog import Recorder as Recorder
 from .mcapschemas import SchemaRegistry as SchemaRegistry
 from .mcapschemas import TopicSchema as TopicSchema
 from .mcapschemas import default_registry as default_registry
+from .replay import ReplayResult as ReplayResult
+from .replay import replay_file as replay_file
+from .replay import replay_log as replay_log
+from .replay_io import ReplayError as ReplayError
 from .scenario import Scenario as Scenario
 from .scenario_io import add_scenario_arguments as add_scenario_arguments
 from .scenario_io import load_scenario as load_scenario

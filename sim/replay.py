@@ -1,6 +1,6 @@
 r"""``mfrsim replay``: rebuild a run from its MCAP alone and measure the adversary (DESIGN §6-§7).
 
-From the file (complete or truncated; :mod:`sim.replay_log`), with no scenario file and no
+From the file (complete or truncated; :mod:`sim.replay_io`), with no scenario file and no
 network:
 
 1. the **span** recovered: simulation time of the last message, messages per topic, bytes;
@@ -46,7 +46,7 @@ import control
 
 from .empirical import c_rho, estimate_empirical_mdp, markov_order_test
 from .mcapload import RunLog
-from .replay_log import (
+from .replay_io import (
     PHASES,
     ReplayError,
     SceneTable,
@@ -110,7 +110,7 @@ class ReplayResult:
     """What :func:`replay_log` rebuilt.
 
     summary : JSON-ready dict (results only); span : :class:`Span`
-    epochs : {phase: columns} (:func:`sim.replay_log.epoch_table`); scene : SceneTable
+    epochs : {phase: columns} (:func:`sim.replay_io.epoch_table`); scene : SceneTable
     mdp : {"P", "P_lower", "P_upper", "counts", "cost", "bins", "bin_map"} arrays or None
     plans : {kind: {"policy" (X, U), "occupation" (X, U), ...}}
     trajectory : the adversary's Trajectory (closed loop) or None
@@ -146,8 +146,8 @@ def jsonable(x: Any) -> Any:
     return x
 
 
-def replay(path: str | Path, **settings: Any) -> ReplayResult:
-    """Open ``path`` (:func:`sim.replay_log.open_run_log`) and :func:`replay_log` it."""
+def replay_file(path: str | Path, **settings: Any) -> ReplayResult:
+    """Open ``path`` (:func:`sim.replay_io.open_run_log`) and :func:`replay_log` it."""
     return replay_log(open_run_log(path), **settings)
 
 
@@ -224,6 +224,9 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
         "scene": scene.to_dict(),
     }
     summary["run_summary_check"] = _check_run_summary(log, summary, mdp_info)
+    if not summary["run_summary_check"]["available"]:
+        missing.append("/run/summary (the run's own numbers) was not recovered: nothing to "
+                       "check the replay against")
     summary["missing"] = missing
     summary = jsonable(summary)
     return ReplayResult(summary=summary, span=span, epochs=epochs, scene=scene,
@@ -525,5 +528,5 @@ def _check_run_summary(log: RunLog, summary: dict, mdp_info) -> dict[str, Any]:
             "all_equal": all(c["equal"] for c in checks.values())}
 
 
-__all__ = ["ReplayError", "ReplayResult", "ReplaySettings", "replay", "replay_log",
+__all__ = ["ReplayError", "ReplayResult", "ReplaySettings", "replay_file", "replay_log",
            "write_summary", "logdet_all", "jsonable"]

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .replay import ReplayResult
-from .replay_log import PHASES
+from .replay_io import PHASES
 
 
 def plot_replay(result: ReplayResult, out_dir: str | Path) -> list[Path]:

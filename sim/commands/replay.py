@@ -55,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sim.replay import ReplayError, replay_log, write_summary
-    from sim.replay_log import open_run_log
+    from sim.replay_io import open_run_log
 
     if args.adversary_trials is not None and args.adversary_trials < 0:
         raise InputError(f"--adversary-trials {args.adversary_trials}: must be >= 0")

@@ -20,7 +20,7 @@ from sim import load_log, load_scenario, scenario_to_toml
 from sim.cli import main
 from sim.empirical import estimate_empirical_mdp
 from sim.engine import Engine
-from sim.replay import ReplayError, ReplaySettings, replay, write_summary
+from sim.replay import ReplayError, ReplaySettings, replay_file, write_summary
 from sim.run import LOGDET_FORMS, run_scenario
 
 OVERRIDES = ["run.exploration_epochs=80", "run.closed_loop_epochs=60",
@@ -87,7 +87,7 @@ def run_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def full(run_dir):
     out, _ = run_dir
-    return replay(out / "run.mcap", sample_sizes=(20, 60, 200), n_trials=10)
+    return replay_file(out / "run.mcap", sample_sizes=(20, 60, 200), n_trials=10)
 
 
 def test_complete_replay_reproduces_the_runs_summary_numbers_exactly(run_dir, full):
@@ -196,7 +196,7 @@ def test_truncated_files_replay_and_report_the_recovered_span(run_dir, full, tmp
                "footer cut": len(data) - 10}
     masked_full = full.summary["plans"]["masked"]["logdet"]
     for label, n in offsets.items():
-        res = replay(_cut(data, n, tmp_path / f"cut{n}.mcap"),
+        res = replay_file(_cut(data, n, tmp_path / f"cut{n}.mcap"),
                      min_pair_visits=MIN_PAIR_VISITS, **FAST)
         sp = res.summary["span"]
         assert not sp["complete"] and sp["truncated"], label
@@ -228,8 +228,13 @@ def test_truncated_files_replay_and_report_the_recovered_span(run_dir, full, tmp
         if label == "footer cut":
             assert k == len(whole.messages)
             assert res.summary["run_summary_check"]["all_equal"] is True
-        if label == "mid exploration" and "/control/mdp" not in per_topic:
+        if label in ("mid exploration", "before the plan") and "/control/mdp" not in per_topic:
             mdp = res.summary["empirical_mdp"]
+            n_ex = res.summary["epochs"]["exploration"]["n"]
+            if label == "before the plan" and n_ex == full.summary["epochs"]["exploration"]["n"]:
+                # every exploration epoch recovered: the re-estimate is the run's own MDP
+                assert mdp["P"] == full.summary["empirical_mdp"]["P"]
+                assert mdp["bin_map"] == full.summary["empirical_mdp"]["bin_map"]
             if mdp["source"] is not None:        # re-estimated from the recovered epochs
                 ep = [m.data for m in whole.messages[:k] if m.topic == "/control/epoch"
                       and m.data["phase"] == "exploration"]
@@ -245,7 +250,7 @@ def test_not_mcap_and_foreign_mcap_get_clear_errors(tmp_path, capsys):
     txt = tmp_path / "notes.mcap"
     txt.write_text("this is not a log\n")
     with pytest.raises(ReplayError, match="not an MCAP file"):
-        replay(txt)
+        replay_file(txt)
     foreign = tmp_path / "camera.mcap"
     with open(foreign, "wb") as f:
         w = Writer(f)
@@ -255,7 +260,7 @@ def test_not_mcap_and_foreign_mcap_get_clear_errors(tmp_path, capsys):
         w.add_message(channel_id=cid, log_time=1, publish_time=1, data=b'{"px":1}')
         w.finish()
     with pytest.raises(ReplayError, match="not an mfrsim run log.*camera/image"):
-        replay(foreign)
+        replay_file(foreign)
     for bad in (txt, foreign, tmp_path / "missing.mcap"):
         assert main(["replay", str(bad), "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err
@@ -274,9 +279,9 @@ def test_settings_are_validated():
 def test_monte_carlo_error_curve_is_seeded_and_follows_the_crb(run_dir, full):
     cv = full.curves["policy"]
     assert cv.n_runs == 10 and list(cv.n_steps) == [20, 60, 200]
-    again = replay(run_dir[0] / "run.mcap", sample_sizes=(20, 60, 200), n_trials=10)
+    again = replay_file(run_dir[0] / "run.mcap", sample_sizes=(20, 60, 200), n_trials=10)
     assert again.summary["error_vs_n"] == full.summary["error_vs_n"]
-    other = replay(run_dir[0] / "run.mcap", sample_sizes=(20, 60, 200), n_trials=10, seed=99)
+    other = replay_file(run_dir[0] / "run.mcap", sample_sizes=(20, 60, 200), n_trials=10, seed=99)
     assert other.summary["error_vs_n"] != full.summary["error_vs_n"]
 
 
@@ -303,5 +308,5 @@ def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys
     text = capsys.readouterr().out
     s = json.loads((c / "replay.json").read_text())
     assert s["span"]["truncated"] and f"t <= {s['span']['holds_up_to_s']:g} s" in text
-    write_summary(replay(cut, n_trials=0), tmp_path / "d")
+    write_summary(replay_file(cut, n_trials=0), tmp_path / "d")
     assert (tmp_path / "d" / "replay.json").read_bytes() == (c / "replay.json").read_bytes()
