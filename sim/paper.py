@@ -21,7 +21,8 @@ eq:TransProb), every figure and table of Sec. V and writes PNGs, CSVs and a JSON
   the same cost budget.
 
 Every figure and CSV row names the objective it uses ("objective" column). Summaries hold
-results only (no times, no absolute paths): the same config gives the same JSON.
+results only (no times, no absolute paths), numbers rounded to DIGITS significant digits:
+the same config gives the same files.
 """
 
 from __future__ import annotations
@@ -137,14 +138,23 @@ def _none(_: str) -> None:
     return None
 
 
-def _f(x) -> float | None:
-    """JSON-safe float (None for NaN; +-inf kept as strings)."""
+#: Significant digits kept in the CSVs and the summary: multithreaded BLAS can change the
+#: last bits of a solve, and the same seed must give the same files.
+DIGITS = 12
+
+
+def _round(x: float) -> float:
+    return float(f"{x:.{DIGITS}g}")
+
+
+def _f(x) -> float | str | None:
+    """JSON-safe float rounded to DIGITS (None for NaN; +-inf kept as strings)."""
     x = float(x)
     if np.isnan(x):
         return None
     if np.isinf(x):
         return "inf" if x > 0 else "-inf"
-    return x
+    return _round(x)
 
 
 def _model(chi: float):
@@ -364,7 +374,8 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         for r in rows:
-            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+            w.writerow({k: (repr(_round(v)) if isinstance(v, float) else v)
+                        for k, v in r.items()})
 
 
 def _jsonable(obj):
