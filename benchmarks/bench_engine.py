@@ -20,7 +20,7 @@ from sim import load_scenario  # noqa: E402
 from sim.engine import Engine  # noqa: E402
 from sim.run import run_scenario  # noqa: E402
 
-REPEATS = 2
+REPEATS = 3
 OVERRIDES = ["run.exploration_epochs=600", "run.closed_loop_epochs=300"]
 
 
@@ -40,11 +40,13 @@ def timed_tracker(eng: Engine) -> dict:
     return acc
 
 
-def epochs_per_second(fidelity: str, n: int) -> tuple[float, float]:
+def epochs_per_second(fidelity: str, n: int, warm: int) -> tuple[float, float]:
+    """Steady-state epochs/s: ``warm`` exploration epochs first fill the covariance cache."""
     scn = load_scenario("scenarios/engine.toml")
-    eng = Engine(scn, fidelity=fidelity)
+    eng = Engine(scn, fidelity=fidelity, background="coarse_scan")
     acc = timed_tracker(eng)
     eng.warm_up(8)
+    eng.explore(warm)
     acc["tracking_s"] = 0.0
     t0 = time.perf_counter()
     eng.explore(n)
@@ -59,12 +61,13 @@ def main() -> None:
     for _ in range(REPEATS):                      # interleaved: logging off, then on
         for log in (False, True):
             with tempfile.TemporaryDirectory() as d:
-                _, tm = run_scenario(scn, d, log=log, plots=False)
+                _, tm = run_scenario(scn, d, log=log, plots=False, min_pair_visits=20)
             totals[log].append(tm.total_s)
             last[log] = tm
     off, on = statistics.median(totals[False]), statistics.median(totals[True])
     print(f"pipeline, {last[True].n_epochs} epochs, median of {REPEATS}: logging off "
-          f"{off:.2f} s, on {on:.2f} s, ratio on/off {on / off:.3f}")
+          f"{off:.2f} s, on {on:.2f} s, ratio on/off {on / off:.3f} (runs off "
+          f"{[round(x, 2) for x in totals[False]]}, on {[round(x, 2) for x in totals[True]]})")
     for log in (False, True):
         tm = last[log]
         phys = tm.epochs_s - tm.tracking_s - tm.logging_s
@@ -75,8 +78,9 @@ def main() -> None:
               f"{tm.prediction_s:.2f} s ({tm.prediction_s / tm.total_s:.0%}), logging "
               f"{tm.logging_s:.2f} s ({tm.logging_s / tm.total_s:.0%}); "
               f"{tm.n_epochs / tm.epochs_s:.1f} epochs/s; cache {tm.extra}")
-    for fid, n in (("cheap", 400), ("full", 60)):
-        rates, shares = zip(*(epochs_per_second(fid, n) for _ in range(REPEATS)), strict=True)
+    for fid, n, warm in (("cheap", 300, 300), ("full", 40, 40)):
+        rates, shares = zip(*(epochs_per_second(fid, n, warm) for _ in range(REPEATS)),
+                            strict=True)
         print(f"fidelity {fid:5s}: {statistics.median(rates):7.1f} epochs/s "
               f"(tracking {statistics.median(shares):.0%} of the epoch time)")
 

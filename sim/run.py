@@ -112,7 +112,7 @@ def engine_registry() -> SchemaRegistry:
         replace=True)
     reg.register(TopicSchema("/control/mdp", 1, _obj(
         {"epoch": {"type": "integer", "minimum": 0}, "mdp": {"type": "object"},
-         "markov_test": {"type": "object"}}),
+         "markov_test": {"type": "object"}, "markov_test_previous_action": {"type": "object"}}),
         "the empirical MDP: P, intervals, c, counts (sim.empirical.EmpiricalMDP.to_dict)"))
     reg.register(TopicSchema("/control/plan", 2, _obj({
         "epoch": {"type": "integer", "minimum": 0}, "kind": {"type": "string"},
@@ -473,6 +473,9 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
         chi=c.chi_db, min_pair_visits=min_pair_visits)
     states_ex = emp.bin_map[bins_seq]
     mtest = markov_order_test(states_ex, acts, emp.n_states, U)
+    prev_u = np.concatenate([[0], acts[:-1]])              # h_k = u_{k-1}
+    mtest_u = markov_order_test(states_ex, acts, emp.n_states, U, previous=prev_u,
+                                n_previous=U)
     plans = solve_plans(emp, c.masking)
     sens = prior_sensitivity(emp, c.masking, plans["masked"]["policy"])
     tm.control_s += time.perf_counter() - t0
@@ -480,7 +483,9 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
     t_now = float(records["exploration"][-1][1])
     if recorder is not None:
         recorder.write("/control/mdp", {"epoch": k_now, "mdp": _jsonable(emp.to_dict()),
-                                        "markov_test": mtest.to_dict()}, time_s=t_now)
+                                        "markov_test": mtest.to_dict(),
+                                        "markov_test_previous_action": mtest_u.to_dict()},
+                        time_s=t_now)
         for kind in ("unmasked", "masked"):
             p = plans[kind]
             recorder.write("/control/plan", {
@@ -540,6 +545,7 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
         "min_pair_count": int(emp.pair_counts.min()),
         "min_pair_visits": min_pair_visits,
         "markov_test": mtest.to_dict(),
+        "markov_test_previous_action": mtest_u.to_dict(),
         "action_effect": action_effect(emp),
         "plans": {k: {"policy": v["policy"], "occupation": v["pi"], "cost": v["cost"],
                       "logdet": logdet_forms(v["pi"], emp.P), "info": v["info"]}

@@ -92,7 +92,10 @@ def run(args: argparse.Namespace) -> int:
               "choose between; see docs/engine.md for scenarios/engine.toml", file=sys.stderr)
     mt = summary["markov_test"]
     print(f"Markov order test (1 vs 2): G = {mt['statistic']:.1f}, dof {mt['dof']}, "
-          f"p = {mt['p_value']:.3f}")
+          f"p = {mt['p_value']:.3g}")
+    mu = summary["markov_test_previous_action"]
+    print(f"  given u_(k-1) instead of x_(k-1): G = {mu['statistic']:.1f}, dof {mu['dof']}, "
+          f"p = {mu['p_value']:.3g}")
     for kind in ("unmasked", "masked"):
         p = summary["plans"][kind]
         print(f"{kind:9s} plan: cost {p['cost']:.5f}, log det F exact {p['logdet']['exact']}")

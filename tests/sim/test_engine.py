@@ -195,3 +195,28 @@ def test_scene_targets_fly_and_stay_in_the_region(engine):
 def test_engine_rejects_bad_actions(engine):
     with pytest.raises(ValueError, match="action"):
         engine.step(7, "exploration")
+
+
+def test_markov_test_with_previous_action_labels_detects_action_memory():
+    """x_{k+1} depends on u_{k-1} (not on x_{k-1}): the u_{k-1} variant rejects; its G
+    equals the contingency reference built from u_{k-1}."""
+    rng = np.random.default_rng(6)
+    n = 3000
+    a = rng.integers(2, size=n)
+    s = rng.integers(3, size=n)
+    for k in range(2, n):
+        s[k] = 2 * a[k - 2] if rng.random() < 0.7 else rng.integers(3)
+    res = markov_order_test(s, a, 3, 2, previous=np.concatenate([[0], a[:-1]]), n_previous=2)
+    assert res.p_value < 1e-6
+    G = 0.0
+    for i in range(3):
+        for u in range(2):
+            sel = (s[1:-1] == i) & (a[1:-1] == u)
+            tab = np.zeros((2, 3))
+            np.add.at(tab, (a[:-2][sel], s[2:][sel]), 1)
+            tab = tab[tab.sum(1) > 0][:, tab.sum(0) > 0]
+            if min(tab.shape) >= 2:
+                G += stats.chi2_contingency(tab, correction=False, lambda_="log-likelihood")[0]
+    assert res.statistic == pytest.approx(G, rel=1e-9)
+    with pytest.raises(ValueError, match="previous"):
+        markov_order_test(s, a, 3, 2, previous=a[:-1], n_previous=2)
