@@ -1,43 +1,48 @@
 r"""One dwell of the radar on the true scene: which targets it illuminates, their adaptive
 output SINR, and whether they are detected (DESIGN §2-§3).
 
-A *dwell* is one CPI of M pulses on one beam position. The physical layer
+A *dwell* is one CPI of M pulses on one look direction; a *frame* is the dwells of one
+mode on one scene snapshot (:meth:`DwellPhysics.frame`). The physical layer
 (:mod:`physical`) gives the interference-plus-noise covariance R_u = R_c + R_j + I of the
 range ring at the target (Ward's clutter model with the transmit beam steered to the look
-direction, barrage jammers that are switched on, unit noise), cached per ring. For every
-illuminated target the dwell computes
+direction, the barrage jammers that are on, unit noise) and its Cholesky factor, cached
+per (ring, look) in a :class:`physical.CovarianceCache`. For every illuminated target
+(inside the transmit main lobe |vartheta - vartheta_L| < 1/N_tx and the range window):
 
-* the target's echo power per element per pulse from the radar equation
-  sigma_t^2 = K_radar * f(phi)^4 |AF_Ntx(vartheta - vartheta_L)|^2 / N_tx * sigma(alpha) / R^4
-  (``physical.radar_constant`` times the two-way pattern of an N_tx-element transmit
-  aperture and the N-element receive element pattern);
+* the echo power per element per pulse from the radar equation
+  sigma_t^2 = K P_mode f(phi)^4 |AF_Ntx(vartheta - vartheta_L)|^2 / N_tx * sigma(alpha) / R^4
+  (K the radar constant per watt, from :func:`physical.target_snr`; the two-way pattern of
+  an N_tx-element transmit aperture and the element pattern f = |cos phi| on receive);
 * the optimal SINR rho_opt = sigma_t^2 v^H R_u^{-1} v (DESIGN §3), v = b(omega) kron a(vartheta)
   at the target's true spatial frequency and Doppler (relative to the moving platform);
-* the adaptive SINR of the sample-matrix-inverse weights w = S^{-1} v trained on K cells,
-  evaluated with the true R_u: rho = sigma_t^2 |w^H v|^2 / (w^H R_u w).
+* the adaptive SINR of the sample-matrix-inverse weights trained on K cells, evaluated
+  with the true R_u: rho = sigma_t^2 |w^H v|^2 / (w^H R_u w).
 
 Two fidelities, both real physics:
 
-``cheap`` (per-epoch)
-    rho = rho_opt * L with the SMI loss factor L drawn from its exact law for Gaussian,
-    homogeneous training, L ~ Beta(K - NM + 2, NM - 1) (Reed, Mallett & Brennan 1974).
-    Detection of a Swerling-I target by the adaptive matched filter with the output noise
-    power known: the test statistic |w^H x|^2 / (w^H R_u w) is exponential with mean
-    1 + rho, the threshold is -ln(Pfa), so Pd = Pfa^{1/(1+rho)}.
-``full`` (full-CPI)
-    the K training snapshots and the cell under test are drawn from CN(0, R_u) (through the
-    cached Cholesky factor) plus a Swerling-I target echo in the cell under test; S = sum
-    x x^H (unnormalised), w = S^{-1} v, and Kelly's GLRT
-    eta = |v^H S^{-1} x|^2 / ((v^H S^{-1} v)(1 + x^H S^{-1} x)) is compared with the
-    closed-form threshold 1 - Pfa^{1/(K-NM+1)} (Kelly 1986). rho is computed from that w.
+``cheap`` (per-epoch; scenario ``run.fidelity = "fast"``)
+    rho = rho_opt * L with the SMI loss L ~ Beta(K - NM + 2, NM - 1), its exact law for
+    Gaussian, target-free training (Reed, Mallett & Brennan 1974;
+    :func:`physical.smi_loss_draw`). Detection by the adaptive matched filter with the
+    output noise power known: |sqrt(rho g) + n|^2 > -ln(Pfa), n ~ CN(0, 1), g the CPI's
+    Swerling power factor (so Pd = Pfa^{1/(1+rho)} for Swerling 1).
+``full`` (full-CPI; ``run.fidelity = "full_cpi"``)
+    the K training snapshots and the cell under test are drawn from CN(0, R_u) through the
+    cached Cholesky factor, plus the echo sqrt(sigma_t^2 g) e^{j phi} v in the cell under
+    test; R_hat = S/K (:func:`physical.sample_covariance`), w = R_hat^{-1} v, rho from that
+    w (:func:`physical.adaptive_sinr`), and Kelly's GLRT
+    |v^H R^-1 x|^2 / ((v^H R^-1 v)(K + x^H R^-1 x)) against its closed-form threshold
+    1 - Pfa^{1/(K-NM+1)} (Kelly 1986).
 
-False alarms: each dwell tests ``n_range_cells * M`` range-Doppler cells; their number is
-Binomial(n_cells, Pfa), each at a uniformly random range and angle inside the beam.
+False alarms: a dwell tests (range cells in its window) * M range-Doppler cells; their
+number is Binomial(cells, Pfa).
 
 Approximations, stated: the ring covariance is evaluated on a grid of ranges
-(``ring_spacing_m``) and look directions (the beam grid), the terrain reflectivity of a
-ring is that of the strip under the look direction, and the clutter of a spoiled
-(N_tx < N) beam uses the full-aperture transmit pattern scaled by N_tx/N.
+(``RING_SPACING_M``; the target uses its exact range), looks are steered on a grid of
+1/(4N) in spatial frequency (steering quantisation: the beam really points there), the
+clutter reflectivity of a ring is that of the region under the look direction, the clutter
+of a spoiled beam (N_tx < N) uses the full-aperture transmit pattern scaled by N_tx/N
+(physical has no sub-aperture transmit option), and Swerling 2/4 are drawn per CPI.
 """
 
 from __future__ import annotations

@@ -11,8 +11,10 @@ closed-loop plan draws) and the adversary. One verb per phase:
 * :meth:`Engine.closed_loop` — actions drawn from a plan mu(u|i) on the empirical MDP's
   states.
 
-Each epoch is reported to ``on_epoch(phase, k, state_bin, action, result)`` (logging,
-progress); the engine itself never touches files.
+``background`` names a scan action run as a background search raster in every epoch
+(:mod:`sim.epoch`; ``mfrsim run`` uses the coarse scan). Each epoch is reported to
+``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself
+never touches files.
 """
 
 from __future__ import annotations

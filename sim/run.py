@@ -382,6 +382,9 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     recorder = None
+    if scenario_toml is None:
+        from .scenario_io import scenario_to_toml
+        scenario_toml = scenario_to_toml(scenario)
     if out is not None and log:
         recorder = Recorder(out / "run.mcap", registry=engine_registry(),
                             scenario_toml=scenario_toml, seed=scenario.seed,
