@@ -79,6 +79,8 @@ class ReplaySettings:
     min_pair_visits : for re-estimating the empirical MDP when /control/mdp was not
         recovered (`mfrsim run`'s default 50; not logged by the run).
     bayes_level : credible level of the adversary's Bayesian intervals.
+    sinr_noise_db, action_confusion : the misreading adversary (:mod:`sim.replay_observe`);
+        None takes the scenario metadata's ``adversary`` values (0 = reads exactly).
     """
 
     sample_sizes: tuple[int, ...] | None = None
@@ -86,8 +88,16 @@ class ReplaySettings:
     seed: int | None = None
     min_pair_visits: int = 50
     bayes_level: float = 0.95
+    sinr_noise_db: float | None = None
+    action_confusion: float | None = None
 
     def __post_init__(self) -> None:
+        if self.sinr_noise_db is not None and not (0.0 <= self.sinr_noise_db < math.inf):
+            raise ValueError(f"ReplaySettings: sinr_noise_db {self.sinr_noise_db!r} must be "
+                             "a finite number >= 0")
+        if self.action_confusion is not None and not 0.0 <= self.action_confusion <= 1.0:
+            raise ValueError(f"ReplaySettings: action_confusion {self.action_confusion!r} "
+                             "must be in [0, 1]")
         if self.sample_sizes is not None:
             s = tuple(int(n) for n in self.sample_sizes)
             if not s or min(s) < 1 or any(np.diff(s) <= 0):
@@ -201,6 +211,10 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
                       states=states, actions=acts,
                       t_first_s=float(cl["t_s"][0]), t_last_s=float(cl["t_s"][-1]))
         estimates, adv_info = _adversary(log, traj, mdp, masked, adv_cfg, cfg, X, U)
+        noisy, noisy_est = _noisy_adversary(epochs, bins_seq, traj, mdp, masked, scn, adv_cfg,
+                                            cfg, log, X, U)
+        adv_info["misreading"] = noisy
+        estimates.update(noisy_est)
     curves, observed, curve_info = _error_vs_n(log, traj, mdp, masked, adv_cfg, cfg, missing)
 
     summary: dict[str, Any] = {
@@ -479,6 +493,55 @@ def _error_vs_n(log: RunLog, traj, mdp, masked, adv_cfg, cfg: ReplaySettings,
                                                  rng=rng, component=comp, unvisited="uniform")
         info["monte_carlo"] = {c: cv.to_dict() for c, cv in curves.items()}
     return curves, observed, info
+
+
+def _noisy_adversary(epochs, bins_seq, traj, mdp, masked, scn, adv_cfg, cfg: ReplaySettings,
+                     log: RunLog, X: int, U: int):
+    """The misreading adversary of :mod:`sim.replay_observe` (if sigma > 0 or c > 0)."""
+    from .empirical import StateGrid
+    from .replay_observe import action_confusion_matrix, misread, state_confusion_matrix
+
+    sigma = cfg.sinr_noise_db if cfg.sinr_noise_db is not None else adv_cfg.sinr_noise_db
+    c = cfg.action_confusion if cfg.action_confusion is not None else adv_cfg.action_confusion
+    info: dict[str, Any] = {"sinr_noise_db": float(sigma), "action_confusion": float(c)}
+    if sigma == 0 and c == 0:
+        info["reason"] = "the adversary reads states and actions exactly"
+        return info, {}
+    if scn is None:
+        info["reason"] = "needs the state grid of the scenario metadata"
+        return info, {}
+    grid = StateGrid(scn.control.n_states, scn.control.sinr_min_db, scn.control.sinr_max_db)
+    sinr_of = {int(k): float(v) for ph in PHASES
+               for k, v in zip(epochs[ph]["epoch"], epochs[ph]["sinr_db"], strict=True)}
+    k0 = int(epochs["closed_loop"]["epoch"][0])
+    if k0 - 1 not in sinr_of:
+        info["reason"] = f"epoch {k0 - 1} (whose SINR is the first closed-loop state) missing"
+        return info, {}
+    rho = np.append(sinr_of[k0 - 1], epochs["closed_loop"]["sinr_db"])
+    if not np.array_equal(grid.bin(rho), bins_seq):
+        info["reason"] = "the logged SINRs do not bin to the logged states"
+        return info, {}
+    seed = cfg.seed if cfg.seed is not None else (log.seed if log.seed is not None else 0)
+    rng = np.random.default_rng([seed, REPLAY_STREAM, 1])
+    obs = misread(traj.states, traj.actions, rho, grid, mdp["bin_map"], n_actions=U,
+                  sigma_db=float(sigma), action_confusion=float(c), rng=rng)
+    all_rho = np.concatenate([epochs[ph]["sinr_db"] for ph in PHASES])
+    Cs = state_confusion_matrix(all_rho, grid, mdp["bin_map"], float(sigma))
+    Ca = action_confusion_matrix(U, float(c))
+    conf = adversary.Confusion(states=Cs if sigma > 0 else None,
+                               actions=Ca if c > 0 else None)
+    naive = adversary.estimate_mle(obs, X, U)
+    em = adversary.estimate_em(obs, X, U, conf)
+    truth = None
+    if masked is not None and masked["policy"].shape == (X, U):
+        truth = adversary.TrueModel(mdp["P"], masked["policy"])
+    info.update(seed=seed, misread_states=int(np.sum(obs.states != traj.states)),
+                misread_actions=int(np.sum(obs.actions != traj.actions)),
+                n_observations=int(obs.states.size), state_confusion=Cs,
+                action_confusion_matrix=Ca, observed_states=obs.states,
+                observed_actions=obs.actions, mle_on_misread=_est_dict(naive, truth, False),
+                em=_est_dict(em, truth, False) | {"info": em.info})
+    return info, {"mle_misread": naive, "em": em}
 
 
 #: (name, path in the replay summary, path in the run summary)

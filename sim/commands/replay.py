@@ -47,6 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-pair-visits", type=_positive_int, default=50,
                         help="only if /control/mdp was not recovered: re-estimate the "
                              "empirical MDP with this threshold (default 50, as mfrsim run)")
+    parser.add_argument("--sinr-noise-db", type=float, default=None, metavar="DB",
+                        help="the adversary misreads: std of its SINR measurement (default "
+                             "the scenario metadata's adversary.sinr_noise_db)")
+    parser.add_argument("--action-confusion", type=float, default=None, metavar="P",
+                        help="the adversary misreads an action with this probability "
+                             "(default adversary.action_confusion)")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--strict", action="store_true",
                         help="exit 1 if the run's summary was recovered and a number "
@@ -63,12 +69,17 @@ def run(args: argparse.Namespace) -> int:
     if ns is not None and any(b <= a for a, b in zip(ns, ns[1:], strict=False)):
         raise InputError(f"--adversary-samples {args.adversary_samples}: must be strictly "
                          "increasing")
+    if args.sinr_noise_db is not None and not 0 <= args.sinr_noise_db < float("inf"):
+        raise InputError(f"--sinr-noise-db {args.sinr_noise_db}: must be a number >= 0")
+    if args.action_confusion is not None and not 0 <= args.action_confusion <= 1:
+        raise InputError(f"--action-confusion {args.action_confusion}: must be in [0, 1]")
     try:
         log = open_run_log(args.log)
     except (FileNotFoundError, ReplayError) as exc:
         raise InputError(str(exc)) from None
     res = replay_log(log, sample_sizes=args.adversary_samples, n_trials=args.adversary_trials,
-                     seed=args.seed, min_pair_visits=args.min_pair_visits)
+                     seed=args.seed, min_pair_visits=args.min_pair_visits,
+                     sinr_noise_db=args.sinr_noise_db, action_confusion=args.action_confusion)
     write_summary(res, args.out)
     if not args.no_plots:
         from sim.replay_plots import plot_replay
@@ -90,6 +101,14 @@ def run(args: argparse.Namespace) -> int:
         e = adv["mle"].get("error_uniform")
         err = "" if e is None else (f": TV(mu) {e['tv_policy']:.3f}, TV(P) {e['tv_P']:.3f}")
         print(f"adversary MLE from {adv['n_samples']} closed-loop epochs{err}")
+        mr = adv.get("misreading", {})
+        if "em" in mr:
+            e1, e2 = mr["mle_on_misread"].get("error_uniform"), mr["em"].get("error_uniform")
+            if e1 is not None and e2 is not None:
+                print(f"misreading adversary (SINR noise {mr['sinr_noise_db']} dB, action "
+                      f"confusion {mr['action_confusion']}): MLE on misread labels TV(mu) "
+                      f"{e1['tv_policy']:.3f}, EM TV(mu) {e2['tv_policy']:.3f} "
+                      f"(converged {mr['em']['info']['converged']})")
     chk = s["run_summary_check"]
     if chk.get("available"):
         bad = [k for k, c in chk["checks"].items() if not c["equal"]]

@@ -310,3 +310,24 @@ def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys
     assert s["span"]["truncated"] and f"t <= {s['span']['holds_up_to_s']:g} s" in text
     write_summary(replay_file(cut, n_trials=0), tmp_path / "d")
     assert (tmp_path / "d" / "replay.json").read_bytes() == (c / "replay.json").read_bytes()
+
+
+def test_misreading_adversary_from_the_log(run_dir, full):
+    assert full.summary["adversary"]["misreading"]["reason"].startswith("the adversary reads")
+    kw = {"n_trials": 0, "action_confusion": 0.25, "sinr_noise_db": 1.5}
+    a = replay_file(run_dir[0] / "run.mcap", **kw)
+    mr = a.summary["adversary"]["misreading"]
+    true = full.trajectory
+    np.testing.assert_array_equal(a.trajectory.states, true.states)   # truth unchanged
+    assert mr["misread_actions"] == int(np.sum(np.array(mr["observed_actions"]) != true.actions))
+    assert mr["misread_states"] == int(np.sum(np.array(mr["observed_states"]) != true.states))
+    assert mr["n_observations"] == true.states.size
+    np.testing.assert_allclose(np.sum(mr["state_confusion"], axis=1), 1.0, rtol=1e-12)
+    assert a.estimates["em"].method == "em" and "converged" in mr["em"]["info"]
+    naive = adversary.estimate_mle(adversary.Trajectory(np.array(mr["observed_states"]),
+                                                        np.array(mr["observed_actions"])),
+                                   *a.estimates["em"].policy.shape)
+    np.testing.assert_array_equal(a.estimates["mle_misread"].policy, naive.policy)
+    # the run's own numbers are untouched by the observer model; seeded: same file, same bytes
+    assert a.summary["run_summary_check"]["all_equal"] is True
+    assert replay_file(run_dir[0] / "run.mcap", **kw).summary == a.summary
