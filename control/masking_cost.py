@@ -10,7 +10,8 @@ Block coordinate descent (alg:BCD), from (c_in, pi_in):
 
 * c-step (line 7): c_k = argmin_c J(c, pi_{k-1}), a convex QP without constraints; its
   closed form is ridge regression on one datum: with r = c0 . pi0 - c0 . pi,
-  c = c0 + pi r / (gamma1 + ||pi||^2) (pi = pi_{k-1}).
+  c = c0 + pi r / (gamma1 + ||pi||^2) (pi = pi_{k-1}). As printed c is free, and small
+  gamma1 makes some costs negative; ``cost_floor`` adds c >= floor (then a 1-D root).
 * pi-step (line 8): pi_k = argmin_pi J(c_k, pi), the masking problem eq:ECCMLog1 with cost
   vector c_k and target c0 . pi0: the convex–concave procedure of
   :mod:`control.masking_ccp` (Clarabel) warm-started at pi_{k-1} (then the KKT Newton
@@ -30,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.optimize import brentq
 
 from .masking import kkt_residual
 from .masking_ccp import CCPSolver, newton_polish
@@ -84,16 +86,37 @@ class CostMaskingResult:
     iterates: tuple = ()
 
 
-def cost_step(pi: np.ndarray, c0: np.ndarray, target: float, gamma1: float) -> np.ndarray:
-    """argmin_c (c . pi - target)^2 + gamma1 ||c - c0||^2 (closed form, gamma1 > 0).
+def cost_step(
+    pi: np.ndarray, c0: np.ndarray, target: float, gamma1: float, *,
+    floor: float | None = None,
+) -> np.ndarray:
+    """argmin_c (c . pi - target)^2 + gamma1 ||c - c0||^2 (s.t. c >= floor if given).
 
-    pi, c0 : (X, U); target : c0 . pi0. Returns c (X, U) = c0 + pi r/(gamma1 + ||pi||^2),
-    r = target - c0 . pi (set the gradient 2 (c . pi - t) pi + 2 gamma1 (c - c0) to zero:
-    c - c0 is parallel to pi).
+    pi, c0 : (X, U); target : c0 . pi0; gamma1 > 0. Without a floor the closed form is
+    c = c0 + pi r/(gamma1 + ||pi||^2), r = target - c0 . pi (the gradient
+    2 (c . pi - t) pi + 2 gamma1 (c - c0) vanishes: c - c0 is parallel to pi). With a floor
+    the KKT conditions give c = max(floor, c0 - s pi / gamma1) with s = c . pi - t, the root
+    of the strictly decreasing s -> pi . max(floor, c0 - s pi/gamma1) - t - s (brentq).
     """
     pi = np.asarray(pi, dtype=float)
-    r = target - float(np.sum(c0 * pi))
-    return c0 + pi * (r / (gamma1 + float(np.sum(pi * pi))))
+    c0 = np.asarray(c0, dtype=float)
+    if floor is None:
+        r = target - float(np.sum(c0 * pi))
+        return c0 + pi * (r / (gamma1 + float(np.sum(pi * pi))))
+    if np.any(c0 < floor):
+        raise ValueError(f"cost_floor = {floor!r} exceeds min c0 = {float(c0.min())!r}")
+
+    def g(s: float) -> float:
+        return float(np.sum(pi * np.maximum(floor, c0 - s * pi / gamma1))) - target - s
+
+    lo = -abs(g(0.0)) - 1.0 if g(0.0) < 0 else 0.0
+    hi = 0.0 if g(0.0) < 0 else abs(g(0.0)) + 1.0
+    while g(lo) < 0:
+        lo = 2.0 * lo - 1.0
+    while g(hi) > 0:
+        hi = 2.0 * hi + 1.0
+    s = brentq(g, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+    return np.maximum(floor, c0 - s * pi / gamma1)
 
 
 def _initial(mdp: MDP, init: str, rng, c0):
@@ -122,6 +145,7 @@ def mask_costs(
     rng: np.random.Generator | None = None,
     tol: float = 1e-12,
     max_iter: int = 200,
+    cost_floor: float | None = None,
 ) -> CostMaskingResult:
     """eq:ECCMLogCost by block coordinate descent (Algorithm 1, module doc).
 
@@ -132,6 +156,8 @@ def mask_costs(
     init : "uniform" (c0 and the uniform-policy plan) or "random" (c0 times U(0.5, 1.5)
         entries and a Dirichlet(1) policy's plan; needs rng); c_init / pi_init override.
     tol : threshold on the paper's eps (squared 2-norm of the step).
+    cost_floor : None (c free, as printed: small gamma1 gives negative costs) or a bound
+        c >= cost_floor (<= min c0, e.g. 0), kept by the c-step.
     """
     gamma1, gamma2 = float(gamma1), float(gamma2)
     for name, g in (("gamma1", gamma1), ("gamma2", gamma2)):
@@ -161,6 +187,12 @@ def mask_costs(
     if pi_init is not None:
         pi, _ = check_pi0(replace(mdp, c=np.ones((X, U))), pi_init)
         pi = np.array(pi, dtype=float)
+    if cost_floor is not None:
+        cost_floor = float(cost_floor)
+        if not (np.isfinite(cost_floor) and cost_floor <= float(c0.min())):
+            raise ValueError(f"cost_floor = {cost_floor!r} must be finite and <= min c0 = "
+                             f"{float(c0.min())!r}")
+        c = np.maximum(c, cost_floor)  # start feasible, so every step is a descent
 
     def J(c, pi):
         return eccm_log_cost(pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2,
@@ -170,7 +202,7 @@ def mask_costs(
     its = [(c, pi)]
     converged, status = False, "max_iter"
     for _k in range(int(max_iter)):
-        c_new = cost_step(pi, c0, target, gamma1)                      # line 7
+        c_new = cost_step(pi, c0, target, gamma1, floor=cost_floor)     # line 7
         history.append(J(c_new, pi))
         its.append((c_new, pi))
         poly = replace(base, c=c_new.ravel())
@@ -199,6 +231,8 @@ def mask_costs(
     # stationarity residuals, afresh
     d = float(np.sum(c * pi)) - target
     g_c = 2.0 * d * pi + 2.0 * gamma1 * (c - c0)
+    if cost_floor is not None:  # at the bound only a negative gradient violates KKT
+        g_c = np.where(c <= cost_floor + 1e-12, np.minimum(g_c, 0.0), g_c)
     res_c = float(np.max(np.abs(g_c)) / max(1.0, float(np.max(np.abs(2.0 * gamma1 * c0)))))
     poly = replace(base, c=c.ravel())
     x = pi.ravel()

@@ -284,6 +284,7 @@ def state_action_sweep(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
                 "literal_objective_value": r.literal.total,
                 "cost_perturbation": r.cost_perturbation,
                 "perturbed_cost_gap": r.perturbed_cost_gap, "cost_change": r.cost_change,
+                "min_cost": float(r.c.min()),
                 "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
                 "iterations": r.iterations, "residual": r.residual,
                 "monotone": bool(np.all(np.diff(r.history) <= 1e-9 * max(1.0, abs(r.objective)))),

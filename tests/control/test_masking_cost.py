@@ -42,6 +42,37 @@ def test_cost_step_equals_the_qp_solution():
         np.testing.assert_allclose(cost_step(pi, c0, t, g1), c.value, atol=1e-7)
 
 
+def test_cost_step_with_a_floor_equals_the_constrained_qp():
+    rng = np.random.default_rng(4)
+    pi = rng.dirichlet(np.ones(12)).reshape(4, 3)
+    c0 = rng.uniform(0.01, 0.2, (4, 3))
+    for g1, t in ((1e-2, 0.01), (1e-1, 0.02), (1.0, 0.5)):  # targets below and above c0.pi
+        c = cp.Variable((4, 3))
+        cp.Problem(cp.Minimize(cp.square(cp.sum(cp.multiply(c, pi)) - t)
+                               + g1 * cp.sum_squares(c - c0)), [c >= 0]).solve(
+            solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+        ours = cost_step(pi, c0, t, g1, floor=0.0)
+        # interior point stops ~1e-8 inside the bound; the root-finding answer sits on it
+        np.testing.assert_allclose(ours, c.value, atol=1e-7)
+        assert ours.min() >= 0.0
+
+        def f(x, t=t, g1=g1):
+            return (np.sum(x * pi) - t) ** 2 + g1 * np.sum((x - c0) ** 2)
+
+        assert f(ours) <= f(np.clip(c.value, 0.0, None)) + 1e-12
+
+
+def test_cost_floor_keeps_costs_nonnegative_and_descent(paper):
+    mdp, plan = paper
+    free = control.mask_costs(mdp, plan.pi, gamma1=0.01, gamma2=1e-3)
+    assert free.c.min() < 0  # as printed, c is free and goes negative for small gamma1
+    r = control.mask_costs(mdp, plan.pi, gamma1=0.01, gamma2=1e-3, cost_floor=0.0)
+    assert r.c.min() >= 0.0 and r.converged and r.residual <= 1e-6
+    assert np.all(np.diff(r.history) <= 1e-9 * np.abs(r.history[:-1]).clip(1.0))
+    with pytest.raises(ValueError, match="cost_floor"):
+        control.mask_costs(mdp, plan.pi, gamma1=1.0, gamma2=1.0, cost_floor=1.0)
+
+
 @pytest.mark.parametrize("fisher", ["exact", "literal"])
 def test_objective_decreases_monotonically_on_the_iterates(paper, fisher):
     mdp, plan = paper
