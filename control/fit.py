@@ -235,7 +235,7 @@ def fit_transitions(
     K = np.where(K_ok & (K == 0), 1e-3 / np.ptp(s), K)
     t = np.where(t_ok & (t == 0), 1.0, t)
 
-    converged, n_iter, K, t = _newton_rank_one(n, visited, s_c, K, t, K_ok, t_ok, u_ref)
+    converged, n_iter, K, t = _newton_rank_one(n, visited, s_c, K, t, K_ok, t_ok)
 
     # normalise: the largest-|t| action gets t = t_max > 0 (a sign flip of (K, t) and a
     # rescaling leave theta = K t^T unchanged)
@@ -323,6 +323,17 @@ def _grad_hess(
     return grad, H
 
 
+def _regauge(x: np.ndarray, X: int, t_ok: np.ndarray) -> tuple[np.ndarray, int]:
+    """Rescale (K, t) -> (c K, t / c) so that the largest |t_u| is +1 (theta unchanged);
+    returns the new x and that action (the gauge Newton holds fixed)."""
+    t = x[X:]
+    u_ref = int(np.argmax(np.where(t_ok, np.abs(t), -1.0)))
+    c = t[u_ref]
+    if c == 0:
+        return x, u_ref
+    return np.concatenate([x[:X] * c, t / c]), u_ref
+
+
 def _newton_rank_one(
     n: np.ndarray,
     visited: np.ndarray,
@@ -331,18 +342,22 @@ def _newton_rank_one(
     t: np.ndarray,
     K_ok: np.ndarray,
     t_ok: np.ndarray,
-    u_ref: int,
 ) -> tuple[bool, int, np.ndarray, np.ndarray]:
     """Damped Newton (Levenberg-style when the Hessian is not negative definite) on the free
-    coordinates (K_ok, t_ok minus t[u_ref]); backtracking on the log-likelihood."""
+    coordinates (K_ok, t_ok minus the gauge action); backtracking on the log-likelihood.
+
+    The gauge is re-chosen before every step as the action with the largest |t_u| (held at
+    +1): fixing an action whose t tends to 0 would push the optimum to infinity."""
     X = K.size
-    free = np.concatenate([K_ok, t_ok])
-    free[X + u_ref] = False
-    idx = np.flatnonzero(free)
     scale = max(float(n.sum()), 1.0)
     x = np.concatenate([K, t])
     ll = _loglik(np.where(visited, np.outer(x[X:], x[:X]), 0.0), n, s)
+    idx = np.flatnonzero(np.concatenate([K_ok, t_ok]))
     for it in range(1, MAX_NEWTON_ITER + 1):
+        x, u_ref = _regauge(x, X, t_ok)
+        free = np.concatenate([K_ok, t_ok])
+        free[X + u_ref] = False
+        idx = np.flatnonzero(free)
         grad, H = _grad_hess(n, visited, s, x[:X], x[X:])
         g, Hf = grad[idx], H[np.ix_(idx, idx)]
         if np.max(np.abs(g)) / scale < SCORE_TOL:

@@ -287,6 +287,7 @@ def analyse_empirical(
     details = {
         "sinr_db": [float(s) for s in sinr_db],
         "visits": counts.sum(axis=-1).T.astype(int).tolist(),
+        "counts": counts.astype(int).tolist(),  # (U, X, X) behind every estimate
         "plan_pi": np.round(pi0, 12).tolist(),
         "masked_pi": np.round(pi, 12).tolist(),
         "masking": {k: v for k, v in masked.items() if k != "pi"},
@@ -408,6 +409,8 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
         min_pair_visits=int(settings["min_pair_visits"]),
     )
     grid = StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
+    # the SINR that represents a bin (control.sinr_point; the fit of eq:Cost depends on it)
+    bin_sinr = grid.centres_db if c.sinr_point == "centre" else grid.edges_db[:-1]
     settings = {
         **settings,
         "prior_alpha": c.dirichlet_prior,
@@ -420,7 +423,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     out = analyse_empirical(
         emp.counts,
         emp.cost,
-        grid.centres_db[emp.bins],
+        bin_sinr[emp.bins],
         settings,
         rng_adversary=rng_adv,
         rng_posterior=rng_post,

@@ -167,3 +167,15 @@ def test_bad_cost_input_errors():
         fit_costs(np.ones((5, 4)), S)
     with pytest.raises(ValueError, match="chi_bounds_db"):
         fit_costs(np.ones((10, 4)), S, chi_bounds_db=(5.0, 1.0))
+
+
+def test_converges_when_the_most_visited_action_has_t_near_zero():
+    # regression: holding the most visited action's t fixed at 1 sent the optimum to
+    # infinity when that t is ~0 (uniform rows); the gauge now follows the largest |t|
+    t = np.array([0.0, 0.413, 0.590, 0.928])
+    cfg = replace(CFG, t_u=tuple(t))
+    P = paper_model(cfg).P
+    weights = np.array([4000.0, 500.0, 500.0, 500.0])[:, None, None]
+    fit = fit_transitions(weights * P, S, t_max=t.max())
+    assert fit.converged and fit.n_iter < 50
+    np.testing.assert_allclose(fit.theta, np.outer(t, K_TRUE), rtol=1e-6, atol=1e-9)
