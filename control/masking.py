@@ -13,7 +13,8 @@ Two ways to pose the total-cost perturbation problem over the occupation polytop
 Default solver: the convex–concave procedure (:mod:`control.masking_ccp`) from documented
 starts, keeping the best: "pi0" (linearise the concave part at the unmasked plan), "uniform"
 (at the uniform-policy plan), "warm" (a caller's point, e.g. the previous point of a
-front) and, for the concave form, "random-k" (plans of seeded random policies). For a
+front), "random-k" (plans of seeded random policies) and, for a DC objective in budget
+form, "paper" (the answer of the concave sum_j log pi_X problem at the same budget). For a
 concave L (b_L = 0: the paper's form) every CCP step is an LP and each run ends
 with :func:`control.masking_edges.edge_search`. Every result carries a KKT residual computed
 afresh from the gradient at the answer (:func:`kkt_residual`).
@@ -49,6 +50,9 @@ from .mdp import MDP
 KKT_TOL = 1e-5
 #: Extra random CCP starts for a concave objective, and their fixed seed.
 CONCAVE_RANDOM_STARTS = 10
+DC_RANDOM_STARTS = 4
+#: The front's forward pass adds the "paper" start at every this many points.
+FRONT_PAPER_EVERY = 5
 RANDOM_START_SEED = 20200407
 #: Relative slack under which the budget counts as active (and the bound pi >= pi_min).
 ACTIVE_TOL = 1e-7
@@ -133,7 +137,7 @@ class MaskingProblem:
     pi_min : floor on pi(i,u); required (> 0) when b > 0 (ill-posed otherwise).
     n_random_starts : extra CCP starts, the plans of Dirichlet(1) random policies drawn
         from the fixed seed RANDOM_START_SEED (reproducible); default CONCAVE_RANDOM_STARTS
-        for the concave (paper's) form, whose CCP/edge search stops at local optima, else 0.
+        for the concave (paper's) form, DC_RANDOM_STARTS otherwise (both have local optima).
     """
 
     def __init__(
@@ -178,12 +182,13 @@ class MaskingProblem:
             self.poly, self.dc, cost0=self.cost0, mode="budget", pi_min=self.pi_min
         )
         self._gamma_solver: CCPSolver | None = None
+        self._paper_problem: MaskingProblem | None = None
         self._starts = {
             "pi0": self.pi0.ravel(),
             "uniform": uniform_policy_plan(mdp).ravel(),
         }
         if n_random_starts is None:
-            n_random_starts = CONCAVE_RANDOM_STARTS if self.concave else 0
+            n_random_starts = CONCAVE_RANDOM_STARTS if self.concave else DC_RANDOM_STARTS
         if n_random_starts:
             rng = np.random.default_rng(RANDOM_START_SEED)
             mus = rng.dirichlet(np.ones(mdp.n_actions), size=(n_random_starts, mdp.n_states))
@@ -292,21 +297,39 @@ class MaskingProblem:
         return replace(more, iterations=done + more.iterations), more.x
 
     def _starts_with(
-        self, warm: np.ndarray | None, names: tuple[str, ...] | None = None
+        self,
+        warm: np.ndarray | None,
+        names: tuple[str, ...] | None = None,
+        budget: float | None = None,
     ) -> dict[str, np.ndarray]:
         starts = dict(self._starts)
+        known = [*starts, "paper"] if self._paper_start_possible(budget) else list(starts)
         if names is not None:
-            unknown = set(names) - set(starts)
+            unknown = set(names) - set(known)
             if unknown:
-                raise ValueError(f"unknown starts {sorted(unknown)}; known: {list(starts)}")
+                raise ValueError(f"unknown starts {sorted(unknown)}; known: {known}")
             starts = {k: v for k, v in starts.items() if k in names}
+        if "paper" in known and (names is None or "paper" in names):
+            starts["paper"] = self._paper_start(budget)
         if warm is not None:
             starts = {"warm": np.asarray(warm, dtype=float).ravel(), **starts}
         return starts
 
+    def _paper_start_possible(self, budget: float | None) -> bool:
+        return budget is not None and not self.concave and self.pi_min == 0.0
+
+    def _paper_start(self, budget: float) -> np.ndarray:
+        """The "paper" start: the minimiser of the concave sum_j log pi_X(j) (the paper's
+        form up to scale) at the same budget (capped at its own b_max), found by CCP + edge
+        search from its own starts. Its basin is usually the exact form's best."""
+        if self._paper_problem is None:
+            self._paper_problem = MaskingProblem(self.mdp, self.pi0, coefficients=(1.0, 0.0))
+        pp = self._paper_problem
+        return pp.solve_budget(min(budget, pp.b_max)).pi.ravel()
+
     def _best_budget(self, budget_cost, warm, budget, max_iter, names=None) -> MaskingResult:
         best, best_key = None, None
-        for name, x0 in self._starts_with(warm, names).items():
+        for name, x0 in self._starts_with(warm, names, budget).items():
             run, x = self._ccp_then_newton(self._budget_solver, x0, budget_cost, None, max_iter)
             moves = None
             if self.concave:
@@ -366,7 +389,8 @@ class MaskingProblem:
         """min L s.t. c0 . pi <= (1 + budget) c0 . pi0, budget in (0, b_max].
 
         warm_start : (X, U) an extra start ("warm"); starts : names of the documented
-        starts to try (default all: "pi0", "uniform", and "random-k" if any)."""
+        starts to try (default all: "pi0", "uniform", "random-k", and for a DC objective
+        "paper", the concave problem's answer at the same budget)."""
         budget = self.check_budget(budget)
         return self._best_budget(
             (1.0 + budget) * self.cost0, warm_start, budget, max_iter, starts
@@ -403,17 +427,28 @@ class MaskingProblem:
     def front(
         self, budgets: np.ndarray, *, starts: tuple[str, ...] | None = None
     ) -> list[MaskingResult]:
-        """The trade-off front: :meth:`solve_budget` at each budget (sorted ascending), each
-        warm-started from its predecessor. ``starts``: the documented starts tried besides
-        the warm one; default ("pi0",) for a DC objective, all for a concave one (whose
-        edge search has local optima). Every point still carries its KKT check."""
-        if starts is None and not self.concave:
+        """The trade-off front at ``budgets`` (returned sorted ascending), in two warm-started
+        passes: up the budgets (each point from its predecessor, plus ``starts``), then down
+        (each point from its successor's answer alone), keeping the better answer per point,
+        so a better basin found anywhere propagates along the front. ``starts`` default:
+        ("pi0",) for a DC objective, plus "paper" at every FRONT_PAPER_EVERY-th point; all
+        documented starts for a concave one. Every point carries its KKT check."""
+        default = starts is None and not self.concave
+        if default:
             starts = ("pi0",)
+        bs = np.sort(np.asarray(budgets, dtype=float))
         out, warm = [], None
-        for b in np.sort(np.asarray(budgets, dtype=float)):
-            res = self.solve_budget(b, warm_start=warm, starts=starts)
+        for k, b in enumerate(bs):
+            these = starts
+            if default and self._paper_start_possible(b) and k % FRONT_PAPER_EVERY == 0:
+                these = (*starts, "paper")
+            res = self.solve_budget(b, warm_start=warm, starts=these)
             out.append(res)
             warm = res.pi
+        for k in range(len(bs) - 2, -1, -1):
+            res = self.solve_budget(bs[k], warm_start=out[k + 1].pi, starts=())
+            if (not res.converged, res.objective) < (not out[k].converged, out[k].objective):
+                out[k] = res
         return out
 
 

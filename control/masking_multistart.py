@@ -2,7 +2,8 @@ r"""The paper-style baseline: SciPy SLSQP from random feasible starts (paper Sec
 
 The paper solved eq:ECCMLog1 with fmincon from random initial points and averaged the
 policies of 200 runs. Here each start is the occupation measure of a random policy
-(Dirichlet(1) rows; interior, feasible), SLSQP minimises the same objective as
+(Dirichlet(1) rows; interior), pulled towards pi0 along the segment until it meets the
+budget (so every start is feasible; still interior), SLSQP minimises the same objective as
 :class:`control.masking.MaskingProblem` (budget or gamma form) with the polytope's equalities
 (one redundant balance row dropped) and bounds pi >= lower. A run counts when SLSQP ends
 with success or "positive directional derivative" and, after a minimum-norm correction of the
@@ -91,6 +92,12 @@ def masking_multistart(
     mdp = problem.mdp
     mus = rng.dirichlet(np.ones(mdp.n_actions), size=(n_starts, mdp.n_states))
     starts = occupation_from_policy(mdp.P, mus).reshape(n_starts, -1)
+    if budget is not None:
+        # budget-feasible starts: pull a too-expensive plan towards pi0 along the segment
+        # (inside the polytope) until it costs 99.9 % of the allowed increase
+        extra = starts @ c - cost0
+        t = np.minimum(1.0, 0.999 * budget * cost0 / np.maximum(extra, 1e-300))[:, None]
+        starts = (1.0 - t) * problem.pi0.ravel()[None] + t * starts
     objectives = np.full(n_starts, np.nan)
     best, best_f, policies = None, np.inf, []
     for k in range(n_starts):
