@@ -185,6 +185,9 @@ def estimate_empirical_mdp(
                          "must be (n+1,), (n+1,), (n,), (n,)")
     if not alpha > 0:
         raise ValueError(f"estimate_empirical_mdp: alpha = {alpha!r} must be > 0")
+    if min_pair_visits < 2:
+        raise ValueError(f"estimate_empirical_mdp: min_pair_visits = {min_pair_visits!r} must "
+                         "be >= 2 (a cost standard error needs two observations)")
     bin_visits = np.bincount(bins_seq[:-1], minlength=n_bins)
     bins, bmap = reachable_bins(bin_visits, U, min_pair_visits)
     X = bins.size
@@ -208,7 +211,7 @@ def estimate_empirical_mdp(
             if vals.size == 0:        # only possible for merged-away pairs; unreachable
                 raise ValueError(f"pair (state {i}, action {u}) has no observation")
             cost[i, u] = vals.mean()
-            se[i, u] = vals.std(ddof=1) / np.sqrt(vals.size) if vals.size > 1 else np.inf
+            se[i, u] = vals.std(ddof=1) / np.sqrt(vals.size) if vals.size > 1 else 0.0
             crm[i, u], cum[i, u] = crho[sel].mean(), resource_cost[sel].mean()
             srm[i, u] = sinr_db[sel].mean()
     return EmpiricalMDP(

@@ -84,3 +84,13 @@ def test_cli_run_writes_outputs_and_rejects_bad_input(tmp_path, capsys):
 def test_load_run_rejects_a_directory_without_summary(tmp_path):
     with pytest.raises(FileNotFoundError, match="summary.json"):
         load_run(tmp_path)
+
+
+@pytest.mark.slow
+def test_full_cpi_fidelity_runs_end_to_end(tmp_path):
+    scn = load_scenario("scenarios/test-small.toml", overrides=[
+        "run.fidelity=full_cpi", "control.n_states=2", "run.exploration_epochs=16",
+        "run.closed_loop_epochs=4"])
+    s, _ = run_scenario(scn, None, log=False, plots=False, min_pair_visits=2, n_draws=5)
+    assert s["fidelity"] == "full"
+    assert s["n_epochs"]["exploration"] == 16 and s["n_epochs"]["closed_loop"] == 4
