@@ -220,6 +220,8 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
     summary: dict[str, Any] = {
         "replay_version": REPLAY_VERSION,
         "source": _source(log, scn),
+        "complete": span.complete,
+        "holds_up_to_s": span.last_time_s,
         "span": span.to_dict(),
         "epochs": {ph: _phase_info(epochs[ph]) for ph in PHASES},
         "action_labels": list(labels),
@@ -438,6 +440,7 @@ def _adversary(log: RunLog, traj, mdp, masked, adv_cfg, cfg: ReplaySettings, X: 
         truth = adversary.TrueModel(mdp["P"], masked["policy"])
     info: dict[str, Any] = {
         "available": True, "n_samples": int(traj.states.size - 1),
+        "scenario_estimator": adv_cfg.estimator,
         "observes": "closed-loop (x_k, u_k), x_k the reachable state of the SINR bin",
         "truth": ("empirical P (posterior mean) and the logged masked plan"
                   if truth is not None else None),

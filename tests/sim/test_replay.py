@@ -75,7 +75,7 @@ def _one_blas_thread():
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES, seed=3)
+    scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES, seed=0)
     _SpyEngine.records = []
     with pytest.MonkeyPatch.context() as mp, _one_blas_thread():
         mp.setattr(sim.run, "Engine", _SpyEngine)
@@ -134,7 +134,7 @@ def test_replay_estimates_equal_those_from_the_in_memory_trajectory(run_dir, ful
     _, records = run_dir
     ex = [r for r in records if r.phase == "exploration"]
     cl = [r for r in records if r.phase == "closed_loop"]
-    scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES, seed=3)
+    scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES, seed=0)
     emp = estimate_empirical_mdp(
         np.array([r.state_bin for r in ex] + [ex[-1].next_bin]),
         np.array([r.action for r in ex] + [0]), np.array([r.sinr_db for r in ex]),
@@ -202,6 +202,8 @@ def test_truncated_files_replay_and_report_the_recovered_span(run_dir, full, tmp
         assert not sp["complete"] and sp["truncated"], label
         assert sp["bytes_used"] <= n and sp["file_size"] == n, label
         assert "TRUNCATED" in sp["description"], label
+        assert res.summary["complete"] is False
+        assert res.summary["holds_up_to_s"] == sp["holds_up_to_s"], label
         # what was recovered is a prefix of the complete file's messages
         k = sp["messages"]
         assert [(m.topic, m.log_time_ns, m.data) for m in load_log(tmp_path / f"cut{n}.mcap")
