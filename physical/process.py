@@ -26,8 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg.blas import zgemm
 
-from .adaptive import estimate_rank, marchenko_pastur_edge
+from ._fast import krylov_rayleigh_ritz, lr_rank, noise_edge, smi_chunk, subspace_residual
+from .adaptive import estimate_rank
 from .steering import steering_vector
 from .threshold import detection_threshold
 
@@ -82,6 +84,7 @@ class CPIResult:
     ranks: np.ndarray
     fallbacks: int = 0
     refactorisations: int = 0
+    eigendecompositions: int = 0
     sinr_estimates: dict[str, np.ndarray] = field(default_factory=dict)
 
 
@@ -121,10 +124,11 @@ def process_cpi(
     pfa: float = 1e-6,
     thresholds: dict[str, float] | None = None,
     fast: bool = True,
-    subspace_tol: float = 1e-11,
-    oversample: int = 2,
-    max_sweeps: int = 30,
+    subspace_tol: float = 1e-9,
+    krylov_blocks: int = 8,
     refresh: int = 64,
+    chunk: int = 32,
+    max_change: int = 8,
 ) -> CPIResult:
     """Adaptive detection over a CPI (see the module docstring for the two paths).
 
@@ -180,76 +184,14 @@ def process_cpi(
     stats = {d: np.empty((bins.size, D)) for d in dets}
     sinr = {d: np.empty((bins.size, D)) for d in dets}
     ranks = np.zeros(bins.size, dtype=int)
-    want_smi = any(d != "lr-anmf" for d in dets)
-    want_lr = "lr-anmf" in dets
-    fallbacks = refacts = 0
-    S = Sinv = Q = None
-    probe = np.exp(2j * np.pi * np.arange(n) * 0.6180339887)  # fixed deterministic probe
-    prev = None
-    for i, b in enumerate(bins):
-        x = data[b]
-        V = steering_vector(th[b], dop, n_elements=n_elements, n_pulses=n_pulses)  # (D, n)
-        win = windows[i]
-        if not fast or S is None or i % refresh == 0:  # fast: re-sum S to stop drift
-            Z = data[win]
-            S = Z.T @ Z.conj() + K * loading * np.eye(n)
-            S = 0.5 * (S + S.conj().T)
-            Sinv = None
-        else:
-            add = np.setdiff1d(win, prev, assume_unique=True)
-            rem = np.setdiff1d(prev, win, assume_unique=True)
-            A = np.concatenate([data[add], data[rem]]).T  # (n, k)
-            c = np.concatenate([np.ones(add.size), -np.ones(rem.size)])
-            if A.shape[1]:
-                S = S + (A * c) @ A.conj().T
-                if want_smi and Sinv is not None:
-                    SA = Sinv @ A
-                    core = np.diag(1.0 / c) + A.conj().T @ SA
-                    Sinv = Sinv - SA @ np.linalg.solve(core, SA.conj().T)
-        prev = win
-        R_hat = S / K
-        if want_smi:
-            rhs = np.concatenate([x[:, None], V.T], axis=1)
-            if not fast:
-                Y = cho_solve(cho_factor(R_hat, lower=True), rhs)
-            else:
-                if Sinv is not None and (i % refresh == 0 or np.linalg.norm(
-                    S @ (Sinv @ probe) - probe) > 1e-6 * np.linalg.norm(probe)):  # fmt: skip
-                    Sinv = None
-                if Sinv is None:
-                    Sinv = cho_solve(cho_factor(S, lower=True), np.eye(n))
-                    refacts += 1
-                Y = K * (Sinv @ rhs)  # R_hat^{-1} rhs
-                for _ in range(1):  # iterative refinement: error x ||I - Sinv S|| per step
-                    Y = Y + K * (Sinv @ (rhs - R_hat @ Y))
-            qvx = V.conj() @ Y[:, 0]
-            qvv = np.real(np.einsum("di,id->d", V.conj(), Y[:, 1:]))
-            qxx = float(np.real(np.vdot(x, Y[:, 0])))
-            amf = _smi_stats(qvx, qvv, qxx, K, dets, stats, i)
-            for d in dets:
-                if d != "lr-anmf":
-                    sinr[d][i] = np.maximum(amf - 1.0, 0.0)
-        if want_lr:
-            U, r = None, None
-            if fast and Q is not None:
-                U, r = _warm_subspace(R_hat, Q, rank, K, oversample, subspace_tol, max_sweeps)
-                if U is None:
-                    fallbacks += 1
-            if U is None:
-                lam, E = np.linalg.eigh(R_hat)
-                r = estimate_rank(lam, K=K) if rank == "auto" else int(rank)
-                r = min(r, n - 2)
-                U = E[:, n - r :][:, ::-1]
-                Q = E[:, max(n - r - oversample, 0) :][:, ::-1]
-            else:
-                Q = U[1]
-                U = U[0]
-            ranks[i] = r
-            lr, vx, vv = _lr_stats(x, V, U)
-            stats["lr-anmf"][i] = lr
-            W = V - (V @ U.conj()) @ U.T  # rows w_d = P v_d
-            wRw = np.real(np.sum((W.conj() @ R_hat) * W, axis=1))
-            sinr["lr-anmf"][i] = np.maximum(np.abs(vx) ** 2 / wRw - 1.0, 0.0)
+    counts = {"fallbacks": 0, "refactorisations": 0, "eigendecompositions": 0}
+    args = (data, bins, windows, th, dop, n_elements, n_pulses, K, loading, dets, rank)
+    if fast:
+        _fast_loop(*args, stats, sinr, ranks, counts, subspace_tol=subspace_tol,
+                   krylov_blocks=krylov_blocks, refresh=refresh, chunk=chunk,
+                   max_change=max_change)  # fmt: skip
+    else:
+        _plain_loop(*args, stats, sinr, ranks, counts)
     dets_out = []
     thr_used = dict(thr)
     for d in dets:
@@ -263,71 +205,161 @@ def process_cpi(
                     Detection(int(b), float(dop[j]), float(th[b]), d, st, float(t), est)
                 )
     return CPIResult(bins=bins, dopplers=dop, statistics=stats, thresholds=thr_used,
-                     detections=tuple(dets_out), ranks=ranks, fallbacks=fallbacks,
-                     refactorisations=refacts, sinr_estimates=sinr)  # fmt: skip
+                     detections=tuple(dets_out), ranks=ranks, sinr_estimates=sinr,
+                     **counts)  # fmt: skip
 
 
-def _warm_subspace(R_hat, Q0, rank, K, oversample, tol, max_sweeps, degree=4):
-    """Warm-started subspace iteration with Rayleigh-Ritz and locking.
+def _plain_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats, sinr, ranks,
+                counts):  # fmt: skip
+    """What a competent user writes: per bin, R_hat from its K cells, a Cholesky solve for
+    the SMI detectors and a full eigh for the LR-ANMF, statistics vectorised over D."""
+    n = N * M
+    want_smi = any(d != "lr-anmf" for d in dets)
+    for i, b in enumerate(bins):
+        x = data[b]
+        V = steering_vector(th[b], dop, n_elements=N, n_pulses=M)  # (D, n)
+        Z = data[windows[i]]
+        S = Z.T @ Z.conj() + K * loading * np.eye(n)
+        R_hat = 0.5 * (S + S.conj().T) / K
+        if want_smi:
+            rhs = np.concatenate([x[:, None], V.T], axis=1)
+            Y = cho_solve(cho_factor(R_hat, lower=True), rhs)
+            counts["refactorisations"] += 1
+            qvx = V.conj() @ Y[:, 0]
+            qvv = np.real(np.einsum("di,id->d", V.conj(), Y[:, 1:]))
+            qxx = float(np.real(np.vdot(x, Y[:, 0])))
+            _smi_out(qvx, qvv, qxx, K, dets, stats, sinr, i)
+        if "lr-anmf" in dets:
+            lam, E = np.linalg.eigh(R_hat)
+            counts["eigendecompositions"] += 1
+            r = min(estimate_rank(lam, K=K), n - 2) if rank == "auto" else int(rank)
+            ranks[i] = r
+            _lr_out(x, V, E[:, n - r :][:, ::-1], R_hat, stats, sinr, i)
 
-    Q0 (n, r0 + p) is the previous bin's block. One Rayleigh-Ritz step on R_hat Q0, then
-    sweeps of Chebyshev-filtered subspace iteration (Zhou & Saad 2007) on the not yet
-    converged (active) columns only, deflated against the locked ones. Residual check: a
-    Ritz pair (theta_i, q_i) with residual res_i = ||R_hat q_i - theta_i q_i|| has
-    ||P_unwanted q_i|| <= res_i / (theta_i - lambda_{r+1}) (Davis-Kahan for one vector;
-    lambda_{r+1} estimated by theta_{r+1}); the subspace is accepted when the root sum of
-    squares of these angle bounds, less each vector's rounding floor
-    8 eps theta_1 sqrt(n) / (theta_i - theta_{r+1}) (which a full eigh has too), is below
-    ``tol``; a vector is locked when its own bound is below tol / (2 sqrt(r)). Returns
-    ((U, Q), r), or (None, None) so that the caller falls back to a full eigendecomposition.
-    """
-    n = R_hat.shape[0]
-    Y = R_hat @ Q0
-    theta, W = np.linalg.eigh(0.5 * (Q0.conj().T @ Y + Y.conj().T @ Q0))
-    theta, W = theta[::-1], W[:, ::-1]
-    Q, Y = Q0 @ W, Y @ W
-    if rank == "auto":
-        r = estimate_rank(np.concatenate([theta, np.zeros(n - theta.size)]), K=K)
-        if r > Q.shape[1] - 2:  # the block must hold every eigenvalue above the threshold
-            return None, None
-    else:
-        r = int(rank)
-    if r == 0:
-        return (Q[:, :0], Q[:, : max(oversample, 1)]), 0
-    if r >= Q.shape[1]:
-        return None, None
-    locked = 0
-    eps = np.finfo(float).eps
-    for _ in range(max_sweeps):
-        res = np.linalg.norm(Y[:, :r] - Q[:, :r] * theta[:r], axis=0)
-        gaps = theta[:r] - theta[r]  # theta_i - (estimate of lambda_{r+1})
-        if gaps[-1] <= 0:
-            return None, None
-        # ||P_unwanted q_i|| <= res_i / (theta_i - lambda_{r+1}); rounding floor of R_hat q_i
-        angle = res / gaps
-        floor = 8.0 * eps * theta[0] * np.sqrt(n) / gaps
-        if np.sqrt(np.sum(np.maximum(angle - floor, 0.0) ** 2)) < tol:  # residual check
-            return (Q[:, :r], Q[:, : min(r + oversample, Q.shape[1])]), r
-        ok = angle < np.maximum(tol / (2.0 * np.sqrt(r)), floor)
-        locked = max(locked, int(np.argmin(ok)) if not ok.all() else r)
-        QL, YL = Q[:, :locked], Y[:, :locked]
 
-        def defl(Z, QL=QL):  # remove the locked directions
-            return Z - QL @ (QL.conj().T @ Z)
+def _smi_out(qvx, qvv, qxx, K, dets, stats, sinr, i):
+    amf = _smi_stats(qvx, qvv, qxx, K, dets, stats, i)
+    for d in dets:
+        if d != "lr-anmf":
+            sinr[d][i] = np.maximum(amf - 1.0, 0.0)
 
-        # Chebyshev filter of degree `degree` on the active columns, damping [0, b] with
-        # b = max(theta_{r+1}, Marchenko-Pastur edge): gain T_d(2 lambda/b - 1) per pass
-        b_hi = max(theta[r], marchenko_pastur_edge(n, K))
-        c = e = b_hi / 2.0
-        X0 = defl(Q[:, locked:])
-        X1 = defl(Y[:, locked:] - c * Q[:, locked:]) / e
-        for _ in range(degree - 1):
-            X0, X1 = X1, 2.0 * defl(R_hat @ X1 - c * X1) / e - X0
-        X, _ = np.linalg.qr(X1)
-        YX = R_hat @ X
-        ta, Wa = np.linalg.eigh(0.5 * (X.conj().T @ YX + YX.conj().T @ X))
-        ta, Wa = ta[::-1], Wa[:, ::-1]
-        Q = np.concatenate([QL, X @ Wa], axis=1)
-        Y = np.concatenate([YL, YX @ Wa], axis=1)
-        theta = np.concatenate([theta[:locked], ta])
-    return None, None
+
+def _lr_out(x, V, U, R_hat, stats, sinr, i):
+    lr, vx, vv = _lr_stats(x, V, U)
+    stats["lr-anmf"][i] = lr
+    W = V - (V @ U.conj()) @ U.T  # rows w_d = P v_d
+    wRw = np.real(np.sum((W.conj() @ R_hat) * W, axis=1))
+    sinr["lr-anmf"][i] = np.maximum(np.abs(vx) ** 2 / wRw - 1.0, 0.0)
+
+
+def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats, sinr, ranks,
+               counts, *, subspace_tol, krylov_blocks, refresh, chunk, max_change):  # fmt: skip
+    """Chunked SMI by Woodbury from the chunk's common cells, and the LR-ANMF subspace
+    tracked by Krylov-enriched Rayleigh-Ritz with a residual check (see physical._fast)."""
+    n = N * M
+    want_smi = any(d != "lr-anmf" for d in dets)
+    want_lr = "lr-anmf" in dets
+    U = theta = SV = sv_th = None
+    mark = np.zeros(data.shape[0], dtype=bool)
+    since = 0  # bins since the last full eigendecomposition
+    edge = K * noise_edge(K, n)
+    for c0 in range(0, bins.size, chunk):
+        pos = np.arange(c0, min(c0 + chunk, bins.size))
+        ths, v_index = np.unique(th[bins[pos]], return_inverse=True)
+        Vs = steering_vector(ths[:, None], dop[None, :], n_elements=N, n_pulses=M)  # (u, D, n)
+        if want_smi:
+            _smi_chunked(data, bins, windows, pos, Vs, v_index.ravel(), K, loading, dets, stats,
+                         sinr, counts, max_extra=2 * chunk)  # fmt: skip
+        if not want_lr:
+            continue
+        for i in pos:
+            x, V, win = data[bins[i]], Vs[v_index.ravel()[i - c0]], windows[i]
+            change = None
+            if i > 0 and U is not None:
+                prev = windows[i - 1]
+                mark[prev] = True
+                add = win[~mark[win]]
+                mark[prev] = False
+                mark[win] = True
+                rem = prev[~mark[prev]]
+                mark[win] = False
+                if 0 < add.size + rem.size <= max_change:
+                    change = (np.concatenate([data[add], data[rem]]).T,
+                              np.concatenate([np.ones(add.size), -np.ones(rem.size)]))  # fmt: skip
+            if i == c0 or change is None:  # re-sum S at every chunk start (no drift)
+                Z = data[win]
+                S = Z.T @ Z.conj()
+                if loading:
+                    S[np.diag_indices(n)] += K * loading
+                S = 0.5 * (S + S.conj().T)
+                SV, sv_th = None, None
+            else:
+                A, c = change
+                Ac = A.conj()
+                # S += A diag(c) A^H in place: BLAS on the F-ordered view S^T = conj(S)
+                zgemm(1.0, Ac * c, Ac, beta=1.0, c=S.T, trans_b=2, overwrite_c=1)
+                if SV is not None:
+                    SV += (A * c) @ (Ac.T @ V.T)
+            ok = False
+            if change is not None and since < refresh and U is not None:
+                A, c = change
+                r0 = U.shape[1]
+                keep = min(r0 + A.shape[1], n - 2)
+                out = krylov_rayleigh_ritz(S, U, theta, A, c, blocks=krylov_blocks,
+                                           n_keep=keep, noise_hi=1.2 * edge)  # fmt: skip
+                if out is not None:
+                    ev, Uk = out
+                    r = lr_rank(ev / K, rank=rank, K=K, n=n)
+                    if r <= keep and r < ev.size:
+                        U, theta = Uk[:, :r], ev[:r]
+                        lam_next = max(ev[r], edge)
+                        ok = subspace_residual(S, U, theta, lam_next) < subspace_tol
+                if not ok:
+                    counts["fallbacks"] += 1
+            if ok:
+                since += 1
+            else:
+                lam, E = np.linalg.eigh(S / K)
+                counts["eigendecompositions"] += 1
+                r = lr_rank(lam[::-1], rank=rank, K=K, n=n)
+                U, theta = E[:, n - r :][:, ::-1], K * lam[n - r :][::-1]
+                since = 0
+            ranks[i] = U.shape[1]
+            if SV is None or sv_th != th[bins[i]]:
+                SV, sv_th = S @ V.T, th[bins[i]]
+            lr, vx, _ = _lr_stats(x, V, U)
+            stats["lr-anmf"][i] = lr
+            # w = P v: w^H S w = v^H S v - 2 Re(uv^H U^H S v) + uv^H Theta uv, uv = U^H v
+            # (U^H S U = Theta for Ritz vectors); S v is kept up to date with S
+            # (U^H S U = Theta for Ritz vectors); S v is kept up to date with S. Where that
+            # cancels by more than 1e4 (v near the clutter ridge) w^H S w is formed directly.
+            uv = U.T.conj() @ V.T
+            vSv = np.real(np.sum(V.conj() * SV.T, axis=1))
+            wSw = (vSv - 2.0 * np.real(np.sum(uv.conj() * (U.T.conj() @ SV), axis=0))
+                   + np.sum(theta[:, None] * np.abs(uv) ** 2, axis=0))  # fmt: skip
+            bad = np.nonzero(vSv > 1e4 * np.abs(wSw))[0]
+            if bad.size:
+                Wb = V[bad] - (V[bad] @ U.conj()) @ U.T
+                wSw[bad] = np.real(np.sum((Wb.conj() @ S) * Wb, axis=1))
+            wRw = wSw / K
+            sinr["lr-anmf"][i] = np.maximum(np.abs(vx) ** 2 / wRw - 1.0, 0.0)
+
+
+def _smi_chunked(data, bins, windows, pos, Vs, v_index, K, loading, dets, stats, sinr, counts,
+                 *, max_extra):  # fmt: skip
+    """SMI statistics for the bins at positions ``pos`` (halving a chunk that smi_chunk
+    refuses, down to single bins, whose common cells are their whole window)."""
+    out = smi_chunk(data, [windows[i] for i in pos], data[bins[pos]], Vs, v_index, K=K,
+                    loading=loading, max_extra=max_extra)  # fmt: skip
+    if out is None:
+        if pos.size == 1:
+            raise np.linalg.LinAlgError(f"process_cpi: R_hat of bin {bins[pos[0]]} is singular")
+        h = pos.size // 2
+        for part, vi in ((pos[:h], v_index[:h]), (pos[h:], v_index[h:])):
+            _smi_chunked(data, bins, windows, part, Vs, vi, K, loading, dets, stats, sinr,
+                         counts, max_extra=max_extra)  # fmt: skip
+        return
+    qxx, qvx, qvv, nf = out
+    counts["refactorisations"] += nf
+    for j, i in enumerate(pos):
+        _smi_out(qvx[j], qvv[j], float(qxx[j]), K, dets, stats, sinr, i)
