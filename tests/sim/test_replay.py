@@ -333,3 +333,20 @@ def test_misreading_adversary_from_the_log(run_dir, full):
     # the run's own numbers are untouched by the observer model; seeded: same file, same bytes
     assert a.summary["run_summary_check"]["all_equal"] is True
     assert replay_file(run_dir[0] / "run.mcap", **kw).summary == a.summary
+
+
+def test_a_damaged_chunk_ends_the_span_there(run_dir, tmp_path):
+    out, _ = run_dir
+    data = bytearray((out / "run.mcap").read_bytes())
+    whole = load_log(out / "run.mcap")
+    mid = len(data) // 2
+    data[mid] ^= 0xFF                               # one flipped byte inside a chunk
+    f = tmp_path / "flipped.mcap"
+    f.write_bytes(bytes(data))
+    res = replay_file(f, n_trials=0, min_pair_visits=MIN_PAIR_VISITS)
+    sp = res.summary["span"]
+    assert sp["truncated"] and sp["bytes_used"] <= mid < sp["file_size"]
+    assert sp["stop_reason"] is not None and sp["stopped_at_byte"] == sp["bytes_used"]
+    k = sp["messages"]
+    assert 0 < k < len(whole.messages)
+    assert sp["holds_up_to_s"] == max(m.log_time_ns for m in whole.messages[:k]) * 1e-9
