@@ -3,9 +3,10 @@ footer ("complete run log: t <= 935 s" or "TRUNCATED log ...: holds t <= ... s")
 of a cut file says up to which simulation time it holds.
 
 Files: sinr.png (measured SINR against simulation time, per phase, with the state bins),
-scene.png (detections and tracks in the platform frame), plan.png (each logged plan mu(u|i)
-and its occupation as heat maps), adversary_error.png (the adversary's summed TV error
-against N: Monte Carlo mean, the first-N-epochs realisation, the CRB prediction),
+scene.png (detections and tracks in the platform frame: all, and the last 50 epochs),
+plan.png (each logged plan mu(u|i) and its occupation as heat maps), adversary_error.png
+(the adversary's summed TV error against N: Monte Carlo mean, the first-N-epochs
+realisation, the CRB prediction),
 transitions.png (the empirical P_ij(u) with its credible intervals and counts).
 """
 
@@ -72,32 +73,42 @@ def _sinr(result: ReplayResult, path: Path) -> Path:
     return _save(fig, result, path)
 
 
+#: epochs shown in the right panel of scene.png
+SCENE_RECENT_EPOCHS = 50
+
+
 def _scene(result: ReplayResult, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     s = result.scene
-    fig, ax = plt.subplots(figsize=(7, 6))
-    fa = s.det_target < 0
-    ax.scatter(s.det_x_m[fa] / 1e3, s.det_y_m[fa] / 1e3, marker="x", s=10, c="0.6",
-               lw=0.6, label=f"false alarms ({int(fa.sum())})")
-    tr = ~fa
-    if tr.any():
-        ax.scatter(s.det_x_m[tr] / 1e3, s.det_y_m[tr] / 1e3, c=s.det_target[tr] % 10, s=8,
-                   cmap="tab10", vmin=0, vmax=9, label=f"target detections ({int(tr.sum())})")
-    first = True
-    for tid in np.unique(s.trk_id):
-        sel = (s.trk_id == tid) & s.trk_confirmed
-        if sel.sum() >= 1:
-            ax.plot(s.trk_x_m[sel] / 1e3, s.trk_y_m[sel] / 1e3, "-", lw=0.8, color="k",
-                    alpha=0.7, label="confirmed tracks" if first else None)
-            first = False
-    ax.plot([0], [0], "r^", ms=8, label="platform")
-    frame = "platform frame" if s.platform_velocity_mps is not None else "global frame"
-    ax.set_xlabel(f"x (km, {frame}, along track)")
-    ax.set_ylabel("y (km)")
-    ax.set_title("detections and tracks", fontsize=9)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7, loc="best")
+    times = np.unique(np.concatenate([s.det_t_s, s.trk_t_s]))
+    t_recent = times[-SCENE_RECENT_EPOCHS] if times.size > SCENE_RECENT_EPOCHS else -np.inf
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.6))
+    for ax, t0, what in ((axes[0], -np.inf, "whole log"),
+                         (axes[1], t_recent, f"last {min(times.size, SCENE_RECENT_EPOCHS)} "
+                                             "epochs")):
+        d = s.det_t_s >= t0
+        fa, tr = d & (s.det_target < 0), d & (s.det_target >= 0)
+        ax.scatter(s.det_x_m[fa] / 1e3, s.det_y_m[fa] / 1e3, marker="x", s=8, c="0.6",
+                   lw=0.5, label=f"false alarms ({int(fa.sum())})")
+        if tr.any():
+            ax.scatter(s.det_x_m[tr] / 1e3, s.det_y_m[tr] / 1e3, c=s.det_target[tr] % 10,
+                       s=6, cmap="tab10", vmin=0, vmax=9,
+                       label=f"target detections ({int(tr.sum())})")
+        first = True
+        for tid in np.unique(s.trk_id):
+            sel = (s.trk_id == tid) & s.trk_confirmed & (s.trk_t_s >= t0)
+            if sel.any():
+                ax.plot(s.trk_x_m[sel] / 1e3, s.trk_y_m[sel] / 1e3, "-", lw=0.7, color="k",
+                        alpha=0.6, label="confirmed tracks" if first else None)
+                first = False
+        ax.plot([0], [0], "r^", ms=8, label="platform")
+        frame = "platform frame" if s.platform_velocity_mps is not None else "global frame"
+        ax.set_xlabel(f"x (km, {frame}, along track)")
+        ax.set_ylabel("y (km)")
+        ax.set_title(f"detections and tracks, {what}", fontsize=9)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.legend(fontsize=7, loc="best")
     return _save(fig, result, path)
 
 
