@@ -9,6 +9,7 @@ import contextlib
 import ctypes
 import json
 import os
+import socket
 
 import numpy as np
 import pytest
@@ -287,8 +288,16 @@ def test_monte_carlo_error_curve_is_seeded_and_follows_the_crb(run_dir, full):
     assert other.summary["error_vs_n"] != full.summary["error_vs_n"]
 
 
-def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys):
+def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys,
+                                                        monkeypatch):
     out, _ = run_dir
+    # no scenario file (run from an empty directory) and no network (sockets refused)
+    monkeypatch.chdir(tmp_path)
+
+    def no_network(*a, **k):
+        raise AssertionError("replay opened a socket")
+
+    monkeypatch.setattr(socket, "socket", no_network)
     a, b = tmp_path / "a", tmp_path / "b"
     args = ["--adversary-samples", "20", "60", "--adversary-trials", "5", "--strict"]
     assert main(["replay", str(out / "run.mcap"), "--out", str(a), *args]) == 0
