@@ -51,6 +51,8 @@ KKT_TOL = 1e-5
 #: Extra random CCP starts for a concave objective, and their fixed seed.
 CONCAVE_RANDOM_STARTS = 10
 DC_RANDOM_STARTS = 4
+#: Up to this X*U the "paper" start uses the concave problem's random starts too.
+PAPER_START_FULL_N = 100
 #: The front's forward pass adds the "paper" start at every this many points.
 FRONT_PAPER_EVERY = 5
 RANDOM_START_SEED = 20200407
@@ -321,9 +323,14 @@ class MaskingProblem:
     def _paper_start(self, budget: float) -> np.ndarray:
         """The "paper" start: the minimiser of the concave sum_j log pi_X(j) (the paper's
         form up to scale) at the same budget (capped at its own b_max), found by CCP + edge
-        search from its own starts. Its basin is usually the exact form's best."""
+        search from its usual starts when X*U <= PAPER_START_FULL_N, else from "pi0" and
+        "uniform" only (a seed for a basin, kept cheap for large models). Its basin is often
+        the exact form's best."""
         if self._paper_problem is None:
-            self._paper_problem = MaskingProblem(self.mdp, self.pi0, coefficients=(1.0, 0.0))
+            self._paper_problem = MaskingProblem(
+                self.mdp, self.pi0, coefficients=(1.0, 0.0),
+                n_random_starts=CONCAVE_RANDOM_STARTS if self.poly.n <= PAPER_START_FULL_N else 0,
+            )
         pp = self._paper_problem
         return pp.solve_budget(min(budget, pp.b_max)).pi.ravel()
 
