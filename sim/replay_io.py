@@ -70,6 +70,9 @@ class Span:
         t = "no message" if self.last_time_s is None else f"t <= {self.last_time_s:g} s"
         if self.complete:
             return f"complete run log: {t}"
+        if self.stopped_at is None:          # the file is whole, the run was not
+            return (f"INCOMPLETE run ({self.reason}): holds {t}, "
+                    f"{sum(self.messages.values())} messages")
         return (f"TRUNCATED log ({self.reason or 'writer did not finish'}): holds {t}, "
                 f"{sum(self.messages.values())} messages, {self.bytes_used} of "
                 f"{self.file_size} bytes")

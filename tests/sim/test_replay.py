@@ -359,3 +359,24 @@ def test_a_damaged_chunk_ends_the_span_there(run_dir, tmp_path):
     k = sp["messages"]
     assert 0 < k < len(whole.messages)
     assert sp["holds_up_to_s"] == max(m.log_time_ns for m in whole.messages[:k]) * 1e-9
+
+
+def test_a_run_closed_as_interrupted_is_whole_but_incomplete(tmp_path):
+    from sim import Recorder
+    from sim.run import engine_registry
+
+    p = tmp_path / "interrupted.mcap"
+    rec = Recorder(p, registry=engine_registry(), seed=1)
+    rec.open()
+    rec.write("/control/epoch", {
+        "epoch": 0, "phase": "warmup", "t_s": 0.0, "state": -1, "action": 0,
+        "action_label": "fine_scan", "sinr_db": 3.0, "next_state": 0, "resource_cost": 0.1,
+        "time_used_s": 0.1, "energy_j": 1.0, "n_detections": 0}, time_s=0.0)
+    rec.close("interrupted", "KeyboardInterrupt: ")
+    res = replay_file(p, n_trials=0)
+    sp = res.summary["span"]
+    assert not sp["complete"] and sp["writer_status"] == "interrupted"
+    assert sp["stopped_at_byte"] is None and sp["bytes_used"] == sp["file_size"]
+    assert sp["description"].startswith("INCOMPLETE run") and sp["holds_up_to_s"] == 0.0
+    assert any("scenario metadata" in m for m in res.summary["missing"])
+    assert res.summary["epochs"]["warmup"]["n"] == 1
