@@ -24,6 +24,8 @@ function of its scenario and seed, and aggregation orders tasks by (point, repli
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
 import json
 import math
 import os
@@ -118,15 +120,32 @@ def _record(task: Task, result: dict) -> dict:
     }
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """sha256 (16 hex digits) of the Python sources of the project's packages, taken once
+    per process (i.e. of the code the worker imported). Stored with every point, so a
+    study resumed after the code changed says so (summary ``code_fingerprints``)."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for pkg in ("physical", "tracking", "control", "adversary", "sim"):
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def run_batch(point: str, batch: list[tuple[str, dict, int, dict]]) -> list[tuple]:
     """Run a batch in a worker: [(key, scenario, seed, analysis)] ->
     [(key, result | None, error traceback | None)]."""
     from .study_points import run_task
 
     out = []
+    code = code_fingerprint()
     for key, scenario, seed, analysis in batch:
         try:
-            out.append((key, run_task(point, scenario, seed, analysis), None))
+            result = run_task(point, scenario, seed, analysis)
+            result["code"] = code
+            out.append((key, result, None))
         except Exception:  # a failing point is reported, the others go on
             out.append((key, None, traceback.format_exc(limit=8)))
     return out

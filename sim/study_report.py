@@ -122,6 +122,11 @@ def aggregate(
         "overrides": spec.overrides,
         "analysis": POINT_FUNCTIONS[spec.point].settings(spec.analysis),
         "quantities": list(spec.quantities),
+        # the code versions that computed the points (more than one: the study was resumed
+        # after the code changed, and its points may differ in their last digits)
+        "code_fingerprints": sorted(
+            {records[t.key]["result"].get("code", "?") for t in tasks if t.key in records}
+        ),
         "n_tasks": len(tasks),
         "n_done": sum(t.key in records for t in tasks),
         "n_failed": sum(t.key in failed for t in tasks),

@@ -155,6 +155,7 @@ def test_interrupted_study_resumes_without_recomputing(study_file, reference, tm
 def test_summary_content_and_statistics(reference):
     summary = json.loads((reference / "summary.json").read_text())
     assert summary["n_done"] == 6 and summary["base_scenario"] == "paper.toml"
+    assert len(summary["code_fingerprints"]) == 1  # one code version computed every point
     text = (reference / "summary.json").read_text()
     assert str(PAPER.parent) not in text  # no absolute paths
     rows = (reference / "results.csv").read_text().splitlines()
