@@ -376,7 +376,8 @@ def test_a_run_closed_as_interrupted_is_whole_but_incomplete(tmp_path):
     res = replay_file(p, n_trials=0)
     sp = res.summary["span"]
     assert not sp["complete"] and sp["writer_status"] == "interrupted"
-    assert sp["stopped_at_byte"] is None and sp["bytes_used"] == sp["file_size"]
+    assert sp["stopped_at_byte"] is None                 # read to the footer (+ 8-byte magic)
+    assert sp["file_size"] - 8 <= sp["bytes_used"] <= sp["file_size"]
     assert sp["description"].startswith("INCOMPLETE run") and sp["holds_up_to_s"] == 0.0
     assert any("scenario metadata" in m for m in res.summary["missing"])
     assert res.summary["epochs"]["warmup"]["n"] == 1
