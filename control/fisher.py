@@ -102,8 +102,10 @@ def _check_form(form: str, block: str) -> None:
 
 
 def _as_pi_P(pi: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    pi = np.asarray(pi, dtype=float)
-    P = np.asarray(P, dtype=float)
+    # C-contiguous copies: sums over strided views can differ in the last bit, and a
+    # replayed run must reproduce log det F to the bit whatever P's memory layout.
+    pi = np.ascontiguousarray(pi, dtype=float)
+    P = np.ascontiguousarray(P, dtype=float)
     if P.ndim != 3 or P.shape[1] != P.shape[2]:
         raise ValueError(f"P must have shape (U, X, X), got {P.shape}")
     if pi.shape != (P.shape[1], P.shape[0]):
