@@ -8,8 +8,9 @@ geometrically over [b_max/100, b_max]: the default solver traces the whole front
 (warm-started, documented starts); SLSQP from ``--starts`` random feasible starts solves
 ``--slsqp-points`` of those budgets (all of them with ``--slsqp-points 0``; the default is
 every 10th, because 30 x 200 SLSQP runs take minutes on these shared 2-core machines). Prints
-per point the two objectives and which is lower (relative to 1e-6 max(1, |f|)), the median
-wall time per point of each, and their ratio. SLSQP's best may exceed the budget by up to
+per point the two objectives and which is lower (relative to 1e-6 max(1, |f|)), the wall
+time per point of each (CCP: the whole front's time over its points; SLSQP: the median
+per point), and their ratio. SLSQP's best may exceed the budget by up to
 its acceptance slack (1e-6 relative), so "same cost" re-solves CCP at the cost SLSQP
 reached and gives (f_CCP - f_SLSQP)/max(1, |f|) there. ``--large`` adds a 50x8 random MDP
 (3 budgets, SLSQP from 3 starts at one budget; its 200-start time is extrapolated and labelled so).
@@ -35,18 +36,14 @@ def bench(mdp, *, form, n_points, n_starts, slsqp_every, label):
     b_max = prob.b_max
     t_bmax = time.perf_counter() - t
     budgets = b_max * np.geomspace(1e-2, 1.0, n_points)
-    t_pts = []
-    front, warm = [], None
-    for b in budgets:  # the front, warm-started, timed per point
-        t = time.perf_counter()
-        res = prob.solve_budget(b, warm_start=warm)
-        t_pts.append(time.perf_counter() - t)
-        front.append(res)
-        warm = res.pi
+    t = time.perf_counter()
+    front = prob.front(budgets)  # the library's front: two warm-started passes
+    t_front = time.perf_counter() - t
+    t_pts = [t_front / n_points]  # per point: the whole front's time / its points
     print(f"\n{label}: |X| = {mdp.n_states}, |U| = {mdp.n_actions}, form {form}, "
           f"b_max = {b_max:.6g} (found in {t_bmax:.2f} s)")
-    print(f"default (CCP) front: {n_points} budgets in {sum(t_pts):.2f} s, median "
-          f"{np.median(t_pts):.3f} s/point, all converged: {all(r.converged for r in front)}, "
+    print(f"default (CCP) front: {n_points} budgets in {t_front:.2f} s = "
+          f"{t_pts[0]:.3f} s/point, all converged: {all(r.converged for r in front)}, "
           f"max KKT residual {max(r.kkt_residual for r in front):.2g}")
     idx = range(0, n_points, slsqp_every) if slsqp_every else range(n_points)
     rows, t_ms = [], []
@@ -80,7 +77,7 @@ def bench(mdp, *, form, n_points, n_starts, slsqp_every, label):
               f"{rel_at:10.2g} {f_avg:16.9f}")
     ratio = np.median(t_ms) / np.median(t_pts)
     print(f"SLSQP x{n_starts}: median {np.median(t_ms):.2f} s/point over {len(t_ms)} points; "
-          f"median ratio SLSQP/CCP per point = {ratio:.1f}x (target >= 50x); CCP never worse "
+          f"ratio SLSQP/CCP per point = {ratio:.1f}x (target >= 50x); CCP never worse "
           f"than SLSQP's best by > 1e-6 max(1,|f|): {never_worse}")
     return ratio, never_worse
 
