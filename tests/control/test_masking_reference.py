@@ -68,7 +68,9 @@ def test_default_solver_no_worse_than_slsqp_on_the_paper_model():
     mdp = control.paper_model()
     prob = MaskingProblem(mdp, control.solve_plan(mdp).pi, form="exact")
     ours = prob.solve_budget(0.2)
-    ms = multistart(prob, rng=np.random.default_rng(2), budget=0.2, n_starts=4)
+    # about 1 in 5 SLSQP runs is accepted here (bench_masking.py: 31-46 of 200), so 20
+    # starts leave all failing with probability ~0.8^20 = 1 %; the seed is fixed
+    ms = multistart(prob, rng=np.random.default_rng(2), budget=0.2, n_starts=20)
     assert _no_worse(ours.objective, ms.best.objective)
     assert ms.n_converged >= 1
 
