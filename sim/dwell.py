@@ -256,12 +256,19 @@ class DwellPhysics:
 
     def track_cluster(self, mode: int, azimuth_rad: float) -> list[float]:
         """The ``n_beams`` looks of a track update: centred on ``azimuth_rad``, spaced half
-        a transmit beamwidth (1 / (2 N_tx)) in spatial frequency, snapped to the grid."""
+        a transmit beamwidth (1 / (2 N_tx)) in spatial frequency, kept inside the scan
+        sector (the array does not steer beyond it) and snapped to the grid."""
         m = self.modes[mode]
         d = self.radar.spacing_wavelengths
+        lo, hi = (d * math.sin(math.radians(a)) for a in self.radar.scan_sector_deg)
         u0 = d * math.sin(azimuth_rad)
         offs = (np.arange(m.n_beams) - (m.n_beams - 1) / 2) / (2 * m.tx_elements)
-        return [self.snap_look(math.asin(max(-1.0, min(1.0, (u0 + o) / d)))) for o in offs]
+        return [self.snap_look(math.asin(min(max(u0 + o, lo), hi) / d)) for o in offs]
+
+    def in_sector(self, azimuth_rad: float, *, margin_rad: float = 0.0) -> bool:
+        """Whether an array azimuth lies in the scan sector widened by ``margin_rad``."""
+        lo, hi = (math.radians(a) for a in self.radar.scan_sector_deg)
+        return lo - margin_rad <= azimuth_rad <= hi + margin_rad
 
     def snap_look(self, azimuth_rad: float) -> float:
         """Nearest look on the grid of step 1/(4N) in spatial frequency (cache key)."""

@@ -165,8 +165,8 @@ class EpochRunner:
             pos = tr.position_m + tr.velocity_mps * (t_s - tr.time_s)
             rel = pos - plat[:2]
             az = math.atan2(rel[0], rel[1])                # array azimuth
-            if abs(az) >= math.radians(89.0):
-                continue                                    # behind or end-fire
+            if not phys.in_sector(az, margin_rad=math.radians(5.0)):
+                continue                                    # outside the steerable sector
             r = math.hypot(float(np.hypot(*rel)), h)
             gate = phys.radar.track_gate_m
             for look in phys.track_cluster(mode, az):
@@ -230,7 +230,7 @@ class EpochRunner:
                     detected=tuple(r_.detected for r_ in rets), n_false_alarms=n_fa))
             for tid in sorted(best):
                 sinr, r_, look, d_idx = best[tid]
-                det, mz = self._measure(geom, r_.index, tid, sinr, action, look, d_idx, t,
+                det, mz = self._measure(geom, r_, sinr, action, look, d_idx, t,
                                         state, rng)
                 dets.append(det)
                 meas.append(mz)
@@ -288,7 +288,7 @@ class EpochRunner:
                 background=True))
         for tid in sorted(best):
             sinr, r_, look, d_idx = best[tid]
-            det, mz = self._measure(geom, r_.index, tid, sinr, b, look, d_idx, t, state, rng)
+            det, mz = self._measure(geom, r_, sinr, b, look, d_idx, t, state, rng)
             dets.append(dataclasses.replace(det, background=True))
             meas.append(mz)
         return dets, meas
@@ -297,15 +297,20 @@ class EpochRunner:
         p, v = state.platform_pos_m, state.platform_vel_mps
         return (float(p[0]), float(p[1])), (float(v[0]), float(v[1]))
 
-    def _measure(self, geom: TargetGeometry, k: int, target_id: int, sinr: float, mode: int,
+    def _measure(self, geom: TargetGeometry, ret: TargetReturn, sinr: float, mode: int,
                  look: float, d_idx: int, t: float, state, rng: np.random.Generator):
+        """Measurement of a detected target. Its accuracy follows the SNR of this CPI's echo
+        (rho g), never below the detection threshold's -ln(Pfa) - 1: a crossing is measured
+        at least that well (the radar estimates accuracy from the measured SNR)."""
         radar = self.physics.radar
+        k, target_id = ret.index, ret.target_id
+        acc = max(ret.sinr_cpi, -math.log(radar.pfa) - 1.0)
         bw = self.physics.beamwidth_rad(mode, look)
         cpi = self.physics.modes[mode].n_pulses / radar.prf_hz
-        s_r = tracking.range_sigma_m(bandwidth_hz=radar.bandwidth_hz, sinr_linear=sinr)
-        s_a = tracking.azimuth_sigma_rad(beamwidth_rad=bw, sinr_linear=sinr)
+        s_r = tracking.range_sigma_m(bandwidth_hz=radar.bandwidth_hz, sinr_linear=acc)
+        s_a = tracking.azimuth_sigma_rad(beamwidth_rad=bw, sinr_linear=acc)
         s_v = tracking.range_rate_sigma_mps(wavelength_m=radar.wavelength_m, cpi_s=cpi,
-                                            sinr_linear=sinr)
+                                            sinr_linear=acc)
         # the tracker is 2-D: the measured range is the ground range (the altitude is known
         # to the radar from its elevation beam; DESIGN §4 tracks in the plane)
         ground = math.sqrt(max(geom.range_m[k] ** 2
@@ -317,7 +322,7 @@ class EpochRunner:
             + s_v * rng.standard_normal()
         pos, vel = self._sensor(state)
         mz = tracking.measurement_from_detection(
-            range_m=max(r_m, 1.0), azimuth_rad=az, time_s=t, sinr_linear=sinr,
+            range_m=max(r_m, 1.0), azimuth_rad=az, time_s=t, sinr_linear=acc,
             bandwidth_hz=radar.bandwidth_hz, beamwidth_rad=bw, wavelength_m=radar.wavelength_m,
             cpi_s=cpi, range_rate_mps=rdot, sensor_position_m=pos, sensor_velocity_mps=vel)
         return Detection(d_idx, target_id, r_m, az, rdot, _db(sinr)), mz
