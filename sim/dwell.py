@@ -388,8 +388,8 @@ def _full_cpi(L: np.ndarray, R: np.ndarray, v: np.ndarray, snr: float, g: float,
     R_hat = physical.sample_covariance(train)                         # S / K
     w = physical.smi_weights(R_hat, v)                                # w = S^{-1} v (scaled)
     sinr = float(physical.adaptive_sinr(R, w, v, target_power=snr))
-    # Kelly's GLRT in R_hat = S / K: |v^H R^-1 x|^2 / ((v^H R^-1 v)(K + x^H R^-1 x))
-    Rx = np.linalg.solve(R_hat, x)
-    eta = abs(np.vdot(w, x)) ** 2 / (np.real(np.vdot(v, w)) * (K + np.real(np.vdot(x, Rx))))
-    thr = 1.0 - pfa ** (1.0 / (K - nm + 1))                           # Pfa = (1 - thr)^(K-NM+1)
+    # Kelly's GLRT |v^H R^-1 x|^2 / ((v^H R^-1 v)(K + x^H R^-1 x)) in R_hat = S / K, and
+    # its closed-form threshold (Pfa = (1 - eta)^(K - NM + 1))
+    eta = float(np.squeeze(physical.kelly_glrt(x[None, :], R_hat, v[None, :], K=K)))
+    thr = physical.detection_threshold("kelly", pfa, nm, K)
     return sinr, eta > thr
