@@ -44,8 +44,9 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
 
     data : (B, n); windows : list of L index arrays; xs : (L, n) cells under test; Vs :
     (u, D, n) distinct steering sets; v_index : (L,) which set each bin uses. Returns
-    (qxx (L,), qvx (L, D), qvv (L, D), factorisations) or None when the chunk's common
-    cells leave S_C singular or some bin has more than ``max_extra`` other cells.
+    (qxx (L,), qvx (L, D), qvv (L, D), factorisations, (S_C, common)) or None when the
+    chunk's common cells leave S_C singular or some bin has more than ``max_extra`` other
+    cells (S_C includes the load K * loading I).
     """
     n = data.shape[1]
     common = windows[0]
@@ -74,7 +75,7 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     vcols = v_index[:, None] * D + np.arange(D)  # (L, D)
     qvx0 = vx0[vcols, np.arange(L)[:, None]]
     if not e:
-        return K * xx0, K * qvx0, K * vv0[vcols], 1
+        return K * xx0, K * qvx0, K * vv0[vcols], 1, (Sc, common)
     Mez = np.concatenate([Me, np.zeros((n, 1))], axis=1)  # last column: padding (a no-op)
     Ge = Mez.conj().T @ Mez
     Gx = Mez.conj().T @ Mx
@@ -90,68 +91,57 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     qxx = xx0 - np.real(np.sum(bx.conj() * sol[:, :, 0], axis=1))
     qvx = qvx0 - np.sum(bv.conj() * sol[:, :, :1], axis=1)
     qvv = vv0[vcols] - np.real(np.sum(bv.conj() * sol[:, :, 1:], axis=1))
-    return K * qxx, K * qvx, K * qvv, 1
+    return K * qxx, K * qvx, K * qvv, 1, (Sc, common)
 
 
-def _project_out(W, U, Uh):
-    """W - U U^H W, twice (CGS2); U orthonormal, Uh = U^H (contiguous)."""
-    W = W - U @ (Uh @ W)
-    return W - U @ (Uh @ W)
-
-
-def krylov_rayleigh_ritz(S, U, theta, A, c, *, blocks, n_keep, noise_hi):
+def krylov_rayleigh_ritz(S, U, theta, A, c, *, blocks, n_keep):
     """One tracking step (module doc): U (n, r) invariant for S - A diag(c) A^H with Ritz
-    values theta (r,); S the updated matrix; noise_hi an upper estimate of the noise
-    eigenvalues of S. The Krylov blocks come from the Chebyshev recurrence
-    W_{j+1} = 2 P (S' W_j) - W_{j-1}, S' = 2 S / noise_hi - I, which keeps every noise
-    component bounded (a well-conditioned basis W, each block projected off U twice); the
-    basis K = W L^{-H} (L L^H = W^H W) is never formed: Rayleigh-Ritz works with the small
-    Gram factor, and S W is what the recurrence computed. Returns (Ritz values (m,)
-    descending, Ritz vectors (n, n_keep)) of S on span{U, W}, m = r + a * blocks, or None
-    when the block is numerically rank-deficient (the caller falls back)."""
+    values theta (r,); S the updated matrix. Block Lanczos in the complement of U with full
+    reorthogonalisation (each new block projected off [U, K_0..K_j] twice, then QR), S K_j
+    kept from the recurrence, so that Rayleigh-Ritz needs no further product with S.
+    Returns (Ritz values (m,) descending, Ritz vectors (n, n_keep)) of S on span{U, K},
+    m = r + a * blocks, or None when there is no room for the Krylov blocks."""
     n, r = U.shape
     a = A.shape[1]
-    blocks = min(blocks, (n - r) // a)  # the basis must stay orthonormal in C^n
-    if blocks == 0:
+    blocks = min(blocks, (n - r) // a - 1)  # leave room: K must not exhaust the complement
+    if blocks < 1:
         return None
     m = r + a * blocks
-    Uh = np.ascontiguousarray(U.conj().T)
-    W = _project_out(A, U, Uh)
-    W = W / np.linalg.norm(W, axis=0)
-    Ws, SWs = [W], []
-    s2 = 2.0 / noise_hi
-    for j in range(1, blocks + 1):
-        SW = S @ Ws[-1]
-        SWs.append(SW)
-        if j == blocks:
-            break
-        Wn = _project_out(SW * s2 - Ws[-1], U, Uh)
-        if j > 1:
-            Wn = 2.0 * Wn - Ws[-2]
-        Ws.append(Wn)
-    Wm, SWm = np.concatenate(Ws, axis=1), np.concatenate(SWs, axis=1)
-    Gr = Wm.conj().T @ Wm
-    try:
-        L = np.linalg.cholesky(0.5 * (Gr + Gr.conj().T))
-    except np.linalg.LinAlgError:
-        return None
-    d = np.abs(np.diag(L))
-    if d.min() < 1e-6 * d.max():
-        return None
-    Li = solve_triangular(L, np.eye(L.shape[0]), lower=True, check_finite=False)  # L^{-1}
+    Q = np.empty((n, m), dtype=complex, order="F")
+    Q[:, :r] = U
+    SK = np.empty((n, a * blocks), dtype=complex, order="F")
+    Q[:, r : r + a] = _orth_block(A, Q[:, :r])
+    for j in range(blocks):
+        lo = r + a * j
+        W = S @ Q[:, lo : lo + a]
+        SK[:, a * j : a * j + a] = W
+        if j + 1 < blocks:
+            Q[:, lo + a : lo + 2 * a] = _orth_block(W, Q[:, : lo + a])
+    Qh = Q.conj().T
+    Hc = Qh @ SK  # (m, a k): U^H S K above K^H S K
     H = np.empty((m, m), dtype=complex)
-    UA = Uh @ A
+    UA = Qh[:r] @ A
     H[:r, :r] = (UA * c) @ UA.conj().T
     H[np.arange(r), np.arange(r)] += theta
-    Hc = (Uh @ SWm) @ Li.conj().T  # U^H S K
-    H[:r, r:] = Hc
-    H[r:, :r] = Hc.conj().T
-    KSK = Li @ (Wm.conj().T @ SWm) @ Li.conj().T
-    H[r:, r:] = 0.5 * (KSK + KSK.conj().T)
+    H[:, r:] = Hc
+    H[r:, :r] = Hc[:r].conj().T
+    H[r:, r:] = 0.5 * (Hc[r:] + Hc[r:].conj().T)
     ev, Y = np.linalg.eigh(H)
     ev, Y = ev[::-1], Y[:, ::-1]
-    Yk = Y[:, :n_keep]
-    return ev, U @ Yk[:r] + Wm @ (Li.conj().T @ Yk[r:])
+    return ev, Q @ Y[:, :n_keep]
+
+
+def _orth_block(W, Q):
+    """Orthonormal basis of W projected off the orthonormal columns of Q (CGS2, QR; one
+    more pass if W had (nearly) lost rank, so that the result stays orthogonal to Q)."""
+    Qh = Q.conj().T
+    W = W - Q @ (Qh @ W)
+    W = W - Q @ (Qh @ W)
+    Kb, R = np.linalg.qr(W)
+    d = np.abs(np.diag(R))
+    if d.min() < 1e-6 * max(d.max(), 1e-300):
+        Kb, _ = np.linalg.qr(Kb - Q @ (Qh @ Kb))
+    return Kb
 
 
 _PROBES = np.exp(2j * np.pi * 0.6180339887 * np.outer(np.arange(512), np.arange(1, 5)) ** 1.5)
@@ -160,7 +150,8 @@ _PROBES = np.exp(2j * np.pi * 0.6180339887 * np.outer(np.arange(512), np.arange(
 def subspace_residual(S, U, theta, lam_next):
     """Estimated Frobenius norm of the Davis-Kahan angle bounds ||S u_i - theta_i u_i|| /
     (theta_i - lam_next) from 4 probes (E|g_i|^2 = 1), less the rounding floor
-    8 eps theta_1 sqrt(n) / gap of the residual computed in floating point."""
+    eps theta_1 sqrt(sum_i gap_i^-2) of the residual computed in floating point (measured:
+    the exact eigh of the benchmark's R_hat gives 1.3e-11 against a floor of 3e-11)."""
     n, r = U.shape
     if r == 0:
         return 0.0
@@ -170,7 +161,7 @@ def subspace_residual(S, U, theta, lam_next):
     g = _PROBES[:r] / gap[:, None] if r <= _PROBES.shape[0] else np.ones((r, 1)) / gap[:, None]
     Rg = S @ (U @ g) - U @ (theta[:, None] * g)
     est = np.sqrt(np.mean(np.sum(np.abs(Rg) ** 2, axis=0)))
-    floor = 8.0 * _EPS * theta[0] * np.sqrt(n) * np.sqrt(np.sum(1.0 / gap**2))
+    floor = _EPS * theta[0] * np.sqrt(np.sum(1.0 / gap**2))
     return max(est - floor, 0.0)
 
 

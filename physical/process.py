@@ -5,15 +5,17 @@ Two paths compute the same statistics:
 * plain (``fast=False``): for every bin under test, R_hat = S/K from its K training cells
   (O(K n^2)), a Cholesky factor for the SMI detectors (O(n^3/3)) and a full
   eigendecomposition for the LR-ANMF (O(n^3)); n = NM;
-* fast (``fast=True``): S is updated from one bin to the next by the few cells that enter
-  and leave the training window (O(k n^2), k ~ 4) and re-summed every ``refresh`` bins so
-  that rounding errors do not accumulate; S^{-1} by the Woodbury identity, every solve
-  refined once (iterative refinement with S), with a residual check on a probe vector
-  (re-factorised when ||S S^{-1} p - p|| > 1e-6 ||p||, and every ``refresh`` bins); the
-  clutter subspace by Chebyshev-filtered subspace iteration warm-started from the previous
-  bin's block of r + ``oversample`` vectors (O(n^2 (r + p)) per product), accepted by the
-  residual (Davis-Kahan) check of :func:`_warm_subspace` with ``subspace_tol`` and otherwise
-  replaced by a full eigh (counted in ``CPIResult.fallbacks``).
+* fast (``fast=True``, :mod:`physical._fast`): bins are taken in chunks of ``chunk``
+  consecutive entries of ``bins``. SMI (ANMF, AMF, Kelly): one Cholesky factor of the
+  chunk's common training cells S_C, one triangular solve for every snapshot, steering
+  vector and extra cell of the chunk, then each bin's quadratic forms by the Woodbury
+  identity (core I + Z~^H Z~, eigenvalues >= 1), batched. LR-ANMF: S updated from one bin
+  to the next by the cells entering/leaving the window (re-summed at every chunk start)
+  and the clutter subspace tracked by Rayleigh-Ritz on span{U_prev, krylov_blocks Krylov
+  blocks of the changed cells in the complement of U_prev}, accepted by a probe estimate
+  of the Davis-Kahan angle bounds (below ``subspace_tol``), otherwise replaced by a full
+  eigh (``CPIResult.fallbacks``); also a full eigh every ``refresh`` bins and when more than
+  ``max_change`` cells change between consecutive bins under test.
 
 Training window of bin b: ``guard_cells`` G on each side excluded, K/2 cells below and K/2
 above (moved to the other side at the edges of the data).
@@ -74,7 +76,9 @@ class CPIResult:
     thresholds[det] (NaN for the LR-ANMF with ``rank="auto"``: its closed-form threshold
     then follows each bin's rank and is reported in each Detection); detections;
     sinr_estimates[det] (B_t, D); ranks (B_t,) LR-ANMF ranks used; fallbacks : bins where
-    the fast path fell back to a full eigendecomposition; refactorisations : of S^{-1}."""
+    the fast path's residual check failed and a full eigendecomposition replaced the
+    tracked subspace; refactorisations : Cholesky factorisations (per bin in the plain
+    loop, per chunk in the fast path); eigendecompositions : full n x n eigh calls."""
 
     bins: np.ndarray
     dopplers: np.ndarray
@@ -124,9 +128,9 @@ def process_cpi(
     pfa: float = 1e-6,
     thresholds: dict[str, float] | None = None,
     fast: bool = True,
-    subspace_tol: float = 1e-9,
+    subspace_tol: float = 1e-8,
     krylov_blocks: int = 8,
-    refresh: int = 64,
+    refresh: int = 128,
     chunk: int = 32,
     max_change: int = 8,
 ) -> CPIResult:
@@ -138,7 +142,9 @@ def process_cpi(
     rank : LR-ANMF rank, an int or "auto" (per bin, :func:`physical.estimate_rank` on the
     eigenvalues of R_hat with noise power 1); loading : diagonal load of R_hat (then the
     closed-form thresholds do not apply and ``thresholds`` must be given); pfa : for the
-    closed-form thresholds; thresholds : overrides per detector.
+    closed-form thresholds; thresholds : overrides per detector. Fast-path settings (module
+    doc): subspace_tol (angle bound, radians), krylov_blocks, refresh, chunk (bins), and
+    max_change (cells).
     """
     data = np.asarray(data)
     n = n_elements * n_pulses
@@ -162,6 +168,12 @@ def process_cpi(
             raise ValueError(f"process_cpi: rank must be an int or 'auto', got {rank!r}")
     elif not 0 <= int(rank) <= n - 2:
         raise ValueError(f"process_cpi: rank must lie in [0, NM-2] = [0, {n - 2}], got {rank!r}")
+    for name, val, lo in (("krylov_blocks", krylov_blocks, 1), ("refresh", refresh, 1),
+                          ("chunk", chunk, 1), ("max_change", max_change, 1)):  # fmt: skip
+        if int(val) != val or val < lo:
+            raise ValueError(f"process_cpi: {name} must be an integer >= {lo}, got {val!r}")
+    if not subspace_tol > 0:
+        raise ValueError(f"process_cpi: subspace_tol must be > 0, got {subspace_tol!r}")
     bins = np.arange(B) if bins is None else np.asarray(bins, dtype=int)
     if bins.ndim != 1 or bins.size == 0 or bins.min() < 0 or bins.max() >= B:
         raise ValueError(f"process_cpi: bins must be indices in [0, {B}), got {bins!r}")
@@ -259,7 +271,7 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
     n = N * M
     want_smi = any(d != "lr-anmf" for d in dets)
     want_lr = "lr-anmf" in dets
-    U = theta = SV = sv_th = None
+    U = theta = SV = sv_th = lam_next = None
     mark = np.zeros(data.shape[0], dtype=bool)
     since = 0  # bins since the last full eigendecomposition
     edge = K * noise_edge(K, n)
@@ -267,9 +279,10 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
         pos = np.arange(c0, min(c0 + chunk, bins.size))
         ths, v_index = np.unique(th[bins[pos]], return_inverse=True)
         Vs = steering_vector(ths[:, None], dop[None, :], n_elements=N, n_pulses=M)  # (u, D, n)
+        base = None
         if want_smi:
-            _smi_chunked(data, bins, windows, pos, Vs, v_index.ravel(), K, loading, dets, stats,
-                         sinr, counts, max_extra=2 * chunk)  # fmt: skip
+            base = _smi_chunked(data, bins, windows, pos, Vs, v_index.ravel(), K, loading, dets,
+                                stats, sinr, counts, max_extra=2 * chunk)  # fmt: skip
         if not want_lr:
             continue
         for i in pos:
@@ -287,10 +300,15 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                     change = (np.concatenate([data[add], data[rem]]).T,
                               np.concatenate([np.ones(add.size), -np.ones(rem.size)]))  # fmt: skip
             if i == c0 or change is None:  # re-sum S at every chunk start (no drift)
-                Z = data[win]
-                S = Z.T @ Z.conj()
-                if loading:
-                    S[np.diag_indices(n)] += K * loading
+                if base is not None:  # S_C of the chunk's common cells + this bin's others
+                    Sc, common = base
+                    Ze = data[win[~np.isin(win, common, assume_unique=True)]]
+                    S = Sc + Ze.T @ Ze.conj()
+                else:
+                    Z = data[win]
+                    S = Z.T @ Z.conj()
+                    if loading:
+                        S[np.diag_indices(n)] += K * loading
                 S = 0.5 * (S + S.conj().T)
                 SV, sv_th = None, None
             else:
@@ -303,19 +321,20 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
             ok = False
             if change is not None and since < refresh and U is not None:
                 A, c = change
-                r0 = U.shape[1]
-                keep = min(r0 + A.shape[1], n - 2)
+                keep = min(U.shape[1] + A.shape[1], n - 2)
                 out = krylov_rayleigh_ritz(S, U, theta, A, c, blocks=krylov_blocks,
-                                           n_keep=keep, noise_hi=1.2 * edge)  # fmt: skip
-                if out is not None:
+                                           n_keep=keep)  # fmt: skip
+                if out is not None:  # None: no room for a Krylov block (a full eigh is cheap)
                     ev, Uk = out
                     r = lr_rank(ev / K, rank=rank, K=K, n=n)
                     if r <= keep and r < ev.size:
-                        U, theta = Uk[:, :r], ev[:r]
                         lam_next = max(ev[r], edge)
-                        ok = subspace_residual(S, U, theta, lam_next) < subspace_tol
-                if not ok:
-                    counts["fallbacks"] += 1
+                        res = subspace_residual(S, Uk[:, :r], ev[:r], lam_next)
+                        ok = res < subspace_tol
+                    if ok:
+                        U, theta = Uk[:, :r], ev[:r]
+                    else:
+                        counts["fallbacks"] += 1
             if ok:
                 since += 1
             else:
@@ -323,24 +342,27 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                 counts["eigendecompositions"] += 1
                 r = lr_rank(lam[::-1], rank=rank, K=K, n=n)
                 U, theta = E[:, n - r :][:, ::-1], K * lam[n - r :][::-1]
+                lam_next = max(K * lam[n - r - 1], edge)
                 since = 0
             ranks[i] = U.shape[1]
             if SV is None or sv_th != th[bins[i]]:
                 SV, sv_th = S @ V.T, th[bins[i]]
-            lr, vx, _ = _lr_stats(x, V, U)
-            stats["lr-anmf"][i] = lr
+            uv = U.T.conj() @ V.T  # (r, D)
+            ux = U.T.conj() @ x
+            vx = V.conj() @ x - uv.T.conj() @ ux
+            vv = np.sum(np.abs(V) ** 2, axis=1) - np.sum(np.abs(uv) ** 2, axis=0)
+            xx = np.real(np.vdot(x, x)) - np.sum(np.abs(ux) ** 2)
+            stats["lr-anmf"][i] = np.abs(vx) ** 2 / (vv * xx)  # as _lr_stats
             # w = P v: w^H S w = v^H S v - 2 Re(uv^H U^H S v) + uv^H Theta uv, uv = U^H v
-            # (U^H S U = Theta for Ritz vectors); S v is kept up to date with S
             # (U^H S U = Theta for Ritz vectors); S v is kept up to date with S. Where that
             # cancels by more than 1e4 (v near the clutter ridge) w^H S w is formed directly.
-            uv = U.T.conj() @ V.T
             vSv = np.real(np.sum(V.conj() * SV.T, axis=1))
             wSw = (vSv - 2.0 * np.real(np.sum(uv.conj() * (U.T.conj() @ SV), axis=0))
                    + np.sum(theta[:, None] * np.abs(uv) ** 2, axis=0))  # fmt: skip
             bad = np.nonzero(vSv > 1e4 * np.abs(wSw))[0]
             if bad.size:
-                Wb = V[bad] - (V[bad] @ U.conj()) @ U.T
-                wSw[bad] = np.real(np.sum((Wb.conj() @ S) * Wb, axis=1))
+                Wb = V[bad].T - U @ uv[:, bad]  # (n, nb) columns P v
+                wSw[bad] = np.real(np.sum(Wb.conj() * (S @ Wb), axis=0))
             wRw = wSw / K
             sinr["lr-anmf"][i] = np.maximum(np.abs(vx) ** 2 / wRw - 1.0, 0.0)
 
@@ -348,7 +370,8 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
 def _smi_chunked(data, bins, windows, pos, Vs, v_index, K, loading, dets, stats, sinr, counts,
                  *, max_extra):  # fmt: skip
     """SMI statistics for the bins at positions ``pos`` (halving a chunk that smi_chunk
-    refuses, down to single bins, whose common cells are their whole window)."""
+    refuses, down to single bins, whose common cells are their whole window). Returns the
+    chunk's (S_C, common cells) when it was processed whole, else None."""
     out = smi_chunk(data, [windows[i] for i in pos], data[bins[pos]], Vs, v_index, K=K,
                     loading=loading, max_extra=max_extra)  # fmt: skip
     if out is None:
@@ -358,8 +381,9 @@ def _smi_chunked(data, bins, windows, pos, Vs, v_index, K, loading, dets, stats,
         for part, vi in ((pos[:h], v_index[:h]), (pos[h:], v_index[h:])):
             _smi_chunked(data, bins, windows, part, Vs, vi, K, loading, dets, stats, sinr,
                          counts, max_extra=max_extra)  # fmt: skip
-        return
-    qxx, qvx, qvv, nf = out
+        return None
+    qxx, qvx, qvv, nf, base = out
     counts["refactorisations"] += nf
     for j, i in enumerate(pos):
         _smi_out(qvx[j], qvv[j], float(qxx[j]), K, dets, stats, sinr, i)
+    return base

@@ -149,7 +149,76 @@ def test_process_cpi_bad_input_gets_clear_errors():
         ph.process_cpi(x, training_cells=16, detectors=("anmf",), loading=1.0, **kw)
     with pytest.raises(ValueError, match="rank must lie"):
         ph.process_cpi(x, training_cells=48, rank=30, **kw)
+    with pytest.raises(ValueError, match="krylov_blocks must be an integer >= 1, got 0"):
+        ph.process_cpi(x, training_cells=48, krylov_blocks=0, **kw)
     with pytest.raises(ValueError, match="unknown detector"):
         ph.process_cpi(x, training_cells=48, detectors=("glrt",), **kw)
     with pytest.raises(ValueError, match="exactly one of snr_db and rcs_m2"):
         ph.TargetConfig(range_bin=1, azimuth_deg=0.0, doppler=0.1)
+
+
+def _tracking_case():
+    s = scene(8, 8)
+    rng = np.random.default_rng(12)
+    t = ph.TargetConfig(range_bin=120, azimuth_deg=0.0, doppler=0.25, snr_db=5.0)
+    cpi = ph.simulate_cpi(s, first_range_m=25e3, n_bins=260, rng=rng, targets=(t,))
+    kw = dict(n_elements=8, n_pulses=8, spatial_freq=0.0, training_cells=128,
+              bins=np.arange(68, 190), detectors=("lr-anmf", "anmf", "amf", "kelly"))  # fmt: skip
+    win = ph.training_window(260, 68, K=128, guard_cells=2)
+    kw["rank"] = ph.estimate_rank(np.linalg.eigvalsh(ph.sample_covariance(cpi.data[win])), K=128)
+    return cpi, kw
+
+
+def _max_diff(fast, plain):
+    return max(
+        np.max(np.abs(fast.statistics[d] - plain.statistics[d]))
+        / (np.max(plain.statistics[d]) if d == "amf" else 1.0)
+        for d in plain.statistics
+    )
+
+
+def test_fast_path_tracks_the_subspace_between_bins_and_matches_the_plain_loop():
+    """NM = 64, K = 128: the Krylov-enriched Rayleigh-Ritz basis (r + 32 < NM) is in use
+    for almost every bin (a full eigh only at the start, every ``refresh`` bins or on a
+    failed residual check), and the statistics agree with the per-bin eigh/Cholesky loop."""
+    cpi, kw = _tracking_case()
+    fast = ph.process_cpi(cpi.data, fast=True, refresh=50, **kw)
+    plain = ph.process_cpi(cpi.data, fast=False, **kw)
+    assert kw["rank"] + 4 * 8 < 64
+    assert fast.eigendecompositions <= 3 + fast.fallbacks and fast.fallbacks <= 5
+    assert plain.eigendecompositions == kw["bins"].size
+    assert _max_diff(fast, plain) < 1e-9
+    for d in kw["detectors"]:  # the estimated SINR of the reports too
+        np.testing.assert_allclose(fast.sinr_estimates[d], plain.sinr_estimates[d],
+                                   rtol=1e-6, atol=1e-9)  # fmt: skip
+    assert [(x.range_bin, x.detector, x.doppler) for x in fast.detections] == [
+        (x.range_bin, x.detector, x.doppler) for x in plain.detections
+    ]
+
+
+def test_residual_check_falls_back_to_a_full_eigendecomposition():
+    """One Krylov block is far too little for the weak clutter eigenvectors: with the check
+    disabled (a huge tolerance) the tracked subspace drifts and the LR-ANMF statistics are
+    visibly wrong; with the default check every such bin falls back to a full eigh and the
+    statistics equal the plain loop's."""
+    cpi, kw = _tracking_case()
+    kw["detectors"] = ("lr-anmf",)
+    plain = ph.process_cpi(cpi.data, fast=False, **kw)
+    loose = ph.process_cpi(cpi.data, fast=True, krylov_blocks=1, subspace_tol=1e6, **kw)
+    assert loose.fallbacks == 0 and _max_diff(loose, plain) > 1e-6
+    checked = ph.process_cpi(cpi.data, fast=True, krylov_blocks=1, **kw)
+    assert checked.fallbacks > 0.5 * kw["bins"].size
+    assert _max_diff(checked, plain) < 1e-9
+
+
+def test_fast_path_with_loading_and_strided_bins_matches_the_plain_loop():
+    """Diagonal loading (thresholds given) and every third bin under test: 12 cells change
+    between consecutive bins (> max_change: a full eigh each bin) and the SMI chunks are
+    halved until each bin's extra cells fit."""
+    cpi, kw = _tracking_case()
+    kw.update(bins=np.arange(68, 190, 3), loading=2.0,
+              thresholds={d: 0.5 for d in kw["detectors"]})  # fmt: skip
+    fast = ph.process_cpi(cpi.data, fast=True, **kw)
+    plain = ph.process_cpi(cpi.data, fast=False, **kw)
+    assert fast.eigendecompositions == kw["bins"].size
+    assert _max_diff(fast, plain) < 1e-9
