@@ -332,7 +332,11 @@ class MaskingProblem:
                 n_random_starts=CONCAVE_RANDOM_STARTS if self.poly.n <= PAPER_START_FULL_N else 0,
             )
         pp = self._paper_problem
-        return pp.solve_budget(min(budget, pp.b_max)).pi.ravel()
+        if budget >= pp.b_max or not pp.b_max > 1e-12:
+            # the concave problem's budget is inactive (or its minimiser is pi0 itself,
+            # b_max ~ 0): its unconstrained minimiser is the seed
+            return pp.unconstrained.pi.ravel()
+        return pp.solve_budget(budget).pi.ravel()
 
     def _best_budget(self, budget_cost, warm, budget, max_iter, names=None) -> MaskingResult:
         best, best_key = None, None

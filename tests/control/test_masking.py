@@ -169,3 +169,19 @@ def test_policy_block_refuses_a_p_that_lets_a_state_go_unvisited():
     pi0 = control.solve_plan(mdp).pi
     with pytest.raises(ValueError, match=r"state 1 can be left unvisited"):
         MaskingProblem(mdp, pi0, form="structured", block="policy")
+
+
+def test_paper_start_survives_a_concave_problem_whose_b_max_is_zero():
+    # when pi0 itself minimises sum_j log pi_X (the concave problem's b_max is 0), the
+    # "paper" start must fall back to that minimiser instead of asking for a zero budget.
+    # Build it: action 1 costs more and spreads the chain, action 0 is cheap and
+    # concentrates it in state 0, so the cheapest plan is also the most concentrated.
+    X = 3
+    P = np.stack([np.tile([0.98, 0.01, 0.01], (X, 1)), np.full((X, X), 1 / X)])
+    mdp = control.MDP(P, np.array([[1.0, 2.0]] * X))
+    pi0 = control.solve_plan(mdp).pi
+    concave = MaskingProblem(mdp, pi0, coefficients=(1.0, 0.0))
+    assert concave.b_max <= 1e-12
+    exact = MaskingProblem(mdp, pi0)
+    res = exact.solve_budget(0.5 * exact.b_max)
+    assert res.converged and res.kkt_residual <= KKT_TEST_TOL
