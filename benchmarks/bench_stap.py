@@ -2,10 +2,11 @@
 
 Both paths run in this process on the same simulated CPI (Ward clutter, beta = 1, a
 jammer, targets, one in the training cells of others) with the four detectors (LR-ANMF at
-a fixed rank, ANMF, AMF, Kelly). Prints the median wall time of each path over
-``--repeats`` runs, their ratio, the largest difference of the statistics (absolute for the
-bounded ANMF/Kelly/LR-ANMF, relative to the map's largest value for the AMF), and the
-achieved GFLOP/s of each path against a large complex matrix multiply on this machine.
+a fixed rank, ANMF, AMF, Kelly). Prints the median wall and CPU time of each path
+over ``--repeats`` runs, their ratio, the load average before and after, the largest
+difference of the statistics (absolute for the bounded ANMF/Kelly/LR-ANMF, relative to
+the map's largest value for the AMF), and the achieved GFLOP/s of each path (by its own
+flop count, on CPU time) against a large complex matrix multiply on this machine.
 
     python benchmarks/bench_stap.py [--repeats 3] [--bins 500]
 """
@@ -31,6 +32,20 @@ def flops_plain(n: int, K: int, D: int, r: int) -> float:
     """Real flops of one plain bin: S (8 K n^2), Cholesky (4/3 n^3), solves (8 n^2 (1+D)),
     Hermitian eigh (about 4 x 9 n^3 for complex, counted as tridiagonal reduction + QR)."""
     return 8 * K * n**2 + 4 / 3 * n**3 + 8 * n**2 * (1 + D) + 36 * n**3 / 1.0
+
+
+def flops_fast(n: int, K: int, D: int, r: int, k: int = 8, a: int = 4, L: int = 32) -> float:
+    """Real flops of one fast bin (dominant terms): the S update (8 a n^2), k Krylov
+    products (8 a n^2 each) and their reorthogonalisation (2 x 2 x 8 n a (r + a j)),
+    Rayleigh-Ritz H (8 n m a k) and its eigh (36 m^3), the Ritz vectors (8 n m r), with
+    m = r + a k; SMI per chunk of L bins: S_C (8 (K - 2L) n^2), Cholesky (4/3 n^3), the
+    triangular solve of L + D + 4L columns (4 n^2 each) and the Grams, over L bins."""
+    m = r + a * k
+    track = 8 * a * n**2 * (k + 1) + sum(32 * n * a * (r + a * j) for j in range(k))
+    track += 8 * n * m * a * k + 36 * m**3 + 8 * n * m * r
+    smi = (8 * (K - 2 * L) * n**2 + 4 / 3 * n**3 + 4 * n**2 * (5 * L + D)
+           + 8 * n * (4 * L) ** 2) / L  # fmt: skip
+    return track + smi
 
 
 def main() -> int:
@@ -73,6 +88,7 @@ def main() -> int:
         cProfile.runctx("ph.process_cpi(cpi.data, fast=True, **kw)", globals(), locals(),
                         sort="cumtime")  # fmt: skip
         return 0
+    load0 = os.getloadavg()
     times: dict[bool, list[float]] = {False: [], True: []}
     cpu: dict[bool, list[float]] = {False: [], True: []}
     res = {}
@@ -90,27 +106,38 @@ def main() -> int:
         A @ A
         mm.append(time.perf_counter() - t0)
     mm_gflops = 8 * 1024**3 / statistics.median(mm) / 1e9
+    load1 = os.getloadavg()
     t_plain, t_fast = statistics.median(times[False]), statistics.median(times[True])
     D = res[True].dopplers.size
-    gf_plain = flops_plain(n, K, D, r) * args.bins / t_plain / 1e9
+    c_plain, c_fast = statistics.median(cpu[False]), statistics.median(cpu[True])
+    gf_plain = flops_plain(n, K, D, r) * args.bins / c_plain / 1e9
+    gf_fast = flops_fast(n, K, D, r) * args.bins / c_fast / 1e9
     print(f"N = M = {N}, NM = {n}, K = {K}, guard = {G}, bins = {args.bins}, rank r = {r}, "
           f"(Brennan + M per jammer: {brennan}), cond(R_u) = {lam[-1] / lam[0]:.2e}, "
           f"OPENBLAS_NUM_THREADS = {os.environ['OPENBLAS_NUM_THREADS']}")  # fmt: skip
-    c_plain, c_fast = statistics.median(cpu[False]), statistics.median(cpu[True])
+    fr = res[True]
     print(f"plain per-bin loop : median {t_plain:8.3f} s wall, {c_plain:8.3f} s CPU "
-          f"({args.repeats} runs)")  # fmt: skip
+          f"({args.repeats} runs; CPU {', '.join(f'{x:.2f}' for x in cpu[False])})")  # fmt: skip
     print(f"fast path          : median {t_fast:8.3f} s wall, {c_fast:8.3f} s CPU "
-          f"(fallbacks {res[True].fallbacks}, S^-1 refactorisations "
-          f"{res[True].refactorisations})")  # fmt: skip
+          f"(CPU runs {', '.join(f'{x:.2f}' for x in cpu[True])}; residual-check fall-backs "
+          f"{fr.fallbacks}, full eigh {fr.eigendecompositions}, Cholesky "
+          f"{fr.refactorisations})")  # fmt: skip
+    print(f"per bin            : plain {c_plain / args.bins * 1e3:.2f} ms, fast "
+          f"{c_fast / args.bins * 1e3:.2f} ms CPU")  # fmt: skip
     print(f"speed-up           : {t_plain / t_fast:8.1f} x wall, {c_plain / c_fast:.1f} x CPU "
-          f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")  # fmt: skip
+          f"(1-min load average {load0[0]:.1f} before, {load1[0]:.1f} after the timed runs, "
+          f"on {os.cpu_count()} cores)")  # fmt: skip
     for d, a in res[True].statistics.items():
         b = res[False].statistics[d]
         diff = np.max(np.abs(a - b)) / (np.max(np.abs(b)) if d == "amf" else 1.0)
         kind = "relative to max" if d == "amf" else "absolute"
         print(f"max |fast - plain| {d:8s}: {diff:.2e} ({kind})")
     print(f"large matmul       : {mm_gflops:8.2f} GFLOP/s (complex 1024^3)")
-    print(f"plain loop achieves: {gf_plain:8.2f} GFLOP/s = {gf_plain / mm_gflops:.0%} of matmul")
+    print(f"plain loop achieves: {gf_plain:8.2f} GFLOP/s (CPU time) = {gf_plain / mm_gflops:.0%} "
+          f"of matmul")  # fmt: skip
+    print(f"fast path achieves : {gf_fast:8.2f} GFLOP/s (CPU time, its own flop count "
+          f"{flops_fast(n, K, D, r) / 1e6:.0f} vs plain {flops_plain(n, K, D, r) / 1e6:.0f} "
+          f"MFLOP per bin) = {gf_fast / mm_gflops:.0%} of matmul")  # fmt: skip
     dets = sorted({(x.range_bin, x.detector) for x in res[True].detections})
     print(f"detections (bin, detector) at Pfa 1e-6: {dets}")
     return 0

@@ -272,6 +272,7 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
     want_smi = any(d != "lr-anmf" for d in dets)
     want_lr = "lr-anmf" in dets
     U = theta = SV = sv_th = lam_next = None
+    nblk = krylov_blocks  # Krylov depth, adapted between krylov_blocks and 3 krylov_blocks
     mark = np.zeros(data.shape[0], dtype=bool)
     since = 0  # bins since the last full eigendecomposition
     edge = K * noise_edge(K, n)
@@ -322,8 +323,7 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
             if change is not None and since < refresh and U is not None:
                 A, c = change
                 keep = min(U.shape[1] + A.shape[1], n - 2)
-                out = krylov_rayleigh_ritz(S, U, theta, A, c, blocks=krylov_blocks,
-                                           n_keep=keep)  # fmt: skip
+                out = krylov_rayleigh_ritz(S, U, theta, A, c, blocks=nblk, n_keep=keep)
                 if out is not None:  # None: no room for a Krylov block (a full eigh is cheap)
                     ev, Uk = out
                     r = lr_rank(ev / K, rank=rank, K=K, n=n)
@@ -331,6 +331,12 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                         lam_next = max(ev[r], edge)
                         res = subspace_residual(S, Uk[:, :r], ev[:r], lam_next)
                         ok = res < subspace_tol
+                        # adapt the depth to the gap: one block ~ a decade at
+                        # theta_r / lambda_{r+1} ~ 3, fewer decades as the gap closes
+                        if res > 0.1 * subspace_tol:
+                            nblk = min(nblk + 1, 3 * krylov_blocks)
+                        elif res < 1e-3 * subspace_tol:
+                            nblk = max(nblk - 1, krylov_blocks)
                     if ok:
                         U, theta = Uk[:, :r], ev[:r]
                     else:
