@@ -184,6 +184,19 @@ def _numeric(values: Sequence[Any]) -> bool:
     return all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
 
 
+def _short_names(keys: Sequence[str]) -> dict[str, str]:
+    """The shortest dotted suffix of each key that no other key shares (legend labels)."""
+    out = {}
+    for k in keys:
+        parts = k.split(".")
+        for n in range(1, len(parts) + 1):
+            suffix = ".".join(parts[-n:])
+            if not any(o == suffix or o.endswith("." + suffix) for o in keys if o != k):
+                break
+        out[k] = suffix
+    return out
+
+
 def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     """One PNG per swept parameter: a panel per quantity, mean against the parameter with
     its 95 % band across seeds, one line per combination of the other swept values."""
@@ -196,6 +209,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     plot_dir.mkdir(parents=True, exist_ok=True)
     params = summary["parameters"]
     quantities = summary["quantities"]
+    short = _short_names(list(params))
     written = []
     together = {k: set(params) if summary["sweep_mode"] == "list" else {k} for k in params}
     for g in summary.get("linked", []):
@@ -225,7 +239,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
                 m = np.array([np.nan if s["mean"] is None else s["mean"] for s in st])
                 lo = np.array([np.nan if s["ci95"] is None else s["ci95"][0] for s in st])
                 hi = np.array([np.nan if s["ci95"] is None else s["ci95"][1] for s in st])
-                label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in zip(others, g, strict=True))
+                label = ", ".join(f"{short[k]}={v}" for k, v in zip(others, g, strict=True))
                 (line,) = ax.plot(x, m, marker="o", label=label or None)
                 ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
             ax.set_title(q, fontsize=9)
@@ -250,11 +264,13 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)
-    fitted = [pt for pt in summary["points"] if pt.get("fit")]
+    fitted = [pt for pt in summary["points"] if pt.get("fit")][:24]
     if fitted:
-        fig, axes = plt.subplots(1, 3, figsize=(13.0, 3.6))
-        for pt in fitted[:24]:
-            label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in pt["params"].items())
+        legend_rows = math.ceil(len(fitted) / 2) if len(fitted) > 1 else 0
+        height = 3.4 + 0.16 * legend_rows
+        fig, axes = plt.subplots(1, 3, figsize=(13.0, height))
+        for pt in fitted:
+            label = ", ".join(f"{short[k]}={v}" for k, v in pt["params"].items())
             for ax, name in zip(axes, ("K", "t", "C_u"), strict=True):
                 m = np.array([np.nan if v is None else v for v in pt["fit"][name]["mean"]])
                 ax.plot(np.arange(m.size), m, marker=".", label=label or None)
@@ -265,15 +281,17 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
             ax.set_xlabel(xl)
             ax.grid(alpha=0.3)
             ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        bottom = 0.0
         handles, labels = axes[0].get_legend_handles_labels()
-        if len(fitted) > 1 and labels:
-            fig.legend(handles, labels, loc="center right", fontsize=6, frameon=False)
+        if legend_rows and labels:
+            bottom = 0.16 * legend_rows / height + 0.02
+            fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=6, frameon=False)
         fig.suptitle(
             f"{summary['study']}: the paper's model fitted to each point "
             f"(max t_u = {fitted[0]['fit']['t_max']:g})",
             fontsize=10,
         )
-        fig.tight_layout(rect=(0, 0, 0.8 if len(fitted) > 1 else 1, 0.93))
+        fig.tight_layout(rect=(0, bottom, 1, 0.93))
         path = plot_dir / "fit_parameters.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
