@@ -65,4 +65,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the importable module's main: commands raise sim.cli.InputError, which is not
+    # this __main__ module's InputError.
+    from sim.cli import main as _main
+
+    sys.exit(_main())

@@ -190,6 +190,14 @@ class ControlSection:
         try:
             return PaperModelConfig(**kw)
         except (ValueError, TypeError) as exc:
+            # Name the key: the first one that is bad on its own; otherwise the problem is
+            # how keys combine (e.g. len(K_i) != n_states) and the whole table is shown.
+            for k, v in kw.items():
+                try:
+                    PaperModelConfig(**{k: v})
+                except (ValueError, TypeError) as key_exc:
+                    issues.append(Issue(source, f"{path}.{k}", value[k], str(key_exc)))
+                    return MISSING
             issues.append(Issue(source, path, dict(value), str(exc)))
             return MISSING
         except Exception as exc:  # noqa: BLE001 - another layer's check: report, never crash

@@ -20,13 +20,14 @@ import numpy as np
 
 import control
 from sim.cli import EXIT_FAILED, EXIT_OK, InputError
-from sim.commands.plan import read_paper_config
+from sim.commands.plan import paper_config_from_args
+from sim.scenario_io import add_scenario_arguments
 
 HELP = "the masked sensing plan (eq:ECCMLog1) at a cost budget, its numbers and front"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario TOML with a [control] table")
+    add_scenario_arguments(parser)
     parser.add_argument("--budget", type=float, default=0.2,
                         help="allowed relative cost increase b (default 0.2 = 20 %%)")
     parser.add_argument("--form", choices=("exact", "paper", "structured"), default="exact",
@@ -38,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solver", choices=("ccp", "multistart"), default="ccp",
                         help="convex-concave procedure (default) or SLSQP multistart")
     parser.add_argument("--n-starts", type=int, default=200, help="multistart starts")
-    parser.add_argument("--seed", type=int, default=0, help="multistart seed")
+    parser.add_argument("--multistart-seed", type=int, default=0,
+                        help="seed of the multistart's random starts (default 0)")
     parser.add_argument("--front-points", type=int, default=20,
                         help="budgets on the front plot (0: no front)")
     parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
@@ -70,7 +72,7 @@ def _result_summary(res) -> dict:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    config = read_paper_config(args.scenario)
+    config = paper_config_from_args(args)
     if args.chi is not None:
         try:
             config = replace(config, chi=args.chi)
@@ -96,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         res = prob.solve_budget(args.budget)
         averaged = None
     else:
-        ms = control.masking_multistart(prob, rng=np.random.default_rng(args.seed),
+        ms = control.masking_multistart(prob, rng=np.random.default_rng(args.multistart_seed),
                                         budget=args.budget, n_starts=args.n_starts)
         res, averaged = ms.best, ms.averaged
     maxent = control.max_entropy_plan(mdp, pi0, args.budget)

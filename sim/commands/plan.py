@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import numpy as np
 import control
 from control import fisher
 from sim.cli import EXIT_FAILED, EXIT_OK, InputError
+from sim.scenario_io import add_scenario_arguments, scenario_from_args
 
 HELP = "the LP sensing plan (eq:LPPrim), its cost and log det F in every form"
 
@@ -34,7 +34,7 @@ LOGDET_ROWS: tuple[tuple[str, str, str], ...] = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario TOML with a [control] table")
+    add_scenario_arguments(parser)
     parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
     parser.add_argument(
         "--sinr-point",
@@ -51,48 +51,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write a JSON summary here")
 
 
-def read_paper_config(path: Path) -> control.PaperModelConfig:
-    """Read ``[control]`` / ``[control.paper]`` of a scenario TOML into the paper config.
+def paper_config_from_args(args: argparse.Namespace) -> control.PaperModelConfig:
+    """The scenario's ``control.PaperModelConfig`` (SCENARIO, ``--set``, ``--seed`` applied).
 
-    Raises InputError naming the file, key and bad value. (Kept in one place until the
-    scenario loader, sim/scenario.py, takes it over.)
+    Uses the scenario loader (sim/scenario.py), so every problem is reported with file, key,
+    value and rule (InputError, exit 2). `plan` and `mask` work on the paper model; a
+    scenario whose ``control.model`` is "empirical" needs the physics: `mfrsim run`.
     """
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: invalid TOML: {exc}") from exc
-    table = doc.get("control")
-    if not isinstance(table, dict):
-        raise InputError(f"{path}: missing [control] table")
-    model = table.get("model", "paper")
-    if model != "paper":
-        raise InputError(f"{path}: control.model = {model!r}; `mfrsim plan` supports 'paper'")
-    # Other [control] keys (Fisher form, masking budget, ...) belong to the scenario loader
-    # (sim/scenario.py) and do not change the LP plan; they are not checked here.
-    paper = table.get("paper", {})
-    if not isinstance(paper, dict):
-        raise InputError(f"{path}: control.paper must be a table, got {paper!r}")
-    allowed = control.PaperModelConfig.field_names()
-    for key, value in paper.items():
-        if key not in allowed:
-            raise InputError(
-                f"{path}: unknown key control.paper.{key} = {value!r} (expected one of "
-                f"{', '.join(allowed)})"
-            )
-    try:
-        return control.PaperModelConfig(**paper)
-    except (ValueError, TypeError) as exc:
-        # Name the key: the first one that is bad on its own (else the error is about how
-        # keys combine, e.g. len(K_i) != n_states, and the message names both).
-        for key, value in paper.items():
-            try:
-                control.PaperModelConfig(**{key: value})
-            except (ValueError, TypeError) as key_exc:
-                raise InputError(f"{path}: control.paper.{key} = {value!r}: {key_exc}") from exc
-        raise InputError(f"{path}: [control.paper]: {exc}") from exc
+    scenario = scenario_from_args(args)
+    if scenario.control.model != "paper":
+        source = args.scenario or "<default>"
+        raise InputError(
+            f"{source}: control.model = {scenario.control.model!r}: `mfrsim "
+            f"{args.command}` works on the paper model (control.model = 'paper'); "
+            "the empirical model is estimated from the physics by `mfrsim run`"
+        )
+    return scenario.control.paper_config
 
 
 def _logdets(pi: np.ndarray, P: np.ndarray) -> dict[str, float]:
@@ -106,7 +80,7 @@ def _fmt(x: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = read_paper_config(args.scenario)
+    config = paper_config_from_args(args)
     overrides = {}
     if args.chi is not None:
         overrides["chi"] = args.chi

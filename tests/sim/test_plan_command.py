@@ -48,10 +48,10 @@ def test_plan_options_override_the_scenario(capsys):
         ('[control]\nmodel = "paper"\n[control.paper]\nchi = -2.0\n',
          r"bad\.toml: control\.paper\.chi = -2\.0: .*chi must be > 0"),
         ('[control]\nmodel = "paper"\n[control.paper]\nchii = 3.0\n',
-         r"unknown key control\.paper\.chii = 3\.0"),
+         r"bad\.toml: control\.paper\.chii = 3\.0: unknown key"),
         ('[control]\nmodel = "empirical"\n', r"control\.model = 'empirical'"),
-        ("[radar]\n", r"missing \[control\] table"),
-        ("[control\n", r"invalid TOML"),
+        ("[radar]\n", r"control\.model = 'empirical'"),  # the default model needs `run`
+        ("[control\n", r"not valid TOML"),
     ],
 )  # fmt: skip
 def test_bad_scenarios_exit_2_naming_file_key_and_value(tmp_path, capsys, body, match):
@@ -64,3 +64,11 @@ def test_bad_scenarios_exit_2_naming_file_key_and_value(tmp_path, capsys, body, 
 def test_bad_option_value_exits_2(capsys):
     assert main(["plan", PAPER, "--chi", "0"]) == 2
     assert "chi must be > 0" in capsys.readouterr().err
+
+
+def test_set_overrides_the_scenario_like_every_scenario_command(capsys):
+    assert main(["plan", PAPER, "--set", "control.paper.chi=5", "--seed", "7"]) == 0
+    cost = control.solve_plan(control.paper_model(chi=5.0)).cost
+    assert f"average cost       {cost:.12f}" in capsys.readouterr().out
+    assert main(["plan", PAPER, "--set", "control.paper.chi=abc"]) == 2
+    assert "control.paper.chi" in capsys.readouterr().err
