@@ -128,7 +128,7 @@ def process_cpi(
     pfa: float = 1e-6,
     thresholds: dict[str, float] | None = None,
     fast: bool = True,
-    subspace_tol: float = 1e-8,
+    subspace_tol: float = 2e-9,
     krylov_blocks: int = 8,
     refresh: int = 128,
     chunk: int = 32,
@@ -333,9 +333,9 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                         ok = res < subspace_tol
                         # adapt the depth to the gap: one block ~ a decade at
                         # theta_r / lambda_{r+1} ~ 3, fewer decades as the gap closes
-                        if res > 0.1 * subspace_tol:
+                        if res > 0.5 * subspace_tol:
                             nblk = min(nblk + 1, 3 * krylov_blocks)
-                        elif res < 1e-3 * subspace_tol:
+                        elif res < 0.01 * subspace_tol:
                             nblk = max(nblk - 1, krylov_blocks)
                     if ok:
                         U, theta = Uk[:, :r], ev[:r]
