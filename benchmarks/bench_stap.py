@@ -100,11 +100,11 @@ def main() -> int:
             cpu[fast].append(time.process_time() - c0)
     # matmul reference: complex 1024^3, 8 real flops per complex MAC
     A = (rng.standard_normal((1024, 1024)) + 1j * rng.standard_normal((1024, 1024))).astype(complex)
-    mm = []
+    mm = []  # CPU time, like the GFLOP/s of the two paths (wall time is load-dependent)
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         A @ A
-        mm.append(time.perf_counter() - t0)
+        mm.append(time.process_time() - t0)
     mm_gflops = 8 * 1024**3 / statistics.median(mm) / 1e9
     load1 = os.getloadavg()
     t_plain, t_fast = statistics.median(times[False]), statistics.median(times[True])
@@ -132,7 +132,7 @@ def main() -> int:
         diff = np.max(np.abs(a - b)) / (np.max(np.abs(b)) if d == "amf" else 1.0)
         kind = "relative to max" if d == "amf" else "absolute"
         print(f"max |fast - plain| {d:8s}: {diff:.2e} ({kind})")
-    print(f"large matmul       : {mm_gflops:8.2f} GFLOP/s (complex 1024^3)")
+    print(f"large matmul       : {mm_gflops:8.2f} GFLOP/s (complex 1024^3, CPU time)")
     print(f"plain loop achieves: {gf_plain:8.2f} GFLOP/s (CPU time) = {gf_plain / mm_gflops:.0%} "
           f"of matmul")  # fmt: skip
     print(f"fast path achieves : {gf_fast:8.2f} GFLOP/s (CPU time, its own flop count "
