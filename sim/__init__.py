@@ -22,6 +22,8 @@ from .replay import ReplayResult as ReplayResult
 from .replay import replay_file as replay_file
 from .replay import replay_log as replay_log
 from .replay_io import ReplayError as ReplayError
+from .run import RunResults as RunResults
+from .run import load_run as load_run
 from .scenario import Scenario as Scenario
 from .scenario_io import add_scenario_arguments as add_scenario_arguments
 from .scenario_io import load_scenario as load_scenario

@@ -136,6 +136,8 @@ class EpochResult:
     detections: tuple[Detection, ...]
     tracks: tuple[tracking.Track, ...] = field(repr=False)
     n_true_targets: int = 0
+    #: platform position (x, y, z) at the start of the epoch [m]
+    platform_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def _db(x: float) -> float:
@@ -190,8 +192,11 @@ class EpochRunner:
         track_sinrs: list[float] = []
         n_dwells = 0
         n_true = 0
+        plat0: tuple[float, float, float] | None = None
         for f in range(n_frames):
             state = scene.state()
+            if plat0 is None:
+                plat0 = tuple(float(v) for v in state.platform_pos_m)
             n_true = max(n_true, int(state.target_id.size))
             t = state.t_s
             geom = target_geometry(state, radar)
@@ -256,7 +261,8 @@ class EpochRunner:
         cost_u = cfg.weight_time * time_used / t_ref + cfg.weight_energy * energy / e_max
         return EpochResult(t_s=t0, action=action, sinr_db=sinr_db, time_used_s=time_used,
                            energy_j=energy, resource_cost=cost_u, dwells=tuple(dwells),
-                           detections=tuple(dets), tracks=tracks, n_true_targets=n_true)
+                           detections=tuple(dets), tracks=tracks, n_true_targets=n_true,
+                           platform_position_m=plat0)
 
     def _background(self, state, geom: TargetGeometry, f: int, t: float,
                     dwells: list[DwellLog], rng: np.random.Generator):

@@ -107,7 +107,11 @@ def engine_registry() -> SchemaRegistry:
         "action": {"type": "integer", "minimum": 0}, "action_label": {"type": "string"},
         "sinr_db": _num(), "next_state": {"type": "integer", "minimum": 0},
         "resource_cost": _num(), "time_used_s": _num(), "energy_j": _num(),
-        "n_detections": {"type": "integer", "minimum": 0}}),
+        "n_detections": {"type": "integer", "minimum": 0},
+        "platform_position_m": _arr(_num())},
+        required=["epoch", "phase", "t_s", "state", "action", "action_label", "sinr_db",
+                  "next_state", "resource_cost", "time_used_s", "energy_j",
+                  "n_detections"]),
         "one decision epoch: SINR bin x_k (-1 before the first), u_k, rho_k, C_u,k, x_{k+1}"),
         replace=True)
     reg.register(TopicSchema("/control/mdp", 1, _obj(
@@ -349,7 +353,9 @@ class _EpochLogger:
             "action": r.action, "action_label": self.labels[r.action], "sinr_db": r.sinr_db,
             "next_state": r.next_bin, "resource_cost": r.resource_cost,
             "time_used_s": res.time_used_s, "energy_j": res.energy_j,
-            "n_detections": n_det}, time_s=res_t)
+            "n_detections": n_det,
+            "platform_position_m": [float(v) for v in res.platform_position_m]},
+            time_s=res_t)
         self.seconds += time.perf_counter() - t0
 
 
@@ -402,7 +408,13 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
                             chunk_size_bytes=rc.log_chunk_size_bytes,
                             compression=rc.log_compression, validate=validate,
                             flush_interval_s=None,
-                            flush_every_messages=4 * rc.log_flush_every_epochs)
+                            flush_every_messages=4 * rc.log_flush_every_epochs,
+                            metadata={"run_settings": {
+                                "min_pair_visits": str(min_pair_visits),
+                                "n_draws": str(n_draws), "level": repr(float(level)),
+                                "background": str(background),
+                                "fidelity": str(fidelity if fidelity is not None
+                                                else rc.fidelity)}})
     try:
         if recorder is not None:
             recorder.open()

@@ -230,6 +230,19 @@ def _check_arrays(ma: MeasurementArrays, meas: list[Measurement]) -> None:
             f"measurement {bad} covariance must be symmetric positive definite, got "
             f"{meas[bad].R!r}"
         )
+    # the gate and the initiator use the unbiased converted position: a finite polar
+    # measurement can still convert to inf/nan (sigma_az >~ 38 rad underflows
+    # exp(-sigma_az^2 / 2); a range near the float limit overflows)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        zc, Rc = ma.cartesian()
+    okc = np.isfinite(zc).all(1) & np.isfinite(Rc).all((1, 2))
+    if not okc.all():
+        bad = int(np.flatnonzero(~okc)[0])
+        raise ValueError(
+            f"measurement {bad} converts to a non-finite Cartesian position {zc[bad]!r} "
+            f"(range_m={meas[bad].range_m!r}, sigma_azimuth_rad="
+            f"{meas[bad].sigma_azimuth_rad!r}): {meas[bad]!r}"
+        )
 
 
 class Tracker:
