@@ -139,7 +139,10 @@ def main() -> int:
           f"{flops_fast(n, K, D, r) / 1e6:.0f} vs plain {flops_plain(n, K, D, r) / 1e6:.0f} "
           f"MFLOP per bin) = {gf_fast / mm_gflops:.0%} of matmul")  # fmt: skip
     dets = sorted({(x.range_bin, x.detector) for x in res[True].detections})
-    print(f"detections (bin, detector) at Pfa 1e-6: {dets}")
+    same = [(x.range_bin, x.detector, x.doppler) for x in res[True].detections] == [
+        (x.range_bin, x.detector, x.doppler) for x in res[False].detections
+    ]
+    print(f"detections (bin, detector) at Pfa 1e-6: {dets}; same reports as plain: {same}")
     return 0
 
 

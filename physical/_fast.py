@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import zheevd
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
 
@@ -108,16 +109,22 @@ def krylov_rayleigh_ritz(S, U, theta, A, c, *, blocks, n_keep):
         return None
     m = r + a * blocks
     Q = np.empty((n, m), dtype=complex, order="F")
+    Qh = np.empty((m, n), dtype=complex)  # Q^H, kept alongside (no conjugate copies)
     Q[:, :r] = U
+    Qh[:r] = U.conj().T
     SK = np.empty((n, a * blocks), dtype=complex, order="F")
-    Q[:, r : r + a] = _orth_block(A, Q[:, :r])
+
+    def put(lo, Kb):
+        Q[:, lo : lo + a] = Kb
+        Qh[lo : lo + a] = Kb.conj().T
+
+    put(r, _orth_block(A, Q[:, :r], Qh[:r]))
     for j in range(blocks):
         lo = r + a * j
         W = S @ Q[:, lo : lo + a]
         SK[:, a * j : a * j + a] = W
         if j + 1 < blocks:
-            Q[:, lo + a : lo + 2 * a] = _orth_block(W, Q[:, : lo + a])
-    Qh = Q.conj().T
+            put(lo + a, _orth_block(W, Q[:, : lo + a], Qh[: lo + a]))
     Hc = Qh @ SK  # (m, a k): U^H S K above K^H S K
     H = np.empty((m, m), dtype=complex)
     UA = Qh[:r] @ A
@@ -126,15 +133,15 @@ def krylov_rayleigh_ritz(S, U, theta, A, c, *, blocks, n_keep):
     H[:, r:] = Hc
     H[r:, :r] = Hc[:r].conj().T
     H[r:, r:] = 0.5 * (Hc[r:] + Hc[r:].conj().T)
-    ev, Y = np.linalg.eigh(H)
-    ev, Y = ev[::-1], Y[:, ::-1]
-    return ev, Q @ Y[:, :n_keep]
+    ev, Y, info = zheevd(H, compute_v=1, lower=1, overwrite_a=1)
+    if info != 0:
+        return None
+    return ev[::-1], Q @ Y[:, ::-1][:, :n_keep]
 
 
-def _orth_block(W, Q):
-    """Orthonormal basis of W projected off the orthonormal columns of Q (CGS2, QR; one
-    more pass if W had (nearly) lost rank, so that the result stays orthogonal to Q)."""
-    Qh = Q.conj().T
+def _orth_block(W, Q, Qh):
+    """Orthonormal basis of W projected off the orthonormal columns of Q (Qh = Q^H) by
+    CGS2 and QR; one more pass if W had (nearly) lost rank, so that it stays orthogonal."""
     W = W - Q @ (Qh @ W)
     W = W - Q @ (Qh @ W)
     Kb, R = np.linalg.qr(W)

@@ -177,14 +177,19 @@ def _max_diff(fast, plain):
     )
 
 
-def test_fast_path_tracks_the_subspace_between_bins_and_matches_the_plain_loop():
+@pytest.mark.parametrize("auto", [False, True])
+def test_fast_path_tracks_the_subspace_between_bins_and_matches_the_plain_loop(auto):
     """NM = 64, K = 128: the Krylov-enriched Rayleigh-Ritz basis (r + 32 < NM) is in use
     for almost every bin (a full eigh only at the start, every ``refresh`` bins or on a
-    failed residual check), and the statistics agree with the per-bin eigh/Cholesky loop."""
+    failed residual check), and the statistics agree with the per-bin eigh/Cholesky loop;
+    with rank="auto" the rank comes from the Ritz values and equals the plain loop's."""
     cpi, kw = _tracking_case()
+    if auto:
+        kw["rank"] = "auto"
     fast = ph.process_cpi(cpi.data, fast=True, refresh=50, **kw)
     plain = ph.process_cpi(cpi.data, fast=False, **kw)
-    assert kw["rank"] + 4 * 8 < 64
+    assert np.max(plain.ranks) + 4 * 8 < 64
+    np.testing.assert_array_equal(fast.ranks, plain.ranks)
     assert fast.eigendecompositions <= 3 + fast.fallbacks and fast.fallbacks <= 5
     assert plain.eigendecompositions == kw["bins"].size
     assert _max_diff(fast, plain) < 1e-9
