@@ -70,18 +70,26 @@ def main() -> None:
         ref: dict = {}
         counter = iter(range(10**6))
 
+        def check(summary: dict) -> None:
+            ref.setdefault("summary", summary)
+            a, b = dict(summary), dict(ref["summary"])
+            ca, cb = a.pop("code_fingerprints"), b.pop("code_fingerprints")
+            if a != b:
+                if ca != cb:  # a shared working tree: someone edited the code mid-benchmark
+                    print(f"  (code changed during the benchmark: {cb} -> {ca}; not compared)")
+                    ref["summary"] = summary
+                else:
+                    raise AssertionError("results differ between backends for the same code")
+
         def pool(workers: int):
             def f() -> None:
                 out = tmp / f"run{next(counter)}"
-                res = run_study(sf, out, workers=workers, plots=False)
-                ref.setdefault("summary", res.summary)
-                assert res.summary == ref["summary"], "results differ between backends"
+                check(run_study(sf, out, workers=workers, plots=False).summary)
             return f
 
         def dask_local() -> None:
             out = tmp / f"run{next(counter)}"
-            res = run_study(sf, out, workers=2, dask="local", plots=False)
-            assert res.summary == ref["summary"], "results differ between backends"
+            check(run_study(sf, out, workers=2, dask="local", plots=False).summary)
 
         runs["process pool, 1 worker"] = pool(1)
         runs["process pool, 2 workers"] = pool(2)
