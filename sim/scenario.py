@@ -21,6 +21,7 @@ used; they still take (valid) defaults.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -190,15 +191,20 @@ class ControlSection:
         try:
             return PaperModelConfig(**kw)
         except (ValueError, TypeError) as exc:
-            # Name the key: the first one that is bad on its own; otherwise the problem is
-            # how keys combine (e.g. len(K_i) != n_states) and the whole table is shown.
-            for k, v in kw.items():
+            # The config's messages start with the field they are about
+            # ("PaperModelConfig: K_i has 3 entries, expected 10"): name that key.
+            match = re.match(r"PaperModelConfig: (\w+)", str(exc))
+            key = match.group(1) if match and match.group(1) in value else None
+            for k in [] if key else kw:  # else: the first key that is bad on its own
                 try:
-                    PaperModelConfig(**{k: v})
-                except (ValueError, TypeError) as key_exc:
-                    issues.append(Issue(source, f"{path}.{k}", value[k], str(key_exc)))
-                    return MISSING
-            issues.append(Issue(source, path, dict(value), str(exc)))
+                    PaperModelConfig(**{k: kw[k]})
+                except (ValueError, TypeError):
+                    key = k
+                    break
+            if key is None:
+                issues.append(Issue(source, path, dict(value), str(exc)))
+            else:
+                issues.append(Issue(source, f"{path}.{key}", value[key], str(exc)))
             return MISSING
         except Exception as exc:  # noqa: BLE001 - another layer's check: report, never crash
             issues.append(

@@ -288,7 +288,7 @@ CASES: list[tuple[str, str, str, str]] = [
     (
         "paper-bad-length",
         "[control.paper]\nK_i = [0.1, 0.2, 0.3]",
-        "control.paper",
+        "control.paper.K_i",
         "PaperModelConfig: K_i has 3 entries, expected 10",
     ),
     (
@@ -500,6 +500,6 @@ def test_a_table_rejected_by_its_layer_is_attributed_to_file_and_override():
         load_scenario(ROOT_SCENARIOS / "paper.toml", overrides=["control.paper.K_i=3"])
     (issue,) = info.value.issues
     assert (
-        issue.source == f"{ROOT_SCENARIOS / 'paper.toml'} + --set" and issue.path == "control.paper"
+        issue.source == "--set" and issue.path == "control.paper.K_i"
     )
     assert issue.rule == "PaperModelConfig: K_i must be a list, got 3"
