@@ -11,8 +11,9 @@ Two parts, both exact up to rounding (no approximation is accepted unchecked):
   ``G_b = I + Z~_b^H Z~_b`` (eigenvalues >= 1, S_b only *adds* to S_C),
   ``y^H S_b^{-1} y' = y~^H y~' - (Z~_b^H y~)^H G_b^{-1} (Z~_b^H y~')``,
   all Grams of the chunk from two matrix products and the G_b solves batched.
-* The LR-ANMF clutter subspace tracked from bin to bin by Rayleigh-Ritz on an enriched
-  basis. Between consecutive bins ``S' = S + A diag(c) A^H`` with A the a ~ 4 cells that
+* The clutter subspace of the LR-ANMF (the paper's detector, Sec. ``Sec:RadJamInt``)
+  tracked from bin to bin by Rayleigh-Ritz on an enriched basis. Between consecutive
+  bins ``S' = S + A diag(c) A^H`` with A the a ~ 4 cells that
   enter (c = +1) and leave (c = -1). If U (n, r) spans an invariant subspace of S, every
   eigenvector of S' with eigenvalue mu outside the spectrum of S on the complement is
   ``u = U g + P (P S P - mu)^{-1} P A w`` (P = I - U U^H; secular equation), and the
@@ -21,8 +22,11 @@ Two parts, both exact up to rounding (no approximation is accepted unchecked):
   rho = (mu - c)/e + sqrt(((mu - c)/e)^2 - 1) for the noise eigenvalues in [c - e, c + e]
   (about one decade per block when mu / lambda_{r+1} ~ 3). Rayleigh-Ritz on span{U, K_k}
   costs k products of S' with a columns and one (r + a k)-dimensional eigh instead of an
-  n-dimensional one. ``U^H S' U`` is ``diag(theta) + (U^H A) c (U^H A)^H`` by invariance
-  (no product with the r columns). Residual check: for probes g (r, 4) with unit-modulus
+  n-dimensional one; the blocks come from block Lanczos with full reorthogonalisation (a
+  Chebyshev-recurrence basis orthonormalised once was cheaper but stalled near 1e-9 from
+  rounding), and the caller adapts k to the residual. ``U^H S' U`` is
+  ``diag(theta) + (U^H A) c (U^H A)^H`` by invariance (no product with the r columns).
+  Residual check: for probes g (r, 4) with unit-modulus
   entries, ``||(S' U - U Theta) D g||`` estimates the Frobenius norm of the Davis-Kahan
   angle bounds res_i / (theta_i - lambda_{r+1}) (D = diag of 1 / gap); above ``tol`` (after
   the rounding floor a full eigh has too) the bin falls back to a full eigendecomposition,
