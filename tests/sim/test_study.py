@@ -3,6 +3,7 @@ interruption, outputs, CLI (sim.study, sim.study_exec, sim.study_report, mfrsim 
 
 import contextlib
 import json
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -39,8 +40,6 @@ adversary_epochs = 200
 posterior_draws = 4
 """
 
-OUTPUTS = ("summary.json", "results.csv")
-
 
 @pytest.fixture(scope="module")
 def study_file(tmp_path_factory) -> Path:
@@ -62,10 +61,21 @@ def _points(d: Path) -> dict[str, str]:
     return {p.name: p.read_text() for p in sorted((d / "points").glob("*.json"))}
 
 
+def _without_code(text: str) -> str:
+    """The file with the code fingerprint blanked: it names the source version, not a
+    result, and other work in a shared tree may change it between two runs of a test."""
+    return re.sub(r'("code(?:_fingerprints)?": )(\[[^\]]*\]|"[0-9a-f?]+")', r"\1-", text)
+
+
 def _same(a: Path, b: Path) -> None:
-    for name in OUTPUTS:
-        assert (a / name).read_bytes() == (b / name).read_bytes(), name
-    assert _points(a) == _points(b)
+    """Byte-identical results (CSV, summary, every point file), code fingerprint aside."""
+    assert (a / "results.csv").read_bytes() == (b / "results.csv").read_bytes()
+    sa, sb = ((d / "summary.json").read_text() for d in (a, b))
+    assert _without_code(sa) == _without_code(sb)
+    pa, pb = _points(a), _points(b)
+    assert pa.keys() == pb.keys()
+    for k in pa:
+        assert _without_code(pa[k]) == _without_code(pb[k]), k
 
 
 @contextlib.contextmanager
