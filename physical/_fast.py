@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import solve_triangular
-from scipy.linalg.lapack import zheevd
+from scipy.linalg.lapack import zgeqrf, zheevd, zungqr
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
 
@@ -148,11 +148,23 @@ def _orth_block(W, Q, Qh):
     CGS2 and QR; one more pass if W had (nearly) lost rank, so that it stays orthogonal."""
     W = W - Q @ (Qh @ W)
     W = W - Q @ (Qh @ W)
-    Kb, R = np.linalg.qr(W)
-    d = np.abs(np.diag(R))
+    Kb, d = _qr(W)
     if d.min() < 1e-6 * max(d.max(), 1e-300):
-        Kb, _ = np.linalg.qr(Kb - Q @ (Qh @ Kb))
+        Kb, _ = _qr(Kb - Q @ (Qh @ Kb))
     return Kb
+
+
+def _qr(W):
+    """Householder QR of a thin W (n, a) by LAPACK directly (less overhead than
+    np.linalg.qr for a = 4): returns Q (n, a) and |diag R| (a,)."""
+    qr, tau, _, info = zgeqrf(W)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"zgeqrf failed with info = {info}")
+    d = np.abs(np.diag(qr[: W.shape[1]]))
+    q, _, info = zungqr(qr, tau)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"zungqr failed with info = {info}")
+    return q, d
 
 
 _PROBES = np.exp(2j * np.pi * 0.6180339887 * np.outer(np.arange(512), np.arange(1, 5)) ** 1.5)
