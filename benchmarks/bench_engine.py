@@ -4,8 +4,8 @@ with logging on against the same run with logging off, in one process.
 
     python benchmarks/bench_engine.py
 
-Scenario: scenarios/engine.toml with 600 exploration and 300 closed-loop epochs (the full
-default run is printed by ``mfrsim run scenarios/engine.toml``). Medians of REPEATS runs.
+Scenario: the default (scenarios/default.toml) with 600 exploration and 300 closed-loop
+epochs (the full default run is printed by ``mfrsim run``). Medians of REPEATS runs.
 """
 
 import os
@@ -42,7 +42,7 @@ def timed_tracker(eng: Engine) -> dict:
 
 def epochs_per_second(fidelity: str, n: int, warm: int) -> tuple[float, float]:
     """Steady-state epochs/s: ``warm`` exploration epochs first fill the covariance cache."""
-    scn = load_scenario("scenarios/engine.toml")
+    scn = load_scenario("scenarios/default.toml")
     eng = Engine(scn, fidelity=fidelity, background="coarse_scan")
     acc = timed_tracker(eng)
     eng.warm_up(8)
@@ -55,7 +55,7 @@ def epochs_per_second(fidelity: str, n: int, warm: int) -> tuple[float, float]:
 
 
 def main() -> None:
-    scn = load_scenario("scenarios/engine.toml", overrides=OVERRIDES)
+    scn = load_scenario("scenarios/default.toml", overrides=OVERRIDES)
     totals = {False: [], True: []}
     last = {}
     for _ in range(REPEATS):                      # interleaved: logging off, then on

@@ -77,7 +77,7 @@ class RadarConfig:
     scan_sector_deg: tuple[float, float]
     track_gate_m: float = 1500.0
     ring_spacing_m: float = RING_SPACING_M
-    cache_size: int = 256
+    cache_size: int = 1024
 
     @property
     def n_elements(self) -> int:

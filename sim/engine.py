@@ -12,7 +12,8 @@ closed-loop plan draws) and the adversary. One verb per phase:
   states.
 
 ``background`` names a scan action run as a background search raster in every epoch
-(:mod:`sim.epoch`; ``mfrsim run`` uses the coarse scan). Each epoch is reported to
+(:mod:`sim.epoch`; ``mfrsim run`` uses the coarse scan). ``epoch_options`` passes
+``state_task`` / ``track_maintenance`` to :class:`sim.epoch.EpochConfig`. Each epoch is reported to
 ``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself
 never touches files.
 """
@@ -84,7 +85,8 @@ class Engine:
     """Scene, physics, tracker and epochs of one scenario and seed (module doc)."""
 
     def __init__(self, scenario, *, on_epoch: OnEpoch | None = None,
-                 fidelity: str | None = None, background: str | None = None) -> None:
+                 fidelity: str | None = None, background: str | None = None,
+                 epoch_options: dict[str, str] | None = None) -> None:
         self.scenario = scenario
         seqs = np.random.SeedSequence(scenario.seed).spawn(len(SUBSYSTEMS))
         self.rng = {name: np.random.default_rng(s) for name, s in zip(SUBSYSTEMS, seqs,
@@ -101,7 +103,8 @@ class Engine:
         self.background = background
         self.epoch_config = EpochConfig(
             epoch_s=scenario.run.epoch_s, sinr_floor_db=c.no_detection_sinr_db, fidelity=fid,
-            background_mode=None if background is None else labels.index(background))
+            background_mode=None if background is None else labels.index(background),
+            **dict(epoch_options or {}))
         self.physics = DwellPhysics(self.radar, self.modes, scenario.environment)
         self.scene = Scene(scenario, self.rng["scene"])
         self.tracker = tracking.Tracker()

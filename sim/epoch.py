@@ -23,6 +23,13 @@ every frame also runs that scan mode's raster; its detections feed the tracker (
 are created whatever the plan) but not the measured SINR, and its resources are not in
 C_u (they are the same for every action).
 
+Two options examined for the Markov property (docs/engine.md gives the numbers; the defaults
+keep the original definitions): ``track_maintenance = "background"`` updates the tracker
+from the background raster only (the action's measurements are not fed to it), so the
+track table's law does not depend on the plan; ``state_task = "random"`` makes rho_k the
+SINR of one detection / revisited track drawn uniformly (the scheduler's task of the
+epoch) instead of the mean over all of them.
+
 Fine modes transmit on the whole array (N_tx = N), coarse modes on half of it (a spoiled
 beam twice as wide). A frame's dwells must fit in the mode's ``revisit_s`` (each dwell
 costs ``dwell_s``): dwells that do not fit are dropped (oldest tracks are served first).
@@ -77,8 +84,19 @@ class EpochConfig:
     fidelity: str = "cheap"
     frames: str = "one"
     background_mode: int | None = None
+    state_task: str = "mean"
+    track_maintenance: str = "action"
 
     def __post_init__(self) -> None:
+        if self.track_maintenance not in ("action", "background"):
+            raise ValueError(f"EpochConfig: track_maintenance = {self.track_maintenance!r} "
+                             "not 'action' or 'background'")
+        if self.track_maintenance == "background" and self.background_mode is None:
+            raise ValueError("EpochConfig: track_maintenance = 'background' needs a "
+                             "background_mode (the raster that maintains the tracks)")
+        if self.state_task not in ("mean", "random"):
+            raise ValueError(f"EpochConfig: state_task = {self.state_task!r} not 'mean' or "
+                             "'random'")
         if self.frames not in ("one", "revisit"):
             raise ValueError(f"EpochConfig: frames = {self.frames!r} not 'one' or 'revisit'")
         if not self.epoch_s > 0:
@@ -241,6 +259,8 @@ class EpochRunner:
                 meas.append(mz)
             track_sinrs.extend(per_track[k] for k in sorted(per_track))
             visited = None if m.kind == "scan" else sorted(per_track)
+            if cfg.track_maintenance == "background":
+                meas = []                         # the action's measurements are not used
             if cfg.background_mode is not None:
                 bg_dets, bg_meas = self._background(state, geom, f, t, dwells, rng)
                 dets.extend(bg_dets)
@@ -252,6 +272,8 @@ class EpochRunner:
             vals = [d.sinr_db for d in dets if d.target_id >= 0 and not d.background]
         else:
             vals = track_sinrs
+        if vals and cfg.state_task == "random":
+            vals = [vals[int(rng.integers(len(vals)))]]
         sinr_db = float(np.mean(vals)) if vals else cfg.sinr_floor_db
         n_p = n_dwells * m.n_pulses
         time_used = n_dwells * m.dwell_s

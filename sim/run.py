@@ -378,7 +378,8 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
                  progress: Callable[[str, int], Callable[[], None]] | None = None,
                  scenario_toml: str | None = None, fidelity: str | None = None,
                  n_draws: int = 200, level: float = 0.99, min_pair_visits: int = 50,
-                 background: str | None = "auto") -> tuple[dict[str, Any], RunTimings]:
+                 background: str | None = "auto",
+                 epoch_options: dict[str, str] | None = None) -> tuple[dict[str, Any], RunTimings]:
     """Run the whole pipeline (module doc); returns (summary, timings).
 
     out_dir : where run.mcap, summary.json and the plots go (None: write nothing).
@@ -387,6 +388,8 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
     background : a scan action run as a background search raster in every epoch
         (:class:`sim.epoch.EpochConfig`), None for none, or "auto": "coarse_scan" when it
         is one of the scenario's actions (the default; docs/engine.md says why).
+    epoch_options : extra :class:`sim.epoch.EpochConfig` settings (``state_task``,
+        ``track_maintenance``; docs/engine.md reports what they change), None for none.
     """
     if background == "auto":
         background = "coarse_scan" if "coarse_scan" in scenario.control.actions else None
@@ -419,7 +422,7 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
         if recorder is not None:
             recorder.open()
         summary = _pipeline(scenario, recorder, tm, progress, fidelity, n_draws, level,
-                            min_pair_visits, background)
+                            min_pair_visits, background, epoch_options)
         t_end = summary.pop("_t_end_s")
         if recorder is not None:
             recorder.write("/run/summary", {"summary": summary}, time_s=t_end)
@@ -440,8 +443,8 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
 
 
 def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
-              min_pair_visits, background) -> dict:
-    eng = Engine(scn, fidelity=fidelity, background=background)
+              min_pair_visits, background, epoch_options=None) -> dict:
+    eng = Engine(scn, fidelity=fidelity, background=background, epoch_options=epoch_options)
     track_step = eng.tracker.step
 
     def timed_track_step(*a, **kw):
@@ -563,6 +566,8 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
         "scenario": scn.name, "seed": scn.seed,
         "fidelity": eng.epoch_config.fidelity,
         "background_search": background,
+        "epoch": {"state_task": eng.epoch_config.state_task,
+                  "track_maintenance": eng.epoch_config.track_maintenance},
         "n_epochs": {ph: len(records[ph]) for ph in records},
         "state_grid": {"n_bins": eng.grid.n_bins, "lo_db": eng.grid.lo_db,
                        "hi_db": eng.grid.hi_db},

@@ -268,7 +268,7 @@ class RunSection:
         0, doc="master seed (np.random.SeedSequence; one stream per subsystem)", ge=0, le=2**63 - 1
     )
     epoch_s: float = spec(
-        1.0, unit="s", doc="simulated duration of one decision epoch", gt=0, le=3600
+        5.0, unit="s", doc="simulated duration of one decision epoch", gt=0, le=3600
     )
     exploration_epochs: int = spec(
         2000,
@@ -278,7 +278,7 @@ class RunSection:
         le=10_000_000,
     )
     closed_loop_epochs: int = spec(
-        2000, unit="epochs", doc="closed-loop phase under the (masked) plan", ge=0, le=10_000_000
+        1200, unit="epochs", doc="closed-loop phase under the (masked) plan", ge=0, le=10_000_000
     )
     exploration: str = spec(
         "round_robin", doc="action choice while exploring", choices=("round_robin", "uniform")

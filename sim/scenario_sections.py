@@ -79,7 +79,7 @@ class PlatformSection:
 class ArraySection:
     """Uniform linear array along the platform's x axis."""
 
-    n_elements: int = spec(12, doc="number of elements N", ge=2, le=64)
+    n_elements: int = spec(8, doc="number of elements N", ge=2, le=64)
     spacing_wavelengths: float = spec(
         0.5, unit="wavelengths", doc="element spacing d / lambda", gt=0, le=2
     )
@@ -140,13 +140,13 @@ class WaveformSection:
     """Carrier, PRF, bandwidth and pulse shared by all modes (the modes set pulses and power)."""
 
     carrier_hz: float = spec(
-        10e9, unit="Hz", doc="carrier frequency f_0 (X band: 8-12 GHz)", ge=100e6, le=100e9
+        3e9, unit="Hz", doc="carrier frequency f_0 (S band: 2-4 GHz)", ge=100e6, le=100e9
     )
     prf_hz: float = spec(3000.0, unit="Hz", doc="pulse repetition frequency f_r", ge=100, le=300e3)
     bandwidth_hz: float = spec(
         5e6, unit="Hz", doc="instantaneous bandwidth B; range bin c/(2B)", ge=100e3, le=2e9
     )
-    pulse_width_s: float = spec(20e-6, unit="s", doc="uncompressed pulse length tau", gt=0, le=1e-3)
+    pulse_width_s: float = spec(50e-6, unit="s", doc="uncompressed pulse length tau", gt=0, le=1e-3)
     noise_figure_db: float = spec(3.0, unit="dB", doc="receiver noise figure F", ge=0, le=20)
     system_losses_db: float = spec(4.0, unit="dB", doc="system losses L_s", ge=0, le=30)
     _doc_rules = (
@@ -212,7 +212,7 @@ class ProcessingSection:
         "lr-anmf", doc="detection statistic", choices=("lr-anmf", "anmf", "amf", "kelly")
     )
     pfa: float = spec(1e-6, doc="false-alarm probability per cell", gt=0, le=0.1)
-    training_cells: int = spec(384, doc="training cells K (guard cells excluded)", ge=2, le=100000)
+    training_cells: int = spec(256, doc="training cells K (guard cells excluded)", ge=2, le=100000)
     guard_cells: int = spec(2, doc="guard cells each side of the cell under test", ge=0, le=64)
     n_range_bins: int = spec(1024, doc="range bins B of a full CPI", ge=16, le=100000)
     rank: str = spec(
@@ -303,19 +303,19 @@ class ModesSection:
 
     fine_scan: ModeSection = spec(
         doc="fine scanning: many narrow beams, long CPI",
-        default_factory=lambda: ModeSection(16, 32, 10e3, 6e-3, 0.25),
+        default_factory=lambda: ModeSection(16, 16, 50e3, 6e-3, 0.25),
     )
     coarse_scan: ModeSection = spec(
         doc="coarse scanning: fewer beams, short CPI",
-        default_factory=lambda: ModeSection(8, 20, 5e3, 3e-3, 0.1),
+        default_factory=lambda: ModeSection(8, 10, 25e3, 3e-3, 0.1),
     )
     fine_track: ModeSection = spec(
         doc="fine tracking: a beam cluster per track, long CPI",
-        default_factory=lambda: ModeSection(16, 3, 10e3, 6e-3, 0.1),
+        default_factory=lambda: ModeSection(16, 3, 50e3, 6e-3, 0.2),
     )
     coarse_track: ModeSection = spec(
         doc="coarse tracking: one beam per track, short CPI",
-        default_factory=lambda: ModeSection(8, 1, 5e3, 3e-3, 0.5),
+        default_factory=lambda: ModeSection(8, 1, 25e3, 3e-3, 0.5),
     )
 
     def __post_init__(self) -> None:
@@ -443,9 +443,9 @@ class ClutterSection:
         ge=-60,
         le=10,
     )
-    n_patches: int = spec(360, doc="azimuth patches per iso-range ring", ge=8, le=10000)
+    n_patches: int = spec(90, doc="azimuth patches per iso-range ring", ge=8, le=10000)
     n_ambiguities: int | None = spec(
-        None,
+        1,
         doc="range-ambiguous rings beyond the first (omitted: all up to max_range_m)",
         ge=0,
         le=100,
@@ -627,7 +627,7 @@ def _default_regions() -> tuple[ClutterRegion, ...]:
 
 
 def _default_jammers() -> tuple[JammerSection, ...]:
-    return (JammerSection("escort", (15e3, 70e3, 8000.0), 35.0, "telegraph", (), 60.0, 120.0),)
+    return (JammerSection("escort", (15e3, 70e3, 8000.0), 35.0, "telegraph", (), 10.0, 20.0),)
 
 
 @dataclass(frozen=True)
@@ -789,16 +789,18 @@ class TargetSection:
 
 
 def _default_targets() -> tuple[TargetSection, ...]:
+    # six targets whose SINR spans 0-35 dB with this radar (docs/engine.md)
     return (
-        TargetSection(
-            "fighter-1",
-            (-10e3, 30e3, 5000.0),
-            (200.0, -50.0, 0.0),
-            "fighter",
-            manoeuvres=(Manoeuvre(120.0, 30.0, 3.0),),
-        ),
-        TargetSection("transport-1", (5e3, 45e3, 9000.0), (-180.0, 0.0, 0.0), "transport"),
-        TargetSection(
-            "uav-1", (0.0, 25e3, 1500.0), (0.0, 40.0, 0.0), "uav", heading_rate_std_dps=1.0
-        ),
+        TargetSection("fighter-1", (-10e3, 30e3, 5000.0), (200.0, -50.0, 0.0), "fighter",
+                      heading_rate_std_dps=2.0),
+        TargetSection("fighter-2", (15e3, 50e3, 7000.0), (-150.0, 120.0, 0.0), "fighter",
+                      heading_rate_std_dps=2.0),
+        TargetSection("transport-1", (5e3, 45e3, 9000.0), (-180.0, 0.0, 0.0), "transport",
+                      heading_rate_std_dps=1.0),
+        TargetSection("helicopter-1", (-5e3, 20e3, 800.0), (40.0, 30.0, 0.0), "helicopter",
+                      heading_rate_std_dps=4.0),
+        TargetSection("missile-1", (20e3, 35e3, 3000.0), (-250.0, -200.0, 0.0), "missile",
+                      heading_rate_std_dps=2.0),
+        TargetSection("fighter-3", (0.0, 40e3, 4000.0), (100.0, 200.0, 0.0), "fighter",
+                      heading_rate_std_dps=2.0),
     )

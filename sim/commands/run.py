@@ -89,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     if len(emp["bins"]) < 2:
         print("warning: a single SINR bin is reachable (visits per bin "
               f"{emp['bin_visits']}): the scenario's physics gives the controller nothing to "
-              "choose between; see docs/engine.md for scenarios/engine.toml", file=sys.stderr)
+              "choose between; see docs/engine.md (the default scenario reaches several)",
+              file=sys.stderr)
     mt = summary["markov_test"]
     print(f"Markov order test (1 vs 2): G = {mt['statistic']:.1f}, dof {mt['dof']}, "
           f"p = {mt['p_value']:.3g}")

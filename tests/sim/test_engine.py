@@ -220,3 +220,42 @@ def test_markov_test_with_previous_action_labels_detects_action_memory():
     assert res.statistic == pytest.approx(G, rel=1e-9)
     with pytest.raises(ValueError, match="previous"):
         markov_order_test(s, a, 3, 2, previous=a[:-1], n_previous=2)
+
+
+def test_epoch_options_are_validated():
+    from sim.epoch import EpochConfig
+
+    with pytest.raises(ValueError, match="state_task = 'x'"):
+        EpochConfig(state_task="x")
+    with pytest.raises(ValueError, match="track_maintenance = 'x'"):
+        EpochConfig(track_maintenance="x", background_mode=1)
+    with pytest.raises(ValueError, match="needs a background_mode"):
+        EpochConfig(track_maintenance="background")
+
+
+@pytest.mark.parametrize("maintenance", ["action", "background"])
+def test_track_maintenance_decides_which_measurements_reach_the_tracker(maintenance):
+    eng = Engine(load_scenario(SMALL), background="coarse_scan",
+                 epoch_options={"track_maintenance": maintenance, "state_task": "random"})
+    fed = []
+    orig = eng.tracker.step
+
+    def step(meas, t, **kw):
+        fed.append(len(meas))
+        return orig(meas, t, **kw)
+
+    eng.tracker.step = step
+    results = []
+    eng.on_epoch = lambda phase, k, sb, a, res: results.append(res)
+    for k in range(12):
+        eng.step(k % eng.n_actions, "warmup")
+    n_bg = [sum(d.background for d in r.detections) for r in results]
+    n_all = [len(r.detections) for r in results]
+    assert fed == (n_bg if maintenance == "background" else n_all)
+    assert sum(n_all) > sum(n_bg) > 0                 # both kinds of detection happened
+    # state_task = "random": rho_k is one of the epoch's per-task SINRs, not their mean
+    for r in results:
+        if eng.modes[r.action].kind == "scan":
+            vals = [d.sinr_db for d in r.detections if d.target_id >= 0 and not d.background]
+            assert (not vals and r.sinr_db == 0.0) or any(
+                math.isclose(r.sinr_db, v) for v in vals)

@@ -1,5 +1,6 @@
-"""The statistical checks of issue 9 on the engine's physics scenario (scenarios/engine.toml,
-the full run: 2000 exploration and 1200 closed-loop epochs, ~40 s).
+"""The statistical checks of issue 9 on the default scenario (scenarios/default.toml = the
+engine's physics, the full run: 2000 exploration and 1200 closed-loop epochs, ~40 s at low
+load).
 
 What holds is asserted. Two acceptance criteria do not hold with this physics and are
 marked xfail(strict): the SINR-bin sequence is not first-order Markov (the state measured
@@ -21,7 +22,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def summary():
-    s, _ = run_scenario(load_scenario("scenarios/engine.toml"), None, log=False, plots=False)
+    s, _ = run_scenario(load_scenario(None), None, log=False, plots=False)
     return s
 
 
@@ -45,15 +46,18 @@ def test_prior_sensitivity_is_reported_for_every_strength(summary):
     assert all(0.0 <= s["masked_policy_tv_vs_default"] <= 1.0 for s in sens)
 
 
-@pytest.mark.xfail(strict=True, reason="SINR-bin dynamics are not first-order Markov here "
-                   "(hidden geometry and track table); see docs/engine.md")
+@pytest.mark.xfail(strict=True, reason="SINR-bin dynamics are not first-order Markov: "
+                   "G = 400 on 141 dof, p = 1e-26 (h = u_(k-1): G = 442, p = 9e-33); the slow "
+                   "scene (target ranges, track table) is hidden state; docs/engine.md lists "
+                   "the state definitions and epoch lengths tried")
 def test_markov_order_test_does_not_reject_at_one_percent(summary):
     assert summary["markov_test"]["p_value"] > 0.01
 
 
-@pytest.mark.xfail(strict=True, reason="the closed loop under the masked plan (almost always "
-                   "coarse track) keeps a fuller track table than exploration did and visits "
-                   "the higher SINR bins more often than predicted; see docs/engine.md")
+@pytest.mark.xfail(strict=True, reason="closed loop under the masked plan (almost always "
+                   "coarse track): cost 0.00171 vs [0.00205, 0.00354], TV(mu) 0.028 vs "
+                   "[0.034, 0.192], occupation TV 0.23 vs bound 0.14; the hidden scene state of "
+                   "the Markov failure; see docs/engine.md")
 def test_closed_loop_falls_inside_the_predicted_intervals(summary):
     ins = summary["inside_predicted"]
     assert ins["cost"] and ins["occupation_tv"] and ins["adversary_tv_policy"]

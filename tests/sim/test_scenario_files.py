@@ -25,9 +25,10 @@ def test_default_toml_is_the_default_scenario():
     assert load_scenario(None) == Scenario()
 
 
-def test_default_is_an_x_band_airborne_radar():
+def test_default_is_an_s_band_airborne_radar():
+    # the engine's working physics (docs/engine.md): S band, so several SINR bins are reached
     s = Scenario()
-    assert 8e9 <= s.radar.waveform.carrier_hz <= 12e9
+    assert 2e9 <= s.radar.waveform.carrier_hz <= 4e9
     assert 8 <= s.radar.array.n_elements <= 16
     assert all(8 <= m.n_pulses <= 16 for _, m in s.radar.modes.items())
     assert 1e3 <= s.radar.waveform.prf_hz <= 10e3
@@ -80,6 +81,7 @@ def test_overrides_and_seed_apply():
         None,
         overrides=[
             "radar.array.n_elements=16",
+            "radar.modes.fine_scan.n_beams=32",
             "radar.modes.coarse_scan.n_beams=24",
             "targets.1.rcs_class=helicopter",
             "control.masking.budget=0.5",
@@ -123,7 +125,7 @@ def test_later_override_wins_and_seed_is_last():
             "environment.clutter.texture_shape=0.8",
             "environment.clutter.n_ambiguities=2",
             "targets.0.rcs_dbsm=3.5",
-            "radar.array.phase_errors_deg=" + str([0.5 * k for k in range(12)]),
+            "radar.array.phase_errors_deg=" + str([0.5 * k for k in range(8)]),
         ],
         [
             'environment.jammers.0.schedule="intervals"',
@@ -155,12 +157,13 @@ def test_round_trip_of_floats_is_exact():
 
 
 def test_validate_print_round_trips_through_the_cli(tmp_path, capsys):
-    assert main(["validate", "--set", "radar.array.n_elements=10", "--seed", "5", "--print"]) == 0
+    assert main(["validate", "--set", "radar.array.element_gain_db=6.0", "--seed", "5",
+                 "--print"]) == 0
     out = capsys.readouterr().out
     f = tmp_path / "resolved.toml"
     f.write_text(out)
     s = load_scenario(f)
-    assert s == load_scenario(None, overrides=["radar.array.n_elements=10"], seed=5)
+    assert s == load_scenario(None, overrides=["radar.array.element_gain_db=6.0"], seed=5)
     assert main(["validate", str(f)]) == 0
     assert capsys.readouterr().out.startswith(f"ok: {f} (scenario 'default', seed 5)")
 
@@ -186,11 +189,11 @@ def test_scenario_from_args_raises_input_error_with_the_report():
 def test_sections_build_the_physical_layer_configs():
     s = Scenario()
     arr = s.radar.array.to_config()
-    assert isinstance(arr, physical.ArrayConfig) and arr.n_elements == 12
+    assert isinstance(arr, physical.ArrayConfig) and arr.n_elements == 8
     wf = s.radar.waveform.to_config(s.radar.modes.fine_scan)
     assert isinstance(wf, physical.WaveformConfig)
-    assert (wf.n_pulses, wf.peak_power_w, wf.prf_hz) == (16, 10e3, 3000.0)
-    assert wf.wavelength_m == pytest.approx(0.0299792458, rel=1e-12)
+    assert (wf.n_pulses, wf.peak_power_w, wf.prf_hz) == (16, 50e3, 3000.0)
+    assert wf.wavelength_m == pytest.approx(299792458.0 / 3e9, rel=1e-12)
     plat = s.platform.to_config()
     assert isinstance(plat, physical.PlatformConfig) and plat.velocity_mps == 100.0
     clut = s.environment.clutter.to_config(gamma_db=-5.0)
@@ -211,8 +214,8 @@ def test_sections_build_the_physical_layer_configs():
 
 def test_beamwidth_and_region_lookup():
     s = Scenario()
-    # 0.886 / (12 * 0.5) rad
-    assert s.radar.array.beamwidth_deg == pytest.approx(math.degrees(0.886 / 6), rel=1e-12)
+    # 0.886 / (8 * 0.5) rad
+    assert s.radar.array.beamwidth_deg == pytest.approx(math.degrees(0.886 / 4), rel=1e-12)
     env = s.environment
     assert env.gamma_db_at(10e3, 45.0) == -30.0  # sea, any azimuth
     assert env.gamma_db_at(50e3, 0.0) == -5.0  # town

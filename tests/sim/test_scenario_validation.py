@@ -68,14 +68,14 @@ CASES: list[tuple[str, str, str, str]] = [
         "frame-longer-than-revisit",
         "[radar.modes.coarse_scan]\nrevisit_s = 0.01",
         "radar.modes.coarse_scan.revisit_s",
-        "must be >= n_beams * dwell_s = 0.06 s",
+        "must be >= n_beams * dwell_s = 0.03 s",
     ),
-    # 120 deg / 4 beams = 30 deg spacing > 8.46 deg beamwidth -> 15 beams needed.
+    # 120 deg / 4 beams = 30 deg spacing > 12.7 deg beamwidth (N = 8) -> 10 beams needed.
     (
         "beam-gaps",
         "[radar.modes.coarse_scan]\nn_beams = 4",
         "radar.modes.coarse_scan.n_beams",
-        "beam spacing 30 deg exceeds the 3 dB beamwidth 8.46 deg: need >= 15 beams",
+        "beam spacing 30 deg exceeds the 3 dB beamwidth 12.7 deg: need >= 10 beams",
     ),
     (
         "fine-fewer-beams",
@@ -88,13 +88,13 @@ CASES: list[tuple[str, str, str, str]] = [
         "smi-too-few-cells",
         '[radar.processing]\nadaptive = "smi"\ntraining_cells = 100',
         "radar.processing.training_cells",
-        "SMI needs >= N * M = 192 cells for mode fine_scan",
+        "SMI needs >= N * M = 128 cells for mode fine_scan",
     ),
     (
         "range-bins-too-few",
         "[radar.processing]\nn_range_bins = 100",
         "radar.processing.n_range_bins",
-        "must be >= training_cells + 2 guard_cells + 1 = 389",
+        "must be >= training_cells + 2 guard_cells + 1 = 261",
     ),
     (
         "fixed-rank-missing",
@@ -110,9 +110,9 @@ CASES: list[tuple[str, str, str, str]] = [
     ),
     (
         "fixed-rank-too-big",
-        '[radar.processing]\nrank = "fixed"\nfixed_rank = 96',
+        '[radar.processing]\nrank = "fixed"\nfixed_rank = 64',
         "radar.processing.fixed_rank",
-        "must be < N * M = 96 (smallest mode)",
+        "must be < N * M = 64 (smallest mode)",
     ),
     (
         "loading-missing",
@@ -137,7 +137,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "array-errors-length",
         "[radar.array]\nphase_errors_deg = [1.0, 2.0]",
         "radar.array.phase_errors_deg",
-        "must be empty or have n_elements = 12 entries",
+        "must be empty or have n_elements = 8 entries",
     ),
     (
         "regions-overlap",
@@ -323,25 +323,25 @@ CASES: list[tuple[str, str, str, str]] = [
         "run.log_topics[0]",
         "must be a topic such as '/control/epoch'",
     ),
-    # 3 targets x 3 beams x 6 ms / 20 ms = 2.7.
+    # 6 targets x 3 beams x 6 ms / 20 ms = 5.4.
     (
         "track-timeline-overload",
         "[radar.modes.fine_track]\nrevisit_s = 0.02",
         "radar.modes.fine_track.revisit_s",
-        "timeline load 3 targets * n_beams * dwell_s / revisit_s = 2.7 exceeds 1",
+        "timeline load 6 targets * n_beams * dwell_s / revisit_s = 5.4 exceeds 1",
     ),
     (
         "track-revisit-longer-than-epoch",
-        "[radar.modes.coarse_track]\nrevisit_s = 2.0",
+        "[radar.modes.coarse_track]\nrevisit_s = 6.0",
         "radar.modes.coarse_track.revisit_s",
-        "must be <= run.epoch_s = 1 s",
+        "must be <= run.epoch_s = 5 s",
     ),
-    # fine scan frame: 32 beams x 6 ms = 0.192 s.
+    # fine scan frame: 16 beams x 6 ms = 0.096 s.
     (
         "scan-frame-longer-than-epoch",
-        "[run]\nepoch_s = 0.15",
+        "[run]\nepoch_s = 0.08",
         "radar.modes.fine_scan.n_beams",
-        "one frame n_beams * dwell_s = 0.192 s exceeds run.epoch_s = 0.15 s",
+        "one frame n_beams * dwell_s = 0.096 s exceeds run.epoch_s = 0.08 s",
     ),
     ("not-toml", "[radar\nx = 1", "", "not valid TOML"),
 ]
@@ -446,8 +446,8 @@ def test_programmatic_types_are_checked_and_lists_become_tuples():
         RadarSection(array="x")
     with pytest.raises(ValueError, match=r"^n_elements = True: must be int$"):
         ArraySection(n_elements=True)
-    a = ArraySection(gain_errors_db=[0.5] * 12)
-    assert a.gain_errors_db == (0.5,) * 12
+    a = ArraySection(gain_errors_db=[0.5] * 8)
+    assert a.gain_errors_db == (0.5,) * 8
     j = JammerSection("j", [0.0, 2e4, 1.0], 3.0, "intervals", [[0.0, 1.0], [2.0, 3.0]])
     assert j.on_intervals_s == ((0.0, 1.0), (2.0, 3.0)) and hash(j)
 
