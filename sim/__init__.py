@@ -4,7 +4,15 @@
 the layers' frozen dataclasses and translates between them.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+import os
+
+# One BLAS thread unless the caller chose otherwise: the engine's matrices are small
+# (NM <= 128), and on a shared 2-core machine OpenBLAS's spinning worker threads doubled the
+# CPU time of `mfrsim run` (user 35 s vs 17 s; docs/engine.md). Only effective when numpy
+# is imported after sim (as by the mfrsim command).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from importlib.metadata import PackageNotFoundError, version  # noqa: E402
 
 try:
     __version__ = version("mfrsim")

@@ -94,3 +94,20 @@ def test_full_cpi_fidelity_runs_end_to_end(tmp_path):
     s, _ = run_scenario(scn, None, log=False, plots=False, min_pair_visits=2, n_draws=5)
     assert s["fidelity"] == "full"
     assert s["n_epochs"]["exploration"] == 16 and s["n_epochs"]["closed_loop"] == 4
+
+
+@pytest.mark.slow
+def test_run_settings_metadata_and_platform_position_are_logged(two_runs):
+    a, _ = two_runs
+    res = load_run(a)
+    assert res.log.metadata["run_settings"] == {
+        "min_pair_visits": "3", "n_draws": "20", "level": "0.99", "background": "coarse_scan",
+        "fidelity": "fast"}
+    epochs = [m.data for m in res.log.messages if m.topic == "/control/epoch"]
+    pos = np.array([e["platform_position_m"] for e in epochs])
+    t = np.array([e["t_s"] for e in epochs])
+    scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES)
+    # the platform flies along +x at its speed from the origin, at its altitude
+    np.testing.assert_allclose(pos[:, 0], scn.platform.velocity_mps * t, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(pos[:, 1], 0.0, atol=1e-6)
+    np.testing.assert_allclose(pos[:, 2], scn.platform.altitude_m, rtol=1e-12)
