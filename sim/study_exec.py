@@ -277,9 +277,10 @@ def dask_client(address: str, workers: int):
             f"--dask needs the optional 'dask' extra (pip install 'mfrsim[dask]'): {exc}"
         ) from None
     if address == "local":
+        # dashboard_address=":0": any free port (None still binds 8787, and fails if taken)
         with _children_single_blas_thread():  # the worker processes start here
             cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
             )
         return Client(cluster)
     try:
