@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import brentq
 
-from .masking import kkt_residual
+from .masking import KKT_TOL, kkt_residual
 from .masking_ccp import CCPSolver, newton_polish
 from .masking_common import DC, check_pi0, logdet_all_forms, occupation_from_policy, polytope
 from .mdp import MDP
@@ -242,11 +242,16 @@ def mask_costs(
                           term=term)
     literal = eccm_log_cost(pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2,
                             term=lit)
+    residual = max(res_c, float(res_pi))
+    if converged and residual > KKT_TOL:  # a small step is not a stationary point
+        converged = False
+        status = (f"stalled: eps {eps[-1]:.3g} <= tol {tol:g} but stationarity residual "
+                  f"{residual:.3g} > {KKT_TOL:g}")
     cost = float(np.sum(c0 * pi))
     return CostMaskingResult(
         c=c, pi=pi, policy=pi / pi.sum(axis=1, keepdims=True), objective=parts.total,
         parts=parts, literal=literal, history=np.asarray(history), eps=np.asarray(eps),
-        residual_c=res_c, residual_pi=float(res_pi), residual=max(res_c, float(res_pi)),
+        residual_c=res_c, residual_pi=float(res_pi), residual=residual,
         cost=cost, cost_perturbation=(cost - target) / target, perturbed_cost_gap=d,
         cost_change=float(np.sum((c - c0) ** 2)), logdet_forms=logdet_all_forms(pi, mdp.P),
         iterations=len(eps), converged=converged, status=status, term=term.name,

@@ -55,6 +55,10 @@ from .paper_objectives import (
     transition_perturbation,
 )
 
+#: "converged" needs both block residuals below this (the exponential-cone P-step is solved
+#: to about 1e-6 relative accuracy, so the bar is looser than the masking core's KKT_TOL).
+BLOCK_TOL = 1e-4
+
 INITS: tuple[str, ...] = ("uniform", "random")
 #: |P - P0| below which an entry counts as on the l1 kink (subgradient free in [-1, 1]).
 KINK_TOL = 1e-6
@@ -281,6 +285,11 @@ def mask_transitions(
     term: FisherTerm = fisher_term(fisher, "ECCMLogTransition", X, U)
     if term.b > 0 or term.p > 0:
         raise ValueError(f"Fisher term {term.name!r} has b > 0 or p > 0: ill-posed")
+    if term.p == 0:
+        raise ValueError(
+            f"Fisher term {term.name!r} has no log P part (p = 0): the P-step would have "
+            "nothing keeping P > 0; use 'exact', 'paper' or 'literal'"
+        )
     lit = literal_term("ECCMLogTransition", X, U)
     dc = DC(term.a, term.b, 0.0)
     step_P = TransitionStep(P0, -term.p)
@@ -335,6 +344,10 @@ def mask_transitions(
 
     r_pi, r_P, r_joint = block_residuals(pi, P, c0=c0, cost0=cost0, P0=P0, gamma1=gamma1,
                                          gamma2=gamma2, dc=dc, p=term.p)
+    if converged and max(r_pi, r_P) > BLOCK_TOL:  # a small step is not a block fixed point
+        converged = False
+        status = (f"stalled: eps {eps[-1]:.3g} <= tol {tol:g} but block residual "
+                  f"{max(r_pi, r_P):.3g} > {BLOCK_TOL:g}")
     parts = eccm_log_transition(pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1, gamma2=gamma2,
                                 term=term)
     literal = eccm_log_transition(pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1,

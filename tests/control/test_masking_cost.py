@@ -136,3 +136,14 @@ def test_bad_input(paper):
         control.mask_costs(mdp, plan.pi, gamma1=1.0, gamma2=1.0, init="random")
     with pytest.raises(ValueError, match="unknown Fisher form"):
         control.mask_costs(mdp, plan.pi, gamma1=1.0, gamma2=1.0, fisher="structured")
+
+
+def test_converged_means_stationary_not_only_a_small_step():
+    # The paper-literal term at this weight stops on a small step near a face of the
+    # polytope; "converged" is only claimed when the stationarity residual is below KKT_TOL.
+    mdp = control.paper_model()
+    pi0 = control.solve_plan(mdp).pi
+    r = control.mask_costs(mdp, pi0, gamma1=1.0, gamma2=1e-3, fisher="literal")
+    assert r.converged == (r.residual <= control.masking.KKT_TOL), (r.status, r.residual)
+    if not r.converged:
+        assert r.status.startswith(("stalled", "max_iter")), r.status

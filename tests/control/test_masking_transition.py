@@ -133,3 +133,10 @@ def test_joint_residual_detects_that_the_bcd_point_is_not_jointly_stationary():
     drop = J(phi0) - J(phi0 - step * grad)
     # first order: drop ~ step * ||grad||^2; a stationary point would give O(step^2)
     assert drop > 0.5 * step * np.sum(grad**2) > 1e-6
+
+
+def test_a_fisher_term_without_log_p_is_refused():
+    mdp = control.paper_model()
+    pi0 = control.solve_plan(mdp).pi
+    with pytest.raises(ValueError, match="no log P part"):
+        control.mask_transitions(mdp, pi0, gamma1=1.0, gamma2=1e-3, fisher="structured-policy")
