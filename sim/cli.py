@@ -51,14 +51,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_out_dir(out: object) -> None:
+    """Create ``--out DIR`` before any work, so an unwritable place fails at once, not after."""
+    import os
+    from pathlib import Path
+
+    if out is None:
+        return
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(
+            f"--out {out}: cannot create the directory: {exc.strerror or exc}"
+        ) from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise InputError(f"--out {out}: the directory is not writable")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_out_dir(getattr(args, "out", None))
         return int(args._run(args) or 0)
     except InputError as exc:
         print(f"mfrsim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:  # an output that could not be written mid-run: no traceback
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"mfrsim {args.command}: failed:{where}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print(f"mfrsim {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -122,7 +122,7 @@ def recovered_span(log: RunLog) -> Span:
     last: dict[str, float] = {}
     for m in log.messages:
         counts[m.topic] = counts.get(m.topic, 0) + 1
-        last[m.topic] = max(last.get(m.topic, 0.0), m.log_time_ns * 1e-9)
+        last[m.topic] = max(last.get(m.topic, 0.0), m.log_time_ns / 1e9)
     t_last = max(last.values()) if last else None
     complete = rec.complete and rec.status == "complete"
     reason = rec.error
