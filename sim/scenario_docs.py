@@ -53,7 +53,7 @@ are not used; `scenarios/paper.toml` is such a file.
 
 ```
 mfrsim validate scenarios/default.toml
-mfrsim validate scenarios/default.toml --set radar.array.n_elements=16 --seed 3 --print
+mfrsim validate scenarios/default.toml --set radar.waveform.prf_hz=4000 --seed 3 --print
 ```
 
 Every problem is reported at once, one per line, as `SOURCE: KEY.PATH = VALUE: RULE`,

@@ -320,7 +320,7 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, positional: bool 
         default=[],
         metavar="KEY.PATH=VALUE",
         help="override one scenario key (repeatable), e.g. "
-        "--set radar.array.n_elements=16 --set control.model=paper",
+        "--set radar.waveform.prf_hz=4000 --set control.model=paper",
     )
     parser.add_argument("--seed", type=int, default=None, metavar="N", help="override run.seed")
 
