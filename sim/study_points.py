@@ -300,6 +300,15 @@ def analyse_empirical(
 
 
 def _resolve_paper(scenario: dict) -> dict:
+    from .scenario_io import scenario_from_dict
+
+    # Every key is checked, so a typo in a swept or overridden key is an error, not a no-op.
+    scn = scenario_from_dict(scenario, source="study point")
+    if scn.control.model != "paper":
+        raise ValueError(
+            f"control.model = {scn.control.model!r}: the paper-model point needs 'paper' "
+            "(use point = 'engine' for the physics)"
+        )
     scen = copy.deepcopy(scenario)
     table = scen.get("control", {}).get("paper", {})
     if not isinstance(table, dict):

@@ -138,7 +138,11 @@ def test_invalid_swept_value_names_point_and_key(tmp_path):
     with pytest.raises(StudyFileError, match=r"point 2 \(control.paper.chi=-1.0.*chi must be > 0"):
         build_tasks(spec)
     text = GOOD.replace('"control.paper.chi"', '"control.paper.cih"')
-    with pytest.raises(StudyFileError, match="unknown key control.paper.cih"):
+    with pytest.raises(StudyFileError, match=r"control\.paper\.cih = 5\.0: unknown key"):
+        build_tasks(load_study(_write(tmp_path, text)))
+    # a typo outside [control.paper] is no silent no-op either (the whole scenario is checked)
+    text = GOOD.replace('"control.paper.chi"', '"control.chii"')
+    with pytest.raises(StudyFileError, match=r"control\.chii = 5\.0: unknown key"):
         build_tasks(load_study(_write(tmp_path, text)))
 
 
