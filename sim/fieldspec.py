@@ -258,6 +258,15 @@ def build(
         if v is not MISSING:
             kwargs[name] = v
     if len(issues) > n_before:
+        # The table cannot be built, but report the range problems of the keys that did
+        # convert too (all problems at once); only the cross-key rules wait for a fix.
+        for name, v in kwargs.items():
+            fs = fields[name].metadata.get(SPEC_KEY)
+            if fs is not None:
+                issues.extend(
+                    Issue(source, _join(path, i.path), i.value, i.rule)
+                    for i in _check_value(name, _tupleize(v), th[name], fs)
+                )
         if own:
             raise ConfigError(issues)
         return MISSING

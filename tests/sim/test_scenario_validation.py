@@ -503,3 +503,16 @@ def test_a_table_rejected_by_its_layer_is_attributed_to_file_and_override():
         issue.source == "--set" and issue.path == "control.paper.K_i"
     )
     assert issue.rule == "PaperModelConfig: K_i must be a list, got 3"
+
+
+def test_a_type_error_does_not_hide_the_range_errors_of_other_keys(tmp_path):
+    path = tmp_path / "two.toml"
+    path.write_text(
+        '[run]\nseed = -1\nepoch_s = "x"\n'
+        '[radar]\nscan_sector_deg = [-100.0, 60.0]\n[radar.array]\nn_elements = "x"\n'
+    )
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    paths = {i.path for i in info.value.issues}
+    assert {"run.epoch_s", "run.seed", "radar.array.n_elements"} <= paths
+    assert any(p.startswith("radar.scan_sector_deg") for p in paths), paths
