@@ -34,10 +34,16 @@ def test_mask_prints_plan_and_writes_summary_plan_and_front(capsys, tmp_path):
     assert len(rows) == 11 and rows[0].startswith("state,")
 
 
-def test_mask_paper_form_randomises_one_state(capsys):
-    assert main(["mask", PAPER, "--form", "paper", "--front-points", "0"]) == 0
+def test_mask_paper_form_randomises_one_state(capsys, tmp_path):
+    assert main(["mask", PAPER, "--form", "paper", "--front-points", "0",
+                 "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "log det F          exact +inf, paper +" in out
+    # the paper's form is concave on the cost slice: its minimiser lies on an edge of the
+    # occupation polytope, i.e. at most one state is randomised (docs/masking.md)
+    policy = np.array(json.loads((tmp_path / "summary.json").read_text())["masked"]["policy"])
+    randomised = np.sum(np.max(policy, axis=1) < 1 - 1e-6)
+    assert randomised == 1
 
 
 @pytest.mark.parametrize(
