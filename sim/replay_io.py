@@ -100,12 +100,22 @@ def open_run_log(path: str | os.PathLike[str]) -> RunLog:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"replay: {p} does not exist or is not a file")
+    if p.stat().st_size < 16:  # magic (8 bytes) + the first record's opcode and length
+        raise ReplayError(
+            f"replay: {p.name} has {p.stat().st_size} bytes: empty or cut before its first "
+            "record, so nothing can be recovered"
+        )
     try:
         log = load_log(p)
     except ValueError as exc:
         raise ReplayError(f"replay: {p.name} is not an MCAP file ({exc})") from None
     ours = [t for t in PROJECT_TOPICS if t in log.topics]
     meta = log.metadata.get(META_RUN, {}).get("package") == "mfrsim"
+    if not ours and not meta and not log.recovery.complete and not log.topics:
+        raise ReplayError(
+            f"replay: {p.name} was cut before any of its records could be recovered "
+            f"({log.recovery.summary()})"
+        )
     if not ours and not meta:
         found = sorted(log.topics) or "none"
         raise ReplayError(

@@ -381,3 +381,11 @@ def test_a_run_closed_as_interrupted_is_whole_but_incomplete(tmp_path):
     assert sp["description"].startswith("INCOMPLETE run") and sp["holds_up_to_s"] == 0.0
     assert any("scenario metadata" in m for m in res.summary["missing"])
     assert res.summary["epochs"]["warmup"]["n"] == 1
+
+
+@pytest.mark.parametrize("n_bytes", [0, 10])
+def test_an_empty_or_early_cut_file_says_so(tmp_path, n_bytes):
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(b"\x89MCAP0\r\n\x01\x00"[:n_bytes])
+    with pytest.raises(ReplayError, match=f"has {n_bytes} bytes: empty or cut"):
+        replay_file(path)
