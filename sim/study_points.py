@@ -168,21 +168,23 @@ def masked_plan(mdp: control.MDP, pi0: np.ndarray, *, budget: float, form: str) 
     """The masked plan: min log det F(form) s.t. c . pi <= (1 + budget) c . pi0 (DESIGN §5),
     by the control layer's budget-masking solver (control.mask_budget).
 
-    Returns {"pi": (X, U), "status", "converged", "kkt_residual", "budget_active"}.
+    Returns {"pi": (X, U), "status", "converged", "kkt_residual", "budget_active", "b_max",
+    "budget_clipped_to_b_max"}.
     """
-    solver = getattr(control, "mask_budget", None)
-    if solver is None:
-        raise RuntimeError(
-            "the control layer's budget-masking solver (control.mask_budget) is not available"
-        )
     fisher_form, block = LOGDET_FORMS[form]
-    res = solver(mdp, pi0, budget, form=fisher_form, block=block)
+    prob = control.MaskingProblem(mdp, pi0, form=fisher_form, block=block)
+    # A budget beyond b_max cannot lower log det F further (as in `mfrsim run`): a sweep
+    # point whose b_max is smaller gets the unconstrained minimiser, flagged as clipped.
+    clipped = budget > prob.b_max
+    res = prob.unconstrained if clipped else prob.solve_budget(budget)
     return {
         "pi": np.asarray(res.pi, dtype=float),
         "status": str(res.status),
         "converged": bool(res.converged),
         "kkt_residual": float(res.kkt_residual),
         "budget_active": bool(res.budget_active),
+        "b_max": float(prob.b_max),
+        "budget_clipped_to_b_max": bool(clipped),
     }
 
 

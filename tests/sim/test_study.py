@@ -281,3 +281,15 @@ def test_shipped_paper_study_quick_variant_runs(tmp_path):
         # the bias that docs/studies.md reads: log det on P_hat below its value on the truth
         assert q["logdet_bias"]["mean"] < 0
         assert q["true_logdet"]["mean"] > q["logdet_exact"]["mean"]
+
+
+def test_a_budget_beyond_b_max_gets_the_unconstrained_minimiser():
+    import control
+    from sim.study_points import masked_plan
+
+    mdp = control.paper_model()
+    pi0 = control.solve_plan(mdp).pi
+    out = masked_plan(mdp, pi0, budget=5.0, form="exact")  # b_max is about 1.05 here
+    assert out["budget_clipped_to_b_max"] and out["b_max"] < 5.0 and out["converged"]
+    prob = control.MaskingProblem(mdp, pi0)
+    np.testing.assert_allclose(out["pi"], prob.unconstrained.pi, atol=1e-12)
