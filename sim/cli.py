@@ -59,6 +59,8 @@ def _check_out_dir(out: object) -> None:
     if out is None:
         return
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
