@@ -322,7 +322,10 @@ def error_curve(
         against the same first-order prediction). Plans with zeros (masked or
         deterministic) are allowed: the Monte Carlo runs, the CRB prediction is NaN.
     """
-    ns = np.asarray(n_steps, dtype=int)
+    raw = np.asarray(n_steps)
+    if raw.ndim == 1 and raw.size and np.any(raw.astype(int) != raw):  # 1.5 is no N
+        raise ValueError(f"n_steps must be a 1-D sequence of integers >= 1, got {n_steps!r}")
+    ns = raw.astype(int)
     if ns.ndim != 1 or ns.size < 1 or np.any(ns < 1):
         raise ValueError(f"n_steps must be a 1-D sequence of integers >= 1, got {n_steps!r}")
     _check_run_args(int(ns[0]), n_runs, 0.5)

@@ -60,7 +60,9 @@ class PaperModelConfig:
                 raise ValueError(f"PaperModelConfig: {name} must be a list, got {value!r}")
             conv = str if name == "action_labels" else float
             object.__setattr__(self, name, tuple(conv(v) for v in value))
-        if isinstance(self.n_states, bool) or int(self.n_states) != self.n_states:
+        n = self.n_states
+        if isinstance(n, bool) or not isinstance(n, int | float) or not np.isfinite(n) \
+                or int(n) != n:
             raise ValueError(
                 f"PaperModelConfig: n_states must be an integer, got {self.n_states!r}"
             )

@@ -152,3 +152,12 @@ def test_error_curve_for_a_plan_with_zeros_reports_no_crb(small_mdp):
         small_mdp, mu, [100], n_runs=3, rng=np.random.default_rng(1), component="policy"
     )
     assert cp.tv_sum_mean[0] == 0.0
+
+
+def test_error_curve_refuses_a_non_integer_sample_size():
+    from control import random_mdp
+
+    mdp = random_mdp(2, 2, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="n_steps must be a 1-D sequence of integers"):
+        adv.error_curve(mdp, np.full((2, 2), 0.5), [100, 150.5], n_runs=2,
+                              rng=np.random.default_rng(1))

@@ -117,3 +117,9 @@ def test_overrides_and_config_argument():
 def test_bad_config_values_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PaperModelConfig(**kwargs)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 2.5, "3"])
+def test_a_non_integer_state_count_gets_the_named_error(bad):
+    with pytest.raises(ValueError, match="PaperModelConfig: n_states must be an integer"):
+        PaperModelConfig(n_states=bad)
