@@ -38,7 +38,7 @@ import numpy as np
 
 import adversary
 import control
-from control.masking import MaskingProblem  # not yet re-exported by control/__init__.py
+from control import MaskingProblem
 
 from .empirical import EmpiricalMDP, estimate_empirical_mdp, markov_order_test
 from .engine import Engine, EpochRecord
@@ -189,18 +189,8 @@ def solve_plans(emp: EmpiricalMDP, masking) -> dict[str, Any]:
     prob = MaskingProblem(mdp, p0.pi, pi_min=masking.pi_min)
     b_max = prob.b_max
     clipped = masking.budget > b_max
-    workaround = None
     # a budget beyond b_max cannot lower log det F further: the unconstrained minimiser
-    try:
-        m = prob.unconstrained if clipped else prob.solve_budget(masking.budget)
-    except ValueError as exc:
-        if "must be > 0" not in str(exc) or masking.pi_min > 0:
-            raise
-        # control.masking's "paper" start asks for a zero budget when the paper form's own
-        # b_max is 0; a non-binding floor pi_min = 1e-12 skips that start
-        workaround = f"paper start skipped ({exc}); pi_min = 1e-12"
-        prob = MaskingProblem(mdp, p0.pi, pi_min=1e-12)
-        m = prob.unconstrained if clipped else prob.solve_budget(masking.budget)
+    m = prob.unconstrained if clipped else prob.solve_budget(masking.budget)
     if not m.converged:
         raise RuntimeError(f"masking did not converge (status {m.status!r}, KKT residual "
                            f"{m.kkt_residual:.3g})")
@@ -211,7 +201,7 @@ def solve_plans(emp: EmpiricalMDP, masking) -> dict[str, Any]:
                               "multiplier": _finite_or_str(m.multiplier),
                               "kkt_residual": float(m.kkt_residual), "form": m.form,
                               "cost_perturbation": float(m.cost_perturbation),
-                              "floor_binds": bool(m.floor_binds), "workaround": workaround}}
+                              "floor_binds": bool(m.floor_binds)}}
     return out
 
 
