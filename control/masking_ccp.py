@@ -257,3 +257,17 @@ def newton_polish(
     if Z.shape[1] and np.linalg.eigvalsh(Z.T @ H @ Z)[0] <= 0:
         return None
     return x
+
+
+def gamma_step(poly, dc, x0: np.ndarray, gamma: float, cost0: float):
+    """The pi-step of the block coordinate descents (Algorithms 1 and 2): the CCP at fixed
+    gamma from ``x0``, then the Newton polish where it lowers the objective (DC forms with a
+    convex -log pi part only). Returns ``(x, run)``; check ``run`` for a failed subproblem."""
+    solver = CCPSolver(poly, dc, cost0=cost0, mode="gamma")
+    run = solver.run(x0, gamma=gamma)
+    x = run.x
+    if dc.b < 0:
+        xp = newton_polish(poly, dc, x, budget_cost=None, gamma=gamma, cost0=cost0)
+        if xp is not None and solver.objective(xp, gamma) <= run.objective:
+            x = xp
+    return x, run

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .masking import KKT_TOL, kkt_residual
-from .masking_ccp import CCPSolver, newton_polish
+from .masking_ccp import gamma_step
 from .masking_common import DC, check_pi0, logdet_all_forms, occupation_from_policy, polytope
 from .mdp import MDP
 from .paper_objectives import FisherTerm, eccm_log_cost, fisher_term, literal_term
@@ -206,16 +206,10 @@ def mask_costs(
         history.append(J(c_new, pi))
         its.append((c_new, pi))
         poly = replace(base, c=c_new.ravel())
-        solver = CCPSolver(poly, dc, cost0=target, mode="gamma")        # line 8
-        run = solver.run(pi.ravel(), gamma=gamma2)
+        x, run = gamma_step(poly, dc, pi.ravel(), gamma2, target)         # line 8
         if not run.converged and run.status.startswith("subproblem"):
             status = f"pi-step failed: {run.status}"
             break
-        x = run.x
-        if dc.b < 0:
-            xp = newton_polish(poly, dc, x, budget_cost=None, gamma=gamma2, cost0=target)
-            if xp is not None and solver.objective(xp, gamma2) <= run.objective:
-                x = xp
         pi_new = x.reshape(X, U)
         if J(c_new, pi_new) > J(c_new, pi):  # never accept an ascent (solver noise)
             pi_new = pi

@@ -44,7 +44,7 @@ import numpy as np
 from scipy import sparse
 
 from .masking import kkt_residual
-from .masking_ccp import CLARABEL_SETTINGS, CCPSolver, newton_polish
+from .masking_ccp import CLARABEL_SETTINGS, gamma_step
 from .masking_common import DC, check_pi0, logdet_all_forms, occupation_from_policy, polytope
 from .mdp import MDP
 from .paper_objectives import (
@@ -320,16 +320,10 @@ def mask_transitions(
         history.append(J(pi, P_new))
         its.append((pi, P_new))
         poly = polytope(MDP(P_new, c0))                                   # line 9
-        solver = CCPSolver(poly, dc, cost0=cost0, mode="gamma")
-        run = solver.run(pi.ravel(), gamma=gamma2)
+        x, run = gamma_step(poly, dc, pi.ravel(), gamma2, cost0)
         if not run.converged and run.status.startswith("subproblem"):
             status = f"pi-step failed: {run.status}"
             break
-        x = run.x
-        if dc.b < 0:
-            xp = newton_polish(poly, dc, x, budget_cost=None, gamma=gamma2, cost0=cost0)
-            if xp is not None and solver.objective(xp, gamma2) <= run.objective:
-                x = xp
         pi_new = x.reshape(X, U)
         if J(pi_new, P_new) > J(pi, P_new):
             pi_new = pi
