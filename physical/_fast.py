@@ -37,7 +37,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import solve_triangular
-from scipy.linalg.lapack import zgeqrf, zheevd, zungqr
+from scipy.linalg.blas import ztrsm
+from scipy.linalg.lapack import zgeqrf, zheevd, zpotrf, zungqr
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
 
@@ -99,13 +100,40 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     return K * qxx, K * qvx, K * qvv, 1, (Sc, common)
 
 
-def krylov_rayleigh_ritz(S, U, theta, A, c, *, blocks, n_keep):
-    """One tracking step (module doc): U (n, r) invariant for S - A diag(c) A^H with Ritz
-    values theta (r,); S the updated matrix. Block Lanczos in the complement of U with full
-    reorthogonalisation (each new block projected off [U, K_0..K_j] twice, then QR), S K_j
-    kept from the recurrence, so that Rayleigh-Ritz needs no further product with S.
-    Returns (Ritz values (m,) descending, Ritz vectors (n, n_keep)) of S on span{U, K},
-    m = r + a * blocks, or None when there is no room for the Krylov blocks."""
+def track_subspace(S, U, theta, A, c, *, blocks, rank, K):
+    """One tracking step (module doc). U (n, r) orthonormal Ritz vectors with Ritz values
+    theta (r,), invariant for S - A diag(c) A^H; S the updated matrix. Block Lanczos
+    (:func:`_lanczos`) builds Q = [U, K] and H = Q^H S Q, whose eigh (zheevd) gives the
+    Ritz pairs; the rank (fixed, or "auto" by :func:`lr_rank` on the Ritz values) may grow
+    by at most a. Returns (U' (n, r'), theta' (r',) descending, the (r'+1)-th Ritz value);
+    (None, None, None) when the rank leaves the tracked range; None when there is no room
+    for the Krylov blocks."""
+    n, r = U.shape
+    a = A.shape[1]
+    lz = _lanczos(S, U, theta, A, c, blocks=blocks)
+    if lz is None:
+        return None
+    Q, H = lz
+    ev, Y, info = zheevd(H, compute_v=1, lower=0, overwrite_a=1)
+    if info != 0:
+        return None, None, None
+    ev = ev[::-1]
+    rr = lr_rank(ev / K, rank=rank, K=K, n=n)
+    if rr > min(r + a, n - 2) or rr >= ev.size:
+        return None, None, None
+    return Q @ Y[:, ::-1][:, :rr], ev[:rr], ev[rr]
+
+
+def _lanczos(S, U, theta, A, c, *, blocks):
+    """Block Lanczos in the complement of U with full reorthogonalisation: the projection
+    coefficients C_j = Q^H (S K_j) of each new block against [U, K_0..K_j] are the column
+    block j of H = Q^H S Q above the diagonal, so H needs no further product with S; one
+    projection pass, a second only for columns that lost more than 90 % of their norm in it
+    (CGS with the 'twice is enough' test), then Cholesky QR (:func:`_cholqr`). The first
+    block P A (A has large components in U) by CGS2 and Householder QR.
+    ``U^H S U = diag(theta) + (U^H A) c (U^H A)^H`` by invariance (no product with the r
+    columns). Returns (Q (n, m) F-ordered, H (m, m) with the upper triangle and the leading
+    r x r block set), m = r + a * blocks, or None when there is no room for the blocks."""
     n, r = U.shape
     a = A.shape[1]
     blocks = min(blocks, (n - r) // a - 1)  # leave room: K must not exhaust the complement
@@ -116,31 +144,42 @@ def krylov_rayleigh_ritz(S, U, theta, A, c, *, blocks, n_keep):
     Qh = np.empty((m, n), dtype=complex)  # Q^H, kept alongside (no conjugate copies)
     Q[:, :r] = U
     Qh[:r] = U.conj().T
-    SK = np.empty((n, a * blocks), dtype=complex, order="F")
-
-    def put(lo, Kb):
-        Q[:, lo : lo + a] = Kb
-        Qh[lo : lo + a] = Kb.conj().T
-
-    put(r, _orth_block(A, Q[:, :r], Qh[:r]))
-    for j in range(blocks):
-        lo = r + a * j
-        W = S @ Q[:, lo : lo + a]
-        SK[:, a * j : a * j + a] = W
-        if j + 1 < blocks:
-            put(lo + a, _orth_block(W, Q[:, : lo + a], Qh[: lo + a]))
-    Hc = Qh @ SK  # (m, a k): U^H S K above K^H S K
-    H = np.empty((m, m), dtype=complex)
+    H = np.zeros((m, m), dtype=complex, order="F")
     UA = Qh[:r] @ A
     H[:r, :r] = (UA * c) @ UA.conj().T
     H[np.arange(r), np.arange(r)] += theta
-    H[:, r:] = Hc
-    H[r:, :r] = Hc[:r].conj().T
-    H[r:, r:] = 0.5 * (Hc[r:] + Hc[r:].conj().T)
-    ev, Y, info = zheevd(H, compute_v=1, lower=1, overwrite_a=1)
-    if info != 0:
-        return None
-    return ev[::-1], Q @ Y[:, ::-1][:, :n_keep]
+    Kb = _orth_block(A, Q[:, :r], Qh[:r])
+    Q[:, r : r + a] = Kb
+    Qh[r : r + a] = Kb.conj().T
+    for j in range(blocks):
+        lo, hi = r + a * j, r + a * (j + 1)
+        W = S @ Q[:, lo:hi]
+        C = Qh[:hi] @ W  # (hi, a): [U, K_0..K_j]^H S K_j
+        H[:hi, lo:hi] = C
+        if j + 1 < blocks:
+            W -= Q[:, :hi] @ C
+            Kb = _cholqr(W, C, Q[:, :hi], Qh[:hi])
+            Q[:, hi : hi + a] = Kb
+            Qh[hi : hi + a] = Kb.conj().T
+    return Q, H
+
+
+def _cholqr(W, C, Q, Qh):
+    """Orthonormal basis of W = W0 - Q C (W0 projected once off the orthonormal columns of
+    Q, C = Qh W0). A second projection when a column kept less than 10 % of its norm
+    (|w0|^2 = |w|^2 + |c|^2), then Cholesky QR W = K R; Householder QR with another pass
+    when R is ill-conditioned (the loss of orthogonality of Cholesky QR grows as cond^2)."""
+    G = W.conj().T @ W
+    g = np.real(G.diagonal())
+    if np.any(g < 0.01 * (g + np.sum(np.abs(C) ** 2, axis=0))):
+        W -= Q @ (Qh @ W)
+        G = W.conj().T @ W
+    R, info = zpotrf(G, lower=0, clean=1, overwrite_a=1)
+    d = np.abs(R.diagonal())
+    if info != 0 or d.min() < 0.05 * d.max():
+        Kb, d = _qr(W - Q @ (Qh @ W))
+        return Kb
+    return ztrsm(1.0, R, W, side=1, lower=0, overwrite_b=1)
 
 
 def _orth_block(W, Q, Qh):

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.linalg.blas import zgemm
 
-from ._fast import krylov_rayleigh_ritz, lr_rank, noise_edge, smi_chunk, subspace_residual
+from ._fast import lr_rank, noise_edge, smi_chunk, subspace_residual, track_subspace
 from .adaptive import estimate_rank
 from .steering import steering_vector
 from .threshold import detection_threshold
@@ -322,14 +322,12 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
             ok = False
             if change is not None and since < refresh and U is not None:
                 A, c = change
-                keep = min(U.shape[1] + A.shape[1], n - 2)
-                out = krylov_rayleigh_ritz(S, U, theta, A, c, blocks=nblk, n_keep=keep)
+                out = track_subspace(S, U, theta, A, c, blocks=nblk, rank=rank, K=K)
                 if out is not None:  # None: no room for a Krylov block (a full eigh is cheap)
-                    ev, Uk = out
-                    r = lr_rank(ev / K, rank=rank, K=K, n=n)
-                    if r <= keep and r < ev.size:
-                        lam_next = max(ev[r], edge)
-                        res = subspace_residual(S, Uk[:, :r], ev[:r], lam_next)
+                    Uk, Th, lam1 = out
+                    if Uk is not None:  # None: the rank left the tracked range
+                        lam_next = max(lam1, edge)
+                        res = subspace_residual(S, Uk, Th, lam_next)
                         ok = res < subspace_tol
                         # adapt the depth to the gap: one block ~ a decade at
                         # theta_r / lambda_{r+1} ~ 3, fewer decades as the gap closes
@@ -338,7 +336,7 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                         elif res < 0.01 * subspace_tol:
                             nblk = max(nblk - 1, krylov_blocks)
                     if ok:
-                        U, theta = Uk[:, :r], ev[:r]
+                        U, theta = Uk, Th
                     else:
                         counts["fallbacks"] += 1
             if ok:
@@ -359,8 +357,8 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
             vv = np.sum(np.abs(V) ** 2, axis=1) - np.sum(np.abs(uv) ** 2, axis=0)
             xx = np.real(np.vdot(x, x)) - np.sum(np.abs(ux) ** 2)
             stats["lr-anmf"][i] = np.abs(vx) ** 2 / (vv * xx)  # as _lr_stats
-            # w = P v: w^H S w = v^H S v - 2 Re(uv^H U^H S v) + uv^H Theta uv, uv = U^H v
-            # (U^H S U = Theta for Ritz vectors); S v is kept up to date with S. Where that
+            # w = P v: w^H S w = v^H S v - 2 Re(uv^H U^H S v) + uv^H theta uv, uv = U^H v
+            # (U^H S U = theta for Ritz vectors); S v is kept up to date with S. Where that
             # cancels by more than 1e4 (v near the clutter ridge) w^H S w is formed directly.
             vSv = np.real(np.sum(V.conj() * SV.T, axis=1))
             wSw = (vSv - 2.0 * np.real(np.sum(uv.conj() * (U.T.conj() @ SV), axis=0))
