@@ -209,22 +209,26 @@ def _qr(W):
 _PROBES = np.exp(2j * np.pi * 0.6180339887 * np.outer(np.arange(512), np.arange(1, 5)) ** 1.5)
 
 
-def subspace_residual(S, U, theta, lam_next):
+def subspace_residual(S, U, theta, lam_next, *, extra=None):
     """Estimated Frobenius norm of the Davis-Kahan angle bounds ||S u_i - theta_i u_i|| /
     (theta_i - lam_next) from 4 probes (E|g_i|^2 = 1), less the rounding floor
     eps theta_1 sqrt(sum_i gap_i^-2) of the residual computed in floating point (measured:
-    the exact eigh of the benchmark's R_hat gives 1.3e-11 against a floor of 3e-11)."""
+    the exact eigh of the benchmark's R_hat gives 1.3e-11 against a floor of 3e-11).
+    ``extra`` (n, e) columns ride along in the same product with S: returns (estimate,
+    S @ extra or None)."""
     n, r = U.shape
-    if r == 0:
-        return 0.0
+    g = _PROBES[:r] if r <= _PROBES.shape[0] else np.ones((r, 1))
     gap = theta - lam_next
-    if gap[-1] <= 0:
-        return np.inf
-    g = _PROBES[:r] / gap[:, None] if r <= _PROBES.shape[0] else np.ones((r, 1)) / gap[:, None]
-    Rg = S @ (U @ g) - U @ (theta[:, None] * g)
+    if r == 0 or gap[-1] <= 0:
+        return (0.0 if r == 0 else np.inf), (None if extra is None else S @ extra)
+    g = g / gap[:, None]
+    Ug = U @ g
+    k = g.shape[1]
+    SX = S @ (Ug if extra is None else np.concatenate([Ug, extra], axis=1))
+    Rg = SX[:, :k] - U @ (theta[:, None] * g)
     est = np.sqrt(np.mean(np.sum(np.abs(Rg) ** 2, axis=0)))
     floor = _EPS * theta[0] * np.sqrt(np.sum(1.0 / gap**2))
-    return max(est - floor, 0.0)
+    return max(est - floor, 0.0), (None if extra is None else SX[:, k:])
 
 
 def lr_rank(theta_R, *, rank, K, n):

@@ -319,6 +319,8 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                 zgemm(1.0, Ac * c, Ac, beta=1.0, c=S.T, trans_b=2, overwrite_c=1)
                 if SV is not None:
                     SV += (A * c) @ (Ac.T @ V.T)
+            if SV is None or sv_th != th[bins[i]]:
+                SV, sv_th = S @ V.T, th[bins[i]]
             ok = False
             if change is not None and since < refresh and U is not None:
                 A, c = change
@@ -327,7 +329,10 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                     Uk, Th, lam1 = out
                     if Uk is not None:  # None: the rank left the tracked range
                         lam_next = max(lam1, edge)
-                        res = subspace_residual(S, Uk, Th, lam_next)
+                        lq = _lr_quantities(Uk, Th, V, x, SV)
+                        # one product with S for the residual probes and the columns P v
+                        # whose w^H S w is formed directly
+                        res, SWb = subspace_residual(S, Uk, Th, lam_next, extra=lq[-1])
                         ok = res < subspace_tol
                         # adapt the depth to the gap: one block ~ a decade at
                         # theta_r / lambda_{r+1} ~ 3, fewer decades as the gap closes
@@ -348,27 +353,36 @@ def _fast_loop(data, bins, windows, th, dop, N, M, K, loading, dets, rank, stats
                 U, theta = E[:, n - r :][:, ::-1], K * lam[n - r :][::-1]
                 lam_next = max(K * lam[n - r - 1], edge)
                 since = 0
+                lq = _lr_quantities(U, theta, V, x, SV)
+                SWb = S @ lq[-1] if lq[-1] is not None else None
             ranks[i] = U.shape[1]
-            if SV is None or sv_th != th[bins[i]]:
-                SV, sv_th = S @ V.T, th[bins[i]]
-            uv = U.T.conj() @ V.T  # (r, D)
-            ux = U.T.conj() @ x
-            vx = V.conj() @ x - uv.T.conj() @ ux
-            vv = np.sum(np.abs(V) ** 2, axis=1) - np.sum(np.abs(uv) ** 2, axis=0)
-            xx = np.real(np.vdot(x, x)) - np.sum(np.abs(ux) ** 2)
-            stats["lr-anmf"][i] = np.abs(vx) ** 2 / (vv * xx)  # as _lr_stats
-            # w = P v: w^H S w = v^H S v - 2 Re(uv^H U^H S v) + uv^H theta uv, uv = U^H v
-            # (U^H S U = theta for Ritz vectors); S v is kept up to date with S. Where that
-            # cancels by more than 1e4 (v near the clutter ridge) w^H S w is formed directly.
-            vSv = np.real(np.sum(V.conj() * SV.T, axis=1))
-            wSw = (vSv - 2.0 * np.real(np.sum(uv.conj() * (U.T.conj() @ SV), axis=0))
-                   + np.sum(theta[:, None] * np.abs(uv) ** 2, axis=0))  # fmt: skip
-            bad = np.nonzero(vSv > 1e4 * np.abs(wSw))[0]
+            lr, vx, wSw, bad, Wb = lq
+            stats["lr-anmf"][i] = lr
             if bad.size:
-                Wb = V[bad].T - U @ uv[:, bad]  # (n, nb) columns P v
-                wSw[bad] = np.real(np.sum(Wb.conj() * (S @ Wb), axis=0))
+                wSw[bad] = np.real(np.sum(Wb.conj() * SWb, axis=0))
             wRw = wSw / K
             sinr["lr-anmf"][i] = np.maximum(np.abs(vx) ** 2 / wRw - 1.0, 0.0)
+
+
+def _lr_quantities(U, theta, V, x, SV):
+    """LR-ANMF statistics (D,) as :func:`_lr_stats`, v^H P x (D,), w^H S w (D,) for w = P v
+    by w^H S w = v^H S v - 2 Re(uv^H U^H S v) + uv^H theta uv (uv = U^H v; U^H S U = theta
+    for Ritz vectors; SV = S V^T kept up to date with S), and the Dopplers ``bad`` (with
+    their columns P v, (n, nb), else None) where that cancels by more than 1e4 (v near
+    the clutter ridge): their w^H S w is to be formed directly."""
+    D = V.shape[0]
+    P = U.conj().T @ np.concatenate([V.T, x[:, None], SV], axis=1)  # (r, 2D + 1)
+    uv, ux, uSv = P[:, :D], P[:, D], P[:, D + 1 :]
+    vx = V.conj() @ x - uv.T.conj() @ ux
+    vv = np.sum(np.abs(V) ** 2, axis=1) - np.sum(np.abs(uv) ** 2, axis=0)
+    xx = np.real(np.vdot(x, x)) - np.sum(np.abs(ux) ** 2)
+    lr = np.abs(vx) ** 2 / (vv * xx)
+    vSv = np.real(np.sum(V.conj() * SV.T, axis=1))
+    wSw = (vSv - 2.0 * np.real(np.sum(uv.conj() * uSv, axis=0))
+           + np.sum(theta[:, None] * np.abs(uv) ** 2, axis=0))  # fmt: skip
+    bad = np.nonzero(vSv > 1e4 * np.abs(wSw))[0]
+    Wb = V[bad].T - U @ uv[:, bad] if bad.size else None
+    return lr, vx, wSw, bad, Wb
 
 
 def _smi_chunked(data, bins, windows, pos, Vs, v_index, K, loading, dets, stats, sinr, counts,
