@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.linalg.blas import ztrsm
-from scipy.linalg.lapack import zgeqrf, zheevd, zpotrf, zungqr
+from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
 
@@ -103,8 +103,8 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
 def track_subspace(S, U, theta, A, c, *, blocks, rank, K):
     """One tracking step (module doc). U (n, r) orthonormal Ritz vectors with Ritz values
     theta (r,), invariant for S - A diag(c) A^H; S the updated matrix. Block Lanczos
-    (:func:`_lanczos`) builds Q = [U, K] and H = Q^H S Q, whose eigh (zheevd) gives the
-    Ritz pairs; the rank (fixed, or "auto" by :func:`lr_rank` on the Ritz values) may grow
+    (:func:`_lanczos`) builds Q = [U, K] and H = Q^H S Q, whose eigh (:func:`_eigh_top`)
+    gives the Ritz pairs; the rank (fixed, or "auto" by :func:`lr_rank` on the Ritz values) may grow
     by at most a. Returns (U' (n, r'), theta' (r',) descending, the (r'+1)-th Ritz value);
     (None, None, None) when the rank leaves the tracked range; None when there is no room
     for the Krylov blocks."""
@@ -114,25 +114,51 @@ def track_subspace(S, U, theta, A, c, *, blocks, rank, K):
     if lz is None:
         return None
     Q, H = lz
-    ev, Y, info = zheevd(H, compute_v=1, lower=0, overwrite_a=1)
+    ev, Y = _eigh_top(H, rank=rank, K=K, n=n, keep=min(r + a, n - 2))
+    if Y is None:
+        return None, None, None
+    rr = Y.shape[1]
+    return Q @ Y, ev[:rr], ev[rr]
+
+
+def _eigh_top(H, *, rank, K, n, keep):
+    """Eigenvalues (m,) descending and the eigenvectors (m, r') of the r' leading ones of
+    the Hermitian H (lower triangle), r' = :func:`lr_rank` of the eigenvalues (None when
+    r' > keep or r' = m). Same algebra as zheevd, less work: the tridiagonal reduction
+    (zhetrd), the real tridiagonal eigendecomposition by divide and conquer (dstevd), and
+    the back-transformation of only the r' vectors needed (zheevd's complex zstedc and
+    back-transformation of all m vectors cost twice as much at m ~ 80)."""
+    m = H.shape[0]
+    qr, d, e, tau, info = zhetrd(H, lower=1, lwork=32 * m, overwrite_a=1)
     if info != 0:
-        return None, None, None
-    ev = ev[::-1]
+        raise np.linalg.LinAlgError(f"zhetrd failed with info = {info}")
+    w, z, info = dstevd(d, e, compute_v=1, overwrite_d=1, overwrite_e=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dstevd failed with info = {info}")
+    ev = w[::-1]
     rr = lr_rank(ev / K, rank=rank, K=K, n=n)
-    if rr > min(r + a, n - 2) or rr >= ev.size:
-        return None, None, None
-    return Q @ Y[:, ::-1][:, :rr], ev[:rr], ev[rr]
+    if rr > keep or rr >= m:
+        return ev, None
+    zt = z[:, m - rr :][:, ::-1]  # (m, rr) real, descending
+    # H = Qt T Qt^H, Qt = diag(1, Qs) with Qs the reflectors of zhetrd(lower) below row 0
+    Qs, _, info = zungqr(qr[1:, :-1], tau, lwork=32 * m, overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"zungqr failed with info = {info}")
+    Y = np.empty((m, rr), dtype=complex)
+    Y[0] = zt[0]
+    Y[1:] = Qs @ zt[1:]
+    return ev, Y
 
 
 def _lanczos(S, U, theta, A, c, *, blocks):
     """Block Lanczos in the complement of U with full reorthogonalisation: the projection
-    coefficients C_j = Q^H (S K_j) of each new block against [U, K_0..K_j] are the column
-    block j of H = Q^H S Q above the diagonal, so H needs no further product with S; one
+    coefficients C_j = Q^H (S K_j) of each new block against [U, K_0..K_j] give the row
+    block j of H = Q^H S Q left of the diagonal, so H needs no further product with S; one
     projection pass, a second only for columns that lost more than 90 % of their norm in it
     (CGS with the 'twice is enough' test), then Cholesky QR (:func:`_cholqr`). The first
     block P A (A has large components in U) by CGS2 and Householder QR.
     ``U^H S U = diag(theta) + (U^H A) c (U^H A)^H`` by invariance (no product with the r
-    columns). Returns (Q (n, m) F-ordered, H (m, m) with the upper triangle and the leading
+    columns). Returns (Q (n, m) F-ordered, H (m, m) with the lower triangle and the leading
     r x r block set), m = r + a * blocks, or None when there is no room for the blocks."""
     n, r = U.shape
     a = A.shape[1]
@@ -155,7 +181,7 @@ def _lanczos(S, U, theta, A, c, *, blocks):
         lo, hi = r + a * j, r + a * (j + 1)
         W = S @ Q[:, lo:hi]
         C = Qh[:hi] @ W  # (hi, a): [U, K_0..K_j]^H S K_j
-        H[:hi, lo:hi] = C
+        H[lo:hi, :hi] = C.conj().T  # row block j of the lower triangle
         if j + 1 < blocks:
             W -= Q[:, :hi] @ C
             Kb = _cholqr(W, C, Q[:, :hi], Qh[:hi])
