@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import solve_triangular
-from scipy.linalg.blas import ztrsm
+from scipy.linalg.blas import zherk, ztrsm
 from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
@@ -62,14 +62,14 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     e = max(x.size for x in extras)
     if e > max_extra or (common.size < n and loading == 0):
         return None
-    Zc = data[common]
-    Sc = Zc.T @ Zc.conj()
+    # S_C = Z_C^T conj(Z_C) by zherk (lower triangle, half the flops of a product)
+    Sc = zherk(1.0, data[common].T, lower=1)
     if loading:
         Sc[np.diag_indices(n)] += K * loading
-    try:
-        Lc = np.linalg.cholesky(0.5 * (Sc + Sc.conj().T))
-    except np.linalg.LinAlgError:
+    Lc, info = zpotrf(Sc, lower=1, clean=1)
+    if info != 0:
         return None
+    Sc += np.tril(Sc, -1).conj().T  # the full Hermitian S_C for the LR-ANMF path
     union = np.unique(np.concatenate(extras)) if e else np.zeros(0, int)
     L, (u, D, _) = len(windows), Vs.shape
     rhs = np.concatenate([xs.T, Vs.reshape(u * D, n).T, data[union].T], axis=1)
@@ -93,10 +93,16 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     Gb[:, np.arange(e), np.arange(e)] += 1.0
     bx = Gx[idx, np.arange(L)[:, None]]  # (L, e)
     bv = Gv[idx[:, :, None], vcols[:, None, :]]  # (L, e, D)
-    sol = np.linalg.solve(Gb, np.concatenate([bx[:, :, None], bv], axis=2))
-    qxx = xx0 - np.real(np.sum(bx.conj() * sol[:, :, 0], axis=1))
-    qvx = qvx0 - np.sum(bv.conj() * sol[:, :, :1], axis=1)
-    qvv = vv0[vcols] - np.real(np.sum(bv.conj() * sol[:, :, 1:], axis=1))
+    # G_b = L_b L_b^H (Hermitian positive definite): every correction is a quadratic form
+    # b^H G_b^{-1} b' = (L_b^{-1} b)^H (L_b^{-1} b'), so one triangular solve per bin
+    Lb = np.linalg.cholesky(Gb)
+    rhs = np.concatenate([bx[:, :, None], bv], axis=2)  # (L, e, 1 + D)
+    Y = np.empty_like(rhs)
+    for i in range(L):
+        Y[i] = ztrsm(1.0, Lb[i], rhs[i], lower=1)
+    qxx = xx0 - np.sum(np.abs(Y[:, :, 0]) ** 2, axis=1)
+    qvx = qvx0 - np.sum(Y[:, :, 1:].conj() * Y[:, :, :1], axis=1)
+    qvv = vv0[vcols] - np.sum(np.abs(Y[:, :, 1:]) ** 2, axis=1)
     return K * qxx, K * qvx, K * qvv, 1, (Sc, common)
 
 
