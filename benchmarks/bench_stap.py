@@ -6,9 +6,11 @@ a fixed rank, ANMF, AMF, Kelly). Prints the median wall and CPU time of each pat
 over ``--repeats`` runs, their ratio, the load average before and after, the largest
 difference of the statistics (absolute for the bounded ANMF/Kelly/LR-ANMF, relative to
 the map's largest value for the AMF), and the achieved GFLOP/s of each path (by its own
-flop count, on CPU time) against a large complex matrix multiply on this machine.
+flop count, on CPU time) against a large complex matrix multiply on this machine. An
+extra line, not the headline ratio: the fast path on range segments across ``--workers``
+processes (wall time; each segment starts with a full eigh).
 
-    python benchmarks/bench_stap.py [--repeats 3] [--bins 500]
+    python benchmarks/bench_stap.py [--repeats 3] [--bins 500] [--workers 2]
 """
 
 import os
@@ -36,15 +38,19 @@ def flops_plain(n: int, K: int, D: int, r: int) -> float:
 
 def flops_fast(n: int, K: int, D: int, r: int, k: int = 8, a: int = 4, L: int = 32) -> float:
     """Real flops of one fast bin (dominant terms): the S update (8 a n^2), k Krylov
-    products (8 a n^2 each) and their reorthogonalisation (2 x 2 x 8 n a (r + a j)),
-    Rayleigh-Ritz H (8 n m a k) and its eigh (36 m^3), the Ritz vectors (8 n m r), with
-    m = r + a k; SMI per chunk of L bins: S_C (8 (K - 2L) n^2), Cholesky (4/3 n^3), the
-    triangular solve of L + D + 4L columns (4 n^2 each) and the Grams, over L bins."""
+    products (8 a n^2 each), their projection against [U, K_0..K_j] (one pass, 16 n a
+    (r + a (j + 1)), and a second for the first block), the Rayleigh-Ritz eigenproblem of
+    dimension m = r + a k (nominally 36 m^3 as a full Hermitian eigh, like the plain
+    loop's count; the code does less: tridiagonal reduction, real divide and conquer and
+    the back-transformation of r vectors), the Ritz vectors (8 n m r), the residual probes
+    (8 n^2 a + 16 n r a); SMI per chunk of L bins: S_C by zherk (4 (K - 2L) n^2), Cholesky
+    (4/3 n^3), the triangular solve of L + D + 4L columns (4 n^2 each), the Grams
+    (8 n (4L)^2) and the 2L-dimensional Cholesky cores (4/3 (2L)^3 per bin), over L bins."""
     m = r + a * k
-    track = 8 * a * n**2 * (k + 1) + sum(32 * n * a * (r + a * j) for j in range(k))
-    track += 8 * n * m * a * k + 36 * m**3 + 8 * n * m * r
-    smi = (8 * (K - 2 * L) * n**2 + 4 / 3 * n**3 + 4 * n**2 * (5 * L + D)
-           + 8 * n * (4 * L) ** 2) / L  # fmt: skip
+    track = 8 * a * n**2 * (k + 1) + sum(16 * n * a * (r + a * (j + 1)) for j in range(k))
+    track += 16 * n * a * (r + a) + 36 * m**3 + 8 * n * m * r + 8 * n**2 * a + 16 * n * r * a
+    smi = (4 * (K - 2 * L) * n**2 + 4 / 3 * n**3 + 4 * n**2 * (5 * L + D)
+           + 8 * n * (4 * L) ** 2) / L + 4 / 3 * (2 * L) ** 3  # fmt: skip
     return track + smi
 
 
@@ -53,6 +59,9 @@ def main() -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--bins", type=int, default=500)
     p.add_argument("--profile", action="store_true", help="profile the fast path only")
+    p.add_argument("--workers", type=int, default=2,
+                   help="extra line: the fast path on range segments across this many "
+                        "processes (0: skip); not part of the headline ratio")  # fmt: skip
     args = p.parse_args()
     N = M = 16
     n, K, G = N * M, 512, 2
@@ -143,7 +152,52 @@ def main() -> int:
         (x.range_bin, x.detector, x.doppler) for x in res[False].detections
     ]
     print(f"detections (bin, detector) at Pfa 1e-6: {dets}; same reports as plain: {same}")
+    if args.workers > 1:
+        _parallel_line(cpi.data, kw, res[False], args, t_plain)
     return 0
+
+
+_DATA = None  # the CPI, inherited by the forked workers (not pickled per task)
+
+
+def _segment(task):
+    seg, kw = task
+    return ph.process_cpi(_DATA, fast=True, **{**kw, "bins": seg})
+
+
+def _parallel_line(data, kw, plain, args, t_plain):
+    """Extra, not the headline: the bins under test split into ``workers`` consecutive
+    segments (multiples of the 32-bin chunk, each started by a full eigh), one process
+    each; wall time from submitting to having all results, pool already started."""
+    global _DATA
+    import multiprocessing as mp
+
+    _DATA = data
+    bins = kw["bins"]
+    cuts = np.linspace(0, bins.size / 32, args.workers + 1).round().astype(int) * 32
+    ends = np.minimum(cuts, bins.size)
+    ends[-1] = bins.size
+    segs = [bins[a:b] for a, b in zip(ends[:-1], ends[1:], strict=True)]
+    walls = []
+    with mp.get_context("fork").Pool(args.workers) as pool:
+        pool.map(_segment, [(s[:32], kw) for s in segs])  # warm-up (imports, caches)
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            parts = pool.map(_segment, [(s, kw) for s in segs])
+            walls.append(time.perf_counter() - t0)
+    t_par = statistics.median(walls)
+    diff = max(
+        np.max(np.abs(np.concatenate([q.statistics[d] for q in parts]) - plain.statistics[d]))
+        / (np.max(np.abs(plain.statistics[d])) if d == "amf" else 1.0)
+        for d in plain.statistics
+    )
+    got = sorted((x.range_bin, x.detector, x.doppler) for q in parts for x in q.detections)
+    same = got == sorted((x.range_bin, x.detector, x.doppler) for x in plain.detections)
+    print(f"EXTRA (not the headline): fast path on {args.workers} processes (range segments of "
+          f"{[s.size for s in segs]} bins): median {t_par:.3f} s wall ({args.repeats} runs: "
+          f"{', '.join(f'{x:.2f}' for x in walls)}), {t_plain / t_par:.1f} x the plain loop's "
+          f"wall; max |diff| {diff:.2e}; same detections: {same}; full eigh "
+          f"{sum(q.eigendecompositions for q in parts)}")  # fmt: skip
 
 
 if __name__ == "__main__":
