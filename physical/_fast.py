@@ -199,8 +199,9 @@ def _lanczos(S, U, theta, A, c, *, blocks):
 def _cholqr(W, C, Q, Qh):
     """Orthonormal basis of W = W0 - Q C (W0 projected once off the orthonormal columns of
     Q, C = Qh W0). A second projection when a column kept less than 10 % of its norm
-    (|w0|^2 = |w|^2 + |c|^2), then Cholesky QR W = K R; Householder QR with another pass
-    when R is ill-conditioned (the loss of orthogonality of Cholesky QR grows as cond^2)."""
+    (|w0|^2 = |w|^2 + |c|^2), then Cholesky QR W = K R; :func:`_orth_block` (CGS2,
+    Householder QR, another pass after a near rank loss) when R is ill-conditioned (the
+    loss of orthogonality of Cholesky QR grows as cond^2)."""
     G = W.conj().T @ W
     g = np.real(G.diagonal())
     if np.any(g < 0.01 * (g + np.sum(np.abs(C) ** 2, axis=0))):
@@ -209,8 +210,7 @@ def _cholqr(W, C, Q, Qh):
     R, info = zpotrf(G, lower=0, clean=1, overwrite_a=1)
     d = np.abs(R.diagonal())
     if info != 0 or d.min() < 0.05 * d.max():
-        Kb, d = _qr(W - Q @ (Qh @ W))
-        return Kb
+        return _orth_block(W, Q, Qh)
     return ztrsm(1.0, R, W, side=1, lower=0, overwrite_b=1)
 
 

@@ -227,3 +227,57 @@ def test_fast_path_with_loading_and_strided_bins_matches_the_plain_loop():
     plain = ph.process_cpi(cpi.data, fast=False, **kw)
     assert fast.eigendecompositions == kw["bins"].size
     assert _max_diff(fast, plain) < 1e-9
+
+
+def test_eigh_top_matches_a_full_hermitian_eigendecomposition():
+    """The tracker's Rayleigh-Ritz eigensolver (zhetrd + real divide and conquer +
+    back-transformation of the leading vectors only) against numpy's eigh: eigenvalues to
+    rounding, the leading eigenvectors spanning the same subspace, the rank rule applied."""
+    from physical._fast import _eigh_top
+
+    rng = np.random.default_rng(3)
+    m, r = 60, 20
+    X = rng.standard_normal((m, m)) + 1j * rng.standard_normal((m, m))
+    Qr, _ = np.linalg.qr(X)
+    lam = np.concatenate([np.geomspace(1e6, 10.0, r), rng.uniform(0.0, 2.0, m - r)])
+    H = (Qr * lam) @ Qr.conj().T
+    H = 0.5 * (H + H.conj().T)
+    ev_ref, E = np.linalg.eigh(H)
+    ev, Y = _eigh_top(np.asfortranarray(np.tril(H)), rank=r, K=1, n=m, keep=r)
+    np.testing.assert_allclose(ev, ev_ref[::-1], rtol=0, atol=1e-9 * lam.max())
+    assert Y.shape == (m, r)
+    np.testing.assert_allclose(Y.conj().T @ Y, np.eye(r), atol=1e-13)
+    Er = E[:, m - r :]
+    assert np.linalg.norm(Y - Er @ (Er.conj().T @ Y)) < 1e-12  # same subspace (gap 5x)
+    np.testing.assert_allclose(H @ Y, Y * ev[:r], atol=1e-9 * lam.max())
+    # rank above the allowed growth: refused
+    assert _eigh_top(np.asfortranarray(np.tril(H)), rank=r, K=1, n=m, keep=r - 1)[1] is None
+
+
+@pytest.mark.parametrize("case", ["plain", "nearly_in_span", "ill_conditioned"])
+def test_cholqr_gives_an_orthonormal_basis_orthogonal_to_the_previous_columns(case):
+    """Block Lanczos step: one projection pass, a second when a column lost > 90 % of its
+    norm, Cholesky QR, Householder when the block is ill-conditioned. Checked: K^H K = I,
+    Q^H K = 0 and span K = span of the projected block, to rounding."""
+    from physical._fast import _cholqr
+
+    rng = np.random.default_rng(4)
+    n, q, a = 128, 30, 4
+    Q, _ = np.linalg.qr(rng.standard_normal((n, q)) + 1j * rng.standard_normal((n, q)))
+    Q = np.asfortranarray(Q)
+    W0 = rng.standard_normal((n, a)) + 1j * rng.standard_normal((n, a))
+    if case == "nearly_in_span":  # 1e-6 of the norm outside span Q
+        W0 = Q @ (rng.standard_normal((q, a)) * 1e3) + 1e-3 * W0
+    elif case == "ill_conditioned":  # two columns nearly parallel after projection
+        W0[:, 3] = W0[:, 2] + 1e-7 * W0[:, 3]
+    Qh = Q.conj().T.copy()
+    C = Qh @ W0
+    Kb = _cholqr(np.array(W0 - Q @ C), C, Q, Qh)
+    np.testing.assert_allclose(Kb.conj().T @ Kb, np.eye(a), atol=1e-13)
+    assert np.max(np.abs(Qh @ Kb)) < 1e-13
+    P = W0 - Q @ (Qh @ W0)  # the block to span, projected exactly (twice)
+    P = P - Q @ (Qh @ P)
+    Pn = P / np.linalg.norm(P, axis=0)
+    # span: to rounding over the smallest singular value of the block (1e-7 when ill-posed)
+    tol = 1e-6 if case == "ill_conditioned" else 1e-12
+    assert np.linalg.norm(Pn - Kb @ (Kb.conj().T @ Pn)) < tol
