@@ -16,6 +16,15 @@ problem. The problems are built once with cvxpy Parameters (DPP) and re-solved a
 
 When b = 0 and a > 0 (the paper's form) every step is an LP and the iterates are vertices of
 the cost-sliced polytope; :mod:`control.masking_edges` then searches neighbouring edges.
+
+Scaling. Each step is solved for y = x / s with s = max(x_k, SCALE_FLOOR / (X U)) (a
+diagonal change of variables: the same minimiser, -log x = -log y - log s). In x the linear
+term a / pi_X(i) reaches 1e5 where a state is rarely visited, the optimal pi(i,u) are
+~1e-5 and the multipliers ~1e5: on a 4x4 empirical MDP with costs 1e-3..5e-2 Clarabel then
+stopped at "optimal_inaccurate" (balance off by 5e-6, the budget 1e-4 short) at every
+step, and the CCP wandered between -13.3 and -13.7 for 300 steps instead of descending to
+-14.04. In y the linear term is a mu_k(u|i) <= a, y ~ 1 near a fixed point, and each step
+is solved to "optimal" (the same model converges in 6-10 steps).
 """
 
 from __future__ import annotations
@@ -37,6 +46,10 @@ CLARABEL_SETTINGS = {
     "tol_feas": 1e-9,
     "max_iter": 200,
 }
+#: Floor of the per-step variable scaling s = max(x_k, SCALE_FLOOR / (X U)) (module doc).
+SCALE_FLOOR = 1e-3
+#: Relative excess of c0 . x over the budget that the Newton polish accepts (rounding).
+BUDGET_FEAS_RTOL = 1e-12
 #: Fallback for a step whose answer failed or broke the constraints.
 TIGHT_SETTINGS = {
     "tol_gap_abs": 1e-10,
@@ -75,31 +88,57 @@ class CCPSolver:
             raise ValueError(f"CCP mode must be 'budget' or 'gamma', got {mode!r}")
         self.poly, self.dc, self.cost0, self.mode, self.pi_min = poly, dc, cost0, mode, pi_min
         n = poly.n
-        x = cp.Variable(n, name="pi")
-        self._w = cp.Parameter(n, name="w")
+        # the step is solved for y = x / s (module doc, "Scaling"); s is set per step
+        y = cp.Variable(n, name="y")
+        self._w = cp.Parameter(n, name="w_s")  # (concave gradient at x_k) * s
         A_eq, b_eq = poly.equality(drop_redundant=True)  # a redundant row hurts accuracy
-        cons = [A_eq @ x == b_eq, x >= pi_min]
+        self._A_eq = A_eq
+        self._A_s = cp.Parameter(A_eq.shape, name="A_s")  # A_eq diag(s)
+        cons = [self._A_s @ y == b_eq]
+        if pi_min > 0:
+            self._lb = cp.Parameter(n, nonneg=True, name="pi_min_over_s")
+            cons.append(y >= self._lb)
+        else:
+            self._lb = None
+            cons.append(y >= 0)
         vex_b = cp.Parameter(nonneg=True, name="vex_b")
         vex_a = cp.Parameter(nonneg=True, name="vex_a")
         self._vex_b, self._vex_a = vex_b, vex_a
-        obj = self._w @ x
-        if dc.convex_b > 0:
-            obj = obj + vex_b * cp.sum(-cp.log(x))
-        if dc.convex_a > 0:
-            obj = obj + vex_a * cp.sum(-cp.log(poly.S @ x))
+        obj = self._w @ y
+        if dc.convex_b > 0:  # -log x = -log y - log s (a constant dropped)
+            obj = obj + vex_b * cp.sum(-cp.log(y))
+        self._S_s = None
+        if dc.convex_a > 0:  # -log pi_X = -log((S diag(s) / S s) y) - log(S s)
+            self._S_s = cp.Parameter(poly.S.shape, nonneg=True, name="S_s")
+            obj = obj + vex_a * cp.sum(-cp.log(self._S_s @ y))
         self._budget = None
         if mode == "budget":
             # c0 . x <= (1 + b) cost0 written as ((c0 - cost0) / cost0) . x <= b (sum x = 1),
             # which keeps small budgets well conditioned
             self._B = cp.Parameter(name="b")
             self._ctil = (poly.c - cost0) / cost0
-            self._budget = self._ctil @ x <= self._B
+            self._c_s = cp.Parameter(n, name="ctil_s")  # ctil * s
+            self._budget = self._c_s @ y <= self._B
             cons.append(self._budget)
         else:
-            obj = obj + cp.square(poly.c @ x - cost0)
-        self._x = x
+            self._c_s = cp.Parameter(n, name="c_s")  # c0 * s
+            obj = obj + cp.square(self._c_s @ y - cost0)
+        self._y = y
+        self._s = np.ones(n)
         self._problem = cp.Problem(cp.Minimize(obj), cons)
         assert self._problem.is_dcp(dpp=True)
+
+    def _set_scale(self, x: np.ndarray) -> None:
+        """Variables of the next step: y = x / s with s = max(x_k, SCALE_FLOOR / n)."""
+        s = np.maximum(np.asarray(x, dtype=float), SCALE_FLOOR / self.poly.n)
+        self._s = s
+        self._A_s.value = self._A_eq * s
+        if self._lb is not None:
+            self._lb.value = self.pi_min / s
+        if self._S_s is not None:
+            Ss = self.poly.S * s
+            self._S_s.value = Ss / Ss.sum(axis=1, keepdims=True)
+        self._c_s.value = (self._ctil if self.mode == "budget" else self.poly.c) * s
 
     # -- the true objective ---------------------------------------------------------------
     def objective(self, x: np.ndarray, gamma: float | None = None) -> float:
@@ -113,7 +152,8 @@ class CCPSolver:
         """One CCP step from x; on a failed or inaccurate-and-infeasible answer, the step is
         solved once more with TIGHT_SETTINGS. Returns (x_new or None, status, lambda)."""
         scale = 1.0 if self.mode == "budget" else gamma
-        self._w.value = scale * self.dc.concave_grad(x, self.poly.n_states)
+        self._set_scale(x)
+        self._w.value = scale * self.dc.concave_grad(x, self.poly.n_states) * self._s
         self._vex_b.value = scale * self.dc.convex_b
         self._vex_a.value = scale * self.dc.convex_a
         out = self._solve(CLARABEL_SETTINGS)
@@ -129,10 +169,10 @@ class CCPSolver:
         except cp.SolverError as exc:
             return None, f"solver_error: {exc}", np.nan
         status = self._problem.status
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._x.value is None:
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._y.value is None:
             return None, str(status), np.nan
         lam = np.nan
-        x_new = np.clip(np.asarray(self._x.value, dtype=float), max(self.pi_min, 0.0), None)
+        x_new = np.clip(self._s * np.asarray(self._y.value, dtype=float), self.pi_min, None)
         x_new = x_new / x_new.sum()
         if self._budget is not None:
             lam = float(self._budget.dual_value) / self.cost0
@@ -192,22 +232,49 @@ def newton_polish(
 ) -> np.ndarray | None:
     """Newton's method on the KKT equations at an interior CCP answer x (X*U,; all x > 0).
 
-    Equations: grad f(x) + A^T nu + lam c = 0, A x = (0, 1), and c . x = budget_cost when
-    the budget is active (|c . x / budget_cost - 1| <= 1e-6); f = L (gamma None) or
-    (c . x - cost0)^2 + gamma L. Hessian of L: -a S^T diag(1/pi_X^2) S - b diag(1/pi^2).
-    Steps are halved to keep x > 0 and to decrease the residual. Returns the polished x, or
-    None when Newton does not reach a residual below 1e-12 (relative), lam turns < 0, or the
-    Hessian is not positive definite on the tangent space of the constraints (a saddle).
+    Equations: grad f(x) + A^T nu + lam ctil = 0, A x = (0, 1), and, when the budget is
+    taken as active, ctil . x = budget_cost / cost0 - 1 with ctil = (c - cost0) / cost0 (the
+    budget c . x <= budget_cost on the simplex, in the CCP's well-scaled form); f = L (gamma
+    None) or (c . x - cost0)^2 + gamma L. Hessian of L: -a S^T diag(1/pi_X^2) S -
+    b diag(1/pi^2). Steps are halved to keep x > 0 and to decrease the residual.
+
+    The budget's activity is a guess: first "active" if |c . x / budget_cost - 1| <= 1e-6 at
+    x, else "inactive"; then the other guess. An answer is returned only if it is a KKT point
+    of the inequality-constrained problem: with the budget active, lam >= 0; with it
+    inactive, c . x <= budget_cost (1 + BUDGET_FEAS_RTOL). (Dropping the budget and keeping
+    whatever Newton reached once returned the budget-free minimiser, 8.6x over the budget.)
+    Returns the polished x, or None when no guess gives such a point with a residual below
+    1e-12 (stationarity relative to max(1, ||grad||_inf), constraints absolute) and a Hessian
+    positive definite on the tangent space of the active constraints (not a saddle).
     """
     x = np.asarray(x, dtype=float).copy()
     if np.any(x <= 0):
         return None
+    if budget_cost is None:
+        return _newton_kkt(poly, dc, x, budget=None, gamma=gamma, cost0=cost0,
+                           max_iter=max_iter)
+    b = budget_cost / cost0 - 1.0
+    near = abs(poly.c @ x / budget_cost - 1.0) <= 1e-6
+    for active in (near, not near):
+        xp = _newton_kkt(poly, dc, x, budget=b if active else None, gamma=gamma, cost0=cost0,
+                         max_iter=max_iter)
+        if xp is not None and (active or poly.c @ xp <= budget_cost * (1 + BUDGET_FEAS_RTOL)):
+            return xp
+    return None
+
+
+def _newton_kkt(poly, dc, x, *, budget, gamma, cost0, max_iter):
+    """Newton on the KKT equations with the budget row ctil . x = budget (None: no row);
+    see :func:`newton_polish`. Returns x or None (no convergence, lam < 0, or a saddle)."""
     A, rhs = poly.equality(drop_redundant=True)
     c = poly.c
     X = poly.n_states
-    active = budget_cost is not None and abs(c @ x / budget_cost - 1.0) <= 1e-6
-    G = np.vstack([A, c[None]]) if active else A
-    g_rhs = np.append(rhs, budget_cost) if active else rhs
+    if budget is not None:
+        G = np.vstack([A, ((c - cost0) / cost0)[None]])
+        g_rhs = np.append(rhs, budget)
+    else:
+        G, g_rhs = A, rhs
+    n = poly.n
 
     def grad_hess(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         px = poly.S @ x
@@ -220,22 +287,23 @@ def newton_polish(
 
     g, H = grad_hess(x)
     mult = np.linalg.lstsq(G.T, -g, rcond=None)[0]
+    scale = max(1.0, float(np.max(np.abs(g))))
 
     def residual(x, mult, g) -> np.ndarray:
-        return np.concatenate([g + G.T @ mult, G @ x - g_rhs])
+        # stationarity relative to the gradient's size, constraints (rows O(1)) absolute
+        return np.concatenate([(g + G.T @ mult) / scale, G @ x - g_rhs])
 
     r = residual(x, mult, g)
-    scale = max(1.0, float(np.max(np.abs(g))))
     m = G.shape[0]
     for _ in range(max_iter):
-        if np.max(np.abs(r)) <= 1e-13 * scale:
+        if np.max(np.abs(r)) <= 1e-13:
             break
         K = np.block([[H, G.T], [G, np.zeros((m, m))]])
         try:
-            step = np.linalg.solve(K, -r)
+            step = np.linalg.solve(K, -np.concatenate([r[:n] * scale, r[n:]]))
         except np.linalg.LinAlgError:
             return None
-        dx, dm = step[: poly.n], step[poly.n :]
+        dx, dm = step[:n], step[n:]
         t = 1.0
         while t > 1e-8:
             xn = x + t * dx
@@ -248,9 +316,9 @@ def newton_polish(
         else:
             return None
         x, mult, g, H, r = xn, mult + t * dm, gn, Hn, rn
-    if np.max(np.abs(r)) > 1e-12 * scale:
+    if np.max(np.abs(r)) > 1e-12:
         return None
-    if active and mult[-1] < 0:
+    if budget is not None and mult[-1] < 0:
         return None
     # second-order sufficient condition: H positive definite on the tangent space of G
     Z = null_space(G)

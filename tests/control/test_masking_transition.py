@@ -80,11 +80,17 @@ def test_stops_at_a_block_stationary_point_on_the_paper_model():
     assert r.residual_pi <= 1e-6       # KKT of the pi-block (CCP + Newton polish)
     assert r.residual_P <= 1e-4        # KKT of the P-block (Clarabel, interior point)
     assert np.isfinite(r.residual_joint)  # reported: BCD guarantees block-wise optimality
-    # the answer is a fixed point: one more iteration from it changes nothing
+    # the answer is a fixed point: more iterations from it change J by no more than the
+    # P-step's resolution and stop at once. P itself is pinned down only to ~1e-4: the l1
+    # term leaves J flat along some directions of P, and two Clarabel solves of the same
+    # P-step at r.pi (tolerances 1e-9 and 1e-11) differ by 6e-5..3e-4 in ||.||_1 with J
+    # 4e-10..9e-10 apart; bounds: 5x those spreads
     again = control.mask_transitions(mdp, plan.pi, gamma1=1e-2, gamma2=1e-3,
                                      P_init=r.P, pi_init=r.pi, max_iter=3)
+    assert again.converged and again.iterations <= 2, again.status
     assert again.objective <= r.objective + 1e-9 * abs(r.objective)
-    assert np.sum(np.abs(again.P - r.P)) <= 1e-5
+    assert again.objective >= r.objective - 5e-9
+    assert np.sum(np.abs(again.P - r.P)) <= 1.5e-3
 
 
 def test_bad_input(small):
