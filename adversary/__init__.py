@@ -9,6 +9,7 @@ possibly misread through a :class:`Confusion` (:func:`observe`). From it:
 
 * :func:`estimate_mle` — count MLE of the augmented chain A, of P_ij(u) and of mu(u|j);
 * :func:`estimate_bayes` — Dirichlet posterior means and credible intervals;
+  :func:`fit_dirichlet_concentration` — the prior's alpha by type-II maximum likelihood;
 * :func:`estimate_em` — EM with a known confusion matrix (the count MLE on misread labels
   is biased);
 * :func:`estimation_error` — total variation per row, summed, and the paper's l1 sum, with
@@ -35,6 +36,9 @@ from .estimate import estimate_bayes as estimate_bayes
 from .estimate import estimate_from_counts as estimate_from_counts
 from .estimate import estimate_mle as estimate_mle
 from .estimate import transition_counts as transition_counts
+from .prior_fit import ConcentrationFit as ConcentrationFit
+from .prior_fit import dirichlet_log_marginal as dirichlet_log_marginal
+from .prior_fit import fit_dirichlet_concentration as fit_dirichlet_concentration
 from .trajectory import Confusion as Confusion
 from .trajectory import Trajectory as Trajectory
 from .trajectory import observe as observe

@@ -101,6 +101,8 @@ class EmpiricalMDP:
     c_rho_mean, c_u_mean, sinr_mean_db : (X, U) means of C_rho, C_u and rho over the pair
     cost_samples : per pair (X*U lists) the observed costs (for predictive simulation)
     alpha, level, chi : the prior concentration, credible level and eq:Cost's chi
+    alpha_fit : the type-II ML fit that gave alpha (:class:`adversary.ConcentrationFit`),
+        or None for a fixed alpha
     """
 
     bins: np.ndarray
@@ -121,6 +123,7 @@ class EmpiricalMDP:
     level: float
     chi: float
     action_labels: tuple[str, ...]
+    alpha_fit: adversary.ConcentrationFit | None = None
 
     @property
     def n_states(self) -> int:
@@ -151,6 +154,7 @@ class EmpiricalMDP:
             "c_rho_mean": self.c_rho_mean.tolist(), "c_u_mean": self.c_u_mean.tolist(),
             "sinr_mean_db": self.sinr_mean_db.tolist(), "alpha": self.alpha,
             "level": self.level, "chi": self.chi, "action_labels": list(self.action_labels),
+            "alpha_fit": None if self.alpha_fit is None else self.alpha_fit.to_dict(),
         }
 
 
@@ -162,7 +166,7 @@ def estimate_empirical_mdp(
     *,
     n_bins: int,
     action_labels: tuple[str, ...],
-    alpha: float = 0.5,
+    alpha: float | str = 0.5,
     level: float = 0.99,
     chi: float = 10.0,
     min_pair_visits: int = 50,
@@ -172,6 +176,8 @@ def estimate_empirical_mdp(
     bins_seq : (n+1,) int, SINR bin of x_0..x_n (x_{k+1} = bin of epoch k's rho_k)
     actions : (n+1,) int, u_0..u_n (u_n labels the last state only; it has no transition)
     sinr_db : (n,) rho_k, resource_cost : (n,) C_u,k of epoch k (run with u_k at x_k)
+    alpha : the Dirichlet concentration of every row of P, or "fitted" for the type-II
+        maximum-likelihood value on the transition counts (:func:`prior_alpha`)
     """
     bins_seq = np.asarray(bins_seq, dtype=int)
     actions = np.asarray(actions, dtype=int)
@@ -183,8 +189,8 @@ def estimate_empirical_mdp(
         raise ValueError(f"estimate_empirical_mdp: shapes bins {bins_seq.shape}, actions "
                          f"{actions.shape}, sinr {sinr_db.shape}, cost {resource_cost.shape} "
                          "must be (n+1,), (n+1,), (n,), (n,)")
-    if not alpha > 0:
-        raise ValueError(f"estimate_empirical_mdp: alpha = {alpha!r} must be > 0")
+    if alpha != "fitted" and not (isinstance(alpha, int | float) and alpha > 0):
+        raise ValueError(f"estimate_empirical_mdp: alpha = {alpha!r} must be > 0 or 'fitted'")
     if min_pair_visits < 2:
         raise ValueError(f"estimate_empirical_mdp: min_pair_visits = {min_pair_visits!r} must "
                          "be >= 2 (a cost standard error needs two observations)")
@@ -192,10 +198,14 @@ def estimate_empirical_mdp(
     bins, bmap = reachable_bins(bin_visits, U, min_pair_visits)
     X = bins.size
     states = bmap[bins_seq]
-    est = adversary.estimate_bayes(adversary.Trajectory(states, actions), X, U,
-                                   prior=adversary.DirichletPrior(P=alpha), level=level)
     counts = np.zeros((U, X, X))
     np.add.at(counts, (actions[:-1], states[:-1], states[1:]), 1)
+    fit = None
+    if alpha == "fitted":
+        fit = adversary.fit_dirichlet_concentration(counts)
+        alpha = fit.alpha
+    est = adversary.estimate_bayes(adversary.Trajectory(states, actions), X, U,
+                                   prior=adversary.DirichletPrior(P=alpha), level=level)
     pair = counts.sum(axis=2).T
     crho = c_rho(sinr_db, chi)
     cost_k = crho * resource_cost
@@ -218,7 +228,16 @@ def estimate_empirical_mdp(
         bins=bins, bin_map=bmap, bin_visits=bin_visits, counts=counts, pair_counts=pair,
         P=est.P, P_lower=est.intervals["P"][0], P_upper=est.intervals["P"][1], cost=cost,
         cost_se=se, c_rho_mean=crm, c_u_mean=cum, sinr_mean_db=srm, cost_samples=tuple(samples),
-        alpha=float(alpha), level=float(level), chi=float(chi), action_labels=action_labels)
+        alpha=float(alpha), level=float(level), chi=float(chi), action_labels=action_labels,
+        alpha_fit=fit)
+
+
+def prior_alpha(control_section) -> float | str:
+    """The ``alpha`` argument of :func:`estimate_empirical_mdp` for a scenario's
+    ``[control]``: "fitted" or the fixed ``dirichlet_prior``."""
+    if control_section.dirichlet_prior_mode == "fitted":
+        return "fitted"
+    return float(control_section.dirichlet_prior)
 
 
 @dataclass(frozen=True)

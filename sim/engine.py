@@ -12,8 +12,9 @@ closed-loop plan draws) and the adversary. One verb per phase:
   states.
 
 ``background`` names a scan action run as a background search raster in every epoch
-(:mod:`sim.epoch`; ``mfrsim run`` uses the coarse scan). ``epoch_options`` passes
-``state_task`` / ``track_maintenance`` to :class:`sim.epoch.EpochConfig`. Each epoch is reported to
+(:mod:`sim.epoch`; ``mfrsim run`` uses the coarse scan). ``state_task`` and
+``track_maintenance`` come from the scenario's ``[run]`` section; ``epoch_options`` overrides
+them (:class:`sim.epoch.EpochConfig`). Each epoch is reported to
 ``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself
 never touches files.
 """
@@ -101,10 +102,14 @@ class Engine:
             raise ValueError(f"background = {background!r} is not a scan action of "
                              f"{labels}")
         self.background = background
+        opts = {"track_maintenance": scenario.run.track_maintenance,
+                "state_task": scenario.run.state_task, **dict(epoch_options or {})}
+        if opts["track_maintenance"] == "background" and background is None:
+            raise ValueError("run.track_maintenance = 'background' needs a background search "
+                             "raster (--background-search auto or a scan action, not none)")
         self.epoch_config = EpochConfig(
             epoch_s=scenario.run.epoch_s, sinr_floor_db=c.no_detection_sinr_db, fidelity=fid,
-            background_mode=None if background is None else labels.index(background),
-            **dict(epoch_options or {}))
+            background_mode=None if background is None else labels.index(background), **opts)
         self.physics = DwellPhysics(self.radar, self.modes, scenario.environment)
         self.scene = Scene(scenario, self.rng["scene"])
         self.tracker = tracking.Tracker()

@@ -44,7 +44,7 @@ import numpy as np
 import adversary
 import control
 
-from .empirical import c_rho, estimate_empirical_mdp, markov_order_test
+from .empirical import c_rho, estimate_empirical_mdp, markov_order_test, prior_alpha
 from .mcapload import RunLog
 from .replay_io import (
     PHASES,
@@ -351,7 +351,7 @@ def _empirical(log: RunLog, scn, epochs, labels, cfg: ReplaySettings, missing: l
             emp = estimate_empirical_mdp(
                 bins_seq, acts, ex["sinr_db"], ex["resource_cost"],
                 n_bins=scn.control.n_states, action_labels=labels,
-                alpha=scn.control.dirichlet_prior, level=RUN_LEVEL, chi=scn.control.chi_db,
+                alpha=prior_alpha(scn.control), level=RUN_LEVEL, chi=scn.control.chi_db,
                 min_pair_visits=cfg.min_pair_visits)
         except ValueError as exc:
             return None, {"source": None, "reason": f"re-estimation failed: {exc}"}

@@ -40,7 +40,7 @@ import adversary
 import control
 from control import MaskingProblem
 
-from .empirical import EmpiricalMDP, estimate_empirical_mdp, markov_order_test
+from .empirical import EmpiricalMDP, estimate_empirical_mdp, markov_order_test, prior_alpha
 from .engine import Engine, EpochRecord
 from .epoch import EpochResult
 from .mcaplog import Recorder
@@ -248,7 +248,7 @@ def trajectory_stats(states: np.ndarray, actions: np.ndarray, costs: np.ndarray,
 
 
 def predict_closed_loop(emp: EmpiricalMDP, policy: np.ndarray, n: int,
-                        rng: np.random.Generator, *, n_draws: int = 200,
+                        rng: np.random.Generator, *, n_draws: int = 1000,
                         level: float = 0.99) -> dict[str, Any]:
     """Predictive intervals of the closed-loop statistics (module doc, step 5)."""
     Ps = emp.draw_P(rng, n_draws)
@@ -260,9 +260,13 @@ def predict_closed_loop(emp: EmpiricalMDP, policy: np.ndarray, n: int,
         s, a = traj.states, traj.actions
         c_mean = emp.cost + emp.cost_se * rng.standard_normal((X, U))
         costs = np.empty(n)
-        for k in range(n):          # bootstrap the per-epoch spread of each pair
-            smp = emp.cost_samples[s[k] * U + a[k]]
-            costs[k] = smp[rng.integers(smp.size)] - emp.cost[s[k], a[k]] + c_mean[s[k], a[k]]
+        pair = s[:n] * U + a[:n]
+        for p in np.unique(pair):   # bootstrap the per-epoch spread of each pair
+            idx = np.flatnonzero(pair == p)
+            smp = emp.cost_samples[p]
+            i, u = divmod(int(p), U)
+            costs[idx] = smp[rng.integers(smp.size, size=idx.size)] - emp.cost[i, u] \
+                + c_mean[i, u]
         st, _ = trajectory_stats(s, a, costs, emp, policy)
         occ.append(st.occupation)
         cost.append(st.cost)
@@ -367,7 +371,7 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
                  plots: bool | None = None, validate: bool = False,
                  progress: Callable[[str, int], Callable[[], None]] | None = None,
                  scenario_toml: str | None = None, fidelity: str | None = None,
-                 n_draws: int = 200, level: float = 0.99, min_pair_visits: int = 50,
+                 n_draws: int = 1000, level: float = 0.99, min_pair_visits: int = 50,
                  background: str | None = "auto",
                  epoch_options: dict[str, str] | None = None) -> tuple[dict[str, Any], RunTimings]:
     """Run the whole pipeline (module doc); returns (summary, timings).
@@ -376,13 +380,14 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
     log, plots : override ``run.log`` / ``run.plots``. validate : check every message
     against its schema while writing. progress(phase, n) -> tick callable (progress bars).
     background : a scan action run as a background search raster in every epoch
-        (:class:`sim.epoch.EpochConfig`), None for none, or "auto": "coarse_scan" when it
-        is one of the scenario's actions (the default; docs/engine.md says why).
+        (:class:`sim.epoch.EpochConfig`), None for none, or "auto": the scenario's
+        ``run.background_search`` (the default; docs/engine.md says why).
     epoch_options : extra :class:`sim.epoch.EpochConfig` settings (``state_task``,
         ``track_maintenance``; docs/engine.md reports what they change), None for none.
     """
     if background == "auto":
-        background = "coarse_scan" if "coarse_scan" in scenario.control.actions else None
+        bg = scenario.run.background_search
+        background = None if bg == "none" else bg
     t_start = time.perf_counter()
     tm = RunTimings()
     rc = scenario.run
@@ -488,7 +493,7 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
     emp = estimate_empirical_mdp(
         bins_seq, acts, np.array([r.sinr_db for r in ex]),
         np.array([r.resource_cost for r in ex]), n_bins=eng.grid.n_bins,
-        action_labels=eng.action_labels, alpha=c.dirichlet_prior, level=level,
+        action_labels=eng.action_labels, alpha=prior_alpha(c), level=level,
         chi=c.chi_db, min_pair_visits=min_pair_visits)
     states_ex = emp.bin_map[bins_seq]
     mtest = markov_order_test(states_ex, acts, emp.n_states, U)

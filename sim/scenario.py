@@ -105,8 +105,16 @@ class ControlSection:
     chi_db: float = spec(
         10.0, unit="dB", doc="chi of C_rho = 1 - tanh(rho_dB / chi)", gt=0, le=1000
     )
+    dirichlet_prior_mode: str = spec(
+        "fitted",
+        doc="fitted: the Dirichlet concentration of P_ij(u) by type-II maximum likelihood on "
+        "the exploration counts (adversary.fit_dirichlet_concentration); fixed: "
+        "control.dirichlet_prior",
+        choices=("fitted", "fixed"),
+    )
     dirichlet_prior: float = spec(
-        1.0, doc="Dirichlet pseudo-count of the estimated P_ij(u)", gt=0, le=1000
+        1.0, doc='Dirichlet pseudo-count of the estimated P_ij(u) (dirichlet_prior_mode = '
+        '"fixed")', gt=0, le=1000
     )
     fisher_form: str = spec(
         "exact",
@@ -289,6 +297,24 @@ class RunSection:
         "full_cpi: every range bin (detection maps)",
         choices=("fast", "full_cpi"),
     )
+    background_search: str = spec(
+        "fine_scan",
+        doc="scan action run as a background search raster in every epoch (its detections "
+        "feed the tracker, not the measured SINR; its resources are not in C_u), or none",
+    )
+    track_maintenance: str = spec(
+        "background",
+        doc="which measurements update the track table: the background search raster's "
+        "only (the table's law is then the same whatever the plan) or the action's dwells' "
+        "as well",
+        choices=("background", "action"),
+    )
+    state_task: str = spec(
+        "mean",
+        doc="measured SINR of an epoch: mean in dB over its detections / revisited tracks, "
+        "or that of one drawn at random",
+        choices=("mean", "random"),
+    )
     output_dir: str = spec(
         "runs", doc="directory for the log, summary and plots (relative to the working directory)"
     )
@@ -349,6 +375,8 @@ class Scenario:
         "track modes: timeline load n_targets * n_beams * dwell_s / revisit_s <= 1",
         'control.model = "empirical": at least one target, and exploration_epochs >= '
         "n_states * len(actions) (every state-action pair can be tried)",
+        'run.background_search is "none" or a scan action of control.actions; '
+        'run.track_maintenance = "background" needs one',
     )
 
     def __post_init__(self) -> None:
@@ -408,6 +436,14 @@ class Scenario:
                             f"= {load:.3g} exceeds 1",
                         )
                     )
+        bg = self.run.background_search
+        if bg != "none" and (bg not in SCAN_MODES or bg not in self.control.actions):
+            scans = [a for a in self.control.actions if a in SCAN_MODES]
+            out.append(("run.background_search", bg,
+                        f'is not "none" or a scan action of control.actions {scans}'))
+        elif bg == "none" and self.run.track_maintenance == "background":
+            out.append(("run.background_search", bg, 'run.track_maintenance = "background" '
+                        "maintains the tracks with the background raster: name a scan action"))
         if self.control.model == "empirical":
             if not self.targets:
                 out.append(("targets", [], "the empirical model needs at least one target"))

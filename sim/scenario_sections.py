@@ -307,7 +307,7 @@ class ModesSection:
     )
     coarse_scan: ModeSection = spec(
         doc="coarse scanning: fewer beams, short CPI",
-        default_factory=lambda: ModeSection(8, 10, 25e3, 3e-3, 0.1),
+        default_factory=lambda: ModeSection(8, 10, 50e3, 3e-3, 0.1),
     )
     fine_track: ModeSection = spec(
         doc="fine tracking: a beam cluster per track, long CPI",
@@ -315,7 +315,7 @@ class ModesSection:
     )
     coarse_track: ModeSection = spec(
         doc="coarse tracking: one beam per track, short CPI",
-        default_factory=lambda: ModeSection(8, 1, 25e3, 3e-3, 0.5),
+        default_factory=lambda: ModeSection(8, 1, 50e3, 3e-3, 0.5),
     )
 
     def __post_init__(self) -> None:
@@ -627,7 +627,8 @@ def _default_regions() -> tuple[ClutterRegion, ...]:
 
 
 def _default_jammers() -> tuple[JammerSection, ...]:
-    return (JammerSection("escort", (15e3, 70e3, 8000.0), 35.0, "telegraph", (), 10.0, 20.0),)
+    # a stand-off jammer 1.5-5.5 deg off the package's bearing (docs/engine.md)
+    return (JammerSection("escort", (12.2e3, 68.9e3, 8000.0), 35.0, "telegraph", (), 10.0, 20.0),)
 
 
 @dataclass(frozen=True)
@@ -649,7 +650,7 @@ class EnvironmentSection:
         le=1e6,
     )
     surveillance_y_m: tuple[float, float] = spec(
-        (15e3, 60e3),
+        (5e3, 60e3),
         unit="m",
         doc="cross-track extent [min, max] (look direction +y)",
         ge=0,
@@ -789,18 +790,11 @@ class TargetSection:
 
 
 def _default_targets() -> tuple[TargetSection, ...]:
-    # six targets whose SINR spans 0-35 dB with this radar (docs/engine.md)
-    return (
-        TargetSection("fighter-1", (-10e3, 30e3, 5000.0), (200.0, -50.0, 0.0), "fighter",
-                      heading_rate_std_dps=2.0),
-        TargetSection("fighter-2", (15e3, 50e3, 7000.0), (-150.0, 120.0, 0.0), "fighter",
-                      heading_rate_std_dps=2.0),
-        TargetSection("transport-1", (5e3, 45e3, 9000.0), (-180.0, 0.0, 0.0), "transport",
-                      heading_rate_std_dps=1.0),
-        TargetSection("helicopter-1", (-5e3, 20e3, 800.0), (40.0, 30.0, 0.0), "helicopter",
-                      heading_rate_std_dps=4.0),
-        TargetSection("missile-1", (20e3, 35e3, 3000.0), (-250.0, -200.0, 0.0), "missile",
-                      heading_rate_std_dps=2.0),
-        TargetSection("fighter-3", (0.0, 40e3, 4000.0), (100.0, 200.0, 0.0), "fighter",
-                      heading_rate_std_dps=2.0),
-    )
+    # a package of six fighters holding station relative to the platform (its velocity,
+    # no heading noise) at 13.5-16.5 km and 12.5-15.5 deg: the scene's only slow hidden
+    # process is then the jammer, which the SINR state observes (docs/engine.md)
+    pos = ((2920.0, 13180.0), (3200.0, 13730.0), (3480.0, 14280.0), (3780.0, 14830.0),
+           (4090.0, 15370.0), (4410.0, 15900.0))
+    return tuple(TargetSection(f"fighter-{i + 1}", (x, y, 6000.0), (100.0, 0.0, 0.0),
+                               "fighter", heading_rate_std_dps=0.0)
+                 for i, (x, y) in enumerate(pos))

@@ -394,7 +394,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     rarely visited bins merged), then :func:`analyse_empirical` with the masking budget and
     Fisher form of the scenario's ``[control]``. The bin SINR used by the parametric fit is
     the bin centre of each reachable bin."""
-    from .empirical import StateGrid, estimate_empirical_mdp
+    from .empirical import StateGrid, estimate_empirical_mdp, prior_alpha
     from .engine import Engine
     from .scenario_io import scenario_from_dict
 
@@ -402,7 +402,8 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     data = copy.deepcopy(scenario)
     data.setdefault("run", {})["seed"] = int(seed) % (2**63)
     scn = scenario_from_dict(data, source="study point")
-    eng = Engine(scn)
+    bg = scn.run.background_search
+    eng = Engine(scn, background=None if bg == "none" else bg)
     eng.warm_up(int(settings["warmup_epochs"]))
     recs = eng.explore(scn.run.exploration_epochs, rule=scn.run.exploration)
     bins_seq = np.array([recs[0].state_bin] + [r.next_bin for r in recs])
@@ -415,7 +416,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
         np.array([r.resource_cost for r in recs]),
         n_bins=c.n_states,
         action_labels=tuple(c.actions),
-        alpha=c.dirichlet_prior,
+        alpha=prior_alpha(c),
         chi=c.chi_db,
         min_pair_visits=int(settings["min_pair_visits"]),
     )
@@ -424,7 +425,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     bin_sinr = grid.centres_db if c.sinr_point == "centre" else grid.edges_db[:-1]
     settings = {
         **settings,
-        "prior_alpha": c.dirichlet_prior,
+        "prior_alpha": emp.alpha,
         "masking_budget": c.masking.budget,
         "masking_form": _SCENARIO_FORMS[c.fisher_form],
     }

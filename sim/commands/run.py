@@ -31,8 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--background-search", default="auto", metavar="ACTION",
                         help="scan action run as a background raster in every epoch so that "
-                             "tracks are created whatever the plan: 'auto' (coarse_scan if it "
-                             "is an action; default) or 'none'")
+                             "tracks are created whatever the plan: 'auto' (the scenario's "
+                             "run.background_search; default), a scan action, or 'none'")
     parser.add_argument("--min-pair-visits", type=int, default=50,
                         help="a SINR bin is reachable when explored >= this many times per "
                              "action (default 50); rarer bins merge into the nearest")
@@ -62,22 +62,30 @@ def _progress(enabled: bool):
 def run(args: argparse.Namespace) -> int:
     from sim.run import run_scenario
     from sim.scenario_io import scenario_from_args, scenario_to_toml
+    from sim.scenario_sections import SCAN_MODES
 
     scn = scenario_from_args(args)
     if scn.control.model != "empirical":
         raise InputError(f"control.model = {scn.control.model!r}: `mfrsim run` needs the "
                          "empirical model (use `mfrsim plan` for the paper's model)")
     bg = args.background_search
-    if bg not in ("auto", "none") and bg not in scn.control.actions:
+    scans = [a for a in scn.control.actions if a in SCAN_MODES]
+    if bg not in ("auto", "none") and bg not in scans:
         raise InputError(f"--background-search {bg!r}: expected 'auto', 'none' or one of the "
-                         f"scan actions {list(a for a in scn.control.actions if 'scan' in a)}")
+                         f"scan actions {scans}")
+    if bg == "auto":
+        bg = scn.run.background_search
+    if bg == "none" and scn.run.track_maintenance == "background":
+        raise InputError("--background-search none: run.track_maintenance = 'background' "
+                         "maintains the tracks with the background raster (set it to 'action' "
+                         "to run without one)")
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
     try:
         summary, tm = run_scenario(
             scn, out, log=scn.run.log and not args.no_log,
             plots=scn.run.plots and not args.no_plots, progress=_progress(not args.no_progress),
             scenario_toml=scenario_to_toml(scn), min_pair_visits=args.min_pair_visits,
-            background=None if args.background_search == "none" else args.background_search)
+            background=None if bg == "none" else bg)
     except (ValueError, RuntimeError) as exc:
         print(f"mfrsim run: failed: {exc}", file=sys.stderr)
         return EXIT_FAILED

@@ -52,6 +52,23 @@ def test_markov_test_matches_contingency_reference_and_accepts_a_markov_chain():
     assert res.p_value > 0.01
 
 
+def test_markov_test_keeps_its_level_on_first_order_chains():
+    """Size of the G tests (h = x_(k-1) and h = u_(k-1)) under H0, on sparse tables like the
+    engine's (5 states, 4 actions, 2000 transitions): over 200 chains at most 6 rejections at
+    1 % (P(Binomial(200, 0.01) >= 7) = 0.005), i.e. the chi^2 reference is not
+    anti-conservative; docs/engine.md uses this to read the engine's p-values."""
+    rng = np.random.default_rng(11)
+    mdp = control.random_mdp(5, 4, rng, concentration=0.5)
+    rej = np.zeros(2, dtype=int)
+    for _ in range(200):
+        traj = adversary.sample_trajectory(mdp, np.full((5, 4), 0.25), 2000, rng)
+        s, a = traj.states, traj.actions
+        prev = np.concatenate([[0], a[:-1]])
+        rej += [markov_order_test(s, a, 5, 4).p_value < 0.01,
+                markov_order_test(s, a, 5, 4, previous=prev, n_previous=4).p_value < 0.01]
+    assert rej.max() <= 6, rej
+
+
 def test_markov_test_rejects_a_second_order_chain():
     rng = np.random.default_rng(4)
     n = 3000

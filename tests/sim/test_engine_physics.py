@@ -1,14 +1,11 @@
-"""The statistical checks of issue 9 on the default scenario (scenarios/default.toml = the
-engine's physics, the full run: 2000 exploration and 1200 closed-loop epochs, ~40 s at low
-load).
+"""The statistical checks of issue 9 on the default scenario (scenarios/default.toml, the
+full run: 2000 exploration and 1200 closed-loop epochs, ~20 s at low load).
 
-What holds is asserted. Two acceptance criteria do not hold with this physics and are
-marked xfail(strict): the SINR-bin sequence is not first-order Markov (the state measured
-under the previous mode, the scene's slow geometry and the track table are hidden state),
-and the closed loop under the masked plan leaves the intervals predicted from the
-exploration-phase MDP (the plan is almost always coarse tracking, whose outcome depends on
-the track table, which the closed loop keeps fuller than exploration did).
-docs/engine.md explains both.
+The default scene is built so that the SINR state is first-order Markov (docs/engine.md): a
+formation holding station relative to the platform, a telegraph jammer whose on/off state
+the SINR bins resolve, tracks maintained by the fine background raster, and the Dirichlet
+prior's strength fitted by marginal likelihood. The moving "transit" scene
+(scenarios/engine.toml) is not Markov in SINR, and the test says so.
 """
 
 import numpy as np
@@ -40,24 +37,45 @@ def test_fine_and_coarse_modes_change_the_transition_law(summary):
     assert eff["fine_scan"]["differ"] and eff["fine_track"]["differ"]
 
 
+def test_prior_strength_is_fitted_inside_its_bounds(summary):
+    fit = summary["empirical_mdp"]["alpha_fit"]
+    assert not fit["at_bound"] and fit["std_error"] > 0
+    assert summary["empirical_mdp"]["alpha"] == fit["alpha"]
+
+
 def test_prior_sensitivity_is_reported_for_every_strength(summary):
     sens = summary["prior_sensitivity"]
     assert [s["alpha"] for s in sens] == list(PRIOR_SWEEP)
     assert all(0.0 <= s["masked_policy_tv_vs_default"] <= 1.0 for s in sens)
 
 
-@pytest.mark.xfail(strict=True, reason="SINR-bin dynamics are not first-order Markov: "
-                   "G = 400 on 141 dof, p = 1e-26 (h = u_(k-1): G = 442, p = 9e-33); the slow "
-                   "scene (target ranges, track table) is hidden state; docs/engine.md lists "
-                   "the state definitions and epoch lengths tried")
 def test_markov_order_test_does_not_reject_at_one_percent(summary):
     assert summary["markov_test"]["p_value"] > 0.01
 
 
-@pytest.mark.xfail(strict=True, reason="closed loop under the masked plan (almost always "
-                   "coarse track): cost 0.00171 vs [0.00205, 0.00354], TV(mu) 0.028 vs "
-                   "[0.034, 0.192], occupation TV 0.23 vs bound 0.14; the hidden scene state of "
-                   "the Markov failure; see docs/engine.md")
 def test_closed_loop_falls_inside_the_predicted_intervals(summary):
     ins = summary["inside_predicted"]
     assert ins["cost"] and ins["occupation_tv"] and ins["adversary_tv_policy"]
+
+
+def test_markov_test_rejects_the_moving_transit_scene():
+    """The same test has the power to see hidden scene memory: on the transit scene
+    (targets flying through the region, tracks updated by the action's dwells) it rejects
+    first-order dynamics (G = 400 on 141 dof, p ~ 1e-26, docs/engine.md)."""
+    from pathlib import Path
+
+    from sim.empirical import estimate_empirical_mdp, markov_order_test
+    from sim.engine import Engine
+
+    scn = load_scenario(Path(__file__).parents[2] / "scenarios" / "engine.toml", seed=0)
+    eng = Engine(scn, background="coarse_scan")
+    eng.warm_up(2 * eng.n_actions)
+    ex = eng.explore(2000)
+    bins = np.array([r.state_bin for r in ex] + [ex[-1].next_bin])
+    acts = np.array([r.action for r in ex] + [0])
+    emp = estimate_empirical_mdp(
+        bins, acts, np.array([r.sinr_db for r in ex]), np.array([r.resource_cost for r in ex]),
+        n_bins=eng.grid.n_bins, action_labels=eng.action_labels, alpha=1.0, level=0.99,
+        chi=10.0, min_pair_visits=50)
+    test = markov_order_test(emp.bin_map[bins], acts, emp.n_states, eng.n_actions)
+    assert test.p_value < 1e-6

@@ -189,9 +189,9 @@ CASES: list[tuple[str, str, str, str]] = [
     ),
     (
         "target-outside",
-        '[[targets]]\nname = "t"\nposition_m = [0.0, 5e3, 1e3]\nvelocity_mps = [0.0, 0.0, 0.0]',
+        '[[targets]]\nname = "t"\nposition_m = [0.0, 4e3, 1e3]\nvelocity_mps = [0.0, 0.0, 0.0]',
         "targets[0].position_m",
-        "starts outside the surveillance region x in [-30000, 30000], y in [15000, 60000] m",
+        "starts outside the surveillance region x in [-30000, 30000], y in [5000, 60000] m",
     ),
     (
         "target-position-length",

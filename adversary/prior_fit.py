@@ -1,0 +1,114 @@
+"""Empirical-Bayes strength of a symmetric Dirichlet prior on transition rows.
+
+The Bayesian estimate (:func:`adversary.estimate_bayes`) puts Dirichlet(alpha, ..., alpha)
+on every row. With hundreds of counts per row alpha barely moves the posterior means, but
+it sets the mass the posterior gives to transitions never seen: alpha / (n_r + K alpha)
+each. Where many transitions are structurally impossible (a coarse mode cannot produce a
+fine mode's SINR bin) alpha = 1 predicts visits that never happen. Instead of a fixed
+alpha, :func:`fit_dirichlet_concentration` takes the alpha that maximises the marginal
+likelihood of all rows' counts (type-II maximum likelihood; Minka 2000, "Estimating a
+Dirichlet distribution", the Polya / Dirichlet-multinomial likelihood):
+
+    L(alpha) = sum_r [ lnG(K alpha) - lnG(K alpha + n_r)
+                       + sum_j ( lnG(alpha + n_rj) - lnG(alpha) ) ]
+
+(lnG = log Gamma, n_r the row total, K the row length; rows without counts add 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+from scipy.special import digamma, gammaln
+
+#: search range of alpha; a fit at either end is flagged (``at_bound``)
+ALPHA_BOUNDS = (1e-4, 1e4)
+
+
+@dataclass(frozen=True)
+class ConcentrationFit:
+    """Result of :func:`fit_dirichlet_concentration`.
+
+    alpha : the maximiser; log_likelihood : L(alpha) (nats); std_error : from the observed
+    information -L''(alpha) (nan at a bound); at_bound : the maximiser is an end of
+    ``ALPHA_BOUNDS`` (counts all in one cell per row: alpha -> 0; rows equal to their
+    pooled frequencies: alpha -> inf); n_rows : rows with at least one count.
+    """
+
+    alpha: float
+    log_likelihood: float
+    std_error: float
+    at_bound: bool
+    n_rows: int
+
+    def to_dict(self) -> dict:
+        return {"alpha": self.alpha, "log_likelihood": self.log_likelihood,
+                "std_error": self.std_error, "at_bound": self.at_bound, "n_rows": self.n_rows}
+
+
+def _rows(counts: np.ndarray) -> np.ndarray:
+    c = np.asarray(counts, dtype=float)
+    if c.ndim < 1 or c.shape[-1] < 2:
+        raise ValueError(f"fit_dirichlet_concentration: counts shape {c.shape} needs rows of "
+                         "length >= 2 (last axis)")
+    if not np.all(np.isfinite(c)) or np.any(c < 0) or np.any(c != np.round(c)):
+        raise ValueError("fit_dirichlet_concentration: counts must be finite non-negative "
+                         "integers")
+    c = c.reshape(-1, c.shape[-1])
+    c = c[c.sum(axis=1) > 0]
+    if c.shape[0] == 0:
+        raise ValueError("fit_dirichlet_concentration: every row is empty (no counts)")
+    return c
+
+
+def dirichlet_log_marginal(counts: np.ndarray, alpha: float) -> float:
+    """L(alpha) of the module doc for ``counts`` (..., K) (rows on the last axis)."""
+    c = _rows(counts)
+    if not alpha > 0:
+        raise ValueError(f"dirichlet_log_marginal: alpha = {alpha!r} must be > 0")
+    K = c.shape[1]
+    n = c.sum(axis=1)
+    return float(np.sum(gammaln(K * alpha) - gammaln(K * alpha + n))
+                 + np.sum(gammaln(alpha + c) - gammaln(alpha)))
+
+
+def dirichlet_log_marginal_grad(counts: np.ndarray, alpha: float) -> float:
+    """dL/dalpha = sum_r [K psi(K alpha) - K psi(K alpha + n_r)
+    + sum_j (psi(alpha + n_rj) - psi(alpha))] (psi = digamma)."""
+    c = _rows(counts)
+    K = c.shape[1]
+    n = c.sum(axis=1)
+    return float(np.sum(K * digamma(K * alpha) - K * digamma(K * alpha + n))
+                 + np.sum(digamma(alpha + c) - digamma(alpha)))
+
+
+def fit_dirichlet_concentration(counts: np.ndarray) -> ConcentrationFit:
+    """Type-II maximum-likelihood alpha of a symmetric Dirichlet shared by all rows.
+
+    counts : (..., K) non-negative integer counts, one row per (state, action) on the last
+        axis (e.g. the (U, X, X) transition counts N[u, i, j]). Empty rows are ignored.
+    Maximises L over log alpha in ``ALPHA_BOUNDS`` (bounded Brent search; L is smooth and
+    in practice unimodal there); the standard error is 1 / sqrt(-L''(alpha)) by a central
+    difference of the digamma gradient.
+    """
+    c = _rows(counts)
+    lo, hi = (math.log(b) for b in ALPHA_BOUNDS)
+    res = minimize_scalar(lambda la: -dirichlet_log_marginal(c, math.exp(la)),
+                          bounds=(lo, hi), method="bounded",
+                          options={"xatol": 1e-10, "maxiter": 500})
+    la = float(res.x)
+    alpha = math.exp(la)
+    # the bounded search stops within xatol of an end when the maximum is outside
+    at_bound = la - lo < 1e-6 or hi - la < 1e-6
+    if at_bound:
+        se = math.nan
+    else:
+        h = 1e-5 * alpha
+        curv = (dirichlet_log_marginal_grad(c, alpha + h)
+                - dirichlet_log_marginal_grad(c, alpha - h)) / (2 * h)
+        se = 1.0 / math.sqrt(-curv) if curv < 0 else math.nan
+    return ConcentrationFit(alpha=alpha, log_likelihood=dirichlet_log_marginal(c, alpha),
+                            std_error=se, at_bound=bool(at_bound), n_rows=int(c.shape[0]))
