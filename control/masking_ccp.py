@@ -234,7 +234,8 @@ def newton_polish(
 
     Equations: grad f(x) + A^T nu + lam ctil = 0, A x = (0, 1), and, when the budget is
     taken as active, ctil . x = budget_cost / cost0 - 1 with ctil = (c - cost0) / cost0 (the
-    budget c . x <= budget_cost on the simplex, in the CCP's well-scaled form); f = L (gamma
+    budget c . x <= budget_cost on the simplex, in the CCP's well-scaled form, divided by
+    ||ctil||_inf); f = L (gamma
     None) or (c . x - cost0)^2 + gamma L. Hessian of L: -a S^T diag(1/pi_X^2) S -
     b diag(1/pi^2). Steps are halved to keep x > 0 and to decrease the residual.
 
@@ -270,8 +271,10 @@ def _newton_kkt(poly, dc, x, *, budget, gamma, cost0, max_iter):
     c = poly.c
     X = poly.n_states
     if budget is not None:
-        G = np.vstack([A, ((c - cost0) / cost0)[None]])
-        g_rhs = np.append(rhs, budget)
+        ctil = (c - cost0) / cost0
+        top = float(np.max(np.abs(ctil))) or 1.0  # unit row: the absolute tolerance fits it
+        G = np.vstack([A, (ctil / top)[None]])
+        g_rhs = np.append(rhs, budget / top)
     else:
         G, g_rhs = A, rhs
     n = poly.n
