@@ -108,9 +108,11 @@ class CCPSolver:
         if dc.convex_b > 0:  # -log x = -log y - log s (a constant dropped)
             obj = obj + vex_b * cp.sum(-cp.log(y))
         self._S_s = None
-        if dc.convex_a > 0:  # -log pi_X = -log((S diag(s) / S s) y) - log(S s)
+        if dc.convex_a > 0:  # -log pi_X = -log z - log(S s), z = (S diag(s) / S s) y
             self._S_s = cp.Parameter(poly.S.shape, nonneg=True, name="S_s")
-            obj = obj + vex_a * cp.sum(-cp.log(self._S_s @ y))
+            z = cp.Variable(poly.n_states, name="pi_X_over_S_s")  # log(param @ y): not DPP
+            cons.append(z == self._S_s @ y)
+            obj = obj + vex_a * cp.sum(-cp.log(z))
         self._budget = None
         if mode == "budget":
             # c0 . x <= (1 + b) cost0 written as ((c0 - cost0) / cost0) . x <= b (sum x = 1),

@@ -193,3 +193,37 @@ def test_prior_sweep_converges_at_every_alpha(alpha):
     assert r.converged, r.status
     assert r.cost <= (1 + BUDGET) * prob.cost0 * (1 + 1e-10)
     assert r.kkt_residual <= 1e-9
+
+
+@pytest.mark.parametrize("pi_min", [0.0, 5e-4])
+def test_scaled_steps_match_a_direct_convex_solve(pi_min):
+    """A fully convex L (a, b < 0: -2 sum log pi_X - sum log pi, nothing linearised) by the
+    CCP in its scaled variables against one cvxpy solve of the unscaled problem (Clarabel at
+    1e-12; at its default 1e-8 the unscaled reference itself is off by 3e-8 relative). The
+    floor 5e-4 binds (the free optimum has min pi = 2.5e-4); 1e-3 would be infeasible."""
+    import cvxpy as cp
+
+    from control.masking_common import DC, polytope
+
+    mdp = empirical_mdp(0.1)
+    plan = control.solve_plan(mdp)
+    poly = polytope(mdp)
+    cost0 = float(np.sum(COST * plan.pi))
+    dc = DC(-2.0, -1.0)
+    solver = CCPSolver(poly, dc, cost0=cost0, mode="budget", pi_min=pi_min)
+    run = solver.run(plan.pi.ravel(), budget_cost=(1 + BUDGET) * cost0, max_iter=20)
+    assert run.converged, run.status
+    x = cp.Variable(X * U)
+    A = balance_matrix(mdp.P)
+    prob = cp.Problem(
+        cp.Minimize(-2.0 * cp.sum(cp.log(poly.S @ x)) - cp.sum(cp.log(x))),
+        [A @ x == np.r_[np.zeros(X), 1.0], COST.ravel() @ x <= (1 + BUDGET) * cost0,
+         x >= pi_min])
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12,
+               max_iter=500)
+    assert prob.status == cp.OPTIMAL
+    # the CCP's steps are Clarabel answers at 1e-9: ~1e-10 relative in f, ~1e-7 in x
+    assert run.objective == pytest.approx(prob.value, rel=1e-9)
+    np.testing.assert_allclose(run.x, x.value, atol=1e-6)
+    if pi_min > 0:
+        assert run.x.min() == pytest.approx(pi_min, rel=1e-6)
