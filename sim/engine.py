@@ -12,7 +12,7 @@ closed-loop plan draws) and the adversary. One verb per phase:
   states.
 
 ``background`` names a scan action run as a background search raster in every epoch
-(:mod:`sim.epoch`; ``mfrsim run`` uses the coarse scan). ``state_task`` and
+(:mod:`sim.epoch`; ``mfrsim run`` uses the scenario's ``run.background_search``). ``state_task`` and
 ``track_maintenance`` come from the scenario's ``[run]`` section; ``epoch_options`` overrides
 them (:class:`sim.epoch.EpochConfig`). Each epoch is reported to
 ``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself

@@ -627,7 +627,7 @@ def _default_regions() -> tuple[ClutterRegion, ...]:
 
 
 def _default_jammers() -> tuple[JammerSection, ...]:
-    # a stand-off jammer 1.5-5.5 deg off the package's bearing (docs/engine.md)
+    # a stand-off jammer 2.5-5.5 deg off the package's bearing (docs/engine.md)
     return (JammerSection("escort", (12.2e3, 68.9e3, 8000.0), 35.0, "telegraph", (), 10.0, 20.0),)
 
 
