@@ -24,7 +24,10 @@ term a / pi_X(i) reaches 1e5 where a state is rarely visited, the optimal pi(i,u
 stopped at "optimal_inaccurate" (balance off by 5e-6, the budget 1e-4 short) at every
 step, and the CCP wandered between -13.3 and -13.7 for 300 steps instead of descending to
 -14.04. In y the linear term is a mu_k(u|i) <= a, y ~ 1 near a fixed point, and each step
-is solved to "optimal" (the same model converges in 6-10 steps).
+is solved to "optimal" (the same model converges in 6-10 steps). The step's objective is
+also divided by kappa, its largest coefficient (max of |w_s|, the -log weights and, in gamma
+mode, max (c0 s)^2; the budget's multiplier is scaled back): with a = X U^2 = 3200 on a 50x8
+model the y-scaled steps otherwise ended in Clarabel's "InsufficientProgress".
 """
 
 from __future__ import annotations
@@ -123,10 +126,12 @@ class CCPSolver:
             self._budget = self._c_s @ y <= self._B
             cons.append(self._budget)
         else:
-            self._c_s = cp.Parameter(n, name="c_s")  # c0 * s
-            obj = obj + cp.square(self._c_s @ y - cost0)
+            # (c0 . x - cost0)^2 / kappa = ((c0 * s / sqrt(kappa)) . y - cost0 / sqrt(kappa))^2
+            self._c_s = cp.Parameter(n, name="c_s")
+            self._t = cp.Parameter(name="cost0_over_sqrt_kappa")
+            obj = obj + cp.square(self._c_s @ y - self._t)
         self._y = y
-        self._s = np.ones(n)
+        self._s, self._kappa = np.ones(n), 1.0
         self._problem = cp.Problem(cp.Minimize(obj), cons)
         assert self._problem.is_dcp(dpp=True)
 
@@ -140,7 +145,8 @@ class CCPSolver:
         if self._S_s is not None:
             Ss = self.poly.S * s
             self._S_s.value = Ss / Ss.sum(axis=1, keepdims=True)
-        self._c_s.value = (self._ctil if self.mode == "budget" else self.poly.c) * s
+        if self.mode == "budget":  # gamma mode: set with the objective's scale (_step)
+            self._c_s.value = self._ctil * s
 
     # -- the true objective ---------------------------------------------------------------
     def objective(self, x: np.ndarray, gamma: float | None = None) -> float:
@@ -155,9 +161,22 @@ class CCPSolver:
         solved once more with TIGHT_SETTINGS. Returns (x_new or None, status, lambda)."""
         scale = 1.0 if self.mode == "budget" else gamma
         self._set_scale(x)
-        self._w.value = scale * self.dc.concave_grad(x, self.poly.n_states) * self._s
-        self._vex_b.value = scale * self.dc.convex_b
-        self._vex_a.value = scale * self.dc.convex_a
+        w = scale * self.dc.concave_grad(x, self.poly.n_states) * self._s
+        vb, va = scale * self.dc.convex_b, scale * self.dc.convex_a
+        # the objective divided by its largest coefficient (same minimiser): an interior
+        # point method's progress depends on the objective's size (module doc, "Scaling")
+        parts = [float(np.max(np.abs(w))), vb, va]
+        if self.mode == "gamma":
+            cs = self.poly.c * self._s
+            parts.append(float(np.max(np.abs(cs))) ** 2)
+        kappa = max(parts)
+        kappa = kappa if np.isfinite(kappa) and kappa > 0 else 1.0
+        self._kappa = kappa
+        self._w.value = w / kappa
+        self._vex_b.value, self._vex_a.value = vb / kappa, va / kappa
+        if self.mode == "gamma":
+            self._c_s.value = cs / np.sqrt(kappa)
+            self._t.value = self.cost0 / np.sqrt(kappa)
         out = self._solve(CLARABEL_SETTINGS)
         if out[0] is None:
             out = self._solve(TIGHT_SETTINGS)
@@ -177,7 +196,7 @@ class CCPSolver:
         x_new = np.clip(self._s * np.asarray(self._y.value, dtype=float), self.pi_min, None)
         x_new = x_new / x_new.sum()
         if self._budget is not None:
-            lam = float(self._budget.dual_value) / self.cost0
+            lam = float(self._budget.dual_value) * self._kappa / self.cost0
             excess = self._ctil @ x_new - self._B.value
             if excess > 1e-5 * max(self._B.value, 1e-12):
                 return None, f"{status} with the budget violated by {excess:.3g}", np.nan

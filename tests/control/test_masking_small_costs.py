@@ -227,3 +227,18 @@ def test_scaled_steps_match_a_direct_convex_solve(pi_min):
     np.testing.assert_allclose(run.x, x.value, atol=1e-6)
     if pi_min > 0:
         assert run.x.min() == pytest.approx(pi_min, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_budget_solve_converges_on_a_50x8_model():
+    """The scaled steps at the other end of the size range: on a 50x8 random MDP (a = 3200)
+    the budget solve from "pi0" and "uniform" at b = 0.05 is a converged KKT point (before
+    the objective was divided by its largest coefficient, Clarabel stopped with
+    'InsufficientProgress' on y-scaled steps; the unscaled steps ended unconverged here)."""
+    mdp = control.random_mdp(50, 8, np.random.default_rng(0))
+    plan = control.solve_plan(mdp)
+    prob = control.MaskingProblem(mdp, plan.pi, n_random_starts=0)
+    r = prob.solve_budget(0.05, starts=("pi0", "uniform"))
+    assert r.converged, r.status
+    assert r.budget_active and r.cost <= 1.05 * prob.cost0 * (1 + 1e-10)
+    assert r.kkt_residual <= 1e-9
