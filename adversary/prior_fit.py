@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.special import digamma, gammaln
+from scipy.special import digamma, gammaln, polygamma
 
 #: search range of alpha; a fit at either end is flagged (``at_bound``)
 ALPHA_BOUNDS = (1e-4, 1e4)
@@ -34,8 +34,8 @@ class ConcentrationFit:
 
     alpha : the maximiser; log_likelihood : L(alpha) (nats); std_error : from the observed
     information -L''(alpha) (nan at a bound); at_bound : the maximiser is an end of
-    ``ALPHA_BOUNDS`` (counts all in one cell per row: alpha -> 0; rows equal to their
-    pooled frequencies: alpha -> inf); n_rows : rows with at least one count.
+    ``ALPHA_BOUNDS`` (see :func:`fit_dirichlet_concentration`); n_rows : rows with at least
+    one count.
     """
 
     alpha: float
@@ -85,30 +85,49 @@ def dirichlet_log_marginal_grad(counts: np.ndarray, alpha: float) -> float:
                  + np.sum(digamma(alpha + c) - digamma(alpha)))
 
 
+def dirichlet_log_marginal_curvature(counts: np.ndarray, alpha: float) -> float:
+    """d^2 L / dalpha^2 = sum_r [K^2 psi'(K alpha) - K^2 psi'(K alpha + n_r)
+    + sum_j (psi'(alpha + n_rj) - psi'(alpha))] (psi' = trigamma)."""
+    c = _rows(counts)
+    K = c.shape[1]
+    n = c.sum(axis=1)
+    return float(np.sum(K * K * (polygamma(1, K * alpha) - polygamma(1, K * alpha + n)))
+                 + np.sum(polygamma(1, alpha + c) - polygamma(1, alpha)))
+
+
 def fit_dirichlet_concentration(counts: np.ndarray) -> ConcentrationFit:
     """Type-II maximum-likelihood alpha of a symmetric Dirichlet shared by all rows.
 
     counts : (..., K) non-negative integer counts, one row per (state, action) on the last
         axis (e.g. the (U, X, X) transition counts N[u, i, j]). Empty rows are ignored.
-    Maximises L over log alpha in ``ALPHA_BOUNDS`` (bounded Brent search; L is smooth and
-    in practice unimodal there); the standard error is 1 / sqrt(-L''(alpha)) by a central
-    difference of the digamma gradient.
+    L is evaluated on a log grid over ``ALPHA_BOUNDS`` (81 points) and maximised by a bounded
+    Brent search between the neighbours of the best grid point (so a second local maximum
+    cannot capture the search). At an end of the range the maximum is there when the
+    gradient points outwards (``at_bound``; e.g. every row in one cell: alpha -> 0; rows
+    spread as evenly as multinomial draws from the uniform distribution: alpha -> inf). The
+    standard error is 1 / sqrt(-L''(alpha)) (trigamma closed form). Raises ValueError when
+    no row has two counts: L is then constant (-sum_r ln K) and alpha is not identified.
     """
     c = _rows(counts)
+    if not np.any(c.sum(axis=1) >= 2):
+        raise ValueError("fit_dirichlet_concentration: no row has two or more counts, so the "
+                         "marginal likelihood does not depend on alpha (not identified)")
     lo, hi = (math.log(b) for b in ALPHA_BOUNDS)
-    res = minimize_scalar(lambda la: -dirichlet_log_marginal(c, math.exp(la)),
-                          bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-10, "maxiter": 500})
-    la = float(res.x)
-    alpha = math.exp(la)
-    # the bounded search stops within xatol of an end when the maximum is outside
-    at_bound = la - lo < 1e-6 or hi - la < 1e-6
+    grid = np.linspace(lo, hi, 81)
+    vals = np.array([dirichlet_log_marginal(c, math.exp(g)) for g in grid])
+    k = int(np.argmax(vals))
+    at_bound = ((k == 0 and dirichlet_log_marginal_grad(c, ALPHA_BOUNDS[0]) <= 0)
+                or (k == grid.size - 1 and dirichlet_log_marginal_grad(c, ALPHA_BOUNDS[1]) >= 0))
     if at_bound:
+        alpha = ALPHA_BOUNDS[0] if k == 0 else ALPHA_BOUNDS[1]
         se = math.nan
     else:
-        h = 1e-5 * alpha
-        curv = (dirichlet_log_marginal_grad(c, alpha + h)
-                - dirichlet_log_marginal_grad(c, alpha - h)) / (2 * h)
+        a_, b_ = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        res = minimize_scalar(lambda la: -dirichlet_log_marginal(c, math.exp(la)),
+                              bounds=(a_, b_), method="bounded",
+                              options={"xatol": 1e-10, "maxiter": 500})
+        alpha = math.exp(float(res.x))
+        curv = dirichlet_log_marginal_curvature(c, alpha)
         se = 1.0 / math.sqrt(-curv) if curv < 0 else math.nan
     return ConcentrationFit(alpha=alpha, log_likelihood=dirichlet_log_marginal(c, alpha),
                             std_error=se, at_bound=bool(at_bound), n_rows=int(c.shape[0]))

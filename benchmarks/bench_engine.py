@@ -43,8 +43,7 @@ def timed_tracker(eng: Engine) -> dict:
 def epochs_per_second(fidelity: str, n: int, warm: int) -> tuple[float, float]:
     """Steady-state epochs/s: ``warm`` exploration epochs first fill the covariance cache."""
     scn = load_scenario("scenarios/default.toml")
-    bg = scn.run.background_search
-    eng = Engine(scn, fidelity=fidelity, background=None if bg == "none" else bg)
+    eng = Engine(scn, fidelity=fidelity)
     acc = timed_tracker(eng)
     eng.warm_up(8)
     eng.explore(warm)

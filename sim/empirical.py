@@ -27,12 +27,16 @@ u_k), H1 P(x_{k+1} | x_{k-1}, x_k, u_k).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from scipy import stats
 
 import adversary
 import control
+
+if TYPE_CHECKING:
+    from .scenario import ControlSection
 
 
 @dataclass(frozen=True)
@@ -138,11 +142,22 @@ class EmpiricalMDP:
         return control.MDP(self.P, self.cost, tuple(f"bin{b}" for b in self.bins),
                            self.action_labels)
 
-    def draw_P(self, rng: np.random.Generator, size: int) -> np.ndarray:
-        """(size, U, X, X) draws from the Dirichlet posterior of every row."""
-        g = rng.standard_gamma(np.broadcast_to(self.counts + self.alpha,
-                                               (size, *self.counts.shape)))
+    def draw_P(self, rng: np.random.Generator, size: int,
+               alpha: np.ndarray | None = None) -> np.ndarray:
+        """(size, U, X, X) draws from the Dirichlet posterior of every row; ``alpha``
+        (size,) gives each draw its own concentration (default: ``self.alpha``)."""
+        a = self.alpha if alpha is None else np.asarray(alpha, float)[:, None, None, None]
+        g = rng.standard_gamma(np.broadcast_to(self.counts + a, (size, *self.counts.shape)))
         return g / g.sum(axis=-1, keepdims=True)
+
+    def draw_alpha(self, rng: np.random.Generator, size: int) -> np.ndarray | None:
+        """(size,) draws of a fitted alpha from its approximate posterior (log-normal,
+        log alpha ~ N(log alpha_hat, (se / alpha_hat)^2) by the delta method), or None when
+        alpha is fixed or the fit fell back."""
+        f = self.alpha_fit
+        if f is None or f.at_bound or not np.isfinite(f.std_error):
+            return None
+        return np.exp(np.log(f.alpha) + f.std_error / f.alpha * rng.standard_normal(size))
 
     def to_dict(self) -> dict:
         return {
@@ -166,8 +181,9 @@ def estimate_empirical_mdp(
     *,
     n_bins: int,
     action_labels: tuple[str, ...],
-    alpha: float | str = 0.5,
+    alpha: float | Literal["fitted"] = 0.5,
     level: float = 0.99,
+    fallback_alpha: float = 1.0,
     chi: float = 10.0,
     min_pair_visits: int = 50,
 ) -> EmpiricalMDP:
@@ -177,7 +193,9 @@ def estimate_empirical_mdp(
     actions : (n+1,) int, u_0..u_n (u_n labels the last state only; it has no transition)
     sinr_db : (n,) rho_k, resource_cost : (n,) C_u,k of epoch k (run with u_k at x_k)
     alpha : the Dirichlet concentration of every row of P, or "fitted" for the type-II
-        maximum-likelihood value on the transition counts (:func:`prior_alpha`)
+        maximum-likelihood value on the transition counts (:func:`prior_alpha`);
+        ``fallback_alpha`` is used instead when that fit is at a bound of its range (the
+        result's ``alpha_fit`` says so)
     """
     bins_seq = np.asarray(bins_seq, dtype=int)
     actions = np.asarray(actions, dtype=int)
@@ -189,7 +207,8 @@ def estimate_empirical_mdp(
         raise ValueError(f"estimate_empirical_mdp: shapes bins {bins_seq.shape}, actions "
                          f"{actions.shape}, sinr {sinr_db.shape}, cost {resource_cost.shape} "
                          "must be (n+1,), (n+1,), (n,), (n,)")
-    if alpha != "fitted" and not (isinstance(alpha, int | float) and alpha > 0):
+    fitted = isinstance(alpha, str) and alpha == "fitted"
+    if not fitted and (isinstance(alpha, bool | str) or not alpha > 0):
         raise ValueError(f"estimate_empirical_mdp: alpha = {alpha!r} must be > 0 or 'fitted'")
     if min_pair_visits < 2:
         raise ValueError(f"estimate_empirical_mdp: min_pair_visits = {min_pair_visits!r} must "
@@ -201,9 +220,9 @@ def estimate_empirical_mdp(
     counts = np.zeros((U, X, X))
     np.add.at(counts, (actions[:-1], states[:-1], states[1:]), 1)
     fit = None
-    if alpha == "fitted":
+    if fitted:
         fit = adversary.fit_dirichlet_concentration(counts)
-        alpha = fit.alpha
+        alpha = fallback_alpha if fit.at_bound else fit.alpha
     est = adversary.estimate_bayes(adversary.Trajectory(states, actions), X, U,
                                    prior=adversary.DirichletPrior(P=alpha), level=level)
     pair = counts.sum(axis=2).T
@@ -232,9 +251,10 @@ def estimate_empirical_mdp(
         alpha_fit=fit)
 
 
-def prior_alpha(control_section) -> float | str:
+def prior_alpha(control_section: ControlSection) -> float | Literal["fitted"]:
     """The ``alpha`` argument of :func:`estimate_empirical_mdp` for a scenario's
-    ``[control]``: "fitted" or the fixed ``dirichlet_prior``."""
+    ``[control]``: "fitted" or the fixed ``dirichlet_prior`` (which is also the fit's
+    fall-back)."""
     if control_section.dirichlet_prior_mode == "fitted":
         return "fitted"
     return float(control_section.dirichlet_prior)

@@ -12,7 +12,8 @@ closed-loop plan draws) and the adversary. One verb per phase:
   states.
 
 ``background`` names a scan action run as a background search raster in every epoch
-(:mod:`sim.epoch`; ``mfrsim run`` uses the scenario's ``run.background_search``). ``state_task`` and
+(:mod:`sim.epoch`), None for none; the default ``"scenario"`` takes the scenario's
+``run.background_search``. ``state_task`` and
 ``track_maintenance`` come from the scenario's ``[run]`` section; ``epoch_options`` overrides
 them (:class:`sim.epoch.EpochConfig`). Each epoch is reported to
 ``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself
@@ -86,9 +87,12 @@ class Engine:
     """Scene, physics, tracker and epochs of one scenario and seed (module doc)."""
 
     def __init__(self, scenario, *, on_epoch: OnEpoch | None = None,
-                 fidelity: str | None = None, background: str | None = None,
+                 fidelity: str | None = None, background: str | None = "scenario",
                  epoch_options: dict[str, str] | None = None) -> None:
         self.scenario = scenario
+        if background == "scenario":
+            bg = scenario.run.background_search
+            background = None if bg == "none" else bg
         seqs = np.random.SeedSequence(scenario.seed).spawn(len(SUBSYSTEMS))
         self.rng = {name: np.random.default_rng(s) for name, s in zip(SUBSYSTEMS, seqs,
                                                                        strict=True)}
@@ -105,8 +109,9 @@ class Engine:
         opts = {"track_maintenance": scenario.run.track_maintenance,
                 "state_task": scenario.run.state_task, **dict(epoch_options or {})}
         if opts["track_maintenance"] == "background" and background is None:
-            raise ValueError("run.track_maintenance = 'background' needs a background search "
-                             "raster (--background-search auto or a scan action, not none)")
+            raise ValueError("run.track_maintenance = 'background' maintains the tracks with "
+                             "the background search raster: background = None needs "
+                             "run.track_maintenance = 'action'")
         self.epoch_config = EpochConfig(
             epoch_s=scenario.run.epoch_s, sinr_floor_db=c.no_detection_sinr_db, fidelity=fid,
             background_mode=None if background is None else labels.index(background), **opts)

@@ -18,13 +18,15 @@ on to the next frame.
   confirmed track, least recently updated first, processing the range gate
   +-track_gate_m around its predicted range.
 
-Background search (``background_mode``, default in ``mfrsim run``: the coarse-scan raster):
+Background search (``background_mode``; the scenario's ``run.background_search``, fine scan
+by default):
 every frame also runs that scan mode's raster; its detections feed the tracker (so tracks
 are created whatever the plan) but not the measured SINR, and its resources are not in
 C_u (they are the same for every action).
 
-Two options examined for the Markov property (docs/engine.md gives the numbers; the defaults
-keep the original definitions): ``track_maintenance = "background"`` updates the tracker
+Two options examined for the Markov property (docs/engine.md gives the numbers; scenario
+keys ``run.track_maintenance``, default "background", and ``run.state_task``, default
+"mean"): ``track_maintenance = "background"`` updates the tracker
 from the background raster only (the action's measurements are not fed to it), so the
 track table's law does not depend on the plan; ``state_task = "random"`` makes rho_k the
 SINR of one detection / revisited track drawn uniformly (the scheduler's task of the

@@ -352,6 +352,7 @@ def _empirical(log: RunLog, scn, epochs, labels, cfg: ReplaySettings, missing: l
                 bins_seq, acts, ex["sinr_db"], ex["resource_cost"],
                 n_bins=scn.control.n_states, action_labels=labels,
                 alpha=prior_alpha(scn.control), level=RUN_LEVEL, chi=scn.control.chi_db,
+                fallback_alpha=scn.control.dirichlet_prior,
                 min_pair_visits=cfg.min_pair_visits)
         except ValueError as exc:
             return None, {"source": None, "reason": f"re-estimation failed: {exc}"}

@@ -46,7 +46,7 @@ from .epoch import EpochResult
 from .mcaplog import Recorder
 from .mcapschemas import SchemaRegistry, TopicSchema, default_registry
 
-SUMMARY_VERSION = 1
+SUMMARY_VERSION = 2
 #: Fisher forms reported for every plan: (name, form, block)
 LOGDET_FORMS = (("exact", "exact", "both"), ("paper", "paper", "both"),
                 ("structured_both", "structured", "both"),
@@ -250,8 +250,10 @@ def trajectory_stats(states: np.ndarray, actions: np.ndarray, costs: np.ndarray,
 def predict_closed_loop(emp: EmpiricalMDP, policy: np.ndarray, n: int,
                         rng: np.random.Generator, *, n_draws: int = 1000,
                         level: float = 0.99) -> dict[str, Any]:
-    """Predictive intervals of the closed-loop statistics (module doc, step 5)."""
-    Ps = emp.draw_P(rng, n_draws)
+    """Predictive intervals of the closed-loop statistics (module doc, step 5); a fitted
+    Dirichlet alpha is drawn too (:meth:`EmpiricalMDP.draw_alpha`). The per-draw values are
+    returned under ``"draws"`` (popped by the caller before JSON)."""
+    Ps = emp.draw_P(rng, n_draws, emp.draw_alpha(rng, n_draws))
     X, U = emp.n_states, emp.n_actions
     occ, cost, tvp, tvP = [], [], [], []
     for d in range(n_draws):
@@ -283,7 +285,9 @@ def predict_closed_loop(emp: EmpiricalMDP, policy: np.ndarray, n: int,
             "occupation_tv_interval": q(occ_dist), "cost_mean": float(np.mean(cost)),
             "cost_interval": q(cost), "tv_policy_mean": float(np.mean(tvp)),
             "tv_policy_interval": q(tvp), "tv_P_mean": float(np.mean(tvP)),
-            "tv_P_interval": q(tvP)}
+            "tv_P_interval": q(tvP),
+            "draws": {"cost": np.array(cost), "occupation_tv": occ_dist,
+                      "adversary_tv_policy": np.array(tvp), "adversary_tv_P": np.array(tvP)}}
 
 
 def _jsonable(x: Any) -> Any:
@@ -494,7 +498,7 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
         bins_seq, acts, np.array([r.sinr_db for r in ex]),
         np.array([r.resource_cost for r in ex]), n_bins=eng.grid.n_bins,
         action_labels=eng.action_labels, alpha=prior_alpha(c), level=level,
-        chi=c.chi_db, min_pair_visits=min_pair_visits)
+        fallback_alpha=c.dirichlet_prior, chi=c.chi_db, min_pair_visits=min_pair_visits)
     states_ex = emp.bin_map[bins_seq]
     mtest = markov_order_test(states_ex, acts, emp.n_states, U)
     prev_u = np.concatenate([[0], acts[:-1]])              # h_k = u_{k-1}
@@ -541,6 +545,11 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
             "tv_error_policy": real.tv_policy, "tv_error_P": real.tv_P,
             "unvisited_rows": int(np.sum(est.A_row_counts == 0))}, time_s=t_end)
     occ_tv = 0.5 * float(np.abs(real.occupation - pred["occupation_mean"]).sum())
+    draws = pred.pop("draws")
+    realised_vals = {"cost": real.cost, "occupation_tv": occ_tv,
+                     "adversary_tv_policy": real.tv_policy, "adversary_tv_P": real.tv_P}
+    # where the realised value falls in its predictive law (fraction of draws below it)
+    quantile = {k: float(np.mean(draws[k] < v)) for k, v in realised_vals.items()}
     inside = {
         "cost": pred["cost_interval"][0] <= real.cost <= pred["cost_interval"][1],
         "adversary_tv_policy": pred["tv_policy_interval"][0] <= real.tv_policy
@@ -580,7 +589,8 @@ def _pipeline(scn, recorder, tm: RunTimings, progress, fidelity, n_draws, level,
         "predicted": pred,
         "realised": {"occupation": real.occupation, "cost": real.cost,
                      "adversary_tv_policy": real.tv_policy, "adversary_tv_P": real.tv_P,
-                     "occupation_tv_to_predicted_mean": occ_tv},
+                     "occupation_tv_to_predicted_mean": occ_tv,
+                     "predictive_quantile": quantile},
         "inside_predicted": inside,
         "adversary_estimate": {"policy": est.policy, "P": est.P,
                                "n_samples": int(s_cl.size - 1)},

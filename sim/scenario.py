@@ -301,6 +301,7 @@ class RunSection:
         "fine_scan",
         doc="scan action run as a background search raster in every epoch (its detections "
         "feed the tracker, not the measured SINR; its resources are not in C_u), or none",
+        choices=("none", *SCAN_MODES),
     )
     track_maintenance: str = spec(
         "background",
@@ -375,8 +376,8 @@ class Scenario:
         "track modes: timeline load n_targets * n_beams * dwell_s / revisit_s <= 1",
         'control.model = "empirical": at least one target, and exploration_epochs >= '
         "n_states * len(actions) (every state-action pair can be tried)",
-        'run.background_search is "none" or a scan action of control.actions; '
-        'run.track_maintenance = "background" needs one',
+        'control.model = "empirical": run.background_search is one of control.actions, or '
+        '"none" with run.track_maintenance = "action"',
     )
 
     def __post_init__(self) -> None:
@@ -436,15 +437,17 @@ class Scenario:
                             f"= {load:.3g} exceeds 1",
                         )
                     )
-        bg = self.run.background_search
-        if bg != "none" and (bg not in SCAN_MODES or bg not in self.control.actions):
-            scans = [a for a in self.control.actions if a in SCAN_MODES]
-            out.append(("run.background_search", bg,
-                        f'is not "none" or a scan action of control.actions {scans}'))
-        elif bg == "none" and self.run.track_maintenance == "background":
-            out.append(("run.background_search", bg, 'run.track_maintenance = "background" '
-                        "maintains the tracks with the background raster: name a scan action"))
         if self.control.model == "empirical":
+            bg = self.run.background_search
+            if bg != "none" and bg not in self.control.actions:
+                scans = [a for a in self.control.actions if a in SCAN_MODES]
+                out.append(("run.background_search", bg,
+                            f"is not one of control.actions' scan actions {scans} (or "
+                            f'"none" with run.track_maintenance = "action")'))
+            elif bg == "none" and self.run.track_maintenance == "background":
+                out.append(("run.background_search", bg, 'run.track_maintenance = '
+                            '"background" maintains the tracks with the background raster: '
+                            'name a scan action, or set run.track_maintenance = "action"'))
             if not self.targets:
                 out.append(("targets", [], "the empirical model needs at least one target"))
             pairs = self.control.n_states * len(self.control.actions)

@@ -390,7 +390,8 @@ def _resolve_engine(scenario: dict) -> dict:
 def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     """The engine point: the scenario's physics explores (sim.engine.Engine.explore, for
     ``run.exploration_epochs`` epochs after ``warmup_epochs``), sim.empirical estimates the
-    empirical MDP (Dirichlet prior ``control.dirichlet_prior``, chi ``control.chi_db``,
+    empirical MDP (Dirichlet prior ``control.dirichlet_prior_mode`` / ``dirichlet_prior``,
+    chi ``control.chi_db``,
     rarely visited bins merged), then :func:`analyse_empirical` with the masking budget and
     Fisher form of the scenario's ``[control]``. The bin SINR used by the parametric fit is
     the bin centre of each reachable bin."""
@@ -402,8 +403,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     data = copy.deepcopy(scenario)
     data.setdefault("run", {})["seed"] = int(seed) % (2**63)
     scn = scenario_from_dict(data, source="study point")
-    bg = scn.run.background_search
-    eng = Engine(scn, background=None if bg == "none" else bg)
+    eng = Engine(scn)
     eng.warm_up(int(settings["warmup_epochs"]))
     recs = eng.explore(scn.run.exploration_epochs, rule=scn.run.exploration)
     bins_seq = np.array([recs[0].state_bin] + [r.next_bin for r in recs])
@@ -417,6 +417,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
         n_bins=c.n_states,
         action_labels=tuple(c.actions),
         alpha=prior_alpha(c),
+        fallback_alpha=c.dirichlet_prior,
         chi=c.chi_db,
         min_pair_visits=int(settings["min_pair_visits"]),
     )

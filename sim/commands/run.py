@@ -60,6 +60,8 @@ def _progress(enabled: bool):
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from sim.run import run_scenario
     from sim.scenario_io import scenario_from_args, scenario_to_toml
     from sim.scenario_sections import SCAN_MODES
@@ -79,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--background-search none: run.track_maintenance = 'background' "
                          "maintains the tracks with the background raster (set it to 'action' "
                          "to run without one)")
+    # the flag is --set run.background_search=...: the logged scenario says what ran
+    scn = scn.replace(run=dataclasses.replace(scn.run, background_search=bg))
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
     try:
         summary, tm = run_scenario(

@@ -9,7 +9,11 @@ import pytest
 from scipy import stats
 
 from adversary import dirichlet_log_marginal, fit_dirichlet_concentration
-from adversary.prior_fit import ALPHA_BOUNDS, dirichlet_log_marginal_grad
+from adversary.prior_fit import (
+    ALPHA_BOUNDS,
+    dirichlet_log_marginal_curvature,
+    dirichlet_log_marginal_grad,
+)
 
 
 def _draw(alpha, rows, K, n, rng):
@@ -26,6 +30,16 @@ def test_recovers_the_generating_alpha_within_its_standard_error(alpha0):
     assert not fit.at_bound and fit.n_rows == 400
     assert abs(fit.alpha - alpha0) < 4 * fit.std_error
     assert fit.std_error < 0.2 * alpha0          # the data do pin alpha down
+
+
+def test_curvature_closed_form_matches_a_difference_of_the_gradient():
+    rng = np.random.default_rng(8)
+    N = _draw(0.8, 30, 5, 40, rng)
+    for a in (0.05, 0.8, 20.0):
+        h = 1e-6 * a
+        fd = (dirichlet_log_marginal_grad(N, a + h) - dirichlet_log_marginal_grad(N, a - h)) \
+            / (2 * h)
+        assert dirichlet_log_marginal_curvature(N, a) == pytest.approx(fd, rel=1e-5)
 
 
 def test_maximiser_is_a_zero_of_the_digamma_gradient_and_beats_a_grid():
@@ -53,11 +67,16 @@ def test_log_marginal_equals_the_beta_binomial_closed_form():
 def test_degenerate_rows_go_to_the_bounds_and_bad_input_is_refused():
     point = np.array([[20, 0, 0], [0, 0, 15], [0, 9, 0]])       # every row one cell
     fit = fit_dirichlet_concentration(point)
-    assert fit.at_bound and fit.alpha == pytest.approx(ALPHA_BOUNDS[0], rel=1e-3)
+    assert fit.at_bound and fit.alpha == ALPHA_BOUNDS[0]
     assert math.isnan(fit.std_error)
-    even = np.array([[100, 100, 100]] * 50)                      # rows = pooled frequencies
+    even = np.array([[100, 100, 100]] * 50)              # less spread than multinomial
     fit = fit_dirichlet_concentration(even)
-    assert fit.at_bound and fit.alpha == pytest.approx(ALPHA_BOUNDS[1], rel=1e-3)
+    assert fit.at_bound and fit.alpha == ALPHA_BOUNDS[1]
+    # equal rows that are *not* uniform: a symmetric prior needs a finite alpha for them
+    skew = fit_dirichlet_concentration(np.array([[200, 100, 0]] * 50))
+    assert not skew.at_bound and 0.05 < skew.alpha < 1.0
+    with pytest.raises(ValueError, match="not identified"):
+        fit_dirichlet_concentration(np.eye(4, dtype=int))     # one count per row: L flat
     with pytest.raises(ValueError, match="non-negative integers"):
         fit_dirichlet_concentration(np.array([[1, -1]]))
     with pytest.raises(ValueError, match="non-negative integers"):

@@ -53,20 +53,23 @@ def test_markov_test_matches_contingency_reference_and_accepts_a_markov_chain():
 
 
 def test_markov_test_keeps_its_level_on_first_order_chains():
-    """Size of the G tests (h = x_(k-1) and h = u_(k-1)) under H0, on sparse tables like the
-    engine's (5 states, 4 actions, 2000 transitions): over 200 chains at most 6 rejections at
-    1 % (P(Binomial(200, 0.01) >= 7) = 0.005), i.e. the chi^2 reference is not
-    anti-conservative; docs/engine.md uses this to read the engine's p-values."""
+    """Size of the G tests (h = x_(k-1) and h = u_(k-1)) under H0, on tables of the engine's
+    size (5 states, 4 actions, 2000 transitions; a sparse random MDP, uniform actions). The
+    chi^2 reference is only asymptotic: measured here 30 and 33 rejections at 1 % in 2000
+    chains (sizes 1.5 % and 1.65 %, slightly liberal). Asserted: at most 56, i.e. the size is
+    below 2 % with high confidence (P(Binomial(2000, 0.02) >= 57) = 0.006; a size of 4 %
+    passes with probability 0.0025). A liberal test makes the engine's non-rejections
+    (docs/engine.md) stronger, not weaker."""
     rng = np.random.default_rng(11)
     mdp = control.random_mdp(5, 4, rng, concentration=0.5)
     rej = np.zeros(2, dtype=int)
-    for _ in range(200):
+    for _ in range(2000):
         traj = adversary.sample_trajectory(mdp, np.full((5, 4), 0.25), 2000, rng)
         s, a = traj.states, traj.actions
         prev = np.concatenate([[0], a[:-1]])
         rej += [markov_order_test(s, a, 5, 4).p_value < 0.01,
                 markov_order_test(s, a, 5, 4, previous=prev, n_previous=4).p_value < 0.01]
-    assert rej.max() <= 6, rej
+    assert rej.max() <= 56, rej
 
 
 def test_markov_test_rejects_a_second_order_chain():

@@ -56,6 +56,7 @@ def test_markov_order_test_does_not_reject_at_one_percent(summary):
 def test_closed_loop_falls_inside_the_predicted_intervals(summary):
     ins = summary["inside_predicted"]
     assert ins["cost"] and ins["occupation_tv"] and ins["adversary_tv_policy"]
+    assert ins["adversary_tv_P"] and ins["occupation_entries_inside"] == 1.0
 
 
 def test_markov_test_rejects_the_moving_transit_scene():

@@ -344,6 +344,36 @@ CASES: list[tuple[str, str, str, str]] = [
         "one frame n_beams * dwell_s = 0.096 s exceeds run.epoch_s = 0.08 s",
     ),
     ("not-toml", "[radar\nx = 1", "", "not valid TOML"),
+    (
+        "background-not-a-scan",
+        '[run]\nbackground_search = "fine_track"',
+        "run.background_search",
+        "must be one of 'none', 'fine_scan', 'coarse_scan'",
+    ),
+    (
+        "background-none-with-background-tracks",
+        '[run]\nbackground_search = "none"',
+        "run.background_search",
+        'run.track_maintenance = "background" maintains the tracks',
+    ),
+    (
+        "background-not-an-action",
+        '[control]\nactions = ["coarse_scan", "coarse_track"]',
+        "run.background_search",
+        "is not one of control.actions' scan actions ['coarse_scan']",
+    ),
+    (
+        "bad-prior-mode",
+        '[control]\ndirichlet_prior_mode = "empirical"',
+        "control.dirichlet_prior_mode",
+        "must be one of 'fitted', 'fixed'",
+    ),
+    (
+        "bad-track-maintenance",
+        '[run]\ntrack_maintenance = "both"',
+        "run.track_maintenance",
+        "must be one of 'background', 'action'",
+    ),
 ]
 
 
@@ -516,3 +546,9 @@ def test_a_type_error_does_not_hide_the_range_errors_of_other_keys(tmp_path):
     paths = {i.path for i in info.value.issues}
     assert {"run.epoch_s", "run.seed", "radar.array.n_elements"} <= paths
     assert any(p.startswith("radar.scan_sector_deg") for p in paths), paths
+
+
+def test_the_paper_model_ignores_the_background_raster(tmp_path):
+    f = tmp_path / "paper.toml"
+    f.write_text('[control]\nmodel = "paper"\nactions = ["coarse_scan", "coarse_track"]')
+    assert load_scenario(f).run.background_search == "fine_scan"
