@@ -136,9 +136,10 @@ class RunLog:
         text = self.scenario_toml
         if text is None:
             return None
-        from sim.scenario_io import parse_toml_text, scenario_from_dict
+        from sim.scenario_io import parse_toml_text, scenario_from_dict, with_legacy_defaults
 
-        return scenario_from_dict(parse_toml_text(text, "<log>"), source="<log>")
+        return scenario_from_dict(with_legacy_defaults(parse_toml_text(text, "<log>")),
+                                  source="<log>")
 
     def records(self, topic: str) -> list[dict[str, Any]]:
         """The decoded messages of ``topic`` (dicts, file order); [] for an unknown topic."""

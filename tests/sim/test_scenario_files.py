@@ -274,3 +274,17 @@ def test_jammer_direction_and_physical_config():
 def test_every_scenario_file_validates(path):
     s = load_scenario(path)
     assert scenario_from_dict(tomllib.loads(scenario_to_toml(s))) == s
+
+
+def test_logs_written_before_the_new_keys_get_the_behaviour_they_ran_with():
+    from sim.scenario_io import parse_toml_text, scenario_from_dict, with_legacy_defaults
+
+    text = (ROOT / "scenarios" / "default.toml").read_text()
+    old = "\n".join(ln for ln in text.splitlines() if not ln.startswith(
+        ("dirichlet_prior_mode", "background_search", "track_maintenance")))
+    scn = scenario_from_dict(with_legacy_defaults(parse_toml_text(old, "<log>")))
+    assert scn.control.dirichlet_prior_mode == "fixed"
+    assert scn.run.background_search == "coarse_scan"
+    assert scn.run.track_maintenance == "action"
+    # a current document is left as it is
+    assert scenario_from_dict(with_legacy_defaults(parse_toml_text(text, "<log>"))) == Scenario()
