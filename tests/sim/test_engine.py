@@ -279,3 +279,21 @@ def test_track_maintenance_decides_which_measurements_reach_the_tracker(maintena
             vals = [d.sinr_db for d in r.detections if d.target_id >= 0 and not d.background]
             assert (not vals and r.sinr_db == 0.0) or any(
                 math.isclose(r.sinr_db, v) for v in vals)
+
+
+def test_fitted_prior_falls_back_when_the_fit_is_at_a_bound():
+    # a deterministic chain 0 -> 1 -> 0 ...: every row one cell, the fit goes to alpha -> 0
+    n = 200
+    bins = np.arange(n + 1) % 2
+    acts = (np.arange(n + 1) // 2) % 2
+    kw = dict(n_bins=2, action_labels=("a", "b"), min_pair_visits=5)
+    emp = estimate_empirical_mdp(bins, acts, np.full(n, 10.0), np.full(n, 0.1), alpha="fitted",
+                                 fallback_alpha=0.7, **kw)
+    assert emp.alpha_fit.at_bound and emp.alpha == 0.7
+    # a fixed alpha is used as given and records no fit
+    emp2 = estimate_empirical_mdp(bins, acts, np.full(n, 10.0), np.full(n, 0.1), alpha=0.7, **kw)
+    assert emp2.alpha_fit is None
+    np.testing.assert_allclose(emp.P, emp2.P)
+    for bad in (True, "fit", 0.0):
+        with pytest.raises(ValueError, match="alpha"):
+            estimate_empirical_mdp(bins, acts, np.full(n, 10.0), np.full(n, 0.1), alpha=bad, **kw)
