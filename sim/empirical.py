@@ -208,7 +208,8 @@ def estimate_empirical_mdp(
                          f"{actions.shape}, sinr {sinr_db.shape}, cost {resource_cost.shape} "
                          "must be (n+1,), (n+1,), (n,), (n,)")
     fitted = isinstance(alpha, str) and alpha == "fitted"
-    if not fitted and (isinstance(alpha, bool | str) or not alpha > 0):
+    if not fitted and (isinstance(alpha, bool) or not isinstance(alpha, int | float | np.floating)
+                       or not alpha > 0):
         raise ValueError(f"estimate_empirical_mdp: alpha = {alpha!r} must be > 0 or 'fitted'")
     if min_pair_visits < 2:
         raise ValueError(f"estimate_empirical_mdp: min_pair_visits = {min_pair_visits!r} must "

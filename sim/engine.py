@@ -12,8 +12,8 @@ closed-loop plan draws) and the adversary. One verb per phase:
   states.
 
 ``background`` names a scan action run as a background search raster in every epoch
-(:mod:`sim.epoch`), None for none; the default ``"scenario"`` takes the scenario's
-``run.background_search``. ``state_task`` and
+(:mod:`sim.epoch`), None for none; the default ``"scenario"`` (or ``"auto"``) takes the
+scenario's ``run.background_search``. ``state_task`` and
 ``track_maintenance`` come from the scenario's ``[run]`` section; ``epoch_options`` overrides
 them (:class:`sim.epoch.EpochConfig`). Each epoch is reported to
 ``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself
@@ -90,7 +90,7 @@ class Engine:
                  fidelity: str | None = None, background: str | None = "scenario",
                  epoch_options: dict[str, str] | None = None) -> None:
         self.scenario = scenario
-        if background == "scenario":
+        if background in ("scenario", "auto"):
             bg = scenario.run.background_search
             background = None if bg == "none" else bg
         seqs = np.random.SeedSequence(scenario.seed).spawn(len(SUBSYSTEMS))

@@ -138,8 +138,10 @@ class RunLog:
             return None
         from sim.scenario_io import parse_toml_text, scenario_from_dict, with_legacy_defaults
 
-        return scenario_from_dict(with_legacy_defaults(parse_toml_text(text, "<log>")),
-                                  source="<log>")
+        bg = self.metadata.get("run_settings", {}).get("background")
+        return scenario_from_dict(
+            with_legacy_defaults(parse_toml_text(text, "<log>"), logged_background=bg),
+            source="<log>")
 
     def records(self, topic: str) -> list[dict[str, Any]]:
         """The decoded messages of ``topic`` (dicts, file order); [] for an unknown topic."""

@@ -26,6 +26,7 @@ only (no times, no paths), so one seed gives one byte-identical file.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -221,7 +222,6 @@ def prior_sensitivity(emp: EmpiricalMDP, masking, masked_policy: np.ndarray) -> 
 
 
 def _with_P(emp: EmpiricalMDP, P: np.ndarray) -> EmpiricalMDP:
-    import dataclasses
     return dataclasses.replace(emp, P=P)
 
 
@@ -384,14 +384,24 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
     log, plots : override ``run.log`` / ``run.plots``. validate : check every message
     against its schema while writing. progress(phase, n) -> tick callable (progress bars).
     background : a scan action run as a background search raster in every epoch
-        (:class:`sim.epoch.EpochConfig`), None for none, or "auto": the scenario's
-        ``run.background_search`` (the default; docs/engine.md says why).
+        (:class:`sim.epoch.EpochConfig`), None for none (needs ``run.track_maintenance =
+        "action"``), or "auto": the scenario's ``run.background_search`` (the default;
+        docs/engine.md says why). The logged scenario records what ran.
     epoch_options : extra :class:`sim.epoch.EpochConfig` settings (``state_task``,
         ``track_maintenance``; docs/engine.md reports what they change), None for none.
     """
     if background == "auto":
         bg = scenario.run.background_search
         background = None if bg == "none" else bg
+    # the scenario as run (an explicit background / epoch_options override its [run] keys),
+    # so that the logged scenario replays as what ran
+    opts = dict(epoch_options or {})
+    as_run = dataclasses.replace(
+        scenario.run, background_search="none" if background is None else background,
+        track_maintenance=opts.get("track_maintenance", scenario.run.track_maintenance),
+        state_task=opts.get("state_task", scenario.run.state_task))
+    if as_run != scenario.run:
+        scenario = scenario.replace(run=as_run)
     t_start = time.perf_counter()
     tm = RunTimings()
     rc = scenario.run

@@ -138,19 +138,26 @@ def read_toml(path: str | os.PathLike[str], source: str | None = None) -> dict[s
     return parse_toml_text(text, source)
 
 
-def with_legacy_defaults(data: Mapping[str, Any]) -> dict[str, Any]:
+def with_legacy_defaults(data: Mapping[str, Any], *,
+                         logged_background: str | None = None) -> dict[str, Any]:
     """A scenario document from a log written before the keys ``control.dirichlet_prior_mode``,
     ``run.background_search`` and ``run.track_maintenance`` existed, with the values that
-    reproduce what such a run did: a fixed prior, the coarse-scan raster when it was an
-    action (the former ``--background-search auto``) and tracks updated by the actions.
-    Documents that have the keys are returned unchanged (as a copy)."""
+    reproduce what such a run did: a fixed prior, the background raster the log's
+    ``run_settings`` record names (``logged_background``, "None" for none), else the
+    coarse-scan raster when it was an action (the former ``--background-search auto``), and
+    tracks updated by the actions. Documents that have the keys are returned unchanged (as a
+    copy)."""
     out = copy.deepcopy(dict(data))
     control = out.setdefault("control", {})
     run = out.setdefault("run", {})
     control.setdefault("dirichlet_prior_mode", "fixed")
     if "background_search" not in run:
         actions = control.get("actions", ["coarse_scan"])
-        run["background_search"] = "coarse_scan" if "coarse_scan" in actions else "none"
+        if logged_background is not None:
+            run["background_search"] = "none" if logged_background == "None" \
+                else logged_background
+        else:
+            run["background_search"] = "coarse_scan" if "coarse_scan" in actions else "none"
     run.setdefault("track_maintenance", "action")
     return out
 

@@ -60,29 +60,21 @@ def _progress(enabled: bool):
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from sim.run import run_scenario
     from sim.scenario_io import scenario_from_args, scenario_to_toml
     from sim.scenario_sections import SCAN_MODES
 
+    bg = args.background_search
+    if bg not in ("auto", "none") and bg not in SCAN_MODES:
+        raise InputError(f"--background-search {bg!r}: expected 'auto', 'none' or a scan "
+                         f"action {list(SCAN_MODES)}")
+    if bg != "auto":            # the flag is --set run.background_search=...
+        args.overrides = [*args.overrides, f"run.background_search={bg}"]
     scn = scenario_from_args(args)
     if scn.control.model != "empirical":
         raise InputError(f"control.model = {scn.control.model!r}: `mfrsim run` needs the "
                          "empirical model (use `mfrsim plan` for the paper's model)")
-    bg = args.background_search
-    scans = [a for a in scn.control.actions if a in SCAN_MODES]
-    if bg not in ("auto", "none") and bg not in scans:
-        raise InputError(f"--background-search {bg!r}: expected 'auto', 'none' or one of the "
-                         f"scan actions {scans}")
-    if bg == "auto":
-        bg = scn.run.background_search
-    if bg == "none" and scn.run.track_maintenance == "background":
-        raise InputError("--background-search none: run.track_maintenance = 'background' "
-                         "maintains the tracks with the background raster (set it to 'action' "
-                         "to run without one)")
-    # the flag is --set run.background_search=...: the logged scenario says what ran
-    scn = scn.replace(run=dataclasses.replace(scn.run, background_search=bg))
+    bg = scn.run.background_search
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
     try:
         summary, tm = run_scenario(

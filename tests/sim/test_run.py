@@ -73,12 +73,17 @@ def test_logged_epochs_rebuild_the_empirical_counts(two_runs):
 def test_cli_run_writes_outputs_and_rejects_bad_input(tmp_path, capsys):
     rc = main(["run", "scenarios/test-small.toml", "--out", str(tmp_path), "--no-progress",
                "--min-pair-visits", "2", "--set", "run.exploration_epochs=40",
-               "--set", "run.closed_loop_epochs=20", "--no-log"])
+               "--set", "run.closed_loop_epochs=20", "--no-log", "--background-search", "none"])
     assert rc == 0
-    assert (tmp_path / "summary.json").is_file()
+    assert json.loads((tmp_path / "summary.json").read_text())["background_search"] is None
     assert {p.name for p in tmp_path.glob("*.png")} == {
         "sinr.png", "transitions.png", "plans.png", "occupation.png"}
     assert main(["run", "scenarios/test-small.toml", "--set", "run.epoch_s=-1"]) == 2
+    # the flag is checked, then validated with the scenario like --set
+    assert main(["run", "--background-search", "fine_track"]) == 2
+    assert main(["run", "scenarios/test-small.toml", "--set", "run.track_maintenance=background",
+                 "--background-search", "none"]) == 2
+    assert "--set: run.background_search = 'none'" in capsys.readouterr().err
 
 
 def test_load_run_rejects_a_directory_without_summary(tmp_path):

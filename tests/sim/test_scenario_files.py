@@ -286,5 +286,9 @@ def test_logs_written_before_the_new_keys_get_the_behaviour_they_ran_with():
     assert scn.control.dirichlet_prior_mode == "fixed"
     assert scn.run.background_search == "coarse_scan"
     assert scn.run.track_maintenance == "action"
+    # an old run made without a raster says so in its run_settings record
+    scn = scenario_from_dict(with_legacy_defaults(parse_toml_text(old, "<log>"),
+                                                  logged_background="None"))
+    assert scn.run.background_search == "none"
     # a current document is left as it is
     assert scenario_from_dict(with_legacy_defaults(parse_toml_text(text, "<log>"))) == Scenario()
