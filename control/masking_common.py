@@ -133,6 +133,22 @@ def polytope(mdp: MDP) -> Polytope:
     return Polytope(X, U, S - inflow, np.asarray(mdp.c, dtype=float).ravel(), S)
 
 
+def check_bcd_settings(gamma1: float, gamma2: float, tol: float,
+                       max_iter: int) -> tuple[float, float]:
+    """Validate the settings of the block coordinate descents (Algorithms 1 and 2):
+    gamma1, gamma2 finite and > 0, tol > 0, max_iter >= 1. Returns (gamma1, gamma2) as
+    floats."""
+    gamma1, gamma2 = float(gamma1), float(gamma2)
+    for name, g in (("gamma1", gamma1), ("gamma2", gamma2)):
+        if not (np.isfinite(g) and g > 0):
+            raise ValueError(f"{name} = {g!r} must be finite and > 0")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol = {tol!r} must be > 0")
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter = {max_iter!r} must be >= 1")
+    return gamma1, gamma2
+
+
 def check_pi0(mdp: MDP, pi0: np.ndarray) -> tuple[np.ndarray, float]:
     """Validate the unmasked plan pi0 (X, U); return (pi0, c0 . pi0). c0 . pi0 must be > 0."""
     pi0 = np.asarray(pi0, dtype=float)

@@ -35,7 +35,14 @@ from scipy.optimize import brentq
 
 from .masking import KKT_TOL, kkt_residual
 from .masking_ccp import gamma_step
-from .masking_common import DC, check_pi0, logdet_all_forms, occupation_from_policy, polytope
+from .masking_common import (
+    DC,
+    check_bcd_settings,
+    check_pi0,
+    logdet_all_forms,
+    occupation_from_policy,
+    polytope,
+)
 from .mdp import MDP
 from .paper_objectives import FisherTerm, eccm_log_cost, fisher_term, literal_term
 
@@ -159,14 +166,7 @@ def mask_costs(
     cost_floor : None (c free, as printed: small gamma1 gives negative costs) or a bound
         c >= cost_floor (<= min c0, e.g. 0), kept by the c-step.
     """
-    gamma1, gamma2 = float(gamma1), float(gamma2)
-    for name, g in (("gamma1", gamma1), ("gamma2", gamma2)):
-        if not (np.isfinite(g) and g > 0):
-            raise ValueError(f"{name} = {g!r} must be finite and > 0")
-    if not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol = {tol!r} must be > 0")
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter = {max_iter!r} must be >= 1")
+    gamma1, gamma2 = check_bcd_settings(gamma1, gamma2, tol, max_iter)
     X, U = mdp.n_states, mdp.n_actions
     pi0, target = check_pi0(mdp, pi0)
     c0 = np.asarray(mdp.c, dtype=float)

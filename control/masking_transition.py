@@ -45,7 +45,14 @@ from scipy import sparse
 
 from .masking import kkt_residual
 from .masking_ccp import CLARABEL_SETTINGS, gamma_step
-from .masking_common import DC, check_pi0, logdet_all_forms, occupation_from_policy, polytope
+from .masking_common import (
+    DC,
+    check_bcd_settings,
+    check_pi0,
+    logdet_all_forms,
+    occupation_from_policy,
+    polytope,
+)
 from .mdp import MDP
 from .paper_objectives import (
     FisherTerm,
@@ -267,14 +274,7 @@ def mask_transitions(
         together; pi_init stationary for P_init, P_init > 0) override it.
     tol : threshold on the paper's eps (l1 norm of the step).
     """
-    gamma1, gamma2 = float(gamma1), float(gamma2)
-    for name, g in (("gamma1", gamma1), ("gamma2", gamma2)):
-        if not (np.isfinite(g) and g > 0):
-            raise ValueError(f"{name} = {g!r} must be finite and > 0")
-    if not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol = {tol!r} must be > 0")
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter = {max_iter!r} must be >= 1")
+    gamma1, gamma2 = check_bcd_settings(gamma1, gamma2, tol, max_iter)
     if np.any(mdp.P <= 0):
         raise ValueError(
             f"P0 has zero entries (min {float(mdp.P.min())!r}): the Fisher term needs P > 0"
