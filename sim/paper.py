@@ -271,6 +271,19 @@ def printed_table_evaluation(chi: float) -> dict:
     return out
 
 
+def _descent_row(r, equation: str, g1: float, g2: float) -> dict:
+    """The fields both block coordinate descents (Algorithms 1 and 2) report."""
+    return {
+        "objective": f"{equation} with gamma2 * {r.term}", "gamma1": g1, "gamma2": g2,
+        "objective_value": r.objective, "literal_objective_value": r.literal.total,
+        "cost_perturbation": r.cost_perturbation,
+        "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
+        "iterations": r.iterations,
+        "monotone": bool(np.all(np.diff(r.history) <= 1e-9 * max(1.0, abs(r.objective)))),
+        "converged": r.converged,
+    }
+
+
 # --- Figs. StateAction (Algorithm 1) -----------------------------------------------------------
 def state_action_sweep(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
     mdp, plan = _model(cfg.table_chi)
@@ -278,17 +291,9 @@ def state_action_sweep(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
     for g1 in cfg.cost_gamma1:
         for g2 in cfg.cost_gamma2:
             r = control.mask_costs(mdp, plan.pi, gamma1=g1, gamma2=g2, fisher=cfg.fisher)
-            rows.append({
-                "objective": f"eq:ECCMLogCost with gamma2 * {r.term}", "gamma1": g1,
-                "gamma2": g2, "objective_value": r.objective,
-                "literal_objective_value": r.literal.total,
-                "cost_perturbation": r.cost_perturbation,
+            rows.append(_descent_row(r, "eq:ECCMLogCost", g1, g2) | {
                 "perturbed_cost_gap": r.perturbed_cost_gap, "cost_change": r.cost_change,
-                "min_cost": float(r.c.min()),
-                "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
-                "iterations": r.iterations, "residual": r.residual,
-                "monotone": bool(np.all(np.diff(r.history) <= 1e-9 * max(1.0, abs(r.objective)))),
-                "converged": r.converged,
+                "min_cost": float(r.c.min()), "residual": r.residual,
             })
             tick("StateAction")
     return rows
@@ -301,17 +306,10 @@ def transition_sweep(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
     for g1 in cfg.trans_gamma1:
         for g2 in cfg.trans_gamma2:
             r = control.mask_transitions(mdp, plan.pi, gamma1=g1, gamma2=g2, fisher=cfg.fisher)
-            rows.append({
-                "objective": f"eq:ECCMLogTransition with gamma2 * {r.term}", "gamma1": g1,
-                "gamma2": g2, "objective_value": r.objective,
-                "literal_objective_value": r.literal.total,
-                "cost_perturbation": r.cost_perturbation,
+            rows.append(_descent_row(r, "eq:ECCMLogTransition", g1, g2) | {
                 "transition_perturbation_l1": r.transition_perturbation,
-                "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
-                "min_P": r.min_P, "balance_gap": r.balance_gap, "iterations": r.iterations,
+                "min_P": r.min_P, "balance_gap": r.balance_gap,
                 "residual_block": r.residual, "residual_joint": r.residual_joint,
-                "monotone": bool(np.all(np.diff(r.history) <= 1e-9 * max(1.0, abs(r.objective)))),
-                "converged": r.converged,
             })
             tick("TransMat")
     return rows
