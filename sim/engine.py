@@ -67,6 +67,15 @@ def radar_from_scenario(scn) -> tuple[RadarConfig, tuple[ModeConfig, ...]]:
     return radar, tuple(modes)
 
 
+def resolve_background(scenario, background: str | None) -> str | None:
+    """The background raster to run: ``"scenario"`` / ``"auto"`` mean the scenario's
+    ``run.background_search`` (None for "none"); anything else is returned as given."""
+    if background in ("scenario", "auto"):
+        bg = scenario.run.background_search
+        return None if bg == "none" else bg
+    return background
+
+
 @dataclass(frozen=True)
 class EpochRecord:
     """The slow-timescale record of one epoch: x_k (bin), u_k, rho_k, C_u,k, x_{k+1}."""
@@ -90,9 +99,7 @@ class Engine:
                  fidelity: str | None = None, background: str | None = "scenario",
                  epoch_options: dict[str, str] | None = None) -> None:
         self.scenario = scenario
-        if background in ("scenario", "auto"):
-            bg = scenario.run.background_search
-            background = None if bg == "none" else bg
+        background = resolve_background(scenario, background)
         seqs = np.random.SeedSequence(scenario.seed).spawn(len(SUBSYSTEMS))
         self.rng = {name: np.random.default_rng(s) for name, s in zip(SUBSYSTEMS, seqs,
                                                                        strict=True)}

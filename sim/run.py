@@ -42,7 +42,7 @@ import control
 from control import MaskingProblem
 
 from .empirical import EmpiricalMDP, estimate_empirical_mdp, markov_order_test, prior_alpha
-from .engine import Engine, EpochRecord
+from .engine import Engine, EpochRecord, resolve_background
 from .epoch import EpochResult
 from .mcaplog import Recorder
 from .mcapschemas import SchemaRegistry, TopicSchema, default_registry
@@ -390,9 +390,7 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
     epoch_options : extra :class:`sim.epoch.EpochConfig` settings (``state_task``,
         ``track_maintenance``; docs/engine.md reports what they change), None for none.
     """
-    if background == "auto":
-        bg = scenario.run.background_search
-        background = None if bg == "none" else bg
+    background = resolve_background(scenario, background)
     # the scenario as run (an explicit background / epoch_options override its [run] keys),
     # so that the logged scenario replays as what ran
     opts = dict(epoch_options or {})
