@@ -17,8 +17,8 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 
 from sim import load_scenario  # noqa: E402
-from sim.engine import Engine  # noqa: E402
-from sim.run import run_scenario  # noqa: E402
+from sim.engine.engine import Engine  # noqa: E402
+from sim.analysis.run import run_scenario  # noqa: E402
 
 REPEATS = 3
 OVERRIDES = ["run.exploration_epochs=600", "run.closed_loop_epochs=300"]

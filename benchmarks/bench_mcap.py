@@ -29,7 +29,7 @@ from mcap.writer import Writer  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from sim import Recorder, default_registry, load_log  # noqa: E402
-from sim.mcaplog import encode_message  # noqa: E402
+from sim.log.recorder import encode_message  # noqa: E402
 
 
 def make_messages(n: int) -> list[tuple[str, dict, float]]:

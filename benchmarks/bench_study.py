@@ -51,9 +51,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
 
-    from sim.study import run_study
-    from sim.study_points import run_task
-    from sim.study_spec import build_tasks, load_study
+    from sim.study.runner import run_study
+    from sim.study.points import run_task
+    from sim.study.spec import build_tasks, load_study
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

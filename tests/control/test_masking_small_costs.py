@@ -1,6 +1,6 @@
 """Budgeted masking (eq:ECCMLog1, budget form) on an empirical MDP with small costs.
 
-Regression for a failure of ``mfrsim run``'s prior sweep (sim.run.prior_sensitivity): on the
+Regression for a failure of ``mfrsim run``'s prior sweep (sim.analysis.run.prior_sensitivity): on the
 4x4 empirical MDP below (transition counts of a simulated run, Dirichlet alpha = 0.1; costs
 1e-3..5e-2, c0 . pi0 = 1.1e-3) ``solve_budget(0.2)`` returned the budget-free minimiser,
 8.6x over the budget ("budget excess 7.64"), so every start was "not converged". Two causes:
@@ -41,7 +41,7 @@ X, U = COST.shape
 
 
 def empirical_mdp(alpha: float) -> control.MDP:
-    """P = (n + alpha) / (sum_j n + X alpha): the posterior mean (as sim.run does)."""
+    """P = (n + alpha) / (sum_j n + X alpha): the posterior mean (as sim.analysis.run does)."""
     return control.MDP((COUNTS + alpha) / (COUNTS.sum(axis=2, keepdims=True) + X * alpha), COST)
 
 
@@ -183,7 +183,7 @@ def test_ccp_alone_converges_on_small_costs(start):
 
 @pytest.mark.parametrize("alpha", [0.1, 0.5, 1.0, 2.0, 5.0])
 def test_prior_sweep_converges_at_every_alpha(alpha):
-    """The sweep of sim.run.prior_sensitivity: every alpha gives a converged plan on the
+    """The sweep of sim.analysis.run.prior_sensitivity: every alpha gives a converged plan on the
     budget (b = 0.2 < b_max)."""
     mdp = empirical_mdp(alpha)
     plan = control.solve_plan(mdp)

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from sim.cli import EXIT_BAD_INPUT, main
+from sim.cli.main import EXIT_BAD_INPUT, main
 
 PAPER = str(Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml")
 

@@ -11,14 +11,14 @@ from scipy import stats
 import adversary
 import control
 from sim import load_scenario
-from sim.empirical import (
+from sim.analysis.empirical import (
     StateGrid,
     c_rho,
     estimate_empirical_mdp,
     markov_order_test,
     reachable_bins,
 )
-from sim.engine import Engine
+from sim.engine.engine import Engine
 
 SMALL = "scenarios/test-small.toml"
 
@@ -145,7 +145,7 @@ def test_noise_only_optimal_sinr_is_nm_times_snr():
     )
     eng = Engine(scn)
     st = eng.scene.state()
-    from sim.dwell import target_geometry
+    from sim.engine.dwell import target_geometry
 
     g = target_geometry(st, eng.radar)
     found = 0
@@ -171,7 +171,7 @@ def test_adaptive_loss_follows_reed_mallett_brennan(engine, fidelity):
     """Mean rho_SMI / rho_opt = (K - NM + 2) / (K + 1); the full-CPI mode computes it from
     simulated training data, the cheap mode draws it: both must agree with the closed form
     (std of the Beta loss / sqrt(n), 5 sigma)."""
-    from sim.dwell import target_geometry
+    from sim.engine.dwell import target_geometry
 
     st = engine.scene.state()
     g = target_geometry(st, engine.radar)
@@ -193,10 +193,10 @@ def test_adaptive_loss_follows_reed_mallett_brennan(engine, fidelity):
 
 
 def test_scene_targets_fly_and_stay_in_the_region(engine):
-    from sim.scene import Scene
+    from sim.engine.scene import MovingScene
 
     scn = engine.scenario
-    sc = Scene(scn, np.random.default_rng(1))
+    sc = MovingScene(scn, np.random.default_rng(1))
     rng = np.random.default_rng(2)
     env = scn.environment
     for _ in range(300):
@@ -243,7 +243,7 @@ def test_markov_test_with_previous_action_labels_detects_action_memory():
 
 
 def test_epoch_options_are_validated():
-    from sim.epoch import EpochConfig
+    from sim.engine.epoch import EpochConfig
 
     with pytest.raises(ValueError, match="state_task = 'x'"):
         EpochConfig(state_task="x")

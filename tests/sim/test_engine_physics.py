@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sim import load_scenario
-from sim.run import PRIOR_SWEEP, run_scenario
+from sim.analysis.run import PRIOR_SWEEP, run_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -65,8 +65,8 @@ def test_markov_test_rejects_the_moving_transit_scene():
     first-order dynamics (G = 400 on 141 dof, p ~ 1e-26, docs/engine.md)."""
     from pathlib import Path
 
-    from sim.empirical import estimate_empirical_mdp, markov_order_test
-    from sim.engine import Engine
+    from sim.analysis.empirical import estimate_empirical_mdp, markov_order_test
+    from sim.engine.engine import Engine
 
     scn = load_scenario(Path(__file__).parents[2] / "scenarios" / "engine.toml", seed=0)
     eng = Engine(scn, background="coarse_scan")

@@ -12,7 +12,7 @@ from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from sim import Recorder, TopicSchema, default_registry, load_log
-from sim.mcapschemas import SchemaRegistry
+from sim.log.schemas import SchemaRegistry
 
 LAYER_TOPICS = (
     "/physical/cpi",

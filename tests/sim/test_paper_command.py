@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import control
-from sim import paper
-from sim.cli import EXIT_BAD_INPUT, main
+from sim.paper import experiments as paper
+from sim.cli.main import EXIT_BAD_INPUT, main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

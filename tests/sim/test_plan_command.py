@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import control
-from sim.cli import main
+from sim.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = str(ROOT / "scenarios" / "paper.toml")

@@ -16,13 +16,13 @@ import pytest
 from mcap.writer import Writer
 
 import adversary
-import sim.run
+import sim.analysis.run
 from sim import load_log, load_scenario, scenario_to_toml
-from sim.cli import main
-from sim.empirical import estimate_empirical_mdp
-from sim.engine import Engine
-from sim.replay import ReplayError, ReplaySettings, replay_file, write_summary
-from sim.run import LOGDET_FORMS, run_scenario
+from sim.cli.main import main
+from sim.analysis.empirical import estimate_empirical_mdp
+from sim.engine.engine import Engine
+from sim.replay.replay import ReplayError, ReplaySettings, replay_file, write_summary
+from sim.analysis.run import LOGDET_FORMS, run_scenario
 
 OVERRIDES = ["run.exploration_epochs=80", "run.closed_loop_epochs=60",
              "run.log_flush_every_epochs=2"]
@@ -79,7 +79,7 @@ def run_dir(tmp_path_factory):
     scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES, seed=0)
     _SpyEngine.records = []
     with pytest.MonkeyPatch.context() as mp, _one_blas_thread():
-        mp.setattr(sim.run, "Engine", _SpyEngine)
+        mp.setattr(sim.analysis.run, "Engine", _SpyEngine)
         run_scenario(scn, out, plots=False, min_pair_visits=MIN_PAIR_VISITS, n_draws=20,
                      scenario_toml=scenario_to_toml(scn))
     return out, list(_SpyEngine.records)
@@ -363,7 +363,7 @@ def test_a_damaged_chunk_ends_the_span_there(run_dir, tmp_path):
 
 def test_a_run_closed_as_interrupted_is_whole_but_incomplete(tmp_path):
     from sim import Recorder
-    from sim.run import engine_registry
+    from sim.analysis.run import engine_registry
 
     p = tmp_path / "interrupted.mcap"
     rec = Recorder(p, registry=engine_registry(), seed=1)

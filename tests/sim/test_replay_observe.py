@@ -1,12 +1,12 @@
-"""The misreading adversary of replay (sim.replay_observe): confusion matrices against
+"""The misreading adversary of replay (sim.replay.observe): confusion matrices against
 closed forms (scipy.stats.norm) and misread rates against binomial bounds (seeded)."""
 
 import numpy as np
 import pytest
 from scipy import stats
 
-from sim.empirical import StateGrid
-from sim.replay_observe import (
+from sim.analysis.empirical import StateGrid
+from sim.replay.observe import (
     action_confusion_matrix,
     misread,
     raw_bin_probabilities,

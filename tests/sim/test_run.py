@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from sim import load_log, load_scenario
-from sim.cli import main
-from sim.run import engine_registry, load_run, run_scenario
+from sim.cli.main import main
+from sim.analysis.run import engine_registry, load_run, run_scenario
 
 OVERRIDES = ["run.exploration_epochs=120", "run.closed_loop_epochs=60"]
 

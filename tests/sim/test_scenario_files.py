@@ -12,15 +12,15 @@ import pytest
 import control
 import physical
 from sim import Scenario, load_scenario, scenario_to_toml
-from sim.cli import InputError, main
-from sim.scenario_docs import DEFAULT_PATH, DOC_PATH, default_toml, scenarios_markdown
-from sim.scenario_io import parse_override, scenario_from_args, scenario_from_dict
+from sim.cli.main import InputError, main
+from sim.scenario.docs import DEFAULT_PATH, DOC_PATH, default_toml, scenarios_markdown
+from sim.scenario.io import parse_override, scenario_from_args, scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_default_toml_is_the_default_scenario():
-    assert DEFAULT_PATH.read_text() == default_toml(), "run python -m sim.scenario_docs"
+    assert DEFAULT_PATH.read_text() == default_toml(), "run python -m sim.scenario.docs"
     assert load_scenario(ROOT / "scenarios" / "default.toml") == Scenario()
     assert load_scenario(None) == Scenario()
 
@@ -223,7 +223,7 @@ def test_beamwidth_and_region_lookup():
 
 
 def test_jammer_schedules():
-    from sim.scenario_sections import JammerSection
+    from sim.scenario.sections import JammerSection
 
     j = JammerSection("j", (0.0, 5e4, 1e3), 30.0, "intervals", ((0.0, 10.0), (20.0, 30.0)))
     assert [j.is_on(t) for t in (0.0, 9.99, 10.0, 25.0, 30.0)] == [True, True, False, True, False]
@@ -233,7 +233,7 @@ def test_jammer_schedules():
 
 def test_docs_match_the_dataclasses():
     assert DOC_PATH.read_text() == scenarios_markdown(), (
-        "docs/scenarios.md is stale: run python -m sim.scenario_docs"
+        "docs/scenarios.md is stale: run python -m sim.scenario.docs"
     )
 
 
@@ -257,7 +257,7 @@ def test_docs_list_every_key_of_every_section():
 
 
 def test_jammer_direction_and_physical_config():
-    from sim.scenario_sections import JammerSection
+    from sim.scenario.sections import JammerSection
 
     j = JammerSection("j", (1000.0, 1000.0, 0.0), 30.0)
     az, el = j.direction_deg((0.0, 0.0, 1000.0))
@@ -277,7 +277,7 @@ def test_every_scenario_file_validates(path):
 
 
 def test_logs_written_before_the_new_keys_get_the_behaviour_they_ran_with():
-    from sim.scenario_io import parse_toml_text, scenario_from_dict, with_legacy_defaults
+    from sim.scenario.io import parse_toml_text, scenario_from_dict, with_legacy_defaults
 
     text = (ROOT / "scenarios" / "default.toml").read_text()
     old = "\n".join(ln for ln in text.splitlines() if not ln.startswith(

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from sim.cli import main
-from sim.fieldspec import ConfigError
-from sim.scenario_io import load_scenario
+from sim.cli.main import main
+from sim.scenario.fields import ConfigError
+from sim.scenario.io import load_scenario
 
 ROOT_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -463,14 +463,14 @@ def test_bad_overrides_are_attributed_to_the_command_line():
 
 
 def test_programmatic_construction_validates_too():
-    from sim.scenario_sections import ModeSection
+    from sim.scenario.sections import ModeSection
 
     with pytest.raises(ValueError, match=r"n_pulses = 1: must be >= 2 and <= 256 \(pulses\)"):
         ModeSection(1, 4, 1e3, 1e-3, 1.0)
 
 
 def test_programmatic_types_are_checked_and_lists_become_tuples():
-    from sim.scenario_sections import ArraySection, JammerSection, RadarSection
+    from sim.scenario.sections import ArraySection, JammerSection, RadarSection
 
     with pytest.raises(ValueError, match=r"^array = 'x': must be table$"):
         RadarSection(array="x")
@@ -500,8 +500,8 @@ def test_random_bad_values_never_raise_anything_but_a_config_error():
     import numpy as np
 
     import control
-    from sim.scenario import Scenario
-    from sim.scenario_io import scenario_from_dict, to_plain
+    from sim.scenario.model import Scenario
+    from sim.scenario.io import scenario_from_dict, to_plain
 
     base = to_plain(Scenario())
     base["control"]["paper"] = to_plain(control.PaperModelConfig())  # fuzz its keys too

@@ -1,5 +1,5 @@
 """Running studies: identical results for any backend and worker count, resumption after an
-interruption, outputs, CLI (sim.study, sim.study_exec, sim.study_report, mfrsim study)."""
+interruption, outputs, CLI (sim.study.runner, sim.study.execute, sim.study.report, mfrsim study)."""
 
 import contextlib
 import json
@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sim.cli import main
-from sim.study import run_study
-from sim.study_exec import StudyRunError, dask_client, run_tasks
-from sim.study_report import _stats
-from sim.study_spec import build_tasks, load_study
+from sim.cli.main import main
+from sim.study.runner import run_study
+from sim.study.execute import StudyRunError, dask_client, run_tasks
+from sim.study.report import _stats
+from sim.study.spec import build_tasks, load_study
 
 PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml"
 
@@ -222,7 +222,7 @@ SMALL = Path(__file__).resolve().parents[2] / "scenarios" / "test-small.toml"
 
 @pytest.mark.slow
 def test_engine_point_runs_the_physics_pipeline(tmp_path):
-    from sim.study_points import run_task
+    from sim.study.points import run_task
 
     text = f"""
 [study]
@@ -285,7 +285,7 @@ def test_shipped_paper_study_quick_variant_runs(tmp_path):
 
 def test_a_budget_beyond_b_max_gets_the_unconstrained_minimiser():
     import control
-    from sim.study_points import masked_plan
+    from sim.study.points import masked_plan
 
     mdp = control.paper_model()
     pi0 = control.solve_plan(mdp).pi

@@ -1,11 +1,11 @@
-"""Study files: parsing, sweep expansion, seeds, task keys and clear errors (sim.study_spec)."""
+"""Study files: parsing, sweep expansion, seeds, task keys and clear errors (sim.study.spec)."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sim.study_spec import (
+from sim.study.spec import (
     StudyFileError,
     build_tasks,
     load_study,
@@ -166,7 +166,7 @@ def test_analysis_keys_can_be_swept_and_are_checked(tmp_path):
 
 
 def test_set_key_tables_and_arrays():
-    from sim.study_spec import set_key
+    from sim.study.spec import set_key
 
     t = {"targets": [{"rcs_db": 1.0}, {"rcs_db": 2.0}], "run": 3}
     set_key(t, "targets.1.rcs_db", 5.0)
@@ -205,7 +205,7 @@ def test_point_results_are_json_safe():
 
     import numpy as np
 
-    from sim.study_points import _json_safe
+    from sim.study.points import _json_safe
 
     raw = {
         "a": np.float64("nan"),

@@ -1,0 +1,184 @@
+"""`mfrsim mask SCENARIO --budget 0.2`: the masked sensing plan (eq:ECCMLog1) at a cost budget.
+
+Loads the scenario's paper model the way `mfrsim plan` does, solves the LP plan pi0
+(eq:LPPrim), then min log det F(pi) s.t. c0 . pi <= (1 + budget) c0 . pi0 with the default
+convex–concave procedure (or the SLSQP multistart, ``--solver multistart``). Prints the
+masked plan as the paper's Table "Masked Sensing Plan", its numbers (log det F in every
+form, cost perturbation, the multiplier and eq:ECCMLog1's gamma, KKT residual, status), the
+maximum-entropy plan at the same budget, and with ``--out DIR`` writes summary.json,
+plan.csv and front.png (log det F against budget). Exit code 1 if the solver did not
+converge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+import control
+from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+from sim.cli.plan import paper_config_from_args
+from sim.scenario.io import add_scenario_arguments
+
+HELP = "the masked sensing plan (eq:ECCMLog1) at a cost budget, its numbers and front"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--budget", type=float, default=0.2,
+                        help="allowed relative cost increase b (default 0.2 = 20 %%)")
+    parser.add_argument("--form", choices=("exact", "paper", "structured"), default="exact",
+                        help="Fisher form of log det F (default exact)")
+    parser.add_argument("--block", choices=("policy", "transition", "both"), default="policy",
+                        help="block of the structured form (default policy)")
+    parser.add_argument("--pi-min", type=float, default=0.0,
+                        help="floor pi >= pi_min (needed by structured transition/both)")
+    parser.add_argument("--solver", choices=("ccp", "multistart"), default="ccp",
+                        help="convex-concave procedure (default) or SLSQP multistart")
+    parser.add_argument("--n-starts", type=int, default=200, help="multistart starts")
+    parser.add_argument("--multistart-seed", type=int, default=0,
+                        help="seed of the multistart's random starts (default 0)")
+    parser.add_argument("--front-points", type=int, default=20,
+                        help="budgets on the front plot (0: no front)")
+    parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
+    parser.add_argument("--out", type=Path, default=None, help="output directory")
+
+
+def _fmt(x: float) -> str:
+    return f"{x:+.8g}" if np.isfinite(x) else ("+inf" if x > 0 else "-inf")
+
+
+def _num(x: float) -> float | str:
+    """A JSON number, or "+inf"/"-inf" (JSON has no infinities)."""
+    return float(x) if np.isfinite(x) else ("+inf" if x > 0 else "-inf")
+
+
+def _result_summary(res) -> dict:
+    return {
+        "status": res.status, "converged": res.converged, "solver": res.solver,
+        "start": res.start, "iterations": res.iterations, "objective": res.objective,
+        "logdet": _num(res.logdet),
+        "logdet_forms": {k: _num(v) for k, v in res.logdet_forms.items()},
+        "cost": res.cost, "cost_perturbation": res.cost_perturbation,
+        "budget_active": res.budget_active, "multiplier": res.multiplier,
+        "gamma": _num(res.gamma), "kkt_residual": res.kkt_residual, "pi_min": res.pi_min,
+        "floor_binds": res.floor_binds, "policy": res.policy.tolist(),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    config = paper_config_from_args(args)
+    if args.chi is not None:
+        try:
+            config = replace(config, chi=args.chi)
+        except ValueError as exc:
+            raise InputError(f"command line: --chi: {exc}") from exc
+    if args.n_starts < 1:
+        raise InputError(f"command line: --n-starts must be >= 1, got {args.n_starts}")
+    if args.front_points < 0:
+        raise InputError(f"command line: --front-points must be >= 0, got {args.front_points}")
+    mdp = control.paper_model(config)
+    try:
+        pi0 = control.solve_plan(mdp).pi
+    except control.PlanSolverError as exc:
+        print(f"mfrsim mask: {exc}")
+        return EXIT_FAILED
+    try:
+        prob = control.MaskingProblem(mdp, pi0, form=args.form, block=args.block,
+                                      pi_min=args.pi_min)
+        prob.check_budget(args.budget)
+    except ValueError as exc:
+        raise InputError(f"command line: {exc}") from exc
+    if args.solver == "ccp":
+        res = prob.solve_budget(args.budget)
+        averaged = None
+    else:
+        ms = control.masking_multistart(prob, rng=np.random.default_rng(args.multistart_seed),
+                                        budget=args.budget, n_starts=args.n_starts)
+        res, averaged = ms.best, ms.averaged
+    maxent = control.max_entropy_plan(mdp, pi0, args.budget)
+
+    labels = mdp.action_labels
+    print(f"scenario {args.scenario}: paper model, |X| = {mdp.n_states}, |U| = {mdp.n_actions}, "
+          f"chi = {config.chi:g} dB; form {prob.form}"
+          + (f" (block {prob.block})" if prob.form == "structured" else "")
+          + f", budget b = {args.budget:g}, b_max = {prob.b_max:.6g}")
+    print("\nMasked Sensing Plan mu(u|i)")
+    print(f"{'SINR (dB)':>12} " + " ".join(f"{a:>12}" for a in labels))
+    for i in range(mdp.n_states):
+        print(f"{mdp.state_labels[i]:>12} " + " ".join(f"{p:12.4f}" for p in res.policy[i]))
+    print(f"\nstatus             {res.status} (solver {res.solver}, start {res.start}, "
+          f"{res.iterations} iterations)")
+    print(f"KKT residual       {res.kkt_residual:.3g}")
+    print(f"cost               {res.cost:.9f} (unmasked {prob.cost0:.9f}); perturbation "
+          f"{res.cost_perturbation:.6g}, budget active {res.budget_active}")
+    print(f"multiplier lambda  {res.multiplier:.6g} (= -d log det F / d cost); "
+          f"eq:ECCMLog1 gamma = {res.gamma:.6g}")
+    if res.pi_min > 0:
+        print(f"floor pi_min       {res.pi_min:g} binds: {res.floor_binds}")
+    print("log det F          " + ", ".join(f"{k} {_fmt(v)}" for k, v in res.logdet_forms.items()))
+    if averaged is not None:
+        print(f"averaged policy    cost perturbation {averaged.cost_perturbation:.6g}, log det F "
+              f"{_fmt(averaged.logdet)} (the paper's average of {args.n_starts} runs)")
+    print(f"max-entropy plan   entropy {maxent.entropy:.6g} nats, cost perturbation "
+          f"{maxent.cost_perturbation:.6g}, log det F exact {_fmt(maxent.logdet_forms['exact'])}")
+
+    front = []
+    if args.front_points:
+        budgets = prob.b_max * np.geomspace(1e-2, 1.0, args.front_points)
+        front = prob.front(budgets)
+    if args.out is not None:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+            summary = {
+                "model": "paper", "chi": config.chi, "form": prob.form, "block": prob.block,
+                "budget": args.budget, "b_max": prob.b_max, "cost0": prob.cost0,
+                "action_labels": list(labels), "state_labels": list(mdp.state_labels),
+                "masked": _result_summary(res),
+                "averaged": None if averaged is None else _result_summary(averaged),
+                "max_entropy": {"entropy": maxent.entropy,
+                                "cost_perturbation": maxent.cost_perturbation,
+                                "policy": maxent.policy.tolist(),
+                                "logdet_forms": {k: _num(v)
+                                                 for k, v in maxent.logdet_forms.items()}},
+                "front": [{"budget": r.budget, "logdet": r.logdet, "converged": r.converged,
+                           "multiplier": r.multiplier} for r in front],
+            }
+            (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            rows = ["state," + ",".join(labels)] + [
+                f"{mdp.state_labels[i]}," + ",".join(f"{p:.10g}" for p in res.policy[i])
+                for i in range(mdp.n_states)
+            ]
+            (args.out / "plan.csv").write_text("\n".join(rows) + "\n")
+            if front:
+                _plot_front(front, res, prob, args.out / "front.png")
+        except OSError as exc:
+            raise InputError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
+        print(f"\nwrote summary.json, plan.csv{', front.png' if front else ''} to {args.out}")
+    ok = res.converged and all(r.converged for r in front)
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+def _plot_front(front, res, prob, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([100 * r.budget for r in front], [r.logdet for r in front], "o-", ms=3,
+            label="min log det F (CCP)")
+    ax.plot([100 * res.cost_perturbation], [res.logdet], "r*", ms=10, label="this plan")
+    ax.set_xlabel("cost perturbation b [%]")
+    ax.set_ylabel(f"log det F ({prob.form})")
+    ax.set_xscale("log")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

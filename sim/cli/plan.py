@@ -1,0 +1,164 @@
+"""`mfrsim plan SCENARIO`: the LP sensing plan (eq:LPPrim) and the adversary's log det F.
+
+Prints the plan table (policy per state), the average cost, the solver status and a check
+against relative value iteration, then log det F in every form (exact, paper's eq:detFIM1,
+structured both/policy/transition) for the LP plan (+-inf where the plan is deterministic),
+for the LP plan mixed with the uniform policy (weight ``--mix``), and for the uniform
+policy, whose values are finite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+import control
+from control import fisher
+from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+from sim.scenario.io import add_scenario_arguments, scenario_from_args
+
+HELP = "the LP sensing plan (eq:LPPrim), its cost and log det F in every form"
+
+#: (label, form, block) rows of the log det table.
+LOGDET_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("exact (free entries of A)", "exact", "both"),
+    ("paper (eq:detFIM1)", "paper", "both"),
+    ("structured mu+P", "structured", "both"),
+    ("structured mu (policy)", "structured", "policy"),
+    ("structured P (transition)", "structured", "transition"),
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
+    parser.add_argument(
+        "--sinr-point",
+        choices=control.paper.SINR_POINTS,
+        default=None,
+        help="representative SINR of a bin (default: the scenario's, else centre)",
+    )
+    parser.add_argument(
+        "--mix",
+        type=float,
+        default=0.01,
+        help="weight of the uniform policy in the 'neighbourhood' plan (default 0.01)",
+    )
+    parser.add_argument("--json", type=Path, default=None, help="write a JSON summary here")
+
+
+def paper_config_from_args(args: argparse.Namespace) -> control.PaperModelConfig:
+    """The scenario's ``control.PaperModelConfig`` (SCENARIO, ``--set``, ``--seed`` applied).
+
+    Uses the scenario loader (sim/scenario.py), so every problem is reported with file, key,
+    value and rule (InputError, exit 2). `plan` and `mask` work on the paper model; a
+    scenario whose ``control.model`` is "empirical" needs the physics: `mfrsim run`.
+    """
+    scenario = scenario_from_args(args)
+    if scenario.control.model != "paper":
+        source = args.scenario or "<default>"
+        raise InputError(
+            f"{source}: control.model = {scenario.control.model!r}: `mfrsim "
+            f"{args.command}` works on the paper model (control.model = 'paper'); "
+            "the empirical model is estimated from the physics by `mfrsim run`"
+        )
+    return scenario.control.paper_config
+
+
+def _logdets(pi: np.ndarray, P: np.ndarray) -> dict[str, float]:
+    return {
+        label: fisher.logdet(pi, P, form=form, block=block) for label, form, block in LOGDET_ROWS
+    }
+
+
+def _fmt(x: float) -> str:
+    return f"{x:+.6g}" if np.isfinite(x) else ("+inf" if x > 0 else "-inf")
+
+
+def run(args: argparse.Namespace) -> int:
+    config = paper_config_from_args(args)
+    overrides = {}
+    if args.chi is not None:
+        overrides["chi"] = args.chi
+    if args.sinr_point is not None:
+        overrides["sinr_point"] = args.sinr_point
+    try:
+        config = replace(config, **overrides)
+    except ValueError as exc:
+        raise InputError(f"command line: {exc}") from exc
+    if not 0.0 < args.mix <= 1.0:
+        raise InputError(f"command line: --mix must be in (0, 1], got {args.mix!r}")
+    mdp = control.paper_model(config)
+    try:
+        plan = control.solve_plan(mdp)
+        rvi = control.relative_value_iteration(mdp)
+    except control.PlanSolverError as exc:
+        print(f"mfrsim plan: {exc}")
+        return EXIT_FAILED
+
+    labels = mdp.action_labels
+    rho = config.bin_sinr_db()
+    print(
+        f"scenario {args.scenario}: paper model, |X| = {mdp.n_states}, |U| = {mdp.n_actions}, "
+        f"chi = {config.chi:g} dB, bin SINR = {config.sinr_point}"
+    )
+    head = f"{'state':>12} {'rho_dB':>7} " + " ".join(f"{a:>12}" for a in labels) + "  action"
+    print("\nsensing plan mu(u|i) (eq:LPPrim)")
+    print(head)
+    for i in range(mdp.n_states):
+        row = " ".join(f"{p:12.6f}" for p in plan.policy[i])
+        print(f"{mdp.state_labels[i]:>12} {rho[i]:7.2f} {row}  {labels[plan.actions[i]]}")
+    print(f"\naverage cost       {plan.cost:.12f}")
+    print(
+        f"solver status      {plan.status} (Clarabel; deterministic={plan.deterministic}, "
+        f"purified to vertex={plan.purified})"
+    )
+    print(
+        f"RVI average cost   {rvi.cost:.12f} (|LP - RVI| = {abs(plan.cost - rvi.cost):.2e}, "
+        f"{rvi.iterations} iterations)"
+    )
+
+    uniform = control.stationary_occupation(mdp.P, np.full(plan.policy.shape, 1 / mdp.n_actions))
+    mixed_policy = (1 - args.mix) * plan.policy + args.mix / mdp.n_actions
+    mixed = control.stationary_occupation(mdp.P, mixed_policy)
+    columns = {
+        "LP plan": _logdets(plan.pi, mdp.P),
+        f"LP mixed {args.mix:g}": _logdets(mixed, mdp.P),
+        "uniform plan": _logdets(uniform, mdp.P),
+    }
+    costs = {
+        "LP plan": plan.cost,
+        f"LP mixed {args.mix:g}": float(np.sum(mdp.c * mixed)),
+        "uniform plan": float(np.sum(mdp.c * uniform)),
+    }
+    print("\nlog det F per sample (docs/fisher.md)")
+    print(f"{'form':>27} " + " ".join(f"{k:>16}" for k in columns))
+    for label, _, _ in LOGDET_ROWS:
+        print(f"{label:>27} " + " ".join(f"{_fmt(col[label]):>16}" for col in columns.values()))
+    exact, paper = "exact (free entries of A)", "paper (eq:detFIM1)"
+    gaps = [col[paper] - col[exact] for col in columns.values()]
+    print(f"{'paper - exact = sum log pi':>27} " + " ".join(f"{_fmt(g):>16}" for g in gaps))
+    print(f"{'average cost':>27} " + " ".join(f"{v:16.9f}" for v in costs.values()))
+
+    if args.json is not None:
+        summary = {
+            "model": "paper",
+            "chi": config.chi,
+            "sinr_point": config.sinr_point,
+            "status": plan.status,
+            "cost": plan.cost,
+            "rvi_cost": rvi.cost,
+            "actions": [labels[a] for a in plan.actions],
+            "policy": plan.policy.tolist(),
+            "logdet": {k: {lab: _fmt(v) for lab, v in col.items()} for k, col in columns.items()},
+            "cost_by_plan": costs,
+        }
+        try:
+            args.json.write_text(json.dumps(summary, indent=2) + "\n")
+        except OSError as exc:
+            raise InputError(f"{args.json}: cannot write: {exc.strerror or exc}") from exc
+    return EXIT_OK

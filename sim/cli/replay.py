@@ -1,0 +1,124 @@
+"""`mfrsim replay RUN.mcap --out DIR [--adversary-samples N ...]`: a run rebuilt from its log.
+
+Reads the MCAP alone (complete or cut short; no scenario file, no network), rebuilds the
+state-action trajectory, detections and tracks, recomputes log det F of the logged plans,
+runs the adversary's estimators and their error against N with the CRB, and writes
+DIR/replay.json and PNG plots. When the file was cut, the console, the JSON
+(``span.holds_up_to_s``) and every plot say up to which simulation time it holds.
+See docs/replay.md.
+
+Exit codes: 0 done; 1 with ``--strict``, a number differs from the run's recovered summary;
+2 the file is missing, not MCAP, or not an mfrsim run log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # effective if numpy is not loaded yet
+
+from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
+
+HELP = "rebuild a run from its MCAP (even a truncated one): adversary, Fisher info, plots"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    return v
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", type=Path, metavar="RUN.mcap", help="the run's MCAP log")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--adversary-samples", type=_positive_int, nargs="+", default=None,
+                        metavar="N", help="sample sizes N of the error curves (default: the "
+                        "scenario metadata's adversary.sample_sizes)")
+    parser.add_argument("--adversary-trials", type=int, default=None, metavar="R",
+                        help="Monte Carlo runs per N (default adversary.n_trials; 0 = none)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="Monte Carlo seed (default: the run's seed)")
+    parser.add_argument("--min-pair-visits", type=_positive_int, default=50,
+                        help="only if /control/mdp was not recovered: re-estimate the "
+                             "empirical MDP with this threshold (default 50, as mfrsim run)")
+    parser.add_argument("--sinr-noise-db", type=float, default=None, metavar="DB",
+                        help="the adversary misreads: std of its SINR measurement (default "
+                             "the scenario metadata's adversary.sinr_noise_db)")
+    parser.add_argument("--action-confusion", type=float, default=None, metavar="P",
+                        help="the adversary misreads an action with this probability "
+                             "(default adversary.action_confusion)")
+    parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    parser.add_argument("--strict", action="store_true",
+                        help="exit 1 if the run's summary was recovered and a number "
+                             "checked against it differs")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim.replay.replay import ReplayError, replay_log, write_summary
+    from sim.replay.tables import open_run_log
+
+    if args.adversary_trials is not None and args.adversary_trials < 0:
+        raise InputError(f"--adversary-trials {args.adversary_trials}: must be >= 0")
+    ns = args.adversary_samples
+    if ns is not None and any(b <= a for a, b in zip(ns, ns[1:], strict=False)):
+        raise InputError(f"--adversary-samples {args.adversary_samples}: must be strictly "
+                         "increasing")
+    if args.sinr_noise_db is not None and not 0 <= args.sinr_noise_db < float("inf"):
+        raise InputError(f"--sinr-noise-db {args.sinr_noise_db}: must be a number >= 0")
+    if args.action_confusion is not None and not 0 <= args.action_confusion <= 1:
+        raise InputError(f"--action-confusion {args.action_confusion}: must be in [0, 1]")
+    try:
+        log = open_run_log(args.log)
+    except (FileNotFoundError, ReplayError) as exc:
+        raise InputError(str(exc)) from None
+    res = replay_log(log, sample_sizes=args.adversary_samples, n_trials=args.adversary_trials,
+                     seed=args.seed, min_pair_visits=args.min_pair_visits,
+                     sinr_noise_db=args.sinr_noise_db, action_confusion=args.action_confusion)
+    write_summary(res, args.out)
+    if not args.no_plots:
+        from sim.replay.plots import plot_replay
+
+        plot_replay(res, args.out)
+    s = res.summary
+    print(res.span.describe())
+    sp = s["span"]
+    print("messages per topic: " + ", ".join(f"{t} {n}" for t, n in
+                                             sp["messages_per_topic"].items()))
+    ep = s["epochs"]
+    print("epochs: " + ", ".join(f"{ph} {ep[ph]['n']}" for ph in ep))
+    for kind, p in s["plans"].items():
+        ld = p.get("logdet", {}).get("exact")
+        print(f"{kind} plan: log det F exact {ld} (equal to logged: "
+              f"{p.get('logdet_equal_logged')})")
+    adv = s["adversary"]
+    if adv.get("available"):
+        e = adv["mle"].get("error_uniform")
+        err = "" if e is None else (f": TV(mu) {e['tv_policy']:.3f}, TV(P) {e['tv_P']:.3f}")
+        print(f"adversary MLE from {adv['n_samples']} closed-loop epochs{err}")
+        mr = adv.get("misreading", {})
+        if "em" in mr:
+            e1, e2 = mr["mle_on_misread"].get("error_uniform"), mr["em"].get("error_uniform")
+            if e1 is not None and e2 is not None:
+                print(f"misreading adversary (SINR noise {mr['sinr_noise_db']} dB, action "
+                      f"confusion {mr['action_confusion']}): MLE on misread labels TV(mu) "
+                      f"{e1['tv_policy']:.3f}, EM TV(mu) {e2['tv_policy']:.3f} "
+                      f"(converged {mr['em']['info']['converged']})")
+    chk = s["run_summary_check"]
+    if chk.get("available"):
+        bad = [k for k, c in chk["checks"].items() if not c["equal"]]
+        print("run summary reproduced exactly" if not bad else
+              f"differs from the run's summary: {', '.join(bad)}")
+    else:
+        print(f"run summary check: {chk.get('reason')}")
+    for m in s["missing"]:
+        print(f"missing: {m}")
+    print(f"-> {args.out}")
+    if args.strict and chk.get("available") and not chk["all_equal"]:
+        return EXIT_FAILED
+    return EXIT_OK

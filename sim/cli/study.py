@@ -1,0 +1,94 @@
+"""``mfrsim study FILE --out DIR``: run a parameter study (DESIGN §8, docs/studies.md)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+HELP = (
+    "run a study: sweep scenario parameters and seeds -> empirical MDP -> masked plan -> adversary"
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", help="study file (scenarios/studies/*.toml)")
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output directory (points/, results.csv, summary.json, plots/); "
+        "rerunning into the same DIR resumes",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        metavar="N",
+        help="worker processes (default: number of CPUs)",
+    )
+    parser.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run on Dask: a scheduler address, or 'local' for a LocalCluster "
+        "of --workers processes (needs the 'dask' extra)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="the study's [quick] variant: few points, one seed, short phases",
+    )
+    parser.add_argument(
+        "--batch-size",
+        type=int,
+        default=None,
+        metavar="B",
+        help="tasks per submitted batch (default: ~4 batches per worker)",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    # one BLAS thread per worker: set before any worker starts (and before numpy, if possible)
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
+    from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+    from sim.study.runner import run_study
+    from sim.study.execute import StudyRunError
+    from sim.study.spec import StudyFileError
+
+    if args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise InputError(f"--batch-size must be >= 1, got {args.batch_size}")
+    t0 = time.perf_counter()
+    try:
+        res = run_study(
+            args.file,
+            args.out,
+            workers=args.workers,
+            dask=args.dask,
+            quick=args.quick,
+            batch_size=args.batch_size,
+            progress=not args.no_progress,
+            plots=not args.no_plots,
+        )
+    except StudyFileError as exc:
+        raise InputError(str(exc)) from None
+    except StudyRunError as exc:
+        print(f"mfrsim study: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    dt = time.perf_counter() - t0
+    o = res.outcome
+    print(
+        f"study {res.spec.name}: {len(res.summary['points'])} points, "
+        f"{res.summary['n_tasks']} tasks: {o.computed} computed, {o.reused} reused, "
+        f"{len(o.failed)} failed ({dt:.1f} s)"
+    )
+    print(f"wrote {args.out}/results.csv, summary.json" + ("" if args.no_plots else ", plots/"))
+    for key, tb in list(o.failed.items())[:3]:
+        print(f"task {key} failed:\n{tb}", file=sys.stderr)
+    return EXIT_FAILED if o.failed else EXIT_OK

@@ -1,0 +1,200 @@
+r"""The multi-timescale engine (DESIGN §2): scene + physics + tracker + decision epochs.
+
+:class:`Engine` is built from a :class:`sim.Scenario`. Its randomness comes from one seed,
+``np.random.SeedSequence(seed).spawn(4)``: one generator each for the scene, the physics
+(fluctuations, training data, noise, false alarms), the policy (exploration and the
+closed-loop plan draws) and the adversary. One verb per phase:
+
+* :meth:`Engine.explore` — every action tried in every visited state: round robin over
+  the actions separately in each SINR bin (scenario ``run.exploration = "round_robin"``) or
+  uniformly at random (``"uniform"``);
+* :meth:`Engine.closed_loop` — actions drawn from a plan mu(u|i) on the empirical MDP's
+  states.
+
+``background`` names a scan action run as a background search raster in every epoch
+(:mod:`sim.engine.epoch`), None for none; the default ``"scenario"`` (or ``"auto"``) takes the
+scenario's ``run.background_search``. ``state_task`` and
+``track_maintenance`` come from the scenario's ``[run]`` section; ``epoch_options`` overrides
+them (:class:`sim.engine.epoch.EpochConfig`). Each epoch is reported to
+``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself
+never touches files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+import physical
+import tracking
+
+from sim.engine.dwell import DwellPhysics, ModeConfig, RadarConfig
+from sim.analysis.empirical import StateGrid
+from sim.engine.epoch import EpochConfig, EpochResult, EpochRunner
+from sim.engine.scene import MovingScene
+
+#: fidelity names of ``run.fidelity`` -> the dwell physics of sim.engine.dwell
+FIDELITY = {"fast": "cheap", "full_cpi": "full"}
+#: generators spawned from the run seed, in this order
+SUBSYSTEMS = ("scene", "physics", "policy", "adversary")
+
+
+def radar_from_scenario(scn) -> tuple[RadarConfig, tuple[ModeConfig, ...]]:
+    """The radar and the scenario's actions (in ``control.actions`` order)."""
+    r = scn.radar
+    n = r.array.n_elements
+    p_max = max(scn.mode(a).peak_power_w for a in scn.control.actions)
+    ref_mode = scn.mode(scn.control.actions[0])
+    wave = dataclasses.replace(r.waveform.to_config(ref_mode), n_pulses=1, peak_power_w=p_max)
+    cl = scn.environment.clutter
+    ref = physical.Scene(array=r.array.to_config(), waveform=wave,
+                         platform=scn.platform.to_config(),
+                         clutter=cl.to_config() if cl.enabled else None, jammers=())
+    radar = RadarConfig(scene=ref, training_cells=r.processing.training_cells,
+                        pfa=r.processing.pfa, n_range_bins=r.processing.n_range_bins,
+                        scan_sector_deg=tuple(r.scan_sector_deg))
+    modes = []
+    for name in scn.control.actions:
+        m = scn.mode(name)
+        modes.append(ModeConfig(
+            name=name, kind="scan" if name.endswith("scan") else "track",
+            n_pulses=m.n_pulses, n_beams=m.n_beams,
+            tx_elements=n if name.startswith("fine") else max(1, n // 2),
+            peak_power_w=m.peak_power_w, dwell_s=m.dwell_s, revisit_s=m.revisit_s))
+    return radar, tuple(modes)
+
+
+def resolve_background(scenario, background: str | None) -> str | None:
+    """The background raster to run: ``"scenario"`` / ``"auto"`` mean the scenario's
+    ``run.background_search`` (None for "none"); anything else is returned as given."""
+    if background in ("scenario", "auto"):
+        bg = scenario.run.background_search
+        return None if bg == "none" else bg
+    return background
+
+
+@dataclass(frozen=True)
+class EpochRecord:
+    """The slow-timescale record of one epoch: x_k (bin), u_k, rho_k, C_u,k, x_{k+1}."""
+
+    k: int
+    phase: str
+    state_bin: int
+    action: int
+    sinr_db: float
+    resource_cost: float
+    next_bin: int
+
+
+OnEpoch = Callable[[str, int, int, int, EpochResult], None]
+
+
+class Engine:
+    """Scene, physics, tracker and epochs of one scenario and seed (module doc)."""
+
+    def __init__(self, scenario, *, on_epoch: OnEpoch | None = None,
+                 fidelity: str | None = None, background: str | None = "scenario",
+                 epoch_options: dict[str, str] | None = None) -> None:
+        self.scenario = scenario
+        background = resolve_background(scenario, background)
+        seqs = np.random.SeedSequence(scenario.seed).spawn(len(SUBSYSTEMS))
+        self.rng = {name: np.random.default_rng(s) for name, s in zip(SUBSYSTEMS, seqs,
+                                                                       strict=True)}
+        self.radar, self.modes = radar_from_scenario(scenario)
+        fid = FIDELITY[scenario.run.fidelity] if fidelity is None else fidelity
+        c = scenario.control
+        self.grid = StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
+        labels = [m.name for m in self.modes]
+        if background is not None and (background not in labels
+                                       or self.modes[labels.index(background)].kind != "scan"):
+            raise ValueError(f"background = {background!r} is not a scan action of "
+                             f"{labels}")
+        self.background = background
+        opts = {"track_maintenance": scenario.run.track_maintenance,
+                "state_task": scenario.run.state_task, **dict(epoch_options or {})}
+        if opts["track_maintenance"] == "background" and background is None:
+            raise ValueError("run.track_maintenance = 'background' maintains the tracks with "
+                             "the background search raster: background = None needs "
+                             "run.track_maintenance = 'action'")
+        self.epoch_config = EpochConfig(
+            epoch_s=scenario.run.epoch_s, sinr_floor_db=c.no_detection_sinr_db, fidelity=fid,
+            background_mode=None if background is None else labels.index(background), **opts)
+        self.physics = DwellPhysics(self.radar, self.modes, scenario.environment)
+        self.scene = MovingScene(scenario, self.rng["scene"])
+        self.tracker = tracking.Tracker()
+        self.runner = EpochRunner(self.physics, self.epoch_config, self.tracker)
+        self.on_epoch = on_epoch
+        self.k = 0
+        self.state_bin: int | None = None
+        self.layer_time_s = {"physical+tracking": 0.0, "control": 0.0}
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.modes)
+
+    @property
+    def action_labels(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.modes)
+
+    def step(self, action: int, phase: str) -> EpochRecord:
+        """Run epoch k with ``action`` from the current state; returns its record."""
+        if not 0 <= action < self.n_actions:
+            raise ValueError(f"action = {action!r} not in 0..{self.n_actions - 1}")
+        res = self.runner.run(self.scene, action, self.rng["physics"], self.rng["scene"])
+        nxt = int(self.grid.bin(res.sinr_db))
+        rec = EpochRecord(self.k, phase, -1 if self.state_bin is None else self.state_bin,
+                          action, res.sinr_db, res.resource_cost, nxt)
+        if self.on_epoch is not None:
+            self.on_epoch(phase, self.k, rec.state_bin, action, res)
+        self.state_bin = nxt
+        self.k += 1
+        return rec
+
+    def warm_up(self, n_epochs: int) -> list[EpochRecord]:
+        """Epochs cycling through the actions to populate the track table and give x_0."""
+        return [self.step(k % self.n_actions, "warmup") for k in range(n_epochs)]
+
+    def explore(self, n_epochs: int, *, rule: str = "round_robin",
+                progress: Callable[[], None] | None = None) -> list[EpochRecord]:
+        """``n_epochs`` exploration epochs (module doc). Round robin: the next untried
+        action of the current bin, starting at a random offset per bin."""
+        if rule not in ("round_robin", "uniform"):
+            raise ValueError(f"explore: rule = {rule!r} not 'round_robin' or 'uniform'")
+        if self.state_bin is None:
+            self.warm_up(1)
+        rng = self.rng["policy"]
+        nxt = rng.integers(self.n_actions, size=self.grid.n_bins)
+        out = []
+        for _ in range(n_epochs):
+            i = self.state_bin
+            if rule == "round_robin":
+                u = int(nxt[i])
+                nxt[i] = (u + 1) % self.n_actions
+            else:
+                u = int(rng.integers(self.n_actions))
+            out.append(self.step(u, "exploration"))
+            if progress is not None:
+                progress()
+        return out
+
+    def closed_loop(self, policy: np.ndarray, bin_map: np.ndarray, n_epochs: int, *,
+                    progress: Callable[[], None] | None = None) -> list[EpochRecord]:
+        """``n_epochs`` epochs with u_k ~ policy[bin_map[x_k]] (policy (X, U))."""
+        policy = np.asarray(policy, dtype=float)
+        if policy.ndim != 2 or policy.shape[1] != self.n_actions:
+            raise ValueError(f"closed_loop: policy shape {policy.shape} is not (X, "
+                             f"{self.n_actions})")
+        cum = np.cumsum(policy, axis=1)
+        cum[:, -1] = 1.0
+        rng = self.rng["policy"]
+        out = []
+        for _ in range(n_epochs):
+            row = cum[int(bin_map[self.state_bin])]
+            u = int(np.searchsorted(row, rng.random(), side="right"))
+            out.append(self.step(min(u, self.n_actions - 1), "closed_loop"))
+            if progress is not None:
+                progress()
+        return out

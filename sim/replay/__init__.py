@@ -1,0 +1,15 @@
+"""``mfrsim replay``: a run rebuilt from its MCAP alone (DESIGN §6-§7, docs/replay.md).
+
+- :mod:`~sim.replay.tables`: the log read once into typed tables (span, epochs, scene);
+- :mod:`~sim.replay.replay`: the analyses on those tables, through the same pipeline
+  functions as ``mfrsim run`` (:mod:`sim.analysis`);
+- :mod:`~sim.replay.observe`: the misreading adversary;
+- :mod:`~sim.replay.plots`: the replay's PNGs.
+"""
+
+from sim.errors import ReplayError as ReplayError
+from sim.replay.replay import ReplayResult as ReplayResult
+from sim.replay.replay import ReplaySettings as ReplaySettings
+from sim.replay.replay import replay_file as replay_file
+from sim.replay.replay import replay_log as replay_log
+from sim.replay.replay import write_summary as write_summary

@@ -1,0 +1,478 @@
+"""A scenario: the validated, frozen content of one ``scenarios/*.toml`` file (DESIGN §8).
+
+Sections (each a frozen dataclass; see ``docs/scenarios.md`` for every key):
+
+========================  ==============================================================
+``[platform]``            :class:`~sim.scenario.sections.PlatformSection`
+``[radar]``               array, waveform, processing, the four modes, scan sector
+``[environment]``         clutter, ``[[environment.clutter_regions]]``, ``[[environment.jammers]]``
+``[[targets]]``           trajectories (initial state, manoeuvres) and RCS class
+``[control]``             SINR bins, actions, Fisher form, masking budget, model
+``[adversary]``           observation noise and confusion, estimator, sample sizes
+``[run]``                 epochs per phase, seed, outputs, log chunking
+========================  ==============================================================
+
+A missing section or key takes its default, so ``Scenario()`` is the default scenario
+(``scenarios/default.toml`` spells it out). With ``control.model = "paper"`` the MDP comes
+from ``[control.paper]`` (``control.PaperModelConfig``) and the physics sections are not
+used; they still take (valid) defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass
+from typing import Any
+
+from sim.scenario.fields import MISSING, ConfigError, Issue, check, spec
+from sim.scenario.sections import (
+    MODE_NAMES,
+    SCAN_MODES,
+    EnvironmentSection,
+    PlatformSection,
+    RadarSection,
+    TargetSection,
+    _default_targets,
+)
+
+FISHER_FORMS = ("exact", "paper", "structured_mu", "structured_p", "structured_both")
+
+
+@dataclass(frozen=True)
+class MaskingSection:
+    """Masking of the sensing plan from the adversary (DESIGN §5, masking problems)."""
+
+    problem: str = spec(
+        "total_cost",
+        doc="none; total-cost perturbation (eq:ECCMLog1); "
+        "state-action cost (eq:ECCMLogCost); transition (eq:ECCMLogTransition)",
+        choices=("none", "total_cost", "state_action_cost", "transition"),
+    )
+    budget: float = spec(
+        0.2,
+        unit="fraction",
+        doc="allowed extra average cost: c0.pi <= (1 + budget) c0.pi0",
+        ge=0,
+        le=10,
+    )
+    solver: str = spec(
+        "ccp",
+        doc="convex-concave procedure, or SciPy multistart (paper-style)",
+        choices=("ccp", "multistart"),
+    )
+    n_starts: int = spec(200, doc="random starts of the multistart solver", ge=1, le=100000)
+    pi_min: float = spec(
+        0.0, doc="floor pi(i,u) >= pi_min (needed by the structured P blocks)", ge=0, lt=1
+    )
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+@dataclass(frozen=True)
+class ControlSection:
+    """The slow timescale: SINR-bin states, actions, cost, Fisher form, masking, model."""
+
+    model: str = spec(
+        "empirical",
+        doc="empirical MDP from simulated epochs, or the paper's "
+        "parametric model ([control.paper])",
+        choices=("empirical", "paper"),
+    )
+    n_states: int = spec(10, doc="uniform SINR bins |X|", ge=2, le=100)
+    sinr_min_db: float = spec(0.0, unit="dB", doc="lower edge of the first bin", ge=-50, le=100)
+    sinr_max_db: float = spec(35.0, unit="dB", doc="upper edge of the last bin", ge=-50, le=100)
+    sinr_point: str = spec(
+        "centre", doc="SINR that represents a bin in the cost", choices=("centre", "left")
+    )
+    no_detection_sinr_db: float = spec(
+        0.0,
+        unit="dB",
+        doc="measured SINR of an epoch without detections or confirmed tracks",
+        ge=-50,
+        le=100,
+    )
+    actions: tuple[str, ...] = spec(
+        MODE_NAMES, doc="actions (radar modes), in order", choices=MODE_NAMES, min_len=2, max_len=4
+    )
+    cost: str = spec(
+        "paper",
+        doc="cost: C_rho C_u of eq:Cost from measured SINR and spent "
+        "timeline/energy; or track error; or missed detections",
+        choices=("paper", "track_error", "missed_detections"),
+    )
+    chi_db: float = spec(
+        10.0, unit="dB", doc="chi of C_rho = 1 - tanh(rho_dB / chi)", gt=0, le=1000
+    )
+    dirichlet_prior_mode: str = spec(
+        "fitted",
+        doc="fitted: the Dirichlet concentration of P_ij(u) by type-II maximum likelihood on "
+        "the exploration counts (adversary.fit_dirichlet_concentration); fixed: "
+        "control.dirichlet_prior",
+        choices=("fitted", "fixed"),
+    )
+    dirichlet_prior: float = spec(
+        1.0, doc='Dirichlet pseudo-count of the estimated P_ij(u) (dirichlet_prior_mode = '
+        '"fixed")', gt=0, le=1000
+    )
+    fisher_form: str = spec(
+        "exact",
+        doc="log det F of the adversary: exact free-entries-of-A "
+        "form, the paper's eq:detFIM1, or structured theta = (mu, P) blocks",
+        choices=FISHER_FORMS,
+    )
+    masking: MaskingSection = spec(doc="masking problem", default_factory=MaskingSection)
+    paper: object | None = spec(
+        None,
+        doc="the paper's constants, read by "
+        'control.PaperModelConfig (model = "paper"; '
+        "omitted: its defaults)",
+    )
+    _doc_rules = (
+        "sinr_min_db < sinr_max_db; actions are unique",
+        "structured_p / structured_both with a masking problem need masking.pi_min > 0",
+    )
+
+    def __post_init__(self) -> None:
+        check(self)
+
+    def _consistency(self) -> list[tuple[str, Any, str]]:
+        out: list[tuple[str, Any, str]] = []
+        if self.paper is not None:
+            from control import PaperModelConfig
+
+            if not isinstance(self.paper, PaperModelConfig):
+                out.append(("paper", self.paper, "must be a control.PaperModelConfig"))
+        if not self.sinr_min_db < self.sinr_max_db:
+            out.append(
+                ("sinr_max_db", self.sinr_max_db, f"must be > sinr_min_db = {self.sinr_min_db:g}")
+            )
+        if len(set(self.actions)) != len(self.actions):
+            out.append(("actions", list(self.actions), "must not repeat an action"))
+        if (
+            self.fisher_form in ("structured_p", "structured_both")
+            and self.masking.problem != "none"
+            and self.masking.pi_min <= 0
+        ):
+            out.append(
+                (
+                    "masking.pi_min",
+                    self.masking.pi_min,
+                    f"must be > 0 to mask with fisher_form = {self.fisher_form!r} (its "
+                    "log det -> -inf at the unmasked plan)",
+                )
+            )
+        return out
+
+    @property
+    def paper_config(self) -> Any:
+        """``control.PaperModelConfig`` of ``[control.paper]`` (defaults if omitted)."""
+        from control import PaperModelConfig
+
+        return self.paper if self.paper is not None else PaperModelConfig()
+
+    @classmethod
+    def _coerce_paper(cls, value: Any, path: str, source: str, issues: list[Issue]) -> Any:
+        """Build ``control.PaperModelConfig`` from the ``[control.paper]`` table."""
+        from control import PaperModelConfig
+
+        if not isinstance(value, dict):
+            issues.append(Issue(source, path, value, "must be a table"))
+            return MISSING
+        known = {f.name for f in dataclasses.fields(PaperModelConfig) if f.init}
+        bad = False
+        for k in value:
+            if k not in known:
+                issues.append(
+                    Issue(
+                        source,
+                        f"{path}.{k}",
+                        value[k],
+                        f"unknown key (known: {', '.join(sorted(known))})",
+                    )
+                )
+                bad = True
+        if bad:
+            return MISSING
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in value.items()}
+        try:
+            return PaperModelConfig(**kw)
+        except (ValueError, TypeError) as exc:
+            # The config's messages start with the field they are about
+            # ("PaperModelConfig: K_i has 3 entries, expected 10"): name that key.
+            match = re.match(r"PaperModelConfig: (\w+)", str(exc))
+            key = match.group(1) if match and match.group(1) in value else None
+            for k in [] if key else kw:  # else: the first key that is bad on its own
+                try:
+                    PaperModelConfig(**{k: kw[k]})
+                except (ValueError, TypeError):
+                    key = k
+                    break
+            if key is None:
+                issues.append(Issue(source, path, dict(value), str(exc)))
+            else:
+                issues.append(Issue(source, f"{path}.{key}", value[key], str(exc)))
+            return MISSING
+        except Exception as exc:  # noqa: BLE001 - another layer's check: report, never crash
+            issues.append(
+                Issue(
+                    source,
+                    path,
+                    dict(value),
+                    f"rejected by control.PaperModelConfig ({type(exc).__name__}: {exc})",
+                )
+            )
+            return MISSING
+
+
+@dataclass(frozen=True)
+class AdversarySection:
+    """The adversary observing (x_k, u_k): its observation noise and estimator (DESIGN §6)."""
+
+    sinr_noise_db: float = spec(
+        0.0,
+        unit="dB",
+        doc="std of the adversary's SINR measurement before binning (0 = sees the state exactly)",
+        ge=0,
+        le=30,
+    )
+    action_confusion: float = spec(
+        0.0, doc="probability of misreading the action (uniform over the others)", ge=0, le=1
+    )
+    estimator: str = spec(
+        "mle", doc="count MLE or Bayesian (Dirichlet posterior mean)", choices=("mle", "bayes")
+    )
+    dirichlet_prior: float = spec(
+        1.0, doc='Dirichlet pseudo-count (estimator = "bayes")', gt=0, le=1000
+    )
+    sample_sizes: tuple[int, ...] = spec(
+        (100, 300, 1000, 3000, 10000),
+        unit="epochs",
+        doc="trajectory lengths N for error-vs-N curves",
+        ge=1,
+        le=10_000_000,
+        min_len=1,
+        max_len=50,
+    )
+    n_trials: int = spec(50, doc="Monte Carlo repetitions per sample size", ge=1, le=100000)
+    _doc_rules = ("sample_sizes strictly increasing",)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+    def _consistency(self) -> list[tuple[str, Any, str]]:
+        s = self.sample_sizes
+        if any(b <= a for a, b in zip(s, s[1:], strict=False)):
+            return [("sample_sizes", list(s), "must be strictly increasing")]
+        return []
+
+
+@dataclass(frozen=True)
+class RunSection:
+    """Epochs per phase, seed, epoch length, fidelity, outputs and log settings."""
+
+    seed: int = spec(
+        0, doc="master seed (np.random.SeedSequence; one stream per subsystem)", ge=0, le=2**63 - 1
+    )
+    epoch_s: float = spec(
+        5.0, unit="s", doc="simulated duration of one decision epoch", gt=0, le=3600
+    )
+    exploration_epochs: int = spec(
+        2000,
+        unit="epochs",
+        doc="exploration phase (every action in every reachable state)",
+        ge=0,
+        le=10_000_000,
+    )
+    closed_loop_epochs: int = spec(
+        1200, unit="epochs", doc="closed-loop phase under the (masked) plan", ge=0, le=10_000_000
+    )
+    exploration: str = spec(
+        "round_robin", doc="action choice while exploring", choices=("round_robin", "uniform")
+    )
+    fidelity: str = spec(
+        "fast",
+        doc="fast: STAP on the cells and beams that matter; "
+        "full_cpi: every range bin (detection maps)",
+        choices=("fast", "full_cpi"),
+    )
+    background_search: str = spec(
+        "fine_scan",
+        doc="scan action run as a background search raster in every epoch (its detections "
+        "feed the tracker, not the measured SINR; its resources are not in C_u), or none",
+        choices=("none", *SCAN_MODES),
+    )
+    track_maintenance: str = spec(
+        "background",
+        doc="which measurements update the track table: the background search raster's "
+        "only (the table's law is then the same whatever the plan) or the action's dwells' "
+        "as well",
+        choices=("background", "action"),
+    )
+    state_task: str = spec(
+        "mean",
+        doc="measured SINR of an epoch: mean in dB over its detections / revisited tracks, "
+        "or that of one drawn at random",
+        choices=("mean", "random"),
+    )
+    output_dir: str = spec(
+        "runs", doc="directory for the log, summary and plots (relative to the working directory)"
+    )
+    log: bool = spec(True, doc="write the MCAP run log")
+    plots: bool = spec(True, doc="write PNG plots")
+    log_topics: tuple[str, ...] = spec((), doc="topics to log (empty: all)")
+    log_chunk_size_bytes: int = spec(
+        1 << 20, unit="bytes", doc="MCAP chunk size", ge=1024, le=1 << 30
+    )
+    log_flush_every_epochs: int = spec(
+        10,
+        unit="epochs",
+        doc="flush the log every this many epochs (a killed run loses at most these)",
+        ge=1,
+        le=10_000_000,
+    )
+    log_compression: str = spec("zstd", doc="chunk compression", choices=("zstd", "none"))
+    _doc_rules = ("exploration_epochs + closed_loop_epochs >= 1",)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+    def _consistency(self) -> list[tuple[str, Any, str]]:
+        out: list[tuple[str, Any, str]] = []
+        if self.exploration_epochs + self.closed_loop_epochs < 1:
+            out.append(
+                (
+                    "closed_loop_epochs",
+                    self.closed_loop_epochs,
+                    "exploration_epochs + closed_loop_epochs must be >= 1",
+                )
+            )
+        for k, t in enumerate(self.log_topics):
+            if not (t.startswith("/") and len(t) > 1):
+                out.append((f"log_topics[{k}]", t, "must be a topic such as '/control/epoch'"))
+        return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scenario: every section, validated, frozen. ``Scenario()`` is the default."""
+
+    name: str = spec("default", doc="scenario name (used in output file names)")
+    description: str = spec("", doc="free text")
+    platform: PlatformSection = spec(doc="platform", default_factory=PlatformSection)
+    radar: RadarSection = spec(doc="radar", default_factory=RadarSection)
+    environment: EnvironmentSection = spec(doc="environment", default_factory=EnvironmentSection)
+    targets: tuple[TargetSection, ...] = spec(
+        doc="targets [[targets]]", default_factory=_default_targets, max_len=100
+    )
+    control: ControlSection = spec(doc="control", default_factory=ControlSection)
+    adversary: AdversarySection = spec(doc="adversary", default_factory=AdversarySection)
+    run: RunSection = spec(doc="run", default_factory=RunSection)
+    _doc_rules = (
+        "target names are unique; every target starts inside the surveillance region",
+        "scan modes: one frame n_beams * dwell_s <= run.epoch_s; track modes: revisit_s <= "
+        "run.epoch_s",
+        "track modes: timeline load n_targets * n_beams * dwell_s / revisit_s <= 1",
+        'control.model = "empirical": at least one target, and exploration_epochs >= '
+        "n_states * len(actions) (every state-action pair can be tried)",
+        'control.model = "empirical": run.background_search is one of control.actions, or '
+        '"none" with run.track_maintenance = "action"',
+    )
+
+    def __post_init__(self) -> None:
+        check(self)
+
+    def _consistency(self) -> list[tuple[str, Any, str]]:
+        out: list[tuple[str, Any, str]] = []
+        seen: dict[str, int] = {}
+        (x0, x1), (y0, y1) = self.environment.surveillance_x_m, self.environment.surveillance_y_m
+        for k, t in enumerate(self.targets):
+            if t.name in seen:
+                out.append(
+                    (f"targets[{k}].name", t.name, f"duplicates targets[{seen[t.name]}].name")
+                )
+            seen.setdefault(t.name, k)
+            x, y, _ = t.position_m
+            if not (x0 <= x <= x1 and y0 <= y <= y1):
+                out.append(
+                    (
+                        f"targets[{k}].position_m",
+                        list(t.position_m),
+                        f"starts outside the surveillance region x in [{x0:g}, {x1:g}], "
+                        f"y in [{y0:g}, {y1:g}] m",
+                    )
+                )
+        epoch = self.run.epoch_s
+        n_t = max(len(self.targets), 1)
+        for name, m in self.radar.modes.items():
+            key = f"radar.modes.{name}"
+            if name in SCAN_MODES:
+                frame = m.n_beams * m.dwell_s
+                if frame > epoch:
+                    out.append(
+                        (
+                            f"{key}.n_beams",
+                            m.n_beams,
+                            f"one frame n_beams * dwell_s = {frame:.4g} s exceeds "
+                            f"run.epoch_s = {epoch:g} s",
+                        )
+                    )
+            else:
+                if m.revisit_s > epoch:
+                    out.append(
+                        (
+                            f"{key}.revisit_s",
+                            m.revisit_s,
+                            f"must be <= run.epoch_s = {epoch:g} s (one update per epoch)",
+                        )
+                    )
+                load = n_t * m.n_beams * m.dwell_s / m.revisit_s
+                if load > 1:
+                    out.append(
+                        (
+                            f"{key}.revisit_s",
+                            m.revisit_s,
+                            f"timeline load {n_t} targets * n_beams * dwell_s / revisit_s "
+                            f"= {load:.3g} exceeds 1",
+                        )
+                    )
+        if self.control.model == "empirical":
+            bg = self.run.background_search
+            if bg != "none" and bg not in self.control.actions:
+                scans = [a for a in self.control.actions if a in SCAN_MODES]
+                out.append(("run.background_search", bg,
+                            f"is not one of control.actions' scan actions {scans} (or "
+                            f'"none" with run.track_maintenance = "action")'))
+            elif bg == "none" and self.run.track_maintenance == "background":
+                out.append(("run.background_search", bg, 'run.track_maintenance = '
+                            '"background" maintains the tracks with the background raster: '
+                            'name a scan action, or set run.track_maintenance = "action"'))
+            if not self.targets:
+                out.append(("targets", [], "the empirical model needs at least one target"))
+            pairs = self.control.n_states * len(self.control.actions)
+            if self.run.exploration_epochs < pairs:
+                out.append(
+                    (
+                        "run.exploration_epochs",
+                        self.run.exploration_epochs,
+                        f"must be >= n_states * len(actions) = {pairs} for the empirical model",
+                    )
+                )
+        return out
+
+    # conveniences for the engine ----------------------------------------------------
+    @property
+    def seed(self) -> int:
+        return self.run.seed
+
+    def mode(self, action: str) -> Any:
+        """The :class:`~sim.scenario.sections.ModeSection` of an action name."""
+        return getattr(self.radar.modes, action)
+
+    def replace(self, **changes: Any) -> Scenario:
+        return dataclasses.replace(self, **changes)
+
+
+def issues_of(exc: ConfigError) -> tuple[Issue, ...]:
+    return exc.issues

@@ -1,0 +1,16 @@
+"""Parameter studies (DESIGN §8, docs/studies.md): sweep -> point -> pipeline -> report.
+
+- :mod:`~sim.study.spec`: the study file, its sweep and the tasks (point, scenario, seed);
+- :mod:`~sim.study.points`: the registry of point functions (``engine``, ``paper-model``),
+  each ending in the same analysis pipeline as ``mfrsim run`` (:mod:`sim.analysis`);
+- :mod:`~sim.study.execute`: process pool or Dask, resumable point store;
+- :mod:`~sim.study.report`: aggregation, CSV, JSON and plots;
+- :mod:`~sim.study.runner`: :func:`run_study`, the four together.
+"""
+
+from sim.errors import StudyFileError as StudyFileError
+from sim.errors import StudyRunError as StudyRunError
+from sim.study.runner import StudyResult as StudyResult
+from sim.study.runner import run_study as run_study
+from sim.study.spec import StudySpec as StudySpec
+from sim.study.spec import load_study as load_study

@@ -1,0 +1,309 @@
+"""Running a study's tasks: process pool or Dask, batched, resumable (DESIGN §8).
+
+* **Store.** Each finished task is written atomically (temporary file + ``os.replace``) to
+  ``DIR/points/<key>.json``, ``key`` the hash of (point function, analysis settings,
+  resolved scenario, seed) (:func:`sim.study.spec.task_key`). A rerun loads those files and
+  runs only the missing tasks, so an interrupted study resumes without recomputing finished
+  points; a task whose scenario or seed changed gets a new key. The client process writes
+  the files as batches come back (also for Dask, whose workers need not share a filesystem),
+  so an interruption loses at most the batches in flight.
+* **Process pool** (default): ``concurrent.futures.ProcessPoolExecutor`` with the 'spawn'
+  start method and one BLAS thread per worker (``OPENBLAS_NUM_THREADS`` and friends are set
+  in the parent's environment before the pool starts, so the workers' numpy starts
+  single-threaded, and again in the worker initializer for any process they start).
+* **Dask distributed** (optional extra ``dask``): ``"local"`` starts a LocalCluster with
+  ``workers`` single-threaded worker processes; any other string is a scheduler address; a
+  ``distributed.Client`` may also be passed. dask is imported only here, lazily.
+* **Batches.** Tasks are grouped in batches (default: about four batches per worker, at most
+  16 tasks each) so per-task overhead stays small on both backends.
+
+Results do not depend on the backend or the number of workers: a task's result is a pure
+function of its scenario and seed, and aggregation orders tasks by (point, replicate).
+"""
+
+from __future__ import annotations
+
+from sim.errors import StudyRunError
+
+import contextlib
+import functools
+import hashlib
+import json
+import math
+import os
+import tempfile
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from sim.study.spec import Task
+
+BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+
+def single_blas_thread_env() -> None:
+    """Set one BLAS/OpenMP thread in this process's environment (inherited by children)."""
+    for name in BLAS_ENV:
+        os.environ[name] = "1"
+
+
+@contextlib.contextmanager
+def _children_single_blas_thread():
+    """One BLAS thread in the environment while child processes start, then restore the
+    caller's environment (the children keep the copy they inherited)."""
+    saved = {name: os.environ.get(name) for name in BLAS_ENV}
+    single_blas_thread_env()
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _init_worker() -> None:
+    single_blas_thread_env()
+
+
+@dataclass(frozen=True)
+class PointStore:
+    """``DIR/points/<key>.json`` files, one per finished task."""
+
+    root: Path
+
+    @property
+    def dir(self) -> Path:
+        return self.root / "points"
+
+    def path(self, key: str) -> Path:
+        return self.dir / f"{key}.json"
+
+    def load(self, key: str) -> dict | None:
+        p = self.path(key)
+        if not p.is_file():
+            return None
+        try:
+            return json.loads(p.read_text())
+        except (json.JSONDecodeError, OSError):
+            return None  # a damaged file is recomputed (writes are atomic, so rare)
+
+    def save(self, key: str, record: dict) -> None:
+        self.dir.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.dir, prefix=f".{key}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                json.dump(record, fh, sort_keys=True, indent=1, allow_nan=False)
+                fh.write("\n")
+            os.replace(tmp, self.path(key))
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+def _record(task: Task, result: dict) -> dict:
+    return {
+        "key": task.key,
+        "point_index": task.point_index,
+        "replicate": task.replicate,
+        "seed": task.seed,
+        "params": {k: v for k, v in task.params},
+        "result": result,
+    }
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """sha256 (16 hex digits) of the Python sources of the project's packages, taken once
+    per process (i.e. of the code the worker imported). Stored with every point, so a
+    study resumed after the code changed says so (summary ``code_fingerprints``)."""
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for pkg in ("physical", "tracking", "control", "adversary", "sim"):
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def run_batch(point: str, batch: list[tuple[str, dict, int, dict]]) -> list[tuple]:
+    """Run a batch in a worker: [(key, scenario, seed, analysis)] ->
+    [(key, result | None, error traceback | None)]."""
+    from sim.study.points import run_task
+
+    out = []
+    code = code_fingerprint()
+    for key, scenario, seed, analysis in batch:
+        try:
+            result = run_task(point, scenario, seed, analysis)
+            result["code"] = code
+            out.append((key, result, None))
+        except Exception:  # a failing point is reported, the others go on
+            out.append((key, None, traceback.format_exc(limit=8)))
+    return out
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """records : key -> stored record (finished tasks, old and new); computed / reused:
+    counts; failed : key -> traceback text of tasks that raised."""
+
+    records: dict[str, dict]
+    computed: int
+    reused: int
+    failed: dict[str, str]
+
+
+def _batches(tasks: Sequence[Task], workers: int, batch_size: int | None) -> list[list[Task]]:
+    if not tasks:
+        return []
+    size = batch_size or max(1, min(16, math.ceil(len(tasks) / (4 * max(workers, 1)))))
+    return [list(tasks[i : i + size]) for i in range(0, len(tasks), size)]
+
+
+def run_tasks(
+    tasks: Sequence[Task],
+    *,
+    point: str,
+    out_dir: str | Path,
+    workers: int = 1,
+    dask: Any = None,
+    batch_size: int | None = None,
+    progress: bool = True,
+    on_record: Callable[[dict], None] | None = None,
+) -> RunOutcome:
+    """Run the tasks not yet in ``out_dir``'s store; return every finished record.
+
+    workers : process-pool size (or LocalCluster size for ``dask="local"``), >= 1.
+    dask : None (process pool), "local", a scheduler address, or a distributed.Client.
+    batch_size : tasks per submitted batch (default: module doc).
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
+        raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+    store = PointStore(Path(out_dir))
+    records: dict[str, dict] = {}
+    pending: list[Task] = []
+    queued: set[str] = set()
+    for t in tasks:
+        rec = store.load(t.key)
+        if rec is not None and rec.get("key") == t.key:
+            records[t.key] = rec
+        elif t.key not in queued:
+            pending.append(t)
+            queued.add(t.key)
+    reused = len(records)
+    by_key = {t.key: t for t in pending}
+    failed: dict[str, str] = {}
+    batches = _batches(pending, workers, batch_size)
+    payloads = [[(t.key, t.scenario, t.seed, t.analysis) for t in b] for b in batches]
+
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=len(tasks),
+        initial=reused,
+        disable=not progress,
+        unit="task",
+        desc="study",
+        leave=False,
+    )
+
+    def collect(results: list[tuple]) -> None:
+        for key, result, error in results:
+            if error is not None:
+                failed[key] = error
+            else:
+                rec = _record(by_key[key], result)
+                store.save(key, rec)
+                records[key] = rec
+                if on_record is not None:
+                    on_record(rec)
+            bar.update(1)
+
+    try:
+        if not payloads:
+            pass
+        elif dask is None:
+            _run_pool(payloads, point, workers, collect)
+        else:
+            _run_dask(payloads, point, workers, dask, collect)
+    finally:
+        bar.close()
+    return RunOutcome(records=records, computed=len(records) - reused, reused=reused, failed=failed)
+
+
+def _run_pool(payloads, point, workers, collect) -> None:
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+        # the workers start during the submissions: they import numpy single-threaded
+        with _children_single_blas_thread():
+            futures = {pool.submit(run_batch, point, p) for p in payloads}
+        try:
+            while futures:
+                done, futures = wait(futures, return_when=FIRST_COMPLETED)
+                for f in done:
+                    try:
+                        results = f.result()
+                    except BrokenProcessPool as exc:
+                        raise StudyRunError(
+                            f"a study worker process died ({exc}); finished points are kept "
+                            "in DIR/points, rerun to resume"
+                        ) from exc
+                    collect(results)
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+def dask_client(address: str, workers: int):
+    """A distributed.Client for ``address`` ("local" starts a LocalCluster); the caller
+    closes it (and its cluster)."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise StudyRunError(
+            f"--dask needs the optional 'dask' extra (pip install 'mfrsim[dask]'): {exc}"
+        ) from None
+    if address == "local":
+        # dashboard_address=":0": any free port (None still binds 8787, and fails if taken)
+        with _children_single_blas_thread():  # the worker processes start here
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
+            )
+        return Client(cluster)
+    try:
+        return Client(address, timeout="10s")
+    except OSError as exc:
+        raise StudyRunError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+
+
+def _run_dask(payloads, point, workers, dask, collect) -> None:
+    own = isinstance(dask, str)
+    client = dask_client(dask, workers) if own else dask
+    try:
+        from dask.distributed import as_completed
+
+        futures = [client.submit(run_batch, point, p, pure=False) for p in payloads]
+        try:
+            for fut in as_completed(futures):
+                collect(fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own:
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None:
+                cluster.close()

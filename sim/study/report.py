@@ -1,0 +1,299 @@
+"""Aggregating a study: per-replicate CSV, per-point JSON summary with confidence bands,
+plots against each swept parameter (DESIGN §8).
+
+Across the seeds of a point, each quantity gets its mean, sample standard deviation, standard
+error and a 95 % confidence interval for the mean, mean +- t_{0.975, n-1} * sem (Student t;
+no interval with one seed). Missing values (a quantity that is undefined at a point, e.g.
+an infinite log det) are left out and counted in ``n``. Summaries hold results only (no
+wall-clock times, no absolute paths): the same study file and seed give the same bytes.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from sim.study.spec import StudySpec, Task, point_parameters
+
+
+def _stats(values: Sequence[float | None]) -> dict[str, Any]:
+    x = np.array([v for v in values if v is not None], dtype=float)
+    n = int(x.size)
+    out: dict[str, Any] = {"n": n, "n_missing": len(values) - n}
+    if n == 0:
+        return {**out, "mean": None, "std": None, "sem": None, "ci95": None}
+    mean = float(x.mean())
+    if n == 1:
+        return {**out, "mean": mean, "std": None, "sem": None, "ci95": None}
+    std = float(x.std(ddof=1))
+    sem = std / math.sqrt(n)
+    half = float(stats.t.ppf(0.975, n - 1)) * sem
+    return {**out, "mean": mean, "std": std, "sem": sem, "ci95": [mean - half, mean + half]}
+
+
+def _fit_stats(recs: Sequence[dict]) -> dict[str, Any] | None:
+    """Mean and std across seeds of the fitted K_i (per SINR bin; engine points fit only
+    their reachable bins), t_u, C_u and chi (eq:TransProb, eq:Cost; max t_u = t_max)."""
+    fits = [(r["result"]["details"].get("fit", {}), r["result"]["details"]) for r in recs]
+    fits = [(f, d) for f, d in fits if "K" in f]
+    if not fits:
+        return None
+    n_bins = max(len(d.get("bin_visits", f["K"])) for f, d in fits)
+    K = np.full((len(fits), n_bins), np.nan)
+    for n, (f, d) in enumerate(fits):
+        bins = d.get("bins", list(range(len(f["K"]))))
+        K[n, bins] = [np.nan if v is None else v for v in f["K"]]
+
+    def col(name: str) -> np.ndarray:
+        return np.array([[np.nan if v is None else v for v in f[name]] for f, _ in fits])
+
+    def ms(a: np.ndarray) -> dict[str, list]:
+        with warnings.catch_warnings():  # all-NaN columns (unreachable bins) -> None
+            warnings.simplefilter("ignore", RuntimeWarning)
+            m, sd = np.nanmean(a, axis=0), np.nanstd(a, axis=0, ddof=1) if len(a) > 1 else None
+        out = {"mean": [None if not np.isfinite(v) else float(v) for v in m]}
+        out["std"] = None if sd is None else [None if not np.isfinite(v) else float(v) for v in sd]
+        return out
+
+    chi = np.array([f["chi_db"] for f, _ in fits], dtype=float)
+    return {
+        "t_max": fits[0][0]["t_max"],
+        "K": ms(K),
+        "t": ms(col("t")),
+        "C_u": ms(col("C_u")),
+        "chi_db": {
+            "mean": float(chi.mean()),
+            "std": float(chi.std(ddof=1)) if chi.size > 1 else None,
+        },
+        "positive": [bool(f["positive"]) for f, _ in fits],
+    }
+
+
+def aggregate(
+    spec: StudySpec,
+    tasks: Sequence[Task],
+    records: dict[str, dict],
+    failed: dict[str, str] | None = None,
+) -> dict:
+    """The study summary (JSON-ready) from the finished records."""
+    from sim.study.points import POINT_FUNCTIONS
+
+    failed = failed or {}
+    points = []
+    by_point: dict[int, list[Task]] = {}
+    for t in sorted(tasks, key=lambda t: (t.point_index, t.replicate)):
+        by_point.setdefault(t.point_index, []).append(t)
+    for p, params in enumerate(point_parameters(spec)):
+        ts = by_point.get(p, [])
+        recs = [records[t.key] for t in ts if t.key in records]
+        qstats = {
+            q: _stats([r["result"]["quantities"].get(q) for r in recs]) for q in spec.quantities
+        }
+        points.append(
+            {
+                "index": p,
+                "params": params,
+                "seeds": [t.seed for t in ts],
+                "done": len(recs),
+                "failed": sum(t.key in failed for t in ts),
+                "quantities": qstats,
+                "fit": _fit_stats(recs),
+            }
+        )
+    return {
+        "study": spec.name,
+        "description": spec.description,
+        "point_function": spec.point,
+        "base_scenario": spec.base_scenario.name,
+        "study_seed": spec.seed,
+        "seeds_per_point": spec.seeds_per_point,
+        "sweep_mode": spec.sweep_mode,
+        "linked": [list(g) for g in spec.linked],
+        "parameters": {k: list(v) for k, v in spec.parameters.items()},
+        "overrides": spec.overrides,
+        "analysis": POINT_FUNCTIONS[spec.point].settings(spec.analysis),
+        "quantities": list(spec.quantities),
+        # the code versions that computed the points (more than one: the study was resumed
+        # after the code changed, and its points may differ in their last digits)
+        "code_fingerprints": sorted(
+            {records[t.key]["result"].get("code", "?") for t in tasks if t.key in records}
+        ),
+        "n_tasks": len(tasks),
+        "n_done": sum(t.key in records for t in tasks),
+        "n_failed": sum(t.key in failed for t in tasks),
+        "points": points,
+    }
+
+
+def results_csv(spec: StudySpec, tasks: Sequence[Task], records: dict[str, dict]) -> str:
+    """One row per finished (point, replicate): point, replicate, seed, swept values,
+    quantities (empty cell = undefined)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    keys = list(spec.parameters)
+    w.writerow(["point", "replicate", "seed", *keys, *spec.quantities])
+    for t in sorted(tasks, key=lambda t: (t.point_index, t.replicate)):
+        rec = records.get(t.key)
+        if rec is None:
+            continue
+        params = dict(t.params)
+        q = rec["result"]["quantities"]
+        w.writerow(
+            [
+                t.point_index,
+                t.replicate,
+                t.seed,
+                *(params[k] for k in keys),
+                *("" if q.get(n) is None else repr(float(q[n])) for n in spec.quantities),
+            ]
+        )
+    return buf.getvalue()
+
+
+def write_outputs(
+    out_dir: Path,
+    spec: StudySpec,
+    tasks: Sequence[Task],
+    records: dict,
+    failed: dict[str, str] | None = None,
+    *,
+    plots: bool = True,
+) -> dict:
+    """Write DIR/results.csv, DIR/summary.json and DIR/plots/*.png; return the summary."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = aggregate(spec, tasks, records, failed)
+    (out_dir / "results.csv").write_text(results_csv(spec, tasks, records))
+    (out_dir / "summary.json").write_text(
+        json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n"
+    )
+    if plots:
+        plot_summary(summary, out_dir / "plots")
+    return summary
+
+
+def _numeric(values: Sequence[Any]) -> bool:
+    return all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+
+
+def _short_names(keys: Sequence[str]) -> dict[str, str]:
+    """The shortest dotted suffix of each key that no other key shares (legend labels)."""
+    out = {}
+    for k in keys:
+        parts = k.split(".")
+        for n in range(1, len(parts) + 1):
+            suffix = ".".join(parts[-n:])
+            if not any(o == suffix or o.endswith("." + suffix) for o in keys if o != k):
+                break
+        out[k] = suffix
+    return out
+
+
+def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
+    """One PNG per swept parameter: a panel per quantity, mean against the parameter with
+    its 95 % band across seeds, one line per combination of the other swept values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    plot_dir.mkdir(parents=True, exist_ok=True)
+    params = summary["parameters"]
+    quantities = summary["quantities"]
+    short = _short_names(list(params))
+    written = []
+    together = {k: set(params) if summary["sweep_mode"] == "list" else {k} for k in params}
+    for g in summary.get("linked", []):
+        for k in g:
+            together[k] = set(g)
+    for key, values in params.items():
+        others = [k for k in params if k not in together[key]]
+        groups: dict[tuple, list[dict]] = {}
+        for pt in summary["points"]:
+            g = tuple(pt["params"][k] for k in others)
+            groups.setdefault(g, []).append(pt)
+        ncol = min(3, len(quantities))
+        nrow = math.ceil(len(quantities) / ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False)
+        numeric = _numeric(values)
+        for ax, q in zip(axes.ravel(), quantities, strict=False):
+            for g, pts in groups.items():
+                pts = sorted(pts, key=lambda pt: values.index(pt["params"][key]))
+                x = np.array(
+                    [
+                        pt["params"][key] if numeric else values.index(pt["params"][key])
+                        for pt in pts
+                    ],
+                    dtype=float,
+                )
+                st = [pt["quantities"][q] for pt in pts]
+                m = np.array([np.nan if s["mean"] is None else s["mean"] for s in st])
+                lo = np.array([np.nan if s["ci95"] is None else s["ci95"][0] for s in st])
+                hi = np.array([np.nan if s["ci95"] is None else s["ci95"][1] for s in st])
+                label = ", ".join(f"{short[k]}={v}" for k, v in zip(others, g, strict=True))
+                (line,) = ax.plot(x, m, marker="o", label=label or None)
+                ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+            ax.set_title(q, fontsize=9)
+            ax.set_xlabel(key)
+            if numeric and min(values) > 0 and max(values) / min(values) >= 10:
+                ax.set_xscale("log")  # geometric sweeps (budgets, sample sizes)
+                ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+                ax.set_xticks(list(values), [f"{v:g}" for v in values])
+            if not numeric:
+                ax.set_xticks(range(len(values)), [str(v) for v in values])
+            ax.grid(alpha=0.3)
+        for ax in axes.ravel()[len(quantities) :]:
+            ax.set_visible(False)
+        if others and len(groups) > 1:
+            axes.ravel()[0].legend(fontsize=7)
+        fig.suptitle(
+            f"{summary['study']}: mean and 95% band over {summary['seeds_per_point']} seed(s)",
+            fontsize=10,
+        )
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
+        path = plot_dir / f"vs_{key.replace('.', '_')}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    fitted = [pt for pt in summary["points"] if pt.get("fit")][:24]
+    if fitted:
+        legend_rows = math.ceil(len(fitted) / 2) if len(fitted) > 1 else 0
+        height = 3.4 + 0.16 * legend_rows
+        fig, axes = plt.subplots(1, 3, figsize=(13.0, height))
+        for pt in fitted:
+            label = ", ".join(f"{short[k]}={v}" for k, v in pt["params"].items())
+            for ax, name in zip(axes, ("K", "t", "C_u"), strict=True):
+                m = np.array([np.nan if v is None else v for v in pt["fit"][name]["mean"]])
+                ax.plot(np.arange(m.size), m, marker=".", label=label or None)
+        for ax, name, xl in zip(
+            axes, ("K_i", "t_u", "C_u"), ("state (SINR bin)", "action", "action"), strict=True
+        ):
+            ax.set_title(f"fitted {name} (mean over seeds)", fontsize=9)
+            ax.set_xlabel(xl)
+            ax.grid(alpha=0.3)
+            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        bottom = 0.0
+        handles, labels = axes[0].get_legend_handles_labels()
+        if legend_rows and labels:
+            bottom = 0.16 * legend_rows / height + 0.02
+            fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=6, frameon=False)
+        fig.suptitle(
+            f"{summary['study']}: the paper's model fitted to each point "
+            f"(max t_u = {fitted[0]['fit']['t_max']:g})",
+            fontsize=10,
+        )
+        fig.tight_layout(rect=(0, bottom, 1, 0.93))
+        path = plot_dir / "fit_parameters.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
