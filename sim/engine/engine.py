@@ -1,9 +1,10 @@
 r"""The multi-timescale engine (DESIGN §2): scene + physics + tracker + decision epochs.
 
 :class:`Engine` is built from a :class:`sim.Scenario`. Its randomness comes from one seed,
-``np.random.SeedSequence(seed).spawn(4)``: one generator each for the scene, the physics
+:func:`sim.analysis.seeds.streams`: one generator each for the scene, the physics
 (fluctuations, training data, noise, false alarms), the policy (exploration and the
-closed-loop plan draws) and the adversary. One verb per phase:
+closed-loop plan draws), the adversary and the posterior (the last two for the analysis
+that follows the epochs; the engine never draws from them). One verb per phase:
 
 * :meth:`Engine.explore` — every action tried in every visited state: round robin over
   the actions separately in each SINR bin (scenario ``run.exploration = "round_robin"``) or
@@ -15,9 +16,10 @@ closed-loop plan draws) and the adversary. One verb per phase:
 (:mod:`sim.engine.epoch`), None for none; the default ``"scenario"`` (or ``"auto"``) takes the
 scenario's ``run.background_search``. ``state_task`` and
 ``track_maintenance`` come from the scenario's ``[run]`` section; ``epoch_options`` overrides
-them (:class:`sim.engine.epoch.EpochConfig`). Each epoch is reported to
-``on_epoch(phase, k, state_bin, action, result)`` (logging, progress); the engine itself
-never touches files.
+them (:class:`sim.engine.epoch.EpochConfig`). :meth:`Engine.step` returns the epoch's
+:class:`EpochRecord`, which carries the full :class:`~sim.engine.epoch.EpochResult`, and
+hands it to every observer passed in (``observers``: the recorder, progress); the engine
+itself never touches files.
 """
 
 from __future__ import annotations
@@ -30,16 +32,16 @@ import numpy as np
 
 import physical
 import tracking
-
-from sim.engine.dwell import DwellPhysics, ModeConfig, RadarConfig
 from sim.analysis.empirical import StateGrid
+from sim.analysis.seeds import RUN_STREAMS, streams
+from sim.engine.dwell import DwellPhysics, ModeConfig, RadarConfig
 from sim.engine.epoch import EpochConfig, EpochResult, EpochRunner
 from sim.engine.scene import MovingScene
 
 #: fidelity names of ``run.fidelity`` -> the dwell physics of sim.engine.dwell
 FIDELITY = {"fast": "cheap", "full_cpi": "full"}
-#: generators spawned from the run seed, in this order
-SUBSYSTEMS = ("scene", "physics", "policy", "adversary")
+#: generators spawned from the run seed, in this order (sim.analysis.seeds)
+SUBSYSTEMS = RUN_STREAMS
 
 
 def radar_from_scenario(scn) -> tuple[RadarConfig, tuple[ModeConfig, ...]]:
@@ -78,7 +80,9 @@ def resolve_background(scenario, background: str | None) -> str | None:
 
 @dataclass(frozen=True)
 class EpochRecord:
-    """The slow-timescale record of one epoch: x_k (bin), u_k, rho_k, C_u,k, x_{k+1}."""
+    """One epoch: x_k (bin, -1 before the first), u_k, rho_k, C_u,k, x_{k+1} on the slow
+    timescale, and everything the epoch produced (``result``: dwells, detections, tracks,
+    simulation time)."""
 
     k: int
     phase: str
@@ -87,22 +91,28 @@ class EpochRecord:
     sinr_db: float
     resource_cost: float
     next_bin: int
+    result: EpochResult = dataclasses.field(repr=False, compare=False)
+
+    @property
+    def t_s(self) -> float:
+        """Simulation time at the end of the epoch [s]."""
+        return self.result.t_s
 
 
-OnEpoch = Callable[[str, int, int, int, EpochResult], None]
+#: an observer of the engine: called with every epoch's record, in order
+Observer = Callable[[EpochRecord], None]
 
 
 class Engine:
     """Scene, physics, tracker and epochs of one scenario and seed (module doc)."""
 
-    def __init__(self, scenario, *, on_epoch: OnEpoch | None = None,
+    def __init__(self, scenario, *, observers: tuple[Observer, ...] = (),
+                 tracker: tracking.Tracker | None = None,
                  fidelity: str | None = None, background: str | None = "scenario",
                  epoch_options: dict[str, str] | None = None) -> None:
         self.scenario = scenario
         background = resolve_background(scenario, background)
-        seqs = np.random.SeedSequence(scenario.seed).spawn(len(SUBSYSTEMS))
-        self.rng = {name: np.random.default_rng(s) for name, s in zip(SUBSYSTEMS, seqs,
-                                                                       strict=True)}
+        self.rng = streams(scenario.seed, SUBSYSTEMS)
         self.radar, self.modes = radar_from_scenario(scenario)
         fid = FIDELITY[scenario.run.fidelity] if fidelity is None else fidelity
         c = scenario.control
@@ -124,12 +134,11 @@ class Engine:
             background_mode=None if background is None else labels.index(background), **opts)
         self.physics = DwellPhysics(self.radar, self.modes, scenario.environment)
         self.scene = MovingScene(scenario, self.rng["scene"])
-        self.tracker = tracking.Tracker()
+        self.tracker = tracking.Tracker() if tracker is None else tracker
         self.runner = EpochRunner(self.physics, self.epoch_config, self.tracker)
-        self.on_epoch = on_epoch
+        self.observers = tuple(observers)
         self.k = 0
         self.state_bin: int | None = None
-        self.layer_time_s = {"physical+tracking": 0.0, "control": 0.0}
 
     @property
     def n_actions(self) -> int:
@@ -146,16 +155,22 @@ class Engine:
         res = self.runner.run(self.scene, action, self.rng["physics"], self.rng["scene"])
         nxt = int(self.grid.bin(res.sinr_db))
         rec = EpochRecord(self.k, phase, -1 if self.state_bin is None else self.state_bin,
-                          action, res.sinr_db, res.resource_cost, nxt)
-        if self.on_epoch is not None:
-            self.on_epoch(phase, self.k, rec.state_bin, action, res)
+                          action, res.sinr_db, res.resource_cost, nxt, res)
+        for observe in self.observers:
+            observe(rec)
         self.state_bin = nxt
         self.k += 1
         return rec
 
-    def warm_up(self, n_epochs: int) -> list[EpochRecord]:
+    def warm_up(self, n_epochs: int, *,
+                progress: Callable[[], None] | None = None) -> list[EpochRecord]:
         """Epochs cycling through the actions to populate the track table and give x_0."""
-        return [self.step(k % self.n_actions, "warmup") for k in range(n_epochs)]
+        out = []
+        for k in range(n_epochs):
+            out.append(self.step(k % self.n_actions, "warmup"))
+            if progress is not None:
+                progress()
+        return out
 
     def explore(self, n_epochs: int, *, rule: str = "round_robin",
                 progress: Callable[[], None] | None = None) -> list[EpochRecord]:

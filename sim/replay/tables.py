@@ -1,4 +1,4 @@
-"""Replay, part 1: open a run's MCAP, say how much of it was recovered, rebuild the epochs.
+"""Replay, part 1: open a run's MCAP once and read it into typed tables.
 
 :func:`open_run_log` reads the file with :func:`sim.load_log` (which recovers every closed
 chunk of a damaged file) and refuses, with a :class:`ReplayError` naming the file, a file
@@ -6,12 +6,12 @@ that is not MCAP or an MCAP that holds neither this project's metadata nor its t
 :class:`Span` states what was recovered: the simulation time of the last recovered
 message, the messages per topic, the bytes used. :func:`epoch_table` and
 :func:`scene_table` rebuild the state-action trajectory, detections and tracks from the
-topics of :func:`sim.analysis.run.engine_registry` (docs/engine.md, docs/runlog.md).
+topics of :func:`sim.log.run_topics.run_registry` (docs/engine.md, docs/runlog.md).
+:func:`read_run` does all of it once and returns a :class:`LoggedRun`, on which every
+analysis of :mod:`sim.replay.replay` runs (none re-reads the raw log).
 """
 
 from __future__ import annotations
-
-from sim.errors import ReplayError
 
 import math
 import os
@@ -21,11 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from sim.errors import ReplayError
 from sim.log.reader import RunLog, load_log
 from sim.log.recorder import META_RUN
 
 PHASES = ("warmup", "exploration", "closed_loop")
-#: The topics `mfrsim run` writes (sim.analysis.run.engine_registry); replay needs /control/epoch.
+#: The topics `mfrsim run` writes (sim.log.run_topics.run_registry); replay needs /control/epoch.
 PROJECT_TOPICS = ("/physical/dwells", "/physical/detections", "/tracking/tracks",
                   "/control/epoch", "/control/mdp", "/control/plan", "/adversary/estimate",
                   "/run/summary")
@@ -264,3 +265,76 @@ def scene_table(log: RunLog, epoch_times: dict[int, float],
     return SceneTable(f(dt), f(dx), f(dy), f(ds), np.array(dtg, dtype=np.int64),
                       np.array(ti, dtype=np.int64), f(tt), f(tx), f(ty),
                       np.array(tc, dtype=bool), platform_velocity_mps)
+
+
+def _last(log: RunLog, topic: str) -> dict[str, Any] | None:
+    rec = log.records(topic)
+    return rec[-1] if rec else None
+
+
+def _scenario(log: RunLog):
+    if log.scenario_toml is None:
+        return None, "no 'scenario' metadata record"
+    try:
+        return log.scenario(), ""
+    except Exception as exc:  # noqa: BLE001 - a log from another version: say so, go on
+        return None, f"scenario metadata does not parse: {type(exc).__name__}: {exc}"
+
+
+def _action_labels(mdp: dict | None, scn, epoch_rows: list[dict]) -> tuple[str, ...]:
+    if mdp is not None:
+        return tuple(mdp["mdp"]["action_labels"])
+    if scn is not None:
+        return tuple(scn.control.actions)
+    seen: dict[int, str] = {}
+    for r in epoch_rows:
+        seen.setdefault(int(r["action"]), r.get("action_label", f"u{r['action']}"))
+    U = max(seen, default=-1) + 1
+    return tuple(seen.get(u, f"u{u}") for u in range(U))
+
+
+@dataclass(frozen=True, eq=False)
+class LoggedRun:
+    """A run log read once (:func:`read_run`).
+
+    span : what was recovered; epochs : {phase: columns} (:func:`epoch_table`); scene :
+    :class:`SceneTable`; scenario : the logged scenario or None (``scenario_note`` says why);
+    action_labels; mdp, estimate, summary : the last /control/mdp, /adversary/estimate and
+    /run/summary message (None when not recovered); plans : the /control/plan messages;
+    metadata, seed, package_version, topic_schemas : from the file.
+    """
+
+    span: Span
+    epochs: dict[str, dict[str, np.ndarray]]
+    scene: SceneTable
+    scenario: Any
+    scenario_note: str
+    action_labels: tuple[str, ...]
+    mdp: dict[str, Any] | None
+    plans: tuple[dict[str, Any], ...]
+    estimate: dict[str, Any] | None
+    summary: dict[str, Any] | None
+    metadata: dict[str, dict[str, str]]
+    seed: int | None
+    package_version: str | None
+    topic_schemas: dict[str, str]
+    scenario_in_metadata: bool
+
+
+def read_run(log: RunLog) -> LoggedRun:
+    """Read every table replay needs from ``log``, once."""
+    scn, note = _scenario(log)
+    epochs = epoch_table(log)
+    mdp = _last(log, "/control/mdp")
+    labels = _action_labels(mdp, scn, log.records("/control/epoch"))
+    times = {int(k): float(t) for ph in PHASES
+             for k, t in zip(epochs[ph]["epoch"], epochs[ph]["t_s"], strict=True)}
+    vp = float(scn.platform.velocity_mps) if scn is not None else None
+    return LoggedRun(
+        span=recovered_span(log), epochs=epochs, scene=scene_table(log, times, vp),
+        scenario=scn, scenario_note=note, action_labels=labels, mdp=mdp,
+        plans=tuple(log.records("/control/plan")), estimate=_last(log, "/adversary/estimate"),
+        summary=_last(log, "/run/summary"), metadata=log.metadata, seed=log.seed,
+        package_version=log.package_version,
+        topic_schemas={t: i.schema_name for t, i in sorted(log.topics.items())},
+        scenario_in_metadata=log.scenario_toml is not None)

@@ -23,8 +23,6 @@ function of its scenario and seed, and aggregation orders tasks by (point, repli
 
 from __future__ import annotations
 
-from sim.errors import StudyRunError
-
 import contextlib
 import functools
 import hashlib
@@ -41,6 +39,10 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
+from sim.errors import StudyRunError
+from sim.study.points import run_task
 from sim.study.spec import Task
 
 BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -136,7 +138,6 @@ def code_fingerprint() -> str:
 def run_batch(point: str, batch: list[tuple[str, dict, int, dict]]) -> list[tuple]:
     """Run a batch in a worker: [(key, scenario, seed, analysis)] ->
     [(key, result | None, error traceback | None)]."""
-    from sim.study.points import run_task
 
     out = []
     code = code_fingerprint()
@@ -206,7 +207,6 @@ def run_tasks(
     batches = _batches(pending, workers, batch_size)
     payloads = [[(t.key, t.scenario, t.seed, t.analysis) for t in b] for b in batches]
 
-    from tqdm import tqdm
 
     bar = tqdm(
         total=len(tasks),

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from sim.study.points import POINT_FUNCTIONS
 from sim.study.spec import StudySpec, Task, point_parameters
 
 
@@ -85,7 +86,6 @@ def aggregate(
     failed: dict[str, str] | None = None,
 ) -> dict:
     """The study summary (JSON-ready) from the finished records."""
-    from sim.study.points import POINT_FUNCTIONS
 
     failed = failed or {}
     points = []

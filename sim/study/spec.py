@@ -43,8 +43,6 @@ never on the number of workers or the order in which points finish.
 
 from __future__ import annotations
 
-from sim.errors import StudyFileError
-
 import copy
 import hashlib
 import itertools
@@ -57,6 +55,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sim.errors import StudyFileError
+from sim.study.measures import LEGACY_QUANTITIES
+from sim.study.points import POINT_FUNCTIONS
 
 SWEEP_MODES = ("grid", "list")
 #: swept keys with this prefix set the point function's [analysis] settings, not the scenario
@@ -150,7 +152,6 @@ def load_study(path: str | Path) -> StudySpec:
     for key in ("scenario", "point", "quantities"):
         if key not in st:
             raise _err(path, f"study.{key}", "missing")
-    from sim.study.points import POINT_FUNCTIONS
 
     point = st["point"]
     if point not in POINT_FUNCTIONS:
@@ -173,6 +174,7 @@ def load_study(path: str | Path) -> StudySpec:
     q = st["quantities"]
     if not isinstance(q, list) or not q or not all(isinstance(s, str) for s in q):
         raise _err(path, "study.quantities", f"must be a non-empty list of names, got {q!r}")
+    q = [LEGACY_QUANTITIES.get(s, s) for s in q]  # names of study files before the registry
     known = POINT_FUNCTIONS[point].quantities
     bad = [s for s in q if s not in known]
     if bad:
@@ -244,7 +246,6 @@ def load_study(path: str | Path) -> StudySpec:
 
 
 def _check_analysis_sweep(spec: StudySpec, params: Mapping[str, tuple], where: str) -> None:
-    from sim.study.points import POINT_FUNCTIONS
 
     pf = POINT_FUNCTIONS[spec.point]
     for k, values in params.items():
@@ -318,7 +319,6 @@ def quick_spec(spec: StudySpec) -> StudySpec:
         **_key_values(spec.path, "quick.overrides", q.get("overrides", {})),
     }
     analysis = {**spec.analysis, **q.get("analysis", {})}
-    from sim.study.points import POINT_FUNCTIONS
 
     POINT_FUNCTIONS[spec.point].check_analysis(
         analysis, where=f"study {spec.path.name}: quick.analysis"
@@ -412,7 +412,6 @@ def task_key(point: str, analysis: Mapping, scenario: Mapping, seed: int) -> str
 def build_tasks(spec: StudySpec) -> list[Task]:
     """Every (point, replicate) with its resolved scenario and seed, validated by the point
     function (errors name the study file and the offending key)."""
-    from sim.study.points import POINT_FUNCTIONS
 
     pf = POINT_FUNCTIONS[spec.point]
     tasks = []

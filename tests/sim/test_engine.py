@@ -11,7 +11,7 @@ from scipy import stats
 import adversary
 import control
 from sim import load_scenario
-from sim.analysis.empirical import (
+from control import (
     StateGrid,
     c_rho,
     estimate_empirical_mdp,

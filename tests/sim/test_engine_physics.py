@@ -65,7 +65,7 @@ def test_markov_test_rejects_the_moving_transit_scene():
     first-order dynamics (G = 400 on 141 dof, p ~ 1e-26, docs/engine.md)."""
     from pathlib import Path
 
-    from sim.analysis.empirical import estimate_empirical_mdp, markov_order_test
+    from control import estimate_empirical_mdp, markov_order_test
     from sim.engine.engine import Engine
 
     scn = load_scenario(Path(__file__).parents[2] / "scenarios" / "engine.toml", seed=0)

@@ -19,10 +19,10 @@ import adversary
 import sim.analysis.run
 from sim import load_log, load_scenario, scenario_to_toml
 from sim.cli.main import main
-from sim.analysis.empirical import estimate_empirical_mdp
+from control import FISHER_FORMS, estimate_empirical_mdp
 from sim.engine.engine import Engine
 from sim.replay.replay import ReplayError, ReplaySettings, replay_file, write_summary
-from sim.analysis.run import LOGDET_FORMS, run_scenario
+from sim.analysis.run import run_scenario
 
 OVERRIDES = ["run.exploration_epochs=80", "run.closed_loop_epochs=60",
              "run.log_flush_every_epochs=2"]
@@ -98,7 +98,7 @@ def test_complete_replay_reproduces_the_runs_summary_numbers_exactly(run_dir, fu
     assert s["span"]["complete"] and not s["span"]["truncated"]
     assert s["missing"] == []
     for kind in ("unmasked", "masked"):
-        for name, _, _ in LOGDET_FORMS:
+        for name in FISHER_FORMS:
             assert s["plans"][kind]["logdet"][name] == run["plans"][kind]["logdet"][name], (
                 kind, name)
     est = run["adversary_estimate"]
@@ -363,10 +363,10 @@ def test_a_damaged_chunk_ends_the_span_there(run_dir, tmp_path):
 
 def test_a_run_closed_as_interrupted_is_whole_but_incomplete(tmp_path):
     from sim import Recorder
-    from sim.analysis.run import engine_registry
+    from sim.log.run_topics import run_registry
 
     p = tmp_path / "interrupted.mcap"
-    rec = Recorder(p, registry=engine_registry(), seed=1)
+    rec = Recorder(p, registry=run_registry(), seed=1)
     rec.open()
     rec.write("/control/epoch", {
         "epoch": 0, "phase": "warmup", "t_s": 0.0, "state": -1, "action": 0,

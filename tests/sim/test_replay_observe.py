@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sim.analysis.empirical import StateGrid
+from control import StateGrid
 from sim.replay.observe import (
     action_confusion_matrix,
     misread,

@@ -10,7 +10,8 @@ import pytest
 
 from sim import load_log, load_scenario
 from sim.cli.main import main
-from sim.analysis.run import engine_registry, load_run, run_scenario
+from sim.analysis.run import load_run, run_scenario
+from sim.log.run_topics import run_registry
 
 OVERRIDES = ["run.exploration_epochs=120", "run.closed_loop_epochs=60"]
 
@@ -44,7 +45,7 @@ def test_same_seed_gives_identical_summary_and_messages(two_runs):
 def test_every_message_validates_against_the_schema_in_the_file(two_runs):
     a, _ = two_runs
     log = load_log(a / "run.mcap")
-    reg = engine_registry()
+    reg = run_registry()
     topics = {m.topic for m in log.messages}
     assert {"/physical/dwells", "/physical/detections", "/tracking/tracks", "/control/epoch",
             "/control/mdp", "/control/plan", "/adversary/estimate", "/run/summary"} <= topics

@@ -285,11 +285,12 @@ def test_shipped_paper_study_quick_variant_runs(tmp_path):
 
 def test_a_budget_beyond_b_max_gets_the_unconstrained_minimiser():
     import control
-    from sim.study.points import masked_plan
+    from sim.analysis.plans import solve_plans
 
     mdp = control.paper_model()
     pi0 = control.solve_plan(mdp).pi
-    out = masked_plan(mdp, pi0, budget=5.0, form="exact")  # b_max is about 1.05 here
-    assert out["budget_clipped_to_b_max"] and out["b_max"] < 5.0 and out["converged"]
+    masked = solve_plans(mdp, budget=5.0, fisher_form="exact")["masked"]  # b_max ~ 1.05
+    info = masked.info
+    assert info["budget_clipped_to_b_max"] and info["b_max"] < 5.0 and masked.converged
     prob = control.MaskingProblem(mdp, pi0)
-    np.testing.assert_allclose(out["pi"], prob.unconstrained.pi, atol=1e-12)
+    np.testing.assert_allclose(masked.pi, prob.unconstrained.pi, atol=1e-12)

@@ -198,21 +198,3 @@ def test_linked_keys_vary_together_on_one_grid_axis(tmp_path):
     bad = text.replace("[35.0, 40.0]", "[35.0, 40.0, 45.0]")
     with pytest.raises(StudyFileError, match=r"sweep.linked\[0\]: keys that vary together"):
         load_study(_write(tmp_path, bad))
-
-
-def test_point_results_are_json_safe():
-    import json
-
-    import numpy as np
-
-    from sim.study.points import _json_safe
-
-    raw = {
-        "a": np.float64("nan"),
-        "b": [np.int64(3), float("inf")],
-        "c": np.array([1.5, 2.0]),
-        "d": (np.bool_(True), "x"),
-    }
-    clean = _json_safe(raw)
-    assert clean == {"a": None, "b": [3, None], "c": [1.5, 2.0], "d": [True, "x"]}
-    json.dumps(clean, allow_nan=False)

@@ -1,0 +1,68 @@
+r"""Step 1 of the pipeline: the engine explores, and its epochs become the arrays of the
+empirical MDP (DESIGN §2: every action tried in every reachable state).
+
+:func:`explore` runs the warm-up (the actions in turn, ``2 |U|`` epochs by default: the
+track table fills and x_0 is set) and then ``run.exploration_epochs`` exploration epochs
+under ``run.exploration``; :class:`Transitions` holds (x_k, u_k, rho_k, C_u,k) in the form
+:func:`control.estimate_empirical_mdp` takes, whether the epochs come from the engine or
+from a replayed log.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.engine import Engine, EpochRecord
+
+Tick = Callable[[], None] | None
+
+
+@dataclass(frozen=True)
+class Transitions:
+    """A state-action sequence on the SINR bins.
+
+    bins : (n+1,) int, bin of x_0..x_n (x_{k+1} the bin of epoch k's rho_k)
+    actions : (n+1,) int, u_0..u_n; u_n has no transition (0, as ``mfrsim run`` logs it)
+    sinr_db : (n,) rho_k [dB]; resource_cost : (n,) C_u,k of epoch k
+    """
+
+    bins: np.ndarray
+    actions: np.ndarray
+    sinr_db: np.ndarray
+    resource_cost: np.ndarray
+
+    @classmethod
+    def from_records(cls, records: Sequence[EpochRecord]) -> Transitions:
+        """The exploration's transitions from its epoch records (in order)."""
+        if not records:
+            raise ValueError("Transitions.from_records: no epoch")
+        return cls.from_columns(
+            np.array([r.state_bin for r in records]), np.array([r.action for r in records]),
+            np.array([r.next_bin for r in records]), np.array([r.sinr_db for r in records]),
+            np.array([r.resource_cost for r in records]))
+
+    @classmethod
+    def from_columns(cls, state: np.ndarray, action: np.ndarray, next_state: np.ndarray,
+                     sinr_db: np.ndarray, resource_cost: np.ndarray) -> Transitions:
+        """From per-epoch columns (x_k, u_k, x_{k+1}, rho_k, C_u,k), k = 0..n-1."""
+        state = np.asarray(state, dtype=int)
+        return cls(np.append(state, np.asarray(next_state, dtype=int)[-1]),
+                   np.append(np.asarray(action, dtype=int), 0),
+                   np.asarray(sinr_db, dtype=float), np.asarray(resource_cost, dtype=float))
+
+    @property
+    def n(self) -> int:
+        return int(self.bins.size - 1)
+
+
+def explore(engine: Engine, *, warmup_epochs: int | None = None,
+            warmup_tick: Tick = None, tick: Tick = None) -> list[EpochRecord]:
+    """Warm-up (``2 |U|`` epochs unless given) then the scenario's exploration epochs;
+    returns the exploration epochs' records."""
+    scn = engine.scenario
+    n_warm = 2 * engine.n_actions if warmup_epochs is None else int(warmup_epochs)
+    engine.warm_up(n_warm, progress=warmup_tick)
+    return engine.explore(scn.run.exploration_epochs, rule=scn.run.exploration, progress=tick)

@@ -1,0 +1,87 @@
+"""The one JSON policy of every result file and log message (summary.json, replay.json,
+study points and summaries, paper and mask summaries, MCAP messages).
+
+- finite floats are numbers; ``+inf`` and ``-inf`` are the strings ``"inf"`` and ``"-inf"``
+  (a log det F of a deterministic plan is +inf, and that is a result, not a gap); NaN is
+  ``null`` (undefined);
+- numpy arrays become nested lists of their full shape (never flattened), numpy scalars
+  the Python scalar; tuples lists; dict keys strings;
+- complex numbers are refused (log real and imaginary parts separately).
+
+:func:`to_json` applies it, :func:`dumps` writes it (sorted keys, ``allow_nan=False``), and
+:func:`as_float` / :func:`as_array` read it back.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_NONFINITE = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf}
+
+
+def _float(x: float) -> float | str | None:
+    if math.isfinite(x):
+        return x
+    if math.isnan(x):
+        return None
+    return "inf" if x > 0 else "-inf"
+
+
+def to_json(x: Any) -> Any:
+    """``x`` in plain JSON types under the policy of the module doc."""
+    if isinstance(x, dict):
+        return {str(k): to_json(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [to_json(v) for v in x]
+    if isinstance(x, np.ndarray):
+        if np.iscomplexobj(x):
+            raise TypeError("complex arrays are not JSON; log real and imaginary parts")
+        return to_json(x.tolist())
+    if isinstance(x, np.generic):
+        return to_json(x.item())
+    if isinstance(x, bool) or x is None or isinstance(x, int | str):
+        return x
+    if isinstance(x, float):
+        return _float(x)
+    if isinstance(x, complex):
+        raise TypeError("complex numbers are not JSON; log real and imaginary parts")
+    raise TypeError(f"object of type {type(x).__name__} is not JSON serialisable")
+
+
+def dumps(x: Any, *, indent: int | None = 1) -> str:
+    """``to_json(x)`` as text: sorted keys, ``allow_nan=False``, a final newline when
+    indented (compact, no newline, for ``indent=None``)."""
+    if indent is None:
+        return json.dumps(to_json(x), sort_keys=True, allow_nan=False, separators=(",", ":"))
+    return json.dumps(to_json(x), indent=indent, sort_keys=True, allow_nan=False) + "\n"
+
+
+def write_json(path: str | Path, x: Any) -> Path:
+    """Write ``dumps(x)`` to ``path`` (same content -> same bytes)."""
+    p = Path(path)
+    p.write_text(dumps(x))
+    return p
+
+
+def as_float(v: Any) -> float:
+    """A JSON value of the policy back to a float: null -> NaN, "inf"/"-inf" -> +-inf."""
+    if v is None:
+        return math.nan
+    if isinstance(v, str):
+        if v in _NONFINITE:
+            return _NONFINITE[v]
+        raise ValueError(f"as_float: {v!r} is not a number, 'inf' or '-inf'")
+    return float(v)
+
+
+def as_array(v: Any, dtype: Any = float) -> np.ndarray:
+    """Nested JSON lists back to an array of their shape (null -> NaN, "inf" -> inf)."""
+    if dtype is float:
+        return np.vectorize(as_float, otypes=[float])(np.array(v, dtype=object)) \
+            if np.size(v) else np.array(v, dtype=float)
+    return np.array(v, dtype=dtype)
