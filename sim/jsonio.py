@@ -1,5 +1,5 @@
-"""The one JSON policy of every result file and log message (summary.json, replay.json,
-study points and summaries, paper and mask summaries, MCAP messages).
+"""The one JSON policy of every result file (summary.json, replay.json, study points and
+summaries, paper and mask summaries) and of the results carried in MCAP messages.
 
 - finite floats are numbers; ``+inf`` and ``-inf`` are the strings ``"inf"`` and ``"-inf"``
   (a log det F of a deterministic plan is +inf, and that is a result, not a gap); NaN is
@@ -7,6 +7,11 @@ study points and summaries, paper and mask summaries, MCAP messages).
 - numpy arrays become nested lists of their full shape (never flattened), numpy scalars
   the Python scalar; tuples lists; dict keys strings;
 - complex numbers are refused (log real and imaginary parts separately).
+
+The MCAP recorder's own encoder (:func:`sim.log.recorder.encode_message`, the fast C path
+for the per-epoch messages) refuses non-finite numbers outright, because the topic schemas
+type those fields as numbers; messages that carry results (plans, the MDP) are passed
+through :func:`to_json` first (:mod:`sim.log.run_topics`).
 
 :func:`to_json` applies it, :func:`dumps` writes it (sorted keys, ``allow_nan=False``), and
 :func:`as_float` / :func:`as_array` read it back.

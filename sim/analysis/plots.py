@@ -1,5 +1,6 @@
 """PNG plots of a run (matplotlib, Agg): SINR over time, empirical P per action, the plans,
-predicted vs realised occupation. Input: the run's summary dict (:func:`sim.analysis.run.run_scenario`).
+predicted vs realised occupation. Input: the run's summary dict
+(:func:`sim.analysis.run.run_scenario`).
 """
 
 from __future__ import annotations
@@ -8,13 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.plotting import subplots
+
 
 def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     """Write sinr.png, transitions.png, plans.png, occupation.png into ``out_dir``."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     out = Path(out_dir)
     labels = summary["action_labels"]
@@ -22,7 +22,7 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     bins = emp["bins"]
     files = []
 
-    fig, ax = plt.subplots(figsize=(9, 3.5))
+    fig, ax = subplots(figsize=(9, 3.5))
     k0 = 0
     for phase in ("warmup", "exploration", "closed_loop"):
         s = summary["series"]["sinr_db"][phase]
@@ -35,7 +35,7 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
 
     P = np.array(emp["P"])
     U = P.shape[0]
-    fig, axes = plt.subplots(1, U, figsize=(3.2 * U, 3.2), squeeze=False)
+    fig, axes = subplots(1, U, figsize=(3.2 * U, 3.2), squeeze=False)
     for u in range(U):
         im = axes[0, u].imshow(P[u], vmin=0, vmax=1, cmap="viridis")
         axes[0, u].set_title(f"P(u={labels[u]})", fontsize=9)
@@ -46,7 +46,7 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     fig.colorbar(im, ax=axes[0, -1])
     files.append(_save(fig, out / "transitions.png"))
 
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.5))
+    fig, axes = subplots(1, 2, figsize=(8, 3.5))
     for ax, kind in zip(axes, ("unmasked", "masked"), strict=True):
         pol = np.array(summary["plans"][kind]["policy"])
         ax.imshow(pol, vmin=0, vmax=1, cmap="magma", aspect="auto")
@@ -63,7 +63,7 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     lo = np.array(pred["occupation_lower"]).ravel()
     hi = np.array(pred["occupation_upper"]).ravel()
     x = np.arange(mean.size)
-    fig, ax = plt.subplots(figsize=(9, 3.5))
+    fig, ax = subplots(figsize=(9, 3.5))
     ax.bar(x, mean, color="0.8", label="predicted mean")
     yerr = [np.maximum(mean - lo, 0), np.maximum(hi - mean, 0)]
     ax.errorbar(x, mean, yerr=yerr, fmt="none", ecolor="k", lw=0.8,
@@ -79,7 +79,5 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    import matplotlib.pyplot as plt
 
-    plt.close(fig)
     return path

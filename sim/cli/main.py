@@ -1,8 +1,7 @@
 """The `mfrsim` command line (DESIGN §8).
 
 Each subcommand lives in its own module under `sim.cli` and exposes
-``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; modules are imported
-only when their subcommand runs, so ``mfrsim --help`` stays fast.
+``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
 
 Exit codes (all subcommands):
   0  success
@@ -14,7 +13,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+from pathlib import Path
+
+from sim import __version__
+from sim.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, InputError
 
 #: subcommand name -> module under sim.cli
 COMMANDS: dict[str, str] = {
@@ -27,13 +31,10 @@ COMMANDS: dict[str, str] = {
     "replay": "replay",
 }
 
-from sim.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, InputError
-
 __all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "InputError", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from sim import __version__
 
     parser = argparse.ArgumentParser(
         prog="mfrsim",
@@ -51,8 +52,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _check_out_dir(out: object) -> None:
     """Create ``--out DIR`` before any work, so an unwritable place fails at once, not after."""
-    import os
-    from pathlib import Path
 
     if out is None:
         return

@@ -14,6 +14,9 @@ import sys
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
+from sim import paper
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 
 HELP = "reproduce the paper's Sec. V: figures, the masked-plan table, CSV and a JSON summary"
@@ -33,9 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
 
-    from sim import paper
 
     out: Path = args.out
     if out.exists() and not out.is_dir():

@@ -20,6 +20,9 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # effective if numpy is not loaded yet
 
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
+from sim.replay.plots import plot_replay
+from sim.replay.replay import ReplayError, replay_log, write_summary
+from sim.replay.tables import open_run_log
 
 HELP = "rebuild a run from its MCAP (even a truncated one): adversary, Fisher info, plots"
 
@@ -60,8 +63,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.replay.replay import ReplayError, replay_log, write_summary
-    from sim.replay.tables import open_run_log
 
     if args.adversary_trials is not None and args.adversary_trials < 0:
         raise InputError(f"--adversary-trials {args.adversary_trials}: must be >= 0")
@@ -82,7 +83,6 @@ def run(args: argparse.Namespace) -> int:
                      sinr_noise_db=args.sinr_noise_db, action_confusion=args.action_confusion)
     write_summary(res, args.out)
     if not args.no_plots:
-        from sim.replay.plots import plot_replay
 
         plot_replay(res, args.out)
     s = res.summary

@@ -15,13 +15,17 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # effective if numpy is not loaded yet
 
+from tqdm import tqdm
+
+from sim.analysis.run import run_scenario
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
+from sim.scenario.io import add_scenario_arguments, scenario_from_args, scenario_to_toml
+from sim.scenario.sections import SCAN_MODES
 
 HELP = "run a scenario end to end (exploration, empirical MDP, masked plan, closed loop)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from sim.scenario.io import add_scenario_arguments
 
     add_scenario_arguments(parser)
     parser.add_argument("--out", type=Path, default=None,
@@ -41,7 +45,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _progress(enabled: bool):
     if not enabled:
         return None
-    from tqdm import tqdm
 
     bars = []
 
@@ -60,9 +63,6 @@ def _progress(enabled: bool):
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.analysis.run import run_scenario
-    from sim.scenario.io import scenario_from_args, scenario_to_toml
-    from sim.scenario.sections import SCAN_MODES
 
     bg = args.background_search
     if bg not in ("auto", "none") and bg not in SCAN_MODES:

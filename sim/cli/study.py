@@ -7,6 +7,11 @@ import os
 import sys
 import time
 
+from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+from sim.study.execute import StudyRunError
+from sim.study.runner import run_study
+from sim.study.spec import StudyFileError
+
 HELP = (
     "run a study: sweep scenario parameters and seeds -> empirical MDP -> masked plan -> adversary"
 )
@@ -55,10 +60,6 @@ def run(args: argparse.Namespace) -> int:
     # one BLAS thread per worker: set before any worker starts (and before numpy, if possible)
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
-    from sim.errors import EXIT_FAILED, EXIT_OK, InputError
-    from sim.study.runner import run_study
-    from sim.study.execute import StudyRunError
-    from sim.study.spec import StudyFileError
 
     if args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")

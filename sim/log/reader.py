@@ -37,6 +37,7 @@ from mcap.stream_reader import breakup_chunk
 from mcap.writer import MCAP0_MAGIC
 
 from sim.log.recorder import META_END, META_RUN, META_SCENARIO
+from sim.scenario.io import parse_toml_text, scenario_from_dict, with_legacy_defaults
 
 
 @dataclass(frozen=True)
@@ -136,7 +137,6 @@ class RunLog:
         text = self.scenario_toml
         if text is None:
             return None
-        from sim.scenario.io import parse_toml_text, scenario_from_dict, with_legacy_defaults
 
         bg = self.metadata.get("run_settings", {}).get("background")
         return scenario_from_dict(

@@ -46,7 +46,9 @@ from typing import IO, Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from sim import __version__
 from sim.log.schemas import SchemaRegistry, TopicSchema, default_registry
+from sim.scenario.io import scenario_to_toml
 
 #: Version of the log layout (metadata names and keys); bumped on incompatible changes.
 LOG_FORMAT_VERSION = 1
@@ -172,7 +174,6 @@ class Recorder:
         chunk size and compression from ``[run]``; ``kw`` overrides any other setting.
         The engine flushes every ``run.log_flush_every_epochs`` epochs with :meth:`flush`.
         """
-        from sim.scenario.io import scenario_to_toml
 
         settings: dict[str, Any] = {
             "scenario_toml": scenario_to_toml(scenario),
@@ -200,7 +201,6 @@ class Recorder:
         """Create the file and write header and metadata (``__enter__`` calls this)."""
         if self._file is not None:
             raise RuntimeError(f"Recorder: {self.path.name} is already open")
-        from sim import __version__
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())

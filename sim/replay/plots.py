@@ -16,15 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.plotting import subplots
 from sim.replay.replay import ReplayResult
 from sim.replay.tables import PHASES
 
 
 def plot_replay(result: ReplayResult, out_dir: str | Path) -> list[Path]:
     """Write the module's PNGs into ``out_dir``; figures without data are skipped."""
-    import matplotlib
 
-    matplotlib.use("Agg")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = [_sinr(result, out / "sinr.png"), _scene(result, out / "scene.png")]
@@ -44,19 +43,16 @@ def _footer(fig, result: ReplayResult) -> None:
 
 
 def _save(fig, result: ReplayResult, path: Path) -> Path:
-    import matplotlib.pyplot as plt
 
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     _footer(fig, result)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def _sinr(result: ReplayResult, path: Path) -> Path:
-    import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 3.6))
+    fig, ax = subplots(figsize=(9, 3.6))
     for ph in PHASES:
         c = result.epochs[ph]
         if c["t_s"].size:
@@ -78,12 +74,11 @@ SCENE_RECENT_EPOCHS = 50
 
 
 def _scene(result: ReplayResult, path: Path) -> Path:
-    import matplotlib.pyplot as plt
 
     s = result.scene
     times = np.unique(np.concatenate([s.det_t_s, s.trk_t_s]))
     t_recent = times[-SCENE_RECENT_EPOCHS] if times.size > SCENE_RECENT_EPOCHS else -np.inf
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5.6))
+    fig, axes = subplots(1, 2, figsize=(12, 5.6))
     for ax, t0, what in ((axes[0], -np.inf, "whole log"),
                          (axes[1], t_recent, f"last {min(times.size, SCENE_RECENT_EPOCHS)} "
                                              "epochs")):
@@ -113,11 +108,10 @@ def _scene(result: ReplayResult, path: Path) -> Path:
 
 
 def _plans(result: ReplayResult, path: Path) -> Path:
-    import matplotlib.pyplot as plt
 
     kinds = sorted(result.plans, key=lambda k: (k != "unmasked", k))
     labels = result.action_labels
-    fig, axes = plt.subplots(2, len(kinds), figsize=(4.2 * len(kinds), 6.4), squeeze=False)
+    fig, axes = subplots(2, len(kinds), figsize=(4.2 * len(kinds), 6.4), squeeze=False)
     bins = result.mdp["bins"] if result.mdp is not None else None
     for c, kind in enumerate(kinds):
         p = result.plans[kind]
@@ -144,9 +138,8 @@ def _plans(result: ReplayResult, path: Path) -> Path:
 
 
 def _adversary(result: ReplayResult, path: Path) -> Path:
-    import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = subplots(1, 2, figsize=(10, 4))
     for ax, comp, name in zip(axes, ("policy", "P"), ("plan mu(u|j)", "transitions P_ij(u)"),
                               strict=True):
         cv = result.curves.get(comp)
@@ -175,13 +168,12 @@ def _adversary(result: ReplayResult, path: Path) -> Path:
 
 
 def _transitions(result: ReplayResult, path: Path) -> Path:
-    import matplotlib.pyplot as plt
 
     m = result.mdp
     P, lo, hi, N = m["P"], m["P_lower"], m["P_upper"], m["counts"]
     U, X, _ = P.shape
     bins = m["bins"]
-    fig, axes = plt.subplots(U, X, figsize=(1.9 * X + 1, 1.6 * U + 0.8), squeeze=False,
+    fig, axes = subplots(U, X, figsize=(1.9 * X + 1, 1.6 * U + 0.8), squeeze=False,
                              sharey=True)
     j = np.arange(X)
     for u in range(U):

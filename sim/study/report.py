@@ -20,8 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import ticker
 from scipy import stats
 
+from sim.plotting import subplots
 from sim.study.points import POINT_FUNCTIONS
 from sim.study.spec import StudySpec, Task, point_parameters
 
@@ -200,11 +202,7 @@ def _short_names(keys: Sequence[str]) -> dict[str, str]:
 def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     """One PNG per swept parameter: a panel per quantity, mean against the parameter with
     its 95 % band across seeds, one line per combination of the other swept values."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.ticker
 
     plot_dir.mkdir(parents=True, exist_ok=True)
     params = summary["parameters"]
@@ -223,7 +221,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
             groups.setdefault(g, []).append(pt)
         ncol = min(3, len(quantities))
         nrow = math.ceil(len(quantities) / ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False)
+        fig, axes = subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False)
         numeric = _numeric(values)
         for ax, q in zip(axes.ravel(), quantities, strict=False):
             for g, pts in groups.items():
@@ -246,7 +244,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
             ax.set_xlabel(key)
             if numeric and min(values) > 0 and max(values) / min(values) >= 10:
                 ax.set_xscale("log")  # geometric sweeps (budgets, sample sizes)
-                ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+                ax.xaxis.set_minor_locator(ticker.NullLocator())
                 ax.set_xticks(list(values), [f"{v:g}" for v in values])
             if not numeric:
                 ax.set_xticks(range(len(values)), [str(v) for v in values])
@@ -262,13 +260,12 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
         fig.tight_layout(rect=(0, 0, 1, 0.97))
         path = plot_dir / f"vs_{key.replace('.', '_')}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
     fitted = [pt for pt in summary["points"] if pt.get("fit")][:24]
     if fitted:
         legend_rows = math.ceil(len(fitted) / 2) if len(fitted) > 1 else 0
         height = 3.4 + 0.16 * legend_rows
-        fig, axes = plt.subplots(1, 3, figsize=(13.0, height))
+        fig, axes = subplots(1, 3, figsize=(13.0, height))
         for pt in fitted:
             label = ", ".join(f"{short[k]}={v}" for k, v in pt["params"].items())
             for ax, name in zip(axes, ("K", "t", "C_u"), strict=True):
@@ -280,7 +277,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
             ax.set_title(f"fitted {name} (mean over seeds)", fontsize=9)
             ax.set_xlabel(xl)
             ax.grid(alpha=0.3)
-            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+            ax.xaxis.set_major_locator(ticker.MaxNLocator(integer=True))
         bottom = 0.0
         handles, labels = axes[0].get_legend_handles_labels()
         if legend_rows and labels:
@@ -294,6 +291,5 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
         fig.tight_layout(rect=(0, bottom, 1, 0.93))
         path = plot_dir / "fit_parameters.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
     return written
