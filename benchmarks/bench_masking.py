@@ -26,7 +26,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 import control  # noqa: E402
-from control.masking_multistart import masking_multistart  # noqa: E402
+from control.masking.multistart import masking_multistart  # noqa: E402
 
 
 def bench(mdp, *, form, n_points, n_starts, slsqp_every, label):

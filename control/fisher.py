@@ -43,6 +43,11 @@ parameter strictly inside its simplex); at a deterministic plan the parameters o
 boundary have infinite information and the unused rows of P zero information, and
 :func:`fim` raises a ValueError that says so instead of returning inf/NaN entries.
 
+The forms by name (:data:`FORMS`, the names of scenario files, the CLI, summaries, replay
+and studies): "exact", "paper", "structured_both", "structured_mu" (the policy block) and
+"structured_p" (the transition block); :func:`canonical_form` also reads the older spellings
+and :func:`logdet_table` gives log det F in every form.
+
 Parameter order of :func:`fim`:
 
 * params="A": the M(M-1) free entries a_mn = A[m, n], n = 0..M-2 (the last column is
@@ -62,9 +67,28 @@ Form = Literal["exact", "paper", "structured"]
 Block = Literal["both", "policy", "transition"]
 Params = Literal["A", "structured"]
 
-FORMS: tuple[str, ...] = ("exact", "paper", "structured")
+BASE_FORMS: tuple[str, ...] = ("exact", "paper", "structured")
 BLOCKS: tuple[str, ...] = ("both", "policy", "transition")
 PARAMS: tuple[str, ...] = ("A", "structured")
+
+#: The registry of Fisher forms: name (as in scenario files, the CLI, summaries, replay and
+#: studies) -> (form, block) of :func:`logdet`.
+FORMS: dict[str, tuple[str, str]] = {
+    "exact": ("exact", "both"),
+    "paper": ("paper", "both"),
+    "structured_both": ("structured", "both"),
+    "structured_mu": ("structured", "policy"),
+    "structured_p": ("structured", "transition"),
+}
+#: Older spellings of the registry names, read by :func:`canonical_form`.
+FORM_ALIASES: dict[str, str] = {
+    "policy": "structured_mu",
+    "structured-policy": "structured_mu",
+    "transition": "structured_p",
+    "structured-transition": "structured_p",
+    "both": "structured_both",
+    "structured-both": "structured_both",
+}
 
 #: Tolerance on sum(pi) = 1 and on the balance constraints when logdet(check=True).
 BALANCE_TOL = 1e-6
@@ -94,9 +118,23 @@ class AugmentedChain:
     policy: np.ndarray
 
 
+def canonical_form(name: str) -> str:
+    """The registry name (a key of :data:`FORMS`) of ``name``, which is a registry name or
+    one of its older spellings (:data:`FORM_ALIASES`, e.g. "structured-policy" ->
+    "structured_mu"). Raises ValueError naming the bad value and the allowed names."""
+    if name in FORMS:
+        return name
+    if name in FORM_ALIASES:
+        return FORM_ALIASES[name]
+    raise ValueError(
+        f"unknown Fisher form {name!r}; expected one of {list(FORMS)} "
+        f"(older spellings: {list(FORM_ALIASES)})"
+    )
+
+
 def _check_form(form: str, block: str) -> None:
-    if form not in FORMS:
-        raise ValueError(f"unknown Fisher form {form!r}; expected one of {FORMS}")
+    if form not in BASE_FORMS:
+        raise ValueError(f"unknown Fisher form {form!r}; expected one of {BASE_FORMS}")
     if block not in BLOCKS:
         raise ValueError(f"unknown Fisher block {block!r}; expected one of {BLOCKS}")
 
@@ -122,6 +160,13 @@ def _require_positive_P(P: np.ndarray, form: str, block: str) -> None:
         )
 
 
+def needs_positive_P(form: str, block: str = "both") -> bool:
+    """Whether log det F(form, block) has log P terms (every form but the structured policy
+    block), so that it is defined only for P > 0."""
+    _check_form(form, block)
+    return not (form == "structured" and block == "policy")
+
+
 def logdet_coefficients(
     P: np.ndarray, form: Form = "exact", block: Block = "both"
 ) -> LogdetCoefficients:
@@ -133,7 +178,7 @@ def logdet_coefficients(
     _check_form(form, block)
     P = np.asarray(P, dtype=float)
     n_actions, n_states, _ = P.shape
-    if form == "structured" and block == "policy":
+    if not needs_positive_P(form, block):
         return LogdetCoefficients(2 * n_actions - 1, -1.0, 0.0, needs_positive_P=False)
     _require_positive_P(P, form, block)
     sum_log_P = float(np.sum(np.log(P)))
@@ -197,6 +242,25 @@ def logdet(
             return float(np.sign(-coef.b) * np.inf)
         value += coef.b * float(np.sum(np.log(pi)))
     return value
+
+
+def logdet_table(
+    pi: np.ndarray, P: np.ndarray, *, omit_undefined: bool = False
+) -> dict[str, float]:
+    """log det F of plan pi (X, U) under P (U, X, X) in every form of :data:`FORMS`.
+
+    pi is clipped at 0 (a solver's -1e-17 is a zero) and not checked against the polytope
+    (``check=False``). Values are plain floats, +-inf where the form diverges (module doc).
+    omit_undefined : when P has a zero entry, leave out the forms that need P > 0
+        (:func:`needs_positive_P`) instead of raising ValueError.
+    """
+    pi = np.clip(np.asarray(pi, dtype=float), 0.0, None)
+    skip = omit_undefined and bool(np.any(np.asarray(P) <= 0))
+    return {
+        name: float(logdet(pi, P, form, block, check=False))
+        for name, (form, block) in FORMS.items()
+        if not (skip and needs_positive_P(form, block))
+    }
 
 
 def logdet_grad(

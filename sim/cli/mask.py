@@ -14,13 +14,15 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 import control
-from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.cli.plan import paper_config_from_args
+from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.scenario.io import add_scenario_arguments
 
 HELP = "the masked sensing plan (eq:ECCMLog1) at a cost budget, its numbers and front"
@@ -30,12 +32,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--budget", type=float, default=0.2,
                         help="allowed relative cost increase b (default 0.2 = 20 %%)")
-    parser.add_argument("--form", choices=("exact", "paper", "structured"), default="exact",
-                        help="Fisher form of log det F (default exact)")
-    parser.add_argument("--block", choices=("policy", "transition", "both"), default="policy",
-                        help="block of the structured form (default policy)")
+    parser.add_argument("--form", choices=(*control.FISHER_FORMS, "structured"),
+                        default="exact",
+                        help="Fisher form of log det F (control.fisher.FORMS; default exact); "
+                        "'structured' with --block is the older spelling of structured_mu "
+                        "(--block policy, the default), structured_p (transition) and "
+                        "structured_both (both)")
+    parser.add_argument("--block", choices=("policy", "transition", "both"), default=None,
+                        help="block of --form structured (default policy)")
     parser.add_argument("--pi-min", type=float, default=0.0,
-                        help="floor pi >= pi_min (needed by structured transition/both)")
+                        help="floor pi >= pi_min (needed by structured_p, structured_both)")
     parser.add_argument("--solver", choices=("ccp", "multistart"), default="ccp",
                         help="convex-concave procedure (default) or SLSQP multistart")
     parser.add_argument("--n-starts", type=int, default=200, help="multistart starts")
@@ -45,6 +51,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="budgets on the front plot (0: no front)")
     parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
     parser.add_argument("--out", type=Path, default=None, help="output directory")
+
+
+def fisher_form_from_args(args: argparse.Namespace) -> str:
+    """The registry name (control.fisher.FORMS) of ``--form`` and ``--block``."""
+    if args.form == "structured":
+        return control.canonical_form(args.block or "policy")
+    if args.block is not None:
+        raise InputError(
+            f"command line: --block {args.block} applies to --form structured only; the form "
+            f"{args.form!r} has no blocks (the structured blocks are the forms structured_mu, "
+            "structured_p, structured_both)"
+        )
+    return args.form
 
 
 def _fmt(x: float) -> str:
@@ -70,8 +89,6 @@ def _result_summary(res) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
     config = paper_config_from_args(args)
     if args.chi is not None:
         try:
@@ -82,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"command line: --n-starts must be >= 1, got {args.n_starts}")
     if args.front_points < 0:
         raise InputError(f"command line: --front-points must be >= 0, got {args.front_points}")
+    fisher_form = fisher_form_from_args(args)
     mdp = control.paper_model(config)
     try:
         pi0 = control.solve_plan(mdp).pi
@@ -89,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"mfrsim mask: {exc}")
         return EXIT_FAILED
     try:
-        prob = control.MaskingProblem(mdp, pi0, form=args.form, block=args.block,
-                                      pi_min=args.pi_min)
+        prob = control.MaskingProblem(mdp, pi0, fisher_form=fisher_form, pi_min=args.pi_min)
         prob.check_budget(args.budget)
     except ValueError as exc:
         raise InputError(f"command line: {exc}") from exc
@@ -105,8 +122,7 @@ def run(args: argparse.Namespace) -> int:
 
     labels = mdp.action_labels
     print(f"scenario {args.scenario}: paper model, |X| = {mdp.n_states}, |U| = {mdp.n_actions}, "
-          f"chi = {config.chi:g} dB; form {prob.form}"
-          + (f" (block {prob.block})" if prob.form == "structured" else "")
+          f"chi = {config.chi:g} dB; form {fisher_form}"
           + f", budget b = {args.budget:g}, b_max = {prob.b_max:.6g}")
     print("\nMasked Sensing Plan mu(u|i)")
     print(f"{'SINR (dB)':>12} " + " ".join(f"{a:>12}" for a in labels))
@@ -136,7 +152,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             args.out.mkdir(parents=True, exist_ok=True)
             summary = {
-                "model": "paper", "chi": config.chi, "form": prob.form, "block": prob.block,
+                "model": "paper", "chi": config.chi, "fisher_form": fisher_form,
+                "form": prob.form, "block": prob.block,
                 "budget": args.budget, "b_max": prob.b_max, "cost0": prob.cost0,
                 "action_labels": list(labels), "state_labels": list(mdp.state_labels),
                 "masked": _result_summary(res),
@@ -156,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
             ]
             (args.out / "plan.csv").write_text("\n".join(rows) + "\n")
             if front:
-                _plot_front(front, res, prob, args.out / "front.png")
+                _plot_front(front, res, fisher_form, args.out / "front.png")
         except OSError as exc:
             raise InputError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
         print(f"\nwrote summary.json, plan.csv{', front.png' if front else ''} to {args.out}")
@@ -164,21 +181,16 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_FAILED
 
 
-def _plot_front(front, res, prob, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
+def _plot_front(front, res, fisher_form: str, path: Path) -> None:
+    fig = Figure(figsize=(6, 4))  # no pyplot: no global figure state, no GUI backend
+    ax = fig.subplots()
     ax.plot([100 * r.budget for r in front], [r.logdet for r in front], "o-", ms=3,
             label="min log det F (CCP)")
     ax.plot([100 * res.cost_perturbation], [res.logdet], "r*", ms=10, label="this plan")
     ax.set_xlabel("cost perturbation b [%]")
-    ax.set_ylabel(f"log det F ({prob.form})")
+    ax.set_ylabel(f"log det F ({fisher_form})")
     ax.set_xscale("log")
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -17,20 +17,20 @@ from pathlib import Path
 import numpy as np
 
 import control
-from control import fisher
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.scenario.io import add_scenario_arguments, scenario_from_args
 
 HELP = "the LP sensing plan (eq:LPPrim), its cost and log det F in every form"
 
-#: (label, form, block) rows of the log det table.
-LOGDET_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("exact (free entries of A)", "exact", "both"),
-    ("paper (eq:detFIM1)", "paper", "both"),
-    ("structured mu+P", "structured", "both"),
-    ("structured mu (policy)", "structured", "policy"),
-    ("structured P (transition)", "structured", "transition"),
-)
+#: Row labels of the log det table (and keys of the JSON summary), per Fisher form of
+#: control.fisher.FORMS, in the registry's order.
+LOGDET_LABELS: dict[str, str] = {
+    "exact": "exact (free entries of A)",
+    "paper": "paper (eq:detFIM1)",
+    "structured_both": "structured mu+P",
+    "structured_mu": "structured mu (policy)",
+    "structured_p": "structured P (transition)",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,9 +70,8 @@ def paper_config_from_args(args: argparse.Namespace) -> control.PaperModelConfig
 
 
 def _logdets(pi: np.ndarray, P: np.ndarray) -> dict[str, float]:
-    return {
-        label: fisher.logdet(pi, P, form=form, block=block) for label, form, block in LOGDET_ROWS
-    }
+    """log det F of plan pi in every form (control.logdet_table), keyed by LOGDET_LABELS."""
+    return {LOGDET_LABELS[name]: v for name, v in control.logdet_table(pi, P).items()}
 
 
 def _fmt(x: float) -> str:
@@ -137,9 +136,9 @@ def run(args: argparse.Namespace) -> int:
     }
     print("\nlog det F per sample (docs/fisher.md)")
     print(f"{'form':>27} " + " ".join(f"{k:>16}" for k in columns))
-    for label, _, _ in LOGDET_ROWS:
+    for label in LOGDET_LABELS.values():
         print(f"{label:>27} " + " ".join(f"{_fmt(col[label]):>16}" for col in columns.values()))
-    exact, paper = "exact (free entries of A)", "paper (eq:detFIM1)"
+    exact, paper = LOGDET_LABELS["exact"], LOGDET_LABELS["paper"]
     gaps = [col[paper] - col[exact] for col in columns.values()]
     print(f"{'paper - exact = sum log pi':>27} " + " ".join(f"{_fmt(g):>16}" for g in gaps))
     print(f"{'average cost':>27} " + " ".join(f"{v:16.9f}" for v in costs.values()))

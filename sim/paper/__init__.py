@@ -5,6 +5,8 @@
 - :mod:`~sim.paper.plots`: their figures.
 """
 
+from sim.paper.experiments import OUTPUTS as OUTPUTS
+from sim.paper.experiments import TABLE_FORMS as TABLE_FORMS
 from sim.paper.experiments import PaperRunConfig as PaperRunConfig
 from sim.paper.experiments import quick_config as quick_config
 from sim.paper.experiments import run_paper as run_paper

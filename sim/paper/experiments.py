@@ -9,7 +9,7 @@ eq:TransProb), every figure and table of Sec. V and writes PNGs, CSVs and a JSON
   front, with the points of eq:ECCMLog1 solved as printed (gamma log prod pi_X,
   gamma = 1e-3 .. 1e-1 as in the paper).
 * Table "Masked Sensing Plan" (``table``): the plan at a 20 % cost budget, chi = 10, under
-  each Fisher form (exact, paper, structured-policy), by the default solver (CCP), by SLSQP
+  each Fisher form (exact, paper, structured_mu), by the default solver (CCP), by SLSQP
   multistart (best of N) and by the multistart's averaged policy (the paper's procedure).
   Also the printed table's own cost perturbation and log det under chi = 10.
 * Figs. StateAction (``state_action``): Algorithm 1 (eq:ECCMLogCost) over the paper's
@@ -37,6 +37,7 @@ import numpy as np
 
 import adversary
 import control
+from sim.paper import plots as paper_plots
 
 #: The printed Table "Masked Sensing Plan" (paper Sec. V-A, chi = 10, ~20 % perturbation):
 #: rows are the SINR bins 0-3.5 ... 31.5-35 dB, columns Fine Scanning, Coarse Scanning,
@@ -54,7 +55,8 @@ PRINTED_TABLE = np.array([
     [0.0975, 0.0998, 0.0997, 0.7031],
 ])  # fmt: skip
 
-TABLE_FORMS: tuple[str, ...] = ("exact", "paper", "structured-policy")
+#: Fisher forms of the Table (control.fisher.FORMS names; the well-posed masking forms).
+TABLE_FORMS: tuple[str, ...] = ("exact", "paper", "structured_mu")
 COMPARISON_PLANS: tuple[str, ...] = ("lp", "fisher-exact", "fisher-paper", "maxent")
 
 
@@ -65,7 +67,8 @@ class PaperRunConfig:
     chis : chi values of Fig. FIMvPert [dB]; n_front : budgets per front.
     log1_gammas : gamma values of eq:ECCMLog1 as printed (the paper: 1e-3 .. 1e-1).
     table_budget, table_chi : the Table's budget (relative) and chi.
-    n_starts : SLSQP multistart starts per form (form -> N).
+    n_starts : SLSQP multistart starts per form (form -> N; forms of TABLE_FORMS, older
+        spellings such as "structured-policy" read by control.canonical_form).
     cost_gamma1, cost_gamma2 : Algorithm 1 grid (the paper: 1e-2..1e2 and 1e-3..1e3; gamma2
         here also spans three decades below, where the exact form's scale trades).
     trans_gamma1, trans_gamma2 : Algorithm 2 grid (the paper: 1e-4..1e1 and 1e-5..1e1).
@@ -80,7 +83,7 @@ class PaperRunConfig:
     table_budget: float = 0.2
     table_chi: float = 10.0
     n_starts: tuple[tuple[str, int], ...] = (
-        ("exact", 30), ("paper", 200), ("structured-policy", 30))
+        ("exact", 30), ("paper", 200), ("structured_mu", 30))
     cost_gamma1: tuple[float, ...] = (1e-2, 1e-1, 1.0, 1e1, 1e2)
     cost_gamma2: tuple[float, ...] = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3)
     trans_gamma1: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1)
@@ -105,9 +108,19 @@ class PaperRunConfig:
             vals = getattr(self, name)
             if len(vals) == 0 or any(not (np.isfinite(v) and v > 0) for v in vals):
                 raise ValueError(f"PaperRunConfig: {name} = {vals!r} must be positive values")
+        starts = []
         for form, n in self.n_starts:
-            if form not in TABLE_FORMS or int(n) < 1:
-                raise ValueError(f"PaperRunConfig: n_starts entry {(form, n)!r} is invalid")
+            try:
+                name = control.canonical_form(form)
+            except ValueError as exc:
+                raise ValueError(f"PaperRunConfig: n_starts entry {(form, n)!r}: {exc}") from exc
+            if name not in TABLE_FORMS or int(n) < 1:
+                raise ValueError(
+                    f"PaperRunConfig: n_starts entry {(form, n)!r} is invalid: the form must "
+                    f"be one of {TABLE_FORMS} and N >= 1"
+                )
+            starts.append((name, int(n)))
+        object.__setattr__(self, "n_starts", tuple(starts))
 
     def n_tasks(self) -> int:
         """Units of work (for the progress bar)."""
@@ -122,7 +135,7 @@ def quick_config(**overrides) -> PaperRunConfig:
     """A small run with every output (CI; under a minute)."""
     kw = dict(
         chis=(5.0, 10.0, 20.0), n_front=4, log1_gammas=(1e-3, 1e-2, 1e-1),
-        n_starts=(("exact", 2), ("paper", 5), ("structured-policy", 2)),
+        n_starts=(("exact", 2), ("paper", 5), ("structured_mu", 2)),
         cost_gamma1=(1e-2, 1.0), cost_gamma2=(1e-3, 1e-1, 1e1),
         trans_gamma1=(1e-3, 1e-1), trans_gamma2=(1e-4, 1e-2),
         sample_sizes=(100, 1000, 10000), n_reps=5,
@@ -162,12 +175,6 @@ def _model(chi: float):
     return mdp, control.solve_plan(mdp)
 
 
-def _form_kw(form: str) -> dict:
-    if form == "structured-policy":
-        return {"form": "structured", "block": "policy"}
-    return {"form": form}
-
-
 # --- Fig. FIMvPert ---------------------------------------------------------------------------
 def fimvpert(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
     """Rows: chi, objective, budget, gamma, cost_perturbation (relative), cost_increase
@@ -178,7 +185,7 @@ def fimvpert(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
         mdp, plan = _model(chi)
         for form, label in (("exact", "library exact log det F (budget, CCP)"),
                             ("paper", "library paper-form eq:detFIM1 (budget, CCP)")):
-            prob = control.MaskingProblem(mdp, plan.pi, **_form_kw(form))
+            prob = control.MaskingProblem(mdp, plan.pi, fisher_form=form)
             budgets = prob.b_max * np.geomspace(1e-2, 1.0, cfg.n_front)
             warm = None
             for b in budgets:
@@ -215,7 +222,7 @@ def masked_plan_table(cfg: PaperRunConfig, tick: Tick = _none) -> tuple[list[dic
     seeds = np.random.SeedSequence([cfg.seed, 1]).spawn(len(TABLE_FORMS))
     rows, plans = [], {}
     for form, ss in zip(TABLE_FORMS, seeds, strict=True):
-        prob = control.MaskingProblem(mdp, plan.pi, **_form_kw(form))
+        prob = control.MaskingProblem(mdp, plan.pi, fisher_form=form)
         budget = min(cfg.table_budget, prob.b_max)
         res = {"ccp": prob.solve_budget(budget)}
         tick("Table")
@@ -262,11 +269,10 @@ def printed_table_evaluation(chi: float) -> dict:
         mu = PRINTED_TABLE / PRINTED_TABLE.sum(axis=1, keepdims=True)  # rows sum to 1 +- 1e-4
         pi = control.stationary_occupation(mdp.P, mu)
         cost = float(np.sum(mdp.c * pi))
-        forms = (control.fisher.logdet(pi, mdp.P, "exact"),
-                 control.fisher.logdet(pi, mdp.P, "paper"))
+        forms = control.logdet_table(pi, mdp.P)
         out[point] = {"cost": cost, "unmasked_cost": plan.cost,
                       "cost_perturbation": (cost - plan.cost) / plan.cost,
-                      "logdet_exact": forms[0], "logdet_paper": forms[1],
+                      "logdet_exact": forms["exact"], "logdet_paper": forms["paper"],
                       "row_sums_max_error": float(np.max(np.abs(PRINTED_TABLE.sum(1) - 1)))}
     return out
 
@@ -323,7 +329,7 @@ def comparison_plans(cfg: PaperRunConfig) -> dict[str, dict]:
     out = {"lp": {"policy": plan.policy, "cost_perturbation": 0.0,
                   "objective": "eq:LPPrim (unmasked)"}}
     for form in ("exact", "paper"):
-        prob = control.MaskingProblem(mdp, plan.pi, form=form)
+        prob = control.MaskingProblem(mdp, plan.pi, fisher_form=form)
         r = prob.solve_budget(min(cfg.comparison_budget, prob.b_max))
         out[f"fisher-{form}"] = {"policy": r.policy, "cost_perturbation": r.cost_perturbation,
                                  "objective": f"min log det F ({form}) at budget"}
@@ -402,8 +408,6 @@ OUTPUTS: tuple[str, ...] = (
 
 def run_paper(out: Path, cfg: PaperRunConfig, *, tick: Tick = _none) -> dict:
     """Compute every section, write :data:`OUTPUTS` into ``out`` and return the summary."""
-    from sim import paper_plots
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     fim = fimvpert(cfg, tick)

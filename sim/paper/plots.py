@@ -6,15 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from matplotlib import colormaps
+from matplotlib.figure import Figure  # no pyplot: no global figure state, no GUI backend
 
 
 def _y(v) -> float:
@@ -24,10 +17,10 @@ def _y(v) -> float:
 def plot_fimvpert(rows: list[dict], path: Path) -> None:
     """(a) exact log det F vs cost perturbation, budget front per chi; (b) the paper's form
     eq:detFIM1 along its front (lines) and at eq:ECCMLog1-as-printed gamma points (marks)."""
-    plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig = Figure(figsize=(11, 4.2))
+    axes = fig.subplots(1, 2)
     chis = sorted({r["chi"] for r in rows})
-    colours = plt.cm.viridis(np.linspace(0, 0.85, len(chis)))
+    colours = colormaps["viridis"](np.linspace(0, 0.85, len(chis)))
     for chi, col in zip(chis, colours, strict=True):
         for ax, obj, key in (
             (axes[0], "library exact log det F (budget, CCP)", "logdet_exact"),
@@ -50,21 +43,20 @@ def plot_fimvpert(rows: list[dict], path: Path) -> None:
     fig.suptitle("Fig. FIMvPert: Fisher information vs cost perturbation (paper model)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_sweep(rows: list[dict], path: Path, *, kind: str) -> None:
     """Three panels over the gamma1 x gamma2 grid of Algorithm 1 ("state_action") or
     Algorithm 2 ("transition"): log det F (exact) vs gamma2, the perturbation vs gamma2,
     the total cost perturbation vs gamma2; one line per gamma1."""
-    plt = _plt()
     pert_key, pert_label = {
         "state_action": ("cost_change", "state-action perturbation sum (c - c0)^2"),
         "transition": ("transition_perturbation_l1", "transition perturbation sum |P - P0|"),
     }[kind]
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig = Figure(figsize=(14, 4.2))
+    axes = fig.subplots(1, 3)
     g1s = sorted({r["gamma1"] for r in rows})
-    colours = plt.cm.plasma(np.linspace(0, 0.85, len(g1s)))
+    colours = colormaps["plasma"](np.linspace(0, 0.85, len(g1s)))
     for g1, col in zip(g1s, colours, strict=True):
         sel = sorted((r for r in rows if r["gamma1"] == g1), key=lambda r: r["gamma2"])
         g2 = [r["gamma2"] for r in sel]
@@ -83,14 +75,13 @@ def plot_sweep(rows: list[dict], path: Path, *, kind: str) -> None:
     fig.suptitle(f"Fig. {name}: {obj}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_comparison(rows: list[dict], path: Path) -> None:
     """The adversary's l1 error on P vs observed transitions, per plan, mean +- 1 std over
     the repetitions; (a) unvisited rows scored uniform, (b) excluded."""
-    plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig = Figure(figsize=(11, 4.2))
+    axes = fig.subplots(1, 2)
     plans = list(dict.fromkeys(r["plan"] for r in rows))
     for conv, ax in zip(("uniform", "exclude"), axes, strict=True):
         for name in plans:
@@ -110,11 +101,11 @@ def plot_comparison(rows: list[dict], path: Path) -> None:
     fig.suptitle("Fig. Comparison: adversary's error on P, Fisher-masked vs maximum entropy")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def table_markdown(rows: list[dict]) -> str:
-    """The Table "Masked Sensing Plan" rows (sim.paper.experiments.masked_plan_table) as Markdown."""
+    """The Table "Masked Sensing Plan" rows (:func:`~sim.paper.experiments.masked_plan_table`)
+    as Markdown."""
     actions = [k for k in rows[0] if k not in ("form", "method", "state", "cost_perturbation",
                                                "logdet_exact")]
     out = ["# Table \"Masked Sensing Plan\" (chi = 10, cost budget 20 %)", ""]

@@ -6,6 +6,7 @@ generating parameters exactly), per-row Fisher information n Var_theta(s) comput
 from the true P, and Monte Carlo spreads for the standard errors.
 """
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -143,6 +144,26 @@ def test_fit_paper_model_weights_costs_by_visits():
     assert res.costs.chi_db == pytest.approx(CFG.chi, rel=1e-6)
     summary = res.summary()
     assert len(summary["K"]) == 10 and summary["chi_db"] == pytest.approx(CFG.chi, rel=1e-6)
+
+
+def test_fit_to_dict_keeps_every_array_with_its_shape_and_nan_as_none():
+    rng = np.random.default_rng(4)
+    mdp = paper_model(CFG)
+    counts = _sample_counts(mdp.P, 50, rng)
+    counts[1, 3] = 0.0  # an unvisited row (u = 1, i = 3): its tv is NaN
+    res = fit_paper_model(counts, mdp.c, S, t_max=T_TRUE.max())
+    d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
+    tr, co = d["transitions"], d["costs"]
+    for name in ("K", "t", "theta", "P", "tv", "visited", "K_se", "t_se"):
+        assert np.shape(tr[name]) == getattr(res.transitions, name).shape, name
+    for name in ("C_u", "c", "C_u_se"):
+        assert np.shape(co[name]) == getattr(res.costs, name).shape, name
+    assert tr["tv"][1][3] is None and tr["visited"][1][3] is False
+    np.testing.assert_array_equal(np.array(tr["P"]), res.transitions.P)
+    assert tr["converged"] is res.transitions.converged and co["chi_db"] == res.costs.chi_db
+    summary = json.loads(json.dumps(res.summary(), allow_nan=False))
+    assert summary["tv_mean"] == pytest.approx(np.nanmean(res.transitions.tv), rel=1e-12)
+    assert np.shape(summary["C_u"]) == (4,)
 
 
 @pytest.mark.parametrize(

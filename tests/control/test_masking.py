@@ -7,8 +7,8 @@ from scipy.linalg import null_space
 import control
 from control import fisher
 from control.masking import MaskingProblem, kkt_residual
-from control.masking_common import dc_coefficients, polytope
-from control.masking_edges import deterministic_occupation
+from control.masking.common import dc_coefficients, polytope
+from control.masking.edges import deterministic_occupation
 
 # KKT residual (relative to ||grad||_inf) accepted for the default solver's answers: the
 # Newton polish solves the KKT equations to ~1e-13; 1e-8 leaves room for conditioning.

@@ -7,8 +7,8 @@ import pytest
 from scipy.linalg import null_space
 
 import control
-from control.masking_common import polytope
-from control.masking_cost import cost_step
+from control.masking.common import polytope
+from control.masking.cost import cost_step
 
 
 @pytest.fixture(scope="module")

@@ -3,11 +3,12 @@
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize_scalar
 
 import control
 from control.masking import MaskingProblem
-from control.masking_edges import enumerate_edges
-from control.masking_multistart import masking_multistart as multistart
+from control.masking.edges import enumerate_edges
+from control.masking.multistart import masking_multistart as multistart
 
 
 def _no_worse(f, f_ref):
@@ -102,7 +103,6 @@ def test_gamma_form_paper_matches_brute_force_over_all_edges():
     # eq:ECCMLog1 with the concave paper form: at fixed cost the quadratic is constant, so
     # the minimiser lies on an edge. Reference: every edge of a 5x3 model (3^5 plans) on a
     # 4001-point grid, then bounded Brent on the best edges -- no CCP, no local search.
-    from scipy.optimize import minimize_scalar
 
     mdp = control.random_mdp(5, 3, np.random.default_rng(12))
     prob = MaskingProblem(mdp, control.solve_plan(mdp).pi, form="paper")

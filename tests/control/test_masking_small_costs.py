@@ -1,12 +1,13 @@
 """Budgeted masking (eq:ECCMLog1, budget form) on an empirical MDP with small costs.
 
-Regression for a failure of ``mfrsim run``'s prior sweep (sim.analysis.run.prior_sensitivity): on the
-4x4 empirical MDP below (transition counts of a simulated run, Dirichlet alpha = 0.1; costs
-1e-3..5e-2, c0 . pi0 = 1.1e-3) ``solve_budget(0.2)`` returned the budget-free minimiser,
-8.6x over the budget ("budget excess 7.64"), so every start was "not converged". Two causes:
-the Newton polish dropped a budget that was not active to 1e-6 at the CCP's point and kept
-the point it reached without checking the budget; and that CCP point was 1e-4 short of the
-budget because Clarabel solved the unscaled CCP steps only to "optimal_inaccurate".
+Regression for a failure of ``mfrsim run``'s prior sweep
+(sim.analysis.run.prior_sensitivity): on the 4x4 empirical MDP below (transition counts of a
+simulated run, Dirichlet alpha = 0.1; costs 1e-3..5e-2, c0 . pi0 = 1.1e-3)
+``solve_budget(0.2)`` returned the budget-free minimiser, 8.6x over the budget ("budget
+excess 7.64"), so every start was "not converged". Two causes: the Newton polish dropped a
+budget that was not active to 1e-6 at the CCP's point and kept the point it reached without
+checking the budget; and that CCP point was 1e-4 short of the budget because Clarabel solved
+the unscaled CCP steps only to "optimal_inaccurate".
 
 The checks below do not use the solver's own residuals: feasibility, the KKT conditions
 (multipliers by least squares, gradient and Hessian of log det F from the closed form of
@@ -14,13 +15,15 @@ DESIGN §5) and the second-order condition are computed here, and SciPy's SLSQP,
 the answer and from random feasible plans, finds nothing lower.
 """
 
+import cvxpy as cp
 import numpy as np
 import pytest
 from scipy.linalg import null_space
 from scipy.optimize import minimize
 
 import control
-from control.masking_ccp import CCPSolver, newton_polish
+from control.masking.ccp import CCPSolver, newton_polish
+from control.masking.common import DC, polytope
 
 # Transition counts n[u, i, j] (4 actions, 4 SINR bins) of the run that failed, and its
 # estimated costs c(i, u) rounded to 4 digits (the failure does not depend on the rounding).
@@ -201,10 +204,6 @@ def test_scaled_steps_match_a_direct_convex_solve(pi_min):
     CCP in its scaled variables against one cvxpy solve of the unscaled problem (Clarabel at
     1e-12; at its default 1e-8 the unscaled reference itself is off by 3e-8 relative). The
     floor 5e-4 binds (the free optimum has min pi = 2.5e-4); 1e-3 would be infeasible."""
-    import cvxpy as cp
-
-    from control.masking_common import DC, polytope
-
     mdp = empirical_mdp(0.1)
     plan = control.solve_plan(mdp)
     poly = polytope(mdp)

@@ -4,9 +4,10 @@ solver, monotone decrease on the iterates, P row-stochastic and positive, pi sta
 import cvxpy as cp
 import numpy as np
 import pytest
+from scipy.special import softmax
 
 import control
-from control.masking_transition import TransitionStep
+from control.masking.transition import TransitionStep
 
 
 @pytest.fixture(scope="module")
@@ -111,8 +112,6 @@ def test_joint_residual_detects_that_the_bcd_point_is_not_jointly_stationary():
     point of eq:ECCMLogTransition. Independent check of the reported residual_joint: with
     the plan written as mu (softmax logits) and pi the stationary law of P under mu (always
     feasible), a central-difference gradient step in the logits of P lowers J."""
-    from scipy.special import softmax
-
     mdp = control.paper_model()
     plan = control.solve_plan(mdp)
     g1, g2 = 1e-2, 1e-3
@@ -145,4 +144,4 @@ def test_a_fisher_term_without_log_p_is_refused():
     mdp = control.paper_model()
     pi0 = control.solve_plan(mdp).pi
     with pytest.raises(ValueError, match="no log P part"):
-        control.mask_transitions(mdp, pi0, gamma1=1.0, gamma2=1e-3, fisher="structured-policy")
+        control.mask_transitions(mdp, pi0, gamma1=1.0, gamma2=1e-3, fisher="structured_mu")

@@ -5,7 +5,7 @@ import pytest
 
 import control
 from control.masking import MaskingProblem
-from control.maxent import entropy, max_entropy_plan
+from control.masking.maxent import entropy, max_entropy_plan
 
 
 @pytest.fixture(scope="module")

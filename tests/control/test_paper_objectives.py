@@ -8,7 +8,7 @@ import pytest
 
 import control
 from control import fisher
-from control.paper_objectives import fisher_term
+from control.masking.paper_objectives import fisher_term
 
 # A 2-state, 2-action case; the numbers below are worked out by hand in the comments.
 PI = np.array([[0.1, 0.3], [0.2, 0.4]])  # pi_X = (0.4, 0.6): sum log pi_X = ln 0.24
@@ -57,7 +57,8 @@ def test_library_terms_equal_control_fisher_logdet_kappa_included():
     mu = rng.dirichlet(np.ones(3), size=4)
     pi = control.stationary_occupation(mdp.P, mu)
     for name, form, block in (("exact", "exact", "both"), ("paper", "paper", "both"),
-                              ("structured-policy", "structured", "policy")):
+                              ("structured_mu", "structured", "policy"),
+                              ("structured-policy", "structured", "policy")):  # older spelling
         term = control.library_term(name, 4, 3)
         np.testing.assert_allclose(term.value(pi, mdp.P),
                                    fisher.logdet(pi, mdp.P, form, block), rtol=1e-12)
@@ -73,8 +74,10 @@ def test_literal_log1_weights_sum_log_pi_x_160_times_less_than_detfim1():
 def test_bad_input_is_refused_with_the_name():
     with pytest.raises(ValueError, match="unknown equation"):
         control.literal_term("ECCMLog2", 2, 2)
-    with pytest.raises(ValueError, match="ill-posed"):
+    with pytest.raises(ValueError, match="'structured-transition' is ill-posed"):
         control.library_term("structured-transition", 2, 2)
+    with pytest.raises(ValueError, match="unknown Fisher form 'detFIM'"):
+        control.library_term("detFIM", 2, 2)
     with pytest.raises(ValueError, match="gamma1"):
         control.eccm_log_cost(PI, C, c0=C0, pi0=PI0, P=P, gamma1=-1.0, gamma2=0.1,
                               term=fisher_term("literal", "ECCMLogCost", 2, 2))

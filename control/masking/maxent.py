@@ -22,9 +22,10 @@ import cvxpy as cp
 import numpy as np
 from scipy.special import xlogy
 
-from .masking_ccp import CLARABEL_SETTINGS
-from .masking_common import check_pi0, logdet_all_forms, polytope
-from .mdp import MDP
+from ..fisher import logdet_table
+from ..mdp import MDP
+from .ccp import CLARABEL_SETTINGS
+from .common import check_pi0, polytope
 
 KINDS = ("occupation", "rate")
 
@@ -99,5 +100,6 @@ def max_entropy_plan(
         pi=pi, policy=pi / pi.sum(axis=1, keepdims=True), kind=kind,
         entropy=entropy(pi, mdp.P, kind), cost=cost, cost_perturbation=pert, budget=budget,
         budget_active=bool(budget is not None and pert >= budget * (1 - 1e-6)),
-        multiplier=lam, logdet_forms=logdet_all_forms(pi, mdp.P), status=str(prob.status),
+        multiplier=lam, logdet_forms=logdet_table(pi, mdp.P, omit_undefined=True),
+        status=str(prob.status),
     )

@@ -10,44 +10,45 @@ Two ways to pose the total-cost perturbation problem over the occupation polytop
 * gamma (eq:ECCMLog1 with the library's scaling):
       min_{pi in Pi} (c0 . (pi - pi0))^2 + gamma L(pi).
 
-Default solver: the convex–concave procedure (:mod:`control.masking_ccp`) from documented
+Default solver: the convex–concave procedure (:mod:`control.masking.ccp`) from documented
 starts, keeping the best: "pi0" (linearise the concave part at the unmasked plan), "uniform"
 (at the uniform-policy plan), "warm" (a caller's point, e.g. the previous point of a
 front), "random-k" (plans of seeded random policies) and, for a DC objective in budget
 form, "paper" (the answer of the concave sum_j log pi_X problem at the same budget). For a
 concave L (b_L = 0: the paper's form) every CCP step is an LP and each run ends
-with :func:`control.masking_edges.edge_search`. Every result carries a KKT residual computed
-afresh from the gradient at the answer (:func:`kkt_residual`).
+with :func:`control.masking.edges.edge_search`. Every result carries a KKT residual computed
+afresh from the gradient at the answer (:func:`control.masking.result.kkt_residual`).
 
-Forms: "exact" (default), "paper", "structured" with block "policy". Structured "transition"
-and "both" have b_L > 0: log det -> -inf as the plan becomes deterministic, so their
-minimiser is the unmasked plan itself; they are accepted only with a floor pi >= pi_min > 0,
-and the result says whether the floor binds.
+Forms (registry names of :data:`control.fisher.FORMS`): "exact" (default), "paper",
+"structured_mu" (structured, block "policy"). "structured_p" and "structured_both" have
+b_L > 0: log det -> -inf as the plan becomes deterministic, so their minimiser is the
+unmasked plan itself; they are accepted only with a floor pi >= pi_min > 0, and the result
+says whether the floor binds.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from functools import cached_property
 
 import numpy as np
-from scipy.optimize import linprog, lsq_linear
+from scipy.optimize import linprog
 
-from .masking_ccp import CCPSolver, newton_polish
-from .masking_common import (
+from .. import fisher
+from ..fisher import logdet_table
+from ..mdp import MDP
+from .ccp import CCPSolver, newton_polish
+from .common import (
     DC,
     check_pi0,
     dc_coefficients,
-    logdet_all_forms,
     occupation_from_policy,
     polytope,
     uniform_policy_plan,
 )
-from .masking_edges import edge_search, edge_search_gamma
-from .mdp import MDP
+from .edges import edge_search, edge_search_gamma
+from .result import ACTIVE_TOL, KKT_TOL, MaskingResult, kkt_residual
 
-#: A result whose KKT residual exceeds this is reported as not converged.
-KKT_TOL = 1e-5
 #: Extra random CCP starts for a concave objective, and their fixed seed.
 CONCAVE_RANDOM_STARTS = 10
 DC_RANDOM_STARTS = 4
@@ -56,83 +57,17 @@ PAPER_START_FULL_N = 100
 #: The front's forward pass adds the "paper" start at every this many points.
 FRONT_PAPER_EVERY = 5
 RANDOM_START_SEED = 20200407
-#: Relative slack under which the budget counts as active (and the bound pi >= pi_min).
-ACTIVE_TOL = 1e-7
-
-
-@dataclass(frozen=True, eq=False)
-class MaskingResult:
-    """A masked plan and its numbers.
-
-    pi : (X, U) occupation measure; policy : (X, U) mu(u|i).
-    objective : the value minimised (budget: L; gamma: (c0.(pi-pi0))^2 + gamma L).
-    logdet : L (scale * log det F in the chosen form); logdet_forms : log det F in every form.
-    cost, cost_perturbation : c0 . pi and (c0 . pi - c0 . pi0) / (c0 . pi0).
-    budget : the b asked for (None in gamma mode); budget_active : c0 . pi = (1+b) c0 . pi0.
-    multiplier : lambda of the budget constraint (>= 0; NaN in gamma mode).
-    gamma : eq:ECCMLog1's gamma (given in gamma mode; 2 Delta / lambda in budget mode).
-    kkt_residual : ||grad + multipliers||_inf / max(1, ||grad||_inf) at pi.
-    status, converged, iterations : of the best run; start : which documented start won.
-    pi_min, floor_binds : the floor and whether some pi(i,u) sits on it.
-    """
-
-    pi: np.ndarray
-    policy: np.ndarray
-    objective: float
-    logdet: float
-    logdet_forms: dict[str, float]
-    cost: float
-    cost_perturbation: float
-    budget: float | None
-    budget_active: bool
-    multiplier: float
-    gamma: float
-    kkt_residual: float
-    status: str
-    converged: bool
-    iterations: int
-    solver: str
-    start: str
-    form: str
-    block: str
-    pi_min: float = 0.0
-    floor_binds: bool = False
-    extra: dict = field(default_factory=dict)
-
-
-def kkt_residual(
-    poly, x: np.ndarray, grad: np.ndarray, *, budget_cost: float | None, pi_min: float = 0.0
-) -> tuple[float, float]:
-    """Stationarity residual of min f s.t. x in Pi (and c0 . x <= budget_cost), x >= pi_min.
-
-    Finds multipliers nu (free, equalities), lambda >= 0 (budget, if active) and s >= 0
-    (bounds at pi_min) minimising ||grad + E^T nu_E + 1 nu_1 + lambda c - s|| by bounded
-    least squares and returns (||residual||_inf / max(1, ||grad||_inf), lambda).
-    grad : (X*U,) gradient of the objective at x.
-    """
-    cols = [poly.E.T, np.ones((poly.n, 1))]
-    lo = [np.full(poly.n_states + 1, -np.inf)]
-    active_budget = budget_cost is not None and poly.c @ x >= budget_cost * (1 - ACTIVE_TOL)
-    if active_budget:
-        cols.append(poly.c[:, None])
-        lo.append(np.zeros(1))
-    at_bound = np.flatnonzero(x <= pi_min + 1e-9)
-    if at_bound.size:
-        cols.append(-np.eye(poly.n)[:, at_bound])
-        lo.append(np.zeros(at_bound.size))
-    M = np.hstack(cols)
-    lower = np.concatenate(lo)
-    fit = lsq_linear(M, -grad, bounds=(lower, np.full(lower.size, np.inf)), method="bvls")
-    r = grad + M @ fit.x
-    lam = float(fit.x[poly.n_states + 1]) if active_budget else 0.0
-    return float(np.max(np.abs(r)) / max(1.0, float(np.max(np.abs(grad))))), lam
 
 
 class MaskingProblem:
     """eq:ECCMLog1 for one MDP, unmasked plan and Fisher form; solve by budget or by gamma.
 
     mdp : the MDP (P, c0). pi0 : (X, U) the unmasked plan (a vertex from eq:LPPrim).
-    form, block : the Fisher form (:func:`control.fisher.logdet_coefficients`).
+    form, block : the Fisher form (:func:`control.fisher.logdet_coefficients`; default
+        "exact", "both").
+    fisher_form : instead of form and block, a name of the registry
+        :data:`control.fisher.FORMS` ("exact", "paper", "structured_mu", ...; older
+        spellings such as "structured-policy" are read by :func:`control.fisher.canonical_form`).
     coefficients : (a, b) to use instead of the form's, e.g. (1, 0) for eq:ECCMLog1 as
         printed; kappa is then 0 and ``form`` is reported as "custom".
     scale : multiplies the form's coefficients.
@@ -147,8 +82,9 @@ class MaskingProblem:
         mdp: MDP,
         pi0: np.ndarray,
         *,
-        form: str = "exact",
-        block: str = "both",
+        form: str | None = None,
+        block: str | None = None,
+        fisher_form: str | None = None,
         coefficients: tuple[float, float] | None = None,
         scale: float = 1.0,
         pi_min: float = 0.0,
@@ -156,6 +92,14 @@ class MaskingProblem:
     ) -> None:
         self.mdp = mdp
         self.pi0, self.cost0 = check_pi0(mdp, pi0)
+        if fisher_form is not None:
+            if form is not None or block is not None:
+                raise ValueError(
+                    f"give the Fisher form either as fisher_form = {fisher_form!r} or as form "
+                    f"and block, not both (form = {form!r}, block = {block!r})"
+                )
+            form, block = fisher.FORMS[fisher.canonical_form(fisher_form)]
+        form, block = form or "exact", block or "both"
         if coefficients is None:
             self.dc = dc_coefficients(mdp.P, form, block, scale=scale)
         else:
@@ -172,8 +116,8 @@ class MaskingProblem:
                 f"Fisher form {form!r} block {block!r} is ill-posed for masking: its "
                 f"coefficient b = {self.dc.b:g} > 0 on sum log pi(i,u) sends log det F to -inf "
                 "as the plan becomes deterministic, so its minimiser is the unmasked plan "
-                "itself; give a floor pi_min > 0 (its activity is reported) or use form "
-                "'exact', 'paper' or block 'policy'"
+                "itself; give a floor pi_min > 0 (its activity is reported) or use the form "
+                "'exact', 'paper' or 'structured_mu' (block 'policy')"
             )
         self.pi_min = float(pi_min)
         self.poly = polytope(mdp)
@@ -252,7 +196,7 @@ class MaskingProblem:
         extra = {} if edge_moves is None else {"edge_moves": int(edge_moves)}
         return MaskingResult(
             pi=pi, policy=policy, objective=float(objective), logdet=float(L),
-            logdet_forms=logdet_all_forms(pi, self.mdp.P), cost=cost,
+            logdet_forms=logdet_table(pi, self.mdp.P, omit_undefined=True), cost=cost,
             cost_perturbation=delta / self.cost0, budget=budget, budget_active=bool(active),
             multiplier=float(multiplier), gamma=float(gamma), kkt_residual=res, status=status,
             converged=converged, iterations=run.iterations, solver=solver, start=start,

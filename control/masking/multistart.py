@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from .masking import MaskingProblem, MaskingResult
-from .masking_common import occupation_from_policy
+from .common import occupation_from_policy
+from .problem import MaskingProblem
+from .result import MaskingResult
 
 
 @dataclass(frozen=True, eq=False)

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import fisher
-from .mdp import MDP
+from .. import fisher
+from ..mdp import MDP
 
 #: Tolerance on pi0 lying in the occupation polytope.
 PI0_TOL = 1e-6
@@ -194,21 +194,3 @@ def occupation_from_policy(P: np.ndarray, mu: np.ndarray) -> np.ndarray:
     p = np.clip(p, 0.0, None)
     p /= p.sum(axis=-1, keepdims=True)
     return p[..., None] * mu
-
-
-def logdet_all_forms(pi: np.ndarray, P: np.ndarray) -> dict[str, float]:
-    """log det F of plan pi (X, U) in every form: exact, paper, structured-{policy,transition,
-    both}. A form that needs P > 0 is NaN-free: it is omitted when P has a zero entry."""
-    out: dict[str, float] = {}
-    for name, form, block in (
-        ("exact", "exact", "both"),
-        ("paper", "paper", "both"),
-        ("structured-policy", "structured", "policy"),
-        ("structured-transition", "structured", "transition"),
-        ("structured-both", "structured", "both"),
-    ):
-        try:
-            out[name] = fisher.logdet(np.clip(pi, 0.0, None), P, form, block, check=False)
-        except ValueError:
-            continue
-    return out

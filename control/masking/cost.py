@@ -3,7 +3,7 @@ r"""Masking by perturbing the state-action costs: eq:ECCMLogCost by Algorithm 1 
     J(c, pi) = (c . pi - c0 . pi0)^2 + gamma1 ||c - c0||^2 + gamma2 T(pi)
 
 over costs c (X, U) (free, as printed) and pi in the occupation polytope of the fixed P.
-T is a :class:`control.paper_objectives.FisherTerm` in pi (P fixed): the library's
+T is a :class:`control.masking.paper_objectives.FisherTerm` in pi (P fixed): the library's
 log det F(form) (default "exact") or eq:ECCMLogCost's literal log prod pi_X ("literal").
 
 Block coordinate descent (alg:BCD), from (c_in, pi_in):
@@ -14,7 +14,7 @@ Block coordinate descent (alg:BCD), from (c_in, pi_in):
   gamma1 makes some costs negative; ``cost_floor`` adds c >= floor (then a 1-D root).
 * pi-step (line 8): pi_k = argmin_pi J(c_k, pi), the masking problem eq:ECCMLog1 with cost
   vector c_k and target c0 . pi0: the convex–concave procedure of
-  :mod:`control.masking_ccp` (Clarabel) warm-started at pi_{k-1} (then the KKT Newton
+  :mod:`control.masking.ccp` (Clarabel) warm-started at pi_{k-1} (then the KKT Newton
   polish when T has b < 0). CCP never increases the objective from its start, and pi_{k-1}
   is feasible, so J(c_k, pi_k) <= J(c_k, pi_{k-1}) <= J(c_{k-1}, pi_{k-1}): monotone.
 * stop (line 9): eps_k = ||[c_k; pi_k] - [c_{k-1}; pi_{k-1}]||_2^2 <= tol (the paper's
@@ -33,18 +33,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import brentq
 
-from .masking import KKT_TOL, kkt_residual
-from .masking_ccp import gamma_step
-from .masking_common import (
+from ..fisher import logdet_table
+from ..mdp import MDP
+from .ccp import gamma_step
+from .common import (
     DC,
     check_bcd_settings,
     check_pi0,
-    logdet_all_forms,
     occupation_from_policy,
     polytope,
 )
-from .mdp import MDP
 from .paper_objectives import FisherTerm, eccm_log_cost, fisher_term, literal_term
+from .result import KKT_TOL, kkt_residual
 
 INITS: tuple[str, ...] = ("uniform", "random")
 
@@ -158,7 +158,7 @@ def mask_costs(
 
     mdp : P and c0; pi0 : (X, U) the unmasked plan (eq:LPPrim).
     gamma1 > 0 : weight of sum (c - c0)^2; gamma2 > 0 : weight of the Fisher term.
-    fisher : "exact", "paper", "structured-policy" (gamma2 * log det F of that form) or
+    fisher : "exact", "paper", "structured_mu" (gamma2 * log det F of that form) or
         "literal" (eq:ECCMLogCost's log prod pi_X as printed).
     init : "uniform" (c0 and the uniform-policy plan) or "random" (c0 times U(0.5, 1.5)
         entries and a Dirichlet(1) policy's plan; needs rng); c_init / pi_init override.
@@ -247,7 +247,8 @@ def mask_costs(
         parts=parts, literal=literal, history=np.asarray(history), eps=np.asarray(eps),
         residual_c=res_c, residual_pi=float(res_pi), residual=residual,
         cost=cost, cost_perturbation=(cost - target) / target, perturbed_cost_gap=d,
-        cost_change=float(np.sum((c - c0) ** 2)), logdet_forms=logdet_all_forms(pi, mdp.P),
-        iterations=len(eps), converged=converged, status=status, term=term.name,
+        cost_change=float(np.sum((c - c0) ** 2)),
+        logdet_forms=logdet_table(pi, mdp.P, omit_undefined=True), iterations=len(eps),
+        converged=converged, status=status, term=term.name,
         gamma1=gamma1, gamma2=gamma2, iterates=tuple(its),
     )

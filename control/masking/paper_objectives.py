@@ -33,12 +33,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import fisher
+from .. import fisher
 
 #: Equations with a paper-literal Fisher term.
 EQUATIONS: tuple[str, ...] = ("ECCMLog1", "ECCMLogCost", "ECCMLogTransition")
-#: Names accepted by :func:`fisher_term`: the library's forms, and "literal".
-TERM_NAMES: tuple[str, ...] = ("exact", "paper", "structured-policy", "literal")
+#: The forms of :data:`control.fisher.FORMS` that make a well-posed masking objective.
+MASKING_FORMS: tuple[str, ...] = ("exact", "paper", "structured_mu")
+#: Names accepted by :func:`fisher_term`: those forms (or their older spellings, see
+#: :func:`control.fisher.canonical_form`), and "literal".
+TERM_NAMES: tuple[str, ...] = (*MASKING_FORMS, "literal")
 
 
 @dataclass(frozen=True)
@@ -91,20 +94,21 @@ def literal_term(equation: str, n_states: int, n_actions: int) -> FisherTerm:
 
 def library_term(form: str, n_states: int, n_actions: int) -> FisherTerm:
     """log det F of :mod:`control.fisher` as a :class:`FisherTerm` (its kappa(P) is the
-    p sum log P part): "exact" (|X||U|^2, -1, -|U|), "paper" = eq:detFIM1
-    (|X||U|^2, 0, -|U|), "structured-policy" (2|U| - 1, -1, 0). The structured transition
-    and both blocks (b > 0) are not offered: their masking minimiser is the unmasked plan
-    (DESIGN §5)."""
+    p sum log P part), by registry name (:data:`control.fisher.FORMS`): "exact"
+    (|X||U|^2, -1, -|U|), "paper" = eq:detFIM1 (|X||U|^2, 0, -|U|), "structured_mu"
+    (2|U| - 1, -1, 0). "structured_p" and "structured_both" (b > 0) are not offered: their
+    masking minimiser is the unmasked plan (DESIGN §5)."""
     X, U = n_states, n_actions
-    if form == "exact":
-        return FisherTerm(float(X * U * U), -1.0, -float(U), "exact")
-    if form == "paper":
-        return FisherTerm(float(X * U * U), 0.0, -float(U), "paper")
-    if form == "structured-policy":
-        return FisherTerm(2.0 * U - 1.0, -1.0, 0.0, "structured-policy")
+    name = fisher.canonical_form(form)
+    if name == "exact":
+        return FisherTerm(float(X * U * U), -1.0, -float(U), name)
+    if name == "paper":
+        return FisherTerm(float(X * U * U), 0.0, -float(U), name)
+    if name == "structured_mu":
+        return FisherTerm(2.0 * U - 1.0, -1.0, 0.0, name)
     raise ValueError(
-        f"unknown Fisher form {form!r} for a masking objective; expected one of "
-        f"{TERM_NAMES[:3]} (structured transition/both are ill-posed for masking)"
+        f"Fisher form {form!r} is ill-posed for a masking objective (its minimiser is the "
+        f"unmasked plan); expected one of {MASKING_FORMS}"
     )
 
 
@@ -117,8 +121,8 @@ def fisher_term(name: str, equation: str, n_states: int, n_actions: int) -> Fish
 
 def library_check(term: FisherTerm, pi: np.ndarray, P: np.ndarray) -> float:
     """log det F of ``term``'s form computed by :func:`control.fisher.logdet` (for checks)."""
-    form, _, block = term.name.partition("-")
-    return fisher.logdet(pi, P, form, block or "both", check=False)
+    form, block = fisher.FORMS[term.name]
+    return fisher.logdet(pi, P, form, block, check=False)
 
 
 @dataclass(frozen=True)

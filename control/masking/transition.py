@@ -7,7 +7,7 @@ r"""Masking by perturbing the transition logic: eq:ECCMLogTransition by Algorith
 s.t. P row-stochastic and positive, pi >= 0, sum pi = 1 and pi stationary for P:
 sum_u pi(j,u) = sum_{i,u} P_ij(u) pi(i,u). T is the library's log det F(form) (default
 "exact": (|X||U|^2, -1, -|U|)) or eq:ECCMLogTransition's literal term
-(|X||U|, 0, -1) (:mod:`control.paper_objectives`).
+(|X||U|, 0, -1) (:mod:`control.masking.paper_objectives`).
 
 The balance constraint is bilinear in (pi, P), but linear in each block, and
 alg:BCDTransition alternates:
@@ -19,7 +19,7 @@ alg:BCDTransition alternates:
   Remark of the paper swaps the words: T is concave in pi (a > 0, b <= 0 here: a DC
   function) and convex in P (p < 0).
 * pi-step (line 9), P = P_k fixed: the masking problem eq:ECCMLog1 over the occupation
-  polytope of P_k with T's (a, b): the convex–concave procedure of :mod:`control.masking_ccp`
+  polytope of P_k with T's (a, b): the convex–concave procedure of :mod:`control.masking.ccp`
   warm-started at pi_{k-1} (feasible: it is stationary for P_k by the P-step's
   constraint), then the KKT Newton polish when b < 0.
 * stop (line 10): eps_k = ||[vec P_k; pi_k] - [vec P_{k-1}; pi_{k-1}]||_1 <= tol, or
@@ -43,17 +43,16 @@ import cvxpy as cp
 import numpy as np
 from scipy import sparse
 
-from .masking import kkt_residual
-from .masking_ccp import CLARABEL_SETTINGS, gamma_step
-from .masking_common import (
+from ..fisher import logdet_table
+from ..mdp import MDP
+from .ccp import CLARABEL_SETTINGS, gamma_step
+from .common import (
     DC,
     check_bcd_settings,
     check_pi0,
-    logdet_all_forms,
     occupation_from_policy,
     polytope,
 )
-from .mdp import MDP
 from .paper_objectives import (
     FisherTerm,
     eccm_log_transition,
@@ -61,6 +60,7 @@ from .paper_objectives import (
     literal_term,
     transition_perturbation,
 )
+from .result import kkt_residual
 
 #: "converged" needs both block residuals below this (the exponential-cone P-step is solved
 #: to about 1e-6 relative accuracy, so the bar is looser than the masking core's KKT_TOL).
@@ -354,7 +354,7 @@ def mask_transitions(
         balance_gap=balance_gap(pi, P), row_sum_gap=float(np.max(np.abs(P.sum(axis=2) - 1))),
         min_P=float(P.min()), cost=cost, cost_perturbation=(cost - cost0) / cost0,
         transition_perturbation=transition_perturbation(P, P0),
-        logdet_forms=logdet_all_forms(pi, P), iterations=len(eps), converged=converged,
-        status=status, term=term.name, gamma1=gamma1, gamma2=gamma2,
+        logdet_forms=logdet_table(pi, P, omit_undefined=True), iterations=len(eps),
+        converged=converged, status=status, term=term.name, gamma1=gamma1, gamma2=gamma2,
         iterates=tuple(its),
     )

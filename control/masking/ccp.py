@@ -15,7 +15,7 @@ the convex–concave procedure", Optim. Eng. 17); a fixed point is a KKT point o
 problem. The problems are built once with cvxpy Parameters (DPP) and re-solved along a front.
 
 When b = 0 and a > 0 (the paper's form) every step is an LP and the iterates are vertices of
-the cost-sliced polytope; :mod:`control.masking_edges` then searches neighbouring edges.
+the cost-sliced polytope; :mod:`control.masking.edges` then searches neighbouring edges.
 
 Scaling. Each step is solved for y = x / s with s = max(x_k, SCALE_FLOOR / (X U)) (a
 diagonal change of variables: the same minimiser, -log x = -log y - log s). In x the linear
@@ -39,7 +39,7 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import null_space
 
-from .masking_common import DC, Polytope
+from .common import DC, Polytope
 
 #: Clarabel settings for the convex subproblems (tighter than its defaults, so that the
 #: CCP's objective decrease is not buried in solver noise).

@@ -18,9 +18,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
-from .masking_common import DC
-from .mdp import MDP
+from ..mdp import MDP
+from .common import DC
 
 #: Largest number of deterministic plans :func:`enumerate_edges` accepts.
 MAX_ENUMERATED_PLANS = 2**21
@@ -282,8 +283,6 @@ def edge_search_gamma(
     refined by bounded Brent (scipy minimize_scalar). Moves as in :func:`edge_search`.
     ``value`` of the result is phi - gamma kappa.
     """
-    from scipy.optimize import minimize_scalar
-
     _check_concave(dc)
     X, U = mdp.n_states, mdp.n_actions
     c = np.asarray(mdp.c, dtype=float)
