@@ -19,6 +19,8 @@ from .classify import default_classes as default_classes
 from .filters import ConvertedKF as ConvertedKF
 from .filters import PolarEKF as PolarEKF
 from .filters import unbiased_conversion as unbiased_conversion
+from .management import MeasurementInitiator as MeasurementInitiator
+from .management import TrackManagement as TrackManagement
 from .measurement import Measurement as Measurement
 from .measurement import array_beamwidth_rad as array_beamwidth_rad
 from .measurement import azimuth_sigma_rad as azimuth_sigma_rad
@@ -36,10 +38,8 @@ from .metrics import ospa as ospa
 from .metrics import track_quality as track_quality
 from .models import ConstantVelocity as ConstantVelocity
 from .models import NearlyConstantAcceleration as NearlyConstantAcceleration
-from .tracker import MeasurementInitiator as MeasurementInitiator
 from .tracker import Track as Track
 from .tracker import Tracker as Tracker
-from .tracker import TrackManagement as TrackManagement
 
 MEASUREMENT_MODELS = {"polar-ekf": PolarEKF, "converted": ConvertedKF}
 MOTION_MODELS = {"cv": ConstantVelocity, "nca": NearlyConstantAcceleration}

@@ -21,7 +21,11 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 from scipy.stats import chi2
+
+#: Safety factor on the Cartesian pre-gate radius (covers linearisation differences).
+PREGATE_FACTOR = 1.5
 
 
 @lru_cache(maxsize=64)
@@ -89,3 +93,19 @@ class GNNAssociator:
                     out.append((int(ut[r]), int(um[k])))
         out.sort()
         return out
+
+
+def pregate(pos: np.ndarray, pos_cov: np.ndarray, zc: np.ndarray, lam_R: float,
+            gmax: float) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate pairs (track i, measurement j) whose Cartesian distance is inside a
+    conservative radius PREGATE_FACTOR sqrt(gamma (lambda_max(P_pos) + lambda_max(R_c))).
+
+    pos (n, 2), pos_cov (n, 2, 2) predicted; zc (J, 2) converted measurements [m].
+    """
+    lam_P = np.linalg.eigvalsh(pos_cov)[:, -1]
+    radius = PREGATE_FACTOR * np.sqrt(gmax * (lam_P + lam_R))
+    hits = cKDTree(zc).query_ball_point(pos, r=radius)
+    ii = np.repeat(np.arange(len(pos)), [len(h) for h in hits])
+    if len(ii) == 0:
+        return ii, ii
+    return ii, np.concatenate([np.asarray(h, dtype=np.intp) for h in hits])

@@ -28,7 +28,8 @@ stacked per pair (n, m) with m = 2 or 3.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, fields
 from typing import Literal
 
 import numpy as np
@@ -50,26 +51,63 @@ def _check_rr(value: str, allowed: tuple[str, ...]) -> None:
 
 
 @dataclass(frozen=True)
-class PolarEKF:
-    """Extended Kalman filter in polar measurement coordinates (r, az[, rdot])."""
+class KalmanUpdate:
+    """One track's Kalman update: posterior x (dx,), P (dx, dx); innovation y (m,), S (m, m)."""
 
-    range_rate: RangeRateUse = "update"
-
-    def __post_init__(self) -> None:
-        _check_rr(self.range_rate, ("update", "gate", "ignore"))
-
-
-@dataclass(frozen=True)
-class ConvertedKF:
-    """Linear Kalman filter on unbiased converted Cartesian positions; rdot gates only."""
-
-    range_rate: Literal["gate", "ignore"] = "gate"
-
-    def __post_init__(self) -> None:
-        _check_rr(self.range_rate, ("gate", "ignore"))
+    x: np.ndarray
+    P: np.ndarray
+    y: np.ndarray
+    S: np.ndarray
 
 
-MeasurementModel = PolarEKF | ConvertedKF
+class MeasurementModel(ABC):
+    r"""How a polar detection enters the filter: gate-space innovations and the update.
+
+    Subclasses (frozen dataclasses with a ``range_rate`` setting) give the linearised
+    measurement equation of stacked pairs, :meth:`linearise`, and the filterpy updates;
+    the gate quantity S = H P H' + R is common to both.
+    """
+
+    range_rate: str
+
+    @property
+    def gates_range_rate(self) -> bool:
+        """Whether a measured range-rate enters the chi^2 gate."""
+        return self.range_rate != "ignore"
+
+    def check_measurement(self, meas: Measurement, k: int) -> None:  # noqa: B027 (optional)
+        """Refuse measurement k (raise ValueError) if this model cannot use it."""
+
+    @abstractmethod
+    def linearise(self, x: np.ndarray, ma: MeasurementArrays, j: np.ndarray, pidx, vidx,
+                  m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Innovation y (n, m), Jacobian H (n, m, dx) and noise R (n, m, m) of pairs (x, ma[j])."""
+
+    def innovations(
+        self, x: np.ndarray, P: np.ndarray, ma: MeasurementArrays, j: np.ndarray, pidx, vidx,
+        *, with_rr: bool,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Gate-space innovation y (n, m) and covariance S (n, m, m) for pairs (x[k], ma[j[k]]).
+
+        m = 3 when with_rr (every selected measurement must then have range-rate), else 2.
+        """
+        y, H, R = self.linearise(x, ma, j, pidx, vidx, 3 if with_rr else 2)
+        PHt = np.einsum("nij,nkj->nik", P, H)
+        S = np.einsum("nij,njk->nik", H, PHt) + R           # S = H P H' + R
+        return y, S
+
+    @abstractmethod
+    def update_one(self, x, P, F, Q, meas: Measurement, pidx, vidx) -> KalmanUpdate:
+        """Predict (x = F x, P = F P F' + Q) then update with one measurement."""
+
+    @abstractmethod
+    def update_batch(self, xp: np.ndarray, Pp: np.ndarray, ma: MeasurementArrays,
+                     j: np.ndarray, pidx, vidx) -> list[KalmanUpdate]:
+        """Update predicted tracks xp (k, dx), Pp (k, dx, dx) with measurements ma[j] (k,).
+
+        The same filterpy update as :meth:`update_one` (one reused filter object per
+        measurement size), with h(x) and its Jacobian evaluated for all k pairs at once.
+        """
 
 
 # ---------------------------------------------------------------------------------------
@@ -174,41 +212,158 @@ class MeasurementArrays:
         )
 
 
-def uses_rr_in_gate(model: MeasurementModel) -> bool:
-    return model.range_rate != "ignore"
+    def take(self, j) -> MeasurementArrays:
+        """The measurements at indices j, stacked the same way."""
+        return MeasurementArrays(*(getattr(self, f.name)[j] for f in fields(self)))
+
+    def check(self, meas: list[Measurement]) -> None:
+        """Re-check stacked measurements (a frozen dataclass can still be forced)."""
+        ok = np.isfinite(self.z).all(1) & np.isfinite(self.R).all((1, 2))
+        ok &= np.isfinite(self.sensor_pos).all(1) & np.isfinite(self.sensor_vel).all(1)
+        ok &= self.z[:, 0] > 0
+        if not ok.all():
+            bad = int(np.flatnonzero(~ok)[0])
+            raise ValueError(f"measurement {bad} has a non-finite or invalid value: {meas[bad]!r}")
+        R = self.R
+        sym = np.abs(R - np.swapaxes(R, 1, 2)).max((1, 2)) <= 1e-9 * np.abs(R).max((1, 2))
+        pd = np.linalg.eigvalsh(0.5 * (R + np.swapaxes(R, 1, 2)))[:, 0] > 0
+        if not (sym & pd).all():
+            bad = int(np.flatnonzero(~(sym & pd))[0])
+            raise ValueError(
+                f"measurement {bad} covariance must be symmetric positive definite, got "
+                f"{meas[bad].R!r}"
+            )
+        # the gate and the initiator use the unbiased converted position: a finite polar
+        # measurement can still convert to inf/nan (sigma_az >~ 38 rad underflows
+        # exp(-sigma_az^2 / 2); a range near the float limit overflows)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            zc, Rc = self.cartesian()
+        okc = np.isfinite(zc).all(1) & np.isfinite(Rc).all((1, 2))
+        if not okc.all():
+            bad = int(np.flatnonzero(~okc)[0])
+            raise ValueError(
+                f"measurement {bad} converts to a non-finite Cartesian position {zc[bad]!r} "
+                f"(range_m={meas[bad].range_m!r}, sigma_azimuth_rad="
+                f"{meas[bad].sigma_azimuth_rad!r}): {meas[bad]!r}"
+            )
 
 
-def innovations(
-    model: MeasurementModel, x: np.ndarray, P: np.ndarray, ma: MeasurementArrays, j: np.ndarray,
-    pidx, vidx, *, with_rr: bool,
-):
-    """Gate-space innovation y (n, m) and covariance S (n, m, m) for pairs (x[k], ma[j[k]]).
+def mahalanobis_sq(y: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """d^2 = y' S^-1 y for stacked y (n, m), S (n, m, m)."""
+    return np.einsum("ni,ni->n", y, np.linalg.solve(S, y[..., None])[..., 0])
 
-    m = 3 when with_rr (every selected measurement must then have range-rate), else 2.
-    EKF: y = z - h(x) with the azimuth wrapped. Converted: y = (z_c - p, rdot - h_rdot).
+
+# ---------------------------------------------------------------------------------------
+# the two measurement models
+
+
+def _ekf_residual(a, b):
+    y = np.subtract(a, b)
+    y[1] = wrap_angle(y[1])
+    return y
+
+
+def _position_selector(n: int, m: int, dim_x: int, pidx) -> np.ndarray:
+    """H (n, m, dim_x) with rows 0, 1 selecting the position (x, y); other rows zero."""
+    H = np.zeros((n, m, dim_x))
+    H[:, 0, pidx[0]] = 1.0
+    H[:, 1, pidx[1]] = 1.0
+    return H
+
+
+@dataclass(frozen=True)
+class PolarEKF(MeasurementModel):
+    """Extended Kalman filter in polar measurement coordinates (r, az[, rdot]).
+
+    z = h(x) + v, h(x) = (r, az, rdot) (:func:`polar_h`), H = dh/dx (:func:`polar_jacobian`),
+    azimuth residual wrapped to (-pi, pi]; filterpy ``ExtendedKalmanFilter`` (Joseph form).
+    range_rate : "update" (default; rdot in the gate and the update), "gate", or "ignore".
     """
-    sp, sv = ma.sensor_pos[j], ma.sensor_vel[j]
-    m = 3 if with_rr else 2
-    if isinstance(model, PolarEKF):
+
+    range_rate: RangeRateUse = "update"
+
+    def __post_init__(self) -> None:
+        _check_rr(self.range_rate, ("update", "gate", "ignore"))
+
+    def linearise(self, x, ma, j, pidx, vidx, m):
+        """EKF: y = z - h(x) with the azimuth wrapped, H = dh/dx, R the polar covariance."""
+        sp, sv = ma.sensor_pos[j], ma.sensor_vel[j]
         hx = polar_h(x, sp, sv, pidx, vidx)[:, :m]
         H = polar_jacobian(x, sp, sv, pidx, vidx)[:, :m]
         y = ma.z[j, :m] - hx
         y[:, 1] = wrap_angle(y[:, 1])
-        R = ma.R[j, :m, :m]
-    else:
-        zc, Rc = unbiased_conversion(
-            ma.z[j, 0], ma.z[j, 1], np.sqrt(ma.R[j, 0, 0]), np.sqrt(ma.R[j, 1, 1]), sp
-        )
+        return y, H, ma.R[j, :m, :m]
+
+    def update_one(self, x, P, F, Q, meas, pidx, vidx):
+        """filterpy ExtendedKalmanFilter predict and update (Joseph form)."""
+        sp = np.asarray(meas.sensor_position_m, float)[None]
+        sv = np.asarray(meas.sensor_velocity_mps, float)[None]
+        m = 3 if (meas.has_range_rate and self.range_rate == "update") else 2
+        ekf = ExtendedKalmanFilter(dim_x=x.shape[0], dim_z=m)
+        ekf.x, ekf.P, ekf.F, ekf.Q = x.copy(), P.copy(), F, Q
+        ekf.predict()
+
+        def HJ(xx):
+            return polar_jacobian(xx[None], sp, sv, pidx, vidx)[0, :m]
+
+        def Hx(xx):
+            return polar_h(xx[None], sp, sv, pidx, vidx)[0, :m]
+
+        ekf.update(meas.z[:m], HJ, Hx, R=meas.R[:m, :m], residual=_ekf_residual)
+        return KalmanUpdate(ekf.x, ekf.P, ekf.y, ekf.S)
+
+    def update_batch(self, xp, Pp, ma, j, pidx, vidx):
+        k, dim_x = xp.shape
+        sp, sv = ma.sensor_pos[j], ma.sensor_vel[j]
+        hx = polar_h(xp, sp, sv, pidx, vidx)
+        Hs = polar_jacobian(xp, sp, sv, pidx, vidx)
+        use_rr = ma.has_rr[j] & (self.range_rate == "update")
+        filters = {m: ExtendedKalmanFilter(dim_x=dim_x, dim_z=m) for m in (2, 3)}
+        out = []
+        for q in range(k):
+            m = 3 if use_rr[q] else 2
+            ekf = filters[m]
+            ekf.x, ekf.P = xp[q].copy(), Pp[q].copy()
+            H, h = Hs[q, :m], hx[q, :m]
+            ekf.update(ma.z[j[q], :m], lambda _x, H=H: H, lambda _x, h=h: h,
+                       R=ma.R[j[q], :m, :m], residual=_ekf_residual)
+            out.append(KalmanUpdate(ekf.x, ekf.P, ekf.y, ekf.S))
+        return out
+
+
+@dataclass(frozen=True)
+class ConvertedKF(MeasurementModel):
+    """Linear Kalman filter on unbiased converted Cartesian positions; rdot gates only.
+
+    z_c = H x + v with H selecting the position and R the unbiased conversion covariance
+    (:func:`unbiased_conversion`); filterpy ``KalmanFilter``. Needs uncorrelated range and
+    azimuth errors. range_rate : "gate" (default; rdot in the chi^2 gate) or "ignore".
+    """
+
+    range_rate: Literal["gate", "ignore"] = "gate"
+
+    def __post_init__(self) -> None:
+        _check_rr(self.range_rate, ("gate", "ignore"))
+
+    def check_measurement(self, meas, k):
+        if meas.covariance is not None and meas.covariance[0, 1] != 0.0:
+            raise ValueError(
+                f"measurement {k}: ConvertedKF needs uncorrelated range and azimuth errors, "
+                f"got covariance[0, 1] = {meas.covariance[0, 1]!r}"
+            )
+
+    def linearise(self, x, ma, j, pidx, vidx, m):
+        """y = (z_c - p, rdot - h_rdot); the rdot row linearised, with its cross-covariance."""
+        zc, Rc = ma.take(j).cartesian()
         n, dim_x = x.shape
-        H = np.zeros((n, m, dim_x))
-        H[:, 0, pidx[0]] = 1.0
-        H[:, 1, pidx[1]] = 1.0
+        H = _position_selector(n, m, dim_x, pidx)
         y = np.empty((n, m))
         y[:, 0] = zc[:, 0] - x[:, pidx[0]]
         y[:, 1] = zc[:, 1] - x[:, pidx[1]]
         R = np.zeros((n, m, m))
         R[:, :2, :2] = Rc
-        if with_rr:
+        if m == 3:
+            sp, sv = ma.sensor_pos[j], ma.sensor_vel[j]
             hx = polar_h(x, sp, sv, pidx, vidx)
             H[:, 2] = polar_jacobian(x, sp, sv, pidx, vidx)[:, 2]
             y[:, 2] = ma.z[j, 2] - hx[:, 2]
@@ -223,110 +378,28 @@ def innovations(
             R[:, :2, 2] = cross
             R[:, 2, :2] = cross
             R[:, 2, 2] = ma.R[j, 2, 2]
-    PHt = np.einsum("nij,nkj->nik", P, H)
-    S = np.einsum("nij,njk->nik", H, PHt) + R           # S = H P H' + R
-    return y, S
+        return y, H, R
 
+    def update_one(self, x, P, F, Q, meas, pidx, vidx):
+        """filterpy KalmanFilter predict and update on the converted position."""
+        self.check_measurement(meas, 0)
+        out = self._update(x[None], P[None], MeasurementArrays.from_measurements([meas]),
+                           np.array([0]), pidx, predict=(F, Q))
+        return out[0]
 
-def mahalanobis_sq(y: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """d^2 = y' S^-1 y for stacked y (n, m), S (n, m, m)."""
-    return np.einsum("ni,ni->n", y, np.linalg.solve(S, y[..., None])[..., 0])
+    def update_batch(self, xp, Pp, ma, j, pidx, vidx):
+        return self._update(xp, Pp, ma, j, pidx)
 
-
-# ---------------------------------------------------------------------------------------
-# filterpy-backed predict / update of one track
-
-
-def kf_predict(x: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray):
-    """x = F x,  P = F P F' + Q  through filterpy's KalmanFilter.predict."""
-    kf = KalmanFilter(dim_x=x.shape[0], dim_z=1)
-    kf.x = x.copy()
-    kf.P = P.copy()
-    kf.predict(F=F, Q=Q)
-    return kf.x, kf.P
-
-
-def _ekf_residual(a, b):
-    y = np.subtract(a, b)
-    y[1] = wrap_angle(y[1])
-    return y
-
-
-def update_one(model: MeasurementModel, x, P, F, Q, meas: Measurement, pidx, vidx):
-    """Predict (x = F x, P = F P F' + Q) then update with one measurement; (x, P, y, S).
-
-    EKF path: filterpy ExtendedKalmanFilter.update (Joseph form). Converted path: filterpy
-    KalmanFilter.update with H selecting position and R the unbiased conversion covariance.
-    """
-    sp = np.asarray(meas.sensor_position_m, float)[None]
-    sv = np.asarray(meas.sensor_velocity_mps, float)[None]
-    if isinstance(model, PolarEKF):
-        m = 3 if (meas.has_range_rate and model.range_rate == "update") else 2
-        ekf = ExtendedKalmanFilter(dim_x=x.shape[0], dim_z=m)
-        ekf.x, ekf.P, ekf.F, ekf.Q = x.copy(), P.copy(), F, Q
-        ekf.predict()
-
-        def HJ(xx):
-            return polar_jacobian(xx[None], sp, sv, pidx, vidx)[0, :m]
-
-        def Hx(xx):
-            return polar_h(xx[None], sp, sv, pidx, vidx)[0, :m]
-
-        ekf.update(meas.z[:m], HJ, Hx, R=meas.R[:m, :m], residual=_ekf_residual)
-        return ekf.x, ekf.P, ekf.y, ekf.S
-    if meas.covariance is not None and meas.covariance[0, 1] != 0.0:
-        raise ValueError(
-            "ConvertedKF needs uncorrelated range and azimuth errors, got covariance[0, 1] = "
-            f"{meas.covariance[0, 1]!r}"
-        )
-    zc, Rc = unbiased_conversion(
-        np.array([meas.range_m]), np.array([meas.azimuth_rad]),
-        np.array([np.sqrt(meas.R[0, 0])]), np.array([np.sqrt(meas.R[1, 1])]), sp,
-    )
-    H = np.zeros((2, x.shape[0]))
-    H[0, pidx[0]] = H[1, pidx[1]] = 1.0
-    kf = KalmanFilter(dim_x=x.shape[0], dim_z=2)
-    kf.x, kf.P = x.copy(), P.copy()
-    kf.predict(F=F, Q=Q)
-    kf.update(zc[0], R=Rc[0], H=H)
-    return kf.x, kf.P, kf.y, kf.S
-
-
-def update_batch(
-    model: MeasurementModel, xp: np.ndarray, Pp: np.ndarray, ma: MeasurementArrays,
-    j: np.ndarray, pidx, vidx,
-) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """Update predicted tracks xp (k, dx), Pp (k, dx, dx) with measurements ma[j] (k,).
-
-    The same filterpy update as :func:`update_one` (one reused filter object per
-    measurement size), with h(x) and its Jacobian evaluated for all k pairs at once.
-    Returns [(x, P, y, S)] per pair.
-    """
-    k, dim_x = xp.shape
-    sp, sv = ma.sensor_pos[j], ma.sensor_vel[j]
-    out = []
-    if isinstance(model, PolarEKF):
-        hx = polar_h(xp, sp, sv, pidx, vidx)
-        Hs = polar_jacobian(xp, sp, sv, pidx, vidx)
-        use_rr = ma.has_rr[j] & (model.range_rate == "update")
-        filters = {m: ExtendedKalmanFilter(dim_x=dim_x, dim_z=m) for m in (2, 3)}
+    def _update(self, xs, Ps, ma, j, pidx, *, predict=None) -> list[KalmanUpdate]:
+        k, dim_x = xs.shape
+        zc, Rc = ma.take(j).cartesian()
+        H = _position_selector(1, 2, dim_x, pidx)[0]
+        kf = KalmanFilter(dim_x=dim_x, dim_z=2)
+        out = []
         for q in range(k):
-            m = 3 if use_rr[q] else 2
-            ekf = filters[m]
-            ekf.x, ekf.P = xp[q].copy(), Pp[q].copy()
-            H, h = Hs[q, :m], hx[q, :m]
-            ekf.update(ma.z[j[q], :m], lambda _x, H=H: H, lambda _x, h=h: h,
-                       R=ma.R[j[q], :m, :m], residual=_ekf_residual)
-            out.append((ekf.x, ekf.P, ekf.y, ekf.S))
+            kf.x, kf.P = xs[q].copy(), Ps[q].copy()
+            if predict is not None:
+                kf.predict(F=predict[0], Q=predict[1])
+            kf.update(zc[q], R=Rc[q], H=H)
+            out.append(KalmanUpdate(kf.x, kf.P, kf.y, kf.S))
         return out
-    zc, Rc = unbiased_conversion(
-        ma.z[j, 0], ma.z[j, 1], np.sqrt(ma.R[j, 0, 0]), np.sqrt(ma.R[j, 1, 1]), sp
-    )
-    H = np.zeros((2, dim_x))
-    H[0, pidx[0]] = H[1, pidx[1]] = 1.0
-    kf = KalmanFilter(dim_x=dim_x, dim_z=2)
-    for q in range(k):
-        kf.x, kf.P = xp[q].copy(), Pp[q].copy()
-        kf.update(zc[q], R=Rc[q], H=H)
-        out.append((kf.x, kf.P, kf.y, kf.S))
-    return out

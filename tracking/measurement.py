@@ -27,8 +27,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.constants
 
-SPEED_OF_LIGHT_MPS = 299_792_458.0
+#: Speed of light in vacuum [m/s] (``scipy.constants.c``; the name is kept for callers).
+SPEED_OF_LIGHT_MPS = scipy.constants.c
 
 #: Half-power beamwidth of a uniformly weighted line array in units of lambda / (N d).
 UNIFORM_ARRAY_BEAMWIDTH_FACTOR = 0.886

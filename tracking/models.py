@@ -21,6 +21,7 @@ to the measurement time, one interval, never chaining coast predictions.
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -61,8 +62,69 @@ def _check_dt(dt: float) -> float:
     return dt
 
 
+class MotionModel(ABC):
+    r"""A linear-Gaussian motion model  x(t + dt) = F(dt) x(t) + w,  w ~ N(0, Q(dt)).
+
+    Subclasses (frozen dataclasses) give the state layout (``dim_x``, ``position_index``,
+    ``velocity_index``), F and Q for one dt and batched over many; this base class
+    predicts with them and builds the state a track starts from.
+    """
+
+    dim_x: int
+    position_index: tuple[int, int]
+    velocity_index: tuple[int, int]
+
+    @abstractmethod
+    def F(self, dt: float) -> np.ndarray:
+        """(dx, dx) transition matrix over dt > 0 [s]."""
+
+    @abstractmethod
+    def Q(self, dt: float) -> np.ndarray:
+        """(dx, dx) process-noise covariance over dt > 0 [s] (filterpy's direct call)."""
+
+    @abstractmethod
+    def F_batch(self, dts) -> np.ndarray:
+        """(n, dx, dx) transition matrices for dt (n,)."""
+
+    @abstractmethod
+    def Q_batch(self, dts) -> np.ndarray:
+        """(n, dx, dx) process-noise covariances for dt (n,)."""
+
+    def predict_batch(
+        self, X: np.ndarray, P: np.ndarray, dts: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """States X (n, dx) and covariances P (n, dx, dx) predicted over dt (n,) each."""
+        F = self.F_batch(dts)
+        X = np.einsum("nij,nj->ni", F, X)                           # x = F x
+        P = F @ P @ np.swapaxes(F, 1, 2) + self.Q_batch(dts)        # P = F P F' + Q
+        return X, P
+
+    def from_position_velocity(self, pos, vel) -> np.ndarray:
+        """State (dx,) with position (2,) and velocity (2,), other components zero."""
+        x = np.zeros(self.dim_x)
+        x[list(self.position_index)] = pos
+        x[list(self.velocity_index)] = vel
+        return x
+
+    def initial_state(
+        self, pos: np.ndarray, pos_cov: np.ndarray, vel: np.ndarray, vel_cov: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """States (k, dx) and covariances (k, dx, dx) from position (k, 2) and velocity (k, 2)
+        estimates with covariances (k, 2, 2); position and velocity are uncorrelated and
+        the other components zero (a subclass adds its prior on them)."""
+        k, dx = len(pos), self.dim_x
+        pi, vi = list(self.position_index), list(self.velocity_index)
+        X = np.zeros((k, dx))
+        X[:, pi] = pos
+        X[:, vi] = vel
+        P = np.zeros((k, dx, dx))
+        P[:, [[pi[0]], [pi[1]]], pi] = pos_cov
+        P[:, [[vi[0]], [vi[1]]], vi] = vel_cov
+        return X, P
+
+
 @dataclass(frozen=True)
-class ConstantVelocity:
+class ConstantVelocity(MotionModel):
     """Nearly-constant-velocity model, x = [x, vx, y, vy], accel_std_mps2 = sqrt(q)."""
 
     accel_std_mps2: float = 5.0
@@ -96,12 +158,9 @@ class ConstantVelocity:
         powers = np.array([[4.0, 3.0], [3.0, 2.0]])   # G = [dt^2/2, dt]
         return _batch_Q(2, _check_dts(dts), self.accel_std_mps2**2, powers)
 
-    def from_position_velocity(self, pos, vel) -> np.ndarray:
-        return np.array([pos[0], vel[0], pos[1], vel[1]], dtype=float)
-
 
 @dataclass(frozen=True)
-class NearlyConstantAcceleration:
+class NearlyConstantAcceleration(MotionModel):
     """Nearly-constant-acceleration model, x = [x, vx, ax, y, vy, ay].
 
     accel_increment_std_mps2 : sqrt(q), std of the acceleration change over one interval.
@@ -146,8 +205,8 @@ class NearlyConstantAcceleration:
         powers = np.array([[4.0, 3.0, 2.0], [3.0, 2.0, 1.0], [2.0, 1.0, 0.0]])  # G=[dt^2/2,dt,1]
         return _batch_Q(3, _check_dts(dts), self.accel_increment_std_mps2**2, powers)
 
-    def from_position_velocity(self, pos, vel) -> np.ndarray:
-        return np.array([pos[0], vel[0], 0.0, pos[1], vel[1], 0.0], dtype=float)
-
-
-MotionModel = ConstantVelocity | NearlyConstantAcceleration
+    def initial_state(self, pos, pos_cov, vel, vel_cov):
+        """As :meth:`MotionModel.initial_state`, with acceleration std ``accel_std_mps2``."""
+        X, P = super().initial_state(pos, pos_cov, vel, vel_cov)
+        P[:, 2, 2] = P[:, 5, 5] = self.accel_std_mps2**2
+        return X, P

@@ -4,6 +4,7 @@ import itertools
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 import tracking
 
@@ -71,8 +72,6 @@ def test_components_give_the_same_answer_as_one_dense_problem():
 
 
 def test_gate_thresholds_are_chi_square_quantiles():
-    from scipy.stats import chi2
-
     a = tracking.GNNAssociator(gate_probability=0.999)
     assert a.threshold(2) == pytest.approx(-2 * np.log(0.001))     # chi2_2 closed form
     assert a.threshold(3) == pytest.approx(chi2.ppf(0.999, 3))

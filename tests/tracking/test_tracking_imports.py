@@ -1,6 +1,7 @@
 """tracking imports no other project package, and re-exports its public names."""
 
 import ast
+import inspect
 from pathlib import Path
 
 import tracking
@@ -31,8 +32,6 @@ def test_public_names_of_the_issue_are_exported():
 def test_every_parameter_of_the_configuration_surface_is_documented():
     # python-control style: each constructor field / function parameter a user sets is named
     # in the docstring of its class or function
-    import inspect
-
     surface = [tracking.Measurement, tracking.measurement_from_detection, tracking.Tracker,
                tracking.Track, tracking.TrackManagement, tracking.MeasurementInitiator,
                tracking.TargetClass, tracking.GNNAssociator, tracking.ospa, tracking.gospa,

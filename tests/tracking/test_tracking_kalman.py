@@ -2,16 +2,10 @@
 
 import numpy as np
 import pytest
+from filterpy.common import Q_discrete_white_noise
 
 import tracking
-from tracking.filters import (
-    MeasurementArrays,
-    innovations,
-    polar_h,
-    polar_jacobian,
-    update_one,
-    wrap_angle,
-)
+from tracking.filters import MeasurementArrays, polar_h, polar_jacobian, wrap_angle
 
 
 def assert_cov_close(A, B, tol=1e-12):
@@ -51,7 +45,8 @@ def test_converted_filter_matches_hand_written_kalman_filter():
     for dt in (0.5, 1.7, 0.05):                                  # irregular intervals
         m = _meas(12.5e3 + rng.normal() * 20, 0.32 + rng.normal() * 1e-3, 0.0)
         F, Q = motion.F(dt), motion.Q(dt)
-        xf, Pf, yf, Sf = update_one(model, x, P, F, Q, m, (0, 2), (1, 3))
+        u = model.update_one(x, P, F, Q, m, (0, 2), (1, 3))
+        xf, Pf, yf, Sf = u.x, u.P, u.y, u.S
         # hand-written: predict, unbiased conversion, update in the simple form
         xp = F @ x
         Pp = F @ P @ F.T + Q
@@ -103,7 +98,8 @@ def test_polar_ekf_matches_hand_written_ekf_with_moving_sensor_and_range_rate():
     az_m = float(wrap_angle(np.arctan2(d[1], d[0]) + 2e-3))
     assert az_m < -3.0
     m = _meas(r + 10, az_m, 0.0, rr=5.0, sensor=sensor, svel=svel)
-    xf, Pf, yf, Sf = update_one(model, x, P, F, Q, m, (0, 2), (1, 3))
+    u = model.update_one(x, P, F, Q, m, (0, 2), (1, 3))
+    xf, Pf, Sf = u.x, u.P, u.S
     dv = xp[[1, 3]] - svel
     h = np.array([r, np.arctan2(d[1], d[0]), d @ dv / r])
     H = np.array([
@@ -143,11 +139,12 @@ def test_batched_gating_innovation_equals_filterpy_update_innovation(model):
     P = np.diag([900.0, 400.0, 900.0, 400.0])
     m = _meas(7.7e3, -0.41, 0.0, rr=-80.0)
     F, Q = motion.F(1.0), motion.Q(1.0)
-    _, _, y1, S1 = update_one(model, x, P, F, Q, m, (0, 2), (1, 3))
+    u1 = model.update_one(x, P, F, Q, m, (0, 2), (1, 3))
+    y1, S1 = u1.y, u1.S
     ma = MeasurementArrays.from_measurements([m])
     xp, Pp = (F @ x)[None], (F @ P @ F.T + Q)[None]
-    y2, S2 = innovations(model, xp, Pp, ma, np.array([0]), (0, 2), (1, 3),
-                         with_rr=isinstance(model, tracking.PolarEKF))
+    y2, S2 = model.innovations(xp, Pp, ma, np.array([0]), (0, 2), (1, 3),
+                               with_rr=isinstance(model, tracking.PolarEKF))
     k = len(y1)
     np.testing.assert_allclose(y2[0, :k], y1, rtol=1e-12)
     assert_cov_close(S2[0, :k, :k], S1)
@@ -159,8 +156,6 @@ def test_batched_gating_innovation_equals_filterpy_update_innovation(model):
      (tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.6), 3)],
 )
 def test_batched_models_equal_direct_filterpy_calls(motion, dim):
-    from filterpy.common import Q_discrete_white_noise
-
     dts = np.array([0.01, 0.4, 1.0, 3.3, 17.0])
     var = (motion.accel_std_mps2 if dim == 2 else motion.accel_increment_std_mps2) ** 2
     Qb, Fb = motion.Q_batch(dts), motion.F_batch(dts)
@@ -177,8 +172,6 @@ def test_batched_models_equal_direct_filterpy_calls(motion, dim):
     "model", [tracking.PolarEKF(), tracking.PolarEKF(range_rate="gate"), tracking.ConvertedKF()]
 )
 def test_tracker_batch_update_equals_single_track_filterpy_path(model):
-    from tracking.filters import update_batch
-
     rng = np.random.default_rng(9)
     motion = tracking.ConstantVelocity(accel_std_mps2=2.0)
     k = 6
@@ -192,13 +185,13 @@ def test_tracker_batch_update_equals_single_track_filterpy_path(model):
     xp = np.einsum("nij,nj->ni", F, xs)
     Pp = F @ Ps @ np.swapaxes(F, 1, 2) + Q
     ma = MeasurementArrays.from_measurements(meas)
-    got = update_batch(model, xp, Pp, ma, np.arange(k), (0, 2), (1, 3))
+    got = model.update_batch(xp, Pp, ma, np.arange(k), (0, 2), (1, 3))
     for q in range(k):
-        ref = update_one(model, xs[q], Ps[q], F[q], Q[q], meas[q], (0, 2), (1, 3))
-        np.testing.assert_allclose(got[q][0], ref[0], rtol=1e-12)
-        assert_cov_close(got[q][1], ref[1])
-        np.testing.assert_allclose(got[q][2], ref[2], rtol=1e-9, atol=1e-9)
-        assert_cov_close(got[q][3], ref[3])
+        ref = model.update_one(xs[q], Ps[q], F[q], Q[q], meas[q], (0, 2), (1, 3))
+        np.testing.assert_allclose(got[q].x, ref.x, rtol=1e-12)
+        assert_cov_close(got[q].P, ref.P)
+        np.testing.assert_allclose(got[q].y, ref.y, rtol=1e-9, atol=1e-9)
+        assert_cov_close(got[q].S, ref.S)
 
 
 def test_tracker_updates_at_the_measurement_time_and_predicts_to_the_step_time():
@@ -209,7 +202,8 @@ def test_tracker_updates_at_the_measurement_time_and_predicts_to_the_step_time()
     (t1,) = tr.step([_meas(10e3, 0.3, 1.0, rr=-50.0)], 1.0)
     m2 = _meas(10e3 - 40, 0.3005, 1.7, rr=-49.0)          # dwell at 1.7 inside (1, 2.5]
     (t2,) = tr.step([m2], 2.5)
-    x, P, _, _ = update_one(model, t1.x, t1.P, motion.F(0.7), motion.Q(0.7), m2, (0, 2), (1, 3))
+    u = model.update_one(t1.x, t1.P, motion.F(0.7), motion.Q(0.7), m2, (0, 2), (1, 3))
+    x, P = u.x, u.P
     F, Q = motion.F(0.8), motion.Q(0.8)                     # then coast 1.7 -> 2.5
     assert t2.last_update_s == 1.7 and t2.time_s == 2.5
     np.testing.assert_allclose(t2.x, F @ x, rtol=1e-12)

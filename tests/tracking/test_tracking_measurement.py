@@ -4,9 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 import tracking
-from tracking.measurement import SPEED_OF_LIGHT_MPS
+
+SPEED_OF_LIGHT_MPS = 299_792_458.0   # exact, by the SI definition of the metre
 
 
 def test_accuracies_follow_resolution_over_sqrt_two_sinr():
@@ -26,8 +28,6 @@ def test_accuracies_follow_resolution_over_sqrt_two_sinr():
 
 def test_beamwidth_from_uniform_array_matches_sinc_half_power_point():
     # independent reference: solve |sin(N psi/2) / (N sin(psi/2))|^2 = 1/2, psi = 2 pi d/lam sin th
-    from scipy.optimize import brentq
-
     N, d, lam = 16, 0.015, 0.03
     def af(th):
         psi = 2 * np.pi * d / lam * np.sin(th)
