@@ -13,7 +13,6 @@ converge.
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from matplotlib.figure import Figure
 import control
 from sim.cli.plan import paper_config_from_args
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+from sim.jsonio import write_json
 from sim.scenario.io import add_scenario_arguments
 
 HELP = "the masked sensing plan (eq:ECCMLog1) at a cost budget, its numbers and front"
@@ -70,20 +70,15 @@ def _fmt(x: float) -> str:
     return f"{x:+.8g}" if np.isfinite(x) else ("+inf" if x > 0 else "-inf")
 
 
-def _num(x: float) -> float | str:
-    """A JSON number, or "+inf"/"-inf" (JSON has no infinities)."""
-    return float(x) if np.isfinite(x) else ("+inf" if x > 0 else "-inf")
-
-
 def _result_summary(res) -> dict:
     return {
         "status": res.status, "converged": res.converged, "solver": res.solver,
         "start": res.start, "iterations": res.iterations, "objective": res.objective,
-        "logdet": _num(res.logdet),
-        "logdet_forms": {k: _num(v) for k, v in res.logdet_forms.items()},
+        "logdet": float(res.logdet),
+        "logdet_forms": {k: float(v) for k, v in res.logdet_forms.items()},
         "cost": res.cost, "cost_perturbation": res.cost_perturbation,
         "budget_active": res.budget_active, "multiplier": res.multiplier,
-        "gamma": _num(res.gamma), "kkt_residual": res.kkt_residual, "pi_min": res.pi_min,
+        "gamma": float(res.gamma), "kkt_residual": res.kkt_residual, "pi_min": res.pi_min,
         "floor_binds": res.floor_binds, "policy": res.policy.tolist(),
     }
 
@@ -161,12 +156,12 @@ def run(args: argparse.Namespace) -> int:
                 "max_entropy": {"entropy": maxent.entropy,
                                 "cost_perturbation": maxent.cost_perturbation,
                                 "policy": maxent.policy.tolist(),
-                                "logdet_forms": {k: _num(v)
+                                "logdet_forms": {k: float(v)
                                                  for k, v in maxent.logdet_forms.items()}},
                 "front": [{"budget": r.budget, "logdet": r.logdet, "converged": r.converged,
                            "multiplier": r.multiplier} for r in front],
             }
-            (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            write_json(args.out / "summary.json", summary)  # sim.jsonio: inf as "inf"
             rows = ["state," + ",".join(labels)] + [
                 f"{mdp.state_labels[i]}," + ",".join(f"{p:.10g}" for p in res.policy[i])
                 for i in range(mdp.n_states)

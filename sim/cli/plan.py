@@ -10,7 +10,6 @@ policy, whose values are finite.
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import numpy as np
 
 import control
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+from sim.jsonio import write_json
 from sim.scenario.io import add_scenario_arguments, scenario_from_args
 
 HELP = "the LP sensing plan (eq:LPPrim), its cost and log det F in every form"
@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
             "cost_by_plan": costs,
         }
         try:
-            args.json.write_text(json.dumps(summary, indent=2) + "\n")
+            write_json(args.json, summary)
         except OSError as exc:
             raise InputError(f"{args.json}: cannot write: {exc.strerror or exc}") from exc
     return EXIT_OK
