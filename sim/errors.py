@@ -11,9 +11,6 @@ Exit codes (all subcommands):
 
 from __future__ import annotations
 
-from sim.scenario.fields import ConfigError as ConfigError
-from sim.scenario.fields import Issue as Issue
-
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 

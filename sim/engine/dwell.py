@@ -57,7 +57,6 @@ from scipy.linalg import solve_triangular
 import physical
 from physical import CovarianceCache, Scene
 from physical import JammerConfig as PhysJammer
-
 from sim.engine.scene import SceneState
 
 FIDELITIES = ("cheap", "full")
@@ -360,7 +359,7 @@ class DwellPhysics:
                 out[int(dwell_idx[q])].append(TargetReturn(
                     int(state.target_id[t]), t, float(snr[q]), sinr_opt, float(sinr),
                     bool(detected), float(g[q])))
-        bin_m = 299_792_458.0 / (2 * r.bandwidth_hz)
+        bin_m = r.scene.waveform.range_resolution_m                          # c / (2B)
         cells = np.array([r.n_range_bins if w is None else max(1, int((w[1] - w[0]) / bin_m))
                           for w in windows_m], dtype=np.int64)
         n_fa = rng.binomial(cells * m.n_pulses, r.pfa)

@@ -63,14 +63,12 @@ the number of confirmed tracks); c(i,u) uses its mean over the epochs with (x_k,
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 import tracking
-
 from sim.engine.dwell import DwellPhysics, TargetGeometry, TargetReturn, target_geometry
 from sim.engine.scene import MovingScene
 
@@ -164,6 +162,46 @@ def _db(x: float) -> float:
     return 10.0 * math.log10(max(x, 1e-30))
 
 
+@dataclass(frozen=True)
+class PlannedDwell:
+    """One dwell of a frame's plan: where it looks, the slant ranges it processes (None: all
+    range bins) and the track it revisits (-1 for a scan dwell)."""
+
+    look_rad: float
+    window_m: tuple[float, float] | None = None
+    track_id: int = -1
+
+
+@dataclass(frozen=True)
+class _Strongest:
+    """A target's strongest detection in a frame so far: its return, look and dwell index."""
+
+    ret: TargetReturn
+    look_rad: float
+    dwell: int
+
+
+@dataclass(frozen=True)
+class FrameDwells:
+    """What the dwells of one mode in one frame produced: their logs, the detections and
+    the tracker's measurements (one per false alarm in dwell order, then one per detected
+    target in target-id order), and per dwell the targets it illuminated."""
+
+    dwells: tuple[DwellLog, ...]
+    detections: tuple[Detection, ...]
+    measurements: tuple[tracking.Measurement, ...]
+    returns: tuple[tuple[TargetReturn, ...], ...]
+
+
+@dataclass(frozen=True)
+class ResourceUse:
+    """Radar time and energy an epoch's action spent, and its C_u (module doc)."""
+
+    time_used_s: float
+    energy_j: float
+    cost: float
+
+
 class EpochRunner:
     """Runs one epoch of a given action on the scene, the physics and the tracker."""
 
@@ -176,8 +214,80 @@ class EpochRunner:
         self._fa_range = (math.hypot(env.surveillance_y_m[0], h), math.hypot(far, h))
         self._p_max = max(m.peak_power_w for m in physics.modes)
 
-    def _track_plan(self, mode: int, t_s: float, plat: np.ndarray):
-        """[(look, range window, track id)] of this frame's track dwells, oldest first."""
+    def run(self, scene: MovingScene, action: int, rng: np.random.Generator,
+            scene_rng: np.random.Generator) -> EpochResult:
+        """The epoch of ``action`` starting at the scene's current time; the scene is
+        advanced by ``epoch_s`` (frame by frame, module doc)."""
+        cfg, m = self.config, self.physics.modes[action]
+        t0 = scene.t_s
+        n_frames, frame_dt = self._frames(action)
+        dwells: list[DwellLog] = []
+        dets: list[Detection] = []
+        track_sinrs: list[float] = []
+        n_dwells = 0
+        n_true = 0
+        plat0: tuple[float, float, float] | None = None
+        for f in range(n_frames):
+            state = scene.state()
+            if plat0 is None:
+                plat0 = tuple(float(v) for v in state.platform_pos_m)
+            n_true = max(n_true, int(state.target_id.size))
+            geom = target_geometry(state, self.physics.radar)
+            plan = self._action_plan(action, state)
+            n_dwells += len(plan)
+            own = self._dwells(state, geom, action, plan, frame=f, first_dwell=len(dwells),
+                               background=False, rng=rng)
+            dwells += own.dwells
+            dets += own.detections
+            revisited = self._revisited(plan, own.returns) if m.kind == "track" else {}
+            track_sinrs.extend(revisited[k] for k in sorted(revisited))
+            meas = list(own.measurements) if cfg.track_maintenance == "action" else []
+            visited = None if m.kind == "scan" else sorted(revisited)
+            if cfg.background_mode is not None:
+                bg = self._dwells(state, geom, cfg.background_mode,
+                                  self._raster(cfg.background_mode), frame=f,
+                                  first_dwell=len(dwells), background=True, rng=rng)
+                dwells += bg.dwells
+                dets += bg.detections
+                meas += bg.measurements
+                visited = None                    # the raster covers every track
+            tracks = self.tracker.step(meas, state.t_s, visited=visited)
+            scene.advance(frame_dt, scene_rng)
+        use = self._resource_use(action, n_dwells, n_frames)
+        return EpochResult(t_s=t0, action=action,
+                           sinr_db=self._measured_sinr(m.kind, dets, track_sinrs, rng),
+                           time_used_s=use.time_used_s, energy_j=use.energy_j,
+                           resource_cost=use.cost, dwells=tuple(dwells),
+                           detections=tuple(dets), tracks=tracks, n_true_targets=n_true,
+                           platform_position_m=plat0)
+
+    # ---------------------------------------------------------------------- the steps
+    def _frames(self, mode: int) -> tuple[int, float]:
+        """(number of frames, time between frames in s) of an epoch of ``mode``."""
+        cfg = self.config
+        if cfg.frames == "one":
+            return 1, cfg.epoch_s
+        n_frames = max(1, int(math.floor(cfg.epoch_s / self.physics.modes[mode].revisit_s
+                                         + 1e-9)))
+        return n_frames, cfg.epoch_s / n_frames
+
+    def _raster(self, mode: int) -> list[PlannedDwell]:
+        """A scan mode's dwells: its beam grid, all range bins."""
+        return [PlannedDwell(float(lk)) for lk in self.physics.beam_grid(mode)]
+
+    def _action_plan(self, mode: int, state) -> list[PlannedDwell]:
+        """This frame's dwells of the action: the raster (scan) or the track plan, cut to
+        the dwells that fit in ``revisit_s``."""
+        m = self.physics.modes[mode]
+        if m.kind == "scan":
+            plan = self._raster(mode)
+        else:
+            plan = self._track_plan(mode, state.t_s, state.platform_pos_m)
+        return plan[:int(math.floor(m.revisit_s / m.dwell_s + 1e-9))]
+
+    def _track_plan(self, mode: int, t_s: float, plat: np.ndarray) -> list[PlannedDwell]:
+        """The track dwells of this frame (a beam cluster per confirmed track inside the
+        steerable sector, its range gate around the predicted range), oldest first."""
         phys = self.physics
         h = phys.radar.scene.platform.altitude_m
         conf = [tr for tr in self.tracker.tracks if tr.status == "confirmed"]
@@ -192,143 +302,93 @@ class EpochRunner:
             r = math.hypot(float(np.hypot(*rel)), h)
             gate = phys.radar.track_gate_m
             for look in phys.track_cluster(mode, az):
-                plan.append((look, (r - gate, r + gate), tr.track_id))
+                plan.append(PlannedDwell(look, (r - gate, r + gate), tr.track_id))
         return plan
 
-    def run(self, scene: MovingScene, action: int, rng: np.random.Generator,
-            scene_rng: np.random.Generator) -> EpochResult:
-        """The epoch of ``action`` starting at the scene's current time; the scene is
-        advanced by ``epoch_s`` (frame by frame, module doc)."""
-        phys, cfg = self.physics, self.config
-        radar, m = phys.radar, phys.modes[action]
-        t0 = scene.t_s
-        if cfg.frames == "one":
-            n_frames, frame_dt = 1, cfg.epoch_s
-        else:
-            n_frames = max(1, int(math.floor(cfg.epoch_s / m.revisit_s + 1e-9)))
-            frame_dt = cfg.epoch_s / n_frames
-        dwells: list[DwellLog] = []
+    def _dwells(self, state, geom: TargetGeometry, mode: int, plan: list[PlannedDwell], *,
+                frame: int, first_dwell: int, background: bool,
+                rng: np.random.Generator) -> FrameDwells:
+        """The dwells of ``plan`` on one scene snapshot (one CPI each): their logs, a
+        detection per false alarm, and one detection per target seen, measured in its
+        strongest dwell of the frame (beam-to-beam centroiding). Dwell indices start at
+        ``first_dwell`` (the epoch's dwells so far)."""
+        phys, m, t = self.physics, self.physics.modes[mode], state.t_s
+        rets_all, fa_all = phys.frame(state, geom, mode=mode,
+                                      looks_rad=[p.look_rad for p in plan],
+                                      windows_m=[p.window_m for p in plan],
+                                      fidelity=self.config.fidelity, rng=rng)
+        strongest: dict[int, _Strongest] = {}
+        logs: list[DwellLog] = []
         dets: list[Detection] = []
-        track_sinrs: list[float] = []
-        n_dwells = 0
-        n_true = 0
-        plat0: tuple[float, float, float] | None = None
-        for f in range(n_frames):
-            state = scene.state()
-            if plat0 is None:
-                plat0 = tuple(float(v) for v in state.platform_pos_m)
-            n_true = max(n_true, int(state.target_id.size))
-            t = state.t_s
-            geom = target_geometry(state, radar)
-            if m.kind == "scan":
-                plan = [(float(lk), None, -1) for lk in phys.beam_grid(action)]
-            else:
-                plan = self._track_plan(action, t, state.platform_pos_m)
-            fit = int(math.floor(m.revisit_s / m.dwell_s + 1e-9))
-            plan = plan[:fit]
-            n_dwells += len(plan)
-            best: dict[int, tuple[float, TargetReturn, float, int]] = {}
-            meas: list[tracking.Measurement] = []
-            per_track: dict[int, float] = {}
-            frame_rets, frame_fa = phys.frame(
-                state, geom, mode=action, looks_rad=[p[0] for p in plan],
-                windows_m=[p[1] for p in plan], fidelity=cfg.fidelity, rng=rng)
-            for (look, window, track_id), rets, n_fa in zip(plan, frame_rets, frame_fa,
-                                                            strict=True):
-                for r_ in rets:
-                    if r_.detected and (r_.target_id not in best
-                                        or r_.sinr > best[r_.target_id][0]):
-                        best[r_.target_id] = (r_.sinr, r_, look, len(dwells))
-                for _ in range(int(n_fa)):
-                    det, mz = self._false_alarm(action, look, window, len(dwells), t, state, rng)
-                    dets.append(det)
-                    meas.append(mz)
-                if m.kind == "track":
-                    val = max((_db(r_.sinr) for r_ in rets), default=cfg.sinr_floor_db)
-                    per_track[track_id] = max(per_track.get(track_id, -np.inf), val)
-                dwells.append(DwellLog(
-                    frame=f, look_rad=look, n_pulses=m.n_pulses, track_id=track_id,
-                    target_ids=tuple(r_.target_id for r_ in rets),
-                    snr_db=tuple(_db(r_.snr) for r_ in rets),
-                    sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
-                    sinr_db=tuple(_db(r_.sinr) for r_ in rets),
-                    detected=tuple(r_.detected for r_ in rets), n_false_alarms=n_fa))
-            for tid in sorted(best):
-                sinr, r_, look, d_idx = best[tid]
-                det, mz = self._measure(geom, r_, sinr, action, look, d_idx, t,
-                                        state, rng)
+        meas: list[tracking.Measurement] = []
+        for k, (p, rets, n_fa) in enumerate(zip(plan, rets_all, fa_all, strict=True)):
+            d_idx = first_dwell + k
+            for r_ in rets:
+                if r_.detected and (r_.target_id not in strongest
+                                    or r_.sinr > strongest[r_.target_id].ret.sinr):
+                    strongest[r_.target_id] = _Strongest(r_, p.look_rad, d_idx)
+            for _ in range(int(n_fa)):
+                det, mz = self._false_alarm(mode, p.look_rad, p.window_m, d_idx, t, state,
+                                            background, rng)
                 dets.append(det)
                 meas.append(mz)
-            track_sinrs.extend(per_track[k] for k in sorted(per_track))
-            visited = None if m.kind == "scan" else sorted(per_track)
-            if cfg.track_maintenance == "background":
-                meas = []                         # the action's measurements are not used
-            if cfg.background_mode is not None:
-                bg_dets, bg_meas = self._background(state, geom, f, t, dwells, rng)
-                dets.extend(bg_dets)
-                meas.extend(bg_meas)
-                visited = None                    # the raster covers every track
-            tracks = self.tracker.step(meas, t, visited=visited)
-            scene.advance(frame_dt, scene_rng)
-        if m.kind == "scan":
+            logs.append(DwellLog(
+                frame=frame, look_rad=p.look_rad, n_pulses=m.n_pulses, track_id=p.track_id,
+                target_ids=tuple(r_.target_id for r_ in rets),
+                snr_db=tuple(_db(r_.snr) for r_ in rets),
+                sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
+                sinr_db=tuple(_db(r_.sinr) for r_ in rets),
+                detected=tuple(r_.detected for r_ in rets), n_false_alarms=int(n_fa),
+                background=background))
+        for tid in sorted(strongest):
+            s = strongest[tid]
+            det, mz = self._measure(geom, s.ret, mode, s.look_rad, s.dwell, t, state,
+                                    background, rng)
+            dets.append(det)
+            meas.append(mz)
+        return FrameDwells(tuple(logs), tuple(dets), tuple(meas),
+                           tuple(tuple(r) for r in rets_all))
+
+    def _revisited(self, plan: list[PlannedDwell],
+                   returns: tuple[tuple[TargetReturn, ...], ...]) -> dict[int, float]:
+        """Track id -> SINR (dB) of its revisit: the highest adaptive SINR of the targets its
+        dwells illuminate, ``sinr_floor_db`` when they illuminate none."""
+        out: dict[int, float] = {}
+        for p, rets in zip(plan, returns, strict=True):
+            val = max((_db(r_.sinr) for r_ in rets), default=self.config.sinr_floor_db)
+            out[p.track_id] = max(out.get(p.track_id, -np.inf), val)
+        return out
+
+    def _measured_sinr(self, kind: str, dets: list[Detection], track_sinrs: list[float],
+                       rng: np.random.Generator) -> float:
+        """rho_k (dB): the mean, or one drawn at random (``state_task``), over the action's
+        detected targets (scan) or revisited tracks (track); ``sinr_floor_db`` if none."""
+        if kind == "scan":
             vals = [d.sinr_db for d in dets if d.target_id >= 0 and not d.background]
         else:
             vals = track_sinrs
-        if vals and cfg.state_task == "random":
+        if vals and self.config.state_task == "random":
             vals = [vals[int(rng.integers(len(vals)))]]
-        sinr_db = float(np.mean(vals)) if vals else cfg.sinr_floor_db
+        return float(np.mean(vals)) if vals else self.config.sinr_floor_db
+
+    def _resource_use(self, mode: int, n_dwells: int, n_frames: int) -> ResourceUse:
+        """T_k, E_k and C_u,k of the action's ``n_dwells`` dwells (module doc, eq:Cost)."""
+        cfg, radar, m = self.config, self.physics.radar, self.physics.modes[mode]
         n_p = n_dwells * m.n_pulses
         time_used = n_dwells * m.dwell_s
         energy = n_p * m.peak_power_w * radar.pulse_width_s
         t_ref = n_frames * m.revisit_s
         e_max = self._p_max * radar.pulse_width_s * radar.prf_hz * t_ref
         cost_u = cfg.weight_time * time_used / t_ref + cfg.weight_energy * energy / e_max
-        return EpochResult(t_s=t0, action=action, sinr_db=sinr_db, time_used_s=time_used,
-                           energy_j=energy, resource_cost=cost_u, dwells=tuple(dwells),
-                           detections=tuple(dets), tracks=tracks, n_true_targets=n_true,
-                           platform_position_m=plat0)
-
-    def _background(self, state, geom: TargetGeometry, f: int, t: float,
-                    dwells: list[DwellLog], rng: np.random.Generator):
-        """The background search raster of every epoch (module doc): the scan mode
-        ``background_mode`` once over its beam grid; its detections feed the tracker only."""
-        phys, b = self.physics, self.config.background_mode
-        mb = phys.modes[b]
-        looks = [float(lk) for lk in phys.beam_grid(b)]
-        rets_all, fa_all = phys.frame(state, geom, mode=b, looks_rad=looks,
-                                      windows_m=[None] * len(looks),
-                                      fidelity=self.config.fidelity, rng=rng)
-        best: dict[int, tuple[float, TargetReturn, float, int]] = {}
-        dets, meas = [], []
-        for look, rets, n_fa in zip(looks, rets_all, fa_all, strict=True):
-            for r_ in rets:
-                if r_.detected and (r_.target_id not in best or r_.sinr > best[r_.target_id][0]):
-                    best[r_.target_id] = (r_.sinr, r_, look, len(dwells))
-            for _ in range(int(n_fa)):
-                det, mz = self._false_alarm(b, look, None, len(dwells), t, state, rng)
-                dets.append(dataclasses.replace(det, background=True))
-                meas.append(mz)
-            dwells.append(DwellLog(
-                frame=f, look_rad=look, n_pulses=mb.n_pulses, track_id=-1,
-                target_ids=tuple(r_.target_id for r_ in rets),
-                snr_db=tuple(_db(r_.snr) for r_ in rets),
-                sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
-                sinr_db=tuple(_db(r_.sinr) for r_ in rets),
-                detected=tuple(r_.detected for r_ in rets), n_false_alarms=int(n_fa),
-                background=True))
-        for tid in sorted(best):
-            sinr, r_, look, d_idx = best[tid]
-            det, mz = self._measure(geom, r_, sinr, b, look, d_idx, t, state, rng)
-            dets.append(dataclasses.replace(det, background=True))
-            meas.append(mz)
-        return dets, meas
+        return ResourceUse(time_used, energy, cost_u)
 
     def _sensor(self, state) -> tuple[tuple[float, float], tuple[float, float]]:
         p, v = state.platform_pos_m, state.platform_vel_mps
         return (float(p[0]), float(p[1])), (float(v[0]), float(v[1]))
 
-    def _measure(self, geom: TargetGeometry, ret: TargetReturn, sinr: float, mode: int,
-                 look: float, d_idx: int, t: float, state, rng: np.random.Generator):
+    def _measure(self, geom: TargetGeometry, ret: TargetReturn, mode: int, look: float,
+                 d_idx: int, t: float, state, background: bool,
+                 rng: np.random.Generator) -> tuple[Detection, tracking.Measurement]:
         """Measurement of a detected target. Its accuracy follows the SNR of this CPI's echo
         (rho g), never below the detection threshold's -ln(Pfa) - 1: a crossing is measured
         at least that well (the radar estimates accuracy from the measured SNR)."""
@@ -355,10 +415,11 @@ class EpochRunner:
             range_m=max(r_m, 1.0), azimuth_rad=az, time_s=t, sinr_linear=acc,
             bandwidth_hz=radar.bandwidth_hz, beamwidth_rad=bw, wavelength_m=radar.wavelength_m,
             cpi_s=cpi, range_rate_mps=rdot, sensor_position_m=pos, sensor_velocity_mps=vel)
-        return Detection(d_idx, target_id, r_m, az, rdot, _db(sinr)), mz
+        return Detection(d_idx, target_id, r_m, az, rdot, _db(ret.sinr), background), mz
 
-    def _false_alarm(self, mode: int, look: float, window, d_idx: int, t: float, state,
-                     rng: np.random.Generator):
+    def _false_alarm(self, mode: int, look: float, window: tuple[float, float] | None,
+                     d_idx: int, t: float, state, background: bool,
+                     rng: np.random.Generator) -> tuple[Detection, tracking.Measurement]:
         """A noise crossing: uniform range in the processed window, uniform angle in the
         transmit main lobe, output SNR -ln(Pfa) + Exp(1) - 1 (exponential tail)."""
         radar = self.physics.radar
@@ -378,4 +439,4 @@ class EpochRunner:
             range_m=r_m, azimuth_rad=az, time_s=t, sinr_linear=sinr,
             bandwidth_hz=radar.bandwidth_hz, beamwidth_rad=bw, wavelength_m=radar.wavelength_m,
             cpi_s=cpi, range_rate_mps=rdot, sensor_position_m=pos, sensor_velocity_mps=vel)
-        return Detection(d_idx, -1, r_m, az, rdot, _db(sinr)), mz
+        return Detection(d_idx, -1, r_m, az, rdot, _db(sinr), background), mz

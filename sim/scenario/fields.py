@@ -5,8 +5,8 @@ allowed range or choices) and calls :func:`check` in ``__post_init__``; cross-fi
 in a ``_consistency(self)`` method that returns ``(key, value, rule)`` triples.
 :func:`build` turns a TOML table into such a dataclass while collecting *every* problem
 (unknown keys, wrong types, out-of-range values, broken consistency rules) as
-:class:`Issue` records instead of stopping at the first, and :func:`markdown_tables`
-writes the reference tables of ``docs/scenarios.md`` from the same specs.
+:class:`Issue` records instead of stopping at the first; ``docs/scenarios.md`` is written
+from the same specs (:mod:`sim.scenario.docs`).
 
 Supported field types: ``bool``, ``int``, ``float`` (an int is accepted), ``str``,
 ``X | None``, ``tuple[T, ...]``, ``tuple[T, T]`` (fixed length), nested spec'd dataclasses
@@ -142,7 +142,8 @@ def is_spec_class(tp: Any) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
-def _split_optional(tp: Any) -> tuple[Any, bool]:
+def split_optional(tp: Any) -> tuple[Any, bool]:
+    """``X | None`` -> ``(X, True)``; any other type -> ``(tp, False)``."""
     if typing.get_origin(tp) in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if len(args) == 1 and len(typing.get_args(tp)) == 2:
@@ -150,8 +151,41 @@ def _split_optional(tp: Any) -> tuple[Any, bool]:
     return tp, False
 
 
+def item_type(tp: Any) -> Any:
+    """The type of one value of a field: ``T`` for ``tuple[T, ...]`` (or ``| None``), else
+    the field's own type without ``| None``."""
+    base, _ = split_optional(tp)
+    return typing.get_args(base)[0] if typing.get_origin(base) is tuple else base
+
+
+def units(cls: type, prefix: str = "") -> dict[str, str]:
+    """Dotted key path -> unit of every spec'd key of ``cls`` and its nested tables that has
+    one (``{"platform.altitude_m": "m", ...}``; the foreign ``paper`` table is not walked)."""
+    out: dict[str, str] = {}
+    th = hints(cls)
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}.{f.name}".strip(".")
+        inner = item_type(th[f.name])
+        if is_spec_class(inner) and f.name != "paper":
+            out.update(units(inner, key))
+        fs = f.metadata.get(SPEC_KEY)
+        if fs is not None and fs.unit:
+            out[key] = fs.unit
+    return out
+
+
+def sorted_disjoint(intervals: Sequence[tuple[float, float]]) -> str | None:
+    """The rule an interval list breaks (each start < end, sorted, disjoint), or None."""
+    for k, (a, b) in enumerate(intervals):
+        if not a < b:
+            return f"interval {k} must have start < end"
+        if k and a < intervals[k - 1][1]:
+            return f"interval {k} starts before interval {k - 1} ends (sorted, disjoint)"
+    return None
+
+
 def type_name(tp: Any) -> str:
-    base, opt = _split_optional(tp)
+    base, opt = split_optional(tp)
     if typing.get_origin(base) is tuple:
         args = typing.get_args(base)
         if len(args) == 2 and args[1] is Ellipsis:
@@ -167,7 +201,7 @@ def type_name(tp: Any) -> str:
 
 def coerce(tp: Any, value: Any, path: str, source: str, issues: list[Issue]) -> Any:
     """Check ``value`` (from TOML) against type ``tp``; return the converted value or MISSING."""
-    base, opt = _split_optional(tp)
+    base, opt = split_optional(tp)
     if value is None and opt:
         return None
     bad = Issue(source, path, value, f"must be {type_name(tp)}")
@@ -247,7 +281,7 @@ def build(
         if hook is not None:
             v = hook(value, _join(path, name), source, issues)
         else:
-            base, _ = _split_optional(th[name])
+            base, _ = split_optional(th[name])
             if is_spec_class(base) and isinstance(value, Mapping):
                 # A partial sub-table edits its default: missing keys keep the values of
                 # the default instance the parent supplies (e.g. one key of a radar mode).
@@ -331,7 +365,7 @@ def _tupleize(value: Any) -> Any:
 
 def _type_ok(tp: Any, value: Any) -> bool:
     """Does an already-built value have type ``tp`` (programmatic construction)?"""
-    base, opt = _split_optional(tp)
+    base, opt = split_optional(tp)
     if value is None:
         return opt
     if is_spec_class(base):
@@ -358,7 +392,7 @@ def _type_ok(tp: Any, value: Any) -> bool:
 
 def _check_value(name: str, value: Any, tp: Any, fs: FieldSpec) -> list[Issue]:
     out: list[Issue] = []
-    base, opt = _split_optional(tp)
+    base, opt = split_optional(tp)
     if value is None:
         return [] if opt else [Issue("", name, value, f"must be {type_name(tp)}")]
     if not _type_ok(tp, value):
@@ -393,83 +427,3 @@ def _check_value(name: str, value: Any, tp: Any, fs: FieldSpec) -> list[Issue]:
                 Issue("", key, v, f"must be {bounds}" + (f" ({fs.unit})" if fs.unit else ""))
             )
     return out
-
-
-# -- documentation -------------------------------------------------------------------------
-def _fmt_default(v: Any) -> str:
-    if v is MISSING:
-        return "required"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f'"{v}"'
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, tuple):
-        if v and is_spec_class(type(v[0])):
-            return f"{len(v)} tables (see below)"
-        return "[" + ", ".join(_fmt_default(x) for x in v) + "]"
-    if v is None:
-        return "omitted"
-    return str(v)
-
-
-def markdown_tables(
-    cls: type, path: str = "", *, is_array: bool = False, level: int = 2, default_obj: Any = None
-) -> list[str]:
-    """Markdown reference tables for ``cls`` and every spec'd dataclass nested in it.
-
-    path : dotted key path of the table ("" for the top level); ``is_array`` for arrays of
-    tables. ``default_obj`` : the default instance of this table when its parent supplies
-    one (then its values are the defaults shown), else the fields' own defaults are shown.
-    """
-    title = "Top level" if not path else (f"`[[{path}]]`" if is_array else f"`[{path}]`")
-    doc = (cls.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
-    lines: list[str] = [f"{'#' * level} {title}", "", doc, ""]
-    lines += ["| key | type | unit | default | allowed | meaning |", "|---|---|---|---|---|---|"]
-    nested: list[tuple[type, str, bool, Any]] = []
-    th = hints(cls)
-    for f in dataclasses.fields(cls):
-        fs: FieldSpec | None = f.metadata.get(SPEC_KEY)
-        tp = th[f.name]
-        base, _ = _split_optional(tp)
-        array = typing.get_origin(base) is tuple
-        inner = typing.get_args(base)[0] if array else base
-        if default_obj is not None:
-            default = getattr(default_obj, f.name)
-        elif f.default is not MISSING:
-            default = f.default
-        elif f.default_factory is not MISSING:
-            default = f.default_factory()
-        else:
-            default = MISSING
-        sub = f"{path}.{f.name}" if path else f.name
-        if is_spec_class(inner):
-            nested.append((inner, sub, array, None if array else default))
-        if fs is None:
-            continue
-        if is_spec_class(inner) and not array:
-            tname, dflt = "table", "see below"
-        elif is_spec_class(inner):
-            tname, dflt = "array of tables", _fmt_default(default)
-        else:
-            tname, dflt = type_name(tp), _fmt_default(default)
-        if base is object:
-            tname = "table"
-        lines.append(
-            f"| `{f.name}` | {tname} | {fs.unit or '—'} | {dflt} | "
-            f"{fs.range_text() or '—'} | {fs.doc} |"
-        )
-    extra = getattr(cls, "_doc_rules", None)
-    if extra:
-        lines += ["", "Consistency rules:", ""] + [f"- {r}" for r in extra]
-    lines.append("")
-    for sub_cls, sub_path, array, sub_default in nested:
-        lines += markdown_tables(
-            sub_cls,
-            sub_path,
-            is_array=array,
-            level=min(level + 1, 6),
-            default_obj=None if sub_default is MISSING else sub_default,
-        )
-    return lines

@@ -1,7 +1,7 @@
 """Reading, overriding and writing scenarios (TOML is read here and nowhere else).
 
 * :func:`load_scenario` reads a TOML file (or the default), applies ``--set`` overrides and
-  ``--seed``, and returns a validated :class:`~sim.scenario.model.Scenario`, or raises
+  ``--seed``, and returns a validated :class:`~sim.scenario.scenario.Scenario`, or raises
   :class:`~sim.scenario.fields.ConfigError` listing *every* problem, each with its source (the
   file name as given, or ``--set``/``--seed``), key path, value and the rule broken.
 * :func:`parse_override` / :func:`apply_overrides`: ``key.path=value``; the value is read
@@ -26,8 +26,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from sim.scenario.fields import ConfigError, Issue, build, is_spec_class, plain
-from sim.scenario.model import Scenario
+from sim.errors import InputError
+from sim.scenario.fields import ConfigError, Issue, build, plain, units
+from sim.scenario.scenario import Scenario
 
 SET_SOURCE, SEED_SOURCE = "--set", "--seed"
 
@@ -296,29 +297,9 @@ def _emit(table: dict[str, Any], prefix: str, lines: list[str], docs: dict[str, 
                 _emit(item, name, lines, docs)
 
 
-def _unit_docs(cls: type, prefix: str, out: dict[str, str]) -> None:
-    import typing
-
-    from sim.scenario.fields import SPEC_KEY, hints
-
-    th = hints(cls)
-    for f in dataclasses.fields(cls):
-        tp = th[f.name]
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        base = tp if not args or typing.get_origin(tp) is tuple else args[0]
-        inner = typing.get_args(base)[0] if typing.get_origin(base) is tuple else base
-        key = f"{prefix}.{f.name}".strip(".")
-        if is_spec_class(inner) and f.name != "paper":
-            _unit_docs(inner, key, out)
-        fs = f.metadata.get(SPEC_KEY)
-        if fs is not None and fs.unit:
-            out[key] = fs.unit
-
-
 def scenario_to_toml(scenario: Scenario, *, header: str | None = None) -> str:
     """The scenario as TOML (every key, units as comments); loading it gives ``scenario``."""
-    docs: dict[str, str] = {}
-    _unit_docs(Scenario, "", docs)
+    docs = units(Scenario)
     lines: list[str] = []
     if header:
         lines += [f"# {line}".rstrip() for line in header.splitlines()] + [""]
@@ -351,8 +332,6 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, positional: bool 
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """Load ``args.scenario`` with ``args.overrides`` and ``args.seed``; InputError if bad."""
-    from sim.errors import InputError
-
     try:
         return load_scenario(
             getattr(args, "scenario", None),

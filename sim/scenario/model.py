@@ -1,21 +1,9 @@
-"""A scenario: the validated, frozen content of one ``scenarios/*.toml`` file (DESIGN §8).
+"""The control, adversary and run sections of a scenario (DESIGN §5, §6, §8).
 
-Sections (each a frozen dataclass; see ``docs/scenarios.md`` for every key):
-
-========================  ==============================================================
-``[platform]``            :class:`~sim.scenario.sections.PlatformSection`
-``[radar]``               array, waveform, processing, the four modes, scan sector
-``[environment]``         clutter, ``[[environment.clutter_regions]]``, ``[[environment.jammers]]``
-``[[targets]]``           trajectories (initial state, manoeuvres) and RCS class
-``[control]``             SINR bins, actions, Fisher form, masking budget, model
-``[adversary]``           observation noise and confusion, estimator, sample sizes
-``[run]``                 epochs per phase, seed, outputs, log chunking
-========================  ==============================================================
-
-A missing section or key takes its default, so ``Scenario()`` is the default scenario
-(``scenarios/default.toml`` spells it out). With ``control.model = "paper"`` the MDP comes
-from ``[control.paper]`` (``control.PaperModelConfig``) and the physics sections are not
-used; they still take (valid) defaults.
+:class:`ControlSection` (``[control]``: SINR bins, actions, cost, Fisher form,
+``[control.masking]``, the model and ``[control.paper]`` -> ``control.PaperModelConfig``),
+:class:`AdversarySection` (``[adversary]``) and :class:`RunSection` (``[run]``). The
+:class:`~sim.scenario.scenario.Scenario` holds them with the physics sections.
 """
 
 from __future__ import annotations
@@ -25,16 +13,9 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from sim.scenario.fields import MISSING, ConfigError, Issue, check, spec
-from sim.scenario.sections import (
-    MODE_NAMES,
-    SCAN_MODES,
-    EnvironmentSection,
-    PlatformSection,
-    RadarSection,
-    TargetSection,
-    _default_targets,
-)
+from control import PaperModelConfig
+from sim.scenario.fields import MISSING, Issue, check, spec
+from sim.scenario.radar import MODE_NAMES, SCAN_MODES
 
 FISHER_FORMS = ("exact", "paper", "structured_mu", "structured_p", "structured_both")
 
@@ -140,8 +121,6 @@ class ControlSection:
     def _consistency(self) -> list[tuple[str, Any, str]]:
         out: list[tuple[str, Any, str]] = []
         if self.paper is not None:
-            from control import PaperModelConfig
-
             if not isinstance(self.paper, PaperModelConfig):
                 out.append(("paper", self.paper, "must be a control.PaperModelConfig"))
         if not self.sinr_min_db < self.sinr_max_db:
@@ -166,17 +145,13 @@ class ControlSection:
         return out
 
     @property
-    def paper_config(self) -> Any:
+    def paper_config(self) -> PaperModelConfig:
         """``control.PaperModelConfig`` of ``[control.paper]`` (defaults if omitted)."""
-        from control import PaperModelConfig
-
         return self.paper if self.paper is not None else PaperModelConfig()
 
     @classmethod
     def _coerce_paper(cls, value: Any, path: str, source: str, issues: list[Issue]) -> Any:
         """Build ``control.PaperModelConfig`` from the ``[control.paper]`` table."""
-        from control import PaperModelConfig
-
         if not isinstance(value, dict):
             issues.append(Issue(source, path, value, "must be a table"))
             return MISSING
@@ -352,127 +327,3 @@ class RunSection:
             if not (t.startswith("/") and len(t) > 1):
                 out.append((f"log_topics[{k}]", t, "must be a topic such as '/control/epoch'"))
         return out
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One scenario: every section, validated, frozen. ``Scenario()`` is the default."""
-
-    name: str = spec("default", doc="scenario name (used in output file names)")
-    description: str = spec("", doc="free text")
-    platform: PlatformSection = spec(doc="platform", default_factory=PlatformSection)
-    radar: RadarSection = spec(doc="radar", default_factory=RadarSection)
-    environment: EnvironmentSection = spec(doc="environment", default_factory=EnvironmentSection)
-    targets: tuple[TargetSection, ...] = spec(
-        doc="targets [[targets]]", default_factory=_default_targets, max_len=100
-    )
-    control: ControlSection = spec(doc="control", default_factory=ControlSection)
-    adversary: AdversarySection = spec(doc="adversary", default_factory=AdversarySection)
-    run: RunSection = spec(doc="run", default_factory=RunSection)
-    _doc_rules = (
-        "target names are unique; every target starts inside the surveillance region",
-        "scan modes: one frame n_beams * dwell_s <= run.epoch_s; track modes: revisit_s <= "
-        "run.epoch_s",
-        "track modes: timeline load n_targets * n_beams * dwell_s / revisit_s <= 1",
-        'control.model = "empirical": at least one target, and exploration_epochs >= '
-        "n_states * len(actions) (every state-action pair can be tried)",
-        'control.model = "empirical": run.background_search is one of control.actions, or '
-        '"none" with run.track_maintenance = "action"',
-    )
-
-    def __post_init__(self) -> None:
-        check(self)
-
-    def _consistency(self) -> list[tuple[str, Any, str]]:
-        out: list[tuple[str, Any, str]] = []
-        seen: dict[str, int] = {}
-        (x0, x1), (y0, y1) = self.environment.surveillance_x_m, self.environment.surveillance_y_m
-        for k, t in enumerate(self.targets):
-            if t.name in seen:
-                out.append(
-                    (f"targets[{k}].name", t.name, f"duplicates targets[{seen[t.name]}].name")
-                )
-            seen.setdefault(t.name, k)
-            x, y, _ = t.position_m
-            if not (x0 <= x <= x1 and y0 <= y <= y1):
-                out.append(
-                    (
-                        f"targets[{k}].position_m",
-                        list(t.position_m),
-                        f"starts outside the surveillance region x in [{x0:g}, {x1:g}], "
-                        f"y in [{y0:g}, {y1:g}] m",
-                    )
-                )
-        epoch = self.run.epoch_s
-        n_t = max(len(self.targets), 1)
-        for name, m in self.radar.modes.items():
-            key = f"radar.modes.{name}"
-            if name in SCAN_MODES:
-                frame = m.n_beams * m.dwell_s
-                if frame > epoch:
-                    out.append(
-                        (
-                            f"{key}.n_beams",
-                            m.n_beams,
-                            f"one frame n_beams * dwell_s = {frame:.4g} s exceeds "
-                            f"run.epoch_s = {epoch:g} s",
-                        )
-                    )
-            else:
-                if m.revisit_s > epoch:
-                    out.append(
-                        (
-                            f"{key}.revisit_s",
-                            m.revisit_s,
-                            f"must be <= run.epoch_s = {epoch:g} s (one update per epoch)",
-                        )
-                    )
-                load = n_t * m.n_beams * m.dwell_s / m.revisit_s
-                if load > 1:
-                    out.append(
-                        (
-                            f"{key}.revisit_s",
-                            m.revisit_s,
-                            f"timeline load {n_t} targets * n_beams * dwell_s / revisit_s "
-                            f"= {load:.3g} exceeds 1",
-                        )
-                    )
-        if self.control.model == "empirical":
-            bg = self.run.background_search
-            if bg != "none" and bg not in self.control.actions:
-                scans = [a for a in self.control.actions if a in SCAN_MODES]
-                out.append(("run.background_search", bg,
-                            f"is not one of control.actions' scan actions {scans} (or "
-                            f'"none" with run.track_maintenance = "action")'))
-            elif bg == "none" and self.run.track_maintenance == "background":
-                out.append(("run.background_search", bg, 'run.track_maintenance = '
-                            '"background" maintains the tracks with the background raster: '
-                            'name a scan action, or set run.track_maintenance = "action"'))
-            if not self.targets:
-                out.append(("targets", [], "the empirical model needs at least one target"))
-            pairs = self.control.n_states * len(self.control.actions)
-            if self.run.exploration_epochs < pairs:
-                out.append(
-                    (
-                        "run.exploration_epochs",
-                        self.run.exploration_epochs,
-                        f"must be >= n_states * len(actions) = {pairs} for the empirical model",
-                    )
-                )
-        return out
-
-    # conveniences for the engine ----------------------------------------------------
-    @property
-    def seed(self) -> int:
-        return self.run.seed
-
-    def mode(self, action: str) -> Any:
-        """The :class:`~sim.scenario.sections.ModeSection` of an action name."""
-        return getattr(self.radar.modes, action)
-
-    def replace(self, **changes: Any) -> Scenario:
-        return dataclasses.replace(self, **changes)
-
-
-def issues_of(exc: ConfigError) -> tuple[Issue, ...]:
-    return exc.issues

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import tomllib
@@ -11,10 +12,17 @@ import pytest
 
 import control
 import physical
-from sim import Scenario, load_scenario, scenario_to_toml
+from sim import Scenario, add_scenario_arguments, load_scenario, scenario_to_toml
 from sim.cli.main import InputError, main
 from sim.scenario.docs import DEFAULT_PATH, DOC_PATH, default_toml, scenarios_markdown
-from sim.scenario.io import parse_override, scenario_from_args, scenario_from_dict
+from sim.scenario.environment import JammerSection
+from sim.scenario.io import (
+    parse_override,
+    parse_toml_text,
+    scenario_from_args,
+    scenario_from_dict,
+    with_legacy_defaults,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -169,10 +177,6 @@ def test_validate_print_round_trips_through_the_cli(tmp_path, capsys):
 
 
 def test_scenario_from_args_raises_input_error_with_the_report():
-    import argparse
-
-    from sim import add_scenario_arguments
-
     p = argparse.ArgumentParser()
     add_scenario_arguments(p)
     args = p.parse_args(["--set", "platform.altitude_m=-1", "--set", "x=1"])
@@ -223,8 +227,6 @@ def test_beamwidth_and_region_lookup():
 
 
 def test_jammer_schedules():
-    from sim.scenario.sections import JammerSection
-
     j = JammerSection("j", (0.0, 5e4, 1e3), 30.0, "intervals", ((0.0, 10.0), (20.0, 30.0)))
     assert [j.is_on(t) for t in (0.0, 9.99, 10.0, 25.0, 30.0)] == [True, True, False, True, False]
     assert JammerSection("k", (0.0, 5e4, 1e3), 30.0).is_on(1e6) is True
@@ -257,8 +259,6 @@ def test_docs_list_every_key_of_every_section():
 
 
 def test_jammer_direction_and_physical_config():
-    from sim.scenario.sections import JammerSection
-
     j = JammerSection("j", (1000.0, 1000.0, 0.0), 30.0)
     az, el = j.direction_deg((0.0, 0.0, 1000.0))
     # 45 deg towards +x from broadside; 1000 m below over sqrt(2) km: atan(-1/sqrt 2)
@@ -277,8 +277,6 @@ def test_every_scenario_file_validates(path):
 
 
 def test_logs_written_before_the_new_keys_get_the_behaviour_they_ran_with():
-    from sim.scenario.io import parse_toml_text, scenario_from_dict, with_legacy_defaults
-
     text = (ROOT / "scenarios" / "default.toml").read_text()
     old = "\n".join(ln for ln in text.splitlines() if not ln.startswith(
         ("dirichlet_prior_mode", "background_search", "track_maintenance")))

@@ -7,13 +7,19 @@ the 3 dB beamwidth of a uniform 12-element half-wavelength array is 0.886/6 rad 
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+import control
 from sim.cli.main import main
+from sim.scenario.environment import JammerSection
 from sim.scenario.fields import ConfigError
-from sim.scenario.io import load_scenario
+from sim.scenario.io import load_scenario, scenario_from_dict, to_plain
+from sim.scenario.radar import ArraySection, ModeSection, RadarSection
+from sim.scenario.scenario import Scenario
 
 ROOT_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -463,15 +469,11 @@ def test_bad_overrides_are_attributed_to_the_command_line():
 
 
 def test_programmatic_construction_validates_too():
-    from sim.scenario.sections import ModeSection
-
     with pytest.raises(ValueError, match=r"n_pulses = 1: must be >= 2 and <= 256 \(pulses\)"):
         ModeSection(1, 4, 1e3, 1e-3, 1.0)
 
 
 def test_programmatic_types_are_checked_and_lists_become_tuples():
-    from sim.scenario.sections import ArraySection, JammerSection, RadarSection
-
     with pytest.raises(ValueError, match=r"^array = 'x': must be table$"):
         RadarSection(array="x")
     with pytest.raises(ValueError, match=r"^n_elements = True: must be int$"):
@@ -495,14 +497,6 @@ def _leaf_paths(node, prefix=()):
 
 def test_random_bad_values_never_raise_anything_but_a_config_error():
     """Seeded fuzz: any value at any key gives a valid scenario or a ConfigError."""
-    import copy
-
-    import numpy as np
-
-    import control
-    from sim.scenario.model import Scenario
-    from sim.scenario.io import scenario_from_dict, to_plain
-
     base = to_plain(Scenario())
     base["control"]["paper"] = to_plain(control.PaperModelConfig())  # fuzz its keys too
     paths = list(_leaf_paths(base))
