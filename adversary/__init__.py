@@ -9,7 +9,9 @@ possibly misread through a :class:`Confusion` (:func:`observe`). From it:
 
 * :func:`estimate_mle` — count MLE of the augmented chain A, of P_ij(u) and of mu(u|j);
 * :func:`estimate_bayes` — Dirichlet posterior means and credible intervals;
-  :func:`fit_dirichlet_concentration` — the prior's alpha by type-II maximum likelihood;
+  :func:`fit_dirichlet_concentration` — the prior's alpha by type-II maximum likelihood
+  (both on :func:`control.dirichlet_posterior` and :func:`control.fit_dirichlet_concentration`,
+  re-exported here);
 * :func:`estimate_em` — EM with a known confusion matrix (the count MLE on misread labels
   is biased);
 * :func:`estimation_error` — total variation per row, summed, and the paper's l1 sum, with
@@ -19,6 +21,11 @@ possibly misread through a :class:`Confusion` (:func:`observe`). From it:
 
 See docs/adversary.md.
 """
+
+# the Dirichlet maths is the controller's (control.dirichlet); these names stay as aliases
+from control import ConcentrationFit as ConcentrationFit
+from control import dirichlet_log_marginal as dirichlet_log_marginal
+from control import fit_dirichlet_concentration as fit_dirichlet_concentration
 
 from .crb import CRBComparison as CRBComparison
 from .crb import ErrorCurve as ErrorCurve
@@ -36,9 +43,6 @@ from .estimate import estimate_bayes as estimate_bayes
 from .estimate import estimate_from_counts as estimate_from_counts
 from .estimate import estimate_mle as estimate_mle
 from .estimate import transition_counts as transition_counts
-from .prior_fit import ConcentrationFit as ConcentrationFit
-from .prior_fit import dirichlet_log_marginal as dirichlet_log_marginal
-from .prior_fit import fit_dirichlet_concentration as fit_dirichlet_concentration
 from .trajectory import Confusion as Confusion
 from .trajectory import Trajectory as Trajectory
 from .trajectory import observe as observe

@@ -20,7 +20,8 @@ them by a stated convention.
 Bayesian estimator: independent symmetric (or given) Dirichlet priors on every row of each
 parameterisation; the posterior of a row is Dirichlet(counts + alpha), its mean
 (N_k + alpha_k) / (N + sum alpha) and the marginal of entry k Beta(N_k + alpha_k,
-N + sum alpha - N_k - alpha_k), whose quantiles give equal-tailed credible intervals.
+N + sum alpha - N_k - alpha_k), whose quantiles give equal-tailed credible intervals
+(:func:`control.dirichlet_posterior`, the code the controller's empirical MDP uses).
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
+
+from control import dirichlet_posterior
 
 from .trajectory import Trajectory, check_labels
 
@@ -240,17 +242,6 @@ class DirichletPrior:
                 raise ValueError(f"DirichletPrior.{name} must be a finite number > 0, got {a!r}")
 
 
-def _posterior(counts: np.ndarray, alpha: float, level: float) -> tuple[np.ndarray, np.ndarray]:
-    post = counts + alpha
-    total = post.sum(axis=-1, keepdims=True)
-    mean = post / total
-    tail = (1.0 - level) / 2.0
-    rest = total - post
-    lo = stats.beta.ppf(tail, post, rest)
-    hi = stats.beta.ppf(1.0 - tail, post, rest)
-    return mean, np.stack([lo, hi])
-
-
 def estimate_bayes(
     trajectory: Trajectory,
     n_states: int,
@@ -269,14 +260,12 @@ def estimate_bayes(
     """
     if not isinstance(prior, DirichletPrior):
         prior = DirichletPrior(float(prior), float(prior), float(prior))
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
     mle = estimate_mle(trajectory, n_states, n_actions)
     N = mle.transition_counts
     N_P, N_mu = marginal_counts(N, n_states, n_actions)
-    A, A_iv = _posterior(N, prior.A, level)
-    P, P_iv = _posterior(N_P, prior.P, level)
-    mu, mu_iv = _posterior(N_mu, prior.policy, level)
+    A, A_iv = dirichlet_posterior(N, prior.A, level=level)
+    P, P_iv = dirichlet_posterior(N_P, prior.P, level=level)
+    mu, mu_iv = dirichlet_posterior(N_mu, prior.policy, level=level)
     return Estimate(
         method="bayes",
         n_states=n_states,

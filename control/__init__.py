@@ -3,9 +3,27 @@
 Implements the paper's Sec. "Fisher Information for a Markov Decision Process" and
 "Minimizing Fisher Information to Mask Sensing Plan" (DESIGN §5). Conventions
 (pymdptoolbox): P (U, X, X) with P[u, i, j] = P_ij(u); c (X, U); occupation measure pi (X, U).
+
+The empirical MDP (the design card's "discretises SINR into states and derives c(i,u) and
+P_ij(u) empirically"): :class:`StateGrid`, :func:`c_rho` (eq:Cost), :func:`reachable_bins`
+and :func:`estimate_empirical_mdp` -> :class:`EmpiricalMDP` (module ``empirical``), on the
+Dirichlet posterior of the counts, :func:`dirichlet_posterior` / :func:`dirichlet_draws`,
+with its prior's strength by type-II maximum likelihood, :func:`fit_dirichlet_concentration`
+-> :class:`ConcentrationFit` (module ``dirichlet``; ``adversary.estimate_bayes`` uses the
+same posterior); :func:`markov_order_test` -> :class:`MarkovTest` (module ``markov``).
 """
 
 from . import fisher as fisher
+from .dirichlet import ConcentrationFit as ConcentrationFit
+from .dirichlet import dirichlet_draws as dirichlet_draws
+from .dirichlet import dirichlet_log_marginal as dirichlet_log_marginal
+from .dirichlet import dirichlet_posterior as dirichlet_posterior
+from .dirichlet import fit_dirichlet_concentration as fit_dirichlet_concentration
+from .empirical import EmpiricalMDP as EmpiricalMDP
+from .empirical import StateGrid as StateGrid
+from .empirical import c_rho as c_rho
+from .empirical import estimate_empirical_mdp as estimate_empirical_mdp
+from .empirical import reachable_bins as reachable_bins
 from .fisher import canonical_form as canonical_form
 from .fisher import logdet_table as logdet_table
 from .fit import CostFit as CostFit
@@ -14,6 +32,8 @@ from .fit import TransitionFit as TransitionFit
 from .fit import fit_costs as fit_costs
 from .fit import fit_paper_model as fit_paper_model
 from .fit import fit_transitions as fit_transitions
+from .markov import MarkovTest as MarkovTest
+from .markov import markov_order_test as markov_order_test
 from .masking import CostMaskingResult as CostMaskingResult
 from .masking import FisherTerm as FisherTerm
 from .masking import MaskingProblem as MaskingProblem

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from control import PaperModelConfig
 from sim.scenario.fields import MISSING, Issue, check, spec
@@ -143,6 +143,14 @@ class ControlSection:
                 )
             )
         return out
+
+    @property
+    def prior_alpha(self) -> float | Literal["fitted"]:
+        """The ``alpha`` argument of ``control.estimate_empirical_mdp``: "fitted" or the fixed
+        ``dirichlet_prior`` (which is also the fit's fall-back)."""
+        if self.dirichlet_prior_mode == "fitted":
+            return "fitted"
+        return float(self.dirichlet_prior)
 
     @property
     def paper_config(self) -> PaperModelConfig:

@@ -1,13 +1,22 @@
-"""Empirical-Bayes strength of a symmetric Dirichlet prior on transition rows.
+r"""Dirichlet posterior of transition rows and the type-II ML strength of its prior (DESIGN §5).
 
-The Bayesian estimate (:func:`adversary.estimate_bayes`) puts Dirichlet(alpha, ..., alpha)
-on every row. With hundreds of counts per row alpha barely moves the posterior means, but
-it sets the mass the posterior gives to transitions never seen: alpha / (n_r + K alpha)
-each. Where many transitions are structurally impossible (a coarse mode cannot produce a
-fine mode's SINR bin) alpha = 1 predicts visits that never happen. Instead of a fixed
-alpha, :func:`fit_dirichlet_concentration` takes the alpha that maximises the marginal
-likelihood of all rows' counts (type-II maximum likelihood; Minka 2000, "Estimating a
-Dirichlet distribution", the Polya / Dirichlet-multinomial likelihood):
+Every row r of a count array (last axis, length K) gets a symmetric Dirichlet(alpha, ...,
+alpha) prior. Its posterior is Dirichlet(n_r + alpha) (:func:`dirichlet_posterior`):
+
+    mean_rj = (n_rj + alpha) / (n_r + K alpha),
+    marginal of entry j: Beta(n_rj + alpha, n_r + K alpha - n_rj - alpha),
+
+whose quantiles give equal-tailed credible intervals; :func:`dirichlet_draws` samples whole
+rows (normalised Gamma variates). The empirical MDP (:func:`control.estimate_empirical_mdp`)
+and the adversary's Bayesian estimator (``adversary.estimate_bayes``) both use these.
+
+With hundreds of counts per row alpha barely moves the posterior means, but it sets the mass
+the posterior gives to transitions never seen: alpha / (n_r + K alpha) each. Where many
+transitions are structurally impossible (a coarse mode cannot produce a fine mode's SINR
+bin) alpha = 1 predicts visits that never happen. Instead of a fixed alpha,
+:func:`fit_dirichlet_concentration` takes the alpha that maximises the marginal likelihood of
+all rows' counts (type-II maximum likelihood; Minka 2000, "Estimating a Dirichlet
+distribution", the Polya / Dirichlet-multinomial likelihood):
 
     L(alpha) = sum_r [ lnG(K alpha) - lnG(K alpha + n_r)
                        + sum_j ( lnG(alpha + n_rj) - lnG(alpha) ) ]
@@ -21,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 from scipy.optimize import minimize_scalar
 from scipy.special import digamma, gammaln, polygamma
 
@@ -131,3 +141,44 @@ def fit_dirichlet_concentration(counts: np.ndarray) -> ConcentrationFit:
         se = 1.0 / math.sqrt(-curv) if curv < 0 else math.nan
     return ConcentrationFit(alpha=alpha, log_likelihood=dirichlet_log_marginal(c, alpha),
                             std_error=se, at_bound=bool(at_bound), n_rows=int(c.shape[0]))
+
+
+def _check_alpha(name: str, alpha: float | np.ndarray) -> None:
+    if not np.all(np.isfinite(alpha) & (np.asarray(alpha) > 0)):
+        raise ValueError(f"{name}: alpha = {alpha!r} must be finite and > 0")
+
+
+def dirichlet_posterior(counts: np.ndarray, alpha: float, *, level: float
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and equal-tailed credible bounds of every row (module doc).
+
+    counts : (..., K) counts, rows on the last axis (e.g. N[u, i, j] of shape (U, X, X))
+    alpha : the symmetric concentration (> 0); level : credible level, 0 < level < 1
+    Returns mean (..., K) and bounds (2, ..., K): the (1 - level)/2 and (1 + level)/2
+    quantiles of the Beta marginals.
+    """
+    _check_alpha("dirichlet_posterior", alpha)
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    post = counts + alpha                          # Dirichlet(n_r + alpha)
+    total = post.sum(axis=-1, keepdims=True)       # n_r + K alpha
+    mean = post / total
+    tail = (1.0 - level) / 2.0
+    rest = total - post                            # Beta(n_rj + alpha, n_r + K alpha - ...)
+    lo = stats.beta.ppf(tail, post, rest)
+    hi = stats.beta.ppf(1.0 - tail, post, rest)
+    return mean, np.stack([lo, hi])
+
+
+def dirichlet_draws(counts: np.ndarray, alpha: float | np.ndarray, rng: np.random.Generator,
+                    size: int) -> np.ndarray:
+    """(size, ..., K) draws of every row from Dirichlet(counts + alpha).
+
+    counts : (..., K); alpha : the concentration, or (size,) one per draw;
+    rng : the generator of the Gamma variates; size : number of draws.
+    Each row is a vector of independent Gamma(n_rj + alpha, 1) variates over their sum.
+    """
+    _check_alpha("dirichlet_draws", alpha)
+    a = np.asarray(alpha, float)[(...,) + (None,) * counts.ndim] if np.ndim(alpha) else alpha
+    g = rng.standard_gamma(np.broadcast_to(counts + a, (size, *counts.shape)))
+    return g / g.sum(axis=-1, keepdims=True)
