@@ -18,6 +18,8 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import cProfile  # noqa: E402
+import multiprocessing as mp  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -92,8 +94,6 @@ def main() -> int:
         detectors=("lr-anmf", "anmf", "amf", "kelly"), rank=r,
     )  # fmt: skip
     if args.profile:
-        import cProfile
-
         cProfile.runctx("ph.process_cpi(cpi.data, fast=True, **kw)", globals(), locals(),
                         sort="cumtime")  # fmt: skip
         return 0
@@ -170,8 +170,6 @@ def _parallel_line(data, kw, plain, args, t_plain):
     segments (multiples of the 32-bin chunk, each started by a full eigh), one process
     each; wall time from submitting to having all results, pool already started."""
     global _DATA
-    import multiprocessing as mp
-
     _DATA = data
     bins = kw["bins"]
     cuts = np.linspace(0, bins.size / 32, args.workers + 1).round().astype(int) * 32

@@ -8,7 +8,8 @@ LR-ANMF detector with closed-form or calibrated thresholds. See docs/physical.md
 
 Conventions: snapshots have length NM, pulse-major with the element index fastest
 (``v = b(omega) kron a(vartheta)``); powers are normalised to the thermal noise per element
-per pulse; ``sample_covariance`` returns R_hat = S/K.
+per pulse; ``sample_covariance`` returns R_hat = S/K; ``C_MPS`` is the speed of light (m/s,
+``scipy.constants.c``) for every layer.
 """
 
 from .adaptive import brennan_rank as brennan_rank
@@ -18,6 +19,7 @@ from .adaptive import low_rank_weights as low_rank_weights
 from .adaptive import marchenko_pastur_edge as marchenko_pastur_edge
 from .adaptive import sample_covariance as sample_covariance
 from .adaptive import smi_weights as smi_weights
+from .config import C_MPS as C_MPS
 from .config import ArrayConfig as ArrayConfig
 from .config import ClutterConfig as ClutterConfig
 from .config import JammerConfig as JammerConfig

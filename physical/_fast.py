@@ -35,6 +35,9 @@ Two parts, both exact up to rounding (no approximation is accepted unchecked):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Literal
+
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.linalg.blas import zherk, ztrsm
@@ -45,14 +48,59 @@ from .adaptive import estimate_rank, marchenko_pastur_edge
 _EPS = np.finfo(float).eps
 
 
+@dataclass(frozen=True, eq=False)
+class SMIChunk:
+    """Quadratic forms of R_hat_b^{-1} = K S_b^{-1} for the L bins of a chunk (:func:`smi_chunk`).
+
+    qxx : (L,) real, x_b^H R_hat_b^{-1} x_b; qvx : (L, D) complex, v^H R_hat_b^{-1} x_b;
+    qvv : (L, D) real, v^H R_hat_b^{-1} v; S_C : (n, n) complex Hermitian, the sum over the
+    chunk's common cells (with the load K * loading I), one Cholesky factorisation;
+    common : (c,) indices of those cells.
+    """
+
+    qxx: np.ndarray
+    qvx: np.ndarray
+    qvv: np.ndarray
+    S_C: np.ndarray
+    common: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class TrackStep:
+    """Outcome of one tracking step (:func:`track_subspace`).
+
+    outcome : "tracked" (U, theta and lam_next set); "no-room" (no room for a Krylov block
+    in the complement of U: a full eigh is cheap, not a failed step); "rank-left" (the rank
+    left the tracked range: a failed step). U : (n, r') Ritz vectors or None; theta :
+    (r',) their Ritz values, descending, or None; lam_next : the (r'+1)-th Ritz value or None.
+    """
+
+    outcome: Literal["tracked", "no-room", "rank-left"]
+    U: np.ndarray | None = None
+    theta: np.ndarray | None = None
+    lam_next: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Residual:
+    """Residual check of a subspace (:func:`subspace_residual`).
+
+    estimate : estimated Frobenius norm of the Davis-Kahan angle bounds less the rounding
+    floor (0 for r = 0, inf when theta_r <= lam_next); S_extra : (n, e) S @ extra, the
+    columns that rode along in the product with S, or None when none were given.
+    """
+
+    estimate: float
+    S_extra: np.ndarray | None = None
+
+
 def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     """Quadratic forms of R_hat^{-1} = K S_b^{-1} for a chunk of bins (see module doc).
 
     data : (B, n); windows : list of L index arrays; xs : (L, n) cells under test; Vs :
-    (u, D, n) distinct steering sets; v_index : (L,) which set each bin uses. Returns
-    (qxx (L,), qvx (L, D), qvv (L, D), factorisations, (S_C, common)) or None when the
-    chunk's common cells leave S_C singular or some bin has more than ``max_extra`` other
-    cells (S_C includes the load K * loading I).
+    (u, D, n) distinct steering sets; v_index : (L,) which set each bin uses. Returns an
+    :class:`SMIChunk`, or None when the chunk's common cells leave S_C singular or some bin
+    has more than ``max_extra`` other cells (S_C includes the load K * loading I).
     """
     n = data.shape[1]
     common = windows[0]
@@ -81,7 +129,7 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     vcols = v_index[:, None] * D + np.arange(D)  # (L, D)
     qvx0 = vx0[vcols, np.arange(L)[:, None]]
     if not e:
-        return K * xx0, K * qvx0, K * vv0[vcols], 1, (Sc, common)
+        return SMIChunk(K * xx0, K * qvx0, K * vv0[vcols], Sc, common)
     Mez = np.concatenate([Me, np.zeros((n, 1))], axis=1)  # last column: padding (a no-op)
     Ge = Mez.conj().T @ Mez
     Gx = Mez.conj().T @ Mx
@@ -103,7 +151,7 @@ def smi_chunk(data, windows, xs, Vs, v_index, *, K, loading, max_extra):
     qxx = xx0 - np.sum(np.abs(Y[:, :, 0]) ** 2, axis=1)
     qvx = qvx0 - np.sum(Y[:, :, 1:].conj() * Y[:, :, :1], axis=1)
     qvv = vv0[vcols] - np.sum(np.abs(Y[:, :, 1:]) ** 2, axis=1)
-    return K * qxx, K * qvx, K * qvv, 1, (Sc, common)
+    return SMIChunk(K * qxx, K * qvx, K * qvv, Sc, common)
 
 
 def track_subspace(S, U, theta, A, c, *, blocks, rank, K):
@@ -111,20 +159,20 @@ def track_subspace(S, U, theta, A, c, *, blocks, rank, K):
     theta (r,), invariant for S - A diag(c) A^H; S the updated matrix. Block Lanczos
     (:func:`_lanczos`) builds Q = [U, K] and H = Q^H S Q, whose eigh (:func:`_eigh_top`)
     gives the Ritz pairs; the rank (fixed, or "auto" by :func:`lr_rank` on the Ritz values) may grow
-    by at most a. Returns (U' (n, r'), theta' (r',) descending, the (r'+1)-th Ritz value);
-    (None, None, None) when the rank leaves the tracked range; None when there is no room
-    for the Krylov blocks."""
+    by at most a. Returns a :class:`TrackStep`: "tracked" with U' (n, r'), theta' (r',)
+    descending and the (r'+1)-th Ritz value; "rank-left" when the rank leaves the tracked
+    range; "no-room" when there is no room for the Krylov blocks."""
     n, r = U.shape
     a = A.shape[1]
     lz = _lanczos(S, U, theta, A, c, blocks=blocks)
     if lz is None:
-        return None
+        return TrackStep("no-room")
     Q, H = lz
     ev, Y = _eigh_top(H, rank=rank, K=K, n=n, keep=min(r + a, n - 2))
     if Y is None:
-        return None, None, None
+        return TrackStep("rank-left")
     rr = Y.shape[1]
-    return Q @ Y, ev[:rr], ev[rr]
+    return TrackStep("tracked", Q @ Y, ev[:rr], ev[rr])
 
 
 def _eigh_top(H, *, rank, K, n, keep):
@@ -246,13 +294,13 @@ def subspace_residual(S, U, theta, lam_next, *, extra=None):
     (theta_i - lam_next) from 4 probes (E|g_i|^2 = 1), less the rounding floor
     eps theta_1 sqrt(sum_i gap_i^-2) of the residual computed in floating point (measured:
     the exact eigh of the benchmark's R_hat gives 1.3e-11 against a floor of 3e-11).
-    ``extra`` (n, e) columns ride along in the same product with S: returns (estimate,
-    S @ extra or None)."""
+    ``extra`` (n, e) columns ride along in the same product with S: returns a
+    :class:`Residual` (the estimate, S @ extra or None)."""
     n, r = U.shape
     g = _PROBES[:r] if r <= _PROBES.shape[0] else np.ones((r, 1))
     gap = theta - lam_next
     if r == 0 or gap[-1] <= 0:
-        return (0.0 if r == 0 else np.inf), (None if extra is None else S @ extra)
+        return Residual(0.0 if r == 0 else np.inf, None if extra is None else S @ extra)
     g = g / gap[:, None]
     Ug = U @ g
     k = g.shape[1]
@@ -260,7 +308,7 @@ def subspace_residual(S, U, theta, lam_next, *, extra=None):
     Rg = SX[:, :k] - U @ (theta[:, None] * g)
     est = np.sqrt(np.mean(np.sum(np.abs(Rg) ** 2, axis=0)))
     floor = _EPS * theta[0] * np.sqrt(np.sum(1.0 / gap**2))
-    return max(est - floor, 0.0), (None if extra is None else SX[:, k:])
+    return Residual(max(est - floor, 0.0), None if extra is None else SX[:, k:])
 
 
 def lr_rank(theta_R, *, rank, K, n):

@@ -19,8 +19,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-#: speed of light (m/s)
-C_MPS = 299_792_458.0
+import scipy.constants
+
+#: speed of light in vacuum (m/s), 299 792 458 exactly (SI); the one definition the project uses
+C_MPS: float = scipy.constants.c
 #: Boltzmann's constant (J/K)
 K_BOLTZMANN = 1.380649e-23
 #: reference noise temperature T0 (K)

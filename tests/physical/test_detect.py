@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.special import hyp2f1
 
 import physical as ph
 
@@ -70,8 +71,6 @@ def test_detectors_match_explicit_formulas_for_shared_and_per_bin_covariances():
 
 
 def test_closed_form_thresholds_invert_and_agree_with_second_routes():
-    from scipy.special import hyp2f1
-
     for n, K in ((4, 8), (16, 32), (16, 64)):
         L = K - n + 1
         for p in (1e-2, 1e-4, 1e-6):

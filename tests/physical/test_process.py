@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import physical as ph
+from physical._fast import _cholqr, _eigh_top, subspace_residual, track_subspace
 
 
 def scene(n_el=4, m=6, **clutter):
@@ -233,8 +234,6 @@ def test_eigh_top_matches_a_full_hermitian_eigendecomposition():
     """The tracker's Rayleigh-Ritz eigensolver (zhetrd + real divide and conquer +
     back-transformation of the leading vectors only) against numpy's eigh: eigenvalues to
     rounding, the leading eigenvectors spanning the same subspace, the rank rule applied."""
-    from physical._fast import _eigh_top
-
     rng = np.random.default_rng(3)
     m, r = 60, 20
     X = rng.standard_normal((m, m)) + 1j * rng.standard_normal((m, m))
@@ -259,8 +258,6 @@ def test_cholqr_gives_an_orthonormal_basis_orthogonal_to_the_previous_columns(ca
     """Block Lanczos step: one projection pass, a second when a column lost > 90 % of its
     norm, Cholesky QR, Householder when the block is ill-conditioned. Checked: K^H K = I,
     Q^H K = 0 and span K = span of the projected block, to rounding."""
-    from physical._fast import _cholqr
-
     rng = np.random.default_rng(4)
     n, q, a = 128, 30, 4
     Q, _ = np.linalg.qr(rng.standard_normal((n, q)) + 1j * rng.standard_normal((n, q)))
@@ -281,3 +278,46 @@ def test_cholqr_gives_an_orthonormal_basis_orthogonal_to_the_previous_columns(ca
     # span: to rounding over the smallest singular value of the block (1e-7 when ill-posed)
     tol = 1e-6 if case == "ill_conditioned" else 1e-12
     assert np.linalg.norm(Pn - Kb @ (Kb.conj().T @ Pn)) < tol
+
+
+def _invariant_case(r, n=64, a=4):
+    """S0 with r clutter eigenvalues 1e5 .. 1e3 over unit noise, U its r leading
+    eigenvectors (invariant for S0), and S = S0 + A A^H for a cells entering."""
+    rng = np.random.default_rng(7)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)) + 1j * rng.standard_normal((n, n)))
+    lam = np.concatenate([np.geomspace(1e5, 1e3, r), np.ones(n - r)])
+    S0 = (Q * lam) @ Q.conj().T
+    A = 0.3 * (rng.standard_normal((n, a)) + 1j * rng.standard_normal((n, a)))
+    return S0 + A @ A.conj().T, Q[:, :r], lam[:r], A, np.ones(a)
+
+
+def test_track_subspace_names_its_outcome():
+    """One result type for the three outcomes: tracked (the Ritz pairs of S: its leading
+    eigenvalues to 1e-9, the same subspace), no room for a Krylov block, rank leaving the
+    tracked range (a fixed rank above r + a)."""
+    r = 6
+    S, U, theta, A, c = _invariant_case(r)
+    step = track_subspace(S, U, theta, A, c, blocks=8, rank=r, K=1)
+    assert step.outcome == "tracked" and step.U.shape == (64, r)
+    ev, E = np.linalg.eigh(S)
+    np.testing.assert_allclose(step.theta, ev[::-1][:r], rtol=1e-9)
+    assert step.lam_next <= ev[::-1][r] * (1 + 1e-9)  # Ritz values interlace from below
+    Er = E[:, -r:]
+    assert np.linalg.norm(Er - step.U @ (step.U.conj().T @ Er)) < 1e-8
+    too_wide = track_subspace(S, U, theta, A, c, blocks=8, rank=r + 5, K=1)
+    assert too_wide.outcome == "rank-left" and too_wide.U is None
+    S, U, theta, A, c = _invariant_case(58)  # (64 - 58) // 4 - 1 = 0 blocks fit
+    full = track_subspace(S, U, theta, A, c, blocks=8, rank=58, K=1)
+    assert full.outcome == "no-room" and full.U is None and full.lam_next is None
+
+
+def test_subspace_residual_carries_the_extra_columns_through_the_product_with_s():
+    S, _, _, A, _ = _invariant_case(6)
+    ev, E = np.linalg.eigh(S)
+    U, theta = E[:, ::-1][:, :6], ev[::-1][:6]
+    res = subspace_residual(S, U, theta, ev[::-1][6], extra=A)
+    assert res.estimate < 1e-12  # exact eigenvectors: nothing above the rounding floor
+    np.testing.assert_allclose(res.S_extra, S @ A, rtol=1e-12)
+    assert subspace_residual(S, U, theta, ev[::-1][6]).S_extra is None
+    empty = subspace_residual(S, U[:, :0], theta[:0], 1.0, extra=A)
+    assert empty.estimate == 0.0 and np.allclose(empty.S_extra, S @ A)
