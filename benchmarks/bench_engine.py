@@ -17,8 +17,8 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 
 from sim import load_scenario  # noqa: E402
-from sim.engine.engine import Engine  # noqa: E402
 from sim.analysis.run import run_scenario  # noqa: E402
+from sim.engine.engine import Engine  # noqa: E402
 
 REPEATS = 3
 OVERRIDES = ["run.exploration_epochs=600", "run.closed_loop_epochs=300"]
@@ -58,31 +58,36 @@ def main() -> None:
     scn = load_scenario("scenarios/default.toml", overrides=OVERRIDES)
     totals = {False: [], True: []}
     last = {}
-    for _ in range(REPEATS):                      # interleaved: logging off, then on
+    for _ in range(REPEATS):  # interleaved: logging off, then on
         for log in (False, True):
             with tempfile.TemporaryDirectory() as d:
                 _, tm = run_scenario(scn, d, log=log, plots=False, min_pair_visits=20)
             totals[log].append(tm.total_s)
             last[log] = tm
     off, on = statistics.median(totals[False]), statistics.median(totals[True])
-    print(f"pipeline, {last[True].n_epochs} epochs, median of {REPEATS}: logging off "
-          f"{off:.2f} s, on {on:.2f} s, ratio on/off {on / off:.3f} (runs off "
-          f"{[round(x, 2) for x in totals[False]]}, on {[round(x, 2) for x in totals[True]]})")
+    print(
+        f"pipeline, {last[True].n_epochs} epochs, median of {REPEATS}: logging off "
+        f"{off:.2f} s, on {on:.2f} s, ratio on/off {on / off:.3f} (runs off "
+        f"{[round(x, 2) for x in totals[False]]}, on {[round(x, 2) for x in totals[True]]})"
+    )
     for log in (False, True):
         tm = last[log]
         phys = tm.epochs_s - tm.tracking_s - tm.logging_s
-        print(f"  logging {'on ' if log else 'off'} (last run, {tm.total_s:.2f} s): "
-              f"physics+epoch {phys:.2f} s ({phys / tm.total_s:.0%}), tracking "
-              f"{tm.tracking_s:.2f} s ({tm.tracking_s / tm.total_s:.0%}), control "
-              f"{tm.control_s:.2f} s ({tm.control_s / tm.total_s:.0%}), prediction "
-              f"{tm.prediction_s:.2f} s ({tm.prediction_s / tm.total_s:.0%}), logging "
-              f"{tm.logging_s:.2f} s ({tm.logging_s / tm.total_s:.0%}); "
-              f"{tm.n_epochs / tm.epochs_s:.1f} epochs/s; cache {tm.extra}")
+        print(
+            f"  logging {'on ' if log else 'off'} (last run, {tm.total_s:.2f} s): "
+            f"physics+epoch {phys:.2f} s ({phys / tm.total_s:.0%}), tracking "
+            f"{tm.tracking_s:.2f} s ({tm.tracking_s / tm.total_s:.0%}), control "
+            f"{tm.control_s:.2f} s ({tm.control_s / tm.total_s:.0%}), prediction "
+            f"{tm.prediction_s:.2f} s ({tm.prediction_s / tm.total_s:.0%}), logging "
+            f"{tm.logging_s:.2f} s ({tm.logging_s / tm.total_s:.0%}); "
+            f"{tm.n_epochs / tm.epochs_s:.1f} epochs/s; cache {tm.extra}"
+        )
     for fid, n, warm in (("cheap", 300, 300), ("full", 40, 40)):
-        rates, shares = zip(*(epochs_per_second(fid, n, warm) for _ in range(REPEATS)),
-                            strict=True)
-        print(f"fidelity {fid:5s}: {statistics.median(rates):7.1f} epochs/s "
-              f"(tracking {statistics.median(shares):.0%} of the epoch time)")
+        rates, shares = zip(*(epochs_per_second(fid, n, warm) for _ in range(REPEATS)), strict=True)
+        print(
+            f"fidelity {fid:5s}: {statistics.median(rates):7.1f} epochs/s "
+            f"(tracking {statistics.median(shares):.0%} of the epoch time)"
+        )
 
 
 if __name__ == "__main__":

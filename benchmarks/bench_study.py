@@ -51,8 +51,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
 
-    from sim.study.runner import run_study
     from sim.study.points import run_task
+    from sim.study.runner import run_study
     from sim.study.spec import build_tasks, load_study
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -85,6 +85,7 @@ def main() -> None:
             def f() -> None:
                 out = tmp / f"run{next(counter)}"
                 check(run_study(sf, out, workers=workers, plots=False).summary)
+
             return f
 
         def dask_local() -> None:
@@ -102,20 +103,28 @@ def main() -> None:
                 fn()
                 times.append(time.perf_counter() - t0)
             medians[name] = statistics.median(times)
-            print(f"{name:32s} median {medians[name]:7.2f} s  ({n / medians[name]:6.2f} points/s)"
-                  f"  runs: {', '.join(f'{t:.2f}' for t in times)}")
+            print(
+                f"{name:32s} median {medians[name]:7.2f} s  ({n / medians[name]:6.2f} points/s)"
+                f"  runs: {', '.join(f'{t:.2f}' for t in times)}"
+            )
         b = medians["baseline (in-process loop)"]
         p1 = medians["process pool, 1 worker"]
         p2 = medians["process pool, 2 workers"]
         dk = medians["dask LocalCluster, 2 workers"]
         load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-        print(f"\n{n} tasks, {os.cpu_count()} CPUs (shared; load average {load}), "
-              f"medians of {args.repeats} runs")
+        print(
+            f"\n{n} tasks, {os.cpu_count()} CPUs (shared; load average {load}), "
+            f"medians of {args.repeats} runs"
+        )
         print(f"speed-up 1 -> 2 workers (pool):            {p1 / p2:.2f}x")
-        print(f"pool (1 worker) vs in-process loop:        {p1 / b:.2f}x the time "
-              f"(start-up {p1 - b:+.2f} s)")
-        print(f"Dask LocalCluster vs pool, 2 workers:      {dk / p2:.2f}x the time "
-              f"(overhead {dk - p2:+.2f} s)")
+        print(
+            f"pool (1 worker) vs in-process loop:        {p1 / b:.2f}x the time "
+            f"(start-up {p1 - b:+.2f} s)"
+        )
+        print(
+            f"Dask LocalCluster vs pool, 2 workers:      {dk / p2:.2f}x the time "
+            f"(overhead {dk - p2:+.2f} s)"
+        )
 
 
 if __name__ == "__main__":

@@ -55,10 +55,15 @@ def scene(n_targets: int, n_scans: int, rng: np.random.Generator):
         p = pos + vel * t
         det = rng.random(n_targets) < PD
         rr = np.hypot(p[det, 0], p[det, 1])
-        z = np.stack([np.arctan2(p[det, 1], p[det, 0]) + SIG_AZ * rng.standard_normal(det.sum()),
-                      rr + SIG_R * rng.standard_normal(det.sum()),
-                      np.einsum("ij,ij->i", p[det], vel[det]) / rr
-                      + SIG_RR * rng.standard_normal(det.sum())], 1)
+        z = np.stack(
+            [
+                np.arctan2(p[det, 1], p[det, 0]) + SIG_AZ * rng.standard_normal(det.sum()),
+                rr + SIG_R * rng.standard_normal(det.sum()),
+                np.einsum("ij,ij->i", p[det], vel[det]) / rr
+                + SIG_RR * rng.standard_normal(det.sum()),
+            ],
+            1,
+        )
         nc = rng.poisson(n_targets / 2 + 5)
         cr = np.sqrt(rng.uniform(20e3**2, 150e3**2, nc))
         c = np.stack([rng.uniform(-np.pi, np.pi, nc), cr, rng.uniform(-300, 300, nc)], 1)
@@ -74,10 +79,24 @@ def run_ours(scans, *, range_rate: str):
         associator=tracking.GNNAssociator(gate_probability=GATE_P),
         management=tracking.TrackManagement(confirm_m=2, confirm_n=3, max_misses=3),
     )
-    frames = [(t, [tracking.Measurement(
-        range_m=row[1], azimuth_rad=row[0], range_rate_mps=row[2], time_s=t,
-        sigma_range_m=SIG_R, sigma_azimuth_rad=SIG_AZ, sigma_range_rate_mps=SIG_RR)
-        for row in z]) for t, z in scans]          # built untimed, like the peer's Detections
+    frames = [
+        (
+            t,
+            [
+                tracking.Measurement(
+                    range_m=row[1],
+                    azimuth_rad=row[0],
+                    range_rate_mps=row[2],
+                    time_s=t,
+                    sigma_range_m=SIG_R,
+                    sigma_azimuth_rad=SIG_AZ,
+                    sigma_range_rate_mps=SIG_RR,
+                )
+                for row in z
+            ],
+        )
+        for t, z in scans
+    ]  # built untimed, like the peer's Detections
     times, n_conf = [], []
     for t, meas in frames:
         t0 = time.process_time()
@@ -105,30 +124,53 @@ def run_stonesoup(scans):
     from stonesoup.updater.kalman import ExtendedKalmanUpdater
 
     trans = CombinedLinearGaussianTransitionModel([ConstantVelocity(1.0), ConstantVelocity(1.0)])
-    mm = CartesianToBearingRange(ndim_state=4, mapping=(0, 2),
-                                 noise_covar=np.diag([SIG_AZ**2, SIG_R**2]))
+    mm = CartesianToBearingRange(
+        ndim_state=4, mapping=(0, 2), noise_covar=np.diag([SIG_AZ**2, SIG_R**2])
+    )
     predictor = ExtendedKalmanPredictor(trans)
     updater = ExtendedKalmanUpdater(mm)
-    hyp = DistanceHypothesiser(predictor, updater, measure=Mahalanobis(),
-                               missed_distance=float(np.sqrt(chi2.ppf(GATE_P, 2))))
+    hyp = DistanceHypothesiser(
+        predictor,
+        updater,
+        measure=Mahalanobis(),
+        missed_distance=float(np.sqrt(chi2.ppf(GATE_P, 2))),
+    )
 
     def associator():
-        return DetectionKDTreeGNN2D(hypothesiser=hyp, predictor=predictor, updater=updater,
-                                    max_distance=2000.0)
+        return DetectionKDTreeGNN2D(
+            hypothesiser=hyp, predictor=predictor, updater=updater, max_distance=2000.0
+        )
 
     deleter = UpdateTimeStepsDeleter(time_steps_since_update=3)
     prior = GaussianState(StateVector([0, 0, 0, 0]), np.diag([0, 300.0**2, 0, 300.0**2]))
     initiator = MultiMeasurementInitiator(
-        prior_state=prior, measurement_model=mm, deleter=UpdateTimeStepsDeleter(2),
-        data_associator=associator(), updater=updater, min_points=2)
+        prior_state=prior,
+        measurement_model=mm,
+        deleter=UpdateTimeStepsDeleter(2),
+        data_associator=associator(),
+        updater=updater,
+        min_points=2,
+    )
     t0 = datetime.datetime(2026, 1, 1)
     frames = []
     for t, z in scans:
         ts = t0 + datetime.timedelta(seconds=float(t))
-        frames.append((ts, {Detection(StateVector([row[0], row[1]]), timestamp=ts,
-                                      measurement_model=mm) for row in z}))
-    tracker = MultiTargetTracker(initiator=initiator, deleter=deleter, detector=frames,
-                                 data_associator=associator(), updater=updater)
+        frames.append(
+            (
+                ts,
+                {
+                    Detection(StateVector([row[0], row[1]]), timestamp=ts, measurement_model=mm)
+                    for row in z
+                },
+            )
+        )
+    tracker = MultiTargetTracker(
+        initiator=initiator,
+        deleter=deleter,
+        detector=frames,
+        data_associator=associator(),
+        updater=updater,
+    )
     it = iter(tracker)
     times = []
     for _ in frames:
@@ -144,16 +186,21 @@ def main() -> int:
     args = ap.parse_args()
     try:
         import stonesoup  # noqa: F401
+
         have_peer = True
     except ImportError:
         have_peer = False
-        print("Stone Soup is not installed (pip install stonesoup): peer skipped, "
-              "only our tracker is timed.")
-    plan = {10: (12, 12), 100: (10, 6), 1000: (6, 4)}       # n: (our scans, peer scans)
+        print(
+            "Stone Soup is not installed (pip install stonesoup): peer skipped, "
+            "only our tracker is timed."
+        )
+    plan = {10: (12, 12), 100: (10, 6), 1000: (6, 4)}  # n: (our scans, peer scans)
     if args.quick:
         plan = {10: (5, 5), 100: (4, 4), 1000: (4, 3)}
-    print(f"{'targets':>8} {'detections/scan':>16} {'ours (no rdot)':>15} {'ours (rdot)':>12} "
-          f"{'Stone Soup':>11} {'ratio':>7}   confirmed ours / peer")
+    print(
+        f"{'targets':>8} {'detections/scan':>16} {'ours (no rdot)':>15} {'ours (rdot)':>12} "
+        f"{'Stone Soup':>11} {'ratio':>7}   confirmed ours / peer"
+    )
     for n, (n_ours, n_peer) in plan.items():
         rng = np.random.default_rng(n)
         scans = scene(n, max(n_ours, n_peer), rng)
@@ -170,10 +217,14 @@ def main() -> int:
         else:
             peer_s, ratio = f"{'skipped':>11}", f"{'-':>7}"
             conf = f"{c_ours[-1]} / - after scan {n_ours}"
-        print(f"{n:8d} {dets:16.0f} {ours:15.2f} {ours_rr:12.2f} {peer_s} {ratio}   {conf}",
-              flush=True)
-    print("steps/s = 1 / median CPU time of a step over scans 3..; ratio = ours (no rdot) "
-          "/ Stone Soup")
+        print(
+            f"{n:8d} {dets:16.0f} {ours:15.2f} {ours_rr:12.2f} {peer_s} {ratio}   {conf}",
+            flush=True,
+        )
+    print(
+        "steps/s = 1 / median CPU time of a step over scans 3..; ratio = ours (no rdot) "
+        "/ Stone Soup"
+    )
     return 0
 
 

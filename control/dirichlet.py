@@ -55,18 +55,24 @@ class ConcentrationFit:
     n_rows: int
 
     def to_dict(self) -> dict:
-        return {"alpha": self.alpha, "log_likelihood": self.log_likelihood,
-                "std_error": self.std_error, "at_bound": self.at_bound, "n_rows": self.n_rows}
+        return {
+            "alpha": self.alpha,
+            "log_likelihood": self.log_likelihood,
+            "std_error": self.std_error,
+            "at_bound": self.at_bound,
+            "n_rows": self.n_rows,
+        }
 
 
 def _rows(counts: np.ndarray) -> np.ndarray:
     c = np.asarray(counts, dtype=float)
     if c.ndim < 1 or c.shape[-1] < 2:
-        raise ValueError(f"fit_dirichlet_concentration: counts shape {c.shape} needs rows of "
-                         "length >= 2 (last axis)")
+        raise ValueError(
+            f"fit_dirichlet_concentration: counts shape {c.shape} needs rows of "
+            "length >= 2 (last axis)"
+        )
     if not np.all(np.isfinite(c)) or np.any(c < 0) or np.any(c != np.round(c)):
-        raise ValueError("fit_dirichlet_concentration: counts must be finite non-negative "
-                         "integers")
+        raise ValueError("fit_dirichlet_concentration: counts must be finite non-negative integers")
     c = c.reshape(-1, c.shape[-1])
     c = c[c.sum(axis=1) > 0]
     if c.shape[0] == 0:
@@ -81,8 +87,10 @@ def dirichlet_log_marginal(counts: np.ndarray, alpha: float) -> float:
         raise ValueError(f"dirichlet_log_marginal: alpha = {alpha!r} must be > 0")
     K = c.shape[1]
     n = c.sum(axis=1)
-    return float(np.sum(gammaln(K * alpha) - gammaln(K * alpha + n))
-                 + np.sum(gammaln(alpha + c) - gammaln(alpha)))
+    return float(
+        np.sum(gammaln(K * alpha) - gammaln(K * alpha + n))
+        + np.sum(gammaln(alpha + c) - gammaln(alpha))
+    )
 
 
 def dirichlet_log_marginal_grad(counts: np.ndarray, alpha: float) -> float:
@@ -91,8 +99,10 @@ def dirichlet_log_marginal_grad(counts: np.ndarray, alpha: float) -> float:
     c = _rows(counts)
     K = c.shape[1]
     n = c.sum(axis=1)
-    return float(np.sum(K * digamma(K * alpha) - K * digamma(K * alpha + n))
-                 + np.sum(digamma(alpha + c) - digamma(alpha)))
+    return float(
+        np.sum(K * digamma(K * alpha) - K * digamma(K * alpha + n))
+        + np.sum(digamma(alpha + c) - digamma(alpha))
+    )
 
 
 def dirichlet_log_marginal_curvature(counts: np.ndarray, alpha: float) -> float:
@@ -101,8 +111,10 @@ def dirichlet_log_marginal_curvature(counts: np.ndarray, alpha: float) -> float:
     c = _rows(counts)
     K = c.shape[1]
     n = c.sum(axis=1)
-    return float(np.sum(K * K * (polygamma(1, K * alpha) - polygamma(1, K * alpha + n)))
-                 + np.sum(polygamma(1, alpha + c) - polygamma(1, alpha)))
+    return float(
+        np.sum(K * K * (polygamma(1, K * alpha) - polygamma(1, K * alpha + n)))
+        + np.sum(polygamma(1, alpha + c) - polygamma(1, alpha))
+    )
 
 
 def fit_dirichlet_concentration(counts: np.ndarray) -> ConcentrationFit:
@@ -120,27 +132,38 @@ def fit_dirichlet_concentration(counts: np.ndarray) -> ConcentrationFit:
     """
     c = _rows(counts)
     if not np.any(c.sum(axis=1) >= 2):
-        raise ValueError("fit_dirichlet_concentration: no row has two or more counts, so the "
-                         "marginal likelihood does not depend on alpha (not identified)")
+        raise ValueError(
+            "fit_dirichlet_concentration: no row has two or more counts, so the "
+            "marginal likelihood does not depend on alpha (not identified)"
+        )
     lo, hi = (math.log(b) for b in ALPHA_BOUNDS)
     grid = np.linspace(lo, hi, 81)
     vals = np.array([dirichlet_log_marginal(c, math.exp(g)) for g in grid])
     k = int(np.argmax(vals))
-    at_bound = ((k == 0 and dirichlet_log_marginal_grad(c, ALPHA_BOUNDS[0]) <= 0)
-                or (k == grid.size - 1 and dirichlet_log_marginal_grad(c, ALPHA_BOUNDS[1]) >= 0))
+    at_bound = (k == 0 and dirichlet_log_marginal_grad(c, ALPHA_BOUNDS[0]) <= 0) or (
+        k == grid.size - 1 and dirichlet_log_marginal_grad(c, ALPHA_BOUNDS[1]) >= 0
+    )
     if at_bound:
         alpha = ALPHA_BOUNDS[0] if k == 0 else ALPHA_BOUNDS[1]
         se = math.nan
     else:
         a_, b_ = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-        res = minimize_scalar(lambda la: -dirichlet_log_marginal(c, math.exp(la)),
-                              bounds=(a_, b_), method="bounded",
-                              options={"xatol": 1e-10, "maxiter": 500})
+        res = minimize_scalar(
+            lambda la: -dirichlet_log_marginal(c, math.exp(la)),
+            bounds=(a_, b_),
+            method="bounded",
+            options={"xatol": 1e-10, "maxiter": 500},
+        )
         alpha = math.exp(float(res.x))
         curv = dirichlet_log_marginal_curvature(c, alpha)
         se = 1.0 / math.sqrt(-curv) if curv < 0 else math.nan
-    return ConcentrationFit(alpha=alpha, log_likelihood=dirichlet_log_marginal(c, alpha),
-                            std_error=se, at_bound=bool(at_bound), n_rows=int(c.shape[0]))
+    return ConcentrationFit(
+        alpha=alpha,
+        log_likelihood=dirichlet_log_marginal(c, alpha),
+        std_error=se,
+        at_bound=bool(at_bound),
+        n_rows=int(c.shape[0]),
+    )
 
 
 def _check_alpha(name: str, alpha: float | np.ndarray) -> None:
@@ -148,8 +171,9 @@ def _check_alpha(name: str, alpha: float | np.ndarray) -> None:
         raise ValueError(f"{name}: alpha = {alpha!r} must be finite and > 0")
 
 
-def dirichlet_posterior(counts: np.ndarray, alpha: float, *, level: float
-                        ) -> tuple[np.ndarray, np.ndarray]:
+def dirichlet_posterior(
+    counts: np.ndarray, alpha: float, *, level: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Posterior mean and equal-tailed credible bounds of every row (module doc).
 
     counts : (..., K) counts, rows on the last axis (e.g. N[u, i, j] of shape (U, X, X))
@@ -160,18 +184,19 @@ def dirichlet_posterior(counts: np.ndarray, alpha: float, *, level: float
     _check_alpha("dirichlet_posterior", alpha)
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must be in (0, 1), got {level!r}")
-    post = counts + alpha                          # Dirichlet(n_r + alpha)
-    total = post.sum(axis=-1, keepdims=True)       # n_r + K alpha
+    post = counts + alpha  # Dirichlet(n_r + alpha)
+    total = post.sum(axis=-1, keepdims=True)  # n_r + K alpha
     mean = post / total
     tail = (1.0 - level) / 2.0
-    rest = total - post                            # Beta(n_rj + alpha, n_r + K alpha - ...)
+    rest = total - post  # Beta(n_rj + alpha, n_r + K alpha - ...)
     lo = stats.beta.ppf(tail, post, rest)
     hi = stats.beta.ppf(1.0 - tail, post, rest)
     return mean, np.stack([lo, hi])
 
 
-def dirichlet_draws(counts: np.ndarray, alpha: float | np.ndarray, rng: np.random.Generator,
-                    size: int) -> np.ndarray:
+def dirichlet_draws(
+    counts: np.ndarray, alpha: float | np.ndarray, rng: np.random.Generator, size: int
+) -> np.ndarray:
     """(size, ..., K) draws of every row from Dirichlet(counts + alpha).
 
     counts : (..., K); alpha : the concentration, or (size,) one per draw;

@@ -49,8 +49,10 @@ class StateGrid:
 
     def __post_init__(self) -> None:
         if self.n_bins < 2 or not self.hi_db > self.lo_db:
-            raise ValueError(f"StateGrid: need n_bins >= 2 and hi_db > lo_db, got "
-                             f"n_bins = {self.n_bins!r}, [{self.lo_db!r}, {self.hi_db!r}] dB")
+            raise ValueError(
+                f"StateGrid: need n_bins >= 2 and hi_db > lo_db, got "
+                f"n_bins = {self.n_bins!r}, [{self.lo_db!r}, {self.hi_db!r}] dB"
+            )
 
     @property
     def edges_db(self) -> np.ndarray:
@@ -76,8 +78,9 @@ def c_rho(sinr_db: np.ndarray | float, chi: float) -> np.ndarray:
     return 1.0 - np.tanh(np.asarray(sinr_db, dtype=float) / chi)
 
 
-def reachable_bins(bin_visits: np.ndarray, n_actions: int, min_pair_visits: int
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def reachable_bins(
+    bin_visits: np.ndarray, n_actions: int, min_pair_visits: int
+) -> tuple[np.ndarray, np.ndarray]:
     """(reachable bin indices (X,), map bin -> effective state (n_bins,)).
 
     bin_visits : (n_bins,) visits of each SINR bin; n_actions : |U|.
@@ -89,7 +92,8 @@ def reachable_bins(bin_visits: np.ndarray, n_actions: int, min_pair_visits: int
     if reach.size == 0:
         raise ValueError(
             f"no SINR bin was visited min_pair_visits * |U| = {min_pair_visits * n_actions} "
-            f"times (visits per bin {bin_visits.tolist()}); run a longer exploration")
+            f"times (visits per bin {bin_visits.tolist()}); run a longer exploration"
+        )
     b = np.arange(bin_visits.size)
     nearest = np.argmin(np.abs(b[:, None] - reach[None, :]) * 2 + (b[:, None] < reach), axis=1)
     return reach, nearest
@@ -142,8 +146,9 @@ class EmpiricalMDP:
         """The :class:`control.MDP` (posterior-mean P, mean cost)."""
         return MDP(self.P, self.cost, tuple(f"bin{b}" for b in self.bins), self.action_labels)
 
-    def draw_P(self, rng: np.random.Generator, size: int,
-               alpha: np.ndarray | None = None) -> np.ndarray:
+    def draw_P(
+        self, rng: np.random.Generator, size: int, alpha: np.ndarray | None = None
+    ) -> np.ndarray:
         """(size, U, X, X) draws from the Dirichlet posterior of every row, with ``rng``;
         ``alpha`` (size,) gives each draw its own concentration (default: ``self.alpha``)."""
         return dirichlet_draws(self.counts, self.alpha if alpha is None else alpha, rng, size)
@@ -159,14 +164,23 @@ class EmpiricalMDP:
 
     def to_dict(self) -> dict:
         return {
-            "bins": self.bins.tolist(), "bin_map": self.bin_map.tolist(),
-            "bin_visits": self.bin_visits.tolist(), "counts": self.counts.tolist(),
-            "pair_counts": self.pair_counts.tolist(), "P": self.P.tolist(),
-            "P_lower": self.P_lower.tolist(), "P_upper": self.P_upper.tolist(),
-            "cost": self.cost.tolist(), "cost_se": self.cost_se.tolist(),
-            "c_rho_mean": self.c_rho_mean.tolist(), "c_u_mean": self.c_u_mean.tolist(),
-            "sinr_mean_db": self.sinr_mean_db.tolist(), "alpha": self.alpha,
-            "level": self.level, "chi": self.chi, "action_labels": list(self.action_labels),
+            "bins": self.bins.tolist(),
+            "bin_map": self.bin_map.tolist(),
+            "bin_visits": self.bin_visits.tolist(),
+            "counts": self.counts.tolist(),
+            "pair_counts": self.pair_counts.tolist(),
+            "P": self.P.tolist(),
+            "P_lower": self.P_lower.tolist(),
+            "P_upper": self.P_upper.tolist(),
+            "cost": self.cost.tolist(),
+            "cost_se": self.cost_se.tolist(),
+            "c_rho_mean": self.c_rho_mean.tolist(),
+            "c_u_mean": self.c_u_mean.tolist(),
+            "sinr_mean_db": self.sinr_mean_db.tolist(),
+            "alpha": self.alpha,
+            "level": self.level,
+            "chi": self.chi,
+            "action_labels": list(self.action_labels),
             "alpha_fit": None if self.alpha_fit is None else self.alpha_fit.to_dict(),
         }
 
@@ -206,20 +220,27 @@ def estimate_empirical_mdp(
     n = bins_seq.size - 1
     U = len(action_labels)
     if actions.shape != bins_seq.shape or sinr_db.shape != (n,) or resource_cost.shape != (n,):
-        raise ValueError(f"estimate_empirical_mdp: shapes bins {bins_seq.shape}, actions "
-                         f"{actions.shape}, sinr {sinr_db.shape}, cost {resource_cost.shape} "
-                         "must be (n+1,), (n+1,), (n,), (n,)")
+        raise ValueError(
+            f"estimate_empirical_mdp: shapes bins {bins_seq.shape}, actions "
+            f"{actions.shape}, sinr {sinr_db.shape}, cost {resource_cost.shape} "
+            "must be (n+1,), (n+1,), (n,), (n,)"
+        )
     for name, labels, size in (("bins", bins_seq, n_bins), ("actions", actions, U)):
         if labels.size and not (labels.min() >= 0 and labels.max() < size):
-            raise ValueError(f"estimate_empirical_mdp: {name} must lie in 0..{size - 1}, got "
-                             f"{labels.min()}..{labels.max()}")
+            raise ValueError(
+                f"estimate_empirical_mdp: {name} must lie in 0..{size - 1}, got "
+                f"{labels.min()}..{labels.max()}"
+            )
     fitted = isinstance(alpha, str) and alpha == "fitted"
-    if not fitted and (isinstance(alpha, bool) or not isinstance(alpha, int | float | np.floating)
-                       or not alpha > 0):
+    if not fitted and (
+        isinstance(alpha, bool) or not isinstance(alpha, int | float | np.floating) or not alpha > 0
+    ):
         raise ValueError(f"estimate_empirical_mdp: alpha = {alpha!r} must be > 0 or 'fitted'")
     if min_pair_visits < 2:
-        raise ValueError(f"estimate_empirical_mdp: min_pair_visits = {min_pair_visits!r} must "
-                         "be >= 2 (a cost standard error needs two observations)")
+        raise ValueError(
+            f"estimate_empirical_mdp: min_pair_visits = {min_pair_visits!r} must "
+            "be >= 2 (a cost standard error needs two observations)"
+        )
     bin_visits = np.bincount(bins_seq[:-1], minlength=n_bins)
     bins, bmap = reachable_bins(bin_visits, U, min_pair_visits)
     X = bins.size
@@ -246,15 +267,30 @@ def estimate_empirical_mdp(
             sel = (states[:-1] == i) & (actions[:-1] == u)
             vals = cost_k[sel]
             samples.append(vals.copy())
-            if vals.size == 0:        # only possible for merged-away pairs; unreachable
+            if vals.size == 0:  # only possible for merged-away pairs; unreachable
                 raise ValueError(f"pair (state {i}, action {u}) has no observation")
             cost[i, u] = vals.mean()
             se[i, u] = vals.std(ddof=1) / np.sqrt(vals.size) if vals.size > 1 else 0.0
             crm[i, u], cum[i, u] = crho[sel].mean(), resource_cost[sel].mean()
             srm[i, u] = sinr_db[sel].mean()
     return EmpiricalMDP(
-        bins=bins, bin_map=bmap, bin_visits=bin_visits, counts=counts, pair_counts=pair,
-        P=P, P_lower=P_iv[0], P_upper=P_iv[1], cost=cost, cost_se=se, c_rho_mean=crm,
-        c_u_mean=cum, sinr_mean_db=srm, cost_samples=tuple(samples),
-        alpha=float(alpha), level=float(level), chi=float(chi), action_labels=action_labels,
-        alpha_fit=fit)
+        bins=bins,
+        bin_map=bmap,
+        bin_visits=bin_visits,
+        counts=counts,
+        pair_counts=pair,
+        P=P,
+        P_lower=P_iv[0],
+        P_upper=P_iv[1],
+        cost=cost,
+        cost_se=se,
+        c_rho_mean=crm,
+        c_u_mean=cum,
+        sinr_mean_db=srm,
+        cost_samples=tuple(samples),
+        alpha=float(alpha),
+        level=float(level),
+        chi=float(chi),
+        action_labels=action_labels,
+        alpha_fit=fit,
+    )

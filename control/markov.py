@@ -23,13 +23,23 @@ class MarkovTest:
     n_transitions: int
 
     def to_dict(self) -> dict:
-        return {"statistic": self.statistic, "dof": self.dof, "p_value": self.p_value,
-                "n_transitions": self.n_transitions}
+        return {
+            "statistic": self.statistic,
+            "dof": self.dof,
+            "p_value": self.p_value,
+            "n_transitions": self.n_transitions,
+        }
 
 
-def markov_order_test(states: np.ndarray, actions: np.ndarray, n_states: int,
-                      n_actions: int, *, previous: np.ndarray | None = None,
-                      n_previous: int | None = None) -> MarkovTest:
+def markov_order_test(
+    states: np.ndarray,
+    actions: np.ndarray,
+    n_states: int,
+    n_actions: int,
+    *,
+    previous: np.ndarray | None = None,
+    n_previous: int | None = None,
+) -> MarkovTest:
     """Likelihood-ratio test of P(x_{k+1}|x_k,u_k) against P(x_{k+1}|h_k,x_k,u_k).
 
     states, actions : (n+1,) int labels x_0..x_n in 0..n_states-1, u_0..u_n in
@@ -50,10 +60,12 @@ def markov_order_test(states: np.ndarray, actions: np.ndarray, n_states: int,
     else:
         prev = np.asarray(previous, dtype=int)
         if prev.shape != s.shape or n_previous is None:
-            raise ValueError(f"markov_order_test: previous must have shape {s.shape} and "
-                             f"n_previous must be given, got {prev.shape}, {n_previous!r}")
+            raise ValueError(
+                f"markov_order_test: previous must have shape {s.shape} and "
+                f"n_previous must be given, got {prev.shape}, {n_previous!r}"
+            )
         h, n_h = prev[1:-1], int(n_previous)
-    N = np.zeros((n_h, n_states, n_actions, n_states))   # h, i, u, j
+    N = np.zeros((n_h, n_states, n_actions, n_states))  # h, i, u, j
     np.add.at(N, (h, s[1:-1], a[1:-1], s[2:]), 1)
     n_hiu = N.sum(axis=3, keepdims=True)
     n_iuj = N.sum(axis=0, keepdims=True)
@@ -61,7 +73,7 @@ def markov_order_test(states: np.ndarray, actions: np.ndarray, n_states: int,
     with np.errstate(divide="ignore", invalid="ignore"):
         term = np.where(N > 0, N * np.log(N * n_iu / (n_hiu * n_iuj)), 0.0)
     G = 2.0 * float(term.sum())
-    r = (n_hiu[..., 0] > 0).sum(axis=0)                       # (i, u)
+    r = (n_hiu[..., 0] > 0).sum(axis=0)  # (i, u)
     c = (n_iuj[0] > 0).sum(axis=2)
     dof = int(np.sum(np.maximum(r - 1, 0) * np.maximum(c - 1, 0)))
     p = float(stats.chi2.sf(G, dof)) if dof > 0 else 1.0

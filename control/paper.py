@@ -61,8 +61,12 @@ class PaperModelConfig:
             conv = str if name == "action_labels" else float
             object.__setattr__(self, name, tuple(conv(v) for v in value))
         n = self.n_states
-        if isinstance(n, bool) or not isinstance(n, int | float) or not np.isfinite(n) \
-                or int(n) != n:
+        if (
+            isinstance(n, bool)
+            or not isinstance(n, int | float)
+            or not np.isfinite(n)
+            or int(n) != n
+        ):
             raise ValueError(
                 f"PaperModelConfig: n_states must be an integer, got {self.n_states!r}"
             )

@@ -141,8 +141,9 @@ def process_cpi(
     cb = CPIBins(
         data=data,
         bins=bins,
-        windows=tuple(training_window(B, int(b), K=proc.training_cells, guard_cells=guard_cells)
-                      for b in bins),  # fmt: skip
+        windows=tuple(
+            training_window(B, int(b), K=proc.training_cells, guard_cells=guard_cells) for b in bins
+        ),  # fmt: skip
         spatial_freq=np.broadcast_to(np.asarray(spatial_freq, dtype=float), (B,)),
         dopplers=dop,
     )

@@ -54,5 +54,5 @@ from sim.scenario import scenario_from_args as scenario_from_args  # noqa: E402
 from sim.scenario import scenario_to_toml as scenario_to_toml  # noqa: E402
 from sim.study import StudyResult as StudyResult  # noqa: E402
 from sim.study import StudySpec as StudySpec  # noqa: E402
-from sim.study import run_study as run_study  # noqa: E402
 from sim.study import load_study as load_study  # noqa: E402
+from sim.study import run_study as run_study  # noqa: E402

@@ -87,6 +87,9 @@ def as_float(v: Any) -> float:
 def as_array(v: Any, dtype: Any = float) -> np.ndarray:
     """Nested JSON lists back to an array of their shape (null -> NaN, "inf" -> inf)."""
     if dtype is float:
-        return np.vectorize(as_float, otypes=[float])(np.array(v, dtype=object)) \
-            if np.size(v) else np.array(v, dtype=float)
+        return (
+            np.vectorize(as_float, otypes=[float])(np.array(v, dtype=object))
+            if np.size(v)
+            else np.array(v, dtype=float)
+        )
     return np.array(v, dtype=dtype)

@@ -49,7 +49,12 @@ class GNNAssociator:
         return _chi2_ppf(self.gate_probability, int(dim))
 
     def assign(
-        self, n_tracks: int, n_meas: int, i: np.ndarray, j: np.ndarray, d2: np.ndarray,
+        self,
+        n_tracks: int,
+        n_meas: int,
+        i: np.ndarray,
+        j: np.ndarray,
+        d2: np.ndarray,
         dims: np.ndarray,
     ) -> list[tuple[int, int]]:
         """Optimal GNN assignment over candidate pairs.
@@ -70,9 +75,7 @@ class GNNAssociator:
         if len(np.unique(i)) == len(i) and len(np.unique(j)) == len(j):
             # no track or measurement in two gated pairs: every pair is its own component
             return sorted(zip(i.tolist(), j.tolist(), strict=True))
-        g = coo_matrix(
-            (np.ones(len(i)), (i, n_tracks + j)), shape=(n_tracks + n_meas,) * 2
-        )
+        g = coo_matrix((np.ones(len(i)), (i, n_tracks + j)), shape=(n_tracks + n_meas,) * 2)
         _, labels = connected_components(g, directed=False)
         comp = labels[i]
         order = np.argsort(comp, kind="stable")
@@ -95,8 +98,9 @@ class GNNAssociator:
         return out
 
 
-def pregate(pos: np.ndarray, pos_cov: np.ndarray, zc: np.ndarray, lam_R: float,
-            gmax: float) -> tuple[np.ndarray, np.ndarray]:
+def pregate(
+    pos: np.ndarray, pos_cov: np.ndarray, zc: np.ndarray, lam_R: float, gmax: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Candidate pairs (track i, measurement j) whose Cartesian distance is inside a
     conservative radius PREGATE_FACTOR sqrt(gamma (lambda_max(P_pos) + lambda_max(R_c))).
 

@@ -130,7 +130,9 @@ class BayesClassifier:
         return np.array([c.speed_log_likelihood(speed_mps, speed_std_mps) for c in self.classes])
 
     def posterior(
-        self, rcs_log_likelihood_sum: np.ndarray, velocity_mps: np.ndarray,
+        self,
+        rcs_log_likelihood_sum: np.ndarray,
+        velocity_mps: np.ndarray,
         velocity_cov: np.ndarray,
     ) -> np.ndarray:
         """(C,) posterior from the summed RCS log-likelihoods and a velocity estimate.

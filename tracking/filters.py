@@ -79,13 +79,21 @@ class MeasurementModel(ABC):
         """Refuse measurement k (raise ValueError) if this model cannot use it."""
 
     @abstractmethod
-    def linearise(self, x: np.ndarray, ma: MeasurementArrays, j: np.ndarray, pidx, vidx,
-                  m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def linearise(
+        self, x: np.ndarray, ma: MeasurementArrays, j: np.ndarray, pidx, vidx, m: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Innovation y (n, m), Jacobian H (n, m, dx) and noise R (n, m, m) of pairs (x, ma[j])."""
 
     def innovations(
-        self, x: np.ndarray, P: np.ndarray, ma: MeasurementArrays, j: np.ndarray, pidx, vidx,
-        *, with_rr: bool,
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        ma: MeasurementArrays,
+        j: np.ndarray,
+        pidx,
+        vidx,
+        *,
+        with_rr: bool,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Gate-space innovation y (n, m) and covariance S (n, m, m) for pairs (x[k], ma[j[k]]).
 
@@ -93,7 +101,7 @@ class MeasurementModel(ABC):
         """
         y, H, R = self.linearise(x, ma, j, pidx, vidx, 3 if with_rr else 2)
         PHt = np.einsum("nij,nkj->nik", P, H)
-        S = np.einsum("nij,njk->nik", H, PHt) + R           # S = H P H' + R
+        S = np.einsum("nij,njk->nik", H, PHt) + R  # S = H P H' + R
         return y, S
 
     @abstractmethod
@@ -101,8 +109,9 @@ class MeasurementModel(ABC):
         """Predict (x = F x, P = F P F' + Q) then update with one measurement."""
 
     @abstractmethod
-    def update_batch(self, xp: np.ndarray, Pp: np.ndarray, ma: MeasurementArrays,
-                     j: np.ndarray, pidx, vidx) -> list[KalmanUpdate]:
+    def update_batch(
+        self, xp: np.ndarray, Pp: np.ndarray, ma: MeasurementArrays, j: np.ndarray, pidx, vidx
+    ) -> list[KalmanUpdate]:
         """Update predicted tracks xp (k, dx), Pp (k, dx, dx) with measurements ma[j] (k,).
 
         The same filterpy update as :meth:`update_one` (one reused filter object per
@@ -135,14 +144,14 @@ def polar_jacobian(x: np.ndarray, sensor_pos: np.ndarray, sensor_vel: np.ndarray
     r = np.sqrt(r2)
     rdot = (dx * dvx + dy * dvy) / r
     H = np.zeros((n, 3, dim_x))
-    H[:, 0, pidx[0]] = dx / r                    # dr/dpx
-    H[:, 0, pidx[1]] = dy / r                    # dr/dpy
-    H[:, 1, pidx[0]] = -dy / r2                  # daz/dpx
-    H[:, 1, pidx[1]] = dx / r2                   # daz/dpy
+    H[:, 0, pidx[0]] = dx / r  # dr/dpx
+    H[:, 0, pidx[1]] = dy / r  # dr/dpy
+    H[:, 1, pidx[0]] = -dy / r2  # daz/dpx
+    H[:, 1, pidx[1]] = dx / r2  # daz/dpy
     H[:, 2, pidx[0]] = (dvx - rdot * dx / r) / r  # drdot/dpx
     H[:, 2, pidx[1]] = (dvy - rdot * dy / r) / r  # drdot/dpy
-    H[:, 2, vidx[0]] = dx / r                    # drdot/dvx
-    H[:, 2, vidx[1]] = dy / r                    # drdot/dvy
+    H[:, 2, vidx[0]] = dx / r  # drdot/dvx
+    H[:, 2, vidx[1]] = dy / r  # drdot/dvy
     return H
 
 
@@ -154,8 +163,8 @@ def unbiased_conversion(r, az, sigma_r, sigma_az, sensor_pos):
     """
     r, az = np.asarray(r, float), np.asarray(az, float)
     s2a, s2r = np.square(sigma_az), np.square(sigma_r)
-    lam = np.exp(-0.5 * s2a)                       # E[cos(n_az)] for Gaussian n_az
-    lam4 = lam**4                                  # E[cos(2 n_az)]
+    lam = np.exp(-0.5 * s2a)  # E[cos(n_az)] for Gaussian n_az
+    lam4 = lam**4  # E[cos(2 n_az)]
     u = np.stack([np.cos(az), np.sin(az)], axis=-1)
     z = np.asarray(sensor_pos, float) + (r / lam)[:, None] * u
     # The published form cancels terms of size r^2 to leave ~ r^2 sigma_az^2. Rewritten
@@ -178,23 +187,26 @@ def unbiased_conversion(r, az, sigma_r, sigma_az, sensor_pos):
 class MeasurementArrays:
     """Measurements of one step stacked into arrays (M of them)."""
 
-    z: np.ndarray           # (M, 3) r, az, rdot (rdot 0 where absent)
-    R: np.ndarray           # (M, 3, 3) polar covariance (rdot row/col identity where absent)
-    has_rr: np.ndarray      # (M,) bool
+    z: np.ndarray  # (M, 3) r, az, rdot (rdot 0 where absent)
+    R: np.ndarray  # (M, 3, 3) polar covariance (rdot row/col identity where absent)
+    has_rr: np.ndarray  # (M,) bool
     sensor_pos: np.ndarray  # (M, 2)
     sensor_vel: np.ndarray  # (M, 2)
-    time_s: np.ndarray      # (M,)
+    time_s: np.ndarray  # (M,)
 
     @staticmethod
     def from_measurements(meas: list[Measurement]) -> MeasurementArrays:
         M = len(meas)
         has = np.array([m.range_rate_mps is not None for m in meas], dtype=bool).reshape(M)
-        z = np.array([(m.range_m, m.azimuth_rad, m.range_rate_mps or 0.0) for m in meas],
-                     dtype=float).reshape(M, 3)
-        sig = np.array([(m.sigma_range_m, m.sigma_azimuth_rad, m.sigma_range_rate_mps or 1.0)
-                        for m in meas], dtype=float).reshape(M, 3)
+        z = np.array(
+            [(m.range_m, m.azimuth_rad, m.range_rate_mps or 0.0) for m in meas], dtype=float
+        ).reshape(M, 3)
+        sig = np.array(
+            [(m.sigma_range_m, m.sigma_azimuth_rad, m.sigma_range_rate_mps or 1.0) for m in meas],
+            dtype=float,
+        ).reshape(M, 3)
         R = np.zeros((M, 3, 3))
-        R[:, [0, 1, 2], [0, 1, 2]] = sig**2          # rdot entry 1 where absent
+        R[:, [0, 1, 2], [0, 1, 2]] = sig**2  # rdot entry 1 where absent
         for k, m in enumerate(meas):
             if m.covariance is not None:
                 d = 3 if has[k] else 2
@@ -207,10 +219,12 @@ class MeasurementArrays:
     def cartesian(self) -> tuple[np.ndarray, np.ndarray]:
         """Unbiased converted positions (M, 2) and their covariances (M, 2, 2)."""
         return unbiased_conversion(
-            self.z[:, 0], self.z[:, 1], np.sqrt(self.R[:, 0, 0]), np.sqrt(self.R[:, 1, 1]),
+            self.z[:, 0],
+            self.z[:, 1],
+            np.sqrt(self.R[:, 0, 0]),
+            np.sqrt(self.R[:, 1, 1]),
             self.sensor_pos,
         )
-
 
     def take(self, j) -> MeasurementArrays:
         """The measurements at indices j, stacked the same way."""
@@ -325,8 +339,13 @@ class PolarEKF(MeasurementModel):
             ekf = filters[m]
             ekf.x, ekf.P = xp[q].copy(), Pp[q].copy()
             H, h = Hs[q, :m], hx[q, :m]
-            ekf.update(ma.z[j[q], :m], lambda _x, H=H: H, lambda _x, h=h: h,
-                       R=ma.R[j[q], :m, :m], residual=_ekf_residual)
+            ekf.update(
+                ma.z[j[q], :m],
+                lambda _x, H=H: H,
+                lambda _x, h=h: h,
+                R=ma.R[j[q], :m, :m],
+                residual=_ekf_residual,
+            )
             out.append(KalmanUpdate(ekf.x, ekf.P, ekf.y, ekf.S))
         return out
 
@@ -371,8 +390,11 @@ class ConvertedKF(MeasurementModel):
             # d(z_c)/d(r, az) = [[cos, -r sin], [sin, r cos]] times Cov((r, az), rdot)
             r, az = ma.z[j, 0], ma.z[j, 1]
             Jc = np.stack(
-                [np.stack([np.cos(az), -r * np.sin(az)], -1),
-                 np.stack([np.sin(az), r * np.cos(az)], -1)], axis=-2
+                [
+                    np.stack([np.cos(az), -r * np.sin(az)], -1),
+                    np.stack([np.sin(az), r * np.cos(az)], -1),
+                ],
+                axis=-2,
             )
             cross = np.einsum("nab,nb->na", Jc, ma.R[j, :2, 2])
             R[:, :2, 2] = cross
@@ -383,8 +405,14 @@ class ConvertedKF(MeasurementModel):
     def update_one(self, x, P, F, Q, meas, pidx, vidx):
         """filterpy KalmanFilter predict and update on the converted position."""
         self.check_measurement(meas, 0)
-        out = self._update(x[None], P[None], MeasurementArrays.from_measurements([meas]),
-                           np.array([0]), pidx, predict=(F, Q))
+        out = self._update(
+            x[None],
+            P[None],
+            MeasurementArrays.from_measurements([meas]),
+            np.array([0]),
+            pidx,
+            predict=(F, Q),
+        )
         return out[0]
 
     def update_batch(self, xp, Pp, ma, j, pidx, vidx):

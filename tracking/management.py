@@ -57,8 +57,9 @@ class MeasurementInitiator:
         vr = np.where(has, ma.z[:, 2] + np.einsum("ki,ki->k", u, ma.sensor_vel), 0.0)
         vel = vr[:, None] * u
         uu, ww = u[:, :, None] * u[:, None, :], w[:, :, None] * w[:, None, :]
-        Pv = np.where(has[:, None, None], ma.R[:, 2, 2][:, None, None] * uu + s2 * ww,
-                      s2 * np.eye(2)[None])
+        Pv = np.where(
+            has[:, None, None], ma.R[:, 2, 2][:, None, None] * uu + s2 * ww, s2 * np.eye(2)[None]
+        )
         return motion.initial_state(zc, Rc, vel, Pv)
 
 

@@ -35,7 +35,7 @@ def _quadratic(e: np.ndarray, C: np.ndarray, name: str) -> np.ndarray:
         raise ValueError(f"error vector must be finite, got {e!r}")
     check_covariance(name, C, strict=True)
     L = np.linalg.cholesky(C)
-    w = np.linalg.solve(L, e[..., None])[..., 0]     # L w = e, so e' C^-1 e = |w|^2
+    w = np.linalg.solve(L, e[..., None])[..., 0]  # L w = e, so e' C^-1 e = |w|^2
     return np.einsum("...i,...i->...", w, w)
 
 
@@ -121,7 +121,7 @@ def gospa_decomposition(X, Y, c: float, p: float = 2.0) -> GospaDecomposition:
     if m and n:
         Dfull = cdist(X, Y)
         D, rows, cols = _cut_cost(X, Y, c, p)
-        real = Dfull[rows, cols] < c          # pairs at distance >= c count as miss + false
+        real = Dfull[rows, cols] < c  # pairs at distance >= c count as miss + false
         loc = float((Dfull[rows, cols][real] ** p).sum())
         n_ass = int(real.sum())
     n_miss, n_false = m - n_ass, n - n_ass
@@ -191,5 +191,8 @@ def track_quality(truths, tracks, *, threshold_m: float) -> TrackQuality:
     return TrackQuality(
         n_cov / n_truth if n_truth else float("nan"),
         n_false / steps if steps else float("nan"),
-        n_truth, n_cov, n_false, steps,
+        n_truth,
+        n_cov,
+        n_false,
+        steps,
     )

@@ -95,8 +95,8 @@ class MotionModel(ABC):
     ) -> tuple[np.ndarray, np.ndarray]:
         """States X (n, dx) and covariances P (n, dx, dx) predicted over dt (n,) each."""
         F = self.F_batch(dts)
-        X = np.einsum("nij,nj->ni", F, X)                           # x = F x
-        P = F @ P @ np.swapaxes(F, 1, 2) + self.Q_batch(dts)        # P = F P F' + Q
+        X = np.einsum("nij,nj->ni", F, X)  # x = F x
+        P = F @ P @ np.swapaxes(F, 1, 2) + self.Q_batch(dts)  # P = F P F' + Q
         return X, P
 
     def from_position_velocity(self, pos, vel) -> np.ndarray:
@@ -155,7 +155,7 @@ class ConstantVelocity(MotionModel):
 
     def Q_batch(self, dts) -> np.ndarray:
         """(n, 4, 4) Q_discrete_white_noise(2, dt, q, block_size=2) for dt (n,)."""
-        powers = np.array([[4.0, 3.0], [3.0, 2.0]])   # G = [dt^2/2, dt]
+        powers = np.array([[4.0, 3.0], [3.0, 2.0]])  # G = [dt^2/2, dt]
         return _batch_Q(2, _check_dts(dts), self.accel_std_mps2**2, powers)
 
 

@@ -138,10 +138,18 @@ class _Gated:
     @staticmethod
     def concat(parts: list[_Gated]) -> _Gated:
         if not parts:
-            return _Gated(np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0),
-                          np.zeros(0, dtype=int))
-        return _Gated(*(np.concatenate([getattr(g, f) for g in parts])
-                        for f in ("track", "meas", "d2", "dim")))
+            return _Gated(
+                np.zeros(0, dtype=np.intp),
+                np.zeros(0, dtype=np.intp),
+                np.zeros(0),
+                np.zeros(0, dtype=int),
+            )
+        return _Gated(
+            *(
+                np.concatenate([getattr(g, f) for g in parts])
+                for f in ("track", "meas", "d2", "dim")
+            )
+        )
 
 
 Visited = None | Iterable[int] | Callable[[np.ndarray], np.ndarray]
@@ -153,8 +161,11 @@ def _check_posteriors(updates: dict[int, KalmanUpdate], recs: list[_Record]) -> 
     if not np.all(np.isfinite(Ps)) or np.linalg.eigvalsh(Ps)[:, 0].min() < -1e-9 * (
         np.abs(Ps).max()
     ):
-        bad = [recs[i].track_id for i, u in updates.items()
-               if not np.all(np.isfinite(u.P)) or np.linalg.eigvalsh(u.P)[0] < 0]
+        bad = [
+            recs[i].track_id
+            for i, u in updates.items()
+            if not np.all(np.isfinite(u.P)) or np.linalg.eigvalsh(u.P)[0] < 0
+        ]
         raise ValueError(f"update left a non-PSD covariance on tracks {bad}")
 
 
@@ -226,9 +237,10 @@ class Tracker:
         x_t, P_t = self._predict_all(recs, t)
         visited_mask = self._resolve_visited(visited, recs, x_t)
         gated = self._gate(recs, ma)
-        pairs = self.associator.assign(len(recs), len(meas), gated.track, gated.meas,
-                                       gated.d2, gated.dim)
-        updates = self._update(recs, meas, ma, pairs)   # computed aside; committed below
+        pairs = self.associator.assign(
+            len(recs), len(meas), gated.track, gated.meas, gated.d2, gated.dim
+        )
+        updates = self._update(recs, meas, ma, pairs)  # computed aside; committed below
         assigned = dict(pairs)
         kept, deleted = {}, []
         for k, rec in enumerate(recs):
@@ -288,8 +300,15 @@ class Tracker:
             sel = rr == with_rr
             if np.any(sel):
                 a, b = ii[sel], jj[sel]
-                y, S = model.innovations(xp[a], Pp[a], ma, b, motion.position_index,
-                                         motion.velocity_index, with_rr=with_rr)
+                y, S = model.innovations(
+                    xp[a],
+                    Pp[a],
+                    ma,
+                    b,
+                    motion.position_index,
+                    motion.velocity_index,
+                    with_rr=with_rr,
+                )
                 out.append(_Gated(a, b, mahalanobis_sq(y, S), np.full(len(a), 3 if with_rr else 2)))
         return out
 
@@ -301,16 +320,19 @@ class Tracker:
         dts = np.array([meas[j].time_s - recs[i].last_update_s for i, j in pairs])
         ia = np.array([i for i, _ in pairs])
         ja = np.array([j for _, j in pairs])
-        xp, Pp = motion.predict_batch(np.array([recs[i].x for i in ia]),
-                                      np.array([recs[i].P for i in ia]), dts)
-        res = self.measurement_model.update_batch(xp, Pp, ma, ja, motion.position_index,
-                                                  motion.velocity_index)
+        xp, Pp = motion.predict_batch(
+            np.array([recs[i].x for i in ia]), np.array([recs[i].P for i in ia]), dts
+        )
+        res = self.measurement_model.update_batch(
+            xp, Pp, ma, ja, motion.position_index, motion.velocity_index
+        )
         updates = dict(zip(ia.tolist(), res, strict=True))
         _check_posteriors(updates, recs)
         return updates
 
-    def _scored(self, rec: _Record, update: KalmanUpdate | None, m: Measurement | None,
-                visited: bool) -> _Record:
+    def _scored(
+        self, rec: _Record, update: KalmanUpdate | None, m: Measurement | None, visited: bool
+    ) -> _Record:
         """A record after this step: a hit (updated, RCS evidence added), a miss (visited,
         unassigned) or a coast; then confirmed if it reached M of N."""
         x, P, last_s, rcs_ll = rec.x, rec.P, rec.last_update_s, rec.rcs_ll
@@ -326,8 +348,9 @@ class Tracker:
         elif visited:
             opportunities, misses = opportunities + 1, misses + 1
         status = self.management.status(rec.status, hits, opportunities)
-        return _Record(rec.track_id, x, P, last_s, status, hits, opportunities, misses, rcs_ll,
-                       y, S, nis)
+        return _Record(
+            rec.track_id, x, P, last_s, status, hits, opportunities, misses, rcs_ll, y, S, nis
+        )
 
     def _deleted(self, r: _Record, P_t: np.ndarray, *, updated: bool) -> bool:
         """Delete: by the M-of-N and miss rules, or (when not updated) by the spread of the
@@ -356,15 +379,28 @@ class Tracker:
         pd = np.linalg.eigvalsh(P0)[:, 0] > 0
         if not pd.all():
             bad = start[int(np.flatnonzero(~pd)[0])]
-            raise ValueError(f"initial covariance from measurement {bad} is not positive "
-                             f"definite: {P0[int(np.flatnonzero(~pd)[0])]!r}")
+            raise ValueError(
+                f"initial covariance from measurement {bad} is not positive "
+                f"definite: {P0[int(np.flatnonzero(~pd)[0])]!r}"
+            )
         status = self.management.initial_status
         n_classes = len(self.classifier.classes) if self.classifier is not None else 0
         out = []
         for q, j in enumerate(start):
             rcs = self._rcs_evidence(meas[j])
-            out.append(_Record(self._next_id + q, X0[q], P0[q], meas[j].time_s, status, 1, 1, 0,
-                               np.zeros(n_classes) if rcs is None else rcs))
+            out.append(
+                _Record(
+                    self._next_id + q,
+                    X0[q],
+                    P0[q],
+                    meas[j].time_s,
+                    status,
+                    1,
+                    1,
+                    0,
+                    np.zeros(n_classes) if rcs is None else rcs,
+                )
+            )
         return out
 
     def _rcs_evidence(self, m: Measurement) -> np.ndarray | None:
@@ -429,10 +465,20 @@ class Tracker:
             post = self.classifier.posterior(r.rcs_ll, x[vi], P[np.ix_(vi, vi)])
             names = self.classifier.names
         return Track(
-            track_id=r.track_id, status=r.status, time_s=t, x=x, P=P,
+            track_id=r.track_id,
+            status=r.status,
+            time_s=t,
+            x=x,
+            P=P,
             position_index=tuple(self.motion.position_index),
             velocity_index=tuple(self.motion.velocity_index),
-            last_update_s=r.last_update_s, hits=r.hits, opportunities=r.opportunities,
-            consecutive_misses=r.consecutive_misses, class_names=names,
-            class_posterior=post, innovation=r.y, innovation_cov=r.S, nis=r.nis,
+            last_update_s=r.last_update_s,
+            hits=r.hits,
+            opportunities=r.opportunities,
+            consecutive_misses=r.consecutive_misses,
+            class_names=names,
+            class_posterior=post,
+            innovation=r.y,
+            innovation_cov=r.S,
+            nis=r.nis,
         )

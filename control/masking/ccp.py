@@ -273,13 +273,13 @@ def newton_polish(
     if np.any(x <= 0):
         return None
     if budget_cost is None:
-        return _newton_kkt(poly, dc, x, budget=None, gamma=gamma, cost0=cost0,
-                           max_iter=max_iter)
+        return _newton_kkt(poly, dc, x, budget=None, gamma=gamma, cost0=cost0, max_iter=max_iter)
     b = budget_cost / cost0 - 1.0
     near = abs(poly.c @ x / budget_cost - 1.0) <= 1e-6
     for active in (near, not near):
-        xp = _newton_kkt(poly, dc, x, budget=b if active else None, gamma=gamma, cost0=cost0,
-                         max_iter=max_iter)
+        xp = _newton_kkt(
+            poly, dc, x, budget=b if active else None, gamma=gamma, cost0=cost0, max_iter=max_iter
+        )
         if xp is not None and (active or poly.c @ xp <= budget_cost * (1 + BUDGET_FEAS_RTOL)):
             return xp
     return None

@@ -133,8 +133,9 @@ def polytope(mdp: MDP) -> Polytope:
     return Polytope(X, U, S - inflow, np.asarray(mdp.c, dtype=float).ravel(), S)
 
 
-def check_bcd_settings(gamma1: float, gamma2: float, tol: float,
-                       max_iter: int) -> tuple[float, float]:
+def check_bcd_settings(
+    gamma1: float, gamma2: float, tol: float, max_iter: int
+) -> tuple[float, float]:
     """Validate the settings of the block coordinate descents (Algorithms 1 and 2):
     gamma1, gamma2 finite and > 0, tol > 0, max_iter >= 1. Returns (gamma1, gamma2) as
     floats."""

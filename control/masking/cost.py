@@ -94,7 +94,11 @@ class CostMaskingResult:
 
 
 def cost_step(
-    pi: np.ndarray, c0: np.ndarray, target: float, gamma1: float, *,
+    pi: np.ndarray,
+    c0: np.ndarray,
+    target: float,
+    gamma1: float,
+    *,
     floor: float | None = None,
 ) -> np.ndarray:
     """argmin_c (c . pi - target)^2 + gamma1 ||c - c0||^2 (s.t. c >= floor if given).
@@ -190,23 +194,25 @@ def mask_costs(
     if cost_floor is not None:
         cost_floor = float(cost_floor)
         if not (np.isfinite(cost_floor) and cost_floor <= float(c0.min())):
-            raise ValueError(f"cost_floor = {cost_floor!r} must be finite and <= min c0 = "
-                             f"{float(c0.min())!r}")
+            raise ValueError(
+                f"cost_floor = {cost_floor!r} must be finite and <= min c0 = {float(c0.min())!r}"
+            )
         c = np.maximum(c, cost_floor)  # start feasible, so every step is a descent
 
     def J(c, pi):
-        return eccm_log_cost(pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2,
-                             term=term).total
+        return eccm_log_cost(
+            pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2, term=term
+        ).total
 
     history, eps = [J(c, pi)], []
     its = [(c, pi)]
     converged, status = False, "max_iter"
     for _k in range(int(max_iter)):
-        c_new = cost_step(pi, c0, target, gamma1, floor=cost_floor)     # line 7
+        c_new = cost_step(pi, c0, target, gamma1, floor=cost_floor)  # line 7
         history.append(J(c_new, pi))
         its.append((c_new, pi))
         poly = replace(base, c=c_new.ravel())
-        x, run = gamma_step(poly, dc, pi.ravel(), gamma2, target)         # line 8
+        x, run = gamma_step(poly, dc, pi.ravel(), gamma2, target)  # line 8
         if not run.converged and run.status.startswith("subproblem"):
             status = f"pi-step failed: {run.status}"
             break
@@ -232,23 +238,38 @@ def mask_costs(
     x = pi.ravel()
     g_pi = 2.0 * d * poly.c + gamma2 * dc.grad(x, X)
     res_pi, _ = kkt_residual(poly, x, g_pi, budget_cost=None)
-    parts = eccm_log_cost(pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2,
-                          term=term)
-    literal = eccm_log_cost(pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2,
-                            term=lit)
+    parts = eccm_log_cost(pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2, term=term)
+    literal = eccm_log_cost(pi, c, c0=c0, pi0=pi0, P=mdp.P, gamma1=gamma1, gamma2=gamma2, term=lit)
     residual = max(res_c, float(res_pi))
     if converged and residual > KKT_TOL:  # a small step is not a stationary point
         converged = False
-        status = (f"stalled: eps {eps[-1]:.3g} <= tol {tol:g} but stationarity residual "
-                  f"{residual:.3g} > {KKT_TOL:g}")
+        status = (
+            f"stalled: eps {eps[-1]:.3g} <= tol {tol:g} but stationarity residual "
+            f"{residual:.3g} > {KKT_TOL:g}"
+        )
     cost = float(np.sum(c0 * pi))
     return CostMaskingResult(
-        c=c, pi=pi, policy=pi / pi.sum(axis=1, keepdims=True), objective=parts.total,
-        parts=parts, literal=literal, history=np.asarray(history), eps=np.asarray(eps),
-        residual_c=res_c, residual_pi=float(res_pi), residual=residual,
-        cost=cost, cost_perturbation=(cost - target) / target, perturbed_cost_gap=d,
+        c=c,
+        pi=pi,
+        policy=pi / pi.sum(axis=1, keepdims=True),
+        objective=parts.total,
+        parts=parts,
+        literal=literal,
+        history=np.asarray(history),
+        eps=np.asarray(eps),
+        residual_c=res_c,
+        residual_pi=float(res_pi),
+        residual=residual,
+        cost=cost,
+        cost_perturbation=(cost - target) / target,
+        perturbed_cost_gap=d,
         cost_change=float(np.sum((c - c0) ** 2)),
-        logdet_forms=logdet_table(pi, mdp.P, omit_undefined=True), iterations=len(eps),
-        converged=converged, status=status, term=term.name,
-        gamma1=gamma1, gamma2=gamma2, iterates=tuple(its),
+        logdet_forms=logdet_table(pi, mdp.P, omit_undefined=True),
+        iterations=len(eps),
+        converged=converged,
+        status=status,
+        term=term.name,
+        gamma1=gamma1,
+        gamma2=gamma2,
+        iterates=tuple(its),
     )

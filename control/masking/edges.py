@@ -157,8 +157,12 @@ def edge_search(
         piA = deterministic_occupation(mdp.P, cand_a)
         piB = deterministic_occupation(mdp.P, cand_b)
         vals, ts = _best_on_edges(
-            piA.sum(axis=2), piB.sum(axis=2),
-            np.einsum("kiu,iu->k", piA, c), np.einsum("kiu,iu->k", piB, c), dc.a, B,
+            piA.sum(axis=2),
+            piB.sum(axis=2),
+            np.einsum("kiu,iu->k", piA, c),
+            np.einsum("kiu,iu->k", piB, c),
+            dc.a,
+            B,
         )
         if moves == 0:
             cur_val, cur_t = vals[0], ts[0]
@@ -294,8 +298,16 @@ def edge_search_gamma(
         cand_a, cand_b = _pairs_around(dA, None if np.array_equal(dA, dB) else dB, U)
         cand_a, cand_b = np.vstack([dA[None], cand_a]), np.vstack([dB[None], cand_b])
         piA, piB = deterministic_occupation(mdp.P, cand_a), deterministic_occupation(mdp.P, cand_b)
-        vals, _ = _gamma_on_edges(piA.sum(2), piB.sum(2), np.einsum("kiu,iu->k", piA, c),
-                                  np.einsum("kiu,iu->k", piB, c), dc.a, gamma, cost0, grid)
+        vals, _ = _gamma_on_edges(
+            piA.sum(2),
+            piB.sum(2),
+            np.einsum("kiu,iu->k", piA, c),
+            np.einsum("kiu,iu->k", piB, c),
+            dc.a,
+            gamma,
+            cost0,
+            grid,
+        )
         if moves == 0:
             cur_val = vals[0]
         k = int(np.argmin(vals))

@@ -97,9 +97,15 @@ def max_entropy_plan(
     pert = (cost - cost0) / cost0
     lam = 0.0 if budget_con is None else float(budget_con.dual_value) / cost0
     return MaxEntropyResult(
-        pi=pi, policy=pi / pi.sum(axis=1, keepdims=True), kind=kind,
-        entropy=entropy(pi, mdp.P, kind), cost=cost, cost_perturbation=pert, budget=budget,
+        pi=pi,
+        policy=pi / pi.sum(axis=1, keepdims=True),
+        kind=kind,
+        entropy=entropy(pi, mdp.P, kind),
+        cost=cost,
+        cost_perturbation=pert,
+        budget=budget,
         budget_active=bool(budget is not None and pert >= budget * (1 - 1e-6)),
-        multiplier=lam, logdet_forms=logdet_table(pi, mdp.P, omit_undefined=True),
+        multiplier=lam,
+        logdet_forms=logdet_table(pi, mdp.P, omit_undefined=True),
         status=str(prob.status),
     )

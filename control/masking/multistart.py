@@ -73,12 +73,14 @@ def masking_multistart(
     lower = max(problem.pi_min, 1e-12 if dc.b != 0 else 0.0)
 
     if budget is None:
+
         def fun(x):
             return (c @ x - cost0) ** 2 + gamma * dc.value(x, X)
 
         def jac(x):
             return 2.0 * (c @ x - cost0) * c + gamma * dc.grad(x, X)
     else:
+
         def fun(x):
             return dc.value(x, X)
 
@@ -88,8 +90,9 @@ def masking_multistart(
     bc = np.inf if budget is None else (1.0 + budget) * cost0
     cons = [{"type": "eq", "fun": lambda x: A @ x - rhs, "jac": lambda x: A}]
     if budget is not None:
-        cons.append({"type": "ineq", "fun": lambda x: np.array([bc - c @ x]),
-                     "jac": lambda x: -c[None]})
+        cons.append(
+            {"type": "ineq", "fun": lambda x: np.array([bc - c @ x]), "jac": lambda x: -c[None]}
+        )
     mdp = problem.mdp
     mus = rng.dirichlet(np.ones(mdp.n_actions), size=(n_starts, mdp.n_states))
     starts = occupation_from_policy(mdp.P, mus).reshape(n_starts, -1)
@@ -102,9 +105,15 @@ def masking_multistart(
     objectives = np.full(n_starts, np.nan)
     best, best_f, policies = None, np.inf, []
     for k in range(n_starts):
-        out = minimize(fun, np.maximum(starts[k], lower), jac=jac, method="SLSQP",
-                       bounds=[(lower, 1.0)] * poly.n, constraints=cons,
-                       options={"maxiter": maxiter, "ftol": ftol})
+        out = minimize(
+            fun,
+            np.maximum(starts[k], lower),
+            jac=jac,
+            method="SLSQP",
+            bounds=[(lower, 1.0)] * poly.n,
+            constraints=cons,
+            options={"maxiter": maxiter, "ftol": ftol},
+        )
         # accept SLSQP's own success and its "positive directional derivative" ending (8),
         # after a minimum-norm correction of the equalities, when the point is feasible
         x = np.clip(out.x - A_pinv @ (A @ out.x - rhs), 0.0, None)
@@ -122,12 +131,16 @@ def masking_multistart(
         raise RuntimeError(f"SLSQP failed from all {n_starts} starts")
     x, out = best
     run = _Run(x, "converged", True, int(out.nit))
-    kw = {"budget": budget, "gamma": None} if budget is not None else {
-        "budget": None, "gamma": gamma}
+    kw = (
+        {"budget": budget, "gamma": None}
+        if budget is not None
+        else {"budget": None, "gamma": gamma}
+    )
     best_res = problem._result(x, run, start=f"best of {n_starts}", solver="slsqp", **kw)
     mean_mu = np.mean(policies, axis=0)
     x_avg = occupation_from_policy(mdp.P, mean_mu).ravel()
     avg_run = _Run(x_avg, "averaged policy (no optimum)", False, 0)
-    avg_res = problem._result(x_avg, avg_run, start=f"mean policy of {len(policies)}",
-                              solver="slsqp-average", **kw)
+    avg_res = problem._result(
+        x_avg, avg_run, start=f"mean policy of {len(policies)}", solver="slsqp-average", **kw
+    )
     return MultistartResult(best_res, avg_res, objectives, len(policies))

@@ -155,8 +155,14 @@ class ObjectiveValue:
 
 def _value(cost_term: float, penalty: float, gamma: float, term: FisherTerm, T: float):
     w = gamma * T if gamma != 0.0 else 0.0
-    return ObjectiveValue(float(cost_term + penalty + w), float(cost_term), float(penalty),
-                          float(T), float(w), term.name)
+    return ObjectiveValue(
+        float(cost_term + penalty + w),
+        float(cost_term),
+        float(penalty),
+        float(T),
+        float(w),
+        term.name,
+    )
 
 
 def _check_gamma(name: str, g: float) -> float:
@@ -167,7 +173,12 @@ def _check_gamma(name: str, g: float) -> float:
 
 
 def eccm_log1(
-    pi: np.ndarray, *, c0: np.ndarray, pi0: np.ndarray, P: np.ndarray, gamma: float,
+    pi: np.ndarray,
+    *,
+    c0: np.ndarray,
+    pi0: np.ndarray,
+    P: np.ndarray,
+    gamma: float,
     term: FisherTerm,
 ) -> ObjectiveValue:
     """eq:ECCMLog1: (sum c0 (pi - pi0))^2 + gamma T(pi, P). Arrays (X, U), P (U, X, X)."""
@@ -177,8 +188,15 @@ def eccm_log1(
 
 
 def eccm_log_cost(
-    pi: np.ndarray, c: np.ndarray, *, c0: np.ndarray, pi0: np.ndarray, P: np.ndarray,
-    gamma1: float, gamma2: float, term: FisherTerm,
+    pi: np.ndarray,
+    c: np.ndarray,
+    *,
+    c0: np.ndarray,
+    pi0: np.ndarray,
+    P: np.ndarray,
+    gamma1: float,
+    gamma2: float,
+    term: FisherTerm,
 ) -> ObjectiveValue:
     """eq:ECCMLogCost: (sum c pi - sum c0 pi0)^2 + gamma1 sum (c - c0)^2 + gamma2 T(pi, P).
 
@@ -198,8 +216,15 @@ def transition_perturbation(P: np.ndarray, P0: np.ndarray) -> float:
 
 
 def eccm_log_transition(
-    pi: np.ndarray, P: np.ndarray, *, c0: np.ndarray, pi0: np.ndarray, P0: np.ndarray,
-    gamma1: float, gamma2: float, term: FisherTerm,
+    pi: np.ndarray,
+    P: np.ndarray,
+    *,
+    c0: np.ndarray,
+    pi0: np.ndarray,
+    P0: np.ndarray,
+    gamma1: float,
+    gamma2: float,
+    term: FisherTerm,
 ) -> ObjectiveValue:
     """eq:ECCMLogTransition: (sum c0 (pi - pi0))^2 + gamma1 sum_u ||P(u) - P0(u)||_1
     + gamma2 T(pi, P). pi, c0, pi0 : (X, U); P, P0 : (U, X, X)."""

@@ -195,12 +195,26 @@ class MaskingProblem:
             policy = np.where(pi.sum(1, keepdims=True) > 0, pi / pi.sum(1, keepdims=True), 1 / U)
         extra = {} if edge_moves is None else {"edge_moves": int(edge_moves)}
         return MaskingResult(
-            pi=pi, policy=policy, objective=float(objective), logdet=float(L),
-            logdet_forms=logdet_table(pi, self.mdp.P, omit_undefined=True), cost=cost,
-            cost_perturbation=delta / self.cost0, budget=budget, budget_active=bool(active),
-            multiplier=float(multiplier), gamma=float(gamma), kkt_residual=res, status=status,
-            converged=converged, iterations=run.iterations, solver=solver, start=start,
-            form=self.form, block=self.block, pi_min=self.pi_min,
+            pi=pi,
+            policy=policy,
+            objective=float(objective),
+            logdet=float(L),
+            logdet_forms=logdet_table(pi, self.mdp.P, omit_undefined=True),
+            cost=cost,
+            cost_perturbation=delta / self.cost0,
+            budget=budget,
+            budget_active=bool(active),
+            multiplier=float(multiplier),
+            gamma=float(gamma),
+            kkt_residual=res,
+            status=status,
+            converged=converged,
+            iterations=run.iterations,
+            solver=solver,
+            start=start,
+            form=self.form,
+            block=self.block,
+            pi_min=self.pi_min,
             floor_binds=bool(self.pi_min > 0 and np.any(x <= self.pi_min * (1 + 1e-6))),
             extra=extra,
         )
@@ -223,15 +237,17 @@ class MaskingProblem:
             done += run.iterations
             x = run.x
             failed = run.status.startswith("subproblem")
-            xp = newton_polish(self.poly, self.dc, x, budget_cost=budget_cost, gamma=gamma,
-                               cost0=self.cost0)
+            xp = newton_polish(
+                self.poly, self.dc, x, budget_cost=budget_cost, gamma=gamma, cost0=self.cost0
+            )
             # CCP's point may sit over the budget or off balance by the solver's tolerance,
             # which lowers its objective by ~1e-9 relative: compare at CCP's tolerance
             if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-7 * max(
                 1.0, abs(run.objective)
             ):
-                return replace(run, converged=True, status="converged (CCP + Newton)",
-                               iterations=done), xp
+                return replace(
+                    run, converged=True, status="converged (CCP + Newton)", iterations=done
+                ), xp
             if failed:  # a CCP step failed and Newton could not finish from its last point
                 return replace(run, iterations=done), x
             if run.converged or done >= max_iter:
@@ -272,7 +288,9 @@ class MaskingProblem:
         the exact form's best."""
         if self._paper_problem is None:
             self._paper_problem = MaskingProblem(
-                self.mdp, self.pi0, coefficients=(1.0, 0.0),
+                self.mdp,
+                self.pi0,
+                coefficients=(1.0, 0.0),
                 n_random_starts=CONCAVE_RANDOM_STARTS if self.poly.n <= PAPER_START_FULL_N else 0,
             )
         pp = self._paper_problem
@@ -293,8 +311,9 @@ class MaskingProblem:
                 ev = self.dc.value(edge.x, self.mdp.n_states)
                 if ev <= run.objective + 1e-9 * max(1.0, abs(run.objective)):
                     x, moves = edge.x, edge.moves
-            res = self._result(x, run, budget=budget, gamma=None, start=name, solver="ccp",
-                               edge_moves=moves)
+            res = self._result(
+                x, run, budget=budget, gamma=None, start=name, solver="ccp", edge_moves=moves
+            )
             key = (not res.converged, res.objective)
             if best is None or key < best_key:
                 best, best_key = res, key
@@ -347,9 +366,7 @@ class MaskingProblem:
         starts to try (default all: "pi0", "uniform", "random-k", and for a DC objective
         "paper", the concave problem's answer at the same budget)."""
         budget = self.check_budget(budget)
-        return self._best_budget(
-            (1.0 + budget) * self.cost0, warm_start, budget, max_iter, starts
-        )
+        return self._best_budget((1.0 + budget) * self.cost0, warm_start, budget, max_iter, starts)
 
     def solve_gamma(
         self, gamma: float, *, warm_start: np.ndarray | None = None, max_iter: int = 300
@@ -419,7 +436,11 @@ def mask_gamma(mdp: MDP, pi0: np.ndarray, gamma: float, **problem) -> MaskingRes
 
 
 def masking_front(
-    mdp: MDP, pi0: np.ndarray, *, n_points: int = 30, budgets: np.ndarray | None = None,
+    mdp: MDP,
+    pi0: np.ndarray,
+    *,
+    n_points: int = 30,
+    budgets: np.ndarray | None = None,
     **problem,
 ) -> list[MaskingResult]:
     """log det F against budget: ``budgets`` or ``n_points`` budgets spread geometrically over

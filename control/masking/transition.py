@@ -212,9 +212,9 @@ def block_residuals(pi, P, *, c0, cost0, P0, gamma1, gamma2, dc: DC, p: float):
     g_P = (gamma2 * p / P + gamma1 * np.sign(diff) * (np.abs(diff) > KINK_TOL)).ravel()
     kinks = np.flatnonzero(np.abs(diff).ravel() <= KINK_TOL)
     # d/dP[u,i,j] of eta_(u,i) (sum_j P - 1): row (u,i); of nu_j (pi_X(j) - inflow_j): -pi(i,u)
-    rows = sparse.kron(sparse.eye(U * X), np.ones((X, 1)))                        # (UXX, UX)
+    rows = sparse.kron(sparse.eye(U * X), np.ones((X, 1)))  # (UXX, UX)
     bal = sparse.csr_matrix(-np.einsum("iu,jk->uijk", pi, np.eye(X)).reshape(U * X * X, X))
-    sub = sparse.eye(U * X * X, format="csr")[:, kinks] * gamma1                 # (UXX, K)
+    sub = sparse.eye(U * X * X, format="csr")[:, kinks] * gamma1  # (UXX, K)
     s_P = max(1.0, float(np.max(np.abs(g_P))))
     s_pi = max(1.0, float(np.max(np.abs(g_pi))))
     inf_lo, inf_hi = np.full(U * X + X, -np.inf), np.full(U * X + X, np.inf)
@@ -224,9 +224,18 @@ def block_residuals(pi, P, *, c0, cost0, P0, gamma1, gamma2, dc: DC, p: float):
     r_P = _min_inf_residual(g_P / s_P, MP / s_P, lo, hi)
     # joint: pi rows g_pi + E^T nu + 1 sigma - s = 0 with the same nu as the P rows
     at_bound = np.flatnonzero(x <= 1e-9)
-    top = sparse.hstack([sparse.csr_matrix((n, U * X)), sparse.csr_matrix(poly.E.T),
-                         sparse.csr_matrix((n, kinks.size)), np.ones((n, 1)),
-                         -sparse.eye(n, format="csr")[:, at_bound]]) / s_pi
+    top = (
+        sparse.hstack(
+            [
+                sparse.csr_matrix((n, U * X)),
+                sparse.csr_matrix(poly.E.T),
+                sparse.csr_matrix((n, kinks.size)),
+                np.ones((n, 1)),
+                -sparse.eye(n, format="csr")[:, at_bound],
+            ]
+        )
+        / s_pi
+    )
     bot = sparse.hstack([MP, sparse.csr_matrix((MP.shape[0], 1 + at_bound.size))]) / s_P
     M = sparse.vstack([top, bot]).tocsr()
     g = np.concatenate([g_pi / s_pi, g_P / s_P])
@@ -304,14 +313,15 @@ def mask_transitions(
         pi = np.array(pi, dtype=float)
 
     def J(pi, P):
-        return eccm_log_transition(pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1,
-                                   gamma2=gamma2, term=term).total
+        return eccm_log_transition(
+            pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1, gamma2=gamma2, term=term
+        ).total
 
     history, eps = [J(pi, P)], []
     its = [(pi, P)]
     converged, status = False, "max_iter"
     for _k in range(int(max_iter)):
-        P_new, st = step_P.solve(pi, gamma1, gamma2)                      # line 8
+        P_new, st = step_P.solve(pi, gamma1, gamma2)  # line 8
         if P_new is None:
             status = f"P-step failed: {st}"
             break
@@ -319,7 +329,7 @@ def mask_transitions(
             P_new = P  # the solver's answer must be feasible and no worse than P_{k-1}
         history.append(J(pi, P_new))
         its.append((pi, P_new))
-        poly = polytope(MDP(P_new, c0))                                   # line 9
+        poly = polytope(MDP(P_new, c0))  # line 9
         x, run = gamma_step(poly, dc, pi.ravel(), gamma2, cost0)
         if not run.converged and run.status.startswith("subproblem"):
             status = f"pi-step failed: {run.status}"
@@ -336,25 +346,47 @@ def mask_transitions(
             converged, status = True, f"converged: eps {e:.3g} <= tol {tol:g}"
             break
 
-    r_pi, r_P, r_joint = block_residuals(pi, P, c0=c0, cost0=cost0, P0=P0, gamma1=gamma1,
-                                         gamma2=gamma2, dc=dc, p=term.p)
+    r_pi, r_P, r_joint = block_residuals(
+        pi, P, c0=c0, cost0=cost0, P0=P0, gamma1=gamma1, gamma2=gamma2, dc=dc, p=term.p
+    )
     if converged and max(r_pi, r_P) > BLOCK_TOL:  # a small step is not a block fixed point
         converged = False
-        status = (f"stalled: eps {eps[-1]:.3g} <= tol {tol:g} but block residual "
-                  f"{max(r_pi, r_P):.3g} > {BLOCK_TOL:g}")
-    parts = eccm_log_transition(pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1, gamma2=gamma2,
-                                term=term)
-    literal = eccm_log_transition(pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1,
-                                  gamma2=gamma2, term=lit)
+        status = (
+            f"stalled: eps {eps[-1]:.3g} <= tol {tol:g} but block residual "
+            f"{max(r_pi, r_P):.3g} > {BLOCK_TOL:g}"
+        )
+    parts = eccm_log_transition(
+        pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1, gamma2=gamma2, term=term
+    )
+    literal = eccm_log_transition(
+        pi, P, c0=c0, pi0=pi0, P0=P0, gamma1=gamma1, gamma2=gamma2, term=lit
+    )
     cost = float(np.sum(c0 * pi))
     return TransitionMaskingResult(
-        P=P, pi=pi, policy=pi / pi.sum(axis=1, keepdims=True), objective=parts.total,
-        parts=parts, literal=literal, history=np.asarray(history), eps=np.asarray(eps),
-        residual_pi=r_pi, residual_P=r_P, residual_joint=r_joint, residual=max(r_pi, r_P),
-        balance_gap=balance_gap(pi, P), row_sum_gap=float(np.max(np.abs(P.sum(axis=2) - 1))),
-        min_P=float(P.min()), cost=cost, cost_perturbation=(cost - cost0) / cost0,
+        P=P,
+        pi=pi,
+        policy=pi / pi.sum(axis=1, keepdims=True),
+        objective=parts.total,
+        parts=parts,
+        literal=literal,
+        history=np.asarray(history),
+        eps=np.asarray(eps),
+        residual_pi=r_pi,
+        residual_P=r_P,
+        residual_joint=r_joint,
+        residual=max(r_pi, r_P),
+        balance_gap=balance_gap(pi, P),
+        row_sum_gap=float(np.max(np.abs(P.sum(axis=2) - 1))),
+        min_P=float(P.min()),
+        cost=cost,
+        cost_perturbation=(cost - cost0) / cost0,
         transition_perturbation=transition_perturbation(P, P0),
-        logdet_forms=logdet_table(pi, P, omit_undefined=True), iterations=len(eps),
-        converged=converged, status=status, term=term.name, gamma1=gamma1, gamma2=gamma2,
+        logdet_forms=logdet_table(pi, P, omit_undefined=True),
+        iterations=len(eps),
+        converged=converged,
+        status=status,
+        term=term.name,
+        gamma1=gamma1,
+        gamma2=gamma2,
         iterates=tuple(its),
     )

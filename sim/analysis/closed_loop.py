@@ -32,8 +32,9 @@ class AdversaryView:
     n_samples: int
 
 
-def adversary_view(states: np.ndarray, actions: np.ndarray, P: np.ndarray,
-                   policy: np.ndarray) -> AdversaryView:
+def adversary_view(
+    states: np.ndarray, actions: np.ndarray, P: np.ndarray, policy: np.ndarray
+) -> AdversaryView:
     """MLE of (mu, P) from states/actions (n+1,) and its errors against (P, policy)."""
     U, X = P.shape[0], P.shape[1]
     est = adversary.estimate_mle(adversary.Trajectory(states, actions), X, U)
@@ -51,21 +52,29 @@ class ClosedLoopStats:
     tv_P: float
 
 
-def trajectory_stats(states: np.ndarray, actions: np.ndarray, costs: np.ndarray,
-                     P: np.ndarray, policy: np.ndarray) -> tuple[ClosedLoopStats, AdversaryView]:
+def trajectory_stats(
+    states: np.ndarray, actions: np.ndarray, costs: np.ndarray, P: np.ndarray, policy: np.ndarray
+) -> tuple[ClosedLoopStats, AdversaryView]:
     """Statistics of a closed-loop trajectory (states, actions (n+1,), costs (n,))."""
     U, X = P.shape[0], P.shape[1]
     occ = np.zeros((X, U))
     np.add.at(occ, (states[:-1], actions[:-1]), 1.0)
     occ /= max(states.size - 1, 1)
     view = adversary_view(states, actions, P, policy)
-    return ClosedLoopStats(occ, float(np.mean(costs)), view.error.policy.tv_sum,
-                           view.error.P.tv_sum), view
+    return ClosedLoopStats(
+        occ, float(np.mean(costs)), view.error.policy.tv_sum, view.error.P.tv_sum
+    ), view
 
 
-def predict_closed_loop(emp: control.EmpiricalMDP, policy: np.ndarray, n: int,
-                        rng: np.random.Generator, *, n_draws: int = 1000,
-                        level: float = 0.99) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def predict_closed_loop(
+    emp: control.EmpiricalMDP,
+    policy: np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    n_draws: int = 1000,
+    level: float = 0.99,
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """(predictive summary, per-draw values) of the closed-loop statistics (module doc); a
     fitted Dirichlet alpha is drawn too (:meth:`control.EmpiricalMDP.draw_alpha`)."""
     Ps = emp.draw_P(rng, n_draws, emp.draw_alpha(rng, n_draws))
@@ -78,12 +87,11 @@ def predict_closed_loop(emp: control.EmpiricalMDP, policy: np.ndarray, n: int,
         c_mean = emp.cost + emp.cost_se * rng.standard_normal((X, U))
         costs = np.empty(n)
         pair = s[:n] * U + a[:n]
-        for p in np.unique(pair):   # bootstrap the per-epoch spread of each pair
+        for p in np.unique(pair):  # bootstrap the per-epoch spread of each pair
             idx = np.flatnonzero(pair == p)
             smp = emp.cost_samples[p]
             i, u = divmod(int(p), U)
-            costs[idx] = smp[rng.integers(smp.size, size=idx.size)] - emp.cost[i, u] \
-                + c_mean[i, u]
+            costs[idx] = smp[rng.integers(smp.size, size=idx.size)] - emp.cost[i, u] + c_mean[i, u]
         st, _ = trajectory_stats(s, a, costs, emp.P, policy)
         occ.append(st.occupation)
         cost.append(st.cost)
@@ -97,25 +105,42 @@ def predict_closed_loop(emp: control.EmpiricalMDP, policy: np.ndarray, n: int,
         return [float(np.quantile(v, tail)), float(np.quantile(v, 1 - tail))]
 
     occ_dist = 0.5 * np.abs(occ - mean_occ).sum(axis=(1, 2))
-    summary = {"n_draws": n_draws, "level": level, "n_epochs": n,
-               "occupation_mean": mean_occ, "occupation_lower": np.quantile(occ, tail, axis=0),
-               "occupation_upper": np.quantile(occ, 1 - tail, axis=0),
-               "occupation_tv_interval": q(occ_dist), "cost_mean": float(np.mean(cost)),
-               "cost_interval": q(cost), "tv_policy_mean": float(np.mean(tvp)),
-               "tv_policy_interval": q(tvp), "tv_P_mean": float(np.mean(tvP)),
-               "tv_P_interval": q(tvP)}
-    draws = {"cost": np.array(cost), "occupation_tv": occ_dist,
-             "adversary_tv_policy": np.array(tvp), "adversary_tv_P": np.array(tvP)}
+    summary = {
+        "n_draws": n_draws,
+        "level": level,
+        "n_epochs": n,
+        "occupation_mean": mean_occ,
+        "occupation_lower": np.quantile(occ, tail, axis=0),
+        "occupation_upper": np.quantile(occ, 1 - tail, axis=0),
+        "occupation_tv_interval": q(occ_dist),
+        "cost_mean": float(np.mean(cost)),
+        "cost_interval": q(cost),
+        "tv_policy_mean": float(np.mean(tvp)),
+        "tv_policy_interval": q(tvp),
+        "tv_P_mean": float(np.mean(tvP)),
+        "tv_P_interval": q(tvP),
+    }
+    draws = {
+        "cost": np.array(cost),
+        "occupation_tv": occ_dist,
+        "adversary_tv_policy": np.array(tvp),
+        "adversary_tv_P": np.array(tvP),
+    }
     return summary, draws
 
 
-def compare_realised(real: ClosedLoopStats, pred: dict[str, Any],
-                     draws: dict[str, np.ndarray]) -> tuple[dict[str, Any], dict[str, Any]]:
+def compare_realised(
+    real: ClosedLoopStats, pred: dict[str, Any], draws: dict[str, np.ndarray]
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """(the realised values with their predictive quantiles, which fall inside their
     predicted intervals)."""
     occ_tv = 0.5 * float(np.abs(real.occupation - pred["occupation_mean"]).sum())
-    values = {"cost": real.cost, "occupation_tv": occ_tv,
-              "adversary_tv_policy": real.tv_policy, "adversary_tv_P": real.tv_P}
+    values = {
+        "cost": real.cost,
+        "occupation_tv": occ_tv,
+        "adversary_tv_policy": real.tv_policy,
+        "adversary_tv_P": real.tv_P,
+    }
     # where the realised value falls in its predictive law (fraction of draws below it)
     quantile = {k: float(np.mean(draws[k] < v)) for k, v in values.items()}
 
@@ -127,11 +152,19 @@ def compare_realised(real: ClosedLoopStats, pred: dict[str, Any],
         "adversary_tv_policy": within(real.tv_policy, pred["tv_policy_interval"]),
         "adversary_tv_P": within(real.tv_P, pred["tv_P_interval"]),
         "occupation_tv": occ_tv <= pred["occupation_tv_interval"][1],
-        "occupation_entries_inside": float(np.mean(
-            (real.occupation >= pred["occupation_lower"] - 1e-12)
-            & (real.occupation <= pred["occupation_upper"] + 1e-12))),
+        "occupation_entries_inside": float(
+            np.mean(
+                (real.occupation >= pred["occupation_lower"] - 1e-12)
+                & (real.occupation <= pred["occupation_upper"] + 1e-12)
+            )
+        ),
     }
-    realised = {"occupation": real.occupation, "cost": real.cost,
-                "adversary_tv_policy": real.tv_policy, "adversary_tv_P": real.tv_P,
-                "occupation_tv_to_predicted_mean": occ_tv, "predictive_quantile": quantile}
+    realised = {
+        "occupation": real.occupation,
+        "cost": real.cost,
+        "adversary_tv_policy": real.tv_policy,
+        "adversary_tv_P": real.tv_P,
+        "occupation_tv_to_predicted_mean": occ_tv,
+        "predictive_quantile": quantile,
+    }
     return realised, inside

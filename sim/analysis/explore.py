@@ -40,26 +40,39 @@ class Transitions:
         if not records:
             raise ValueError("Transitions.from_records: no epoch")
         return cls.from_columns(
-            np.array([r.state_bin for r in records]), np.array([r.action for r in records]),
-            np.array([r.next_bin for r in records]), np.array([r.sinr_db for r in records]),
-            np.array([r.resource_cost for r in records]))
+            np.array([r.state_bin for r in records]),
+            np.array([r.action for r in records]),
+            np.array([r.next_bin for r in records]),
+            np.array([r.sinr_db for r in records]),
+            np.array([r.resource_cost for r in records]),
+        )
 
     @classmethod
-    def from_columns(cls, state: np.ndarray, action: np.ndarray, next_state: np.ndarray,
-                     sinr_db: np.ndarray, resource_cost: np.ndarray) -> Transitions:
+    def from_columns(
+        cls,
+        state: np.ndarray,
+        action: np.ndarray,
+        next_state: np.ndarray,
+        sinr_db: np.ndarray,
+        resource_cost: np.ndarray,
+    ) -> Transitions:
         """From per-epoch columns (x_k, u_k, x_{k+1}, rho_k, C_u,k), k = 0..n-1."""
         state = np.asarray(state, dtype=int)
-        return cls(np.append(state, np.asarray(next_state, dtype=int)[-1]),
-                   np.append(np.asarray(action, dtype=int), 0),
-                   np.asarray(sinr_db, dtype=float), np.asarray(resource_cost, dtype=float))
+        return cls(
+            np.append(state, np.asarray(next_state, dtype=int)[-1]),
+            np.append(np.asarray(action, dtype=int), 0),
+            np.asarray(sinr_db, dtype=float),
+            np.asarray(resource_cost, dtype=float),
+        )
 
     @property
     def n(self) -> int:
         return int(self.bins.size - 1)
 
 
-def explore(engine: Engine, *, warmup_epochs: int | None = None,
-            warmup_tick: Tick = None, tick: Tick = None) -> list[EpochRecord]:
+def explore(
+    engine: Engine, *, warmup_epochs: int | None = None, warmup_tick: Tick = None, tick: Tick = None
+) -> list[EpochRecord]:
     """Warm-up (``2 |U|`` epochs unless given) then the scenario's exploration epochs;
     returns the exploration epochs' records."""
     scn = engine.scenario

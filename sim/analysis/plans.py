@@ -26,28 +26,41 @@ from sim.analysis.explore import Transitions
 PRIOR_SWEEP = (0.1, 0.5, 1.0, 2.0, 5.0)
 
 
-def estimate_mdp(tr: Transitions, control_section, *, level: float = 0.99,
-                 min_pair_visits: int = 50) -> control.EmpiricalMDP:
+def estimate_mdp(
+    tr: Transitions, control_section, *, level: float = 0.99, min_pair_visits: int = 50
+) -> control.EmpiricalMDP:
     """The empirical MDP of ``tr`` under the scenario's ``[control]`` (prior strength,
     chi, state grid, actions)."""
     c = control_section
     return control.estimate_empirical_mdp(
-        tr.bins, tr.actions, tr.sinr_db, tr.resource_cost, n_bins=c.n_states,
-        action_labels=tuple(c.actions), alpha=c.prior_alpha, level=level,
-        fallback_alpha=c.dirichlet_prior, chi=c.chi_db, min_pair_visits=min_pair_visits)
+        tr.bins,
+        tr.actions,
+        tr.sinr_db,
+        tr.resource_cost,
+        n_bins=c.n_states,
+        action_labels=tuple(c.actions),
+        alpha=c.prior_alpha,
+        level=level,
+        fallback_alpha=c.dirichlet_prior,
+        chi=c.chi_db,
+        min_pair_visits=min_pair_visits,
+    )
 
 
-def markov_tests(tr: Transitions, bin_map: np.ndarray, n_states: int, n_actions: int
-                 ) -> dict[str, control.MarkovTest]:
+def markov_tests(
+    tr: Transitions, bin_map: np.ndarray, n_states: int, n_actions: int
+) -> dict[str, control.MarkovTest]:
     """G tests of the reachable-state sequence (``bin_map`` (n_bins,) bin -> state):
     ``"order"`` (order 1 against order 2) and ``"previous_action"`` (against
     P(x_{k+1} | u_{k-1}, x_k, u_k))."""
     states = np.asarray(bin_map)[tr.bins]
-    prev_u = np.concatenate([[0], tr.actions[:-1]])              # h_k = u_{k-1}
-    return {"order": control.markov_order_test(states, tr.actions, n_states, n_actions),
-            "previous_action": control.markov_order_test(
-                states, tr.actions, n_states, n_actions, previous=prev_u,
-                n_previous=n_actions)}
+    prev_u = np.concatenate([[0], tr.actions[:-1]])  # h_k = u_{k-1}
+    return {
+        "order": control.markov_order_test(states, tr.actions, n_states, n_actions),
+        "previous_action": control.markov_order_test(
+            states, tr.actions, n_states, n_actions, previous=prev_u, n_previous=n_actions
+        ),
+    }
 
 
 @dataclass(frozen=True)
@@ -65,15 +78,27 @@ class Plan:
         return bool(self.info.get("converged", True))
 
 
-def solve_plans(mdp: control.MDP, *, budget: float, fisher_form: str = "exact",
-                pi_min: float = 0.0, masked: bool = True) -> dict[str, Plan]:
+def solve_plans(
+    mdp: control.MDP,
+    *,
+    budget: float,
+    fisher_form: str = "exact",
+    pi_min: float = 0.0,
+    masked: bool = True,
+) -> dict[str, Plan]:
     """``{"unmasked": LP plan, "masked": min log det F(fisher_form) s.t. c.pi <= (1 +
     budget) c.pi0}``. A budget beyond b_max cannot lower log det F further: the
     unconstrained minimiser is returned, flagged ``budget_clipped_to_b_max``.
     ``masked=False`` (``masking.problem = "none"``) gives the unmasked plan for both."""
     p0 = control.solve_plan(mdp)
-    plans = {"unmasked": Plan(p0.pi, p0.policy, float(p0.cost),
-                              {"status": p0.status, "deterministic": bool(p0.deterministic)})}
+    plans = {
+        "unmasked": Plan(
+            p0.pi,
+            p0.policy,
+            float(p0.cost),
+            {"status": p0.status, "deterministic": bool(p0.deterministic)},
+        )
+    }
     if not masked:
         plans["masked"] = plans["unmasked"]
         return plans
@@ -81,20 +106,37 @@ def solve_plans(mdp: control.MDP, *, budget: float, fisher_form: str = "exact",
     b_max = prob.b_max
     clipped = budget > b_max
     m = prob.unconstrained if clipped else prob.solve_budget(budget)
-    plans["masked"] = Plan(m.pi, m.policy, float(m.cost), {
-        "status": m.status, "converged": bool(m.converged), "budget": budget,
-        "b_max": float(b_max), "budget_clipped_to_b_max": bool(clipped),
-        "budget_active": bool(m.budget_active), "multiplier": float(m.multiplier),
-        "kkt_residual": float(m.kkt_residual), "form": control.canonical_form(fisher_form),
-        "cost_perturbation": float(m.cost_perturbation), "floor_binds": bool(m.floor_binds)})
+    plans["masked"] = Plan(
+        m.pi,
+        m.policy,
+        float(m.cost),
+        {
+            "status": m.status,
+            "converged": bool(m.converged),
+            "budget": budget,
+            "b_max": float(b_max),
+            "budget_clipped_to_b_max": bool(clipped),
+            "budget_active": bool(m.budget_active),
+            "multiplier": float(m.multiplier),
+            "kkt_residual": float(m.kkt_residual),
+            "form": control.canonical_form(fisher_form),
+            "cost_perturbation": float(m.cost_perturbation),
+            "floor_binds": bool(m.floor_binds),
+        },
+    )
     return plans
 
 
 def scenario_plans(emp: control.EmpiricalMDP, control_section) -> dict[str, Plan]:
     """:func:`solve_plans` with the scenario's ``[control]`` (budget, Fisher form, floor)."""
     c = control_section
-    return solve_plans(emp.mdp(), budget=c.masking.budget, fisher_form=c.fisher_form,
-                       pi_min=c.masking.pi_min, masked=c.masking.problem != "none")
+    return solve_plans(
+        emp.mdp(),
+        budget=c.masking.budget,
+        fisher_form=c.fisher_form,
+        pi_min=c.masking.pi_min,
+        masked=c.masking.problem != "none",
+    )
 
 
 def logdets(plans: dict[str, Plan], P: np.ndarray) -> dict[str, dict[str, float]]:
@@ -122,21 +164,34 @@ def action_effect(emp: control.EmpiricalMDP) -> list[dict]:
         uf, uc = labels.index(f), labels.index(c)
         disjoint = (emp.P_lower[uf] > emp.P_upper[uc]) | (emp.P_lower[uc] > emp.P_upper[uf])
         rows = [int(i) for i in np.flatnonzero(disjoint.any(axis=1))]
-        out.append({"fine": f, "coarse": c, "states_differing": rows,
-                    "n_states": emp.n_states, "differ": bool(rows),
-                    "tv_mean": tv_rows(emp.P[uf], emp.P[uc])})
+        out.append(
+            {
+                "fine": f,
+                "coarse": c,
+                "states_differing": rows,
+                "n_states": emp.n_states,
+                "differ": bool(rows),
+                "tv_mean": tv_rows(emp.P[uf], emp.P[uc]),
+            }
+        )
     return out
 
 
-def prior_sensitivity(emp: control.EmpiricalMDP, control_section,
-                      masked_policy: np.ndarray) -> list[dict]:
+def prior_sensitivity(
+    emp: control.EmpiricalMDP, control_section, masked_policy: np.ndarray
+) -> list[dict]:
     """The masked plan for other Dirichlet concentrations alpha (same counts)."""
     out = []
     for a in PRIOR_SWEEP:
         P, _ = control.dirichlet_posterior(emp.counts, a, level=emp.level)
         plans = scenario_plans(dataclasses.replace(emp, P=P), control_section)
-        out.append({"alpha": a, "masked_policy_tv_vs_default": tv_rows(
-            plans["masked"].policy, masked_policy),
-            "masked_cost": plans["masked"].cost, "unmasked_cost": plans["unmasked"].cost,
-            "masked_logdet_exact": control.logdet_table(plans["masked"].pi, P)["exact"]})
+        out.append(
+            {
+                "alpha": a,
+                "masked_policy_tv_vs_default": tv_rows(plans["masked"].policy, masked_policy),
+                "masked_cost": plans["masked"].cost,
+                "unmasked_cost": plans["unmasked"].cost,
+                "masked_logdet_exact": control.logdet_table(plans["masked"].pi, P)["exact"],
+            }
+        )
     return out

@@ -15,7 +15,6 @@ from sim.plotting import subplots
 def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     """Write sinr.png, transitions.png, plans.png, occupation.png into ``out_dir``."""
 
-
     out = Path(out_dir)
     labels = summary["action_labels"]
     emp = summary["empirical_mdp"]
@@ -50,8 +49,7 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     for ax, kind in zip(axes, ("unmasked", "masked"), strict=True):
         pol = np.array(summary["plans"][kind]["policy"])
         ax.imshow(pol, vmin=0, vmax=1, cmap="magma", aspect="auto")
-        ax.set_title(f"{kind} plan mu(u|i), cost {summary['plans'][kind]['cost']:.4f}",
-                     fontsize=9)
+        ax.set_title(f"{kind} plan mu(u|i), cost {summary['plans'][kind]['cost']:.4f}", fontsize=9)
         ax.set_xticks(range(U), labels, rotation=30, fontsize=7)
         ax.set_yticks(range(len(bins)), bins, fontsize=7)
         ax.set_ylabel("SINR bin")
@@ -66,8 +64,15 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     fig, ax = subplots(figsize=(9, 3.5))
     ax.bar(x, mean, color="0.8", label="predicted mean")
     yerr = [np.maximum(mean - lo, 0), np.maximum(hi - mean, 0)]
-    ax.errorbar(x, mean, yerr=yerr, fmt="none", ecolor="k", lw=0.8,
-                label=f"{100 * pred['level']:.0f} % predictive interval")
+    ax.errorbar(
+        x,
+        mean,
+        yerr=yerr,
+        fmt="none",
+        ecolor="k",
+        lw=0.8,
+        label=f"{100 * pred['level']:.0f} % predictive interval",
+    )
     ax.plot(x, real, "r.", label="realised")
     ax.set_xlabel("(state, action) index i*U + u")
     ax.set_ylabel("occupation pi(i,u)")

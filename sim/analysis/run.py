@@ -107,9 +107,13 @@ class RunSettings:
     background: str | None = None
 
     def metadata(self, fidelity: str) -> dict[str, str]:
-        return {"min_pair_visits": str(self.min_pair_visits), "n_draws": str(self.n_draws),
-                "level": repr(float(self.level)), "background": str(self.background),
-                "fidelity": str(fidelity)}
+        return {
+            "min_pair_visits": str(self.min_pair_visits),
+            "n_draws": str(self.n_draws),
+            "level": repr(float(self.level)),
+            "background": str(self.background),
+            "fidelity": str(fidelity),
+        }
 
 
 def scenario_as_run(scenario, background: str | None, epoch_options: dict[str, str] | None):
@@ -117,18 +121,30 @@ def scenario_as_run(scenario, background: str | None, epoch_options: dict[str, s
     keys, so that the logged scenario replays as what ran."""
     opts = dict(epoch_options or {})
     as_run = dataclasses.replace(
-        scenario.run, background_search="none" if background is None else background,
+        scenario.run,
+        background_search="none" if background is None else background,
         track_maintenance=opts.get("track_maintenance", scenario.run.track_maintenance),
-        state_task=opts.get("state_task", scenario.run.state_task))
+        state_task=opts.get("state_task", scenario.run.state_task),
+    )
     return scenario if as_run == scenario.run else scenario.replace(run=as_run)
 
 
-def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = None,
-                 plots: bool | None = None, validate: bool = False,
-                 progress: Progress | None = None, scenario_toml: str | None = None,
-                 fidelity: str | None = None, n_draws: int = 1000, level: float = 0.99,
-                 min_pair_visits: int = 50, background: str | None = "auto",
-                 epoch_options: dict[str, str] | None = None) -> tuple[dict[str, Any], RunTimings]:
+def run_scenario(
+    scenario,
+    out_dir: str | Path | None,
+    *,
+    log: bool | None = None,
+    plots: bool | None = None,
+    validate: bool = False,
+    progress: Progress | None = None,
+    scenario_toml: str | None = None,
+    fidelity: str | None = None,
+    n_draws: int = 1000,
+    level: float = 0.99,
+    min_pair_visits: int = 50,
+    background: str | None = "auto",
+    epoch_options: dict[str, str] | None = None,
+) -> tuple[dict[str, Any], RunTimings]:
     """Run the whole pipeline (module doc); returns (summary, timings).
 
     out_dir : where run.mcap, summary.json and the plots go (None: write nothing).
@@ -154,14 +170,20 @@ def run_scenario(scenario, out_dir: str | Path | None, *, log: bool | None = Non
         out.mkdir(parents=True, exist_ok=True)
     recorder = None
     if out is not None and log:
-        recorder = Recorder(out / "run.mcap", registry=run_registry(),
-                            scenario_toml=scenario_toml or scenario_to_toml(scenario),
-                            seed=scenario.seed, chunk_size_bytes=rc.log_chunk_size_bytes,
-                            compression=rc.log_compression, validate=validate,
-                            flush_interval_s=None,
-                            flush_every_messages=4 * rc.log_flush_every_epochs,
-                            metadata={"run_settings": settings.metadata(
-                                fidelity if fidelity is not None else rc.fidelity)})
+        recorder = Recorder(
+            out / "run.mcap",
+            registry=run_registry(),
+            scenario_toml=scenario_toml or scenario_to_toml(scenario),
+            seed=scenario.seed,
+            chunk_size_bytes=rc.log_chunk_size_bytes,
+            compression=rc.log_compression,
+            validate=validate,
+            flush_interval_s=None,
+            flush_every_messages=4 * rc.log_flush_every_epochs,
+            metadata={
+                "run_settings": settings.metadata(fidelity if fidelity is not None else rc.fidelity)
+            },
+        )
     try:
         if recorder is not None:
             recorder.open()
@@ -185,23 +207,37 @@ def _ticker(progress: Progress | None, name: str, n: int):
     return progress(name, n) if progress is not None else None
 
 
-def _pipeline(scn, recorder: Recorder | None, tm: RunTimings, progress: Progress | None,
-              settings: RunSettings, epoch_options: dict[str, str] | None) -> dict[str, Any]:
+def _pipeline(
+    scn,
+    recorder: Recorder | None,
+    tm: RunTimings,
+    progress: Progress | None,
+    settings: RunSettings,
+    epoch_options: dict[str, str] | None,
+) -> dict[str, Any]:
     tracker = TimedTracker(tracking.Tracker())
     labels = tuple(scn.control.actions)
     lg = EpochLogger(recorder, labels)
-    records: dict[str, list[EpochRecord]] = {"warmup": [], "exploration": [],
-                                              "closed_loop": []}
+    records: dict[str, list[EpochRecord]] = {"warmup": [], "exploration": [], "closed_loop": []}
 
     def keep(r: EpochRecord) -> None:
         records[r.phase].append(r)
 
-    eng = Engine(scn, observers=(lg, keep), tracker=tracker, fidelity=settings.fidelity,
-                 background=settings.background, epoch_options=epoch_options)
+    eng = Engine(
+        scn,
+        observers=(lg, keep),
+        tracker=tracker,
+        fidelity=settings.fidelity,
+        background=settings.background,
+        epoch_options=epoch_options,
+    )
     U = eng.n_actions
     t0 = time.perf_counter()
-    explore(eng, warmup_tick=_ticker(progress, "warm-up", 2 * U),
-            tick=_ticker(progress, "exploration", scn.run.exploration_epochs))
+    explore(
+        eng,
+        warmup_tick=_ticker(progress, "warm-up", 2 * U),
+        tick=_ticker(progress, "exploration", scn.run.exploration_epochs),
+    )
     tm.epochs_s += time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -212,70 +248,114 @@ def _pipeline(scn, recorder: Recorder | None, tm: RunTimings, progress: Progress
     plans = scenario_plans(emp, c)
     masked = plans["masked"]
     if not masked.converged:
-        raise RuntimeError(f"masking did not converge (status {masked.info['status']!r}, "
-                           f"KKT residual {masked.info['kkt_residual']:.3g})")
+        raise RuntimeError(
+            f"masking did not converge (status {masked.info['status']!r}, "
+            f"KKT residual {masked.info['kkt_residual']:.3g})"
+        )
     lds = logdets(plans, emp.P)
     sens = prior_sensitivity(emp, c, masked.policy)
     tm.control_s += time.perf_counter() - t0
     if recorder is not None:
-        write_mdp(recorder, epoch=eng.k, t_s=records["exploration"][-1].t_s, emp=emp,
-                  tests=tests, plans=plans, logdets=lds)
+        write_mdp(
+            recorder,
+            epoch=eng.k,
+            t_s=records["exploration"][-1].t_s,
+            emp=emp,
+            tests=tests,
+            plans=plans,
+            logdets=lds,
+        )
 
     t0 = time.perf_counter()
     n_cl = scn.run.closed_loop_epochs
-    pred, draws = predict_closed_loop(emp, masked.policy, n_cl, eng.rng["adversary"],
-                                      n_draws=settings.n_draws, level=settings.level)
+    pred, draws = predict_closed_loop(
+        emp,
+        masked.policy,
+        n_cl,
+        eng.rng["adversary"],
+        n_draws=settings.n_draws,
+        level=settings.level,
+    )
     tm.prediction_s += time.perf_counter() - t0
     t0 = time.perf_counter()
-    eng.closed_loop(masked.policy, emp.bin_map, n_cl,
-                    progress=_ticker(progress, "closed loop", n_cl))
+    eng.closed_loop(
+        masked.policy, emp.bin_map, n_cl, progress=_ticker(progress, "closed loop", n_cl)
+    )
     tm.epochs_s += time.perf_counter() - t0
 
     cl = records["closed_loop"]
     s_cl = emp.bin_map[np.array([r.state_bin for r in cl] + [cl[-1].next_bin])]
     a_cl = np.array([r.action for r in cl] + [cl[-1].action])
     cost_cl = control.c_rho(np.array([r.sinr_db for r in cl]), c.chi_db) * np.array(
-        [r.resource_cost for r in cl])
+        [r.resource_cost for r in cl]
+    )
     t0 = time.perf_counter()
     real, view = trajectory_stats(s_cl, a_cl, cost_cl, emp.P, masked.policy)
     tm.control_s += time.perf_counter() - t0
     t_end = cl[-1].t_s
     if recorder is not None:
-        write_estimate(recorder, epoch=eng.k - 1, t_s=t_end, view=view,
-                       tv_policy=real.tv_policy, tv_P=real.tv_P)
+        write_estimate(
+            recorder,
+            epoch=eng.k - 1,
+            t_s=t_end,
+            view=view,
+            tv_policy=real.tv_policy,
+            tv_P=real.tv_P,
+        )
     realised, inside = compare_realised(real, pred, draws)
     tm.logging_s = lg.seconds
     tm.tracking_s = tracker.seconds
     tm.n_epochs = eng.k
     tm.extra = {"cache_hits": eng.physics.cache_hits, "cache_misses": eng.physics.cache_misses}
-    summary = to_json({
-        "summary_version": SUMMARY_VERSION,
-        "scenario": scn.name, "seed": scn.seed,
-        "fidelity": eng.epoch_config.fidelity,
-        "background_search": settings.background,
-        "epoch": {"state_task": eng.epoch_config.state_task,
-                  "track_maintenance": eng.epoch_config.track_maintenance},
-        "n_epochs": {ph: len(records[ph]) for ph in records},
-        "state_grid": {"n_bins": eng.grid.n_bins, "lo_db": eng.grid.lo_db,
-                       "hi_db": eng.grid.hi_db},
-        "action_labels": list(eng.action_labels),
-        "empirical_mdp": emp.to_dict(),
-        "min_pair_count": int(emp.pair_counts.min()),
-        "min_pair_visits": settings.min_pair_visits,
-        "markov_test": tests["order"].to_dict(),
-        "markov_test_previous_action": tests["previous_action"].to_dict(),
-        "action_effect": action_effect(emp),
-        "plans": {k: {"policy": v.policy, "occupation": v.pi, "cost": v.cost,
-                      "logdet": lds[k], "info": v.info} for k, v in plans.items()},
-        "prior_sensitivity": sens,
-        "predicted": pred,
-        "realised": realised,
-        "inside_predicted": inside,
-        "adversary_estimate": {"policy": view.estimate.policy, "P": view.estimate.P,
-                               "n_samples": view.n_samples},
-        "series": {"sinr_db": {ph: [float(r.sinr_db) for r in records[ph]] for ph in records},
-                   "action": {ph: [int(r.action) for r in records[ph]] for ph in records}},
-    })
+    summary = to_json(
+        {
+            "summary_version": SUMMARY_VERSION,
+            "scenario": scn.name,
+            "seed": scn.seed,
+            "fidelity": eng.epoch_config.fidelity,
+            "background_search": settings.background,
+            "epoch": {
+                "state_task": eng.epoch_config.state_task,
+                "track_maintenance": eng.epoch_config.track_maintenance,
+            },
+            "n_epochs": {ph: len(records[ph]) for ph in records},
+            "state_grid": {
+                "n_bins": eng.grid.n_bins,
+                "lo_db": eng.grid.lo_db,
+                "hi_db": eng.grid.hi_db,
+            },
+            "action_labels": list(eng.action_labels),
+            "empirical_mdp": emp.to_dict(),
+            "min_pair_count": int(emp.pair_counts.min()),
+            "min_pair_visits": settings.min_pair_visits,
+            "markov_test": tests["order"].to_dict(),
+            "markov_test_previous_action": tests["previous_action"].to_dict(),
+            "action_effect": action_effect(emp),
+            "plans": {
+                k: {
+                    "policy": v.policy,
+                    "occupation": v.pi,
+                    "cost": v.cost,
+                    "logdet": lds[k],
+                    "info": v.info,
+                }
+                for k, v in plans.items()
+            },
+            "prior_sensitivity": sens,
+            "predicted": pred,
+            "realised": realised,
+            "inside_predicted": inside,
+            "adversary_estimate": {
+                "policy": view.estimate.policy,
+                "P": view.estimate.P,
+                "n_samples": view.n_samples,
+            },
+            "series": {
+                "sinr_db": {ph: [float(r.sinr_db) for r in records[ph]] for ph in records},
+                "action": {ph: [int(r.action) for r in records[ph]] for ph in records},
+            },
+        }
+    )
     if recorder is not None:
         recorder.write("/run/summary", {"summary": summary}, time_s=t_end)
     return summary
@@ -324,7 +404,9 @@ def load_run(path: str | Path) -> RunResults:
         raise FileNotFoundError(f"load_run: {f} does not exist (not a run directory?)")
     summary = json.loads(f.read_text())
     if summary.get("summary_version") not in READABLE_SUMMARY_VERSIONS:
-        raise ValueError(f"load_run: {f} has summary_version "
-                         f"{summary.get('summary_version')!r}, expected one of "
-                         f"{list(READABLE_SUMMARY_VERSIONS)}")
+        raise ValueError(
+            f"load_run: {f} has summary_version "
+            f"{summary.get('summary_version')!r}, expected one of "
+            f"{list(READABLE_SUMMARY_VERSIONS)}"
+        )
     return RunResults(p, summary)

@@ -84,4 +84,3 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mfrsim {args.command}: interrupted", file=sys.stderr)
         return 130
-

@@ -30,25 +30,49 @@ HELP = "the masked sensing plan (eq:ECCMLog1) at a cost budget, its numbers and 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
-    parser.add_argument("--budget", type=float, default=0.2,
-                        help="allowed relative cost increase b (default 0.2 = 20 %%)")
-    parser.add_argument("--form", choices=(*control.FISHER_FORMS, "structured"),
-                        default="exact",
-                        help="Fisher form of log det F (control.fisher.FORMS; default exact); "
-                        "'structured' with --block is the older spelling of structured_mu "
-                        "(--block policy, the default), structured_p (transition) and "
-                        "structured_both (both)")
-    parser.add_argument("--block", choices=("policy", "transition", "both"), default=None,
-                        help="block of --form structured (default policy)")
-    parser.add_argument("--pi-min", type=float, default=0.0,
-                        help="floor pi >= pi_min (needed by structured_p, structured_both)")
-    parser.add_argument("--solver", choices=("ccp", "multistart"), default="ccp",
-                        help="convex-concave procedure (default) or SLSQP multistart")
+    parser.add_argument(
+        "--budget",
+        type=float,
+        default=0.2,
+        help="allowed relative cost increase b (default 0.2 = 20 %%)",
+    )
+    parser.add_argument(
+        "--form",
+        choices=(*control.FISHER_FORMS, "structured"),
+        default="exact",
+        help="Fisher form of log det F (control.fisher.FORMS; default exact); "
+        "'structured' with --block is the older spelling of structured_mu "
+        "(--block policy, the default), structured_p (transition) and "
+        "structured_both (both)",
+    )
+    parser.add_argument(
+        "--block",
+        choices=("policy", "transition", "both"),
+        default=None,
+        help="block of --form structured (default policy)",
+    )
+    parser.add_argument(
+        "--pi-min",
+        type=float,
+        default=0.0,
+        help="floor pi >= pi_min (needed by structured_p, structured_both)",
+    )
+    parser.add_argument(
+        "--solver",
+        choices=("ccp", "multistart"),
+        default="ccp",
+        help="convex-concave procedure (default) or SLSQP multistart",
+    )
     parser.add_argument("--n-starts", type=int, default=200, help="multistart starts")
-    parser.add_argument("--multistart-seed", type=int, default=0,
-                        help="seed of the multistart's random starts (default 0)")
-    parser.add_argument("--front-points", type=int, default=20,
-                        help="budgets on the front plot (0: no front)")
+    parser.add_argument(
+        "--multistart-seed",
+        type=int,
+        default=0,
+        help="seed of the multistart's random starts (default 0)",
+    )
+    parser.add_argument(
+        "--front-points", type=int, default=20, help="budgets on the front plot (0: no front)"
+    )
     parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
     parser.add_argument("--out", type=Path, default=None, help="output directory")
 
@@ -72,14 +96,23 @@ def _fmt(x: float) -> str:
 
 def _result_summary(res) -> dict:
     return {
-        "status": res.status, "converged": res.converged, "solver": res.solver,
-        "start": res.start, "iterations": res.iterations, "objective": res.objective,
+        "status": res.status,
+        "converged": res.converged,
+        "solver": res.solver,
+        "start": res.start,
+        "iterations": res.iterations,
+        "objective": res.objective,
         "logdet": float(res.logdet),
         "logdet_forms": {k: float(v) for k, v in res.logdet_forms.items()},
-        "cost": res.cost, "cost_perturbation": res.cost_perturbation,
-        "budget_active": res.budget_active, "multiplier": res.multiplier,
-        "gamma": float(res.gamma), "kkt_residual": res.kkt_residual, "pi_min": res.pi_min,
-        "floor_binds": res.floor_binds, "policy": res.policy.tolist(),
+        "cost": res.cost,
+        "cost_perturbation": res.cost_perturbation,
+        "budget_active": res.budget_active,
+        "multiplier": res.multiplier,
+        "gamma": float(res.gamma),
+        "kkt_residual": res.kkt_residual,
+        "pi_min": res.pi_min,
+        "floor_binds": res.floor_binds,
+        "policy": res.policy.tolist(),
     }
 
 
@@ -110,34 +143,50 @@ def run(args: argparse.Namespace) -> int:
         res = prob.solve_budget(args.budget)
         averaged = None
     else:
-        ms = control.masking_multistart(prob, rng=np.random.default_rng(args.multistart_seed),
-                                        budget=args.budget, n_starts=args.n_starts)
+        ms = control.masking_multistart(
+            prob,
+            rng=np.random.default_rng(args.multistart_seed),
+            budget=args.budget,
+            n_starts=args.n_starts,
+        )
         res, averaged = ms.best, ms.averaged
     maxent = control.max_entropy_plan(mdp, pi0, args.budget)
 
     labels = mdp.action_labels
-    print(f"scenario {args.scenario}: paper model, |X| = {mdp.n_states}, |U| = {mdp.n_actions}, "
-          f"chi = {config.chi:g} dB; form {fisher_form}"
-          + f", budget b = {args.budget:g}, b_max = {prob.b_max:.6g}")
+    print(
+        f"scenario {args.scenario}: paper model, |X| = {mdp.n_states}, |U| = {mdp.n_actions}, "
+        f"chi = {config.chi:g} dB; form {fisher_form}"
+        + f", budget b = {args.budget:g}, b_max = {prob.b_max:.6g}"
+    )
     print("\nMasked Sensing Plan mu(u|i)")
     print(f"{'SINR (dB)':>12} " + " ".join(f"{a:>12}" for a in labels))
     for i in range(mdp.n_states):
         print(f"{mdp.state_labels[i]:>12} " + " ".join(f"{p:12.4f}" for p in res.policy[i]))
-    print(f"\nstatus             {res.status} (solver {res.solver}, start {res.start}, "
-          f"{res.iterations} iterations)")
+    print(
+        f"\nstatus             {res.status} (solver {res.solver}, start {res.start}, "
+        f"{res.iterations} iterations)"
+    )
     print(f"KKT residual       {res.kkt_residual:.3g}")
-    print(f"cost               {res.cost:.9f} (unmasked {prob.cost0:.9f}); perturbation "
-          f"{res.cost_perturbation:.6g}, budget active {res.budget_active}")
-    print(f"multiplier lambda  {res.multiplier:.6g} (= -d log det F / d cost); "
-          f"eq:ECCMLog1 gamma = {res.gamma:.6g}")
+    print(
+        f"cost               {res.cost:.9f} (unmasked {prob.cost0:.9f}); perturbation "
+        f"{res.cost_perturbation:.6g}, budget active {res.budget_active}"
+    )
+    print(
+        f"multiplier lambda  {res.multiplier:.6g} (= -d log det F / d cost); "
+        f"eq:ECCMLog1 gamma = {res.gamma:.6g}"
+    )
     if res.pi_min > 0:
         print(f"floor pi_min       {res.pi_min:g} binds: {res.floor_binds}")
     print("log det F          " + ", ".join(f"{k} {_fmt(v)}" for k, v in res.logdet_forms.items()))
     if averaged is not None:
-        print(f"averaged policy    cost perturbation {averaged.cost_perturbation:.6g}, log det F "
-              f"{_fmt(averaged.logdet)} (the paper's average of {args.n_starts} runs)")
-    print(f"max-entropy plan   entropy {maxent.entropy:.6g} nats, cost perturbation "
-          f"{maxent.cost_perturbation:.6g}, log det F exact {_fmt(maxent.logdet_forms['exact'])}")
+        print(
+            f"averaged policy    cost perturbation {averaged.cost_perturbation:.6g}, log det F "
+            f"{_fmt(averaged.logdet)} (the paper's average of {args.n_starts} runs)"
+        )
+    print(
+        f"max-entropy plan   entropy {maxent.entropy:.6g} nats, cost perturbation "
+        f"{maxent.cost_perturbation:.6g}, log det F exact {_fmt(maxent.logdet_forms['exact'])}"
+    )
 
     front = []
     if args.front_points:
@@ -147,19 +196,33 @@ def run(args: argparse.Namespace) -> int:
         try:
             args.out.mkdir(parents=True, exist_ok=True)
             summary = {
-                "model": "paper", "chi": config.chi, "fisher_form": fisher_form,
-                "form": prob.form, "block": prob.block,
-                "budget": args.budget, "b_max": prob.b_max, "cost0": prob.cost0,
-                "action_labels": list(labels), "state_labels": list(mdp.state_labels),
+                "model": "paper",
+                "chi": config.chi,
+                "fisher_form": fisher_form,
+                "form": prob.form,
+                "block": prob.block,
+                "budget": args.budget,
+                "b_max": prob.b_max,
+                "cost0": prob.cost0,
+                "action_labels": list(labels),
+                "state_labels": list(mdp.state_labels),
                 "masked": _result_summary(res),
                 "averaged": None if averaged is None else _result_summary(averaged),
-                "max_entropy": {"entropy": maxent.entropy,
-                                "cost_perturbation": maxent.cost_perturbation,
-                                "policy": maxent.policy.tolist(),
-                                "logdet_forms": {k: float(v)
-                                                 for k, v in maxent.logdet_forms.items()}},
-                "front": [{"budget": r.budget, "logdet": r.logdet, "converged": r.converged,
-                           "multiplier": r.multiplier} for r in front],
+                "max_entropy": {
+                    "entropy": maxent.entropy,
+                    "cost_perturbation": maxent.cost_perturbation,
+                    "policy": maxent.policy.tolist(),
+                    "logdet_forms": {k: float(v) for k, v in maxent.logdet_forms.items()},
+                },
+                "front": [
+                    {
+                        "budget": r.budget,
+                        "logdet": r.logdet,
+                        "converged": r.converged,
+                        "multiplier": r.multiplier,
+                    }
+                    for r in front
+                ],
             }
             write_json(args.out / "summary.json", summary)  # sim.jsonio: inf as "inf"
             rows = ["state," + ",".join(labels)] + [
@@ -179,8 +242,13 @@ def run(args: argparse.Namespace) -> int:
 def _plot_front(front, res, fisher_form: str, path: Path) -> None:
     fig = Figure(figsize=(6, 4))  # no pyplot: no global figure state, no GUI backend
     ax = fig.subplots()
-    ax.plot([100 * r.budget for r in front], [r.logdet for r in front], "o-", ms=3,
-            label="min log det F (CCP)")
+    ax.plot(
+        [100 * r.budget for r in front],
+        [r.logdet for r in front],
+        "o-",
+        ms=3,
+        label="min log det F (CCP)",
+    )
     ax.plot([100 * res.cost_perturbation], [res.logdet], "r*", ms=10, label="this plan")
     ax.set_xlabel("cost perturbation b [%]")
     ax.set_ylabel(f"log det F ({fisher_form})")

@@ -23,20 +23,31 @@ HELP = "reproduce the paper's Sec. V: figures, the masked-plan table, CSV and a 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", required=True, type=Path, metavar="DIR",
-                        help="output directory (created if missing)")
-    parser.add_argument("--quick", action="store_true",
-                        help="small grids and few repetitions (every output; under a minute)")
-    parser.add_argument("--fisher", choices=("exact", "paper", "literal"), default="exact",
-                        help="Fisher term of Algorithms 1 and 2: the library's log det F "
-                        "(exact, default; or the paper's eq:detFIM1 form) or the equations' "
-                        "terms as printed (literal)")
+    parser.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="output directory (created if missing)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="small grids and few repetitions (every output; under a minute)",
+    )
+    parser.add_argument(
+        "--fisher",
+        choices=("exact", "paper", "literal"),
+        default="exact",
+        help="Fisher term of Algorithms 1 and 2: the library's log det F "
+        "(exact, default; or the paper's eq:detFIM1 form) or the equations' "
+        "terms as printed (literal)",
+    )
     parser.add_argument("--seed", type=int, default=2024, help="root seed (default 2024)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
-
 
     out: Path = args.out
     if out.exists() and not out.is_dir():
@@ -47,8 +58,14 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise InputError(str(exc)) from exc
     show = not args.no_progress and sys.stderr.isatty()
-    bar = tqdm(total=cfg.n_tasks(), file=sys.stderr, disable=not show, unit="task",
-               desc="paper", leave=False)
+    bar = tqdm(
+        total=cfg.n_tasks(),
+        file=sys.stderr,
+        disable=not show,
+        unit="task",
+        desc="paper",
+        leave=False,
+    )
 
     def tick(section: str) -> None:
         bar.set_description(section, refresh=False)
@@ -60,12 +77,16 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
-    ok = (summary["state_action"]["all_monotone"] and summary["transition"]["all_monotone"])
+    ok = summary["state_action"]["all_monotone"] and summary["transition"]["all_monotone"]
     for name in paper.OUTPUTS:
         print(f"wrote {out / name}")
-    print(f"Algorithm 1 runs converged: {summary['state_action']['all_converged']}, "
-          f"monotone: {summary['state_action']['all_monotone']}")
-    print(f"Algorithm 2 runs converged: {summary['transition']['all_converged']}, "
-          f"monotone: {summary['transition']['all_monotone']}")
+    print(
+        f"Algorithm 1 runs converged: {summary['state_action']['all_converged']}, "
+        f"monotone: {summary['state_action']['all_monotone']}"
+    )
+    print(
+        f"Algorithm 2 runs converged: {summary['transition']['all_converged']}, "
+        f"monotone: {summary['transition']['all_monotone']}"
+    )
     print(f"elapsed {elapsed:.1f} s", file=sys.stderr)
     return EXIT_OK if ok else EXIT_FAILED

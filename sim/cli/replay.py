@@ -17,7 +17,7 @@ import argparse
 import os
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # effective if numpy is not loaded yet
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not loaded yet
 
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
 from sim.replay.plots import plot_replay
@@ -40,26 +40,54 @@ def _positive_int(text: str) -> int:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", type=Path, metavar="RUN.mcap", help="the run's MCAP log")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--adversary-samples", type=_positive_int, nargs="+", default=None,
-                        metavar="N", help="sample sizes N of the error curves (default: the "
-                        "scenario metadata's adversary.sample_sizes)")
-    parser.add_argument("--adversary-trials", type=int, default=None, metavar="R",
-                        help="Monte Carlo runs per N (default adversary.n_trials; 0 = none)")
-    parser.add_argument("--seed", type=int, default=None,
-                        help="Monte Carlo seed (default: the run's seed)")
-    parser.add_argument("--min-pair-visits", type=_positive_int, default=50,
-                        help="only if /control/mdp was not recovered: re-estimate the "
-                             "empirical MDP with this threshold (default 50, as mfrsim run)")
-    parser.add_argument("--sinr-noise-db", type=float, default=None, metavar="DB",
-                        help="the adversary misreads: std of its SINR measurement (default "
-                             "the scenario metadata's adversary.sinr_noise_db)")
-    parser.add_argument("--action-confusion", type=float, default=None, metavar="P",
-                        help="the adversary misreads an action with this probability "
-                             "(default adversary.action_confusion)")
+    parser.add_argument(
+        "--adversary-samples",
+        type=_positive_int,
+        nargs="+",
+        default=None,
+        metavar="N",
+        help="sample sizes N of the error curves (default: the "
+        "scenario metadata's adversary.sample_sizes)",
+    )
+    parser.add_argument(
+        "--adversary-trials",
+        type=int,
+        default=None,
+        metavar="R",
+        help="Monte Carlo runs per N (default adversary.n_trials; 0 = none)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=None, help="Monte Carlo seed (default: the run's seed)"
+    )
+    parser.add_argument(
+        "--min-pair-visits",
+        type=_positive_int,
+        default=50,
+        help="only if /control/mdp was not recovered: re-estimate the "
+        "empirical MDP with this threshold (default 50, as mfrsim run)",
+    )
+    parser.add_argument(
+        "--sinr-noise-db",
+        type=float,
+        default=None,
+        metavar="DB",
+        help="the adversary misreads: std of its SINR measurement (default "
+        "the scenario metadata's adversary.sinr_noise_db)",
+    )
+    parser.add_argument(
+        "--action-confusion",
+        type=float,
+        default=None,
+        metavar="P",
+        help="the adversary misreads an action with this probability "
+        "(default adversary.action_confusion)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
-    parser.add_argument("--strict", action="store_true",
-                        help="exit 1 if the run's summary was recovered and a number "
-                             "checked against it differs")
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 if the run's summary was recovered and a number checked against it differs",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -68,8 +96,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--adversary-trials {args.adversary_trials}: must be >= 0")
     ns = args.adversary_samples
     if ns is not None and any(b <= a for a, b in zip(ns, ns[1:], strict=False)):
-        raise InputError(f"--adversary-samples {args.adversary_samples}: must be strictly "
-                         "increasing")
+        raise InputError(
+            f"--adversary-samples {args.adversary_samples}: must be strictly increasing"
+        )
     if args.sinr_noise_db is not None and not 0 <= args.sinr_noise_db < float("inf"):
         raise InputError(f"--sinr-noise-db {args.sinr_noise_db}: must be a number >= 0")
     if args.action_confusion is not None and not 0 <= args.action_confusion <= 1:
@@ -78,24 +107,31 @@ def run(args: argparse.Namespace) -> int:
         log = open_run_log(args.log)
     except (FileNotFoundError, ReplayError) as exc:
         raise InputError(str(exc)) from None
-    res = replay_log(log, sample_sizes=args.adversary_samples, n_trials=args.adversary_trials,
-                     seed=args.seed, min_pair_visits=args.min_pair_visits,
-                     sinr_noise_db=args.sinr_noise_db, action_confusion=args.action_confusion)
+    res = replay_log(
+        log,
+        sample_sizes=args.adversary_samples,
+        n_trials=args.adversary_trials,
+        seed=args.seed,
+        min_pair_visits=args.min_pair_visits,
+        sinr_noise_db=args.sinr_noise_db,
+        action_confusion=args.action_confusion,
+    )
     write_summary(res, args.out)
     if not args.no_plots:
-
         plot_replay(res, args.out)
     s = res.summary
     print(res.span.describe())
     sp = s["span"]
-    print("messages per topic: " + ", ".join(f"{t} {n}" for t, n in
-                                             sp["messages_per_topic"].items()))
+    print(
+        "messages per topic: " + ", ".join(f"{t} {n}" for t, n in sp["messages_per_topic"].items())
+    )
     ep = s["epochs"]
     print("epochs: " + ", ".join(f"{ph} {ep[ph]['n']}" for ph in ep))
     for kind, p in s["plans"].items():
         ld = p.get("logdet", {}).get("exact")
-        print(f"{kind} plan: log det F exact {ld} (equal to logged: "
-              f"{p.get('logdet_equal_logged')})")
+        print(
+            f"{kind} plan: log det F exact {ld} (equal to logged: {p.get('logdet_equal_logged')})"
+        )
     adv = s["adversary"]
     if adv.get("available"):
         e = adv["mle"].get("error_uniform")
@@ -105,15 +141,20 @@ def run(args: argparse.Namespace) -> int:
         if "em" in mr:
             e1, e2 = mr["mle_on_misread"].get("error_uniform"), mr["em"].get("error_uniform")
             if e1 is not None and e2 is not None:
-                print(f"misreading adversary (SINR noise {mr['sinr_noise_db']} dB, action "
-                      f"confusion {mr['action_confusion']}): MLE on misread labels TV(mu) "
-                      f"{e1['tv_policy']:.3f}, EM TV(mu) {e2['tv_policy']:.3f} "
-                      f"(converged {mr['em']['info']['converged']})")
+                print(
+                    f"misreading adversary (SINR noise {mr['sinr_noise_db']} dB, action "
+                    f"confusion {mr['action_confusion']}): MLE on misread labels TV(mu) "
+                    f"{e1['tv_policy']:.3f}, EM TV(mu) {e2['tv_policy']:.3f} "
+                    f"(converged {mr['em']['info']['converged']})"
+                )
     chk = s["run_summary_check"]
     if chk.get("available"):
         bad = [k for k, c in chk["checks"].items() if not c["equal"]]
-        print("run summary reproduced exactly" if not bad else
-              f"differs from the run's summary: {', '.join(bad)}")
+        print(
+            "run summary reproduced exactly"
+            if not bad
+            else f"differs from the run's summary: {', '.join(bad)}"
+        )
     else:
         print(f"run summary check: {chk.get('reason')}")
     for m in s["missing"]:

@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # effective if numpy is not loaded yet
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not loaded yet
 
 from tqdm import tqdm
 
@@ -28,18 +28,30 @@ HELP = "run a scenario end to end (exploration, empirical MDP, masked plan, clos
 def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     add_scenario_arguments(parser)
-    parser.add_argument("--out", type=Path, default=None,
-                        help="output directory (default: run.output_dir/<scenario name>)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default: run.output_dir/<scenario name>)",
+    )
     parser.add_argument("--no-log", action="store_true", help="do not write run.mcap")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument("--background-search", default="auto", metavar="ACTION",
-                        help="scan action run as a background raster in every epoch so that "
-                             "tracks are created whatever the plan: 'auto' (the scenario's "
-                             "run.background_search; default), a scan action, or 'none'")
-    parser.add_argument("--min-pair-visits", type=int, default=50,
-                        help="a SINR bin is reachable when explored >= this many times per "
-                             "action (default 50); rarer bins merge into the nearest")
+    parser.add_argument(
+        "--background-search",
+        default="auto",
+        metavar="ACTION",
+        help="scan action run as a background raster in every epoch so that "
+        "tracks are created whatever the plan: 'auto' (the scenario's "
+        "run.background_search; default), a scan action, or 'none'",
+    )
+    parser.add_argument(
+        "--min-pair-visits",
+        type=int,
+        default=50,
+        help="a SINR bin is reachable when explored >= this many times per "
+        "action (default 50); rarer bins merge into the nearest",
+    )
 
 
 def _progress(enabled: bool):
@@ -57,6 +69,7 @@ def _progress(enabled: bool):
             bar.update(1)
             if bar.n >= bar.total:
                 bar.close()
+
         return tick
 
     return make
@@ -66,51 +79,72 @@ def run(args: argparse.Namespace) -> int:
 
     bg = args.background_search
     if bg not in ("auto", "none") and bg not in SCAN_MODES:
-        raise InputError(f"--background-search {bg!r}: expected 'auto', 'none' or a scan "
-                         f"action {list(SCAN_MODES)}")
-    if bg != "auto":            # the flag is --set run.background_search=...
+        raise InputError(
+            f"--background-search {bg!r}: expected 'auto', 'none' or a scan "
+            f"action {list(SCAN_MODES)}"
+        )
+    if bg != "auto":  # the flag is --set run.background_search=...
         args.overrides = [*args.overrides, f"run.background_search={bg}"]
     scn = scenario_from_args(args)
     if scn.control.model != "empirical":
-        raise InputError(f"control.model = {scn.control.model!r}: `mfrsim run` needs the "
-                         "empirical model (use `mfrsim plan` for the paper's model)")
+        raise InputError(
+            f"control.model = {scn.control.model!r}: `mfrsim run` needs the "
+            "empirical model (use `mfrsim plan` for the paper's model)"
+        )
     bg = scn.run.background_search
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
     try:
         summary, tm = run_scenario(
-            scn, out, log=scn.run.log and not args.no_log,
-            plots=scn.run.plots and not args.no_plots, progress=_progress(not args.no_progress),
-            scenario_toml=scenario_to_toml(scn), min_pair_visits=args.min_pair_visits,
-            background=None if bg == "none" else bg)
+            scn,
+            out,
+            log=scn.run.log and not args.no_log,
+            plots=scn.run.plots and not args.no_plots,
+            progress=_progress(not args.no_progress),
+            scenario_toml=scenario_to_toml(scn),
+            min_pair_visits=args.min_pair_visits,
+            background=None if bg == "none" else bg,
+        )
     except (ValueError, RuntimeError) as exc:
         print(f"mfrsim run: failed: {exc}", file=sys.stderr)
         return EXIT_FAILED
     emp = summary["empirical_mdp"]
     ins = summary["inside_predicted"]
     print(f"scenario {summary['scenario']!r} seed {summary['seed']} -> {out}")
-    print(f"reachable SINR bins {emp['bins']} of {summary['state_grid']['n_bins']}; "
-          f"fewest transitions behind a (state, action) pair: {summary['min_pair_count']}")
+    print(
+        f"reachable SINR bins {emp['bins']} of {summary['state_grid']['n_bins']}; "
+        f"fewest transitions behind a (state, action) pair: {summary['min_pair_count']}"
+    )
     if len(emp["bins"]) < 2:
-        print("warning: a single SINR bin is reachable (visits per bin "
-              f"{emp['bin_visits']}): the scenario's physics gives the controller nothing to "
-              "choose between; see docs/engine.md (the default scenario reaches several)",
-              file=sys.stderr)
+        print(
+            "warning: a single SINR bin is reachable (visits per bin "
+            f"{emp['bin_visits']}): the scenario's physics gives the controller nothing to "
+            "choose between; see docs/engine.md (the default scenario reaches several)",
+            file=sys.stderr,
+        )
     mt = summary["markov_test"]
-    print(f"Markov order test (1 vs 2): G = {mt['statistic']:.1f}, dof {mt['dof']}, "
-          f"p = {mt['p_value']:.3g}")
+    print(
+        f"Markov order test (1 vs 2): G = {mt['statistic']:.1f}, dof {mt['dof']}, "
+        f"p = {mt['p_value']:.3g}"
+    )
     mu = summary["markov_test_previous_action"]
-    print(f"  given u_(k-1) instead of x_(k-1): G = {mu['statistic']:.1f}, dof {mu['dof']}, "
-          f"p = {mu['p_value']:.3g}")
+    print(
+        f"  given u_(k-1) instead of x_(k-1): G = {mu['statistic']:.1f}, dof {mu['dof']}, "
+        f"p = {mu['p_value']:.3g}"
+    )
     for kind in ("unmasked", "masked"):
         p = summary["plans"][kind]
         print(f"{kind:9s} plan: cost {p['cost']:.5f}, log det F exact {p['logdet']['exact']}")
     r, pr = summary["realised"], summary["predicted"]
-    print(f"closed loop: cost {r['cost']:.5f} (predicted {pr['cost_interval'][0]:.5f}.."
-          f"{pr['cost_interval'][1]:.5f}), adversary TV(mu) {r['adversary_tv_policy']:.3f} "
-          f"(predicted {pr['tv_policy_interval'][0]:.3f}..{pr['tv_policy_interval'][1]:.3f})")
+    print(
+        f"closed loop: cost {r['cost']:.5f} (predicted {pr['cost_interval'][0]:.5f}.."
+        f"{pr['cost_interval'][1]:.5f}), adversary TV(mu) {r['adversary_tv_policy']:.3f} "
+        f"(predicted {pr['tv_policy_interval'][0]:.3f}..{pr['tv_policy_interval'][1]:.3f})"
+    )
     print(f"inside predicted intervals: {ins}")
     rate = tm.n_epochs / tm.epochs_s if tm.epochs_s else float("nan")
-    print(f"timing: {tm.total_s:.1f} s total, {tm.n_epochs} epochs at {rate:.1f} epochs/s "
-          f"(logging {tm.logging_s:.1f} s, control {tm.control_s:.1f} s, prediction "
-          f"{tm.prediction_s:.1f} s)")
+    print(
+        f"timing: {tm.total_s:.1f} s total, {tm.n_epochs} epochs at {rate:.1f} epochs/s "
+        f"(logging {tm.logging_s:.1f} s, control {tm.control_s:.1f} s, prediction "
+        f"{tm.prediction_s:.1f} s)"
+    )
     return EXIT_OK

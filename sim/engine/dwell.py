@@ -69,7 +69,7 @@ RING_SPACING_M = 4000.0
 class RadarConfig:
     """The radar hardware and processor shared by all modes (from ``[radar]``)."""
 
-    scene: Scene                     # physical.Scene at full power, one pulse (reference)
+    scene: Scene  # physical.Scene at full power, one pulse (reference)
     training_cells: int
     pfa: float
     n_range_bins: int
@@ -128,9 +128,11 @@ class ModeConfig:
         if self.kind not in ("scan", "track"):
             raise ValueError(f"ModeConfig {self.name!r}: kind = {self.kind!r} not scan/track")
         if self.n_pulses < 1 or self.tx_elements < 1 or self.n_beams < 1:
-            raise ValueError(f"ModeConfig {self.name!r}: n_pulses = {self.n_pulses!r}, "
-                             f"n_beams = {self.n_beams!r} and tx_elements = "
-                             f"{self.tx_elements!r} must be >= 1")
+            raise ValueError(
+                f"ModeConfig {self.name!r}: n_pulses = {self.n_pulses!r}, "
+                f"n_beams = {self.n_beams!r} and tx_elements = "
+                f"{self.tx_elements!r} must be >= 1"
+            )
 
 
 @dataclass(frozen=True)
@@ -155,7 +157,7 @@ def target_geometry(state: SceneState, radar: RadarConfig) -> TargetGeometry:
     rel = state.target_pos_m - state.platform_pos_m
     rng_m = np.linalg.norm(rel, axis=1)
     los = rel / rng_m[:, None]
-    az = np.arctan2(rel[:, 0], rel[:, 1])         # from broadside (+y), positive to +x
+    az = np.arctan2(rel[:, 0], rel[:, 1])  # from broadside (+y), positive to +x
     el = np.arcsin(np.clip(los[:, 2], -1.0, 1.0))
     rdot = np.sum((state.target_vel_mps - state.platform_vel_mps) * los, axis=1)
     return TargetGeometry(
@@ -201,20 +203,33 @@ class DwellPhysics:
         self.radar, self.modes, self.env = radar, modes, environment
         for m in modes:
             if m.tx_elements > radar.n_elements:
-                raise ValueError(f"ModeConfig {m.name!r}: tx_elements = {m.tx_elements} "
-                                 f"exceeds n_elements = {radar.n_elements}")
+                raise ValueError(
+                    f"ModeConfig {m.name!r}: tx_elements = {m.tx_elements} "
+                    f"exceeds n_elements = {radar.n_elements}"
+                )
             nm = radar.n_elements * m.n_pulses
             if radar.training_cells < nm + 1:
                 raise ValueError(
                     f"radar.processing.training_cells = {radar.training_cells} < NM + 1 = "
-                    f"{nm + 1} for mode {m.name!r}: the sample covariance would be singular")
+                    f"{nm + 1} for mode {m.name!r}: the sample covariance would be singular"
+                )
         self._caches: dict[tuple, CovarianceCache] = {}
         ref = radar.scene
         # radar constant P_t tau lambda^2 G_e^2 / ((4 pi)^3 k T0 F L) per watt of peak power:
         # the broadside on-beam SNR of 1 m^2 at 10 km, divided by the transmit gain N
-        self._k_per_w = physical.target_snr(
-            ref, range_m=1.0e4, rcs_m2=1.0, azimuth_deg=0.0, look_azimuth_deg=0.0,
-            elevation_deg=0.0) * 1.0e16 / radar.n_elements / ref.waveform.peak_power_w
+        self._k_per_w = (
+            physical.target_snr(
+                ref,
+                range_m=1.0e4,
+                rcs_m2=1.0,
+                azimuth_deg=0.0,
+                look_azimuth_deg=0.0,
+                elevation_deg=0.0,
+            )
+            * 1.0e16
+            / radar.n_elements
+            / ref.waveform.peak_power_w
+        )
         self.cache_hits = 0
         self.cache_misses = 0
 
@@ -225,16 +240,18 @@ class DwellPhysics:
             m, ref = self.modes[mode], self.radar.scene
             # clutter of a spoiled beam: the full-aperture pattern scaled by N_tx / N
             power = m.peak_power_w * m.tx_elements / self.radar.n_elements
-            clutter = None if ref.clutter is None else dataclasses.replace(
-                ref.clutter, gamma_db=gamma_db)
+            clutter = (
+                None if ref.clutter is None else dataclasses.replace(ref.clutter, gamma_db=gamma_db)
+            )
             scene = dataclasses.replace(
-                ref, waveform=dataclasses.replace(ref.waveform, n_pulses=m.n_pulses,
-                                                  peak_power_w=power),
+                ref,
+                waveform=dataclasses.replace(ref.waveform, n_pulses=m.n_pulses, peak_power_w=power),
                 clutter=clutter,
-                jammers=tuple(PhysJammer(azimuth_deg=az, jnr_db=jnr) for az, jnr in jams))
+                jammers=tuple(PhysJammer(azimuth_deg=az, jnr_db=jnr) for az, jnr in jams),
+            )
             cache = CovarianceCache(scene, maxsize=max(4, self.radar.cache_size // 4))
             self._caches[key] = cache
-            if len(self._caches) > 64:                      # drop the oldest bank
+            if len(self._caches) > 64:  # drop the oldest bank
                 self._caches.pop(next(iter(self._caches)))
         return cache
 
@@ -282,19 +299,42 @@ class DwellPhysics:
         return 0.886 / (m.tx_elements * self.radar.spacing_wavelengths * math.cos(look_rad))
 
     # ------------------------------------------------------------------------- dwell
-    def dwell(self, state: SceneState, geom: TargetGeometry, *, mode: int, look_rad: float,
-              range_window_m: tuple[float, float] | None, fidelity: str,
-              rng: np.random.Generator) -> tuple[list[TargetReturn], int]:
+    def dwell(
+        self,
+        state: SceneState,
+        geom: TargetGeometry,
+        *,
+        mode: int,
+        look_rad: float,
+        range_window_m: tuple[float, float] | None,
+        fidelity: str,
+        rng: np.random.Generator,
+    ) -> tuple[list[TargetReturn], int]:
         """One CPI of ``mode`` looking at array azimuth ``look_rad`` (see :meth:`frame`).
 
         Returns (illuminated targets, number of false alarms)."""
-        rets, n_fa = self.frame(state, geom, mode=mode, looks_rad=[look_rad],
-                                windows_m=[range_window_m], fidelity=fidelity, rng=rng)
+        rets, n_fa = self.frame(
+            state,
+            geom,
+            mode=mode,
+            looks_rad=[look_rad],
+            windows_m=[range_window_m],
+            fidelity=fidelity,
+            rng=rng,
+        )
         return rets[0], int(n_fa[0])
 
-    def frame(self, state: SceneState, geom: TargetGeometry, *, mode: int,
-              looks_rad, windows_m, fidelity: str, rng: np.random.Generator
-              ) -> tuple[list[list[TargetReturn]], np.ndarray]:
+    def frame(
+        self,
+        state: SceneState,
+        geom: TargetGeometry,
+        *,
+        mode: int,
+        looks_rad,
+        windows_m,
+        fidelity: str,
+        rng: np.random.Generator,
+    ) -> tuple[list[list[TargetReturn]], np.ndarray]:
         """The CPIs of one frame: D looks of ``mode`` on the same scene snapshot.
 
         looks_rad : (D,) array azimuths; windows_m : D entries, each (min, max) slant range
@@ -309,17 +349,22 @@ class DwellPhysics:
         looks = np.asarray(looks_rad, dtype=float).reshape(-1)
         D = looks.size
         d = r.spacing_wavelengths
-        du = geom.spatial_freq[None, :] - d * np.sin(looks)[:, None]          # (D, T)
-        lit = np.abs(du) < 1.0 / m.tx_elements                                # main lobe
+        du = geom.spatial_freq[None, :] - d * np.sin(looks)[:, None]  # (D, T)
+        lit = np.abs(du) < 1.0 / m.tx_elements  # main lobe
         for k, w in enumerate(windows_m):
             if w is not None:
                 lit[k] &= (geom.range_m >= w[0]) & (geom.range_m <= w[1])
-        jams = tuple((round(float(az), 1), float(jnr)) for az, jnr, on in zip(
-            state.jammer_azimuth_deg, state.jammer_jnr_db, state.jammer_on, strict=True) if on)
+        jams = tuple(
+            (round(float(az), 1), float(jnr))
+            for az, jnr, on in zip(
+                state.jammer_azimuth_deg, state.jammer_jnr_db, state.jammer_on, strict=True
+            )
+            if on
+        )
         nm = r.n_elements * m.n_pulses
         K = r.training_cells
         h = r.scene.platform.altitude_m
-        dwell_idx, tgt = np.nonzero(lit)                                      # dwell-major
+        dwell_idx, tgt = np.nonzero(lit)  # dwell-major
         n = dwell_idx.size
         out: list[list[TargetReturn]] = [[] for _ in range(D)]
         if n:
@@ -327,14 +372,28 @@ class DwellPhysics:
             ring = np.maximum(np.round(rng_m / r.ring_spacing_m) * r.ring_spacing_m, h * 1.05)
             # two-way pattern: N_tx-element transmit aperture, element pattern f = |cos phi|
             f = np.abs(np.cos(geom.azimuth_rad[tgt]))
-            af = np.abs(np.exp(2j * np.pi * du[dwell_idx, tgt][:, None]
-                               * np.arange(m.tx_elements)).sum(axis=1)) ** 2
-            snr = (self._k_per_w * m.peak_power_w * f**4 * af / m.tx_elements
-                   * state.target_rcs_m2[tgt] / rng_m**4)
+            af = (
+                np.abs(
+                    np.exp(2j * np.pi * du[dwell_idx, tgt][:, None] * np.arange(m.tx_elements)).sum(
+                        axis=1
+                    )
+                )
+                ** 2
+            )
+            snr = (
+                self._k_per_w
+                * m.peak_power_w
+                * f**4
+                * af
+                / m.tx_elements
+                * state.target_rcs_m2[tgt]
+                / rng_m**4
+            )
             omega = physical.radial_velocity_to_doppler(r.scene, -geom.range_rate_mps[tgt])
-            V = physical.steering_vector(geom.spatial_freq[tgt], omega,
-                                         n_elements=r.n_elements, n_pulses=m.n_pulses)
-            g = _fluctuation(state.target_swerling[tgt], rng)                # (n,)
+            V = physical.steering_vector(
+                geom.spatial_freq[tgt], omega, n_elements=r.n_elements, n_pulses=m.n_pulses
+            )
+            g = _fluctuation(state.target_swerling[tgt], rng)  # (n,)
             if fidelity == "cheap":
                 loss = np.asarray(physical.smi_loss_draw(nm, K, rng=rng, size=n), dtype=float)
                 noise = (rng.standard_normal(n) + 1j * rng.standard_normal(n)) / math.sqrt(2)
@@ -348,20 +407,41 @@ class DwellPhysics:
                 y = solve_triangular(cov.cholesky, V[q], lower=True, check_finite=False)
                 sinr_opt = float(snr[q]) * float(np.real(np.vdot(y, y)))  # sigma^2 v^H R^-1 v
                 if fidelity == "cheap":
-                    sinr = sinr_opt * float(loss[q])                      # RMB loss factor
+                    sinr = sinr_opt * float(loss[q])  # RMB loss factor
                     # AMF, known output noise: |sqrt(rho g) + n|^2 > -ln Pfa, n ~ CN(0, 1)
                     z = math.sqrt(sinr * g[q]) + noise[q]
                     detected = abs(z) ** 2 > -math.log(r.pfa)
                 else:
-                    sinr, detected = _full_cpi(cov.cholesky, cov.covariance, V[q],
-                                               float(snr[q]), float(g[q]), K, r.pfa, rng)
+                    sinr, detected = _full_cpi(
+                        cov.cholesky,
+                        cov.covariance,
+                        V[q],
+                        float(snr[q]),
+                        float(g[q]),
+                        K,
+                        r.pfa,
+                        rng,
+                    )
                 t = int(tgt[q])
-                out[int(dwell_idx[q])].append(TargetReturn(
-                    int(state.target_id[t]), t, float(snr[q]), sinr_opt, float(sinr),
-                    bool(detected), float(g[q])))
-        bin_m = r.scene.waveform.range_resolution_m                          # c / (2B)
-        cells = np.array([r.n_range_bins if w is None else max(1, int((w[1] - w[0]) / bin_m))
-                          for w in windows_m], dtype=np.int64)
+                out[int(dwell_idx[q])].append(
+                    TargetReturn(
+                        int(state.target_id[t]),
+                        t,
+                        float(snr[q]),
+                        sinr_opt,
+                        float(sinr),
+                        bool(detected),
+                        float(g[q]),
+                    )
+                )
+        bin_m = r.scene.waveform.range_resolution_m  # c / (2B)
+        cells = np.array(
+            [
+                r.n_range_bins if w is None else max(1, int((w[1] - w[0]) / bin_m))
+                for w in windows_m
+            ],
+            dtype=np.int64,
+        )
         n_fa = rng.binomial(cells * m.n_pulses, r.pfa)
         return out, n_fa
 
@@ -376,16 +456,24 @@ def _fluctuation(swerling: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.where(sw == 0, 1.0, np.where(sw <= 2, e, gm))
 
 
-def _full_cpi(L: np.ndarray, R: np.ndarray, v: np.ndarray, snr: float, g: float, K: int,
-              pfa: float, rng: np.random.Generator) -> tuple[float, bool]:
+def _full_cpi(
+    L: np.ndarray,
+    R: np.ndarray,
+    v: np.ndarray,
+    snr: float,
+    g: float,
+    K: int,
+    pfa: float,
+    rng: np.random.Generator,
+) -> tuple[float, bool]:
     """Data-level SMI + Kelly GLRT for one cell under test (module doc, ``full``)."""
     nm = v.size
     z = (rng.standard_normal((K + 1, nm)) + 1j * rng.standard_normal((K + 1, nm))) / math.sqrt(2)
-    X = z @ L.T                                                       # rows ~ CN(0, R_u)
+    X = z @ L.T  # rows ~ CN(0, R_u)
     train, x = X[:K], X[K]
-    x = x + math.sqrt(snr * g) * np.exp(2j * np.pi * rng.random()) * v   # target echo
-    R_hat = physical.sample_covariance(train)                         # S / K
-    w = physical.smi_weights(R_hat, v)                                # w = S^{-1} v (scaled)
+    x = x + math.sqrt(snr * g) * np.exp(2j * np.pi * rng.random()) * v  # target echo
+    R_hat = physical.sample_covariance(train)  # S / K
+    w = physical.smi_weights(R_hat, v)  # w = S^{-1} v (scaled)
     sinr = float(physical.adaptive_sinr(R, w, v, target_power=snr))
     # Kelly's GLRT |v^H R^-1 x|^2 / ((v^H R^-1 v)(K + x^H R^-1 x)) in R_hat = S / K, and
     # its closed-form threshold (Pfa = (1 - eta)^(K - NM + 1))

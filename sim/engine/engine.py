@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import control
 import physical
 import tracking
-from sim.analysis.empirical import StateGrid
 from sim.analysis.seeds import RUN_STREAMS, streams
 from sim.engine.dwell import DwellPhysics, ModeConfig, RadarConfig
 from sim.engine.epoch import EpochConfig, EpochResult, EpochRunner
@@ -52,20 +52,35 @@ def radar_from_scenario(scn) -> tuple[RadarConfig, tuple[ModeConfig, ...]]:
     ref_mode = scn.mode(scn.control.actions[0])
     wave = dataclasses.replace(r.waveform.to_config(ref_mode), n_pulses=1, peak_power_w=p_max)
     cl = scn.environment.clutter
-    ref = physical.Scene(array=r.array.to_config(), waveform=wave,
-                         platform=scn.platform.to_config(),
-                         clutter=cl.to_config() if cl.enabled else None, jammers=())
-    radar = RadarConfig(scene=ref, training_cells=r.processing.training_cells,
-                        pfa=r.processing.pfa, n_range_bins=r.processing.n_range_bins,
-                        scan_sector_deg=tuple(r.scan_sector_deg))
+    ref = physical.Scene(
+        array=r.array.to_config(),
+        waveform=wave,
+        platform=scn.platform.to_config(),
+        clutter=cl.to_config() if cl.enabled else None,
+        jammers=(),
+    )
+    radar = RadarConfig(
+        scene=ref,
+        training_cells=r.processing.training_cells,
+        pfa=r.processing.pfa,
+        n_range_bins=r.processing.n_range_bins,
+        scan_sector_deg=tuple(r.scan_sector_deg),
+    )
     modes = []
     for name in scn.control.actions:
         m = scn.mode(name)
-        modes.append(ModeConfig(
-            name=name, kind="scan" if name.endswith("scan") else "track",
-            n_pulses=m.n_pulses, n_beams=m.n_beams,
-            tx_elements=n if name.startswith("fine") else max(1, n // 2),
-            peak_power_w=m.peak_power_w, dwell_s=m.dwell_s, revisit_s=m.revisit_s))
+        modes.append(
+            ModeConfig(
+                name=name,
+                kind="scan" if name.endswith("scan") else "track",
+                n_pulses=m.n_pulses,
+                n_beams=m.n_beams,
+                tx_elements=n if name.startswith("fine") else max(1, n // 2),
+                peak_power_w=m.peak_power_w,
+                dwell_s=m.dwell_s,
+                revisit_s=m.revisit_s,
+            )
+        )
     return radar, tuple(modes)
 
 
@@ -106,32 +121,47 @@ Observer = Callable[[EpochRecord], None]
 class Engine:
     """Scene, physics, tracker and epochs of one scenario and seed (module doc)."""
 
-    def __init__(self, scenario, *, observers: tuple[Observer, ...] = (),
-                 tracker: tracking.Tracker | None = None,
-                 fidelity: str | None = None, background: str | None = "scenario",
-                 epoch_options: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        scenario,
+        *,
+        observers: tuple[Observer, ...] = (),
+        tracker: tracking.Tracker | None = None,
+        fidelity: str | None = None,
+        background: str | None = "scenario",
+        epoch_options: dict[str, str] | None = None,
+    ) -> None:
         self.scenario = scenario
         background = resolve_background(scenario, background)
         self.rng = streams(scenario.seed, SUBSYSTEMS)
         self.radar, self.modes = radar_from_scenario(scenario)
         fid = FIDELITY[scenario.run.fidelity] if fidelity is None else fidelity
         c = scenario.control
-        self.grid = StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
+        self.grid = control.StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
         labels = [m.name for m in self.modes]
-        if background is not None and (background not in labels
-                                       or self.modes[labels.index(background)].kind != "scan"):
-            raise ValueError(f"background = {background!r} is not a scan action of "
-                             f"{labels}")
+        if background is not None and (
+            background not in labels or self.modes[labels.index(background)].kind != "scan"
+        ):
+            raise ValueError(f"background = {background!r} is not a scan action of {labels}")
         self.background = background
-        opts = {"track_maintenance": scenario.run.track_maintenance,
-                "state_task": scenario.run.state_task, **dict(epoch_options or {})}
+        opts = {
+            "track_maintenance": scenario.run.track_maintenance,
+            "state_task": scenario.run.state_task,
+            **dict(epoch_options or {}),
+        }
         if opts["track_maintenance"] == "background" and background is None:
-            raise ValueError("run.track_maintenance = 'background' maintains the tracks with "
-                             "the background search raster: background = None needs "
-                             "run.track_maintenance = 'action'")
+            raise ValueError(
+                "run.track_maintenance = 'background' maintains the tracks with "
+                "the background search raster: background = None needs "
+                "run.track_maintenance = 'action'"
+            )
         self.epoch_config = EpochConfig(
-            epoch_s=scenario.run.epoch_s, sinr_floor_db=c.no_detection_sinr_db, fidelity=fid,
-            background_mode=None if background is None else labels.index(background), **opts)
+            epoch_s=scenario.run.epoch_s,
+            sinr_floor_db=c.no_detection_sinr_db,
+            fidelity=fid,
+            background_mode=None if background is None else labels.index(background),
+            **opts,
+        )
         self.physics = DwellPhysics(self.radar, self.modes, scenario.environment)
         self.scene = MovingScene(scenario, self.rng["scene"])
         self.tracker = tracking.Tracker() if tracker is None else tracker
@@ -154,16 +184,25 @@ class Engine:
             raise ValueError(f"action = {action!r} not in 0..{self.n_actions - 1}")
         res = self.runner.run(self.scene, action, self.rng["physics"], self.rng["scene"])
         nxt = int(self.grid.bin(res.sinr_db))
-        rec = EpochRecord(self.k, phase, -1 if self.state_bin is None else self.state_bin,
-                          action, res.sinr_db, res.resource_cost, nxt, res)
+        rec = EpochRecord(
+            self.k,
+            phase,
+            -1 if self.state_bin is None else self.state_bin,
+            action,
+            res.sinr_db,
+            res.resource_cost,
+            nxt,
+            res,
+        )
         for observe in self.observers:
             observe(rec)
         self.state_bin = nxt
         self.k += 1
         return rec
 
-    def warm_up(self, n_epochs: int, *,
-                progress: Callable[[], None] | None = None) -> list[EpochRecord]:
+    def warm_up(
+        self, n_epochs: int, *, progress: Callable[[], None] | None = None
+    ) -> list[EpochRecord]:
         """Epochs cycling through the actions to populate the track table and give x_0."""
         out = []
         for k in range(n_epochs):
@@ -172,8 +211,13 @@ class Engine:
                 progress()
         return out
 
-    def explore(self, n_epochs: int, *, rule: str = "round_robin",
-                progress: Callable[[], None] | None = None) -> list[EpochRecord]:
+    def explore(
+        self,
+        n_epochs: int,
+        *,
+        rule: str = "round_robin",
+        progress: Callable[[], None] | None = None,
+    ) -> list[EpochRecord]:
         """``n_epochs`` exploration epochs (module doc). Round robin: the next untried
         action of the current bin, starting at a random offset per bin."""
         if rule not in ("round_robin", "uniform"):
@@ -195,13 +239,20 @@ class Engine:
                 progress()
         return out
 
-    def closed_loop(self, policy: np.ndarray, bin_map: np.ndarray, n_epochs: int, *,
-                    progress: Callable[[], None] | None = None) -> list[EpochRecord]:
+    def closed_loop(
+        self,
+        policy: np.ndarray,
+        bin_map: np.ndarray,
+        n_epochs: int,
+        *,
+        progress: Callable[[], None] | None = None,
+    ) -> list[EpochRecord]:
         """``n_epochs`` epochs with u_k ~ policy[bin_map[x_k]] (policy (X, U))."""
         policy = np.asarray(policy, dtype=float)
         if policy.ndim != 2 or policy.shape[1] != self.n_actions:
-            raise ValueError(f"closed_loop: policy shape {policy.shape} is not (X, "
-                             f"{self.n_actions})")
+            raise ValueError(
+                f"closed_loop: policy shape {policy.shape} is not (X, {self.n_actions})"
+            )
         cum = np.cumsum(policy, axis=1)
         cum[:, -1] = 1.0
         rng = self.rng["policy"]

@@ -89,22 +89,30 @@ class EpochConfig:
 
     def __post_init__(self) -> None:
         if self.track_maintenance not in ("action", "background"):
-            raise ValueError(f"EpochConfig: track_maintenance = {self.track_maintenance!r} "
-                             "not 'action' or 'background'")
+            raise ValueError(
+                f"EpochConfig: track_maintenance = {self.track_maintenance!r} "
+                "not 'action' or 'background'"
+            )
         if self.track_maintenance == "background" and self.background_mode is None:
-            raise ValueError("EpochConfig: track_maintenance = 'background' needs a "
-                             "background_mode (the raster that maintains the tracks)")
+            raise ValueError(
+                "EpochConfig: track_maintenance = 'background' needs a "
+                "background_mode (the raster that maintains the tracks)"
+            )
         if self.state_task not in ("mean", "random"):
-            raise ValueError(f"EpochConfig: state_task = {self.state_task!r} not 'mean' or "
-                             "'random'")
+            raise ValueError(
+                f"EpochConfig: state_task = {self.state_task!r} not 'mean' or 'random'"
+            )
         if self.frames not in ("one", "revisit"):
             raise ValueError(f"EpochConfig: frames = {self.frames!r} not 'one' or 'revisit'")
         if not self.epoch_s > 0:
             raise ValueError(f"EpochConfig: epoch_s = {self.epoch_s!r} must be > 0")
-        if min(self.weight_time, self.weight_energy) < 0 or \
-                not math.isclose(self.weight_time + self.weight_energy, 1.0):
-            raise ValueError(f"EpochConfig: weight_time = {self.weight_time!r} and "
-                             f"weight_energy = {self.weight_energy!r} must be >= 0 and sum to 1")
+        if min(self.weight_time, self.weight_energy) < 0 or not math.isclose(
+            self.weight_time + self.weight_energy, 1.0
+        ):
+            raise ValueError(
+                f"EpochConfig: weight_time = {self.weight_time!r} and "
+                f"weight_energy = {self.weight_energy!r} must be >= 0 and sum to 1"
+            )
         if self.fidelity not in ("cheap", "full"):
             raise ValueError(f"EpochConfig: fidelity = {self.fidelity!r} not 'cheap' or 'full'")
 
@@ -205,8 +213,9 @@ class ResourceUse:
 class EpochRunner:
     """Runs one epoch of a given action on the scene, the physics and the tracker."""
 
-    def __init__(self, physics: DwellPhysics, config: EpochConfig,
-                 tracker: tracking.Tracker) -> None:
+    def __init__(
+        self, physics: DwellPhysics, config: EpochConfig, tracker: tracking.Tracker
+    ) -> None:
         self.physics, self.config, self.tracker = physics, config, tracker
         env = physics.env
         h = physics.radar.scene.platform.altitude_m
@@ -214,8 +223,13 @@ class EpochRunner:
         self._fa_range = (math.hypot(env.surveillance_y_m[0], h), math.hypot(far, h))
         self._p_max = max(m.peak_power_w for m in physics.modes)
 
-    def run(self, scene: MovingScene, action: int, rng: np.random.Generator,
-            scene_rng: np.random.Generator) -> EpochResult:
+    def run(
+        self,
+        scene: MovingScene,
+        action: int,
+        rng: np.random.Generator,
+        scene_rng: np.random.Generator,
+    ) -> EpochResult:
         """The epoch of ``action`` starting at the scene's current time; the scene is
         advanced by ``epoch_s`` (frame by frame, module doc)."""
         cfg, m = self.config, self.physics.modes[action]
@@ -235,8 +249,16 @@ class EpochRunner:
             geom = target_geometry(state, self.physics.radar)
             plan = self._action_plan(action, state)
             n_dwells += len(plan)
-            own = self._dwells(state, geom, action, plan, frame=f, first_dwell=len(dwells),
-                               background=False, rng=rng)
+            own = self._dwells(
+                state,
+                geom,
+                action,
+                plan,
+                frame=f,
+                first_dwell=len(dwells),
+                background=False,
+                rng=rng,
+            )
             dwells += own.dwells
             dets += own.detections
             revisited = self._revisited(plan, own.returns) if m.kind == "track" else {}
@@ -244,22 +266,36 @@ class EpochRunner:
             meas = list(own.measurements) if cfg.track_maintenance == "action" else []
             visited = None if m.kind == "scan" else sorted(revisited)
             if cfg.background_mode is not None:
-                bg = self._dwells(state, geom, cfg.background_mode,
-                                  self._raster(cfg.background_mode), frame=f,
-                                  first_dwell=len(dwells), background=True, rng=rng)
+                bg = self._dwells(
+                    state,
+                    geom,
+                    cfg.background_mode,
+                    self._raster(cfg.background_mode),
+                    frame=f,
+                    first_dwell=len(dwells),
+                    background=True,
+                    rng=rng,
+                )
                 dwells += bg.dwells
                 dets += bg.detections
                 meas += bg.measurements
-                visited = None                    # the raster covers every track
+                visited = None  # the raster covers every track
             tracks = self.tracker.step(meas, state.t_s, visited=visited)
             scene.advance(frame_dt, scene_rng)
         use = self._resource_use(action, n_dwells, n_frames)
-        return EpochResult(t_s=t0, action=action,
-                           sinr_db=self._measured_sinr(m.kind, dets, track_sinrs, rng),
-                           time_used_s=use.time_used_s, energy_j=use.energy_j,
-                           resource_cost=use.cost, dwells=tuple(dwells),
-                           detections=tuple(dets), tracks=tracks, n_true_targets=n_true,
-                           platform_position_m=plat0)
+        return EpochResult(
+            t_s=t0,
+            action=action,
+            sinr_db=self._measured_sinr(m.kind, dets, track_sinrs, rng),
+            time_used_s=use.time_used_s,
+            energy_j=use.energy_j,
+            resource_cost=use.cost,
+            dwells=tuple(dwells),
+            detections=tuple(dets),
+            tracks=tracks,
+            n_true_targets=n_true,
+            platform_position_m=plat0,
+        )
 
     # ---------------------------------------------------------------------- the steps
     def _frames(self, mode: int) -> tuple[int, float]:
@@ -267,8 +303,7 @@ class EpochRunner:
         cfg = self.config
         if cfg.frames == "one":
             return 1, cfg.epoch_s
-        n_frames = max(1, int(math.floor(cfg.epoch_s / self.physics.modes[mode].revisit_s
-                                         + 1e-9)))
+        n_frames = max(1, int(math.floor(cfg.epoch_s / self.physics.modes[mode].revisit_s + 1e-9)))
         return n_frames, cfg.epoch_s / n_frames
 
     def _raster(self, mode: int) -> list[PlannedDwell]:
@@ -283,7 +318,7 @@ class EpochRunner:
             plan = self._raster(mode)
         else:
             plan = self._track_plan(mode, state.t_s, state.platform_pos_m)
-        return plan[:int(math.floor(m.revisit_s / m.dwell_s + 1e-9))]
+        return plan[: int(math.floor(m.revisit_s / m.dwell_s + 1e-9))]
 
     def _track_plan(self, mode: int, t_s: float, plat: np.ndarray) -> list[PlannedDwell]:
         """The track dwells of this frame (a beam cluster per confirmed track inside the
@@ -296,27 +331,41 @@ class EpochRunner:
         for tr in conf:
             pos = tr.position_m + tr.velocity_mps * (t_s - tr.time_s)
             rel = pos - plat[:2]
-            az = math.atan2(rel[0], rel[1])                # array azimuth
+            az = math.atan2(rel[0], rel[1])  # array azimuth
             if not phys.in_sector(az, margin_rad=math.radians(5.0)):
-                continue                                    # outside the steerable sector
+                continue  # outside the steerable sector
             r = math.hypot(float(np.hypot(*rel)), h)
             gate = phys.radar.track_gate_m
             for look in phys.track_cluster(mode, az):
                 plan.append(PlannedDwell(look, (r - gate, r + gate), tr.track_id))
         return plan
 
-    def _dwells(self, state, geom: TargetGeometry, mode: int, plan: list[PlannedDwell], *,
-                frame: int, first_dwell: int, background: bool,
-                rng: np.random.Generator) -> FrameDwells:
+    def _dwells(
+        self,
+        state,
+        geom: TargetGeometry,
+        mode: int,
+        plan: list[PlannedDwell],
+        *,
+        frame: int,
+        first_dwell: int,
+        background: bool,
+        rng: np.random.Generator,
+    ) -> FrameDwells:
         """The dwells of ``plan`` on one scene snapshot (one CPI each): their logs, a
         detection per false alarm, and one detection per target seen, measured in its
         strongest dwell of the frame (beam-to-beam centroiding). Dwell indices start at
         ``first_dwell`` (the epoch's dwells so far)."""
         phys, m, t = self.physics, self.physics.modes[mode], state.t_s
-        rets_all, fa_all = phys.frame(state, geom, mode=mode,
-                                      looks_rad=[p.look_rad for p in plan],
-                                      windows_m=[p.window_m for p in plan],
-                                      fidelity=self.config.fidelity, rng=rng)
+        rets_all, fa_all = phys.frame(
+            state,
+            geom,
+            mode=mode,
+            looks_rad=[p.look_rad for p in plan],
+            windows_m=[p.window_m for p in plan],
+            fidelity=self.config.fidelity,
+            rng=rng,
+        )
         strongest: dict[int, _Strongest] = {}
         logs: list[DwellLog] = []
         dets: list[Detection] = []
@@ -324,33 +373,43 @@ class EpochRunner:
         for k, (p, rets, n_fa) in enumerate(zip(plan, rets_all, fa_all, strict=True)):
             d_idx = first_dwell + k
             for r_ in rets:
-                if r_.detected and (r_.target_id not in strongest
-                                    or r_.sinr > strongest[r_.target_id].ret.sinr):
+                if r_.detected and (
+                    r_.target_id not in strongest or r_.sinr > strongest[r_.target_id].ret.sinr
+                ):
                     strongest[r_.target_id] = _Strongest(r_, p.look_rad, d_idx)
             for _ in range(int(n_fa)):
-                det, mz = self._false_alarm(mode, p.look_rad, p.window_m, d_idx, t, state,
-                                            background, rng)
+                det, mz = self._false_alarm(
+                    mode, p.look_rad, p.window_m, d_idx, t, state, background, rng
+                )
                 dets.append(det)
                 meas.append(mz)
-            logs.append(DwellLog(
-                frame=frame, look_rad=p.look_rad, n_pulses=m.n_pulses, track_id=p.track_id,
-                target_ids=tuple(r_.target_id for r_ in rets),
-                snr_db=tuple(_db(r_.snr) for r_ in rets),
-                sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
-                sinr_db=tuple(_db(r_.sinr) for r_ in rets),
-                detected=tuple(r_.detected for r_ in rets), n_false_alarms=int(n_fa),
-                background=background))
+            logs.append(
+                DwellLog(
+                    frame=frame,
+                    look_rad=p.look_rad,
+                    n_pulses=m.n_pulses,
+                    track_id=p.track_id,
+                    target_ids=tuple(r_.target_id for r_ in rets),
+                    snr_db=tuple(_db(r_.snr) for r_ in rets),
+                    sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
+                    sinr_db=tuple(_db(r_.sinr) for r_ in rets),
+                    detected=tuple(r_.detected for r_ in rets),
+                    n_false_alarms=int(n_fa),
+                    background=background,
+                )
+            )
         for tid in sorted(strongest):
             s = strongest[tid]
-            det, mz = self._measure(geom, s.ret, mode, s.look_rad, s.dwell, t, state,
-                                    background, rng)
+            det, mz = self._measure(
+                geom, s.ret, mode, s.look_rad, s.dwell, t, state, background, rng
+            )
             dets.append(det)
             meas.append(mz)
-        return FrameDwells(tuple(logs), tuple(dets), tuple(meas),
-                           tuple(tuple(r) for r in rets_all))
+        return FrameDwells(tuple(logs), tuple(dets), tuple(meas), tuple(tuple(r) for r in rets_all))
 
-    def _revisited(self, plan: list[PlannedDwell],
-                   returns: tuple[tuple[TargetReturn, ...], ...]) -> dict[int, float]:
+    def _revisited(
+        self, plan: list[PlannedDwell], returns: tuple[tuple[TargetReturn, ...], ...]
+    ) -> dict[int, float]:
         """Track id -> SINR (dB) of its revisit: the highest adaptive SINR of the targets its
         dwells illuminate, ``sinr_floor_db`` when they illuminate none."""
         out: dict[int, float] = {}
@@ -359,8 +418,9 @@ class EpochRunner:
             out[p.track_id] = max(out.get(p.track_id, -np.inf), val)
         return out
 
-    def _measured_sinr(self, kind: str, dets: list[Detection], track_sinrs: list[float],
-                       rng: np.random.Generator) -> float:
+    def _measured_sinr(
+        self, kind: str, dets: list[Detection], track_sinrs: list[float], rng: np.random.Generator
+    ) -> float:
         """rho_k (dB): the mean, or one drawn at random (``state_task``), over the action's
         detected targets (scan) or revisited tracks (track); ``sinr_floor_db`` if none."""
         if kind == "scan":
@@ -386,9 +446,18 @@ class EpochRunner:
         p, v = state.platform_pos_m, state.platform_vel_mps
         return (float(p[0]), float(p[1])), (float(v[0]), float(v[1]))
 
-    def _measure(self, geom: TargetGeometry, ret: TargetReturn, mode: int, look: float,
-                 d_idx: int, t: float, state, background: bool,
-                 rng: np.random.Generator) -> tuple[Detection, tracking.Measurement]:
+    def _measure(
+        self,
+        geom: TargetGeometry,
+        ret: TargetReturn,
+        mode: int,
+        look: float,
+        d_idx: int,
+        t: float,
+        state,
+        background: bool,
+        rng: np.random.Generator,
+    ) -> tuple[Detection, tracking.Measurement]:
         """Measurement of a detected target. Its accuracy follows the SNR of this CPI's echo
         (rho g), never below the detection threshold's -ln(Pfa) - 1: a crossing is measured
         at least that well (the radar estimates accuracy from the measured SNR)."""
@@ -399,27 +468,50 @@ class EpochRunner:
         cpi = self.physics.modes[mode].n_pulses / radar.prf_hz
         s_r = tracking.range_sigma_m(bandwidth_hz=radar.bandwidth_hz, sinr_linear=acc)
         s_a = tracking.azimuth_sigma_rad(beamwidth_rad=bw, sinr_linear=acc)
-        s_v = tracking.range_rate_sigma_mps(wavelength_m=radar.wavelength_m, cpi_s=cpi,
-                                            sinr_linear=acc)
+        s_v = tracking.range_rate_sigma_mps(
+            wavelength_m=radar.wavelength_m, cpi_s=cpi, sinr_linear=acc
+        )
         # the tracker is 2-D: the measured range is the ground range (the altitude is known
         # to the radar from its elevation beam; DESIGN §4 tracks in the plane)
-        ground = math.sqrt(max(geom.range_m[k] ** 2
-                               - (state.target_pos_m[k, 2] - state.platform_pos_m[2]) ** 2, 1.0))
+        ground = math.sqrt(
+            max(
+                geom.range_m[k] ** 2 - (state.target_pos_m[k, 2] - state.platform_pos_m[2]) ** 2,
+                1.0,
+            )
+        )
         r_m = ground + s_r * rng.standard_normal()
         az = float(geom.global_azimuth_rad[k]) + s_a * rng.standard_normal()
         # ground-plane range-rate (targets and platform fly level): d|r_g|/dt = rdot R / r_g
-        rdot = float(geom.range_rate_mps[k] * geom.range_m[k] / ground) \
-            + s_v * rng.standard_normal()
+        rdot = (
+            float(geom.range_rate_mps[k] * geom.range_m[k] / ground) + s_v * rng.standard_normal()
+        )
         pos, vel = self._sensor(state)
         mz = tracking.measurement_from_detection(
-            range_m=max(r_m, 1.0), azimuth_rad=az, time_s=t, sinr_linear=acc,
-            bandwidth_hz=radar.bandwidth_hz, beamwidth_rad=bw, wavelength_m=radar.wavelength_m,
-            cpi_s=cpi, range_rate_mps=rdot, sensor_position_m=pos, sensor_velocity_mps=vel)
+            range_m=max(r_m, 1.0),
+            azimuth_rad=az,
+            time_s=t,
+            sinr_linear=acc,
+            bandwidth_hz=radar.bandwidth_hz,
+            beamwidth_rad=bw,
+            wavelength_m=radar.wavelength_m,
+            cpi_s=cpi,
+            range_rate_mps=rdot,
+            sensor_position_m=pos,
+            sensor_velocity_mps=vel,
+        )
         return Detection(d_idx, target_id, r_m, az, rdot, _db(ret.sinr), background), mz
 
-    def _false_alarm(self, mode: int, look: float, window: tuple[float, float] | None,
-                     d_idx: int, t: float, state, background: bool,
-                     rng: np.random.Generator) -> tuple[Detection, tracking.Measurement]:
+    def _false_alarm(
+        self,
+        mode: int,
+        look: float,
+        window: tuple[float, float] | None,
+        d_idx: int,
+        t: float,
+        state,
+        background: bool,
+        rng: np.random.Generator,
+    ) -> tuple[Detection, tracking.Measurement]:
         """A noise crossing: uniform range in the processed window, uniform angle in the
         transmit main lobe, output SNR -ln(Pfa) + Exp(1) - 1 (exponential tail)."""
         radar = self.physics.radar
@@ -429,14 +521,23 @@ class EpochRunner:
         n_tx = self.physics.modes[mode].tx_elements
         u = d * math.sin(look) + rng.uniform(-1.0, 1.0) / n_tx
         az_arr = math.asin(max(-1.0, min(1.0, u / d)))
-        az = math.pi / 2 - az_arr                                     # array -> global frame
+        az = math.pi / 2 - az_arr  # array -> global frame
         sinr = max(-math.log(radar.pfa) + rng.exponential() - 1.0, 1.0)
         bw = self.physics.beamwidth_rad(mode, look)
         cpi = self.physics.modes[mode].n_pulses / radar.prf_hz
         rdot = rng.uniform(-0.25, 0.25) * radar.wavelength_m * radar.prf_hz
         pos, vel = self._sensor(state)
         mz = tracking.measurement_from_detection(
-            range_m=r_m, azimuth_rad=az, time_s=t, sinr_linear=sinr,
-            bandwidth_hz=radar.bandwidth_hz, beamwidth_rad=bw, wavelength_m=radar.wavelength_m,
-            cpi_s=cpi, range_rate_mps=rdot, sensor_position_m=pos, sensor_velocity_mps=vel)
+            range_m=r_m,
+            azimuth_rad=az,
+            time_s=t,
+            sinr_linear=sinr,
+            bandwidth_hz=radar.bandwidth_hz,
+            beamwidth_rad=bw,
+            wavelength_m=radar.wavelength_m,
+            cpi_s=cpi,
+            range_rate_mps=rdot,
+            sensor_position_m=pos,
+            sensor_velocity_mps=vel,
+        )
         return Detection(d_idx, -1, r_m, az, rdot, _db(sinr), background), mz

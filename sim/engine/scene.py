@@ -71,13 +71,14 @@ class MovingScene:
         self._ids = np.arange(T)
         self._next_id = T
         self._plat = np.array([0.0, 0.0, self.platform.altitude_m])
-        self._jam_on = np.array([self._initial_jammer(j, rng) for j in self.env.jammers],
-                                dtype=bool)
+        self._jam_on = np.array(
+            [self._initial_jammer(j, rng) for j in self.env.jammers], dtype=bool
+        )
 
     @staticmethod
     def _initial_jammer(j, rng: np.random.Generator) -> bool:
         on = j.is_on(0.0)
-        if on is None:     # telegraph: start in its stationary law
+        if on is None:  # telegraph: start in its stationary law
             return bool(rng.random() < j.mean_on_s / (j.mean_on_s + j.mean_off_s))
         return bool(on)
 
@@ -109,8 +110,9 @@ class MovingScene:
                     turn, acc = math.radians(m.turn_rate_dps), m.acceleration_mps2
             dpsi = turn * dt_s
             if tgt.heading_rate_std_dps > 0:
-                dpsi += math.radians(tgt.heading_rate_std_dps) * math.sqrt(dt_s) \
-                    * rng.standard_normal()
+                dpsi += (
+                    math.radians(tgt.heading_rate_std_dps) * math.sqrt(dt_s) * rng.standard_normal()
+                )
             vx, vy = self._vel[k, :2]
             c, s = math.cos(dpsi), math.sin(dpsi)
             vx, vy = c * vx - s * vy, s * vx + c * vy
@@ -123,9 +125,12 @@ class MovingScene:
         self._plat = self._plat + np.array([self.platform.velocity_mps * dt_s, 0.0, 0.0])
         e = self.env
         x_rel = self._pos[:, 0] - self._plat[0]
-        out = ((x_rel < e.surveillance_x_m[0]) | (x_rel > e.surveillance_x_m[1])
-               | (self._pos[:, 1] < e.surveillance_y_m[0])
-               | (self._pos[:, 1] > e.surveillance_y_m[1])) & self._alive
+        out = (
+            (x_rel < e.surveillance_x_m[0])
+            | (x_rel > e.surveillance_x_m[1])
+            | (self._pos[:, 1] < e.surveillance_y_m[0])
+            | (self._pos[:, 1] > e.surveillance_y_m[1])
+        ) & self._alive
         for k in np.flatnonzero(out):
             if self.targets[k].on_exit == "respawn":
                 self._respawn(int(k), rng)
@@ -152,8 +157,7 @@ class MovingScene:
         depth = np.array([t.aspect_depth for t in self.targets])[a]
         rcs = self._rcs[a] * (1.0 - depth * (2.0 * cos_alpha**2 - 1.0))
         jams = self.env.jammers
-        jaz = np.array([math.degrees(math.atan2(j.position_m[0], j.position_m[1]))
-                        for j in jams])
+        jaz = np.array([math.degrees(math.atan2(j.position_m[0], j.position_m[1])) for j in jams])
         return SceneState(
             t_s=self._t,
             platform_pos_m=self._plat.copy(),

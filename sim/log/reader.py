@@ -141,7 +141,8 @@ class RunLog:
         bg = self.metadata.get("run_settings", {}).get("background")
         return scenario_from_dict(
             with_legacy_defaults(parse_toml_text(text, "<log>"), logged_background=bg),
-            source="<log>")
+            source="<log>",
+        )
 
     def records(self, topic: str) -> list[dict[str, Any]]:
         """The decoded messages of ``topic`` (dicts, file order); [] for an unknown topic."""

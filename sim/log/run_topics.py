@@ -33,9 +33,12 @@ def _arr(items):
 
 
 def _obj(props, required=None, extra=False):
-    return {"type": "object", "properties": props,
-            "required": list(props) if required is None else required,
-            "additionalProperties": extra}
+    return {
+        "type": "object",
+        "properties": props,
+        "required": list(props) if required is None else required,
+        "additionalProperties": extra,
+    }
 
 
 _LOGDETS = {"type": "object", "additionalProperties": {"type": ["number", "string"]}}
@@ -44,60 +47,165 @@ _LOGDETS = {"type": "object", "additionalProperties": {"type": ["number", "strin
 def run_registry() -> SchemaRegistry:
     """The default layer topics plus the engine's (new topics v1, extended ones v2)."""
     reg = default_registry().copy()
-    reg.register(TopicSchema("/physical/dwells", 1, _obj({
-        "epoch": {"type": "integer", "minimum": 0}, "phase": {"type": "string"},
-        "mode": {"type": "string"},
-        "dwells": _arr(_obj({
-            "frame": {"type": "integer", "minimum": 0}, "look_deg": _num(),
-            "n_pulses": {"type": "integer", "minimum": 1}, "track_id": {"type": "integer"},
-            "targets": _arr({"type": "integer"}), "snr_db": _arr(_num()),
-            "sinr_opt_db": _arr(_num()), "sinr_db": _arr(_num()),
-            "detected": _arr({"type": "boolean"}),
-            "n_false_alarms": {"type": "integer", "minimum": 0},
-            "background": {"type": "boolean"}}))}),
-        "every CPI of one epoch: look, pulses, illuminated targets and their SINRs"))
-    reg.register(TopicSchema("/physical/detections", 2, _obj({
-        "epoch": {"type": "integer", "minimum": 0},
-        "detections": _arr(_obj({
-            "dwell": {"type": "integer", "minimum": 0}, "target": {"type": ["integer", "null"]},
-            "range_m": _num(), "azimuth_deg": _num(), "range_rate_mps": _num(),
-            "sinr_db": _num(), "background": {"type": "boolean"}}))}),
-        "the epoch's detections (global azimuth, ground range); target null = false alarm"),
-        replace=True)
-    reg.register(TopicSchema("/control/epoch", 2, _obj({
-        "epoch": {"type": "integer", "minimum": 0},
-        "phase": {"enum": ["warmup", "exploration", "closed_loop"]},
-        "t_s": _num(), "state": {"type": "integer", "minimum": -1},
-        "action": {"type": "integer", "minimum": 0}, "action_label": {"type": "string"},
-        "sinr_db": _num(), "next_state": {"type": "integer", "minimum": 0},
-        "resource_cost": _num(), "time_used_s": _num(), "energy_j": _num(),
-        "n_detections": {"type": "integer", "minimum": 0},
-        "platform_position_m": _arr(_num())},
-        required=["epoch", "phase", "t_s", "state", "action", "action_label", "sinr_db",
-                  "next_state", "resource_cost", "time_used_s", "energy_j",
-                  "n_detections"]),
-        "one decision epoch: SINR bin x_k (-1 before the first), u_k, rho_k, C_u,k, x_{k+1}"),
-        replace=True)
-    reg.register(TopicSchema("/control/mdp", 1, _obj(
-        {"epoch": {"type": "integer", "minimum": 0}, "mdp": {"type": "object"},
-         "markov_test": {"type": "object"}, "markov_test_previous_action": {"type": "object"}}),
-        "the empirical MDP: P, intervals, c, counts (control.EmpiricalMDP.to_dict)"))
-    reg.register(TopicSchema("/control/plan", 2, _obj({
-        "epoch": {"type": "integer", "minimum": 0}, "kind": {"type": "string"},
-        "bins": _arr({"type": "integer"}), "policy": _arr(_arr(_num())),
-        "occupation": _arr(_arr(_num())), "average_cost": _num(), "logdet": _LOGDETS,
-        "info": {"type": "object"}}),
-        "a sensing plan mu(u|i) (X, U), occupation pi, cost and log det F in every form"),
-        replace=True)
-    reg.register(TopicSchema("/adversary/estimate", 2, _obj({
-        "epoch": {"type": "integer", "minimum": 0}, "estimator": {"type": "string"},
-        "n_samples": {"type": "integer", "minimum": 0}, "policy": _arr(_arr(_num())),
-        "P": _arr(_arr(_arr(_num()))), "tv_error_policy": _num(), "tv_error_P": _num(),
-        "unvisited_rows": {"type": "integer", "minimum": 0}}),
-        "the adversary's count MLE from the closed-loop (x_k, u_k) and its TV errors"),
-        replace=True)
-    reg.register(TopicSchema("/run/summary", 1, _obj({"summary": {"type": "object"}}),
-                             "the run's summary.json content, for replay comparison"))
+    reg.register(
+        TopicSchema(
+            "/physical/dwells",
+            1,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "phase": {"type": "string"},
+                    "mode": {"type": "string"},
+                    "dwells": _arr(
+                        _obj(
+                            {
+                                "frame": {"type": "integer", "minimum": 0},
+                                "look_deg": _num(),
+                                "n_pulses": {"type": "integer", "minimum": 1},
+                                "track_id": {"type": "integer"},
+                                "targets": _arr({"type": "integer"}),
+                                "snr_db": _arr(_num()),
+                                "sinr_opt_db": _arr(_num()),
+                                "sinr_db": _arr(_num()),
+                                "detected": _arr({"type": "boolean"}),
+                                "n_false_alarms": {"type": "integer", "minimum": 0},
+                                "background": {"type": "boolean"},
+                            }
+                        )
+                    ),
+                }
+            ),
+            "every CPI of one epoch: look, pulses, illuminated targets and their SINRs",
+        )
+    )
+    reg.register(
+        TopicSchema(
+            "/physical/detections",
+            2,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "detections": _arr(
+                        _obj(
+                            {
+                                "dwell": {"type": "integer", "minimum": 0},
+                                "target": {"type": ["integer", "null"]},
+                                "range_m": _num(),
+                                "azimuth_deg": _num(),
+                                "range_rate_mps": _num(),
+                                "sinr_db": _num(),
+                                "background": {"type": "boolean"},
+                            }
+                        )
+                    ),
+                }
+            ),
+            "the epoch's detections (global azimuth, ground range); target null = false alarm",
+        ),
+        replace=True,
+    )
+    reg.register(
+        TopicSchema(
+            "/control/epoch",
+            2,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "phase": {"enum": ["warmup", "exploration", "closed_loop"]},
+                    "t_s": _num(),
+                    "state": {"type": "integer", "minimum": -1},
+                    "action": {"type": "integer", "minimum": 0},
+                    "action_label": {"type": "string"},
+                    "sinr_db": _num(),
+                    "next_state": {"type": "integer", "minimum": 0},
+                    "resource_cost": _num(),
+                    "time_used_s": _num(),
+                    "energy_j": _num(),
+                    "n_detections": {"type": "integer", "minimum": 0},
+                    "platform_position_m": _arr(_num()),
+                },
+                required=[
+                    "epoch",
+                    "phase",
+                    "t_s",
+                    "state",
+                    "action",
+                    "action_label",
+                    "sinr_db",
+                    "next_state",
+                    "resource_cost",
+                    "time_used_s",
+                    "energy_j",
+                    "n_detections",
+                ],
+            ),
+            "one decision epoch: SINR bin x_k (-1 before the first), u_k, rho_k, C_u,k, x_{k+1}",
+        ),
+        replace=True,
+    )
+    reg.register(
+        TopicSchema(
+            "/control/mdp",
+            1,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "mdp": {"type": "object"},
+                    "markov_test": {"type": "object"},
+                    "markov_test_previous_action": {"type": "object"},
+                }
+            ),
+            "the empirical MDP: P, intervals, c, counts (control.EmpiricalMDP.to_dict)",
+        )
+    )
+    reg.register(
+        TopicSchema(
+            "/control/plan",
+            2,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "kind": {"type": "string"},
+                    "bins": _arr({"type": "integer"}),
+                    "policy": _arr(_arr(_num())),
+                    "occupation": _arr(_arr(_num())),
+                    "average_cost": _num(),
+                    "logdet": _LOGDETS,
+                    "info": {"type": "object"},
+                }
+            ),
+            "a sensing plan mu(u|i) (X, U), occupation pi, cost and log det F in every form",
+        ),
+        replace=True,
+    )
+    reg.register(
+        TopicSchema(
+            "/adversary/estimate",
+            2,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "estimator": {"type": "string"},
+                    "n_samples": {"type": "integer", "minimum": 0},
+                    "policy": _arr(_arr(_num())),
+                    "P": _arr(_arr(_arr(_num()))),
+                    "tv_error_policy": _num(),
+                    "tv_error_P": _num(),
+                    "unvisited_rows": {"type": "integer", "minimum": 0},
+                }
+            ),
+            "the adversary's count MLE from the closed-loop (x_k, u_k) and its TV errors",
+        ),
+        replace=True,
+    )
+    reg.register(
+        TopicSchema(
+            "/run/summary",
+            1,
+            _obj({"summary": {"type": "object"}}),
+            "the run's summary.json content, for replay comparison",
+        )
+    )
     return reg
 
 
@@ -116,60 +224,145 @@ class EpochLogger:
         t0 = time.perf_counter()
         rec, res, k = self.rec, r.result, r.k
         t = res.t_s
-        rec.write("/physical/dwells", {"epoch": k, "phase": r.phase,
-                                       "mode": self.labels[r.action], "dwells": [{
-                                           "frame": d.frame,
-                                           "look_deg": math.degrees(d.look_rad),
-                                           "n_pulses": d.n_pulses, "track_id": d.track_id,
-                                           "targets": list(d.target_ids),
-                                           "snr_db": list(d.snr_db),
-                                           "sinr_opt_db": list(d.sinr_opt_db),
-                                           "sinr_db": list(d.sinr_db),
-                                           "detected": list(d.detected),
-                                           "n_false_alarms": d.n_false_alarms,
-                                           "background": d.background}
-                                           for d in res.dwells]}, time_s=t)
-        rec.write("/physical/detections", {"epoch": k, "detections": [{
-            "dwell": d.dwell, "target": None if d.target_id < 0 else d.target_id,
-            "range_m": d.range_m, "azimuth_deg": math.degrees(d.azimuth_rad),
-            "range_rate_mps": d.range_rate_mps, "sinr_db": d.sinr_db,
-            "background": d.background} for d in res.detections]}, time_s=t)
-        rec.write("/tracking/tracks", {"epoch": k, "tracks": [{
-            "id": tr.track_id, "status": tr.status, "state": tr.x.tolist(),
-            "covariance_diag": np.diag(tr.P).tolist(), "class": tr.most_likely_class,
-            "nis": tr.nis} for tr in res.tracks]}, time_s=t)
-        rec.write("/control/epoch", {
-            "epoch": k, "phase": r.phase, "t_s": t, "state": r.state_bin,
-            "action": r.action, "action_label": self.labels[r.action], "sinr_db": r.sinr_db,
-            "next_state": r.next_bin, "resource_cost": r.resource_cost,
-            "time_used_s": res.time_used_s, "energy_j": res.energy_j,
-            "n_detections": len(res.detections),
-            "platform_position_m": [float(v) for v in res.platform_position_m]}, time_s=t)
+        rec.write(
+            "/physical/dwells",
+            {
+                "epoch": k,
+                "phase": r.phase,
+                "mode": self.labels[r.action],
+                "dwells": [
+                    {
+                        "frame": d.frame,
+                        "look_deg": math.degrees(d.look_rad),
+                        "n_pulses": d.n_pulses,
+                        "track_id": d.track_id,
+                        "targets": list(d.target_ids),
+                        "snr_db": list(d.snr_db),
+                        "sinr_opt_db": list(d.sinr_opt_db),
+                        "sinr_db": list(d.sinr_db),
+                        "detected": list(d.detected),
+                        "n_false_alarms": d.n_false_alarms,
+                        "background": d.background,
+                    }
+                    for d in res.dwells
+                ],
+            },
+            time_s=t,
+        )
+        rec.write(
+            "/physical/detections",
+            {
+                "epoch": k,
+                "detections": [
+                    {
+                        "dwell": d.dwell,
+                        "target": None if d.target_id < 0 else d.target_id,
+                        "range_m": d.range_m,
+                        "azimuth_deg": math.degrees(d.azimuth_rad),
+                        "range_rate_mps": d.range_rate_mps,
+                        "sinr_db": d.sinr_db,
+                        "background": d.background,
+                    }
+                    for d in res.detections
+                ],
+            },
+            time_s=t,
+        )
+        rec.write(
+            "/tracking/tracks",
+            {
+                "epoch": k,
+                "tracks": [
+                    {
+                        "id": tr.track_id,
+                        "status": tr.status,
+                        "state": tr.x.tolist(),
+                        "covariance_diag": np.diag(tr.P).tolist(),
+                        "class": tr.most_likely_class,
+                        "nis": tr.nis,
+                    }
+                    for tr in res.tracks
+                ],
+            },
+            time_s=t,
+        )
+        rec.write(
+            "/control/epoch",
+            {
+                "epoch": k,
+                "phase": r.phase,
+                "t_s": t,
+                "state": r.state_bin,
+                "action": r.action,
+                "action_label": self.labels[r.action],
+                "sinr_db": r.sinr_db,
+                "next_state": r.next_bin,
+                "resource_cost": r.resource_cost,
+                "time_used_s": res.time_used_s,
+                "energy_j": res.energy_j,
+                "n_detections": len(res.detections),
+                "platform_position_m": [float(v) for v in res.platform_position_m],
+            },
+            time_s=t,
+        )
         self.seconds += time.perf_counter() - t0
 
 
-def write_mdp(rec: Recorder, *, epoch: int, t_s: float, emp, tests: dict[str, Any],
-              plans: dict[str, Any], logdets: dict[str, dict[str, float]]) -> None:
+def write_mdp(
+    rec: Recorder,
+    *,
+    epoch: int,
+    t_s: float,
+    emp,
+    tests: dict[str, Any],
+    plans: dict[str, Any],
+    logdets: dict[str, dict[str, float]],
+) -> None:
     """/control/mdp (the empirical MDP and its Markov tests) and one /control/plan per
     plan (policy, occupation, cost, log det F in every form, solver info)."""
-    rec.write("/control/mdp", {"epoch": epoch, "mdp": to_json(emp.to_dict()),
-                               "markov_test": to_json(tests["order"].to_dict()),
-                               "markov_test_previous_action":
-                                   to_json(tests["previous_action"].to_dict())}, time_s=t_s)
+    rec.write(
+        "/control/mdp",
+        {
+            "epoch": epoch,
+            "mdp": to_json(emp.to_dict()),
+            "markov_test": to_json(tests["order"].to_dict()),
+            "markov_test_previous_action": to_json(tests["previous_action"].to_dict()),
+        },
+        time_s=t_s,
+    )
     for kind, p in plans.items():
-        rec.write("/control/plan", {
-            "epoch": epoch, "kind": kind, "bins": emp.bins.tolist(),
-            "policy": p.policy.tolist(), "occupation": p.pi.tolist(),
-            "average_cost": p.cost, "logdet": to_json(logdets[kind]),
-            "info": to_json(p.info)}, time_s=t_s)
+        rec.write(
+            "/control/plan",
+            {
+                "epoch": epoch,
+                "kind": kind,
+                "bins": emp.bins.tolist(),
+                "policy": p.policy.tolist(),
+                "occupation": p.pi.tolist(),
+                "average_cost": p.cost,
+                "logdet": to_json(logdets[kind]),
+                "info": to_json(p.info),
+            },
+            time_s=t_s,
+        )
 
 
-def write_estimate(rec: Recorder, *, epoch: int, t_s: float, view, tv_policy: float,
-                   tv_P: float) -> None:
+def write_estimate(
+    rec: Recorder, *, epoch: int, t_s: float, view, tv_policy: float, tv_P: float
+) -> None:
     """/adversary/estimate: the adversary's count MLE from the closed loop and its errors."""
     est = view.estimate
-    rec.write("/adversary/estimate", {
-        "epoch": epoch, "estimator": "mle", "n_samples": view.n_samples,
-        "policy": est.policy.tolist(), "P": est.P.tolist(),
-        "tv_error_policy": tv_policy, "tv_error_P": tv_P,
-        "unvisited_rows": int(np.sum(est.A_row_counts == 0))}, time_s=t_s)
+    rec.write(
+        "/adversary/estimate",
+        {
+            "epoch": epoch,
+            "estimator": "mle",
+            "n_samples": view.n_samples,
+            "policy": est.policy.tolist(),
+            "P": est.P.tolist(),
+            "tv_error_policy": tv_policy,
+            "tv_error_P": tv_P,
+            "unvisited_rows": int(np.sum(est.A_row_counts == 0)),
+        },
+        time_s=t_s,
+    )

@@ -82,8 +82,7 @@ class PaperRunConfig:
     log1_gammas: tuple[float, ...] = tuple(np.geomspace(1e-3, 1e-1, 9).round(12))
     table_budget: float = 0.2
     table_chi: float = 10.0
-    n_starts: tuple[tuple[str, int], ...] = (
-        ("exact", 30), ("paper", 200), ("structured_mu", 30))
+    n_starts: tuple[tuple[str, int], ...] = (("exact", 30), ("paper", 200), ("structured_mu", 30))
     cost_gamma1: tuple[float, ...] = (1e-2, 1e-1, 1.0, 1e1, 1e2)
     cost_gamma2: tuple[float, ...] = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3)
     trans_gamma1: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1)
@@ -103,8 +102,15 @@ class PaperRunConfig:
                 raise ValueError(f"PaperRunConfig: {name} = {v!r} must be > 0")
         if self.n_front < 2 or self.n_reps < 1:
             raise ValueError(f"n_front = {self.n_front} must be >= 2, n_reps = {self.n_reps} >= 1")
-        for name in ("chis", "log1_gammas", "cost_gamma1", "cost_gamma2", "trans_gamma1",
-                     "trans_gamma2", "sample_sizes"):
+        for name in (
+            "chis",
+            "log1_gammas",
+            "cost_gamma1",
+            "cost_gamma2",
+            "trans_gamma1",
+            "trans_gamma2",
+            "sample_sizes",
+        ):
             vals = getattr(self, name)
             if len(vals) == 0 or any(not (np.isfinite(v) and v > 0) for v in vals):
                 raise ValueError(f"PaperRunConfig: {name} = {vals!r} must be positive values")
@@ -124,21 +130,29 @@ class PaperRunConfig:
 
     def n_tasks(self) -> int:
         """Units of work (for the progress bar)."""
-        return (len(self.chis) * (2 * self.n_front + len(self.log1_gammas))
-                + 3 * len(TABLE_FORMS) + 1
-                + len(self.cost_gamma1) * len(self.cost_gamma2)
-                + len(self.trans_gamma1) * len(self.trans_gamma2)
-                + len(COMPARISON_PLANS) * len(self.sample_sizes))
+        return (
+            len(self.chis) * (2 * self.n_front + len(self.log1_gammas))
+            + 3 * len(TABLE_FORMS)
+            + 1
+            + len(self.cost_gamma1) * len(self.cost_gamma2)
+            + len(self.trans_gamma1) * len(self.trans_gamma2)
+            + len(COMPARISON_PLANS) * len(self.sample_sizes)
+        )
 
 
 def quick_config(**overrides) -> PaperRunConfig:
     """A small run with every output (CI; under a minute)."""
     kw = dict(
-        chis=(5.0, 10.0, 20.0), n_front=4, log1_gammas=(1e-3, 1e-2, 1e-1),
+        chis=(5.0, 10.0, 20.0),
+        n_front=4,
+        log1_gammas=(1e-3, 1e-2, 1e-1),
         n_starts=(("exact", 2), ("paper", 5), ("structured_mu", 2)),
-        cost_gamma1=(1e-2, 1.0), cost_gamma2=(1e-3, 1e-1, 1e1),
-        trans_gamma1=(1e-3, 1e-1), trans_gamma2=(1e-4, 1e-2),
-        sample_sizes=(100, 1000, 10000), n_reps=5,
+        cost_gamma1=(1e-2, 1.0),
+        cost_gamma2=(1e-3, 1e-1, 1e1),
+        trans_gamma1=(1e-3, 1e-1),
+        trans_gamma2=(1e-4, 1e-2),
+        sample_sizes=(100, 1000, 10000),
+        n_reps=5,
     )
     kw.update(overrides)
     return PaperRunConfig(**kw)
@@ -183,8 +197,10 @@ def fimvpert(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
     rows = []
     for chi in cfg.chis:
         mdp, plan = _model(chi)
-        for form, label in (("exact", "library exact log det F (budget, CCP)"),
-                            ("paper", "library paper-form eq:detFIM1 (budget, CCP)")):
+        for form, label in (
+            ("exact", "library exact log det F (budget, CCP)"),
+            ("paper", "library paper-form eq:detFIM1 (budget, CCP)"),
+        ):
             prob = control.MaskingProblem(mdp, plan.pi, fisher_form=form)
             budgets = prob.b_max * np.geomspace(1e-2, 1.0, cfg.n_front)
             warm = None
@@ -203,13 +219,18 @@ def fimvpert(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
 
 def _fim_row(chi, objective, r, budget, gamma) -> dict:
     return {
-        "chi": chi, "objective": objective, "budget": float(budget), "gamma": float(gamma),
+        "chi": chi,
+        "objective": objective,
+        "budget": float(budget),
+        "gamma": float(gamma),
         "cost_perturbation": r.cost_perturbation,
         "cost_increase": r.cost - r.cost / (1.0 + r.cost_perturbation),
-        "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
+        "logdet_exact": r.logdet_forms["exact"],
+        "logdet_paper": r.logdet_forms["paper"],
         "literal_fisher_sum_log_piX": float(np.sum(np.log(r.pi.sum(axis=1)))),
         "n_randomised_states": int(np.sum(r.policy.max(axis=1) < 1 - 1e-6)),
-        "kkt_residual": r.kkt_residual, "converged": bool(r.converged),
+        "kkt_residual": r.kkt_residual,
+        "converged": bool(r.converged),
     }
 
 
@@ -227,36 +248,56 @@ def masked_plan_table(cfg: PaperRunConfig, tick: Tick = _none) -> tuple[list[dic
         res = {"ccp": prob.solve_budget(budget)}
         tick("Table")
         N = n_starts.get(form, 1)
-        ms = control.masking_multistart(prob, rng=np.random.default_rng(ss), budget=budget,
-                                        n_starts=N)
+        ms = control.masking_multistart(
+            prob, rng=np.random.default_rng(ss), budget=budget, n_starts=N
+        )
         tick("Table")
         res[f"slsqp-best-of-{N}"] = ms.best
         res[f"slsqp-average-of-{ms.n_converged}"] = ms.averaged
         tick("Table")
         for method, r in res.items():
             plans[(form, method)] = {
-                "form": form, "method": method, "budget": budget,
-                "cost_perturbation": r.cost_perturbation, "logdet_form": r.logdet,
-                "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
-                "kkt_residual": r.kkt_residual, "converged": bool(r.converged),
+                "form": form,
+                "method": method,
+                "budget": budget,
+                "cost_perturbation": r.cost_perturbation,
+                "logdet_form": r.logdet,
+                "logdet_exact": r.logdet_forms["exact"],
+                "logdet_paper": r.logdet_forms["paper"],
+                "kkt_residual": r.kkt_residual,
+                "converged": bool(r.converged),
                 "n_randomised_states": int(np.sum(r.policy.max(axis=1) < 1 - 1e-6)),
                 "policy": r.policy.tolist(),
             }
             for i in range(mdp.n_states):
-                rows.append({"form": form, "method": method, "state": mdp.state_labels[i],
-                             **{a: float(r.policy[i, u]) for u, a in enumerate(mdp.action_labels)},
-                             "cost_perturbation": r.cost_perturbation,
-                             "logdet_exact": r.logdet_forms["exact"]})
+                rows.append(
+                    {
+                        "form": form,
+                        "method": method,
+                        "state": mdp.state_labels[i],
+                        **{a: float(r.policy[i, u]) for u, a in enumerate(mdp.action_labels)},
+                        "cost_perturbation": r.cost_perturbation,
+                        "logdet_exact": r.logdet_forms["exact"],
+                    }
+                )
     printed = printed_table_evaluation(cfg.table_chi)
     for i in range(mdp.n_states):
-        rows.append({"form": "printed", "method": "paper Table:RandomPolicy",
-                     "state": mdp.state_labels[i],
-                     **{a: float(PRINTED_TABLE[i, u]) for u, a in enumerate(mdp.action_labels)},
-                     "cost_perturbation": printed["centre"]["cost_perturbation"],
-                     "logdet_exact": printed["centre"]["logdet_exact"]})
+        rows.append(
+            {
+                "form": "printed",
+                "method": "paper Table:RandomPolicy",
+                "state": mdp.state_labels[i],
+                **{a: float(PRINTED_TABLE[i, u]) for u, a in enumerate(mdp.action_labels)},
+                "cost_perturbation": printed["centre"]["cost_perturbation"],
+                "logdet_exact": printed["centre"]["logdet_exact"],
+            }
+        )
     tick("Table")
-    return rows, {"plans": list(plans.values()), "printed_table": printed,
-                  "unmasked_cost": plan.cost}
+    return rows, {
+        "plans": list(plans.values()),
+        "printed_table": printed,
+        "unmasked_cost": plan.cost,
+    }
 
 
 def printed_table_evaluation(chi: float) -> dict:
@@ -270,20 +311,28 @@ def printed_table_evaluation(chi: float) -> dict:
         pi = control.stationary_occupation(mdp.P, mu)
         cost = float(np.sum(mdp.c * pi))
         forms = control.logdet_table(pi, mdp.P)
-        out[point] = {"cost": cost, "unmasked_cost": plan.cost,
-                      "cost_perturbation": (cost - plan.cost) / plan.cost,
-                      "logdet_exact": forms["exact"], "logdet_paper": forms["paper"],
-                      "row_sums_max_error": float(np.max(np.abs(PRINTED_TABLE.sum(1) - 1)))}
+        out[point] = {
+            "cost": cost,
+            "unmasked_cost": plan.cost,
+            "cost_perturbation": (cost - plan.cost) / plan.cost,
+            "logdet_exact": forms["exact"],
+            "logdet_paper": forms["paper"],
+            "row_sums_max_error": float(np.max(np.abs(PRINTED_TABLE.sum(1) - 1))),
+        }
     return out
 
 
 def _descent_row(r, equation: str, g1: float, g2: float) -> dict:
     """The fields both block coordinate descents (Algorithms 1 and 2) report."""
     return {
-        "objective": f"{equation} with gamma2 * {r.term}", "gamma1": g1, "gamma2": g2,
-        "objective_value": r.objective, "literal_objective_value": r.literal.total,
+        "objective": f"{equation} with gamma2 * {r.term}",
+        "gamma1": g1,
+        "gamma2": g2,
+        "objective_value": r.objective,
+        "literal_objective_value": r.literal.total,
         "cost_perturbation": r.cost_perturbation,
-        "logdet_exact": r.logdet_forms["exact"], "logdet_paper": r.logdet_forms["paper"],
+        "logdet_exact": r.logdet_forms["exact"],
+        "logdet_paper": r.logdet_forms["paper"],
         "iterations": r.iterations,
         "monotone": bool(np.all(np.diff(r.history) <= 1e-9 * max(1.0, abs(r.objective)))),
         "converged": r.converged,
@@ -297,10 +346,15 @@ def state_action_sweep(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
     for g1 in cfg.cost_gamma1:
         for g2 in cfg.cost_gamma2:
             r = control.mask_costs(mdp, plan.pi, gamma1=g1, gamma2=g2, fisher=cfg.fisher)
-            rows.append(_descent_row(r, "eq:ECCMLogCost", g1, g2) | {
-                "perturbed_cost_gap": r.perturbed_cost_gap, "cost_change": r.cost_change,
-                "min_cost": float(r.c.min()), "residual": r.residual,
-            })
+            rows.append(
+                _descent_row(r, "eq:ECCMLogCost", g1, g2)
+                | {
+                    "perturbed_cost_gap": r.perturbed_cost_gap,
+                    "cost_change": r.cost_change,
+                    "min_cost": float(r.c.min()),
+                    "residual": r.residual,
+                }
+            )
             tick("StateAction")
     return rows
 
@@ -312,11 +366,16 @@ def transition_sweep(cfg: PaperRunConfig, tick: Tick = _none) -> list[dict]:
     for g1 in cfg.trans_gamma1:
         for g2 in cfg.trans_gamma2:
             r = control.mask_transitions(mdp, plan.pi, gamma1=g1, gamma2=g2, fisher=cfg.fisher)
-            rows.append(_descent_row(r, "eq:ECCMLogTransition", g1, g2) | {
-                "transition_perturbation_l1": r.transition_perturbation,
-                "min_P": r.min_P, "balance_gap": r.balance_gap,
-                "residual_block": r.residual, "residual_joint": r.residual_joint,
-            })
+            rows.append(
+                _descent_row(r, "eq:ECCMLogTransition", g1, g2)
+                | {
+                    "transition_perturbation_l1": r.transition_perturbation,
+                    "min_P": r.min_P,
+                    "balance_gap": r.balance_gap,
+                    "residual_block": r.residual,
+                    "residual_joint": r.residual_joint,
+                }
+            )
             tick("TransMat")
     return rows
 
@@ -326,16 +385,23 @@ def comparison_plans(cfg: PaperRunConfig) -> dict[str, dict]:
     """The compared plans at chi = table_chi: LP, Fisher (exact, paper) and max-entropy
     (occupation entropy, Savas et al. 2020) at ``comparison_budget``."""
     mdp, plan = _model(cfg.table_chi)
-    out = {"lp": {"policy": plan.policy, "cost_perturbation": 0.0,
-                  "objective": "eq:LPPrim (unmasked)"}}
+    out = {
+        "lp": {"policy": plan.policy, "cost_perturbation": 0.0, "objective": "eq:LPPrim (unmasked)"}
+    }
     for form in ("exact", "paper"):
         prob = control.MaskingProblem(mdp, plan.pi, fisher_form=form)
         r = prob.solve_budget(min(cfg.comparison_budget, prob.b_max))
-        out[f"fisher-{form}"] = {"policy": r.policy, "cost_perturbation": r.cost_perturbation,
-                                 "objective": f"min log det F ({form}) at budget"}
+        out[f"fisher-{form}"] = {
+            "policy": r.policy,
+            "cost_perturbation": r.cost_perturbation,
+            "objective": f"min log det F ({form}) at budget",
+        }
     m = control.max_entropy_plan(mdp, plan.pi, cfg.comparison_budget)
-    out["maxent"] = {"policy": m.policy, "cost_perturbation": m.cost_perturbation,
-                     "objective": "max occupation entropy at budget"}
+    out["maxent"] = {
+        "policy": m.policy,
+        "cost_perturbation": m.cost_perturbation,
+        "objective": "max occupation entropy at budget",
+    }
     return out
 
 
@@ -357,16 +423,27 @@ def comparison(cfg: PaperRunConfig, tick: Tick = _none) -> tuple[list[dict], dic
                     rep = adversary.estimation_error(est, truth, unvisited=conv)
                     errs[conv].append(rep.P.l1_sum)
                 unvisited.append(rep.P.n_unvisited)
-            row = {"plan": name, "objective": plans[name]["objective"],
-                   "cost_perturbation": plans[name]["cost_perturbation"], "n": int(n),
-                   "n_reps": cfg.n_reps, "mean_unvisited_rows_P": float(np.mean(unvisited))}
+            row = {
+                "plan": name,
+                "objective": plans[name]["objective"],
+                "cost_perturbation": plans[name]["cost_perturbation"],
+                "n": int(n),
+                "n_reps": cfg.n_reps,
+                "mean_unvisited_rows_P": float(np.mean(unvisited)),
+            }
             for conv, v in errs.items():
                 row[f"l1_P_{conv}_mean"] = float(np.mean(v))
                 row[f"l1_P_{conv}_std"] = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
             rows.append(row)
             tick("Comparison")
-    meta = {name: {"cost_perturbation": p["cost_perturbation"], "objective": p["objective"],
-                   "policy": np.asarray(p["policy"]).tolist()} for name, p in plans.items()}
+    meta = {
+        name: {
+            "cost_perturbation": p["cost_perturbation"],
+            "objective": p["objective"],
+            "policy": np.asarray(p["policy"]).tolist(),
+        }
+        for name, p in plans.items()
+    }
     return rows, meta
 
 
@@ -379,8 +456,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         for r in rows:
-            w.writerow({k: (repr(_round(v)) if isinstance(v, float) else v)
-                        for k, v in r.items()})
+            w.writerow({k: (repr(_round(v)) if isinstance(v, float) else v) for k, v in r.items()})
 
 
 def _jsonable(obj):
@@ -400,9 +476,17 @@ def _jsonable(obj):
 
 
 OUTPUTS: tuple[str, ...] = (
-    "fig_fimvpert.png", "fimvpert.csv", "table_masked_plan.csv", "table_masked_plan.md",
-    "fig_state_action.png", "state_action.csv", "fig_transition.png", "transition.csv",
-    "fig_comparison.png", "comparison.csv", "summary.json",
+    "fig_fimvpert.png",
+    "fimvpert.csv",
+    "table_masked_plan.csv",
+    "table_masked_plan.md",
+    "fig_state_action.png",
+    "state_action.csv",
+    "fig_transition.png",
+    "transition.csv",
+    "fig_comparison.png",
+    "comparison.csv",
+    "summary.json",
 )
 
 
@@ -428,21 +512,31 @@ def run_paper(out: Path, cfg: PaperRunConfig, *, tick: Tick = _none) -> dict:
     summary = {
         "config": {k: v for k, v in asdict(cfg).items()},
         "default_objective": "library: gamma * log det F (exact form); paper-literal values "
-                             "are reported beside in the CSVs (literal_* columns)",
+        "are reported beside in the CSVs (literal_* columns)",
         "fimvpert": {"rows": len(fim), "by_chi": _fim_summary(fim)},
         "table": table,
-        "state_action": {"rows": sa, "all_monotone": all(r["monotone"] for r in sa),
-                         "all_converged": all(r["converged"] for r in sa)},
-        "transition": {"rows": tr, "all_monotone": all(r["monotone"] for r in tr),
-                       "all_converged": all(r["converged"] for r in tr)},
-        "comparison": {"plans": cmp_meta, "rows": cmp_rows,
-                       "unvisited_conventions": {
-                           "uniform": "an unvisited row (i,u) of P is scored as the uniform "
-                                      "guess 1/|X|; every row enters the l1 sum",
-                           "exclude": "unvisited rows are left out of the sum (counted in "
-                                      "mean_unvisited_rows_P)"},
-                       "metric": "sum over rows (u,i) of ||P_hat(u)[i] - P(u)[i]||_1 (the "
-                                 "paper's plotted sum; total variation is half of it)"},
+        "state_action": {
+            "rows": sa,
+            "all_monotone": all(r["monotone"] for r in sa),
+            "all_converged": all(r["converged"] for r in sa),
+        },
+        "transition": {
+            "rows": tr,
+            "all_monotone": all(r["monotone"] for r in tr),
+            "all_converged": all(r["converged"] for r in tr),
+        },
+        "comparison": {
+            "plans": cmp_meta,
+            "rows": cmp_rows,
+            "unvisited_conventions": {
+                "uniform": "an unvisited row (i,u) of P is scored as the uniform "
+                "guess 1/|X|; every row enters the l1 sum",
+                "exclude": "unvisited rows are left out of the sum (counted in "
+                "mean_unvisited_rows_P)",
+            },
+            "metric": "sum over rows (u,i) of ||P_hat(u)[i] - P(u)[i]||_1 (the "
+            "paper's plotted sum; total variation is half of it)",
+        },
         "outputs": list(OUTPUTS),
     }
     summary = _jsonable(summary)
@@ -456,9 +550,14 @@ def _fim_summary(rows: list[dict]) -> dict:
         key = f"chi={r['chi']:g}"
         d = out.setdefault(key, {})
         lst = d.setdefault(r["objective"], [])
-        lst.append({"cost_perturbation": r["cost_perturbation"],
-                    "cost_increase": r["cost_increase"],
-                    "logdet_exact": r["logdet_exact"], "logdet_paper": r["logdet_paper"],
-                    "n_randomised_states": r["n_randomised_states"],
-                    "converged": r["converged"]})
+        lst.append(
+            {
+                "cost_perturbation": r["cost_perturbation"],
+                "cost_increase": r["cost_increase"],
+                "logdet_exact": r["logdet_exact"],
+                "logdet_paper": r["logdet_paper"],
+                "n_randomised_states": r["n_randomised_states"],
+                "converged": r["converged"],
+            }
+        )
     return out

@@ -27,12 +27,23 @@ def plot_fimvpert(rows: list[dict], path: Path) -> None:
             (axes[1], "library paper-form eq:detFIM1 (budget, CCP)", "logdet_paper"),
         ):
             sel = [r for r in rows if r["chi"] == chi and r["objective"] == obj]
-            ax.plot([100 * r["cost_perturbation"] for r in sel], [_y(r[key]) for r in sel],
-                    "-o", ms=3, color=col, label=f"chi = {chi:g}")
+            ax.plot(
+                [100 * r["cost_perturbation"] for r in sel],
+                [_y(r[key]) for r in sel],
+                "-o",
+                ms=3,
+                color=col,
+                label=f"chi = {chi:g}",
+            )
         sel = [r for r in rows if r["chi"] == chi and r["objective"].startswith("literal")]
-        axes[1].plot([100 * r["cost_perturbation"] for r in sel],
-                     [_y(r["logdet_paper"]) for r in sel], "x", ms=7, color=col,
-                     label=f"chi = {chi:g}: eq:ECCMLog1 as printed, gamma sweep")
+        axes[1].plot(
+            [100 * r["cost_perturbation"] for r in sel],
+            [_y(r["logdet_paper"]) for r in sel],
+            "x",
+            ms=7,
+            color=col,
+            label=f"chi = {chi:g}: eq:ECCMLog1 as printed, gamma sweep",
+        )
     axes[0].set_title("(a) library: exact log det F, min at cost budget")
     axes[1].set_title("(b) paper's eq:detFIM1 form; x: eq:ECCMLog1 literal")
     for ax in axes:
@@ -60,12 +71,22 @@ def plot_sweep(rows: list[dict], path: Path, *, kind: str) -> None:
     for g1, col in zip(g1s, colours, strict=True):
         sel = sorted((r for r in rows if r["gamma1"] == g1), key=lambda r: r["gamma2"])
         g2 = [r["gamma2"] for r in sel]
-        for ax, key, scale in ((axes[0], "logdet_exact", 1.0), (axes[1], pert_key, 1.0),
-                               (axes[2], "cost_perturbation", 100.0)):
-            ax.semilogx(g2, [scale * _y(r[key]) for r in sel], "-o", ms=3, color=col,
-                        label=f"gamma1 = {g1:g}")
-    for ax, lab in zip(axes, ("log det F (exact form)", pert_label,
-                              "total cost perturbation [%]"), strict=True):
+        for ax, key, scale in (
+            (axes[0], "logdet_exact", 1.0),
+            (axes[1], pert_key, 1.0),
+            (axes[2], "cost_perturbation", 100.0),
+        ):
+            ax.semilogx(
+                g2,
+                [scale * _y(r[key]) for r in sel],
+                "-o",
+                ms=3,
+                color=col,
+                label=f"gamma1 = {g1:g}",
+            )
+    for ax, lab in zip(
+        axes, ("log det F (exact form)", pert_label, "total cost perturbation [%]"), strict=True
+    ):
         ax.set_xlabel("gamma2 (Fisher weight)")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
@@ -90,8 +111,9 @@ def plot_comparison(rows: list[dict], path: Path) -> None:
             m = np.array([r[f"l1_P_{conv}_mean"] for r in sel])
             s = np.array([r[f"l1_P_{conv}_std"] for r in sel])
             pert = 100 * sel[0]["cost_perturbation"]
-            ax.errorbar(n, m, yerr=s, marker="o", ms=3, capsize=2,
-                        label=f"{name} ({pert:.1f} % cost)")
+            ax.errorbar(
+                n, m, yerr=s, marker="o", ms=3, capsize=2, label=f"{name} ({pert:.1f} % cost)"
+            )
         ax.set_xscale("log")
         ax.set_xlabel("observed transitions N")
         ax.set_ylabel("sum of l1 row errors of P_hat (MLE)")
@@ -106,15 +128,20 @@ def plot_comparison(rows: list[dict], path: Path) -> None:
 def table_markdown(rows: list[dict]) -> str:
     """The Table "Masked Sensing Plan" rows (:func:`~sim.paper.experiments.masked_plan_table`)
     as Markdown."""
-    actions = [k for k in rows[0] if k not in ("form", "method", "state", "cost_perturbation",
-                                               "logdet_exact")]
-    out = ["# Table \"Masked Sensing Plan\" (chi = 10, cost budget 20 %)", ""]
+    actions = [
+        k
+        for k in rows[0]
+        if k not in ("form", "method", "state", "cost_perturbation", "logdet_exact")
+    ]
+    out = ['# Table "Masked Sensing Plan" (chi = 10, cost budget 20 %)', ""]
     groups = list(dict.fromkeys((r["form"], r["method"]) for r in rows))
     for form, method in groups:
         sel = [r for r in rows if r["form"] == form and r["method"] == method]
-        out.append(f"## {form} / {method}: cost perturbation "
-                   f"{100 * sel[0]['cost_perturbation']:.2f} %, exact log det F "
-                   f"{sel[0]['logdet_exact']:.2f}")
+        out.append(
+            f"## {form} / {method}: cost perturbation "
+            f"{100 * sel[0]['cost_perturbation']:.2f} %, exact log det F "
+            f"{sel[0]['logdet_exact']:.2f}"
+        )
         out.append("")
         out.append("| SINR bin | " + " | ".join(actions) + " |")
         out.append("|---" * (len(actions) + 1) + "|")

@@ -27,8 +27,9 @@ RUN_LEVEL = 0.99
 
 def exploration_transitions(ex: dict[str, np.ndarray]) -> Transitions:
     """The exploration epochs' columns as the pipeline's :class:`Transitions`."""
-    return Transitions.from_columns(ex["state"], ex["action"], ex["next_state"],
-                                    ex["sinr_db"], ex["resource_cost"])
+    return Transitions.from_columns(
+        ex["state"], ex["action"], ex["next_state"], ex["sinr_db"], ex["resource_cost"]
+    )
 
 
 def replay_seed(run: LoggedRun, cfg) -> int:
@@ -44,19 +45,25 @@ def source(run: LoggedRun) -> dict[str, Any]:
         schemas = json.loads(meta.get("schemas", "{}"))
     except ValueError:
         schemas = {}
-    return {"package_version": run.package_version,
-            "log_format_version": meta.get("log_format_version"), "seed": run.seed,
-            "scenario": None if scn is None else scn.name,
-            "scenario_in_metadata": run.scenario_in_metadata,
-            "topic_schemas": run.topic_schemas, "declared_schemas": schemas}
-
+    return {
+        "package_version": run.package_version,
+        "log_format_version": meta.get("log_format_version"),
+        "seed": run.seed,
+        "scenario": None if scn is None else scn.name,
+        "scenario_in_metadata": run.scenario_in_metadata,
+        "topic_schemas": run.topic_schemas,
+        "declared_schemas": schemas,
+    }
 
 
 def phase_info(cols: dict[str, np.ndarray]) -> dict[str, Any]:
     n = int(cols["epoch"].size)
-    return {"n": n, "first_epoch": int(cols["epoch"][0]) if n else None,
-            "t_first_s": float(cols["t_s"][0]) if n else None,
-            "t_last_s": float(cols["t_s"][-1]) if n else None}
+    return {
+        "n": n,
+        "first_epoch": int(cols["epoch"][0]) if n else None,
+        "t_first_s": float(cols["t_s"][0]) if n else None,
+        "t_last_s": float(cols["t_s"][-1]) if n else None,
+    }
 
 
 def _counts_from_epochs(ex: dict[str, np.ndarray], bin_map: np.ndarray, X: int, U: int):
@@ -70,21 +77,34 @@ def empirical(run: LoggedRun, cfg, missing: list[str]):
     from the recovered exploration epochs by the run's own step (:func:`estimate_mdp`)."""
     scn, labels = run.scenario, run.action_labels
     ex = run.epochs["exploration"]
-    keys = ("P", "P_lower", "P_upper", "counts", "cost", "cost_se", "bins", "bin_map",
-            "bin_visits", "pair_counts")
+    keys = (
+        "P",
+        "P_lower",
+        "P_upper",
+        "counts",
+        "cost",
+        "cost_se",
+        "bins",
+        "bin_map",
+        "bin_visits",
+        "pair_counts",
+    )
     if run.mdp is not None:
         d = run.mdp["mdp"]
-        mdp = {k: np.array(d[k], dtype=int if k in ("bins", "bin_map") else float)
-               for k in keys}
+        mdp = {k: np.array(d[k], dtype=int if k in ("bins", "bin_map") else float) for k in keys}
         mdp.update(alpha=float(d["alpha"]), level=float(d["level"]), chi=float(d["chi"]))
         X = mdp["bins"].size
-        rebuilt = _counts_from_epochs(ex, mdp["bin_map"], X, len(labels)) if ex[
-            "epoch"].size else None
-        info = {"source": "logged (/control/mdp)", "n_exploration_epochs": int(ex["epoch"].size),
-                "counts_match_exploration_epochs": (None if rebuilt is None else
-                                                    bool(np.array_equal(rebuilt,
-                                                                        mdp["counts"]))),
-                "P_rebuilt_equals_logged": None}
+        rebuilt = (
+            _counts_from_epochs(ex, mdp["bin_map"], X, len(labels)) if ex["epoch"].size else None
+        )
+        info = {
+            "source": "logged (/control/mdp)",
+            "n_exploration_epochs": int(ex["epoch"].size),
+            "counts_match_exploration_epochs": (
+                None if rebuilt is None else bool(np.array_equal(rebuilt, mdp["counts"]))
+            ),
+            "P_rebuilt_equals_logged": None,
+        }
         if rebuilt is not None and ex["epoch"].size >= 1:
             # P re-estimated from the epochs as `mfrsim run` does (adversary.estimate_bayes).
             # Equal values; it is then used instead of the logged copy because the run's
@@ -92,8 +112,12 @@ def empirical(run: LoggedRun, cfg, missing: list[str]):
             # memory layout: the last bit of a log det can depend on it.
             bins_seq, acts = state_sequence(ex, last_action="zero")
             est = adversary.estimate_bayes(
-                adversary.Trajectory(mdp["bin_map"][bins_seq], acts), X, len(labels),
-                prior=adversary.DirichletPrior(P=mdp["alpha"]), level=mdp["level"])
+                adversary.Trajectory(mdp["bin_map"][bins_seq], acts),
+                X,
+                len(labels),
+                prior=adversary.DirichletPrior(P=mdp["alpha"]),
+                level=mdp["level"],
+            )
             same = bool(est.P.shape == mdp["P"].shape and np.array_equal(est.P, mdp["P"]))
             info["P_rebuilt_equals_logged"] = same
             if same:
@@ -101,25 +125,37 @@ def empirical(run: LoggedRun, cfg, missing: list[str]):
     else:
         missing.append("/control/mdp (the empirical MDP) was not recovered")
         if scn is None or ex["epoch"].size < 2:
-            return None, {"source": None, "reason": "no /control/mdp and "
-                          + ("no scenario metadata" if scn is None else
-                             "fewer than 2 exploration epochs")}
+            return None, {
+                "source": None,
+                "reason": "no /control/mdp and "
+                + ("no scenario metadata" if scn is None else "fewer than 2 exploration epochs"),
+            }
         try:
-            emp = estimate_mdp(exploration_transitions(ex), scn.control, level=RUN_LEVEL,
-                               min_pair_visits=cfg.min_pair_visits)
+            emp = estimate_mdp(
+                exploration_transitions(ex),
+                scn.control,
+                level=RUN_LEVEL,
+                min_pair_visits=cfg.min_pair_visits,
+            )
         except ValueError as exc:
             return None, {"source": None, "reason": f"re-estimation failed: {exc}"}
         d = emp.to_dict()
-        mdp = {k: np.array(d[k], dtype=int if k in ("bins", "bin_map") else float)
-               for k in keys}
+        mdp = {k: np.array(d[k], dtype=int if k in ("bins", "bin_map") else float) for k in keys}
         mdp.update(alpha=emp.alpha, level=emp.level, chi=emp.chi)
-        info = {"source": "re-estimated from the recovered exploration epochs",
-                "n_exploration_epochs": int(ex["epoch"].size),
-                "min_pair_visits": cfg.min_pair_visits,
-                "counts_match_exploration_epochs": True}
-    info.update({k: mdp[k] for k in keys}, alpha=mdp["alpha"], level=mdp["level"],
-                chi=mdp["chi"], n_states=int(mdp["bins"].size),
-                min_pair_count=int(mdp["pair_counts"].min()))
+        info = {
+            "source": "re-estimated from the recovered exploration epochs",
+            "n_exploration_epochs": int(ex["epoch"].size),
+            "min_pair_visits": cfg.min_pair_visits,
+            "counts_match_exploration_epochs": True,
+        }
+    info.update(
+        {k: mdp[k] for k in keys},
+        alpha=mdp["alpha"],
+        level=mdp["level"],
+        chi=mdp["chi"],
+        n_states=int(mdp["bins"].size),
+        min_pair_count=int(mdp["pair_counts"].min()),
+    )
     return mdp, info
 
 
@@ -130,10 +166,14 @@ def markov(run: LoggedRun, mdp) -> dict[str, Any]:
     ex = run.epochs["exploration"]
     if mdp is None or ex["epoch"].size < 2:
         return {"recomputed": None, "logged": logged, "equal": None}
-    mt = markov_tests(exploration_transitions(ex), mdp["bin_map"], int(mdp["bins"].size),
-                      len(run.action_labels))["order"].to_dict()
-    return {"recomputed": mt, "logged": logged,
-            "equal": None if logged is None else to_json(mt) == logged}
+    mt = markov_tests(
+        exploration_transitions(ex), mdp["bin_map"], int(mdp["bins"].size), len(run.action_labels)
+    )["order"].to_dict()
+    return {
+        "recomputed": mt,
+        "logged": logged,
+        "equal": None if logged is None else to_json(mt) == logged,
+    }
 
 
 def plans_of(run: LoggedRun, mdp, missing: list[str]):
@@ -143,29 +183,41 @@ def plans_of(run: LoggedRun, mdp, missing: list[str]):
     for r in run.plans:
         kind = r["kind"]
         pol, occ = np.array(r["policy"], dtype=float), np.array(r["occupation"], dtype=float)
-        plans[kind] = {"policy": pol, "occupation": occ, "average_cost": r.get("average_cost"),
-                       "bins": r.get("bins")}
-        entry: dict[str, Any] = {"policy": pol, "occupation": occ,
-                                 "average_cost": r.get("average_cost"),
-                                 "logdet_logged": r.get("logdet"), "info": r.get("info")}
+        plans[kind] = {
+            "policy": pol,
+            "occupation": occ,
+            "average_cost": r.get("average_cost"),
+            "bins": r.get("bins"),
+        }
+        entry: dict[str, Any] = {
+            "policy": pol,
+            "occupation": occ,
+            "average_cost": r.get("average_cost"),
+            "logdet_logged": r.get("logdet"),
+            "info": r.get("info"),
+        }
         if mdp is not None and mdp["P"].shape[1:] == (occ.shape[0],) * 2:
             ld = control.logdet_table(occ, mdp["P"])
             entry["logdet"] = ld
-            entry["logdet_equal_logged"] = (None if r.get("logdet") is None
-                                            else to_json(ld) == r["logdet"])
+            entry["logdet_equal_logged"] = (
+                None if r.get("logdet") is None else to_json(ld) == r["logdet"]
+            )
             entry["deterministic"] = bool(np.all((pol < 1e-9) | (pol > 1 - 1e-9)))
         info[kind] = entry
     if "masked" not in plans:
-        missing.append("/control/plan 'masked' (the plan the adversary watches) was not "
-                       "recovered")
+        missing.append("/control/plan 'masked' (the plan the adversary watches) was not recovered")
     return plans, info
 
 
 def estimate_dict(est: adversary.Estimate, truth, with_iv: bool) -> dict[str, Any]:
-    d: dict[str, Any] = {"policy": est.policy, "P": est.P, "occupation": est.occupation,
-                         "n_transitions": est.n_transitions,
-                         "unvisited_rows_A": int(np.sum(est.A_row_counts == 0)),
-                         "unvisited_states": int(np.sum(est.policy_row_counts == 0))}
+    d: dict[str, Any] = {
+        "policy": est.policy,
+        "P": est.P,
+        "occupation": est.occupation,
+        "n_transitions": est.n_transitions,
+        "unvisited_rows_A": int(np.sum(est.A_row_counts == 0)),
+        "unvisited_states": int(np.sum(est.policy_row_counts == 0)),
+    }
     if with_iv and est.intervals is not None:
         d["policy_interval"] = est.intervals["policy"]
         d["P_interval"] = est.intervals["P"]
@@ -174,9 +226,13 @@ def estimate_dict(est: adversary.Estimate, truth, with_iv: bool) -> dict[str, An
     if truth is not None:
         for conv in ("uniform", "exclude"):
             e = adversary.estimation_error(est, truth, conv)
-            d[f"error_{conv}"] = {"tv_policy": e.policy.tv_sum, "tv_P": e.P.tv_sum,
-                                  "tv_A": e.A.tv_sum, "unvisited_P_rows": e.P.n_unvisited,
-                                  "unvisited_policy_rows": e.policy.n_unvisited}
+            d[f"error_{conv}"] = {
+                "tv_policy": e.policy.tv_sum,
+                "tv_P": e.P.tv_sum,
+                "tv_A": e.A.tv_sum,
+                "unvisited_P_rows": e.P.n_unvisited,
+                "unvisited_policy_rows": e.policy.n_unvisited,
+            }
     return d
 
 
@@ -184,18 +240,23 @@ def adversary_estimates(run: LoggedRun, traj, mdp, masked, adv_cfg, cfg, X: int,
     """The adversary's MLE and Dirichlet estimates of the closed loop, with their errors,
     against the logged estimate."""
     mle = adversary.estimate_mle(traj, X, U)
-    bayes = adversary.estimate_bayes(traj, X, U, prior=adv_cfg.dirichlet_prior,
-                                     level=cfg.bayes_level)
+    bayes = adversary.estimate_bayes(
+        traj, X, U, prior=adv_cfg.dirichlet_prior, level=cfg.bayes_level
+    )
     truth = None
     if masked is not None and masked["policy"].shape == (X, U):
         truth = adversary.TrueModel(mdp["P"], masked["policy"])
     info: dict[str, Any] = {
-        "available": True, "n_samples": int(traj.states.size - 1),
+        "available": True,
+        "n_samples": int(traj.states.size - 1),
         "scenario_estimator": adv_cfg.estimator,
         "observes": "closed-loop (x_k, u_k), x_k the reachable state of the SINR bin",
-        "truth": ("empirical P (posterior mean) and the logged masked plan"
-                  if truth is not None else None),
-        "mle": estimate_dict(mle, truth, False), "bayes": estimate_dict(bayes, truth, True)}
+        "truth": (
+            "empirical P (posterior mean) and the logged masked plan" if truth is not None else None
+        ),
+        "mle": estimate_dict(mle, truth, False),
+        "bayes": estimate_dict(bayes, truth, True),
+    }
     if run.estimate is not None:
         lg = run.estimate
         info["logged"] = {
@@ -203,10 +264,14 @@ def adversary_estimates(run: LoggedRun, traj, mdp, masked, adv_cfg, cfg, X: int,
             "n_samples_equal": lg.get("n_samples") == info["n_samples"],
             "policy_equal": to_json(mle.policy) == lg.get("policy"),
             "P_equal": to_json(mle.P) == lg.get("P"),
-            "tv_policy_equal": (truth is not None and lg.get("tv_error_policy")
-                                == info["mle"]["error_uniform"]["tv_policy"]),
-            "tv_P_equal": (truth is not None and lg.get("tv_error_P")
-                           == info["mle"]["error_uniform"]["tv_P"])}
+            "tv_policy_equal": (
+                truth is not None
+                and lg.get("tv_error_policy") == info["mle"]["error_uniform"]["tv_policy"]
+            ),
+            "tv_P_equal": (
+                truth is not None and lg.get("tv_error_P") == info["mle"]["error_uniform"]["tv_P"]
+            ),
+        }
     else:
         info["logged"] = None
     return {"mle": mle, "bayes": bayes}, info
@@ -218,8 +283,13 @@ def error_vs_n(run: LoggedRun, traj, mdp, masked, adv_cfg, cfg, missing: list[st
     sizes = cfg.sample_sizes if cfg.sample_sizes is not None else tuple(adv_cfg.sample_sizes)
     n_trials = cfg.n_trials if cfg.n_trials is not None else int(adv_cfg.n_trials)
     seed = replay_seed(run, cfg)
-    info: dict[str, Any] = {"sample_sizes": list(sizes), "n_trials": n_trials, "seed": seed,
-                            "unvisited": "uniform", "estimator": "mle"}
+    info: dict[str, Any] = {
+        "sample_sizes": list(sizes),
+        "n_trials": n_trials,
+        "seed": seed,
+        "unvisited": "uniform",
+        "estimator": "mle",
+    }
     if mdp is None or masked is None:
         info["reason"] = "needs the empirical MDP and the masked plan"
         return {}, None, info
@@ -236,21 +306,31 @@ def error_vs_n(run: LoggedRun, traj, mdp, masked, adv_cfg, cfg, missing: list[st
             pol.append(e.policy.tv_sum)
             Pe.append(e.P.tv_sum)
         observed = {"n": np.array(ns), "policy": np.array(pol), "P": np.array(Pe)}
-        info["observed"] = {"n": ns, "tv_policy": pol, "tv_P": Pe,
-                            "note": "one realisation: the first N epochs of the closed loop"}
+        info["observed"] = {
+            "n": ns,
+            "tv_policy": pol,
+            "tv_P": Pe,
+            "note": "one realisation: the first N epochs of the closed loop",
+        }
     curves: dict[str, adversary.ErrorCurve] = {}
     if n_trials > 0:
         rng = replay_streams(seed)["error_curve"]
         m = control.MDP(mdp["P"], mdp["cost"])
         for comp in ("policy", "P"):
-            curves[comp] = adversary.error_curve(m, masked["policy"], sizes, n_runs=n_trials,
-                                                 rng=rng, component=comp, unvisited="uniform")
+            curves[comp] = adversary.error_curve(
+                m,
+                masked["policy"],
+                sizes,
+                n_runs=n_trials,
+                rng=rng,
+                component=comp,
+                unvisited="uniform",
+            )
         info["monte_carlo"] = {c: cv.to_dict() for c, cv in curves.items()}
     return curves, observed, info
 
 
-def noisy_adversary(run: LoggedRun, bins_seq, traj, mdp, masked, adv_cfg, cfg,
-                    X: int, U: int):
+def noisy_adversary(run: LoggedRun, bins_seq, traj, mdp, masked, adv_cfg, cfg, X: int, U: int):
     """The misreading adversary of :mod:`sim.replay.observe` (if sigma > 0 or c > 0)."""
     epochs, scn = run.epochs, run.scenario
 
@@ -264,8 +344,11 @@ def noisy_adversary(run: LoggedRun, bins_seq, traj, mdp, masked, adv_cfg, cfg,
         info["reason"] = "needs the state grid of the scenario metadata"
         return info, {}
     grid = control.StateGrid(scn.control.n_states, scn.control.sinr_min_db, scn.control.sinr_max_db)
-    sinr_of = {int(k): float(v) for ph in PHASES
-               for k, v in zip(epochs[ph]["epoch"], epochs[ph]["sinr_db"], strict=True)}
+    sinr_of = {
+        int(k): float(v)
+        for ph in PHASES
+        for k, v in zip(epochs[ph]["epoch"], epochs[ph]["sinr_db"], strict=True)
+    }
     k0 = int(epochs["closed_loop"]["epoch"][0])
     if k0 - 1 not in sinr_of:
         info["reason"] = f"epoch {k0 - 1} (whose SINR is the first closed-loop state) missing"
@@ -276,24 +359,38 @@ def noisy_adversary(run: LoggedRun, bins_seq, traj, mdp, masked, adv_cfg, cfg,
         return info, {}
     seed = replay_seed(run, cfg)
     rng = replay_streams(seed)["misreading"]
-    obs = misread(traj.states, traj.actions, rho, grid, mdp["bin_map"], n_actions=U,
-                  sigma_db=float(sigma), action_confusion=float(c), rng=rng)
+    obs = misread(
+        traj.states,
+        traj.actions,
+        rho,
+        grid,
+        mdp["bin_map"],
+        n_actions=U,
+        sigma_db=float(sigma),
+        action_confusion=float(c),
+        rng=rng,
+    )
     all_rho = np.concatenate([epochs[ph]["sinr_db"] for ph in PHASES])
     Cs = state_confusion_matrix(all_rho, grid, mdp["bin_map"], float(sigma))
     Ca = action_confusion_matrix(U, float(c))
-    conf = adversary.Confusion(states=Cs if sigma > 0 else None,
-                               actions=Ca if c > 0 else None)
+    conf = adversary.Confusion(states=Cs if sigma > 0 else None, actions=Ca if c > 0 else None)
     naive = adversary.estimate_mle(obs, X, U)
     em = adversary.estimate_em(obs, X, U, conf)
     truth = None
     if masked is not None and masked["policy"].shape == (X, U):
         truth = adversary.TrueModel(mdp["P"], masked["policy"])
-    info.update(seed=seed, misread_states=int(np.sum(obs.states != traj.states)),
-                misread_actions=int(np.sum(obs.actions != traj.actions)),
-                n_observations=int(obs.states.size), state_confusion=Cs,
-                action_confusion_matrix=Ca, observed_states=obs.states,
-                observed_actions=obs.actions, mle_on_misread=estimate_dict(naive, truth, False),
-                em=estimate_dict(em, truth, False) | {"info": em.info})
+    info.update(
+        seed=seed,
+        misread_states=int(np.sum(obs.states != traj.states)),
+        misread_actions=int(np.sum(obs.actions != traj.actions)),
+        n_observations=int(obs.states.size),
+        state_confusion=Cs,
+        action_confusion_matrix=Ca,
+        observed_states=obs.states,
+        observed_actions=obs.actions,
+        mle_on_misread=estimate_dict(naive, truth, False),
+        em=estimate_dict(em, truth, False) | {"info": em.info},
+    )
     return info, {"mle_misread": naive, "em": em}
 
 
@@ -301,17 +398,28 @@ def noisy_adversary(run: LoggedRun, bins_seq, traj, mdp, masked, adv_cfg, cfg,
 _RUN_CHECKS = (
     ("empirical_mdp.counts", ("empirical_mdp", "counts"), ("empirical_mdp", "counts")),
     ("empirical_mdp.P", ("empirical_mdp", "P"), ("empirical_mdp", "P")),
-    ("markov_test.statistic", ("markov_test", "recomputed", "statistic"),
-     ("markov_test", "statistic")),
-    ("adversary_estimate.policy", ("adversary", "mle", "policy"),
-     ("adversary_estimate", "policy")),
+    (
+        "markov_test.statistic",
+        ("markov_test", "recomputed", "statistic"),
+        ("markov_test", "statistic"),
+    ),
+    ("adversary_estimate.policy", ("adversary", "mle", "policy"), ("adversary_estimate", "policy")),
     ("adversary_estimate.P", ("adversary", "mle", "P"), ("adversary_estimate", "P")),
-    ("adversary_estimate.n_samples", ("adversary", "n_samples"),
-     ("adversary_estimate", "n_samples")),
-    ("realised.adversary_tv_policy", ("adversary", "mle", "error_uniform", "tv_policy"),
-     ("realised", "adversary_tv_policy")),
-    ("realised.adversary_tv_P", ("adversary", "mle", "error_uniform", "tv_P"),
-     ("realised", "adversary_tv_P")),
+    (
+        "adversary_estimate.n_samples",
+        ("adversary", "n_samples"),
+        ("adversary_estimate", "n_samples"),
+    ),
+    (
+        "realised.adversary_tv_policy",
+        ("adversary", "mle", "error_uniform", "tv_policy"),
+        ("realised", "adversary_tv_policy"),
+    ),
+    (
+        "realised.adversary_tv_P",
+        ("adversary", "mle", "error_uniform", "tv_P"),
+        ("realised", "adversary_tv_P"),
+    ),
     ("realised.cost", ("closed_loop", "cost"), ("realised", "cost")),
     ("realised.occupation", ("closed_loop", "occupation"), ("realised", "occupation")),
 )
@@ -335,11 +443,18 @@ def check_run_summary(run_log: LoggedRun, summary: dict) -> dict[str, Any]:
     paths = list(_RUN_CHECKS)
     for kind in ("unmasked", "masked"):
         for name in control.FISHER_FORMS:
-            paths.append((f"plans.{kind}.logdet.{name}", ("plans", kind, "logdet", name),
-                          ("plans", kind, "logdet", name)))
+            paths.append(
+                (
+                    f"plans.{kind}.logdet.{name}",
+                    ("plans", kind, "logdet", name),
+                    ("plans", kind, "logdet", name),
+                )
+            )
     for name, p_mine, p_run in paths:
         a, b = _get(mine, p_mine), _get(run, p_run)
         checks[name] = {"replay": a, "run": b, "equal": a is not None and a == b}
-    return {"available": True, "checks": checks,
-            "all_equal": all(c["equal"] for c in checks.values())}
-
+    return {
+        "available": True,
+        "checks": checks,
+        "all_equal": all(c["equal"] for c in checks.values()),
+    }

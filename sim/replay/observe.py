@@ -26,8 +26,7 @@ import numpy as np
 from scipy import special
 
 import adversary
-
-from sim.analysis.empirical import StateGrid
+import control
 
 
 def action_confusion_matrix(n_actions: int, p: float) -> np.ndarray:
@@ -40,7 +39,9 @@ def action_confusion_matrix(n_actions: int, p: float) -> np.ndarray:
     return np.full((n_actions, n_actions), off) + (1.0 - p - off) * np.eye(n_actions)
 
 
-def raw_bin_probabilities(sinr_db: np.ndarray, grid: StateGrid, sigma_db: float) -> np.ndarray:
+def raw_bin_probabilities(
+    sinr_db: np.ndarray, grid: control.StateGrid, sigma_db: float
+) -> np.ndarray:
     """(n, n_bins) P(grid.bin(rho_k + sigma n) = b) for each rho_k (end bins open)."""
     rho = np.asarray(sinr_db, dtype=float)[:, None]
     e = grid.edges_db.copy()
@@ -49,8 +50,9 @@ def raw_bin_probabilities(sinr_db: np.ndarray, grid: StateGrid, sigma_db: float)
     return np.diff(cdf, axis=1)
 
 
-def state_confusion_matrix(sinr_db: np.ndarray, grid: StateGrid, bin_map: np.ndarray,
-                           sigma_db: float) -> np.ndarray:
+def state_confusion_matrix(
+    sinr_db: np.ndarray, grid: control.StateGrid, bin_map: np.ndarray, sigma_db: float
+) -> np.ndarray:
     """(X, X) Cs[i, i'] averaged over the epochs whose rho is in state i (module doc).
 
     sinr_db : (n,) measured rho of the epochs; bin_map (n_bins,) raw bin -> state.
@@ -60,10 +62,10 @@ def state_confusion_matrix(sinr_db: np.ndarray, grid: StateGrid, bin_map: np.nda
     X = int(bin_map.max()) + 1
     if not sigma_db > 0:
         return np.eye(X)
-    pr = raw_bin_probabilities(sinr_db, grid, sigma_db)           # (n, n_bins)
+    pr = raw_bin_probabilities(sinr_db, grid, sigma_db)  # (n, n_bins)
     to_state = np.zeros((grid.n_bins, X))
     to_state[np.arange(grid.n_bins), bin_map] = 1.0
-    ps = pr @ to_state                                             # (n, X)
+    ps = pr @ to_state  # (n, X)
     true = bin_map[grid.bin(sinr_db)]
     C = np.eye(X)
     for i in range(X):
@@ -73,9 +75,18 @@ def state_confusion_matrix(sinr_db: np.ndarray, grid: StateGrid, bin_map: np.nda
     return C / C.sum(axis=1, keepdims=True)
 
 
-def misread(states: np.ndarray, actions: np.ndarray, state_sinr_db: np.ndarray,
-            grid: StateGrid, bin_map: np.ndarray, *, n_actions: int, sigma_db: float,
-            action_confusion: float, rng: np.random.Generator) -> adversary.Trajectory:
+def misread(
+    states: np.ndarray,
+    actions: np.ndarray,
+    state_sinr_db: np.ndarray,
+    grid: control.StateGrid,
+    bin_map: np.ndarray,
+    *,
+    n_actions: int,
+    sigma_db: float,
+    action_confusion: float,
+    rng: np.random.Generator,
+) -> adversary.Trajectory:
     """What the noisy adversary records of the closed loop (module doc).
 
     states, actions : (n+1,) true x_k (reachable states) and u_k; state_sinr_db : (n+1,)

@@ -38,8 +38,15 @@ def plot_replay(result: ReplayResult, out_dir: str | Path) -> list[Path]:
 
 def _footer(fig, result: ReplayResult) -> None:
     sp = result.span
-    fig.text(0.005, 0.005, sp.describe(), fontsize=7, ha="left", va="bottom",
-             color="k" if sp.complete else "firebrick")
+    fig.text(
+        0.005,
+        0.005,
+        sp.describe(),
+        fontsize=7,
+        ha="left",
+        va="bottom",
+        color="k" if sp.complete else "firebrick",
+    )
 
 
 def _save(fig, result: ReplayResult, path: Path) -> Path:
@@ -79,23 +86,45 @@ def _scene(result: ReplayResult, path: Path) -> Path:
     times = np.unique(np.concatenate([s.det_t_s, s.trk_t_s]))
     t_recent = times[-SCENE_RECENT_EPOCHS] if times.size > SCENE_RECENT_EPOCHS else -np.inf
     fig, axes = subplots(1, 2, figsize=(12, 5.6))
-    for ax, t0, what in ((axes[0], -np.inf, "whole log"),
-                         (axes[1], t_recent, f"last {min(times.size, SCENE_RECENT_EPOCHS)} "
-                                             "epochs")):
+    for ax, t0, what in (
+        (axes[0], -np.inf, "whole log"),
+        (axes[1], t_recent, f"last {min(times.size, SCENE_RECENT_EPOCHS)} epochs"),
+    ):
         d = s.det_t_s >= t0
         fa, tr = d & (s.det_target < 0), d & (s.det_target >= 0)
-        ax.scatter(s.det_x_m[fa] / 1e3, s.det_y_m[fa] / 1e3, marker="x", s=8, c="0.6",
-                   lw=0.5, label=f"false alarms ({int(fa.sum())})")
+        ax.scatter(
+            s.det_x_m[fa] / 1e3,
+            s.det_y_m[fa] / 1e3,
+            marker="x",
+            s=8,
+            c="0.6",
+            lw=0.5,
+            label=f"false alarms ({int(fa.sum())})",
+        )
         if tr.any():
-            ax.scatter(s.det_x_m[tr] / 1e3, s.det_y_m[tr] / 1e3, c=s.det_target[tr] % 10,
-                       s=6, cmap="tab10", vmin=0, vmax=9,
-                       label=f"target detections ({int(tr.sum())})")
+            ax.scatter(
+                s.det_x_m[tr] / 1e3,
+                s.det_y_m[tr] / 1e3,
+                c=s.det_target[tr] % 10,
+                s=6,
+                cmap="tab10",
+                vmin=0,
+                vmax=9,
+                label=f"target detections ({int(tr.sum())})",
+            )
         first = True
         for tid in np.unique(s.trk_id):
             sel = (s.trk_id == tid) & s.trk_confirmed & (s.trk_t_s >= t0)
             if sel.any():
-                ax.plot(s.trk_x_m[sel] / 1e3, s.trk_y_m[sel] / 1e3, "-", lw=0.7, color="k",
-                        alpha=0.6, label="confirmed tracks" if first else None)
+                ax.plot(
+                    s.trk_x_m[sel] / 1e3,
+                    s.trk_y_m[sel] / 1e3,
+                    "-",
+                    lw=0.7,
+                    color="k",
+                    alpha=0.6,
+                    label="confirmed tracks" if first else None,
+                )
                 first = False
         ax.plot([0], [0], "r^", ms=8, label="platform")
         frame = "platform frame" if s.platform_velocity_mps is not None else "global frame"
@@ -117,14 +146,27 @@ def _plans(result: ReplayResult, path: Path) -> Path:
         p = result.plans[kind]
         info = result.summary["plans"][kind]
         ld = (info.get("logdet") or info.get("logdet_logged") or {}).get("exact")
-        for r, (name, arr, vmax) in enumerate((("mu(u|i)", p["policy"], 1.0),
-                                               ("pi(i,u)", p["occupation"], None))):
+        for r, (name, arr, vmax) in enumerate(
+            (("mu(u|i)", p["policy"], 1.0), ("pi(i,u)", p["occupation"], None))
+        ):
             ax = axes[r, c]
-            im = ax.imshow(arr, vmin=0, vmax=vmax if vmax else max(arr.max(), 1e-12),
-                           cmap="magma", aspect="auto")
+            im = ax.imshow(
+                arr,
+                vmin=0,
+                vmax=vmax if vmax else max(arr.max(), 1e-12),
+                cmap="magma",
+                aspect="auto",
+            )
             for (i, u), v in np.ndenumerate(arr):
-                ax.text(u, i, f"{v:.2f}", ha="center", va="center", fontsize=6,
-                        color="w" if v < 0.5 * (vmax or arr.max()) else "k")
+                ax.text(
+                    u,
+                    i,
+                    f"{v:.2f}",
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                    color="w" if v < 0.5 * (vmax or arr.max()) else "k",
+                )
             title = f"{kind} plan {name}"
             if r == 0 and ld is not None:
                 title += f"\nlog det F (exact) = {ld if isinstance(ld, str) else f'{ld:.2f}'}"
@@ -140,18 +182,27 @@ def _plans(result: ReplayResult, path: Path) -> Path:
 def _adversary(result: ReplayResult, path: Path) -> Path:
 
     fig, axes = subplots(1, 2, figsize=(10, 4))
-    for ax, comp, name in zip(axes, ("policy", "P"), ("plan mu(u|j)", "transitions P_ij(u)"),
-                              strict=True):
+    for ax, comp, name in zip(
+        axes, ("policy", "P"), ("plan mu(u|j)", "transitions P_ij(u)"), strict=True
+    ):
         cv = result.curves.get(comp)
         if cv is not None:
             n = cv.n_steps
-            ax.errorbar(n, cv.tv_sum_mean, yerr=cv.tv_sum_se, fmt="o-", ms=4, lw=1,
-                        label=f"Monte Carlo mean ({cv.n_runs} runs)")
+            ax.errorbar(
+                n,
+                cv.tv_sum_mean,
+                yerr=cv.tv_sum_se,
+                fmt="o-",
+                ms=4,
+                lw=1,
+                label=f"Monte Carlo mean ({cv.n_runs} runs)",
+            )
             if cv.crb_available:
                 ax.plot(n, cv.tv_sum_crb, "k--", lw=1, label="CRB (delta method)")
             else:
-                ax.text(0.02, 0.02, "no CRB: " + cv.crb_reason[:60], transform=ax.transAxes,
-                        fontsize=6)
+                ax.text(
+                    0.02, 0.02, "no CRB: " + cv.crb_reason[:60], transform=ax.transAxes, fontsize=6
+                )
         ob = result.observed_error
         if ob is not None:
             ax.plot(ob["n"], ob[comp], "rs", ms=5, label="observed (first N epochs)")
@@ -173,21 +224,29 @@ def _transitions(result: ReplayResult, path: Path) -> Path:
     P, lo, hi, N = m["P"], m["P_lower"], m["P_upper"], m["counts"]
     U, X, _ = P.shape
     bins = m["bins"]
-    fig, axes = subplots(U, X, figsize=(1.9 * X + 1, 1.6 * U + 0.8), squeeze=False,
-                             sharey=True)
+    fig, axes = subplots(U, X, figsize=(1.9 * X + 1, 1.6 * U + 0.8), squeeze=False, sharey=True)
     j = np.arange(X)
     for u in range(U):
         for i in range(X):
             ax = axes[u, i]
             ax.bar(j, P[u, i], color="0.75")
-            ax.errorbar(j, P[u, i], yerr=[np.maximum(P[u, i] - lo[u, i], 0),
-                                          np.maximum(hi[u, i] - P[u, i], 0)],
-                        fmt="none", ecolor="k", lw=0.7)
-            ax.set_title(f"{result.action_labels[u]}, bin {bins[i]}: n={int(N[u, i].sum())}",
-                         fontsize=6)
+            ax.errorbar(
+                j,
+                P[u, i],
+                yerr=[np.maximum(P[u, i] - lo[u, i], 0), np.maximum(hi[u, i] - P[u, i], 0)],
+                fmt="none",
+                ecolor="k",
+                lw=0.7,
+            )
+            ax.set_title(
+                f"{result.action_labels[u]}, bin {bins[i]}: n={int(N[u, i].sum())}", fontsize=6
+            )
             ax.set_xticks(j, [str(b) for b in bins], fontsize=5)
             ax.tick_params(axis="y", labelsize=5)
             ax.set_ylim(0, 1)
-    fig.suptitle(f"empirical P_ij(u) (posterior mean) with {100 * m['level']:.0f} % credible "
-                 f"intervals; x: next bin j", fontsize=8)
+    fig.suptitle(
+        f"empirical P_ij(u) (posterior mean) with {100 * m['level']:.0f} % credible "
+        f"intervals; x: next bin j",
+        fontsize=8,
+    )
     return _save(fig, result, path)

@@ -89,24 +89,31 @@ class ReplaySettings:
 
     def __post_init__(self) -> None:
         if self.sinr_noise_db is not None and not (0.0 <= self.sinr_noise_db < math.inf):
-            raise ValueError(f"ReplaySettings: sinr_noise_db {self.sinr_noise_db!r} must be "
-                             "a finite number >= 0")
+            raise ValueError(
+                f"ReplaySettings: sinr_noise_db {self.sinr_noise_db!r} must be a finite number >= 0"
+            )
         if self.action_confusion is not None and not 0.0 <= self.action_confusion <= 1.0:
-            raise ValueError(f"ReplaySettings: action_confusion {self.action_confusion!r} "
-                             "must be in [0, 1]")
+            raise ValueError(
+                f"ReplaySettings: action_confusion {self.action_confusion!r} must be in [0, 1]"
+            )
         if self.sample_sizes is not None:
             s = tuple(int(n) for n in self.sample_sizes)
             if not s or min(s) < 1 or any(np.diff(s) <= 0):
-                raise ValueError(f"ReplaySettings: sample_sizes {list(self.sample_sizes)!r} "
-                                 "must be strictly increasing integers >= 1")
+                raise ValueError(
+                    f"ReplaySettings: sample_sizes {list(self.sample_sizes)!r} "
+                    "must be strictly increasing integers >= 1"
+                )
             object.__setattr__(self, "sample_sizes", s)
-        if self.n_trials is not None and (isinstance(self.n_trials, bool)
-                                          or int(self.n_trials) != self.n_trials
-                                          or self.n_trials < 0):
+        if self.n_trials is not None and (
+            isinstance(self.n_trials, bool)
+            or int(self.n_trials) != self.n_trials
+            or self.n_trials < 0
+        ):
             raise ValueError(f"ReplaySettings: n_trials {self.n_trials!r} must be an int >= 0")
         if int(self.min_pair_visits) != self.min_pair_visits or self.min_pair_visits < 1:
-            raise ValueError(f"ReplaySettings: min_pair_visits {self.min_pair_visits!r} "
-                             "must be an int >= 1")
+            raise ValueError(
+                f"ReplaySettings: min_pair_visits {self.min_pair_visits!r} must be an int >= 1"
+            )
         if not 0.0 < self.bayes_level < 1.0:
             raise ValueError(f"ReplaySettings: bayes_level {self.bayes_level!r} must be in (0, 1)")
 
@@ -152,9 +159,11 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
     span, epochs, scn, labels = run.span, run.epochs, run.scenario, run.action_labels
     missing: list[str] = []
     if scn is None:
-        missing.append(f"scenario metadata ({run.scenario_note}): defaults used for the "
-                       "adversary's sample sizes, trials and prior; tracks left in the "
-                       "global frame")
+        missing.append(
+            f"scenario metadata ({run.scenario_note}): defaults used for the "
+            "adversary's sample sizes, trials and prior; tracks left in the "
+            "global frame"
+        )
     adv_cfg = scn.adversary if scn is not None else AdversarySection()
     if not any(epochs[ph]["epoch"].size for ph in PHASES):
         missing.append("/control/epoch: no epoch recovered")
@@ -170,8 +179,11 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
     cl = epochs["closed_loop"]
     masked = plans.get("masked")
     if mdp is None or cl["epoch"].size == 0:
-        adv_info["reason"] = ("no empirical MDP (states of the closed loop unknown)"
-                              if mdp is None else "no closed-loop epoch recovered")
+        adv_info["reason"] = (
+            "no empirical MDP (states of the closed loop unknown)"
+            if mdp is None
+            else "no closed-loop epoch recovered"
+        )
         missing.append(f"adversary: {adv_info['reason']}")
     else:
         bins_seq, acts = state_sequence(cl, last_action="repeat")
@@ -181,9 +193,14 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
         cost_k = control.c_rho(cl["sinr_db"], mdp["chi"]) * cl["resource_cost"]
         occ = np.zeros((X, U))
         np.add.at(occ, (states[:-1], acts[:-1]), 1.0)
-        closed.update(occupation=occ / max(states.size - 1, 1), cost=float(np.mean(cost_k)),
-                      states=states, actions=acts,
-                      t_first_s=float(cl["t_s"][0]), t_last_s=float(cl["t_s"][-1]))
+        closed.update(
+            occupation=occ / max(states.size - 1, 1),
+            cost=float(np.mean(cost_k)),
+            states=states,
+            actions=acts,
+            t_first_s=float(cl["t_s"][0]),
+            t_last_s=float(cl["t_s"][-1]),
+        )
         estimates, adv_info = adversary_estimates(run, traj, mdp, masked, adv_cfg, cfg, X, U)
         noisy, noisy_est = noisy_adversary(run, bins_seq, traj, mdp, masked, adv_cfg, cfg, X, U)
         adv_info["misreading"] = noisy
@@ -198,12 +215,24 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
         "span": span.to_dict(),
         "epochs": {ph: phase_info(epochs[ph]) for ph in PHASES},
         "action_labels": list(labels),
-        "state_grid": (None if scn is None else {
-            "n_bins": scn.control.n_states, "lo_db": scn.control.sinr_min_db,
-            "hi_db": scn.control.sinr_max_db}),
-        "series": {ph: {"t_s": epochs[ph]["t_s"], "sinr_db": epochs[ph]["sinr_db"],
-                        "state": epochs[ph]["state"], "action": epochs[ph]["action"]}
-                   for ph in PHASES},
+        "state_grid": (
+            None
+            if scn is None
+            else {
+                "n_bins": scn.control.n_states,
+                "lo_db": scn.control.sinr_min_db,
+                "hi_db": scn.control.sinr_max_db,
+            }
+        ),
+        "series": {
+            ph: {
+                "t_s": epochs[ph]["t_s"],
+                "sinr_db": epochs[ph]["sinr_db"],
+                "state": epochs[ph]["state"],
+                "action": epochs[ph]["action"],
+            }
+            for ph in PHASES
+        },
         "empirical_mdp": mdp_info,
         "markov_test": markov_info,
         "plans": plans_info,
@@ -214,13 +243,25 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
     }
     summary["run_summary_check"] = check_run_summary(run, summary)
     if not summary["run_summary_check"]["available"]:
-        missing.append("/run/summary (the run's own numbers) was not recovered: nothing to "
-                       "check the replay against")
+        missing.append(
+            "/run/summary (the run's own numbers) was not recovered: nothing to "
+            "check the replay against"
+        )
     summary["missing"] = missing
     summary = to_json(summary)
-    return ReplayResult(summary=summary, span=span, epochs=epochs, scene=run.scene,
-                        action_labels=labels, mdp=mdp, plans=plans, trajectory=traj,
-                        estimates=estimates, curves=curves, observed_error=observed)
+    return ReplayResult(
+        summary=summary,
+        span=span,
+        epochs=epochs,
+        scene=run.scene,
+        action_labels=labels,
+        mdp=mdp,
+        plans=plans,
+        trajectory=traj,
+        estimates=estimates,
+        curves=curves,
+        observed_error=observed,
+    )
 
 
 def write_summary(result: ReplayResult, out_dir: str | Path) -> Path:
@@ -230,5 +271,11 @@ def write_summary(result: ReplayResult, out_dir: str | Path) -> Path:
     return write_json(out / "replay.json", result.summary)
 
 
-__all__ = ["ReplayError", "ReplayResult", "ReplaySettings", "replay_file", "replay_log",
-           "write_summary"]
+__all__ = [
+    "ReplayError",
+    "ReplayResult",
+    "ReplaySettings",
+    "replay_file",
+    "replay_log",
+    "write_summary",
+]

@@ -27,10 +27,16 @@ from sim.log.recorder import META_RUN
 
 PHASES = ("warmup", "exploration", "closed_loop")
 #: The topics `mfrsim run` writes (sim.log.run_topics.run_registry); replay needs /control/epoch.
-PROJECT_TOPICS = ("/physical/dwells", "/physical/detections", "/tracking/tracks",
-                  "/control/epoch", "/control/mdp", "/control/plan", "/adversary/estimate",
-                  "/run/summary")
-
+PROJECT_TOPICS = (
+    "/physical/dwells",
+    "/physical/detections",
+    "/tracking/tracks",
+    "/control/epoch",
+    "/control/mdp",
+    "/control/plan",
+    "/adversary/estimate",
+    "/run/summary",
+)
 
 
 @dataclass(frozen=True)
@@ -70,24 +76,34 @@ class Span:
         t = "no message" if self.last_time_s is None else f"t <= {self.last_time_s:g} s"
         if self.complete:
             return f"complete run log: {t}"
-        if self.stopped_at is None:          # the file is whole, the run was not
-            return (f"INCOMPLETE run ({self.reason}): holds {t}, "
-                    f"{sum(self.messages.values())} messages")
-        return (f"TRUNCATED log ({self.reason or 'writer did not finish'}): holds {t}, "
-                f"{sum(self.messages.values())} messages, {self.bytes_used} of "
-                f"{self.file_size} bytes")
+        if self.stopped_at is None:  # the file is whole, the run was not
+            return (
+                f"INCOMPLETE run ({self.reason}): holds {t}, {sum(self.messages.values())} messages"
+            )
+        return (
+            f"TRUNCATED log ({self.reason or 'writer did not finish'}): holds {t}, "
+            f"{sum(self.messages.values())} messages, {self.bytes_used} of "
+            f"{self.file_size} bytes"
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"complete": self.complete, "truncated": self.truncated,
-                "writer_status": self.writer_status, "holds_up_to_s": self.last_time_s,
-                "last_epoch_time_s": self.last_epoch_time_s,
-                "messages_per_topic": dict(sorted(self.messages.items())),
-                "messages": sum(self.messages.values()),
-                "last_time_s_per_topic": dict(sorted(self.last_time_s_per_topic.items())),
-                "bytes_used": self.bytes_used, "file_size": self.file_size,
-                "stopped_at_byte": self.stopped_at, "stop_reason": self.reason,
-                "chunks": self.n_chunks, "undecodable_messages": self.undecodable,
-                "description": self.describe()}
+        return {
+            "complete": self.complete,
+            "truncated": self.truncated,
+            "writer_status": self.writer_status,
+            "holds_up_to_s": self.last_time_s,
+            "last_epoch_time_s": self.last_epoch_time_s,
+            "messages_per_topic": dict(sorted(self.messages.items())),
+            "messages": sum(self.messages.values()),
+            "last_time_s_per_topic": dict(sorted(self.last_time_s_per_topic.items())),
+            "bytes_used": self.bytes_used,
+            "file_size": self.file_size,
+            "stopped_at_byte": self.stopped_at,
+            "stop_reason": self.reason,
+            "chunks": self.n_chunks,
+            "undecodable_messages": self.undecodable,
+            "description": self.describe(),
+        }
 
 
 def open_run_log(path: str | os.PathLike[str]) -> RunLog:
@@ -121,7 +137,8 @@ def open_run_log(path: str | os.PathLike[str]) -> RunLog:
         raise ReplayError(
             f"replay: {p.name} is an MCAP file but not an mfrsim run log: no 'mfrsim' "
             f"metadata and none of the topics {list(PROJECT_TOPICS)} (topics found: {found}; "
-            f"{log.recovery.summary()})")
+            f"{log.recovery.summary()})"
+        )
     return log
 
 
@@ -138,12 +155,20 @@ def recovered_span(log: RunLog) -> Span:
     reason = rec.error
     if rec.complete and not complete:
         reason = f"writer finished with status {rec.status!r}"
-    return Span(complete=complete, writer_status=rec.status, last_time_s=t_last,
-                last_epoch_time_s=last.get("/control/epoch"), messages=counts,
-                last_time_s_per_topic=last, bytes_used=rec.bytes_read,
-                file_size=rec.file_size, stopped_at=None if complete else rec.stopped_at,
-                reason=None if complete else reason, n_chunks=rec.n_chunks,
-                undecodable=rec.undecodable)
+    return Span(
+        complete=complete,
+        writer_status=rec.status,
+        last_time_s=t_last,
+        last_epoch_time_s=last.get("/control/epoch"),
+        messages=counts,
+        last_time_s_per_topic=last,
+        bytes_used=rec.bytes_read,
+        file_size=rec.file_size,
+        stopped_at=None if complete else rec.stopped_at,
+        reason=None if complete else reason,
+        n_chunks=rec.n_chunks,
+        undecodable=rec.undecodable,
+    )
 
 
 _EPOCH_INT = ("epoch", "state", "action", "next_state", "n_detections")
@@ -170,8 +195,9 @@ def epoch_table(log: RunLog) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def state_sequence(cols: dict[str, np.ndarray], *, last_action: str = "repeat"
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def state_sequence(
+    cols: dict[str, np.ndarray], *, last_action: str = "repeat"
+) -> tuple[np.ndarray, np.ndarray]:
     """(bins (n+1,), actions (n+1,)) of one phase's n epochs: x_0..x_n and u_0..u_n.
 
     x_n is the last epoch's next_state. u_n labels the last state only (it enters no
@@ -211,27 +237,35 @@ class SceneTable:
     def to_dict(self) -> dict[str, Any]:
         """Counts (JSON-ready): detections, false alarms, per-target detections, tracks."""
         true = self.det_target[self.det_target >= 0]
-        per = {str(int(k)): int(n) for k, n in zip(*np.unique(true, return_counts=True),
-                                                     strict=True)}
+        per = {
+            str(int(k)): int(n) for k, n in zip(*np.unique(true, return_counts=True), strict=True)
+        }
         conf_ids = np.unique(self.trk_id[self.trk_confirmed])
         per_epoch = {}
         for t, c in zip(self.trk_t_s, self.trk_confirmed, strict=True):
             per_epoch[float(t)] = per_epoch.get(float(t), 0) + int(c)
-        return {"detections": int(self.det_t_s.size),
-                "false_alarms": int(np.sum(self.det_target < 0)),
-                "detections_per_target": per,
-                "detection_sinr_db_median": (float(np.median(self.det_sinr_db))
-                                             if self.det_sinr_db.size else None),
-                "track_ids": int(np.unique(self.trk_id).size),
-                "confirmed_track_ids": int(conf_ids.size),
-                "track_rows": int(self.trk_id.size),
-                "max_confirmed_at_once": max(per_epoch.values(), default=0),
-                "frame": ("platform (x along track, m)" if self.platform_velocity_mps
-                          is not None else "global (platform position unknown)")}
+        return {
+            "detections": int(self.det_t_s.size),
+            "false_alarms": int(np.sum(self.det_target < 0)),
+            "detections_per_target": per,
+            "detection_sinr_db_median": (
+                float(np.median(self.det_sinr_db)) if self.det_sinr_db.size else None
+            ),
+            "track_ids": int(np.unique(self.trk_id).size),
+            "confirmed_track_ids": int(conf_ids.size),
+            "track_rows": int(self.trk_id.size),
+            "max_confirmed_at_once": max(per_epoch.values(), default=0),
+            "frame": (
+                "platform (x along track, m)"
+                if self.platform_velocity_mps is not None
+                else "global (platform position unknown)"
+            ),
+        }
 
 
-def scene_table(log: RunLog, epoch_times: dict[int, float],
-                platform_velocity_mps: float | None) -> SceneTable:
+def scene_table(
+    log: RunLog, epoch_times: dict[int, float], platform_velocity_mps: float | None
+) -> SceneTable:
     """Detections (ground range, global azimuth CCW from +x) and track states [x, vx, y, vy]
     of the log, in the platform frame. The platform position is not logged: it is x_p(t) =
     v_p t, y_p = 0 (sim.engine.scene.Scene starts at the origin and flies along +x)."""
@@ -255,16 +289,26 @@ def scene_table(log: RunLog, epoch_times: dict[int, float],
             continue
         for tr in r.get("tracks", []):
             s = tr["state"]
-            half = len(s) // 2            # CV [x, vx, y, vy]; NCA [x, vx, ax, y, vy, ay]
+            half = len(s) // 2  # CV [x, vx, y, vy]; NCA [x, vx, ax, y, vy, ay]
             ti.append(int(tr["id"]))
             tt.append(t)
             tx.append(s[0] - vp * t)
             ty.append(s[half])
             tc.append(tr["status"] == "confirmed")
     f = lambda v: np.array(v, dtype=float)  # noqa: E731
-    return SceneTable(f(dt), f(dx), f(dy), f(ds), np.array(dtg, dtype=np.int64),
-                      np.array(ti, dtype=np.int64), f(tt), f(tx), f(ty),
-                      np.array(tc, dtype=bool), platform_velocity_mps)
+    return SceneTable(
+        f(dt),
+        f(dx),
+        f(dy),
+        f(ds),
+        np.array(dtg, dtype=np.int64),
+        np.array(ti, dtype=np.int64),
+        f(tt),
+        f(tx),
+        f(ty),
+        np.array(tc, dtype=bool),
+        platform_velocity_mps,
+    )
 
 
 def _last(log: RunLog, topic: str) -> dict[str, Any] | None:
@@ -327,14 +371,26 @@ def read_run(log: RunLog) -> LoggedRun:
     epochs = epoch_table(log)
     mdp = _last(log, "/control/mdp")
     labels = _action_labels(mdp, scn, log.records("/control/epoch"))
-    times = {int(k): float(t) for ph in PHASES
-             for k, t in zip(epochs[ph]["epoch"], epochs[ph]["t_s"], strict=True)}
+    times = {
+        int(k): float(t)
+        for ph in PHASES
+        for k, t in zip(epochs[ph]["epoch"], epochs[ph]["t_s"], strict=True)
+    }
     vp = float(scn.platform.velocity_mps) if scn is not None else None
     return LoggedRun(
-        span=recovered_span(log), epochs=epochs, scene=scene_table(log, times, vp),
-        scenario=scn, scenario_note=note, action_labels=labels, mdp=mdp,
-        plans=tuple(log.records("/control/plan")), estimate=_last(log, "/adversary/estimate"),
-        summary=_last(log, "/run/summary"), metadata=log.metadata, seed=log.seed,
+        span=recovered_span(log),
+        epochs=epochs,
+        scene=scene_table(log, times, vp),
+        scenario=scn,
+        scenario_note=note,
+        action_labels=labels,
+        mdp=mdp,
+        plans=tuple(log.records("/control/plan")),
+        estimate=_last(log, "/adversary/estimate"),
+        summary=_last(log, "/run/summary"),
+        metadata=log.metadata,
+        seed=log.seed,
         package_version=log.package_version,
         topic_schemas={t: i.schema_name for t, i in sorted(log.topics.items())},
-        scenario_in_metadata=log.scenario_toml is not None)
+        scenario_in_metadata=log.scenario_toml is not None,
+    )

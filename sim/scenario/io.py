@@ -139,8 +139,9 @@ def read_toml(path: str | os.PathLike[str], source: str | None = None) -> dict[s
     return parse_toml_text(text, source)
 
 
-def with_legacy_defaults(data: Mapping[str, Any], *,
-                         logged_background: str | None = None) -> dict[str, Any]:
+def with_legacy_defaults(
+    data: Mapping[str, Any], *, logged_background: str | None = None
+) -> dict[str, Any]:
     """A scenario document from a log written before the keys ``control.dirichlet_prior_mode``,
     ``run.background_search`` and ``run.track_maintenance`` existed, with the values that
     reproduce what such a run did: a fixed prior, the background raster the log's
@@ -155,8 +156,7 @@ def with_legacy_defaults(data: Mapping[str, Any], *,
     if "background_search" not in run:
         actions = control.get("actions", ["coarse_scan"])
         if logged_background is not None:
-            run["background_search"] = "none" if logged_background == "None" \
-                else logged_background
+            run["background_search"] = "none" if logged_background == "None" else logged_background
         else:
             run["background_search"] = "coarse_scan" if "coarse_scan" in actions else "none"
     run.setdefault("track_maintenance", "action")

@@ -94,8 +94,10 @@ class ControlSection:
         choices=("fitted", "fixed"),
     )
     dirichlet_prior: float = spec(
-        1.0, doc='Dirichlet pseudo-count of the estimated P_ij(u) (dirichlet_prior_mode = '
-        '"fixed")', gt=0, le=1000
+        1.0,
+        doc='Dirichlet pseudo-count of the estimated P_ij(u) (dirichlet_prior_mode = "fixed")',
+        gt=0,
+        le=1000,
     )
     fisher_form: str = spec(
         "exact",

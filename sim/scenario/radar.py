@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from physical import ArrayConfig, PlatformConfig, WaveformConfig
-from physical.config import C_MPS
+from physical import C_MPS
 from sim.scenario.fields import check, spec
 
 MODE_NAMES: tuple[str, ...] = ("fine_scan", "coarse_scan", "fine_track", "coarse_track")

@@ -122,13 +122,24 @@ class Scenario:
             bg = self.run.background_search
             if bg != "none" and bg not in self.control.actions:
                 scans = [a for a in self.control.actions if a in SCAN_MODES]
-                out.append(("run.background_search", bg,
-                            f"is not one of control.actions' scan actions {scans} (or "
-                            f'"none" with run.track_maintenance = "action")'))
+                out.append(
+                    (
+                        "run.background_search",
+                        bg,
+                        f"is not one of control.actions' scan actions {scans} (or "
+                        f'"none" with run.track_maintenance = "action")',
+                    )
+                )
             elif bg == "none" and self.run.track_maintenance == "background":
-                out.append(("run.background_search", bg, 'run.track_maintenance = '
-                            '"background" maintains the tracks with the background raster: '
-                            'name a scan action, or set run.track_maintenance = "action"'))
+                out.append(
+                    (
+                        "run.background_search",
+                        bg,
+                        "run.track_maintenance = "
+                        '"background" maintains the tracks with the background raster: '
+                        'name a scan action, or set run.track_maintenance = "action"',
+                    )
+                )
             if not self.targets:
                 out.append(("targets", [], "the empirical model needs at least one target"))
             pairs = self.control.n_states * len(self.control.actions)

@@ -111,8 +111,21 @@ def default_targets() -> tuple[TargetSection, ...]:
     # a package of six fighters holding station relative to the platform (its velocity,
     # no heading noise) at 13.5-16.5 km and 12.5-15.5 deg: the scene's only slow hidden
     # process is then the jammer, which the SINR state observes (docs/engine.md)
-    pos = ((2920.0, 13180.0), (3200.0, 13730.0), (3480.0, 14280.0), (3780.0, 14830.0),
-           (4090.0, 15370.0), (4410.0, 15900.0))
-    return tuple(TargetSection(f"fighter-{i + 1}", (x, y, 6000.0), (100.0, 0.0, 0.0),
-                               "fighter", heading_rate_std_dps=0.0)
-                 for i, (x, y) in enumerate(pos))
+    pos = (
+        (2920.0, 13180.0),
+        (3200.0, 13730.0),
+        (3480.0, 14280.0),
+        (3780.0, 14830.0),
+        (4090.0, 15370.0),
+        (4410.0, 15900.0),
+    )
+    return tuple(
+        TargetSection(
+            f"fighter-{i + 1}",
+            (x, y, 6000.0),
+            (100.0, 0.0, 0.0),
+            "fighter",
+            heading_rate_std_dps=0.0,
+        )
+        for i, (x, y) in enumerate(pos)
+    )

@@ -48,7 +48,6 @@ from sim.study.spec import Task
 BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-
 def single_blas_thread_env() -> None:
     """Set one BLAS/OpenMP thread in this process's environment (inherited by children)."""
     for name in BLAS_ENV:
@@ -206,7 +205,6 @@ def run_tasks(
     failed: dict[str, str] = {}
     batches = _batches(pending, workers, batch_size)
     payloads = [[(t.key, t.scenario, t.seed, t.analysis) for t in b] for b in batches]
-
 
     bar = tqdm(
         total=len(tasks),

@@ -51,9 +51,11 @@ COMMON_QUANTITIES: tuple[str, ...] = (
     "min_visits",
 )
 #: quantity names of study files written before the Fisher-form registry
-LEGACY_QUANTITIES = {"logdet_policy": "logdet_structured_mu",
-                     "logdet_transition": "logdet_structured_p",
-                     "logdet_both": "logdet_structured_both"}
+LEGACY_QUANTITIES = {
+    "logdet_policy": "logdet_structured_mu",
+    "logdet_transition": "logdet_structured_p",
+    "logdet_both": "logdet_structured_both",
+}
 
 
 def finite(x: Any) -> float | None:
@@ -62,8 +64,9 @@ def finite(x: Any) -> float | None:
     return x if np.isfinite(x) else None
 
 
-def _fit_quantities(counts: np.ndarray, c_hat: np.ndarray, sinr_db: np.ndarray
-                    ) -> tuple[dict[str, float | None], dict]:
+def _fit_quantities(
+    counts: np.ndarray, c_hat: np.ndarray, sinr_db: np.ndarray
+) -> tuple[dict[str, float | None], dict]:
     names = ("tv_mean", "tv_max", "deviance_per_df", "p_value", "chi_db", "cost_r2", "K_max")
     try:
         fit = control.fit_paper_model(counts, c_hat, sinr_db)
@@ -71,16 +74,25 @@ def _fit_quantities(counts: np.ndarray, c_hat: np.ndarray, sinr_db: np.ndarray
         return {f"fit_{k}": None for k in names}, {"error": str(exc)}
     fs = fit.summary()
     return {
-        "fit_tv_mean": fs["tv_mean"], "fit_tv_max": fs["tv_max"],
+        "fit_tv_mean": fs["tv_mean"],
+        "fit_tv_max": fs["tv_max"],
         "fit_deviance_per_df": finite(fit.transitions.deviance / max(fit.transitions.df, 1)),
-        "fit_p_value": fs["p_value"], "fit_chi_db": finite(fit.costs.chi_db),
-        "fit_cost_r2": fs["cost_r2"], "fit_K_max": finite(np.nanmax(fit.transitions.K)),
+        "fit_p_value": fs["p_value"],
+        "fit_chi_db": finite(fit.costs.chi_db),
+        "fit_cost_r2": fs["cost_r2"],
+        "fit_K_max": finite(np.nanmax(fit.transitions.K)),
     }, fs
 
 
-def _robustness(counts: np.ndarray, alpha: float, c_hat: np.ndarray, mu: np.ndarray,
-                fisher_form: str, draws: int, rng: np.random.Generator
-                ) -> dict[str, float | None]:
+def _robustness(
+    counts: np.ndarray,
+    alpha: float,
+    c_hat: np.ndarray,
+    mu: np.ndarray,
+    fisher_form: str,
+    draws: int,
+    rng: np.random.Generator,
+) -> dict[str, float | None]:
     Ps = np.maximum(control.dirichlet_draws(counts, alpha, rng, draws), 1e-300)
     form, block = control.FISHER_FORMS[fisher_form]
     costs, lds = np.empty(draws), np.empty(draws)
@@ -92,15 +104,17 @@ def _robustness(counts: np.ndarray, alpha: float, c_hat: np.ndarray, mu: np.ndar
     return {
         "robust_cost_std": finite(costs.std(ddof=1)),
         "robust_cost_rel_spread": finite(
-            (np.quantile(costs, 0.95) - np.quantile(costs, 0.05)) / costs.mean()),
+            (np.quantile(costs, 0.95) - np.quantile(costs, 0.05)) / costs.mean()
+        ),
         "robust_logdet_std": finite(ok.std(ddof=1)) if ok.size > 1 else None,
         "robust_logdet_q05": finite(np.quantile(ok, 0.05)) if ok.size else None,
         "robust_logdet_q95": finite(np.quantile(ok, 0.95)) if ok.size else None,
     }
 
 
-def _truth_quantities(truth: control.MDP, plans: dict[str, Plan], fisher_form: str,
-                      logdet_hat: float | None) -> dict[str, float | None]:
+def _truth_quantities(
+    truth: control.MDP, plans: dict[str, Plan], fisher_form: str, logdet_hat: float | None
+) -> dict[str, float | None]:
     mu = plans["masked"].policy
     pi_true = control.stationary_occupation(np.asarray(truth.P), mu)
     opt_true = control.solve_plan(truth).cost
@@ -115,10 +129,19 @@ def _truth_quantities(truth: control.MDP, plans: dict[str, Plan], fisher_form: s
     }
 
 
-def measure(counts: np.ndarray, alpha: float, mdp: control.MDP, plans: dict[str, Plan],
-            sinr_db: np.ndarray, settings: Mapping[str, Any], *, fisher_form: str,
-            rng_adversary: np.random.Generator, rng_posterior: np.random.Generator,
-            truth: control.MDP | None = None) -> dict:
+def measure(
+    counts: np.ndarray,
+    alpha: float,
+    mdp: control.MDP,
+    plans: dict[str, Plan],
+    sinr_db: np.ndarray,
+    settings: Mapping[str, Any],
+    *,
+    fisher_form: str,
+    rng_adversary: np.random.Generator,
+    rng_posterior: np.random.Generator,
+    truth: control.MDP | None = None,
+) -> dict:
     """Steps 1-4 of the module doc on the empirical MDP ``mdp`` (P_hat from ``counts``
     (U, X, X) under the Dirichlet concentration ``alpha``; c_hat) and its ``plans``.
 
@@ -139,16 +162,26 @@ def measure(counts: np.ndarray, alpha: float, mdp: control.MDP, plans: dict[str,
         "masking_converged": float(masked.converged),
     }
     q.update({f"logdet_{k}": finite(v) for k, v in lds["masked"].items()})
-    traj = adversary.sample_trajectory(mdp, masked.policy, int(settings["adversary_epochs"]),
-                                       rng_adversary)
+    traj = adversary.sample_trajectory(
+        mdp, masked.policy, int(settings["adversary_epochs"]), rng_adversary
+    )
     err = adversary_view(traj.states, traj.actions, mdp.P, masked.policy).error
     q["adversary_tv_policy"] = finite(err.policy.tv_mean)
     q["adversary_tv_P"] = finite(err.P.tv_mean)
     q["adversary_tv_A"] = finite(err.A.tv_mean)
     fit_q, fs = _fit_quantities(counts, c_hat, sinr_db)
     q.update(fit_q)
-    q.update(_robustness(counts, alpha, c_hat, masked.policy, fisher_form,
-                         int(settings["posterior_draws"]), rng_posterior))
+    q.update(
+        _robustness(
+            counts,
+            alpha,
+            c_hat,
+            masked.policy,
+            fisher_form,
+            int(settings["posterior_draws"]),
+            rng_posterior,
+        )
+    )
     q["min_visits"] = finite(counts.sum(axis=-1).min())
     if truth is not None:
         q.update(_truth_quantities(truth, plans, fisher_form, q[f"logdet_{fisher_form}"]))
@@ -156,8 +189,16 @@ def measure(counts: np.ndarray, alpha: float, mdp: control.MDP, plans: dict[str,
         "sinr_db": [float(s) for s in sinr_db],
         "visits": counts.sum(axis=-1).T.astype(int).tolist(),
         "counts": counts.astype(int).tolist(),  # (U, X, X) behind every estimate
-        "plans": {k: {"policy": p.policy, "occupation": p.pi, "cost": p.cost,
-                      "logdet": lds[k], "info": p.info} for k, p in plans.items()},
+        "plans": {
+            k: {
+                "policy": p.policy,
+                "occupation": p.pi,
+                "cost": p.cost,
+                "logdet": lds[k],
+                "info": p.info,
+            }
+            for k, p in plans.items()
+        },
         "fit": fs,
     }
     return {"quantities": q, "details": details}

@@ -149,9 +149,18 @@ def paper_point(scenario: dict, seed: int, analysis: dict) -> dict:
     mdp = control.MDP(P_hat, np.asarray(truth.c))
     form = control.canonical_form(settings["masking_form"])
     plans = solve_plans(mdp, budget=float(settings["masking_budget"]), fisher_form=form)
-    return measure(counts, alpha, mdp, plans, cfg.bin_sinr_db(), settings, fisher_form=form,
-                   rng_adversary=rng["adversary"], rng_posterior=rng["posterior"],
-                   truth=truth)
+    return measure(
+        counts,
+        alpha,
+        mdp,
+        plans,
+        cfg.bin_sinr_db(),
+        settings,
+        fisher_form=form,
+        rng_adversary=rng["adversary"],
+        rng_posterior=rng["posterior"],
+        truth=truth,
+    )
 
 
 PAPER_POINT = PointFunction(
@@ -196,16 +205,29 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     warm = settings["warmup_epochs"]
     recs = explore(eng, warmup_epochs=None if warm < 0 else warm)
     c = scn.control
-    emp = estimate_mdp(Transitions.from_records(recs), c,
-                       min_pair_visits=int(settings["min_pair_visits"]))
+    emp = estimate_mdp(
+        Transitions.from_records(recs), c, min_pair_visits=int(settings["min_pair_visits"])
+    )
     plans = scenario_plans(emp, c)
     grid = control.StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
     bin_sinr = grid.centres_db if c.sinr_point == "centre" else grid.edges_db[:-1]
-    settings = {**settings, "prior_alpha": emp.alpha, "masking_budget": c.masking.budget,
-                "masking_form": c.fisher_form}
-    out = measure(emp.counts, emp.alpha, emp.mdp(), plans, bin_sinr[emp.bins], settings,
-                  fisher_form=c.fisher_form, rng_adversary=eng.rng["adversary"],
-                  rng_posterior=eng.rng["posterior"])
+    settings = {
+        **settings,
+        "prior_alpha": emp.alpha,
+        "masking_budget": c.masking.budget,
+        "masking_form": c.fisher_form,
+    }
+    out = measure(
+        emp.counts,
+        emp.alpha,
+        emp.mdp(),
+        plans,
+        bin_sinr[emp.bins],
+        settings,
+        fisher_form=c.fisher_form,
+        rng_adversary=eng.rng["adversary"],
+        rng_posterior=eng.rng["posterior"],
+    )
     out["quantities"]["reachable_states"] = float(emp.n_states)
     out["quantities"]["sinr_mean_db"] = finite(np.mean([r.sinr_db for r in recs]))
     out["details"]["bins"] = emp.bins.tolist()

@@ -203,7 +203,6 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     """One PNG per swept parameter: a panel per quantity, mean against the parameter with
     its 95 % band across seeds, one line per combination of the other swept values."""
 
-
     plot_dir.mkdir(parents=True, exist_ok=True)
     params = summary["parameters"]
     quantities = summary["quantities"]

@@ -68,7 +68,6 @@ _TOP_KEYS = {"study", "sweep", "overrides", "analysis", "quick"}
 _QUICK_KEYS = {"seeds_per_point", "parameters", "overrides", "analysis"}
 
 
-
 @dataclass(frozen=True)
 class StudySpec:
     """A parsed study file.

@@ -159,5 +159,6 @@ def test_error_curve_refuses_a_non_integer_sample_size():
 
     mdp = random_mdp(2, 2, np.random.default_rng(0))
     with pytest.raises(ValueError, match="n_steps must be a 1-D sequence of integers"):
-        adv.error_curve(mdp, np.full((2, 2), 0.5), [100, 150.5], n_runs=2,
-                              rng=np.random.default_rng(1))
+        adv.error_curve(
+            mdp, np.full((2, 2), 0.5), [100, 150.5], n_runs=2, rng=np.random.default_rng(1)
+        )

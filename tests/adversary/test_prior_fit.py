@@ -15,10 +15,12 @@ def test_adversary_dirichlet_names_are_controls_objects():
 
 def test_estimate_bayes_p_is_the_control_posterior_of_its_counts():
     rng = np.random.default_rng(3)
-    traj = adversary.sample_trajectory(control.random_mdp(3, 2, rng), np.full((3, 2), 0.5),
-                                       500, rng)
+    traj = adversary.sample_trajectory(
+        control.random_mdp(3, 2, rng), np.full((3, 2), 0.5), 500, rng
+    )
     est = adversary.estimate_bayes(traj, 3, 2, prior=adversary.DirichletPrior(P=0.4), level=0.8)
-    mean, iv = control.dirichlet_posterior(est.transition_counts.reshape(3, 2, 3, 2)
-                                           .sum(axis=3).transpose(1, 0, 2), 0.4, level=0.8)
+    mean, iv = control.dirichlet_posterior(
+        est.transition_counts.reshape(3, 2, 3, 2).sum(axis=3).transpose(1, 0, 2), 0.4, level=0.8
+    )
     np.testing.assert_array_equal(est.P, mean)
     np.testing.assert_array_equal(est.intervals["P"], iv)

@@ -65,8 +65,10 @@ def test_markov_test_keeps_its_level_on_first_order_chains():
         traj = adversary.sample_trajectory(mdp, np.full((5, 4), 0.25), 2000, rng)
         s, a = traj.states, traj.actions
         prev = np.concatenate([[0], a[:-1]])
-        rej += [markov_order_test(s, a, 5, 4).p_value < 0.01,
-                markov_order_test(s, a, 5, 4, previous=prev, n_previous=4).p_value < 0.01]
+        rej += [
+            markov_order_test(s, a, 5, 4).p_value < 0.01,
+            markov_order_test(s, a, 5, 4, previous=prev, n_previous=4).p_value < 0.01,
+        ]
     assert rej.max() <= 56, rej
 
 
@@ -163,8 +165,9 @@ def test_fitted_prior_falls_back_when_the_fit_is_at_a_bound():
     bins = np.arange(n + 1) % 2
     acts = (np.arange(n + 1) // 2) % 2
     kw = dict(n_bins=2, action_labels=("a", "b"), min_pair_visits=5)
-    emp = estimate_empirical_mdp(bins, acts, np.full(n, 10.0), np.full(n, 0.1), alpha="fitted",
-                                 fallback_alpha=0.7, **kw)
+    emp = estimate_empirical_mdp(
+        bins, acts, np.full(n, 10.0), np.full(n, 0.1), alpha="fitted", fallback_alpha=0.7, **kw
+    )
     assert emp.alpha_fit.at_bound and emp.alpha == 0.7
     # a fixed alpha is used as given and records no fit
     emp2 = estimate_empirical_mdp(bins, acts, np.full(n, 10.0), np.full(n, 0.1), alpha=0.7, **kw)
@@ -180,7 +183,7 @@ def test_markov_test_on_a_hand_computed_table():
     the (h, j) table of state 0 is [[2, 1], [1, 2]] with expected counts 1.5 each, so
     G = 2 sum O ln(O / E) = 8 ln(4/3) + 4 ln(2/3) on 1 degree of freedom."""
     s = np.array([0, 0, 1, 0, 1, 0, 1, 0, 0, 0, 0])
-    h = np.array([0, 0, 0, 1, 1, 1, 0, 0, 0, 1, 0])   # h[1:-1] pairs with (s[k], s[k+1])
+    h = np.array([0, 0, 0, 1, 1, 1, 0, 0, 0, 1, 0])  # h[1:-1] pairs with (s[k], s[k+1])
     res = markov_order_test(s, np.zeros_like(s), 2, 1, previous=h, n_previous=2)
     G = 8 * math.log(4 / 3) + 4 * math.log(2 / 3)
     assert res.statistic == pytest.approx(G, rel=1e-13)
@@ -212,11 +215,23 @@ def test_empirical_mdp_intervals_are_the_beta_marginals_and_labels_are_checked()
 
 def test_every_public_parameter_of_the_moved_functions_is_documented():
     missing = []
-    for f in (control.StateGrid.bin, c_rho, reachable_bins, estimate_empirical_mdp,
-              markov_order_test, control.dirichlet_posterior, control.dirichlet_draws,
-              control.fit_dirichlet_concentration, control.dirichlet_log_marginal,
-              control.EmpiricalMDP.draw_P, control.EmpiricalMDP.draw_alpha):
+    for f in (
+        control.StateGrid.bin,
+        c_rho,
+        reachable_bins,
+        estimate_empirical_mdp,
+        markov_order_test,
+        control.dirichlet_posterior,
+        control.dirichlet_draws,
+        control.fit_dirichlet_concentration,
+        control.dirichlet_log_marginal,
+        control.EmpiricalMDP.draw_P,
+        control.EmpiricalMDP.draw_alpha,
+    ):
         doc = inspect.getdoc(f) or ""
-        missing += [f"{f.__name__}({p})" for p in inspect.signature(f).parameters
-                    if p != "self" and p not in doc]
+        missing += [
+            f"{f.__name__}({p})"
+            for p in inspect.signature(f).parameters
+            if p != "self" and p not in doc
+        ]
     assert not missing, missing

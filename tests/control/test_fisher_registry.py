@@ -77,10 +77,15 @@ def test_logdet_table_with_a_zero_in_P_raises_or_omits_the_forms_that_need_P_pos
 
 @pytest.mark.parametrize(
     ("name", "canonical"),
-    [*((n, n) for n in SCENARIO_NAMES),
-     ("policy", "structured_mu"), ("structured-policy", "structured_mu"),
-     ("transition", "structured_p"), ("structured-transition", "structured_p"),
-     ("both", "structured_both"), ("structured-both", "structured_both")],
+    [
+        *((n, n) for n in SCENARIO_NAMES),
+        ("policy", "structured_mu"),
+        ("structured-policy", "structured_mu"),
+        ("transition", "structured_p"),
+        ("structured-transition", "structured_p"),
+        ("both", "structured_both"),
+        ("structured-both", "structured_both"),
+    ],
 )
 def test_canonical_form_reads_registry_names_and_older_spellings(name, canonical):
     assert control.canonical_form(name) == canonical

@@ -43,7 +43,8 @@ def test_dc_coefficients_reproduce_fisher_logdet_and_gradient(small):
             dc.value(pi.ravel(), 5), fisher.logdet(pi, mdp.P, form, block), rtol=1e-12
         )
         np.testing.assert_allclose(
-            dc.grad(pi.ravel(), 5), fisher.logdet_grad(pi, mdp.P, form, block).ravel(),
+            dc.grad(pi.ravel(), 5),
+            fisher.logdet_grad(pi, mdp.P, form, block).ravel(),
             rtol=1e-12,
         )
 
@@ -54,8 +55,7 @@ def test_deterministic_occupation_matches_the_plan_module(small):
     pis = deterministic_occupation(mdp.P, D)
     for k in range(2):
         policy = np.eye(3)[D[k]]
-        np.testing.assert_allclose(pis[k], control.stationary_occupation(mdp.P, policy),
-                                   atol=1e-12)
+        np.testing.assert_allclose(pis[k], control.stationary_occupation(mdp.P, policy), atol=1e-12)
 
 
 @pytest.mark.parametrize("budget", [0.02, 0.2, 0.6])
@@ -92,7 +92,8 @@ def test_gamma_of_a_budget_point_is_stationary_for_eq_eccmlog1(exact_problem):
     poly = exact_problem.poly
     x = mid.pi.ravel()
     grad = 2 * (poly.c @ x - exact_problem.cost0) * poly.c + mid.gamma * exact_problem.dc.grad(
-        x, 10)
+        x, 10
+    )
     res, _ = kkt_residual(poly, x, grad, budget_cost=None)
     assert res <= KKT_TEST_TOL
     sol = exact_problem.solve_gamma(mid.gamma, warm_start=mid.pi)

@@ -23,8 +23,7 @@ def _J(mdp, pi0, c, pi, g1, g2, fisher):
     X, U = mdp.n_states, mdp.n_actions
     d = np.sum(c * pi) - np.sum(mdp.c * pi0)
     if fisher == "exact":
-        T = (-np.sum(np.log(pi)) + X * U * U * np.sum(np.log(pi.sum(1)))
-             - U * np.sum(np.log(mdp.P)))
+        T = -np.sum(np.log(pi)) + X * U * U * np.sum(np.log(pi.sum(1))) - U * np.sum(np.log(mdp.P))
     else:
         T = np.sum(np.log(pi.sum(1)))
     return d * d + g1 * np.sum((c - mdp.c) ** 2) + g2 * T
@@ -37,8 +36,9 @@ def test_cost_step_equals_the_qp_solution():
     for g1 in (1e-3, 0.5, 20.0):
         c = cp.Variable((4, 3))
         t = 0.3
-        cp.Problem(cp.Minimize(cp.square(cp.sum(cp.multiply(c, pi)) - t)
-                               + g1 * cp.sum_squares(c - c0))).solve(solver=cp.CLARABEL)
+        cp.Problem(
+            cp.Minimize(cp.square(cp.sum(cp.multiply(c, pi)) - t) + g1 * cp.sum_squares(c - c0))
+        ).solve(solver=cp.CLARABEL)
         np.testing.assert_allclose(cost_step(pi, c0, t, g1), c.value, atol=1e-7)
 
 
@@ -48,9 +48,10 @@ def test_cost_step_with_a_floor_equals_the_constrained_qp():
     c0 = rng.uniform(0.01, 0.2, (4, 3))
     for g1, t in ((1e-2, 0.01), (1e-1, 0.02), (1.0, 0.5)):  # targets below and above c0.pi
         c = cp.Variable((4, 3))
-        cp.Problem(cp.Minimize(cp.square(cp.sum(cp.multiply(c, pi)) - t)
-                               + g1 * cp.sum_squares(c - c0)), [c >= 0]).solve(
-            solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+        cp.Problem(
+            cp.Minimize(cp.square(cp.sum(cp.multiply(c, pi)) - t) + g1 * cp.sum_squares(c - c0)),
+            [c >= 0],
+        ).solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
         ours = cost_step(pi, c0, t, g1, floor=0.0)
         # interior point stops ~1e-8 inside the bound; the root-finding answer sits on it
         np.testing.assert_allclose(ours, c.value, atol=1e-7)
@@ -77,8 +78,15 @@ def test_cost_floor_keeps_costs_nonnegative_and_descent(paper):
 def test_objective_decreases_monotonically_on_the_iterates(paper, fisher):
     mdp, plan = paper
     for seed in (1, 2):
-        r = control.mask_costs(mdp, plan.pi, gamma1=0.1, gamma2=1e-3, fisher=fisher,
-                               init="random", rng=np.random.default_rng(seed))
+        r = control.mask_costs(
+            mdp,
+            plan.pi,
+            gamma1=0.1,
+            gamma2=1e-3,
+            fisher=fisher,
+            init="random",
+            rng=np.random.default_rng(seed),
+        )
         vals = np.array([_J(mdp, plan.pi, c, pi, 0.1, 1e-3, fisher) for c, pi in r.iterates])
         np.testing.assert_allclose(vals, r.history, rtol=1e-10, atol=1e-12)
         # each step starts from the previous iterate; allow Clarabel's 1e-10 accuracy
@@ -100,23 +108,32 @@ def test_stops_at_a_stationary_point_exact_form(paper):
     Z = null_space(A)
     h = 1e-7
     x0 = r.pi.ravel()
-    g_pi = [(_J(mdp, plan.pi, r.c, (x0 + h * z).reshape(r.pi.shape), g1, g2, "exact")
-             - _J(mdp, plan.pi, r.c, (x0 - h * z).reshape(r.pi.shape), g1, g2, "exact"))
-            / (2 * h) for z in Z.T]
+    g_pi = [
+        (
+            _J(mdp, plan.pi, r.c, (x0 + h * z).reshape(r.pi.shape), g1, g2, "exact")
+            - _J(mdp, plan.pi, r.c, (x0 - h * z).reshape(r.pi.shape), g1, g2, "exact")
+        )
+        / (2 * h)
+        for z in Z.T
+    ]
     scale = g2 * np.max(1.0 / r.pi)  # size of the gradient's largest entry
     assert np.max(np.abs(g_pi)) <= 1e-4 * scale
     E = np.eye(r.c.size)
-    g_c = [(_J(mdp, plan.pi, r.c + h * e.reshape(r.c.shape), r.pi, g1, g2, "exact")
-            - _J(mdp, plan.pi, r.c - h * e.reshape(r.c.shape), r.pi, g1, g2, "exact"))
-           / (2 * h) for e in E]
+    g_c = [
+        (
+            _J(mdp, plan.pi, r.c + h * e.reshape(r.c.shape), r.pi, g1, g2, "exact")
+            - _J(mdp, plan.pi, r.c - h * e.reshape(r.c.shape), r.pi, g1, g2, "exact")
+        )
+        / (2 * h)
+        for e in E
+    ]
     assert np.max(np.abs(g_c)) <= 1e-6
 
 
 def test_answer_is_a_fixed_point(paper):
     mdp, plan = paper
     r = control.mask_costs(mdp, plan.pi, gamma1=1.0, gamma2=1e-4)
-    again = control.mask_costs(mdp, plan.pi, gamma1=1.0, gamma2=1e-4, c_init=r.c,
-                               pi_init=r.pi)
+    again = control.mask_costs(mdp, plan.pi, gamma1=1.0, gamma2=1e-4, c_init=r.c, pi_init=r.pi)
     assert again.iterations <= 2 and again.converged
     np.testing.assert_allclose(again.pi, r.pi, atol=1e-6)
 

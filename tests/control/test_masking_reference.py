@@ -35,8 +35,9 @@ def test_paper_form_matches_edge_enumeration_on_the_10x4_model():
         assert abs(v - v_ref) <= 1e-6 * max(1.0, abs(v_ref)), (b, v, v_ref)
     # and the unconstrained minimiser (b_max) is the best vertex
     free = enumerate_edges(mdp, prob.dc, np.array([10.0]))
-    np.testing.assert_allclose(prob.unconstrained.logdet - prob.dc.kappa, free.values[0],
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        prob.unconstrained.logdet - prob.dc.kappa, free.values[0], rtol=1e-12
+    )
 
 
 def test_paper_form_matches_edge_enumeration_on_a_random_model():
@@ -57,8 +58,7 @@ def test_default_solver_no_worse_than_slsqp_multistart_best(form):
         ours = prob.solve_budget(b)
         ms = multistart(prob, rng=np.random.default_rng(5), budget=b, n_starts=15)
         assert ours.converged
-        assert _no_worse(ours.objective, ms.best.objective), (b, ours.objective,
-                                                              ms.best.objective)
+        assert _no_worse(ours.objective, ms.best.objective), (b, ours.objective, ms.best.objective)
         # the averaged policy of the runs is no optimum: never better than the best run
         assert ms.averaged.objective >= ms.best.objective - 1e-9 * abs(ms.best.objective) or (
             ms.averaged.cost_perturbation > b
@@ -83,8 +83,11 @@ def test_gamma_form_no_worse_than_slsqp():
         ours = prob.solve_gamma(gamma)
         ms = multistart(prob, rng=np.random.default_rng(6), gamma=gamma, n_starts=15)
         assert ours.converged and ours.kkt_residual <= 1e-8
-        assert _no_worse(ours.objective, ms.best.objective), (gamma, ours.objective,
-                                                              ms.best.objective)
+        assert _no_worse(ours.objective, ms.best.objective), (
+            gamma,
+            ours.objective,
+            ms.best.objective,
+        )
 
 
 def test_multistart_rejects_bad_arguments():
@@ -110,11 +113,16 @@ def test_gamma_form_paper_matches_brute_force_over_all_edges():
     D = np.array(np.meshgrid(*[range(3)] * 5, indexing="ij")).reshape(5, -1).T
     pis = np.array([control.stationary_occupation(mdp.P, np.eye(3)[d]) for d in D])
     code = {tuple(d): k for k, d in enumerate(D)}
-    pairs = [(k, code[tuple(np.where(np.arange(5) == s, v, d))])
-             for k, d in enumerate(D) for s in range(5) for v in range(d[s] + 1, 3)]
+    pairs = [
+        (k, code[tuple(np.where(np.arange(5) == s, v, d))])
+        for k, d in enumerate(D)
+        for s in range(5)
+        for v in range(d[s] + 1, 3)
+    ]
     A, B = np.array(pairs).T
     t = np.linspace(0, 1, 4001)
     for gamma in (1e-4, 1e-3, 1e-2):
+
         def phi(tt, i, j, gamma=gamma):
             pi = (1 - tt) * pis[i] + tt * pis[j]
             return (np.sum(mdp.c * pi) - cost0) ** 2 + gamma * a * np.sum(np.log(pi.sum(1)))
@@ -122,14 +130,23 @@ def test_gamma_form_paper_matches_brute_force_over_all_edges():
         cost = np.einsum("kiu,iu->k", pis, mdp.c)
         px = pis.sum(axis=2)
         grid = ((1 - t)[None] * cost[A, None] + t[None] * cost[B, None] - cost0) ** 2 + (
-            gamma * a * np.sum(np.log((1 - t)[None, :, None] * px[A, None]
-                                      + t[None, :, None] * px[B, None]), axis=2))
+            gamma
+            * a
+            * np.sum(
+                np.log((1 - t)[None, :, None] * px[A, None] + t[None, :, None] * px[B, None]),
+                axis=2,
+            )
+        )
         best = np.inf
         for e in np.argsort(grid.min(axis=1))[:5]:
             t0 = t[np.argmin(grid[e])]
-            r = minimize_scalar(phi, bounds=(max(0, t0 - 1e-3), min(1, t0 + 1e-3)),
-                                args=(A[e], B[e]), method="bounded",
-                                options={"xatol": 1e-14})
+            r = minimize_scalar(
+                phi,
+                bounds=(max(0, t0 - 1e-3), min(1, t0 + 1e-3)),
+                args=(A[e], B[e]),
+                method="bounded",
+                options={"xatol": 1e-14},
+            )
             best = min(best, r.fun, grid[e].min())
         ours = prob.solve_gamma(gamma)
         f = ours.objective - gamma * prob.dc.kappa

@@ -27,18 +27,22 @@ from control.masking.common import DC, polytope
 
 # Transition counts n[u, i, j] (4 actions, 4 SINR bins) of the run that failed, and its
 # estimated costs c(i, u) rounded to 4 digits (the failure does not depend on the rounding).
-COUNTS = np.array([
-    [[26, 42, 0, 47], [21, 21, 0, 32], [17, 16, 0, 124], [16, 23, 0, 117]],
-    [[69, 0, 45, 0], [49, 0, 24, 0], [37, 3, 118, 0], [30, 4, 122, 0]],
-    [[0, 63, 5, 45], [0, 39, 1, 33], [0, 41, 2, 114], [0, 42, 2, 111]],
-    [[68, 0, 44, 0], [50, 0, 24, 0], [39, 0, 118, 0], [32, 0, 124, 0]],
-])
-COST = np.array([
-    [0.02667, 0.04577, 0.008394, 0.001444],
-    [0.02643, 0.05223, 0.007886, 0.001533],
-    [0.01381, 0.02676, 0.005454, 0.0009554],
-    [0.01515, 0.02474, 0.005576, 0.0008663],
-])
+COUNTS = np.array(
+    [
+        [[26, 42, 0, 47], [21, 21, 0, 32], [17, 16, 0, 124], [16, 23, 0, 117]],
+        [[69, 0, 45, 0], [49, 0, 24, 0], [37, 3, 118, 0], [30, 4, 122, 0]],
+        [[0, 63, 5, 45], [0, 39, 1, 33], [0, 41, 2, 114], [0, 42, 2, 111]],
+        [[68, 0, 44, 0], [50, 0, 24, 0], [39, 0, 118, 0], [32, 0, 124, 0]],
+    ]
+)
+COST = np.array(
+    [
+        [0.02667, 0.04577, 0.008394, 0.001444],
+        [0.02643, 0.05223, 0.007886, 0.001533],
+        [0.01381, 0.02676, 0.005454, 0.0009554],
+        [0.01515, 0.02474, 0.005576, 0.0008663],
+    ]
+)
 BUDGET = 0.2
 X, U = COST.shape
 
@@ -119,16 +123,19 @@ def test_slsqp_finds_nothing_lower(solved):
 
     def slsqp(x0):
         res = minimize(
-            exact_logdet, x0, jac=lambda x: exact_grad_hess(x)[0], method="SLSQP",
+            exact_logdet,
+            x0,
+            jac=lambda x: exact_grad_hess(x)[0],
+            method="SLSQP",
             bounds=[(1e-12, 1.0)] * (X * U),
-            constraints=[{"type": "eq", "fun": lambda x: A[1:] @ x - rhs[1:],
-                          "jac": lambda x: A[1:]},
-                         {"type": "ineq", "fun": lambda x: BUDGET - ctil @ x,
-                          "jac": lambda x: -ctil[None]}],
-            options={"maxiter": 1000, "ftol": 1e-15})
+            constraints=[
+                {"type": "eq", "fun": lambda x: A[1:] @ x - rhs[1:], "jac": lambda x: A[1:]},
+                {"type": "ineq", "fun": lambda x: BUDGET - ctil @ x, "jac": lambda x: -ctil[None]},
+            ],
+            options={"maxiter": 1000, "ftol": 1e-15},
+        )
         x = res.x
-        ok = (np.max(np.abs(A @ x - rhs)) <= 1e-9 and ctil @ x <= BUDGET * (1 + 1e-9)
-              and x.min() > 0)
+        ok = np.max(np.abs(A @ x - rhs)) <= 1e-9 and ctil @ x <= BUDGET * (1 + 1e-9) and x.min() > 0
         return exact_logdet(x) if ok else np.inf
 
     f = exact_logdet(r.pi.ravel())
@@ -158,8 +165,7 @@ def test_newton_polish_never_returns_a_point_over_the_budget():
     x = 0.95 * r.pi.ravel() + 0.05 * plan.pi.ravel()
     budget_cost = (1 + BUDGET) * prob.cost0
     assert prob.poly.c @ x < budget_cost * (1 - 1e-3)
-    xp = newton_polish(prob.poly, prob.dc, x, budget_cost=budget_cost, gamma=None,
-                       cost0=prob.cost0)
+    xp = newton_polish(prob.poly, prob.dc, x, budget_cost=budget_cost, gamma=None, cost0=prob.cost0)
     assert xp is not None
     assert prob.poly.c @ xp <= budget_cost * (1 + 1e-12)
     np.testing.assert_allclose(xp, r.pi.ravel(), rtol=1e-7, atol=1e-12)
@@ -173,8 +179,11 @@ def test_ccp_alone_converges_on_small_costs(start):
     plan = control.solve_plan(mdp)
     prob = control.MaskingProblem(mdp, plan.pi)
     solver = CCPSolver(prob.poly, prob.dc, cost0=prob.cost0, mode="budget")
-    x0 = plan.pi.ravel() if start == "pi0" else control.stationary_occupation(
-        mdp.P, np.full((X, U), 1 / U)).ravel()
+    x0 = (
+        plan.pi.ravel()
+        if start == "pi0"
+        else control.stationary_occupation(mdp.P, np.full((X, U), 1 / U)).ravel()
+    )
     run = solver.run(x0, budget_cost=(1 + BUDGET) * prob.cost0, max_iter=50)
     assert run.converged, run.status
     f = prob.solve_budget(BUDGET).objective
@@ -216,10 +225,11 @@ def test_scaled_steps_match_a_direct_convex_solve(pi_min):
     A = balance_matrix(mdp.P)
     prob = cp.Problem(
         cp.Minimize(-2.0 * cp.sum(cp.log(poly.S @ x)) - cp.sum(cp.log(x))),
-        [A @ x == np.r_[np.zeros(X), 1.0], COST.ravel() @ x <= (1 + BUDGET) * cost0,
-         x >= pi_min])
-    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12,
-               max_iter=500)
+        [A @ x == np.r_[np.zeros(X), 1.0], COST.ravel() @ x <= (1 + BUDGET) * cost0, x >= pi_min],
+    )
+    prob.solve(
+        solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, max_iter=500
+    )
     assert prob.status == cp.OPTIMAL
     # the CCP's steps are Clarabel answers at 1e-9: ~1e-10 relative in f, ~1e-7 in x
     assert run.objective == pytest.approx(prob.value, rel=1e-9)

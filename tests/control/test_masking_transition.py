@@ -42,8 +42,10 @@ def test_p_step_matches_a_first_order_solver_and_is_feasible(small):
     dm = cp.Variable((U * X, X), nonneg=True)
     R = mdp.P.reshape(U * X, X) + dp - dm
     w = pi.T.ravel()
-    prob = cp.Problem(cp.Minimize(g1 * cp.sum(dp + dm) - g2 * pw * cp.sum(cp.log(R))),
-                      [cp.sum(R, axis=1) == 1, R.T @ w == pi.sum(1)])
+    prob = cp.Problem(
+        cp.Minimize(g1 * cp.sum(dp + dm) - g2 * pw * cp.sum(cp.log(R))),
+        [cp.sum(R, axis=1) == 1, R.T @ w == pi.sum(1)],
+    )
     prob.solve(solver=cp.SCS, eps_abs=1e-9, eps_rel=1e-9, max_iters=200000)
     assert prob.status == "optimal"
     ours = g1 * np.sum(np.abs(P_ours - mdp.P)) - g2 * pw * np.sum(np.log(P_ours))
@@ -56,8 +58,9 @@ def test_p_step_matches_a_first_order_solver_and_is_feasible(small):
 def test_monotone_feasible_iterates_from_random_starts(small, seed):
     mdp, plan = small
     g1, g2 = 0.05, 0.01
-    r = control.mask_transitions(mdp, plan.pi, gamma1=g1, gamma2=g2, init="random",
-                                 rng=np.random.default_rng(seed))
+    r = control.mask_transitions(
+        mdp, plan.pi, gamma1=g1, gamma2=g2, init="random", rng=np.random.default_rng(seed)
+    )
     vals = np.array([_J(mdp, plan.pi, pi, P, g1, g2) for pi, P in r.iterates])
     np.testing.assert_allclose(vals, r.history, rtol=1e-10)
     # each block step starts at a feasible point (Clarabel accuracy ~1e-10)
@@ -78,16 +81,17 @@ def test_stops_at_a_block_stationary_point_on_the_paper_model():
     plan = control.solve_plan(mdp)
     r = control.mask_transitions(mdp, plan.pi, gamma1=1e-2, gamma2=1e-3)
     assert r.converged, r.status
-    assert r.residual_pi <= 1e-6       # KKT of the pi-block (CCP + Newton polish)
-    assert r.residual_P <= 1e-4        # KKT of the P-block (Clarabel, interior point)
+    assert r.residual_pi <= 1e-6  # KKT of the pi-block (CCP + Newton polish)
+    assert r.residual_P <= 1e-4  # KKT of the P-block (Clarabel, interior point)
     assert np.isfinite(r.residual_joint)  # reported: BCD guarantees block-wise optimality
     # the answer is a fixed point: more iterations from it change J by no more than the
     # P-step's resolution and stop at once. P itself is pinned down only to ~1e-4: the l1
     # term leaves J flat along some directions of P, and two Clarabel solves of the same
     # P-step at r.pi (tolerances 1e-9 and 1e-11) differ by 6e-5..3e-4 in ||.||_1 with J
     # 4e-10..9e-10 apart; bounds: 5x those spreads
-    again = control.mask_transitions(mdp, plan.pi, gamma1=1e-2, gamma2=1e-3,
-                                     P_init=r.P, pi_init=r.pi, max_iter=3)
+    again = control.mask_transitions(
+        mdp, plan.pi, gamma1=1e-2, gamma2=1e-3, P_init=r.P, pi_init=r.pi, max_iter=3
+    )
     assert again.converged and again.iterations <= 2, again.status
     assert again.objective <= r.objective + 1e-9 * abs(r.objective)
     assert again.objective >= r.objective - 5e-9
@@ -122,8 +126,9 @@ def test_joint_residual_detects_that_the_bcd_point_is_not_jointly_stationary():
     def J(phi):
         P = softmax(phi, axis=2)
         pi = control.stationary_occupation(P, r.policy)
-        return control.eccm_log_transition(pi, P, c0=mdp.c, pi0=plan.pi, P0=mdp.P,
-                                           gamma1=g1, gamma2=g2, term=term).total
+        return control.eccm_log_transition(
+            pi, P, c0=mdp.c, pi0=plan.pi, P0=mdp.P, gamma1=g1, gamma2=g2, term=term
+        ).total
 
     phi0 = np.log(r.P)
     free = ~(np.abs(r.P - mdp.P) <= 1e-6).any(axis=2)  # rows off the l1 kinks: J smooth

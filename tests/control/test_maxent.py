@@ -39,8 +39,9 @@ def test_entropy_rate_is_that_of_the_state_action_chain(paper):
     # direct route: entropy rate of the Markov chain A (eq:AugTrans) with stationary law pi,
     # H = -sum_m pi_m sum_n A_mn log A_mn
     mdp, _ = paper
-    pi = control.stationary_occupation(mdp.P, np.random.default_rng(1).dirichlet(np.ones(4),
-                                                                                  size=10))
+    pi = control.stationary_occupation(
+        mdp.P, np.random.default_rng(1).dirichlet(np.ones(4), size=10)
+    )
     A = control.fisher.augmented_chain(pi, mdp.P).A
     with np.errstate(divide="ignore", invalid="ignore"):
         H = -np.sum(pi.ravel()[:, None] * np.where(A > 0, A * np.log(A), 0.0))

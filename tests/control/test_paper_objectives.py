@@ -43,8 +43,7 @@ def test_eccm_log_cost_as_printed_equals_hand_value():
 def test_eccm_log_transition_as_printed_equals_hand_value():
     term = control.literal_term("ECCMLogTransition", 2, 2)
     assert (term.a, term.b, term.p) == (4.0, 0.0, -1.0)  # exponent |X||U| on pi_X, 1 on P
-    v = control.eccm_log_transition(PI, P, c0=C0, pi0=PI0, P0=P0, gamma1=3.0, gamma2=0.2,
-                                    term=term)
+    v = control.eccm_log_transition(PI, P, c0=C0, pi0=PI0, P0=P0, gamma1=3.0, gamma2=0.2, term=term)
     # 0.16 + 3 * 0.6 + 0.2 (4 ln 0.24 - ln 0.0010125)
     expected = 0.16 + 1.8 + 0.2 * (4 * math.log(0.24) - math.log(0.0010125))
     assert v.total == pytest.approx(expected, abs=1e-13)
@@ -56,12 +55,16 @@ def test_library_terms_equal_control_fisher_logdet_kappa_included():
     mdp = control.random_mdp(4, 3, rng)
     mu = rng.dirichlet(np.ones(3), size=4)
     pi = control.stationary_occupation(mdp.P, mu)
-    for name, form, block in (("exact", "exact", "both"), ("paper", "paper", "both"),
-                              ("structured_mu", "structured", "policy"),
-                              ("structured-policy", "structured", "policy")):  # older spelling
+    for name, form, block in (
+        ("exact", "exact", "both"),
+        ("paper", "paper", "both"),
+        ("structured_mu", "structured", "policy"),
+        ("structured-policy", "structured", "policy"),
+    ):  # older spelling
         term = control.library_term(name, 4, 3)
-        np.testing.assert_allclose(term.value(pi, mdp.P),
-                                   fisher.logdet(pi, mdp.P, form, block), rtol=1e-12)
+        np.testing.assert_allclose(
+            term.value(pi, mdp.P), fisher.logdet(pi, mdp.P, form, block), rtol=1e-12
+        )
 
 
 def test_literal_log1_weights_sum_log_pi_x_160_times_less_than_detfim1():
@@ -79,7 +82,15 @@ def test_bad_input_is_refused_with_the_name():
     with pytest.raises(ValueError, match="unknown Fisher form 'detFIM'"):
         control.library_term("detFIM", 2, 2)
     with pytest.raises(ValueError, match="gamma1"):
-        control.eccm_log_cost(PI, C, c0=C0, pi0=PI0, P=P, gamma1=-1.0, gamma2=0.1,
-                              term=fisher_term("literal", "ECCMLogCost", 2, 2))
+        control.eccm_log_cost(
+            PI,
+            C,
+            c0=C0,
+            pi0=PI0,
+            P=P,
+            gamma1=-1.0,
+            gamma2=0.1,
+            term=fisher_term("literal", "ECCMLogCost", 2, 2),
+        )
     with pytest.raises(ValueError, match="needs P"):
         control.library_term("exact", 2, 2).value(PI, None)

@@ -1,6 +1,6 @@
 """Engine pieces against independent references: the dwell physics against closed forms
 (noise-only SINR = NM * SNR, Reed-Mallett-Brennan loss); the scenario's Dirichlet prior
-(ControlSection.prior_alpha) and the sim.analysis.empirical shim of control's empirical MDP
+(ControlSection.prior_alpha)
 (its own tests: tests/control/test_empirical.py)."""
 
 import math
@@ -8,8 +8,6 @@ import math
 import numpy as np
 import pytest
 
-import control
-import sim.analysis.empirical as empirical_shim
 from sim import load_scenario
 from sim.engine.engine import Engine
 from sim.scenario.model import ControlSection
@@ -113,8 +111,11 @@ def test_epoch_options_are_validated():
 
 @pytest.mark.parametrize("maintenance", ["action", "background"])
 def test_track_maintenance_decides_which_measurements_reach_the_tracker(maintenance):
-    eng = Engine(load_scenario(SMALL), background="coarse_scan",
-                 epoch_options={"track_maintenance": maintenance, "state_task": "random"})
+    eng = Engine(
+        load_scenario(SMALL),
+        background="coarse_scan",
+        epoch_options={"track_maintenance": maintenance, "state_task": "random"},
+    )
     fed = []
     orig = eng.tracker.step
 
@@ -127,20 +128,15 @@ def test_track_maintenance_decides_which_measurements_reach_the_tracker(maintena
     n_bg = [sum(d.background for d in r.detections) for r in results]
     n_all = [len(r.detections) for r in results]
     assert fed == (n_bg if maintenance == "background" else n_all)
-    assert sum(n_all) > sum(n_bg) > 0                 # both kinds of detection happened
+    assert sum(n_all) > sum(n_bg) > 0  # both kinds of detection happened
     # state_task = "random": rho_k is one of the epoch's per-task SINRs, not their mean
     for r in results:
         if eng.modes[r.action].kind == "scan":
             vals = [d.sinr_db for d in r.detections if d.target_id >= 0 and not d.background]
-            assert (not vals and r.sinr_db == 0.0) or any(
-                math.isclose(r.sinr_db, v) for v in vals)
+            assert (not vals and r.sinr_db == 0.0) or any(math.isclose(r.sinr_db, v) for v in vals)
 
 
 def test_control_section_prior_alpha_and_the_old_empirical_path():
     assert ControlSection().prior_alpha == "fitted"
     fixed = ControlSection(dirichlet_prior_mode="fixed", dirichlet_prior=0.7)
     assert fixed.prior_alpha == 0.7 and isinstance(fixed.prior_alpha, float)
-    assert empirical_shim.prior_alpha(fixed) == 0.7
-    for name in ("StateGrid", "c_rho", "reachable_bins", "EmpiricalMDP",
-                 "estimate_empirical_mdp", "MarkovTest", "markov_order_test"):
-        assert getattr(empirical_shim, name) is getattr(control, name)

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from sim import load_scenario
-from sim.analysis.run import PRIOR_SWEEP, run_scenario
+from sim.analysis.plans import PRIOR_SWEEP
+from sim.analysis.run import run_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -26,7 +27,7 @@ def summary():
 def test_every_reachable_pair_has_at_least_50_transitions(summary):
     emp = summary["empirical_mdp"]
     counts = np.array(emp["pair_counts"])
-    assert len(emp["bins"]) >= 3                      # the physics reaches several bins
+    assert len(emp["bins"]) >= 3  # the physics reaches several bins
     assert counts.min() >= 50
     # the counts are those of the exploration epochs that start in a reachable state
     assert counts.sum() == summary["n_epochs"]["exploration"]
@@ -75,8 +76,16 @@ def test_markov_test_rejects_the_moving_transit_scene():
     bins = np.array([r.state_bin for r in ex] + [ex[-1].next_bin])
     acts = np.array([r.action for r in ex] + [0])
     emp = estimate_empirical_mdp(
-        bins, acts, np.array([r.sinr_db for r in ex]), np.array([r.resource_cost for r in ex]),
-        n_bins=eng.grid.n_bins, action_labels=eng.action_labels, alpha=1.0, level=0.99,
-        chi=10.0, min_pair_visits=50)
+        bins,
+        acts,
+        np.array([r.sinr_db for r in ex]),
+        np.array([r.resource_cost for r in ex]),
+        n_bins=eng.grid.n_bins,
+        action_labels=eng.action_labels,
+        alpha=1.0,
+        level=0.99,
+        chi=10.0,
+        min_pair_visits=50,
+    )
     test = markov_order_test(emp.bin_map[bins], acts, emp.n_states, eng.n_actions)
     assert test.p_value < 1e-6

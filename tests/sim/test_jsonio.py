@@ -10,11 +10,21 @@ from sim.jsonio import as_array, as_float, dumps, to_json
 
 
 def test_non_finite_floats_and_numpy_types_follow_the_policy():
-    raw = {"a": np.float64("nan"), "b": [np.int64(3), float("inf"), -math.inf],
-           "c": np.array([1.5, 2.0]), "d": (np.bool_(True), "x"), 4: None}
-    assert to_json(raw) == {"a": None, "b": [3, "inf", "-inf"], "c": [1.5, 2.0],
-                            "d": [True, "x"], "4": None}
-    json.loads(dumps(raw))          # allow_nan=False: the text is strict JSON
+    raw = {
+        "a": np.float64("nan"),
+        "b": [np.int64(3), float("inf"), -math.inf],
+        "c": np.array([1.5, 2.0]),
+        "d": (np.bool_(True), "x"),
+        4: None,
+    }
+    assert to_json(raw) == {
+        "a": None,
+        "b": [3, "inf", "-inf"],
+        "c": [1.5, 2.0],
+        "d": [True, "x"],
+        "4": None,
+    }
+    json.loads(dumps(raw))  # allow_nan=False: the text is strict JSON
 
 
 def test_arrays_keep_their_shape_and_round_trip():
@@ -23,11 +33,11 @@ def test_arrays_keep_their_shape_and_round_trip():
     x[0, 0, 1] = np.nan
     back = as_array(json.loads(dumps({"x": x}))["x"])
     assert back.shape == (2, 3, 4)
-    np.testing.assert_array_equal(back, x)      # NaN == NaN under assert_array_equal
+    np.testing.assert_array_equal(back, x)  # NaN == NaN under assert_array_equal
 
 
 def test_as_float_reads_back_and_refuses_other_strings():
-    assert as_float(None) != as_float(None)     # NaN
+    assert as_float(None) != as_float(None)  # NaN
     assert as_float("inf") == math.inf and as_float("-inf") == -math.inf
     assert as_float(2) == 2.0
     with pytest.raises(ValueError, match="'abc'"):

@@ -15,8 +15,9 @@ PAPER = str(ROOT / "scenarios" / "paper.toml")
 
 def test_mask_prints_plan_and_writes_summary_plan_and_front(capsys, tmp_path):
     out_dir = tmp_path / "mask"
-    assert main(["mask", PAPER, "--budget", "0.2", "--front-points", "4",
-                 "--out", str(out_dir)]) == 0
+    assert (
+        main(["mask", PAPER, "--budget", "0.2", "--front-points", "4", "--out", str(out_dir)]) == 0
+    )
     out = capsys.readouterr().out
     assert "Masked Sensing Plan" in out and "0-3.5 dB" in out and "coarse_track" in out
     summary = json.loads((out_dir / "summary.json").read_text())
@@ -35,8 +36,9 @@ def test_mask_prints_plan_and_writes_summary_plan_and_front(capsys, tmp_path):
 
 
 def test_mask_paper_form_randomises_one_state(capsys, tmp_path):
-    assert main(["mask", PAPER, "--form", "paper", "--front-points", "0",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(["mask", PAPER, "--form", "paper", "--front-points", "0", "--out", str(tmp_path)]) == 0
+    )
     out = capsys.readouterr().out
     assert "log det F          exact +inf, paper +" in out
     # the paper's form is concave on the cost slice: its minimiser lies on an edge of the

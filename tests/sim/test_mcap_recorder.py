@@ -335,9 +335,15 @@ def test_not_an_mcap_file_is_a_clear_error(tmp_path):
 def test_from_scenario_logs_the_resolved_scenario(tmp_path):
     from sim import load_scenario
 
-    s = load_scenario(None, overrides=["radar.array.n_elements=16",
-                                       "radar.modes.fine_scan.n_beams=32",
-                                       "radar.modes.coarse_scan.n_beams=20"], seed=77)
+    s = load_scenario(
+        None,
+        overrides=[
+            "radar.array.n_elements=16",
+            "radar.modes.fine_scan.n_beams=32",
+            "radar.modes.coarse_scan.n_beams=20",
+        ],
+        seed=77,
+    )
     f = tmp_path / "run.mcap"
     with Recorder.from_scenario(f, s, flush_interval_s=None) as rec:
         rec.write("/control/epoch", example_messages(0)["/control/epoch"], time_s=0.0)

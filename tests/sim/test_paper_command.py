@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import control
-from sim.paper import experiments as paper
 from sim.cli.main import EXIT_BAD_INPUT, main
+from sim.paper import experiments as paper
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -34,7 +34,7 @@ def test_quick_run_writes_every_output(quick_run):
             with open(path) as f:
                 assert len(list(csv.DictReader(f))) >= 2, name
     text = (out / "summary.json").read_text()
-    assert str(out) not in text and "/tmp" not in text      # no absolute paths
+    assert str(out) not in text and "/tmp" not in text  # no absolute paths
     assert "elapsed" not in text and "seconds" not in text  # no wall-clock times
     s = json.loads(text)
     cfg = paper.quick_config()
@@ -44,8 +44,9 @@ def test_quick_run_writes_every_output(quick_run):
         assert len(per_chi) == 3
     # Table: each form by CCP, best-of-N and averaged multistart, plus the printed table
     methods = {(p["form"], p["method"].split("-of-")[0]) for p in s["table"]["plans"]}
-    assert methods == {(f, m) for f in paper.TABLE_FORMS
-                       for m in ("ccp", "slsqp-best", "slsqp-average")}
+    assert methods == {
+        (f, m) for f in paper.TABLE_FORMS for m in ("ccp", "slsqp-best", "slsqp-average")
+    }
     # Algorithms 1 and 2 over the grids, monotone
     assert len(s["state_action"]["rows"]) == len(cfg.cost_gamma1) * len(cfg.cost_gamma2)
     assert len(s["transition"]["rows"]) == len(cfg.trans_gamma1) * len(cfg.trans_gamma2)
@@ -53,11 +54,13 @@ def test_quick_run_writes_every_output(quick_run):
     # Comparison: every plan at every N, both unvisited-row conventions stated
     rows = s["comparison"]["rows"]
     assert {(r["plan"], r["n"]) for r in rows} == {
-        (p, n) for p in paper.COMPARISON_PLANS for n in cfg.sample_sizes}
+        (p, n) for p in paper.COMPARISON_PLANS for n in cfg.sample_sizes
+    }
     assert set(s["comparison"]["unvisited_conventions"]) == {"uniform", "exclude"}
     for name in ("fisher-exact", "fisher-paper", "maxent"):  # equal cost
         assert s["comparison"]["plans"][name]["cost_perturbation"] == pytest.approx(
-            cfg.comparison_budget, rel=1e-6)
+            cfg.comparison_budget, rel=1e-6
+        )
     # every CSV row names its objective
     with open(out / "state_action.csv") as f:
         assert all("exact" in r["objective"] for r in csv.DictReader(f))

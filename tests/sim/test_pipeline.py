@@ -49,11 +49,10 @@ def three_ways(tmp_path_factory):
     run_study(spec, d / "study", workers=1, plots=False)
     (point,) = [p for p in (d / "study" / "points").glob("*.json")]
     study = __import__("json").loads(point.read_text())["result"]["details"]
-    scn = scenario_from_dict({**task.scenario, "run": {**task.scenario["run"],
-                                                       "seed": task.seed % 2**63}},
-                            source="test")  # as the engine point seeds its run
-    run, _ = run_scenario(scn, d / "run", plots=False, n_draws=50,
-                          min_pair_visits=MIN_PAIR_VISITS)
+    scn = scenario_from_dict(
+        {**task.scenario, "run": {**task.scenario["run"], "seed": task.seed % 2**63}}, source="test"
+    )  # as the engine point seeds its run
+    run, _ = run_scenario(scn, d / "run", plots=False, n_draws=50, min_pair_visits=MIN_PAIR_VISITS)
     replay = replay_file(d / "run" / "run.mcap", n_trials=0).summary
     return run, replay, study
 

@@ -17,17 +17,20 @@ from mcap.writer import Writer
 
 import adversary
 import sim.analysis.run
-from sim import load_log, load_scenario, scenario_to_toml
-from sim.cli.main import main
 from control import FISHER_FORMS, estimate_empirical_mdp
+from sim import load_log, load_scenario, scenario_to_toml
+from sim.analysis.run import run_scenario
+from sim.cli.main import main
 from sim.engine.engine import Engine
 from sim.replay.replay import ReplayError, ReplaySettings, replay_file, write_summary
-from sim.analysis.run import run_scenario
 
-OVERRIDES = ["run.exploration_epochs=80", "run.closed_loop_epochs=60",
-             "run.log_flush_every_epochs=2"]
+OVERRIDES = [
+    "run.exploration_epochs=80",
+    "run.closed_loop_epochs=60",
+    "run.log_flush_every_epochs=2",
+]
 MIN_PAIR_VISITS = 2
-FAST = {"n_trials": 0}                      # no Monte Carlo where the test does not need it
+FAST = {"n_trials": 0}  # no Monte Carlo where the test does not need it
 
 
 class _SpyEngine(Engine):
@@ -46,14 +49,19 @@ def _one_blas_thread():
     """One OpenBLAS thread while the run's small matrices are factorised (DESIGN §3: on the
     2-core machines threading slows them down ~10x). OPENBLAS_NUM_THREADS acts only before
     numpy is imported, so set it through the loaded libraries; a no-op where not found."""
-    names = (("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-             ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-             ("openblas_set_num_threads", "openblas_get_num_threads"))
+    names = (
+        ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+        ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+        ("openblas_set_num_threads", "openblas_get_num_threads"),
+    )
     restore = []
     try:
         with open("/proc/self/maps") as f:
-            paths = {ln.split()[5] for ln in f if len(ln.split()) >= 6
-                     and "openblas" in os.path.basename(ln.split()[5]).lower()}
+            paths = {
+                ln.split()[5]
+                for ln in f
+                if len(ln.split()) >= 6 and "openblas" in os.path.basename(ln.split()[5]).lower()
+            }
     except OSError:
         paths = set()
     for p in sorted(paths):
@@ -80,8 +88,14 @@ def run_dir(tmp_path_factory):
     _SpyEngine.records = []
     with pytest.MonkeyPatch.context() as mp, _one_blas_thread():
         mp.setattr(sim.analysis.run, "Engine", _SpyEngine)
-        run_scenario(scn, out, plots=False, min_pair_visits=MIN_PAIR_VISITS, n_draws=20,
-                     scenario_toml=scenario_to_toml(scn))
+        run_scenario(
+            scn,
+            out,
+            plots=False,
+            min_pair_visits=MIN_PAIR_VISITS,
+            n_draws=20,
+            scenario_toml=scenario_to_toml(scn),
+        )
     return out, list(_SpyEngine.records)
 
 
@@ -100,7 +114,9 @@ def test_complete_replay_reproduces_the_runs_summary_numbers_exactly(run_dir, fu
     for kind in ("unmasked", "masked"):
         for name in FISHER_FORMS:
             assert s["plans"][kind]["logdet"][name] == run["plans"][kind]["logdet"][name], (
-                kind, name)
+                kind,
+                name,
+            )
     est = run["adversary_estimate"]
     assert s["adversary"]["n_samples"] == est["n_samples"] == run["n_epochs"]["closed_loop"]
     assert s["adversary"]["mle"]["policy"] == est["policy"]
@@ -128,7 +144,7 @@ def test_exact_logdet_of_the_logged_plan_matches_the_closed_form(full):
     A = np.einsum("uij,jv->iujv", P, mu).reshape(M, M)
     ref = float(np.sum((M - 1) * np.log(pi.ravel()) - np.log(A).sum(axis=1)))
     got = full.summary["plans"]["masked"]["logdet"]["exact"]
-    np.testing.assert_allclose(got, ref, rtol=1e-10)   # algebra: rounding only
+    np.testing.assert_allclose(got, ref, rtol=1e-10)  # algebra: rounding only
 
 
 def test_replay_estimates_equal_those_from_the_in_memory_trajectory(run_dir, full):
@@ -138,10 +154,16 @@ def test_replay_estimates_equal_those_from_the_in_memory_trajectory(run_dir, ful
     scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES, seed=0)
     emp = estimate_empirical_mdp(
         np.array([r.state_bin for r in ex] + [ex[-1].next_bin]),
-        np.array([r.action for r in ex] + [0]), np.array([r.sinr_db for r in ex]),
-        np.array([r.resource_cost for r in ex]), n_bins=scn.control.n_states,
-        action_labels=tuple(scn.control.actions), alpha=scn.control.dirichlet_prior,
-        level=0.99, chi=scn.control.chi_db, min_pair_visits=MIN_PAIR_VISITS)
+        np.array([r.action for r in ex] + [0]),
+        np.array([r.sinr_db for r in ex]),
+        np.array([r.resource_cost for r in ex]),
+        n_bins=scn.control.n_states,
+        action_labels=tuple(scn.control.actions),
+        alpha=scn.control.dirichlet_prior,
+        level=0.99,
+        chi=scn.control.chi_db,
+        min_pair_visits=MIN_PAIR_VISITS,
+    )
     np.testing.assert_array_equal(full.mdp["P"], emp.P)
     s = emp.bin_map[np.array([r.state_bin for r in cl] + [cl[-1].next_bin])]
     a = np.array([r.action for r in cl] + [cl[-1].action])
@@ -149,22 +171,27 @@ def test_replay_estimates_equal_those_from_the_in_memory_trajectory(run_dir, ful
     np.testing.assert_array_equal(full.trajectory.actions, a)
     X, U = emp.n_states, emp.n_actions
     mle = adversary.estimate_mle(adversary.Trajectory(s, a), X, U)
-    bayes = adversary.estimate_bayes(adversary.Trajectory(s, a), X, U,
-                                     prior=scn.adversary.dirichlet_prior, level=0.95)
+    bayes = adversary.estimate_bayes(
+        adversary.Trajectory(s, a), X, U, prior=scn.adversary.dirichlet_prior, level=0.95
+    )
     for name, ref in (("mle", mle), ("bayes", bayes)):
         got = full.estimates[name]
         np.testing.assert_array_equal(got.policy, ref.policy)
         np.testing.assert_array_equal(got.P, ref.P)
         np.testing.assert_array_equal(got.A, ref.A)
-    np.testing.assert_array_equal(full.estimates["bayes"].intervals["policy"],
-                                  bayes.intervals["policy"])
+    np.testing.assert_array_equal(
+        full.estimates["bayes"].intervals["policy"], bayes.intervals["policy"]
+    )
     # a second algorithm: the plan's MLE by a plain counting loop over the targets y_1..y_n
     cnt = np.zeros((X, U))
     for j, u in zip(s[1:], a[1:], strict=True):
         cnt[j, u] += 1
     seen = cnt.sum(axis=1) > 0
-    np.testing.assert_allclose(full.estimates["mle"].policy[seen],
-                               cnt[seen] / cnt[seen].sum(axis=1, keepdims=True), rtol=1e-15)
+    np.testing.assert_allclose(
+        full.estimates["mle"].policy[seen],
+        cnt[seen] / cnt[seen].sum(axis=1, keepdims=True),
+        rtol=1e-15,
+    )
 
 
 def _cut(data: bytes, n: int, path):
@@ -190,15 +217,25 @@ def test_truncated_files_replay_and_report_the_recovered_span(run_dir, full, tmp
     data = (out / "run.mcap").read_bytes()
     whole = load_log(out / "run.mcap")
     first_msg = _first_offset(data, tmp_path, lambda lg: len(lg.messages) > 0)
-    with_plan = _first_offset(data, tmp_path, lambda lg: any(
-        m.topic == "/control/plan" and m.data["kind"] == "masked" for m in lg.messages))
-    offsets = {"metadata only": first_msg - 1, "mid exploration": (first_msg + with_plan) // 2,
-               "before the plan": with_plan - 1, "mid closed loop": (with_plan + len(data)) // 2,
-               "footer cut": len(data) - 10}
+    with_plan = _first_offset(
+        data,
+        tmp_path,
+        lambda lg: any(
+            m.topic == "/control/plan" and m.data["kind"] == "masked" for m in lg.messages
+        ),
+    )
+    offsets = {
+        "metadata only": first_msg - 1,
+        "mid exploration": (first_msg + with_plan) // 2,
+        "before the plan": with_plan - 1,
+        "mid closed loop": (with_plan + len(data)) // 2,
+        "footer cut": len(data) - 10,
+    }
     masked_full = full.summary["plans"]["masked"]["logdet"]
     for label, n in offsets.items():
-        res = replay_file(_cut(data, n, tmp_path / f"cut{n}.mcap"),
-                     min_pair_visits=MIN_PAIR_VISITS, **FAST)
+        res = replay_file(
+            _cut(data, n, tmp_path / f"cut{n}.mcap"), min_pair_visits=MIN_PAIR_VISITS, **FAST
+        )
         sp = res.summary["span"]
         assert not sp["complete"] and sp["truncated"], label
         assert sp["bytes_used"] <= n and sp["file_size"] == n, label
@@ -207,16 +244,20 @@ def test_truncated_files_replay_and_report_the_recovered_span(run_dir, full, tmp
         assert res.summary["holds_up_to_s"] == sp["holds_up_to_s"], label
         # what was recovered is a prefix of the complete file's messages
         k = sp["messages"]
-        assert [(m.topic, m.log_time_ns, m.data) for m in load_log(tmp_path / f"cut{n}.mcap")
-                .messages] == [(m.topic, m.log_time_ns, m.data) for m in whole.messages[:k]]
+        assert [
+            (m.topic, m.log_time_ns, m.data) for m in load_log(tmp_path / f"cut{n}.mcap").messages
+        ] == [(m.topic, m.log_time_ns, m.data) for m in whole.messages[:k]]
         per_topic: dict[str, int] = {}
         for m in whole.messages[:k]:
             per_topic[m.topic] = per_topic.get(m.topic, 0) + 1
         assert sp["messages_per_topic"] == per_topic, label
         t_last = max((m.log_time_ns for m in whole.messages[:k]), default=None)
         assert sp["holds_up_to_s"] == (None if t_last is None else t_last * 1e-9), label
-        n_cl = sum(1 for m in whole.messages[:k] if m.topic == "/control/epoch"
-                   and m.data["phase"] == "closed_loop")
+        n_cl = sum(
+            1
+            for m in whole.messages[:k]
+            if m.topic == "/control/epoch" and m.data["phase"] == "closed_loop"
+        )
         assert res.summary["epochs"]["closed_loop"]["n"] == n_cl, label
         if label == "metadata only":
             assert k == 0 and sp["holds_up_to_s"] is None
@@ -238,9 +279,12 @@ def test_truncated_files_replay_and_report_the_recovered_span(run_dir, full, tmp
                 # every exploration epoch recovered: the re-estimate is the run's own MDP
                 assert mdp["P"] == full.summary["empirical_mdp"]["P"]
                 assert mdp["bin_map"] == full.summary["empirical_mdp"]["bin_map"]
-            if mdp["source"] is not None:        # re-estimated from the recovered epochs
-                ep = [m.data for m in whole.messages[:k] if m.topic == "/control/epoch"
-                      and m.data["phase"] == "exploration"]
+            if mdp["source"] is not None:  # re-estimated from the recovered epochs
+                ep = [
+                    m.data
+                    for m in whole.messages[:k]
+                    if m.topic == "/control/epoch" and m.data["phase"] == "exploration"
+                ]
                 bmap = np.array(mdp["bin_map"])
                 N = np.zeros(np.shape(mdp["counts"]))
                 for e in ep:
@@ -288,8 +332,7 @@ def test_monte_carlo_error_curve_is_seeded_and_follows_the_crb(run_dir, full):
     assert other.summary["error_vs_n"] != full.summary["error_vs_n"]
 
 
-def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys,
-                                                        monkeypatch):
+def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys, monkeypatch):
     out, _ = run_dir
     # no scenario file (run from an empty directory) and no network (sockets refused)
     monkeypatch.chdir(tmp_path)
@@ -309,13 +352,17 @@ def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys
     body = (a / "replay.json").read_text()
     assert str(tmp_path) not in body and str(out) not in body
     assert {p.name for p in a.glob("*.png")} == {
-        "sinr.png", "scene.png", "plan.png", "adversary_error.png", "transitions.png"}
+        "sinr.png",
+        "scene.png",
+        "plan.png",
+        "adversary_error.png",
+        "transitions.png",
+    }
     # a cut file: the console says up to which simulation time the outputs hold
     data = (out / "run.mcap").read_bytes()
     cut = _cut(data, int(0.8 * len(data)), tmp_path / "cut.mcap")
     c = tmp_path / "c"
-    assert main(["replay", str(cut), "--out", str(c), "--adversary-trials", "0",
-                 "--no-plots"]) == 0
+    assert main(["replay", str(cut), "--out", str(c), "--adversary-trials", "0", "--no-plots"]) == 0
     text = capsys.readouterr().out
     s = json.loads((c / "replay.json").read_text())
     assert s["span"]["truncated"] and f"t <= {s['span']['holds_up_to_s']:g} s" in text
@@ -329,15 +376,16 @@ def test_misreading_adversary_from_the_log(run_dir, full):
     a = replay_file(run_dir[0] / "run.mcap", **kw)
     mr = a.summary["adversary"]["misreading"]
     true = full.trajectory
-    np.testing.assert_array_equal(a.trajectory.states, true.states)   # truth unchanged
+    np.testing.assert_array_equal(a.trajectory.states, true.states)  # truth unchanged
     assert mr["misread_actions"] == int(np.sum(np.array(mr["observed_actions"]) != true.actions))
     assert mr["misread_states"] == int(np.sum(np.array(mr["observed_states"]) != true.states))
     assert mr["n_observations"] == true.states.size
     np.testing.assert_allclose(np.sum(mr["state_confusion"], axis=1), 1.0, rtol=1e-12)
     assert a.estimates["em"].method == "em" and "converged" in mr["em"]["info"]
-    naive = adversary.estimate_mle(adversary.Trajectory(np.array(mr["observed_states"]),
-                                                        np.array(mr["observed_actions"])),
-                                   *a.estimates["em"].policy.shape)
+    naive = adversary.estimate_mle(
+        adversary.Trajectory(np.array(mr["observed_states"]), np.array(mr["observed_actions"])),
+        *a.estimates["em"].policy.shape,
+    )
     np.testing.assert_array_equal(a.estimates["mle_misread"].policy, naive.policy)
     # the run's own numbers are untouched by the observer model; seeded: same file, same bytes
     assert a.summary["run_summary_check"]["all_equal"] is True
@@ -349,7 +397,7 @@ def test_a_damaged_chunk_ends_the_span_there(run_dir, tmp_path):
     data = bytearray((out / "run.mcap").read_bytes())
     whole = load_log(out / "run.mcap")
     mid = len(data) // 2
-    data[mid] ^= 0xFF                               # one flipped byte inside a chunk
+    data[mid] ^= 0xFF  # one flipped byte inside a chunk
     f = tmp_path / "flipped.mcap"
     f.write_bytes(bytes(data))
     res = replay_file(f, n_trials=0, min_pair_visits=MIN_PAIR_VISITS)
@@ -368,15 +416,29 @@ def test_a_run_closed_as_interrupted_is_whole_but_incomplete(tmp_path):
     p = tmp_path / "interrupted.mcap"
     rec = Recorder(p, registry=run_registry(), seed=1)
     rec.open()
-    rec.write("/control/epoch", {
-        "epoch": 0, "phase": "warmup", "t_s": 0.0, "state": -1, "action": 0,
-        "action_label": "fine_scan", "sinr_db": 3.0, "next_state": 0, "resource_cost": 0.1,
-        "time_used_s": 0.1, "energy_j": 1.0, "n_detections": 0}, time_s=0.0)
+    rec.write(
+        "/control/epoch",
+        {
+            "epoch": 0,
+            "phase": "warmup",
+            "t_s": 0.0,
+            "state": -1,
+            "action": 0,
+            "action_label": "fine_scan",
+            "sinr_db": 3.0,
+            "next_state": 0,
+            "resource_cost": 0.1,
+            "time_used_s": 0.1,
+            "energy_j": 1.0,
+            "n_detections": 0,
+        },
+        time_s=0.0,
+    )
     rec.close("interrupted", "KeyboardInterrupt: ")
     res = replay_file(p, n_trials=0)
     sp = res.summary["span"]
     assert not sp["complete"] and sp["writer_status"] == "interrupted"
-    assert sp["stopped_at_byte"] is None                 # read to the footer (+ 8-byte magic)
+    assert sp["stopped_at_byte"] is None  # read to the footer (+ 8-byte magic)
     assert sp["file_size"] - 8 <= sp["bytes_used"] <= sp["file_size"]
     assert sp["description"].startswith("INCOMPLETE run") and sp["holds_up_to_s"] == 0.0
     assert any("scenario metadata" in m for m in res.summary["missing"])

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from sim import load_log, load_scenario
-from sim.cli.main import main
 from sim.analysis.run import load_run, run_scenario
+from sim.cli.main import main
 from sim.log.run_topics import run_registry
 
 OVERRIDES = ["run.exploration_epochs=120", "run.closed_loop_epochs=60"]
@@ -47,8 +47,16 @@ def test_every_message_validates_against_the_schema_in_the_file(two_runs):
     log = load_log(a / "run.mcap")
     reg = run_registry()
     topics = {m.topic for m in log.messages}
-    assert {"/physical/dwells", "/physical/detections", "/tracking/tracks", "/control/epoch",
-            "/control/mdp", "/control/plan", "/adversary/estimate", "/run/summary"} <= topics
+    assert {
+        "/physical/dwells",
+        "/physical/detections",
+        "/tracking/tracks",
+        "/control/epoch",
+        "/control/mdp",
+        "/control/plan",
+        "/adversary/estimate",
+        "/run/summary",
+    } <= topics
     for m in log.messages:
         jsonschema.Draft202012Validator(reg[m.topic].schema).validate(m.data)
 
@@ -58,8 +66,11 @@ def test_logged_epochs_rebuild_the_empirical_counts(two_runs):
     a, _ = two_runs
     res = load_run(a)
     s = res.summary
-    epochs = [m.data for m in res.log.messages if m.topic == "/control/epoch"
-              and m.data["phase"] == "exploration"]
+    epochs = [
+        m.data
+        for m in res.log.messages
+        if m.topic == "/control/epoch" and m.data["phase"] == "exploration"
+    ]
     bmap = np.array(s["empirical_mdp"]["bin_map"])
     N = np.zeros_like(res.counts)
     for e in epochs:
@@ -72,18 +83,48 @@ def test_logged_epochs_rebuild_the_empirical_counts(two_runs):
 
 
 def test_cli_run_writes_outputs_and_rejects_bad_input(tmp_path, capsys):
-    rc = main(["run", "scenarios/test-small.toml", "--out", str(tmp_path), "--no-progress",
-               "--min-pair-visits", "2", "--set", "run.exploration_epochs=40",
-               "--set", "run.closed_loop_epochs=20", "--no-log", "--background-search", "none"])
+    rc = main(
+        [
+            "run",
+            "scenarios/test-small.toml",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+            "--min-pair-visits",
+            "2",
+            "--set",
+            "run.exploration_epochs=40",
+            "--set",
+            "run.closed_loop_epochs=20",
+            "--no-log",
+            "--background-search",
+            "none",
+        ]
+    )
     assert rc == 0
     assert json.loads((tmp_path / "summary.json").read_text())["background_search"] is None
     assert {p.name for p in tmp_path.glob("*.png")} == {
-        "sinr.png", "transitions.png", "plans.png", "occupation.png"}
+        "sinr.png",
+        "transitions.png",
+        "plans.png",
+        "occupation.png",
+    }
     assert main(["run", "scenarios/test-small.toml", "--set", "run.epoch_s=-1"]) == 2
     # the flag is checked, then validated with the scenario like --set
     assert main(["run", "--background-search", "fine_track"]) == 2
-    assert main(["run", "scenarios/test-small.toml", "--set", "run.track_maintenance=background",
-                 "--background-search", "none"]) == 2
+    assert (
+        main(
+            [
+                "run",
+                "scenarios/test-small.toml",
+                "--set",
+                "run.track_maintenance=background",
+                "--background-search",
+                "none",
+            ]
+        )
+        == 2
+    )
     assert "--set: run.background_search = 'none'" in capsys.readouterr().err
 
 
@@ -94,9 +135,15 @@ def test_load_run_rejects_a_directory_without_summary(tmp_path):
 
 @pytest.mark.slow
 def test_full_cpi_fidelity_runs_end_to_end(tmp_path):
-    scn = load_scenario("scenarios/test-small.toml", overrides=[
-        "run.fidelity=full_cpi", "control.n_states=2", "run.exploration_epochs=16",
-        "run.closed_loop_epochs=4"])
+    scn = load_scenario(
+        "scenarios/test-small.toml",
+        overrides=[
+            "run.fidelity=full_cpi",
+            "control.n_states=2",
+            "run.exploration_epochs=16",
+            "run.closed_loop_epochs=4",
+        ],
+    )
     s, _ = run_scenario(scn, None, log=False, plots=False, min_pair_visits=2, n_draws=5)
     assert s["fidelity"] == "full"
     assert s["n_epochs"]["exploration"] == 16 and s["n_epochs"]["closed_loop"] == 4
@@ -107,8 +154,12 @@ def test_run_settings_metadata_and_platform_position_are_logged(two_runs):
     a, _ = two_runs
     res = load_run(a)
     assert res.log.metadata["run_settings"] == {
-        "min_pair_visits": "3", "n_draws": "20", "level": "0.99", "background": "coarse_scan",
-        "fidelity": "fast"}
+        "min_pair_visits": "3",
+        "n_draws": "20",
+        "level": "0.99",
+        "background": "coarse_scan",
+        "fidelity": "fast",
+    }
     epochs = [m.data for m in res.log.messages if m.topic == "/control/epoch"]
     pos = np.array([e["platform_position_m"] for e in epochs])
     t = np.array([e["t_s"] for e in epochs])

@@ -139,8 +139,10 @@ def test_later_override_wins_and_seed_is_last():
             'environment.jammers.0.schedule="intervals"',
             "environment.jammers.0.on_intervals_s=[[0.0, 10.5], [20, 30]]",
         ],
-        ['description="quote \\" backslash \\\\ tab\\t newline\\n unicode \u00e9\u03c7 \U0001f4e1"',
-         "name=x=y"],
+        [
+            'description="quote \\" backslash \\\\ tab\\t newline\\n unicode \u00e9\u03c7 \U0001f4e1"',  # noqa: E501
+            "name=x=y",
+        ],
         [
             "environment.clutter.enabled=false",
             "radar.processing.rank=fixed",
@@ -165,8 +167,10 @@ def test_round_trip_of_floats_is_exact():
 
 
 def test_validate_print_round_trips_through_the_cli(tmp_path, capsys):
-    assert main(["validate", "--set", "radar.array.element_gain_db=6.0", "--seed", "5",
-                 "--print"]) == 0
+    assert (
+        main(["validate", "--set", "radar.array.element_gain_db=6.0", "--seed", "5", "--print"])
+        == 0
+    )
     out = capsys.readouterr().out
     f = tmp_path / "resolved.toml"
     f.write_text(out)
@@ -268,9 +272,7 @@ def test_jammer_direction_and_physical_config():
     assert isinstance(cfg, physical.JammerConfig) and cfg.jnr_db == 30.0
 
 
-@pytest.mark.parametrize(
-    "path", sorted((ROOT / "scenarios").glob("*.toml")), ids=lambda p: p.name
-)
+@pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.toml")), ids=lambda p: p.name)
 def test_every_scenario_file_validates(path):
     s = load_scenario(path)
     assert scenario_from_dict(tomllib.loads(scenario_to_toml(s))) == s
@@ -278,15 +280,19 @@ def test_every_scenario_file_validates(path):
 
 def test_logs_written_before_the_new_keys_get_the_behaviour_they_ran_with():
     text = (ROOT / "scenarios" / "default.toml").read_text()
-    old = "\n".join(ln for ln in text.splitlines() if not ln.startswith(
-        ("dirichlet_prior_mode", "background_search", "track_maintenance")))
+    old = "\n".join(
+        ln
+        for ln in text.splitlines()
+        if not ln.startswith(("dirichlet_prior_mode", "background_search", "track_maintenance"))
+    )
     scn = scenario_from_dict(with_legacy_defaults(parse_toml_text(old, "<log>")))
     assert scn.control.dirichlet_prior_mode == "fixed"
     assert scn.run.background_search == "coarse_scan"
     assert scn.run.track_maintenance == "action"
     # an old run made without a raster says so in its run_settings record
-    scn = scenario_from_dict(with_legacy_defaults(parse_toml_text(old, "<log>"),
-                                                  logged_background="None"))
+    scn = scenario_from_dict(
+        with_legacy_defaults(parse_toml_text(old, "<log>"), logged_background="None")
+    )
     assert scn.run.background_search == "none"
     # a current document is left as it is
     assert scenario_from_dict(with_legacy_defaults(parse_toml_text(text, "<log>"))) == Scenario()

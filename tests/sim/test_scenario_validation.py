@@ -523,9 +523,7 @@ def test_a_table_rejected_by_its_layer_is_attributed_to_file_and_override():
     with pytest.raises(ConfigError) as info:
         load_scenario(ROOT_SCENARIOS / "paper.toml", overrides=["control.paper.K_i=3"])
     (issue,) = info.value.issues
-    assert (
-        issue.source == "--set" and issue.path == "control.paper.K_i"
-    )
+    assert issue.source == "--set" and issue.path == "control.paper.K_i"
     assert issue.rule == "PaperModelConfig: K_i must be a list, got 3"
 
 

@@ -13,9 +13,9 @@ import pytest
 from scipy import stats
 
 from sim.cli.main import main
-from sim.study.runner import run_study
 from sim.study.execute import StudyRunError, dask_client, run_tasks
 from sim.study.report import _stats
+from sim.study.runner import run_study
 from sim.study.spec import build_tasks, load_study
 
 PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml"

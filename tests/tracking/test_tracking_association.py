@@ -51,7 +51,7 @@ def test_gnn_equals_exhaustive_search_on_random_cases(seed):
     best, best_set = _brute_force(d2, g)
     value = sum(g - d2[r, c] for r, c in got)
     assert value == pytest.approx(best, abs=1e-9)
-    assert set(got) == best_set   # continuous random costs: the optimum is unique
+    assert set(got) == best_set  # continuous random costs: the optimum is unique
 
 
 def test_components_give_the_same_answer_as_one_dense_problem():
@@ -73,7 +73,7 @@ def test_components_give_the_same_answer_as_one_dense_problem():
 
 def test_gate_thresholds_are_chi_square_quantiles():
     a = tracking.GNNAssociator(gate_probability=0.999)
-    assert a.threshold(2) == pytest.approx(-2 * np.log(0.001))     # chi2_2 closed form
+    assert a.threshold(2) == pytest.approx(-2 * np.log(0.001))  # chi2_2 closed form
     assert a.threshold(3) == pytest.approx(chi2.ppf(0.999, 3))
     with pytest.raises(ValueError, match="gate_probability"):
         tracking.GNNAssociator(gate_probability=1.0)

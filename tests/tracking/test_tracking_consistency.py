@@ -45,11 +45,15 @@ def _simulate(model, rng, *, moving_sensor, motion=None):
             range_m=r + SIG_R * rng.standard_normal(),
             azimuth_rad=np.arctan2(d[1], d[0]) + SIG_AZ * rng.standard_normal(),
             range_rate_mps=d @ dv / r + SIG_RR * rng.standard_normal(),
-            time_s=t, sigma_range_m=SIG_R, sigma_azimuth_rad=SIG_AZ,
-            sigma_range_rate_mps=SIG_RR, sensor_position_m=s, sensor_velocity_mps=sv,
+            time_s=t,
+            sigma_range_m=SIG_R,
+            sigma_azimuth_rad=SIG_AZ,
+            sigma_range_rate_mps=SIG_RR,
+            sensor_position_m=s,
+            sensor_velocity_mps=sv,
         )
         (trk,) = tr.step([m], t)
-        assert trk.track_id == 1 and trk.updated == (k > 0)   # step 0 starts the track
+        assert trk.track_id == 1 and trk.updated == (k > 0)  # step 0 starts the track
         nees.append(float(tracking.nees(x, trk.x, trk.P)))
         nis.append(trk.nis if k else np.nan)
     return np.array(nees[BURN_IN:]), np.array(nis[BURN_IN:])
@@ -61,15 +65,19 @@ NCA = tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.5, accel_st
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "model, nis_dim, moving, motion",
-    [(tracking.PolarEKF(), 3, True, None), (tracking.PolarEKF(range_rate="gate"), 2, False, None),
-     (tracking.ConvertedKF(), 2, False, None), (tracking.PolarEKF(), 3, True, NCA)],
+    [
+        (tracking.PolarEKF(), 3, True, None),
+        (tracking.PolarEKF(range_rate="gate"), 2, False, None),
+        (tracking.ConvertedKF(), 2, False, None),
+        (tracking.PolarEKF(), 3, True, NCA),
+    ],
     ids=["ekf-rdot-moving-sensor", "ekf-rdot-gate-only", "converted", "nca-ekf-rdot"],
 )
 def test_monte_carlo_nees_and_nis_lie_in_chi_square_bands(model, nis_dim, moving, motion):
     rng = np.random.default_rng(20261213)
     runs = [_simulate(model, rng, moving_sensor=moving, motion=motion) for _ in range(N_RUNS)]
     dx = (motion or tracking.ConstantVelocity()).dim_x
-    nees = np.array([r[0] for r in runs]).mean(0)        # (K,) run averages per step
+    nees = np.array([r[0] for r in runs]).mean(0)  # (K,) run averages per step
     nis = np.array([r[1] for r in runs]).mean(0)
     allowed = binom.ppf(0.999, K_STEPS, 0.05)
     for avg, dim in ((nees, dx), (nis, nis_dim)):

@@ -24,18 +24,35 @@ def test_tracking_imports_no_other_project_package():
 
 
 def test_public_names_of_the_issue_are_exported():
-    for name in ("Measurement", "measurement_from_detection", "Tracker", "Track", "nees", "nis",
-                 "ospa", "gospa"):
+    for name in (
+        "Measurement",
+        "measurement_from_detection",
+        "Tracker",
+        "Track",
+        "nees",
+        "nis",
+        "ospa",
+        "gospa",
+    ):
         assert hasattr(tracking, name), name
 
 
 def test_every_parameter_of_the_configuration_surface_is_documented():
     # python-control style: each constructor field / function parameter a user sets is named
     # in the docstring of its class or function
-    surface = [tracking.Measurement, tracking.measurement_from_detection, tracking.Tracker,
-               tracking.Track, tracking.TrackManagement, tracking.MeasurementInitiator,
-               tracking.TargetClass, tracking.GNNAssociator, tracking.ospa, tracking.gospa,
-               tracking.track_quality]
+    surface = [
+        tracking.Measurement,
+        tracking.measurement_from_detection,
+        tracking.Tracker,
+        tracking.Track,
+        tracking.TrackManagement,
+        tracking.MeasurementInitiator,
+        tracking.TargetClass,
+        tracking.GNNAssociator,
+        tracking.ospa,
+        tracking.gospa,
+        tracking.track_quality,
+    ]
     missing = []
     for obj in surface:
         doc = inspect.getdoc(obj) or ""

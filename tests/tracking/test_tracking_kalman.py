@@ -16,19 +16,25 @@ def assert_cov_close(A, B, tol=1e-12):
 
 def _meas(r, az, t, *, rr=None, sensor=(0.0, 0.0), svel=(0.0, 0.0)):
     return tracking.Measurement(
-        range_m=r, azimuth_rad=az, time_s=t, sigma_range_m=15.0, sigma_azimuth_rad=4e-3,
-        range_rate_mps=rr, sigma_range_rate_mps=None if rr is None else 0.7,
-        sensor_position_m=sensor, sensor_velocity_mps=svel,
+        range_m=r,
+        azimuth_rad=az,
+        time_s=t,
+        sigma_range_m=15.0,
+        sigma_azimuth_rad=4e-3,
+        range_rate_mps=rr,
+        sigma_range_rate_mps=None if rr is None else 0.7,
+        sensor_position_m=sensor,
+        sensor_velocity_mps=svel,
     )
 
 
 def test_cv_and_nca_process_noise_match_bar_shalom_closed_forms():
     dt, q = 0.37, 2.5**2
     Q = tracking.ConstantVelocity(accel_std_mps2=2.5).Q(dt)
-    blk = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])   # BLK (6.3.3-5)
+    blk = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])  # BLK (6.3.3-5)
     np.testing.assert_allclose(Q, np.kron(np.eye(2), blk), rtol=1e-14)
     Qa = tracking.NearlyConstantAcceleration(accel_increment_std_mps2=1.5).Q(dt)
-    g = np.array([dt**2 / 2, dt, 1.0])                                   # Wiener accel.
+    g = np.array([dt**2 / 2, dt, 1.0])  # Wiener accel.
     np.testing.assert_allclose(Qa, np.kron(np.eye(2), 1.5**2 * np.outer(g, g)), rtol=1e-14)
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="dt must be"):
@@ -42,7 +48,7 @@ def test_converted_filter_matches_hand_written_kalman_filter():
     x = np.array([12e3, -150.0, 4e3, 60.0])
     A = rng.standard_normal((4, 4))
     P = A @ A.T + np.diag([400.0, 100.0, 400.0, 100.0])
-    for dt in (0.5, 1.7, 0.05):                                  # irregular intervals
+    for dt in (0.5, 1.7, 0.05):  # irregular intervals
         m = _meas(12.5e3 + rng.normal() * 20, 0.32 + rng.normal() * 1e-3, 0.0)
         F, Q = motion.F(dt), motion.Q(dt)
         u = model.update_one(x, P, F, Q, m, (0, 2), (1, 3))
@@ -57,13 +63,18 @@ def test_converted_filter_matches_hand_written_kalman_filter():
         a, b = (lam**-2 - 2) * m.range_m**2, 0.5 * (m.range_m**2 + sr**2)
         l4, c2, s2 = lam**4, np.cos(2 * m.azimuth_rad), np.sin(2 * m.azimuth_rad)
         # Duan et al. (2004) as published; its r^2-sized terms cancel to ~1e-11 relative
-        R_pub = np.array([[a * c * c + b * (1 + l4 * c2), a * c * s + b * l4 * s2],
-                          [a * c * s + b * l4 * s2, a * s * s + b * (1 - l4 * c2)]])
+        R_pub = np.array(
+            [
+                [a * c * c + b * (1 + l4 * c2), a * c * s + b * l4 * s2],
+                [a * c * s + b * l4 * s2, a * s * s + b * (1 - l4 * c2)],
+            ]
+        )
         # the same written without cancellation (alpha = lam^-2 - 2 + lam^4)
         al = np.expm1(sa**2) + np.expm1(-2 * sa**2)
         u = np.array([c, s])
-        R = (al * m.range_m**2 + l4 * sr**2) * np.outer(u, u) \
-            + b * -np.expm1(-2 * sa**2) * np.eye(2)
+        R = (al * m.range_m**2 + l4 * sr**2) * np.outer(u, u) + b * -np.expm1(-2 * sa**2) * np.eye(
+            2
+        )
         assert_cov_close(R, R_pub, tol=1e-9)
         H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
         y = z - H @ xp
@@ -71,7 +82,7 @@ def test_converted_filter_matches_hand_written_kalman_filter():
         K = Pp @ H.T @ np.linalg.inv(S)
         xh = xp + K @ y
         IKH = np.eye(4) - K @ H
-        Ph = IKH @ Pp @ IKH.T + K @ R @ K.T    # Joseph form
+        Ph = IKH @ Pp @ IKH.T + K @ R @ K.T  # Joseph form
         np.testing.assert_allclose(xf, xh, rtol=1e-12, atol=1e-12 * np.abs(xh).max())
         assert_cov_close(Pf, Ph)
         assert_cov_close(Sf, S)
@@ -102,18 +113,24 @@ def test_polar_ekf_matches_hand_written_ekf_with_moving_sensor_and_range_rate():
     xf, Pf, Sf = u.x, u.P, u.S
     dv = xp[[1, 3]] - svel
     h = np.array([r, np.arctan2(d[1], d[0]), d @ dv / r])
-    H = np.array([
-        [d[0] / r, 0, d[1] / r, 0],
-        [-d[1] / r**2, 0, d[0] / r**2, 0],
-        [dv[0] / r - d[0] * (d @ dv) / r**3, d[0] / r,
-         dv[1] / r - d[1] * (d @ dv) / r**3, d[1] / r],
-    ])
+    H = np.array(
+        [
+            [d[0] / r, 0, d[1] / r, 0],
+            [-d[1] / r**2, 0, d[0] / r**2, 0],
+            [
+                dv[0] / r - d[0] * (d @ dv) / r**3,
+                d[0] / r,
+                dv[1] / r - d[1] * (d @ dv) / r**3,
+                d[1] / r,
+            ],
+        ]
+    )
     y = m.z - h
     y[1] = (y[1] + np.pi) % (2 * np.pi) - np.pi
     S = H @ Pp @ H.T + m.R
     K = Pp @ H.T @ np.linalg.inv(S)
     IKH = np.eye(4) - K @ H
-    Ph = IKH @ Pp @ IKH.T + K @ m.R @ K.T      # Joseph form
+    Ph = IKH @ Pp @ IKH.T + K @ m.R @ K.T  # Joseph form
     np.testing.assert_allclose(xf, xp + K @ y, rtol=1e-12)
     assert_cov_close(Pf, Ph)
     assert_cov_close(Sf, S)
@@ -127,7 +144,7 @@ def test_polar_jacobian_matches_central_differences():
     for k in range(4):
         e = np.zeros(4)
         e[k] = 1e-5 * max(1.0, np.abs(x[:, k]).max())
-        fd = (polar_h(x + e, sp, sv, (0, 2), (1, 3)) - polar_h(x - e, sp, sv, (0, 2), (1, 3)))
+        fd = polar_h(x + e, sp, sv, (0, 2), (1, 3)) - polar_h(x - e, sp, sv, (0, 2), (1, 3))
         fd[:, 1] = wrap_angle(fd[:, 1])
         np.testing.assert_allclose(H[:, :, k], fd / (2 * e[k]), rtol=1e-6, atol=1e-12)
 
@@ -143,8 +160,9 @@ def test_batched_gating_innovation_equals_filterpy_update_innovation(model):
     y1, S1 = u1.y, u1.S
     ma = MeasurementArrays.from_measurements([m])
     xp, Pp = (F @ x)[None], (F @ P @ F.T + Q)[None]
-    y2, S2 = model.innovations(xp, Pp, ma, np.array([0]), (0, 2), (1, 3),
-                               with_rr=isinstance(model, tracking.PolarEKF))
+    y2, S2 = model.innovations(
+        xp, Pp, ma, np.array([0]), (0, 2), (1, 3), with_rr=isinstance(model, tracking.PolarEKF)
+    )
     k = len(y1)
     np.testing.assert_allclose(y2[0, :k], y1, rtol=1e-12)
     assert_cov_close(S2[0, :k, :k], S1)
@@ -152,8 +170,10 @@ def test_batched_gating_innovation_equals_filterpy_update_innovation(model):
 
 @pytest.mark.parametrize(
     "motion, dim",
-    [(tracking.ConstantVelocity(accel_std_mps2=1.7), 2),
-     (tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.6), 3)],
+    [
+        (tracking.ConstantVelocity(accel_std_mps2=1.7), 2),
+        (tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.6), 3),
+    ],
 )
 def test_batched_models_equal_direct_filterpy_calls(motion, dim):
     dts = np.array([0.01, 0.4, 1.0, 3.3, 17.0])
@@ -161,7 +181,8 @@ def test_batched_models_equal_direct_filterpy_calls(motion, dim):
     Qb, Fb = motion.Q_batch(dts), motion.F_batch(dts)
     for k, dt in enumerate(dts):
         np.testing.assert_allclose(
-            Qb[k], Q_discrete_white_noise(dim=dim, dt=dt, var=var, block_size=2), rtol=1e-14)
+            Qb[k], Q_discrete_white_noise(dim=dim, dt=dt, var=var, block_size=2), rtol=1e-14
+        )
         np.testing.assert_allclose(Qb[k], motion.Q(dt), rtol=1e-14)
         np.testing.assert_array_equal(Fb[k], motion.F(dt))
     with pytest.raises(ValueError, match="dt must be"):
@@ -178,9 +199,17 @@ def test_tracker_batch_update_equals_single_track_filterpy_path(model):
     xs = rng.normal(size=(k, 4)) * [8e3, 100, 8e3, 100] + [20e3, 0, 0, 0]
     Ps = np.array([np.diag(rng.uniform(50, 500, 4)) for _ in range(k)])
     dts = rng.uniform(0.2, 3.0, k)
-    meas = [_meas(float(np.hypot(x[0], x[2])) + 30, float(np.arctan2(x[2], x[0])) + 1e-3, 0.0,
-                  rr=None if q % 2 else 12.0, sensor=(100.0, -50.0), svel=(30.0, 5.0))
-            for q, x in enumerate(xs)]
+    meas = [
+        _meas(
+            float(np.hypot(x[0], x[2])) + 30,
+            float(np.arctan2(x[2], x[0])) + 1e-3,
+            0.0,
+            rr=None if q % 2 else 12.0,
+            sensor=(100.0, -50.0),
+            svel=(30.0, 5.0),
+        )
+        for q, x in enumerate(xs)
+    ]
     F, Q = motion.F_batch(dts), motion.Q_batch(dts)
     xp = np.einsum("nij,nj->ni", F, xs)
     Pp = F @ Ps @ np.swapaxes(F, 1, 2) + Q
@@ -197,14 +226,17 @@ def test_tracker_batch_update_equals_single_track_filterpy_path(model):
 def test_tracker_updates_at_the_measurement_time_and_predicts_to_the_step_time():
     motion = tracking.ConstantVelocity(accel_std_mps2=2.0)
     model = tracking.PolarEKF()
-    tr = tracking.Tracker(motion=motion, measurement_model=model,
-                          management=tracking.TrackManagement(confirm_m=1, confirm_n=1))
+    tr = tracking.Tracker(
+        motion=motion,
+        measurement_model=model,
+        management=tracking.TrackManagement(confirm_m=1, confirm_n=1),
+    )
     (t1,) = tr.step([_meas(10e3, 0.3, 1.0, rr=-50.0)], 1.0)
-    m2 = _meas(10e3 - 40, 0.3005, 1.7, rr=-49.0)          # dwell at 1.7 inside (1, 2.5]
+    m2 = _meas(10e3 - 40, 0.3005, 1.7, rr=-49.0)  # dwell at 1.7 inside (1, 2.5]
     (t2,) = tr.step([m2], 2.5)
     u = model.update_one(t1.x, t1.P, motion.F(0.7), motion.Q(0.7), m2, (0, 2), (1, 3))
     x, P = u.x, u.P
-    F, Q = motion.F(0.8), motion.Q(0.8)                     # then coast 1.7 -> 2.5
+    F, Q = motion.F(0.8), motion.Q(0.8)  # then coast 1.7 -> 2.5
     assert t2.last_update_s == 1.7 and t2.time_s == 2.5
     np.testing.assert_allclose(t2.x, F @ x, rtol=1e-12)
     assert_cov_close(t2.P, F @ P @ F.T + Q)

@@ -15,8 +15,14 @@ def _det(t, pos=None, **kw):
     p = P0 + V * t if pos is None else np.asarray(pos, float)
     r = float(np.hypot(*p))
     return tracking.Measurement(
-        range_m=r, azimuth_rad=float(np.arctan2(p[1], p[0])), time_s=t, sigma_range_m=10.0,
-        sigma_azimuth_rad=1e-3, range_rate_mps=float(p @ V / r), sigma_range_rate_mps=0.5, **kw
+        range_m=r,
+        azimuth_rad=float(np.arctan2(p[1], p[0])),
+        time_s=t,
+        sigma_range_m=10.0,
+        sigma_azimuth_rad=1e-3,
+        range_rate_mps=float(p @ V / r),
+        sigma_range_rate_mps=0.5,
+        **kw,
     )
 
 
@@ -43,7 +49,7 @@ def test_two_of_three_confirms_on_hit_miss_hit():
 def test_tentative_track_is_deleted_once_m_of_n_is_out_of_reach():
     tr = _tracker(confirm_m=2, confirm_n=3)
     out = _run(tr, [True, False])
-    assert len(out[-1]) == 1                      # 1 hit + 1 opportunity left can still reach 2
+    assert len(out[-1]) == 1  # 1 hit + 1 opportunity left can still reach 2
     assert tr.step([], 3.0) == () and tr.deleted_ids == (1,)
 
 
@@ -51,7 +57,7 @@ def test_confirmed_track_survives_two_misses_and_dies_on_the_third():
     tr = _tracker(confirm_m=2, confirm_n=3, max_misses=3)
     out = _run(tr, [True, True, False, False, True, False, False, False])
     live = [[x.track_id for x in o] for o in out]
-    assert live[:7] == [[1]] * 7                  # re-associated after two misses
+    assert live[:7] == [[1]] * 7  # re-associated after two misses
     assert out[4][0].updated and out[4][0].consecutive_misses == 0
     assert live[7] == [] and tr.deleted_ids == (1,)
 
@@ -108,9 +114,15 @@ def test_track_ids_are_deterministic_and_in_measurement_order():
 
 
 def _state(tr):
-    return (tr.time_s, tr._next_id, tr.deleted_ids,
-            [(k, r.x.copy(), r.P.copy(), r.hits, r.opportunities, r.status)
-             for k, r in tr._records.items()])
+    return (
+        tr.time_s,
+        tr._next_id,
+        tr.deleted_ids,
+        [
+            (k, r.x.copy(), r.P.copy(), r.hits, r.opportunities, r.status)
+            for k, r in tr._records.items()
+        ],
+    )
 
 
 def _same(a, b):
@@ -131,14 +143,22 @@ def _forced(m, **fields):
 @pytest.mark.parametrize(
     "make, t, exc, match",
     [
-        (lambda: [_det(4.0)], 3.0, ValueError, "dt must be > 0"),          # t == previous
-        (lambda: [_det(4.0)], 2.0, ValueError, "dt must be > 0"),          # t < previous
-        (lambda: [_det(5.0)], 4.0, ValueError, "outside"),                 # meas after t
-        (lambda: [_det(3.0)], 4.0, ValueError, "outside"),                 # meas before window
-        (lambda: [_det(4.0), _forced(_det(4.0), range_m=float("nan"))], 4.0, ValueError,
-         "measurement 1"),
-        (lambda: [_forced(_det(4.0), covariance=np.diag([1.0, -1e-6, 1.0]))], 4.0, ValueError,
-         "positive definite"),
+        (lambda: [_det(4.0)], 3.0, ValueError, "dt must be > 0"),  # t == previous
+        (lambda: [_det(4.0)], 2.0, ValueError, "dt must be > 0"),  # t < previous
+        (lambda: [_det(5.0)], 4.0, ValueError, "outside"),  # meas after t
+        (lambda: [_det(3.0)], 4.0, ValueError, "outside"),  # meas before window
+        (
+            lambda: [_det(4.0), _forced(_det(4.0), range_m=float("nan"))],
+            4.0,
+            ValueError,
+            "measurement 1",
+        ),
+        (
+            lambda: [_forced(_det(4.0), covariance=np.diag([1.0, -1e-6, 1.0]))],
+            4.0,
+            ValueError,
+            "positive definite",
+        ),
         (lambda: [_det(4.0)], float("nan"), ValueError, "finite"),
         (lambda: ["not a measurement"], 4.0, TypeError, "tracking.Measurement"),
     ],
@@ -150,7 +170,7 @@ def test_bad_input_raises_and_leaves_the_tracker_untouched(make, t, exc, match):
     with pytest.raises(exc, match=match):
         tr.step(make(), t)
     _same(_state(tr), before)
-    tr.step([_det(4.0)], 4.0)                    # and it carries on normally
+    tr.step([_det(4.0)], 4.0)  # and it carries on normally
     assert tr.tracks[0].hits == 4
 
 

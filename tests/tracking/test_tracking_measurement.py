@@ -8,36 +8,54 @@ from scipy.optimize import brentq
 
 import tracking
 
-SPEED_OF_LIGHT_MPS = 299_792_458.0   # exact, by the SI definition of the metre
+SPEED_OF_LIGHT_MPS = 299_792_458.0  # exact, by the SI definition of the metre
 
 
 def test_accuracies_follow_resolution_over_sqrt_two_sinr():
     rho = 10 ** (13.0 / 10)  # 13 dB
     m = tracking.measurement_from_detection(
-        range_m=30e3, azimuth_rad=0.2, time_s=1.0, sinr_linear=rho, bandwidth_hz=2e6,
-        beamwidth_rad=0.05, wavelength_m=0.03, cpi_s=0.02, range_rate_mps=-120.0,
+        range_m=30e3,
+        azimuth_rad=0.2,
+        time_s=1.0,
+        sinr_linear=rho,
+        bandwidth_hz=2e6,
+        beamwidth_rad=0.05,
+        wavelength_m=0.03,
+        cpi_s=0.02,
+        range_rate_mps=-120.0,
     )
     # closed forms: c/(2B sqrt(2 rho)), theta/sqrt(2 rho), lambda/(2 T sqrt(2 rho))
     assert m.sigma_range_m == pytest.approx(SPEED_OF_LIGHT_MPS / (2 * 2e6) / math.sqrt(2 * rho))
     assert m.sigma_azimuth_rad == pytest.approx(0.05 / math.sqrt(2 * rho))
     assert m.sigma_range_rate_mps == pytest.approx(0.03 / (2 * 0.02) / math.sqrt(2 * rho))
     assert m.sinr_db == pytest.approx(13.0)
-    np.testing.assert_allclose(np.diag(m.R), np.square(
-        [m.sigma_range_m, m.sigma_azimuth_rad, m.sigma_range_rate_mps]), rtol=1e-15)
+    np.testing.assert_allclose(
+        np.diag(m.R),
+        np.square([m.sigma_range_m, m.sigma_azimuth_rad, m.sigma_range_rate_mps]),
+        rtol=1e-15,
+    )
 
 
 def test_beamwidth_from_uniform_array_matches_sinc_half_power_point():
     # independent reference: solve |sin(N psi/2) / (N sin(psi/2))|^2 = 1/2, psi = 2 pi d/lam sin th
     N, d, lam = 16, 0.015, 0.03
+
     def af(th):
         psi = 2 * np.pi * d / lam * np.sin(th)
         return (np.sin(N * psi / 2) / (N * np.sin(psi / 2))) ** 2 - 0.5
+
     half = brentq(af, 1e-6, 0.2)
     bw = tracking.array_beamwidth_rad(n_elements=N, spacing_m=d, wavelength_m=lam)
     assert bw == pytest.approx(2 * half, rel=0.01)  # 0.886 is the large-N constant
     m = tracking.measurement_from_detection(
-        range_m=1e3, azimuth_rad=0.0, time_s=0.0, sinr_linear=50.0, bandwidth_hz=1e6,
-        n_elements=N, element_spacing_m=d, wavelength_m=lam,
+        range_m=1e3,
+        azimuth_rad=0.0,
+        time_s=0.0,
+        sinr_linear=50.0,
+        bandwidth_hz=1e6,
+        n_elements=N,
+        element_spacing_m=d,
+        wavelength_m=lam,
     )
     assert m.sigma_azimuth_rad == pytest.approx(bw / 10.0)
     assert not m.has_range_rate
@@ -57,8 +75,7 @@ def test_beamwidth_from_uniform_array_matches_sinc_half_power_point():
     ],
 )
 def test_bad_measurement_is_refused_with_the_field_named(kwargs, match):
-    base = dict(range_m=1e3, azimuth_rad=0.0, time_s=0.0, sigma_range_m=5.0,
-                sigma_azimuth_rad=1e-3)
+    base = dict(range_m=1e3, azimuth_rad=0.0, time_s=0.0, sigma_range_m=5.0, sigma_azimuth_rad=1e-3)
     with pytest.raises(ValueError, match=match):
         tracking.Measurement(**{**base, **kwargs})
 
@@ -66,15 +83,27 @@ def test_bad_measurement_is_refused_with_the_field_named(kwargs, match):
 def test_detection_without_array_or_beamwidth_is_refused():
     with pytest.raises(ValueError, match="beamwidth_rad"):
         tracking.measurement_from_detection(
-            range_m=1e3, azimuth_rad=0.0, time_s=0.0, sinr_linear=10.0, bandwidth_hz=1e6)
+            range_m=1e3, azimuth_rad=0.0, time_s=0.0, sinr_linear=10.0, bandwidth_hz=1e6
+        )
     with pytest.raises(ValueError, match="cpi_s"):
         tracking.measurement_from_detection(
-            range_m=1e3, azimuth_rad=0.0, time_s=0.0, sinr_linear=10.0, bandwidth_hz=1e6,
-            beamwidth_rad=0.1, range_rate_mps=1.0)
+            range_m=1e3,
+            azimuth_rad=0.0,
+            time_s=0.0,
+            sinr_linear=10.0,
+            bandwidth_hz=1e6,
+            beamwidth_rad=0.1,
+            range_rate_mps=1.0,
+        )
     with pytest.raises(ValueError, match="sinr_linear"):
         tracking.measurement_from_detection(
-            range_m=1e3, azimuth_rad=0.0, time_s=0.0, sinr_linear=-1.0, bandwidth_hz=1e6,
-            beamwidth_rad=0.1)
+            range_m=1e3,
+            azimuth_rad=0.0,
+            time_s=0.0,
+            sinr_linear=-1.0,
+            bandwidth_hz=1e6,
+            beamwidth_rad=0.1,
+        )
 
 
 def test_unbiased_conversion_is_unbiased_and_its_covariance_matches_monte_carlo():

@@ -16,7 +16,7 @@ def test_ospa_hand_computed():
     c, p = 20.0, 2.0
     expect = math.sqrt((9 + 16 + 400) / 3)
     assert tracking.ospa(X, Y, c, p) == pytest.approx(expect, rel=1e-14)
-    assert tracking.ospa(Y, X, c, p) == pytest.approx(expect, rel=1e-14)   # symmetric
+    assert tracking.ospa(Y, X, c, p) == pytest.approx(expect, rel=1e-14)  # symmetric
     # p = 1 and a cut-off distance: (0,0)-(0,30) is cut to c = 20
     assert tracking.ospa([[0, 0]], [[0, 30]], 20.0, 1.0) == pytest.approx(20.0)
     assert tracking.ospa(np.zeros((0, 2)), np.zeros((0, 2)), 5.0, 2.0) == 0.0
@@ -31,7 +31,7 @@ def test_ospa_picks_the_optimal_not_the_greedy_pairing():
 
 
 def test_gospa_hand_computed_and_decomposed():
-    X = np.array([[0.0, 0.0], [10.0, 0.0], [50.0, 50.0]])      # truth
+    X = np.array([[0.0, 0.0], [10.0, 0.0], [50.0, 50.0]])  # truth
     Y = np.array([[0.0, 3.0], [10.0, 4.0], [-60.0, 0.0], [90.0, 90.0]])
     c, p = 20.0, 2.0
     # assigned: d=3, d=4; missed: (50,50); false: (-60,0), (90,90) [all > c apart]
@@ -43,7 +43,8 @@ def test_gospa_hand_computed_and_decomposed():
     assert (dec.n_assigned, dec.n_missed, dec.n_false) == (2, 1, 2)
     # alpha = 1: unmatched pay c^p each; |Y| - |X| = 1, and the cut pairs pay c^p
     assert tracking.gospa(X, Y, c, p, alpha=1.0) == pytest.approx(
-        math.sqrt(9 + 16 + c**p * 1 + c**p * 1))
+        math.sqrt(9 + 16 + c**p * 1 + c**p * 1)
+    )
     assert tracking.gospa(np.zeros((0, 2)), Y, c, 1.0) == pytest.approx(c / 2 * 4)
 
 

@@ -33,21 +33,32 @@ def test_multi_target_scene_completeness_false_tracks_and_ids():
         meas = []
         for k in np.flatnonzero(rng.random(n) < 0.9):
             r = np.hypot(*p[k])
-            meas.append(tracking.Measurement(
-                range_m=r + SIG_R * rng.standard_normal(),
-                azimuth_rad=np.arctan2(p[k, 1], p[k, 0]) + SIG_AZ * rng.standard_normal(),
-                range_rate_mps=p[k] @ vel[k] / r + SIG_RR * rng.standard_normal(),
-                time_s=t, sigma_range_m=SIG_R, sigma_azimuth_rad=SIG_AZ,
-                sigma_range_rate_mps=SIG_RR))
+            meas.append(
+                tracking.Measurement(
+                    range_m=r + SIG_R * rng.standard_normal(),
+                    azimuth_rad=np.arctan2(p[k, 1], p[k, 0]) + SIG_AZ * rng.standard_normal(),
+                    range_rate_mps=p[k] @ vel[k] / r + SIG_RR * rng.standard_normal(),
+                    time_s=t,
+                    sigma_range_m=SIG_R,
+                    sigma_azimuth_rad=SIG_AZ,
+                    sigma_range_rate_mps=SIG_RR,
+                )
+            )
         for _ in range(rng.poisson(5)):
-            meas.append(tracking.Measurement(
-                range_m=np.sqrt(rng.uniform(20e3**2, 150e3**2)),
-                azimuth_rad=rng.uniform(-np.pi, np.pi), range_rate_mps=rng.uniform(-300, 300),
-                time_s=t, sigma_range_m=SIG_R, sigma_azimuth_rad=SIG_AZ,
-                sigma_range_rate_mps=SIG_RR))
+            meas.append(
+                tracking.Measurement(
+                    range_m=np.sqrt(rng.uniform(20e3**2, 150e3**2)),
+                    azimuth_rad=rng.uniform(-np.pi, np.pi),
+                    range_rate_mps=rng.uniform(-300, 300),
+                    time_s=t,
+                    sigma_range_m=SIG_R,
+                    sigma_azimuth_rad=SIG_AZ,
+                    sigma_range_rate_mps=SIG_RR,
+                )
+            )
         meas = [meas[i] for i in rng.permutation(len(meas))]
         out = [x for x in tr.step(meas, t) if x.status == "confirmed"]
-        if s >= 5:   # after the 2-of-3 confirmation delay
+        if s >= 5:  # after the 2-of-3 confirmation delay
             est = np.array([x.position_m for x in out]).reshape(-1, 2)
             truths.append(p)
             ests.append(est)
@@ -60,7 +71,8 @@ def test_multi_target_scene_completeness_false_tracks_and_ids():
     assert q.false_track_rate <= 0.05, q
     assert all(len(v) == 1 for v in ids.values()), ids
     # GOSPA's missed/false counts agree with the track-quality counts at c = threshold
-    dec = [tracking.gospa_decomposition(X, Y, 1000.0, 2.0) for X, Y in zip(truths, ests,
-                                                                       strict=True)]
+    dec = [
+        tracking.gospa_decomposition(X, Y, 1000.0, 2.0) for X, Y in zip(truths, ests, strict=True)
+    ]
     assert sum(d.n_assigned for d in dec) == q.n_covered
     assert sum(d.n_false for d in dec) == q.n_false
