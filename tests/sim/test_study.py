@@ -257,13 +257,17 @@ warmup_epochs = 1
     assert visits.sum() == 24 and q["reachable_states"] == len(out["details"]["bins"])
     assert 1 <= q["reachable_states"] <= 4
     assert q["masked_cost_ratio"] <= 1.2 + 1e-6  # test-small.toml: control.masking.budget 0.2
-    # a scenario that the engine point cannot mask names the key
-    bad = text.replace(
+    # the engine point masks what `mfrsim run` masks: a structured P block with a floor is
+    # accepted, without one the scenario's own rule refuses it and names the key
+    floor = text.replace(
         '"control.n_states" = 4',
         '"control.fisher_form" = "structured_p"\n"control.masking.pi_min" = 0.001',
     )
-    f.write_text(bad)
-    with pytest.raises(Exception, match="control.fisher_form = 'structured_p' cannot be masked"):
+    f.write_text(floor)
+    (task,) = build_tasks(load_study(f))
+    assert task.scenario["control"]["fisher_form"] == "structured_p"
+    f.write_text(text.replace('"control.n_states" = 4', '"control.fisher_form" = "structured_p"'))
+    with pytest.raises(Exception, match="masking.pi_min"):
         build_tasks(load_study(f))
 
 
