@@ -16,8 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from physical import ArrayConfig, PlatformConfig, WaveformConfig
-from physical import C_MPS
+from physical import C_MPS, ArrayConfig, PlatformConfig, WaveformConfig
 from sim.scenario.fields import check, spec
 
 MODE_NAMES: tuple[str, ...] = ("fine_scan", "coarse_scan", "fine_track", "coarse_track")
