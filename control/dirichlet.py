@@ -171,6 +171,13 @@ def _check_alpha(name: str, alpha: float | np.ndarray) -> None:
         raise ValueError(f"{name}: alpha = {alpha!r} must be finite and > 0")
 
 
+def dirichlet_mean(counts: np.ndarray, alpha: float) -> np.ndarray:
+    """Posterior mean (n_rj + alpha) / (n_r + K alpha) of every row (rows on the last axis)."""
+    _check_alpha("dirichlet_mean", alpha)
+    post = counts + alpha
+    return post / post.sum(axis=-1, keepdims=True)
+
+
 def dirichlet_posterior(
     counts: np.ndarray, alpha: float, *, level: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -184,9 +191,9 @@ def dirichlet_posterior(
     _check_alpha("dirichlet_posterior", alpha)
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must be in (0, 1), got {level!r}")
+    mean = dirichlet_mean(counts, alpha)
     post = counts + alpha  # Dirichlet(n_r + alpha)
     total = post.sum(axis=-1, keepdims=True)  # n_r + K alpha
-    mean = post / total
     tail = (1.0 - level) / 2.0
     rest = total - post  # Beta(n_rj + alpha, n_r + K alpha - ...)
     lo = stats.beta.ppf(tail, post, rest)

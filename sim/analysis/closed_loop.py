@@ -52,14 +52,21 @@ class ClosedLoopStats:
     tv_P: float
 
 
+def occupation(
+    states: np.ndarray, actions: np.ndarray, n_states: int, n_actions: int
+) -> np.ndarray:
+    """(X, U) fraction of the n transitions of states/actions (n+1,) made from (i, u)."""
+    occ = np.zeros((n_states, n_actions))
+    np.add.at(occ, (states[:-1], actions[:-1]), 1.0)
+    return occ / max(states.size - 1, 1)
+
+
 def trajectory_stats(
     states: np.ndarray, actions: np.ndarray, costs: np.ndarray, P: np.ndarray, policy: np.ndarray
 ) -> tuple[ClosedLoopStats, AdversaryView]:
     """Statistics of a closed-loop trajectory (states, actions (n+1,), costs (n,))."""
     U, X = P.shape[0], P.shape[1]
-    occ = np.zeros((X, U))
-    np.add.at(occ, (states[:-1], actions[:-1]), 1.0)
-    occ /= max(states.size - 1, 1)
+    occ = occupation(states, actions, X, U)
     view = adversary_view(states, actions, P, policy)
     return ClosedLoopStats(
         occ, float(np.mean(costs)), view.error.policy.tv_sum, view.error.P.tv_sum

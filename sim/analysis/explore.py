@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import control
 from sim.engine import Engine, EpochRecord
 
 Tick = Callable[[], None] | None
@@ -25,7 +26,9 @@ class Transitions:
     """A state-action sequence on the SINR bins.
 
     bins : (n+1,) int, bin of x_0..x_n (x_{k+1} the bin of epoch k's rho_k)
-    actions : (n+1,) int, u_0..u_n; u_n has no transition (0, as ``mfrsim run`` logs it)
+    actions : (n+1,) int, u_0..u_n; u_n labels the last state only (it enters no
+        transition): ``last_action="zero"`` sets it to 0 (the exploration, as ``mfrsim run``
+        logs it), ``"repeat"`` to u_{n-1} (the closed loop, which the adversary watches)
     sinr_db : (n,) rho_k [dB]; resource_cost : (n,) C_u,k of epoch k
     """
 
@@ -35,8 +38,10 @@ class Transitions:
     resource_cost: np.ndarray
 
     @classmethod
-    def from_records(cls, records: Sequence[EpochRecord]) -> Transitions:
-        """The exploration's transitions from its epoch records (in order)."""
+    def from_records(
+        cls, records: Sequence[EpochRecord], *, last_action: str = "zero"
+    ) -> Transitions:
+        """The transitions of a phase from its epoch records (in order)."""
         if not records:
             raise ValueError("Transitions.from_records: no epoch")
         return cls.from_columns(
@@ -45,6 +50,7 @@ class Transitions:
             np.array([r.next_bin for r in records]),
             np.array([r.sinr_db for r in records]),
             np.array([r.resource_cost for r in records]),
+            last_action=last_action,
         )
 
     @classmethod
@@ -55,12 +61,17 @@ class Transitions:
         next_state: np.ndarray,
         sinr_db: np.ndarray,
         resource_cost: np.ndarray,
+        *,
+        last_action: str = "zero",
     ) -> Transitions:
         """From per-epoch columns (x_k, u_k, x_{k+1}, rho_k, C_u,k), k = 0..n-1."""
+        if last_action not in ("zero", "repeat"):
+            raise ValueError(f"last_action = {last_action!r} not 'zero' or 'repeat'")
         state = np.asarray(state, dtype=int)
+        action = np.asarray(action, dtype=int)
         return cls(
             np.append(state, np.asarray(next_state, dtype=int)[-1]),
-            np.append(np.asarray(action, dtype=int), 0),
+            np.append(action, action[-1] if last_action == "repeat" else 0),
             np.asarray(sinr_db, dtype=float),
             np.asarray(resource_cost, dtype=float),
         )
@@ -68,6 +79,10 @@ class Transitions:
     @property
     def n(self) -> int:
         return int(self.bins.size - 1)
+
+    def costs(self, chi: float) -> np.ndarray:
+        """(n,) the epochs' costs C_rho(rho_k) C_u,k (eq:Cost on the measured SINR)."""
+        return control.c_rho(self.sinr_db, chi) * self.resource_cost
 
 
 def explore(

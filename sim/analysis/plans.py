@@ -183,7 +183,7 @@ def prior_sensitivity(
     """The masked plan for other Dirichlet concentrations alpha (same counts)."""
     out = []
     for a in PRIOR_SWEEP:
-        P, _ = control.dirichlet_posterior(emp.counts, a, level=emp.level)
+        P = control.dirichlet_mean(emp.counts, a)
         plans = scenario_plans(dataclasses.replace(emp, P=P), control_section)
         out.append(
             {

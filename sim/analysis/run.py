@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 
-import control
 import tracking
 from sim.analysis.closed_loop import compare_realised, predict_closed_loop, trajectory_stats
 from sim.analysis.explore import Transitions, explore
@@ -284,11 +283,8 @@ def _pipeline(
     tm.epochs_s += time.perf_counter() - t0
 
     cl = records["closed_loop"]
-    s_cl = emp.bin_map[np.array([r.state_bin for r in cl] + [cl[-1].next_bin])]
-    a_cl = np.array([r.action for r in cl] + [cl[-1].action])
-    cost_cl = control.c_rho(np.array([r.sinr_db for r in cl]), c.chi_db) * np.array(
-        [r.resource_cost for r in cl]
-    )
+    tr_cl = Transitions.from_records(cl, last_action="repeat")
+    s_cl, a_cl, cost_cl = emp.bin_map[tr_cl.bins], tr_cl.actions, tr_cl.costs(c.chi_db)
     t0 = time.perf_counter()
     real, view = trajectory_stats(s_cl, a_cl, cost_cl, emp.P, masked.policy)
     tm.control_s += time.perf_counter() - t0

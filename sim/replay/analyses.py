@@ -19,16 +19,23 @@ from sim.analysis.plans import estimate_mdp, markov_tests
 from sim.analysis.seeds import replay_streams
 from sim.jsonio import to_json
 from sim.replay.observe import action_confusion_matrix, misread, state_confusion_matrix
-from sim.replay.tables import PHASES, LoggedRun, state_sequence
+from sim.replay.tables import PHASES, LoggedRun
 
 #: credible level `mfrsim run` uses for P (the logged /control/mdp carries its own)
 RUN_LEVEL = 0.99
 
 
-def exploration_transitions(ex: dict[str, np.ndarray]) -> Transitions:
-    """The exploration epochs' columns as the pipeline's :class:`Transitions`."""
+def phase_transitions(cols: dict[str, np.ndarray], *, last_action: str = "zero") -> Transitions:
+    """A phase's epoch columns (:func:`sim.replay.tables.epoch_table`) as the pipeline's
+    :class:`Transitions` (``last_action``: "zero" for the exploration, "repeat" for the
+    closed loop, as ``mfrsim run`` builds them)."""
     return Transitions.from_columns(
-        ex["state"], ex["action"], ex["next_state"], ex["sinr_db"], ex["resource_cost"]
+        cols["state"],
+        cols["action"],
+        cols["next_state"],
+        cols["sinr_db"],
+        cols["resource_cost"],
+        last_action=last_action,
     )
 
 
@@ -110,9 +117,9 @@ def empirical(run: LoggedRun, cfg, missing: list[str]):
             # Equal values; it is then used instead of the logged copy because the run's
             # log det F was computed on this array, and numpy's sums over it follow its
             # memory layout: the last bit of a log det can depend on it.
-            bins_seq, acts = state_sequence(ex, last_action="zero")
+            tr = phase_transitions(ex)
             est = adversary.estimate_bayes(
-                adversary.Trajectory(mdp["bin_map"][bins_seq], acts),
+                adversary.Trajectory(mdp["bin_map"][tr.bins], tr.actions),
                 X,
                 len(labels),
                 prior=adversary.DirichletPrior(P=mdp["alpha"]),
@@ -132,7 +139,7 @@ def empirical(run: LoggedRun, cfg, missing: list[str]):
             }
         try:
             emp = estimate_mdp(
-                exploration_transitions(ex),
+                phase_transitions(ex),
                 scn.control,
                 level=RUN_LEVEL,
                 min_pair_visits=cfg.min_pair_visits,
@@ -167,7 +174,7 @@ def markov(run: LoggedRun, mdp) -> dict[str, Any]:
     if mdp is None or ex["epoch"].size < 2:
         return {"recomputed": None, "logged": logged, "equal": None}
     mt = markov_tests(
-        exploration_transitions(ex), mdp["bin_map"], int(mdp["bins"].size), len(run.action_labels)
+        phase_transitions(ex), mdp["bin_map"], int(mdp["bins"].size), len(run.action_labels)
     )["order"].to_dict()
     return {
         "recomputed": mt,

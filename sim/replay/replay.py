@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 import adversary
-import control
+from sim.analysis.closed_loop import occupation
 from sim.errors import ReplayError
 from sim.jsonio import to_json, write_json
 from sim.log.reader import RunLog
@@ -53,10 +53,11 @@ from sim.replay.analyses import (
     markov,
     noisy_adversary,
     phase_info,
+    phase_transitions,
     plans_of,
     source,
 )
-from sim.replay.tables import PHASES, SceneTable, Span, open_run_log, read_run, state_sequence
+from sim.replay.tables import PHASES, SceneTable, Span, open_run_log, read_run
 from sim.scenario.model import AdversarySection
 
 #: version 2: log det F under control.FISHER_FORMS' names (unchanged), NaN is null
@@ -186,16 +187,14 @@ def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
         )
         missing.append(f"adversary: {adv_info['reason']}")
     else:
-        bins_seq, acts = state_sequence(cl, last_action="repeat")
+        tr = phase_transitions(cl, last_action="repeat")
+        bins_seq, acts = tr.bins, tr.actions
         states = mdp["bin_map"][bins_seq]
         traj = adversary.Trajectory(states, acts)
         X = mdp["P"].shape[1]
-        cost_k = control.c_rho(cl["sinr_db"], mdp["chi"]) * cl["resource_cost"]
-        occ = np.zeros((X, U))
-        np.add.at(occ, (states[:-1], acts[:-1]), 1.0)
         closed.update(
-            occupation=occ / max(states.size - 1, 1),
-            cost=float(np.mean(cost_k)),
+            occupation=occupation(states, acts, X, U),
+            cost=float(np.mean(tr.costs(mdp["chi"]))),
             states=states,
             actions=acts,
             t_first_s=float(cl["t_s"][0]),

@@ -195,22 +195,6 @@ def epoch_table(log: RunLog) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def state_sequence(
-    cols: dict[str, np.ndarray], *, last_action: str = "repeat"
-) -> tuple[np.ndarray, np.ndarray]:
-    """(bins (n+1,), actions (n+1,)) of one phase's n epochs: x_0..x_n and u_0..u_n.
-
-    x_n is the last epoch's next_state. u_n labels the last state only (it enters no
-    transition): ``last_action="repeat"`` repeats u_{n-1} (what `mfrsim run` does for the
-    closed loop), ``"zero"`` uses action 0 (what it does for the exploration).
-    """
-    s, a = cols["state"], cols["action"]
-    if s.size == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    u_n = a[-1] if last_action == "repeat" else 0
-    return np.append(s, cols["next_state"][-1]), np.append(a, u_n)
-
-
 @dataclass(frozen=True, eq=False)
 class SceneTable:
     """Detections and tracks in the frame moving with the platform (m).

@@ -11,7 +11,7 @@ point names up here, and nothing here imports the spec.
 * ``"paper-model"``: the world is the paper's model (eq:Cost, eq:TransProb) with the
   scenario's ``[control.paper]`` settings; exploration samples ``exploration_visits``
   transitions from every (i, u), the costs are the model's c0, P_hat is the Dirichlet
-  posterior mean (``control.dirichlet_posterior``), and the plans come from
+  posterior mean (``control.dirichlet_mean``), and the plans come from
   :func:`sim.analysis.plans.solve_plans`. Cheap: a study over chi, K_i, t_u or the
   exploration budget on the paper's own model.
 
@@ -145,7 +145,7 @@ def paper_point(scenario: dict, seed: int, analysis: dict) -> dict:
     n = int(settings["exploration_visits"])
     counts = rng["exploration"].multinomial(n, truth.P).astype(float)  # (U, X, X), n per row
     alpha = float(settings["prior_alpha"])
-    P_hat, _ = control.dirichlet_posterior(counts, alpha, level=0.5)
+    P_hat = control.dirichlet_mean(counts, alpha)
     mdp = control.MDP(P_hat, np.asarray(truth.c))
     form = control.canonical_form(settings["masking_form"])
     plans = solve_plans(mdp, budget=float(settings["masking_budget"]), fisher_form=form)

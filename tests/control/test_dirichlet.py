@@ -13,6 +13,7 @@ from scipy import stats
 from control import (
     dirichlet_draws,
     dirichlet_log_marginal,
+    dirichlet_mean,
     dirichlet_posterior,
     fit_dirichlet_concentration,
 )
@@ -155,3 +156,12 @@ def test_draws_with_one_alpha_per_draw_equal_drawing_them_one_at_a_time():
     rng = np.random.default_rng(4)
     single = np.concatenate([dirichlet_draws(N, float(a), rng, 1) for a in alpha])
     np.testing.assert_array_equal(batch, single)
+
+
+def test_dirichlet_mean_is_the_closed_form_and_the_posterior_mean():
+    counts = np.array([[3.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    a = 0.5
+    expected = np.array([[3.5 / 5.5, 0.5 / 5.5, 1.5 / 5.5], [1 / 3, 1 / 3, 1 / 3]])
+    np.testing.assert_allclose(dirichlet_mean(counts, a), expected, rtol=1e-15)
+    mean, _ = dirichlet_posterior(counts, a, level=0.9)
+    np.testing.assert_array_equal(dirichlet_mean(counts, a), mean)
