@@ -16,8 +16,8 @@ same posterior); :func:`markov_order_test` -> :class:`MarkovTest` (module ``mark
 from . import fisher as fisher
 from .dirichlet import ConcentrationFit as ConcentrationFit
 from .dirichlet import dirichlet_draws as dirichlet_draws
-from .dirichlet import dirichlet_mean as dirichlet_mean
 from .dirichlet import dirichlet_log_marginal as dirichlet_log_marginal
+from .dirichlet import dirichlet_mean as dirichlet_mean
 from .dirichlet import dirichlet_posterior as dirichlet_posterior
 from .dirichlet import fit_dirichlet_concentration as fit_dirichlet_concentration
 from .empirical import EmpiricalMDP as EmpiricalMDP
