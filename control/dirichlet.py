@@ -171,11 +171,17 @@ def _check_alpha(name: str, alpha: float | np.ndarray) -> None:
         raise ValueError(f"{name}: alpha = {alpha!r} must be finite and > 0")
 
 
+def _posterior(counts: np.ndarray, alpha: float, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(n_rj + alpha, n_r + K alpha): the Dirichlet posterior's parameters and row sums."""
+    _check_alpha(name, alpha)
+    post = counts + alpha
+    return post, post.sum(axis=-1, keepdims=True)
+
+
 def dirichlet_mean(counts: np.ndarray, alpha: float) -> np.ndarray:
     """Posterior mean (n_rj + alpha) / (n_r + K alpha) of every row (rows on the last axis)."""
-    _check_alpha("dirichlet_mean", alpha)
-    post = counts + alpha
-    return post / post.sum(axis=-1, keepdims=True)
+    post, total = _posterior(counts, alpha, "dirichlet_mean")
+    return post / total
 
 
 def dirichlet_posterior(
@@ -188,12 +194,10 @@ def dirichlet_posterior(
     Returns mean (..., K) and bounds (2, ..., K): the (1 - level)/2 and (1 + level)/2
     quantiles of the Beta marginals.
     """
-    _check_alpha("dirichlet_posterior", alpha)
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must be in (0, 1), got {level!r}")
-    mean = dirichlet_mean(counts, alpha)
-    post = counts + alpha  # Dirichlet(n_r + alpha)
-    total = post.sum(axis=-1, keepdims=True)  # n_r + K alpha
+    post, total = _posterior(counts, alpha, "dirichlet_posterior")  # Dirichlet(n_r + alpha)
+    mean = post / total
     tail = (1.0 - level) / 2.0
     rest = total - post  # Beta(n_rj + alpha, n_r + K alpha - ...)
     lo = stats.beta.ppf(tail, post, rest)

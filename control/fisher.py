@@ -101,7 +101,6 @@ class LogdetCoefficients:
     a: float
     b: float
     kappa: float
-    needs_positive_P: bool
 
 
 @dataclass(frozen=True)
@@ -179,16 +178,16 @@ def logdet_coefficients(
     P = np.asarray(P, dtype=float)
     n_actions, n_states, _ = P.shape
     if not needs_positive_P(form, block):
-        return LogdetCoefficients(2 * n_actions - 1, -1.0, 0.0, needs_positive_P=False)
+        return LogdetCoefficients(2 * n_actions - 1, -1.0, 0.0)
     _require_positive_P(P, form, block)
     sum_log_P = float(np.sum(np.log(P)))
     if form == "exact":
-        return LogdetCoefficients(n_states * n_actions**2, -1.0, -n_actions * sum_log_P, True)
+        return LogdetCoefficients(n_states * n_actions**2, -1.0, -n_actions * sum_log_P)
     if form == "paper":
-        return LogdetCoefficients(n_states * n_actions**2, 0.0, -n_actions * sum_log_P, True)
+        return LogdetCoefficients(n_states * n_actions**2, 0.0, -n_actions * sum_log_P)
     if block == "transition":
-        return LogdetCoefficients(0.0, n_states - 1.0, -sum_log_P, True)
-    return LogdetCoefficients(2 * n_actions - 1.0, n_states - 2.0, -sum_log_P, True)
+        return LogdetCoefficients(0.0, n_states - 1.0, -sum_log_P)
+    return LogdetCoefficients(2 * n_actions - 1.0, n_states - 2.0, -sum_log_P)
 
 
 def _check_polytope(pi: np.ndarray, P: np.ndarray) -> None:

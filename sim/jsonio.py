@@ -13,8 +13,8 @@ for the per-epoch messages) refuses non-finite numbers outright, because the top
 type those fields as numbers; messages that carry results (plans, the MDP) are passed
 through :func:`to_json` first (:mod:`sim.log.run_topics`).
 
-:func:`to_json` applies it, :func:`dumps` writes it (sorted keys, ``allow_nan=False``), and
-:func:`as_float` / :func:`as_array` read it back.
+:func:`to_json` applies it, :func:`dumps` / :func:`write_json` write it (sorted keys,
+``allow_nan=False``).
 """
 
 from __future__ import annotations
@@ -25,8 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-_NONFINITE = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf}
 
 
 def _float(x: float) -> float | str | None:
@@ -71,25 +69,3 @@ def write_json(path: str | Path, x: Any) -> Path:
     p = Path(path)
     p.write_text(dumps(x))
     return p
-
-
-def as_float(v: Any) -> float:
-    """A JSON value of the policy back to a float: null -> NaN, "inf"/"-inf" -> +-inf."""
-    if v is None:
-        return math.nan
-    if isinstance(v, str):
-        if v in _NONFINITE:
-            return _NONFINITE[v]
-        raise ValueError(f"as_float: {v!r} is not a number, 'inf' or '-inf'")
-    return float(v)
-
-
-def as_array(v: Any, dtype: Any = float) -> np.ndarray:
-    """Nested JSON lists back to an array of their shape (null -> NaN, "inf" -> inf)."""
-    if dtype is float:
-        return (
-            np.vectorize(as_float, otypes=[float])(np.array(v, dtype=object))
-            if np.size(v)
-            else np.array(v, dtype=float)
-        )
-    return np.array(v, dtype=dtype)

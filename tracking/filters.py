@@ -28,6 +28,7 @@ stacked per pair (n, m) with m = 2 or 3.
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, fields
 from typing import Literal
@@ -216,8 +217,8 @@ class MeasurementArrays:
         t = np.array([m.time_s for m in meas], dtype=float)
         return MeasurementArrays(z, R, has, sp, sv, t)
 
-    def cartesian(self) -> tuple[np.ndarray, np.ndarray]:
-        """Unbiased converted positions (M, 2) and their covariances (M, 2, 2)."""
+    @functools.cached_property
+    def _converted(self) -> tuple[np.ndarray, np.ndarray]:
         return unbiased_conversion(
             self.z[:, 0],
             self.z[:, 1],
@@ -226,9 +227,19 @@ class MeasurementArrays:
             self.sensor_pos,
         )
 
+    def cartesian(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unbiased converted positions (M, 2) and their covariances (M, 2, 2); computed
+        once per stack (the check, the gate and the converted-measurement update use it)."""
+        return self._converted
+
     def take(self, j) -> MeasurementArrays:
-        """The measurements at indices j, stacked the same way."""
-        return MeasurementArrays(*(getattr(self, f.name)[j] for f in fields(self)))
+        """The measurements at indices j, stacked the same way (the conversion, elementwise,
+        is sliced rather than recomputed)."""
+        sub = MeasurementArrays(*(getattr(self, f.name)[j] for f in fields(self)))
+        if "_converted" in self.__dict__:
+            zc, Rc = self._converted
+            sub.__dict__["_converted"] = (zc[j], Rc[j])
+        return sub
 
     def check(self, meas: list[Measurement]) -> None:
         """Re-check stacked measurements (a frozen dataclass can still be forced)."""

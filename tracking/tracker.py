@@ -236,7 +236,7 @@ class Tracker:
         # predicted positions at t, for `visited` and deletion by covariance growth
         x_t, P_t = self._predict_all(recs, t)
         visited_mask = self._resolve_visited(visited, recs, x_t)
-        gated = self._gate(recs, ma)
+        gated = self._gate(recs, ma, t, x_t, P_t)
         pairs = self.associator.assign(
             len(recs), len(meas), gated.track, gated.meas, gated.d2, gated.dim
         )
@@ -273,9 +273,17 @@ class Tracker:
             X[go], P[go] = self.motion.predict_batch(X[go], P[go], dts[go])
         return X, P
 
-    def _gate(self, recs: list[_Record], ma: MeasurementArrays | None) -> _Gated:
+    def _gate(
+        self,
+        recs: list[_Record],
+        ma: MeasurementArrays | None,
+        t: float,
+        x_t: np.ndarray,
+        P_t: np.ndarray,
+    ) -> _Gated:
         """Gate: chi^2 distances of the pairs that pass the Cartesian pre-gate, per
-        measurement time (tracks predicted to that time)."""
+        measurement time (tracks predicted to that time; (x_t, P_t) are the tracks
+        already predicted to the step time t)."""
         if not recs or ma is None:
             return _Gated.concat([])
         pidx = list(self.motion.position_index)
@@ -285,7 +293,7 @@ class Tracker:
         parts = []
         for tau in np.unique(ma.time_s):
             J = np.flatnonzero(ma.time_s == tau)
-            xp, Pp = self._predict_all(recs, float(tau))
+            xp, Pp = (x_t, P_t) if tau == t else self._predict_all(recs, float(tau))
             ii, jj = pregate(xp[:, pidx], Pp[:, pidx][:, :, pidx], zc[J], lam_R[J].max(), gmax)
             if len(ii):
                 parts += self._gate_distances(xp, Pp, ma, ii, J[jj])

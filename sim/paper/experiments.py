@@ -28,7 +28,6 @@ the same config gives the same files.
 from __future__ import annotations
 
 import csv
-import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,6 +36,7 @@ import numpy as np
 
 import adversary
 import control
+from sim.jsonio import write_json
 from sim.paper import plots as paper_plots
 
 #: The printed Table "Masked Sensing Plan" (paper Sec. V-A, chi = 10, ~20 % perturbation):
@@ -540,7 +540,7 @@ def run_paper(out: Path, cfg: PaperRunConfig, *, tick: Tick = _none) -> dict:
         "outputs": list(OUTPUTS),
     }
     summary = _jsonable(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    write_json(out / "summary.json", summary)
     return summary
 
 

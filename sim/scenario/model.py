@@ -13,11 +13,13 @@ import re
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from control import FISHER_FORMS as _FORM_REGISTRY
 from control import PaperModelConfig
 from sim.scenario.fields import MISSING, Issue, check, spec
 from sim.scenario.radar import MODE_NAMES, SCAN_MODES
 
-FISHER_FORMS = ("exact", "paper", "structured_mu", "structured_p", "structured_both")
+#: the values of control.fisher_form: the names of the registry control.FISHER_FORMS
+FISHER_FORMS = tuple(_FORM_REGISTRY)
 
 
 @dataclass(frozen=True)

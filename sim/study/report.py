@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import warnings
 from collections.abc import Sequence
@@ -23,6 +22,7 @@ import numpy as np
 from matplotlib import ticker
 from scipy import stats
 
+from sim.jsonio import write_json
 from sim.plotting import subplots
 from sim.study.points import POINT_FUNCTIONS
 from sim.study.spec import StudySpec, Task, point_parameters
@@ -174,9 +174,7 @@ def write_outputs(
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = aggregate(spec, tasks, records, failed)
     (out_dir / "results.csv").write_text(results_csv(spec, tasks, records))
-    (out_dir / "summary.json").write_text(
-        json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n"
-    )
+    write_json(out_dir / "summary.json", summary)
     if plots:
         plot_summary(summary, out_dir / "plots")
     return summary

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.jsonio import as_array, as_float, dumps, to_json
+from sim.jsonio import dumps, to_json
 
 
 def test_non_finite_floats_and_numpy_types_follow_the_policy():
@@ -27,21 +27,13 @@ def test_non_finite_floats_and_numpy_types_follow_the_policy():
     json.loads(dumps(raw))  # allow_nan=False: the text is strict JSON
 
 
-def test_arrays_keep_their_shape_and_round_trip():
+def test_arrays_keep_their_shape_and_non_finite_entries_their_place():
     x = np.arange(24, dtype=float).reshape(2, 3, 4)
     x[1, 2, 3] = np.inf
     x[0, 0, 1] = np.nan
-    back = as_array(json.loads(dumps({"x": x}))["x"])
-    assert back.shape == (2, 3, 4)
-    np.testing.assert_array_equal(back, x)  # NaN == NaN under assert_array_equal
-
-
-def test_as_float_reads_back_and_refuses_other_strings():
-    assert as_float(None) != as_float(None)  # NaN
-    assert as_float("inf") == math.inf and as_float("-inf") == -math.inf
-    assert as_float(2) == 2.0
-    with pytest.raises(ValueError, match="'abc'"):
-        as_float("abc")
+    back = json.loads(dumps({"x": x}))["x"]
+    assert np.shape(back) == (2, 3, 4)
+    assert back[1][2][3] == "inf" and back[0][0][1] is None and back[1][0][2] == 14.0
 
 
 def test_complex_values_are_refused():
