@@ -42,6 +42,7 @@ from .common import (
     check_pi0,
     occupation_from_policy,
     polytope,
+    uniform_policy_plan,
 )
 from .paper_objectives import FisherTerm, eccm_log_cost, fisher_term, literal_term
 from .result import KKT_TOL, kkt_residual
@@ -133,7 +134,7 @@ def cost_step(
 def _initial(mdp: MDP, init: str, rng, c0):
     X, U = mdp.n_states, mdp.n_actions
     if init == "uniform":
-        return c0.copy(), occupation_from_policy(mdp.P, np.full((X, U), 1.0 / U))
+        return c0.copy(), uniform_policy_plan(mdp)
     if init == "random":
         if rng is None:
             raise ValueError("init = 'random' needs rng (a numpy Generator)")

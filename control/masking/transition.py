@@ -52,6 +52,7 @@ from .common import (
     check_pi0,
     occupation_from_policy,
     polytope,
+    uniform_policy_plan,
 )
 from .paper_objectives import (
     FisherTerm,
@@ -248,7 +249,7 @@ def block_residuals(pi, P, *, c0, cost0, P0, gamma1, gamma2, dc: DC, p: float):
 def _initial(mdp: MDP, init: str, rng):
     U, X = mdp.n_actions, mdp.n_states
     if init == "uniform":
-        return mdp.P.copy(), occupation_from_policy(mdp.P, np.full((X, U), 1.0 / U))
+        return mdp.P.copy(), uniform_policy_plan(mdp)
     if init == "random":
         if rng is None:
             raise ValueError("init = 'random' needs rng (a numpy Generator)")
