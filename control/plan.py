@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
+from .fisher import policy_from_occupation
 from .mdp import MDP
 
 #: Clarabel tolerances used by :func:`solve_plan` (tighter than the defaults so that the LP
@@ -260,8 +261,6 @@ def _finish(
     purify_tol: float,
     solver_stats: dict,
 ) -> PlanResult:
-    from .fisher import policy_from_occupation  # local: fisher imports nothing from here
-
     eye = np.eye(mdp.n_actions)
     raw = np.clip(raw, 0.0, None)
     raw /= raw.sum()

@@ -19,6 +19,8 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import jsonschema
+
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 _TOPIC_RE = re.compile(r"^(/[a-z][a-z0-9_]*)+$")
 
@@ -58,8 +60,6 @@ class TopicSchema:
             raise ValueError(
                 f"TopicSchema {self.topic}: schema must be a JSON Schema with type 'object'"
             )
-        import jsonschema
-
         doc = {
             "$schema": JSON_SCHEMA_DIALECT,
             "$id": self.name,
@@ -88,8 +88,6 @@ class TopicSchema:
 
     def validator(self) -> Any:
         """A ``jsonschema.Draft202012Validator`` for messages of this topic."""
-        import jsonschema
-
         return jsonschema.Draft202012Validator(self.schema)
 
 

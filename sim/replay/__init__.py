@@ -1,8 +1,12 @@
 """``mfrsim replay``: a run rebuilt from its MCAP alone (DESIGN §6-§7, docs/replay.md).
 
 - :mod:`~sim.replay.tables`: the log read once into typed tables (span, epochs, scene);
-- :mod:`~sim.replay.replay`: the analyses on those tables, through the same pipeline
-  functions as ``mfrsim run`` (:mod:`sim.analysis`);
+- :mod:`~sim.replay.analyses`: the empirical MDP, Markov test, plans' log det F and the
+  check against the run's summary, through the same pipeline functions as ``mfrsim run``
+  (:mod:`sim.analysis`);
+- :mod:`~sim.replay.adversary`: the adversary's estimates, its error against N, the
+  misreading adversary;
+- :mod:`~sim.replay.replay`: :func:`replay_log`, the steps together;
 - :mod:`~sim.replay.observe`: the misreading adversary;
 - :mod:`~sim.replay.plots`: the replay's PNGs.
 """

@@ -45,13 +45,11 @@ from sim.analysis.closed_loop import occupation
 from sim.errors import ReplayError
 from sim.jsonio import to_json, write_json
 from sim.log.reader import RunLog
+from sim.replay.adversary import adversary_estimates, error_vs_n, noisy_adversary
 from sim.replay.analyses import (
-    adversary_estimates,
     check_run_summary,
     empirical,
-    error_vs_n,
     markov,
-    noisy_adversary,
     phase_info,
     phase_transitions,
     plans_of,
