@@ -7,14 +7,14 @@ track-management rules and the classifier. The tracker never branches on a part'
 the motion model predicts and builds initial states, the measurement model gives gate
 innovations and Kalman updates, the management rules confirm and delete.
 
-Per step (each a method below):
+Per step (each a method below, or a function of :mod:`tracking.gating`):
 1. validate everything (t > previous t, each measurement time in (t_prev, t], finite
    numbers, covariances); nothing is changed if anything is wrong;
 2. predict each track from its *last update* to each measurement time (one interval;
    the discrete-white-noise model is not time-consistent, so coasts are never chained)
    -- :meth:`Tracker._predict_all`;
 3. gate (chi^2 on the innovation, with a conservative k-d-tree pre-gate in Cartesian
-   space; :meth:`Tracker._gate`) and assign by GNN (:mod:`tracking.association`);
+   space; :func:`tracking.gating.gate`) and assign by GNN (:mod:`tracking.association`);
 4. update assigned tracks with filterpy (:meth:`Tracker._update`), count a miss for every
    unassigned track the dwell looked at (``visited``), coast the others, and add the RCS
    evidence of the classifier (:meth:`Tracker._scored`);
@@ -23,8 +23,9 @@ Per step (each a method below):
    misses, and any track whose predicted position std exceeds ``max_position_std_m``
    (:class:`tracking.management.TrackManagement`, :meth:`Tracker._deleted`);
 6. start a tentative track on each unassigned measurement (optionally only those outside
-   every confirmed track's gate; :meth:`Tracker._initiate`); track ids are 1, 2, 3, ... in
-   order of creation, and within a step in measurement order, so runs are reproducible.
+   every confirmed track's gate, :func:`tracking.gating.inside_confirmed_gates`;
+   :meth:`Tracker._initiate`); track ids are 1, 2, 3, ... in order of creation, and within
+   a step in measurement order, so runs are reproducible.
 """
 
 from __future__ import annotations
@@ -35,9 +36,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .association import GNNAssociator, pregate
+from .association import GNNAssociator
 from .classify import BayesClassifier
 from .filters import KalmanUpdate, MeasurementArrays, MeasurementModel, PolarEKF, mahalanobis_sq
+from .gating import gate, inside_confirmed_gates
 from .management import MeasurementInitiator as MeasurementInitiator
 from .management import Status
 from .management import TrackManagement as TrackManagement
@@ -125,33 +127,6 @@ class _Record:
     nis: float | None = None
 
 
-@dataclass(frozen=True)
-class _Gated:
-    """Track-measurement pairs inside the gate: indices (p,), d^2 = y' S^-1 y (p,), and the
-    gate dimension (p,), 3 with range-rate, else 2."""
-
-    track: np.ndarray
-    meas: np.ndarray
-    d2: np.ndarray
-    dim: np.ndarray
-
-    @staticmethod
-    def concat(parts: list[_Gated]) -> _Gated:
-        if not parts:
-            return _Gated(
-                np.zeros(0, dtype=np.intp),
-                np.zeros(0, dtype=np.intp),
-                np.zeros(0),
-                np.zeros(0, dtype=int),
-            )
-        return _Gated(
-            *(
-                np.concatenate([getattr(g, f) for g in parts])
-                for f in ("track", "meas", "d2", "dim")
-            )
-        )
-
-
 Visited = None | Iterable[int] | Callable[[np.ndarray], np.ndarray]
 
 
@@ -236,7 +211,16 @@ class Tracker:
         # predicted positions at t, for `visited` and deletion by covariance growth
         x_t, P_t = self._predict_all(recs, t)
         visited_mask = self._resolve_visited(visited, recs, x_t)
-        gated = self._gate(recs, ma, t, x_t, P_t)
+        gated = gate(
+            ma,
+            t,
+            x_t,
+            P_t,
+            lambda tau: self._predict_all(recs, tau),
+            self.motion,
+            self.measurement_model,
+            self.associator,
+        )
         pairs = self.associator.assign(
             len(recs), len(meas), gated.track, gated.meas, gated.d2, gated.dim
         )
@@ -250,7 +234,11 @@ class Tracker:
                 deleted.append(r.track_id)
             else:
                 kept[r.track_id] = r
-        born = self._initiate(meas, ma, set(assigned.values()), self._blocked(gated, recs))
+        blocked = set()
+        if self.initiator.exclude_gated_by_confirmed:
+            confirmed = np.array([r.status == "confirmed" for r in recs], dtype=bool)
+            blocked = inside_confirmed_gates(gated, confirmed, self.associator)
+        born = self._initiate(meas, ma, set(assigned.values()), blocked)
         # ---- commit ------------------------------------------------------------------
         self._records = kept | {r.track_id: r for r in born}
         self._next_id += len(born)
@@ -272,53 +260,6 @@ class Tracker:
         if np.any(go):
             X[go], P[go] = self.motion.predict_batch(X[go], P[go], dts[go])
         return X, P
-
-    def _gate(
-        self,
-        recs: list[_Record],
-        ma: MeasurementArrays | None,
-        t: float,
-        x_t: np.ndarray,
-        P_t: np.ndarray,
-    ) -> _Gated:
-        """Gate: chi^2 distances of the pairs that pass the Cartesian pre-gate, per
-        measurement time (tracks predicted to that time; (x_t, P_t) are the tracks
-        already predicted to the step time t)."""
-        if not recs or ma is None:
-            return _Gated.concat([])
-        pidx = list(self.motion.position_index)
-        zc, Rc = ma.cartesian()
-        lam_R = np.linalg.eigvalsh(Rc)[:, -1]
-        gmax = self.associator.threshold(3)
-        parts = []
-        for tau in np.unique(ma.time_s):
-            J = np.flatnonzero(ma.time_s == tau)
-            xp, Pp = (x_t, P_t) if tau == t else self._predict_all(recs, float(tau))
-            ii, jj = pregate(xp[:, pidx], Pp[:, pidx][:, :, pidx], zc[J], lam_R[J].max(), gmax)
-            if len(ii):
-                parts += self._gate_distances(xp, Pp, ma, ii, J[jj])
-        return _Gated.concat(parts)
-
-    def _gate_distances(self, xp, Pp, ma: MeasurementArrays, ii, jj) -> list[_Gated]:
-        """d^2 of candidate pairs (xp[ii], ma[jj]), with range-rate where measured and gated."""
-        model, motion = self.measurement_model, self.motion
-        rr = ma.has_rr[jj] & model.gates_range_rate
-        out = []
-        for with_rr in (False, True):
-            sel = rr == with_rr
-            if np.any(sel):
-                a, b = ii[sel], jj[sel]
-                y, S = model.innovations(
-                    xp[a],
-                    Pp[a],
-                    ma,
-                    b,
-                    motion.position_index,
-                    motion.velocity_index,
-                    with_rr=with_rr,
-                )
-                out.append(_Gated(a, b, mahalanobis_sq(y, S), np.full(len(a), 3 if with_rr else 2)))
-        return out
 
     def _update(self, recs, meas, ma, pairs) -> dict[int, KalmanUpdate]:
         """Update: each assigned track (by index) predicted to its measurement and updated."""
@@ -367,15 +308,6 @@ class Tracker:
         if mg.deletes(r.status, r.hits, r.opportunities, r.consecutive_misses):
             return True
         return not updated and mg.deletes_spread(P_t, self.motion.position_index)
-
-    def _blocked(self, gated: _Gated, recs: list[_Record]) -> set[int]:
-        """Measurements inside the gate of a track confirmed before this step (when the
-        initiator excludes them)."""
-        if not (self.initiator.exclude_gated_by_confirmed and len(gated.track)):
-            return set()
-        conf = np.array([recs[i].status == "confirmed" for i in gated.track])
-        thr = np.where(gated.dim == 3, self.associator.threshold(3), self.associator.threshold(2))
-        return set(gated.meas[conf & (gated.d2 < thr)].tolist())
 
     def _initiate(self, meas, ma, assigned: set[int], blocked: set[int]) -> list[_Record]:
         """Initiate: a new record on each measurement neither assigned nor blocked, with
