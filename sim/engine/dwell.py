@@ -38,158 +38,34 @@ False alarms: a dwell tests (range cells in its window) * M range-Doppler cells;
 number is Binomial(cells, Pfa).
 
 Approximations, stated: the ring covariance is evaluated on a grid of ranges
-(``RING_SPACING_M``; the target uses its exact range), looks are steered on a grid of
-1/(4N) in spatial frequency (steering quantisation: the beam really points there), the
-clutter reflectivity of a ring is that of the region under the look direction, the clutter
-of a spoiled beam (N_tx < N) uses the full-aperture transmit pattern scaled by N_tx/N
-(physical has no sub-aperture transmit option), and Swerling 2/4 are drawn per CPI.
+(``RING_SPACING_M`` of :mod:`sim.engine.radar`; the target uses its exact range), looks
+are steered on a grid of 1/(4N) in spatial frequency (steering quantisation: the beam
+really points there), the clutter reflectivity of a ring is that of the region under the
+look direction, the clutter of a spoiled beam (N_tx < N) uses the full-aperture transmit
+pattern scaled by N_tx/N (physical has no sub-aperture transmit option), and Swerling 2/4
+are drawn per CPI.
+
+The radar and its modes (:class:`RadarConfig`, :class:`ModeConfig`) are in
+:mod:`sim.engine.radar`, the targets' geometry and returns (:class:`TargetGeometry`,
+:class:`TargetReturn`) in :mod:`sim.engine.targets`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_triangular
 
 import physical
-from physical import CovarianceCache, Scene
+from physical import CovarianceCache
 from physical import JammerConfig as PhysJammer
+from sim.engine.radar import ModeConfig, RadarConfig
 from sim.engine.scene import SceneState
+from sim.engine.targets import TargetGeometry, TargetReturn
 
 FIDELITIES = ("cheap", "full")
-#: ring-covariance cache: ranges are rounded to this grid (m), looks to 1/(4N) in
-#: spatial frequency (see the module doc); entries kept per (mode, gamma, jammers)
-RING_SPACING_M = 4000.0
-
-
-@dataclass(frozen=True)
-class RadarConfig:
-    """The radar hardware and processor shared by all modes (from ``[radar]``)."""
-
-    scene: Scene  # physical.Scene at full power, one pulse (reference)
-    training_cells: int
-    pfa: float
-    n_range_bins: int
-    scan_sector_deg: tuple[float, float]
-    track_gate_m: float = 1500.0
-    ring_spacing_m: float = RING_SPACING_M
-    cache_size: int = 1024
-
-    @property
-    def n_elements(self) -> int:
-        return self.scene.array.n_elements
-
-    @property
-    def spacing_wavelengths(self) -> float:
-        return self.scene.array.spacing_wavelengths
-
-    @property
-    def wavelength_m(self) -> float:
-        return self.scene.waveform.wavelength_m
-
-    @property
-    def prf_hz(self) -> float:
-        return self.scene.waveform.prf_hz
-
-    @property
-    def bandwidth_hz(self) -> float:
-        return self.scene.waveform.bandwidth_hz
-
-    @property
-    def pulse_width_s(self) -> float:
-        return self.scene.waveform.pulse_width_s
-
-
-@dataclass(frozen=True)
-class ModeConfig:
-    """A radar mode (an action u of the MDP), from ``[radar.modes.<name>]``.
-
-    kind : "scan" (``n_beams`` positions across the sector per frame, one frame every
-        ``revisit_s``) or "track" (a cluster of ``n_beams`` beams on each revisited
-        confirmed track every ``revisit_s``).
-    n_pulses : M; dwell_s : time on one beam position; peak_power_w : transmit power.
-    tx_elements : N_tx transmit elements: N for fine modes, N/2 for coarse modes (a spoiled
-        beam, twice as wide, half the peak gain).
-    """
-
-    name: str
-    kind: str
-    n_pulses: int
-    n_beams: int
-    tx_elements: int
-    peak_power_w: float
-    dwell_s: float
-    revisit_s: float
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("scan", "track"):
-            raise ValueError(f"ModeConfig {self.name!r}: kind = {self.kind!r} not scan/track")
-        if self.n_pulses < 1 or self.tx_elements < 1 or self.n_beams < 1:
-            raise ValueError(
-                f"ModeConfig {self.name!r}: n_pulses = {self.n_pulses!r}, "
-                f"n_beams = {self.n_beams!r} and tx_elements = "
-                f"{self.tx_elements!r} must be >= 1"
-            )
-
-
-@dataclass(frozen=True)
-class TargetGeometry:
-    """Per-target quantities as seen from the array (T = number of targets).
-
-    range_m, azimuth_rad (array azimuth from broadside), elevation_rad, spatial_freq,
-    doppler (cycles/pulse, unwrapped), range_rate_mps (> 0 opening), global_azimuth_rad
-    (counter-clockwise from +x, the tracker's frame). All (T,).
-    """
-
-    range_m: np.ndarray
-    azimuth_rad: np.ndarray
-    elevation_rad: np.ndarray
-    spatial_freq: np.ndarray
-    range_rate_mps: np.ndarray
-    global_azimuth_rad: np.ndarray
-
-
-def target_geometry(state: SceneState, radar: RadarConfig) -> TargetGeometry:
-    """Range, angles, spatial frequency and range-rate of every target (see class doc)."""
-    rel = state.target_pos_m - state.platform_pos_m
-    rng_m = np.linalg.norm(rel, axis=1)
-    los = rel / rng_m[:, None]
-    az = np.arctan2(rel[:, 0], rel[:, 1])  # from broadside (+y), positive to +x
-    el = np.arcsin(np.clip(los[:, 2], -1.0, 1.0))
-    rdot = np.sum((state.target_vel_mps - state.platform_vel_mps) * los, axis=1)
-    return TargetGeometry(
-        range_m=rng_m,
-        azimuth_rad=az,
-        elevation_rad=el,
-        spatial_freq=radar.spacing_wavelengths * los[:, 0],
-        range_rate_mps=rdot,
-        global_azimuth_rad=np.arctan2(rel[:, 1], rel[:, 0]),
-    )
-
-
-@dataclass(frozen=True)
-class TargetReturn:
-    """One illuminated target in one dwell (linear SINRs, SNR per element per pulse).
-
-    sinr : adaptive output SINR with the target's mean RCS at its aspect (DESIGN §3);
-    fluctuation : the CPI's echo power factor g (Swerling, mean 1), so ``sinr *
-    fluctuation`` is the SINR of this CPI's echo.
-    """
-
-    target_id: int
-    index: int
-    snr: float
-    sinr_opt: float
-    sinr: float
-    detected: bool
-    fluctuation: float = 1.0
-
-    @property
-    def sinr_cpi(self) -> float:
-        return self.sinr * self.fluctuation
 
 
 class DwellPhysics:

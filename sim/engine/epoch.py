@@ -59,115 +59,25 @@ repeat every ``revisit_s``, the second its share of the largest energy the trans
 radiate in that time. C_u is measured, not typed in (track modes spend in proportion to
 the number of confirmed tracks); c(i,u) uses its mean over the epochs with (x_k, u_k) =
 (i, u).
+
+The configuration and the logged results (:class:`EpochConfig`, :class:`EpochResult`,
+:class:`DwellLog`, :class:`Detection`) are in :mod:`sim.engine.epoch_types`; how a detection
+or a false alarm is measured for the tracker, in :mod:`sim.engine.measurement`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 import tracking
-from sim.engine.dwell import DwellPhysics, TargetGeometry, TargetReturn, target_geometry
+from sim.engine.dwell import DwellPhysics
+from sim.engine.epoch_types import Detection, DwellLog, EpochConfig, EpochResult
+from sim.engine.measurement import db, false_alarm, measure_target
 from sim.engine.scene import MovingScene
-
-
-@dataclass(frozen=True)
-class EpochConfig:
-    """Slow-timescale settings. Units in the field names."""
-
-    epoch_s: float = 1.0
-    sinr_floor_db: float = 0.0
-    weight_time: float = 0.5
-    weight_energy: float = 0.5
-    fidelity: str = "cheap"
-    frames: str = "one"
-    background_mode: int | None = None
-    state_task: str = "mean"
-    track_maintenance: str = "action"
-
-    def __post_init__(self) -> None:
-        if self.track_maintenance not in ("action", "background"):
-            raise ValueError(
-                f"EpochConfig: track_maintenance = {self.track_maintenance!r} "
-                "not 'action' or 'background'"
-            )
-        if self.track_maintenance == "background" and self.background_mode is None:
-            raise ValueError(
-                "EpochConfig: track_maintenance = 'background' needs a "
-                "background_mode (the raster that maintains the tracks)"
-            )
-        if self.state_task not in ("mean", "random"):
-            raise ValueError(
-                f"EpochConfig: state_task = {self.state_task!r} not 'mean' or 'random'"
-            )
-        if self.frames not in ("one", "revisit"):
-            raise ValueError(f"EpochConfig: frames = {self.frames!r} not 'one' or 'revisit'")
-        if not self.epoch_s > 0:
-            raise ValueError(f"EpochConfig: epoch_s = {self.epoch_s!r} must be > 0")
-        if min(self.weight_time, self.weight_energy) < 0 or not math.isclose(
-            self.weight_time + self.weight_energy, 1.0
-        ):
-            raise ValueError(
-                f"EpochConfig: weight_time = {self.weight_time!r} and "
-                f"weight_energy = {self.weight_energy!r} must be >= 0 and sum to 1"
-            )
-        if self.fidelity not in ("cheap", "full"):
-            raise ValueError(f"EpochConfig: fidelity = {self.fidelity!r} not 'cheap' or 'full'")
-
-
-@dataclass(frozen=True)
-class Detection:
-    """A detection as logged: true target id (-1 for a false alarm) and what was measured;
-    ``background`` marks detections of the background search raster."""
-
-    dwell: int
-    target_id: int
-    range_m: float
-    azimuth_rad: float
-    range_rate_mps: float
-    sinr_db: float
-    background: bool = False
-
-
-@dataclass(frozen=True)
-class DwellLog:
-    """One CPI: frame, look direction, pulses, the illuminated targets and SINRs (dB)."""
-
-    frame: int
-    look_rad: float
-    n_pulses: int
-    track_id: int
-    target_ids: tuple[int, ...]
-    snr_db: tuple[float, ...]
-    sinr_opt_db: tuple[float, ...]
-    sinr_db: tuple[float, ...]
-    detected: tuple[bool, ...]
-    n_false_alarms: int
-    background: bool = False
-
-
-@dataclass(frozen=True)
-class EpochResult:
-    """What one epoch produced (see the module doc for the definitions)."""
-
-    t_s: float
-    action: int
-    sinr_db: float
-    time_used_s: float
-    energy_j: float
-    resource_cost: float
-    dwells: tuple[DwellLog, ...]
-    detections: tuple[Detection, ...]
-    tracks: tuple[tracking.Track, ...] = field(repr=False)
-    n_true_targets: int = 0
-    #: platform position (x, y, z) at the start of the epoch [m]
-    platform_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-def _db(x: float) -> float:
-    return 10.0 * math.log10(max(x, 1e-30))
+from sim.engine.targets import TargetGeometry, TargetReturn, target_geometry
 
 
 @dataclass(frozen=True)
@@ -378,8 +288,17 @@ class EpochRunner:
                 ):
                     strongest[r_.target_id] = _Strongest(r_, p.look_rad, d_idx)
             for _ in range(int(n_fa)):
-                det, mz = self._false_alarm(
-                    mode, p.look_rad, p.window_m, d_idx, t, state, background, rng
+                det, mz = false_alarm(
+                    phys,
+                    self._fa_range,
+                    mode,
+                    p.look_rad,
+                    p.window_m,
+                    d_idx,
+                    t,
+                    state,
+                    background,
+                    rng,
                 )
                 dets.append(det)
                 meas.append(mz)
@@ -390,9 +309,9 @@ class EpochRunner:
                     n_pulses=m.n_pulses,
                     track_id=p.track_id,
                     target_ids=tuple(r_.target_id for r_ in rets),
-                    snr_db=tuple(_db(r_.snr) for r_ in rets),
-                    sinr_opt_db=tuple(_db(r_.sinr_opt) for r_ in rets),
-                    sinr_db=tuple(_db(r_.sinr) for r_ in rets),
+                    snr_db=tuple(db(r_.snr) for r_ in rets),
+                    sinr_opt_db=tuple(db(r_.sinr_opt) for r_ in rets),
+                    sinr_db=tuple(db(r_.sinr) for r_ in rets),
                     detected=tuple(r_.detected for r_ in rets),
                     n_false_alarms=int(n_fa),
                     background=background,
@@ -400,8 +319,8 @@ class EpochRunner:
             )
         for tid in sorted(strongest):
             s = strongest[tid]
-            det, mz = self._measure(
-                geom, s.ret, mode, s.look_rad, s.dwell, t, state, background, rng
+            det, mz = measure_target(
+                phys, geom, s.ret, mode, s.look_rad, s.dwell, t, state, background, rng
             )
             dets.append(det)
             meas.append(mz)
@@ -414,7 +333,7 @@ class EpochRunner:
         dwells illuminate, ``sinr_floor_db`` when they illuminate none."""
         out: dict[int, float] = {}
         for p, rets in zip(plan, returns, strict=True):
-            val = max((_db(r_.sinr) for r_ in rets), default=self.config.sinr_floor_db)
+            val = max((db(r_.sinr) for r_ in rets), default=self.config.sinr_floor_db)
             out[p.track_id] = max(out.get(p.track_id, -np.inf), val)
         return out
 
@@ -441,103 +360,3 @@ class EpochRunner:
         e_max = self._p_max * radar.pulse_width_s * radar.prf_hz * t_ref
         cost_u = cfg.weight_time * time_used / t_ref + cfg.weight_energy * energy / e_max
         return ResourceUse(time_used, energy, cost_u)
-
-    def _sensor(self, state) -> tuple[tuple[float, float], tuple[float, float]]:
-        p, v = state.platform_pos_m, state.platform_vel_mps
-        return (float(p[0]), float(p[1])), (float(v[0]), float(v[1]))
-
-    def _measure(
-        self,
-        geom: TargetGeometry,
-        ret: TargetReturn,
-        mode: int,
-        look: float,
-        d_idx: int,
-        t: float,
-        state,
-        background: bool,
-        rng: np.random.Generator,
-    ) -> tuple[Detection, tracking.Measurement]:
-        """Measurement of a detected target. Its accuracy follows the SNR of this CPI's echo
-        (rho g), never below the detection threshold's -ln(Pfa) - 1: a crossing is measured
-        at least that well (the radar estimates accuracy from the measured SNR)."""
-        radar = self.physics.radar
-        k, target_id = ret.index, ret.target_id
-        acc = max(ret.sinr_cpi, -math.log(radar.pfa) - 1.0)
-        bw = self.physics.beamwidth_rad(mode, look)
-        cpi = self.physics.modes[mode].n_pulses / radar.prf_hz
-        s_r = tracking.range_sigma_m(bandwidth_hz=radar.bandwidth_hz, sinr_linear=acc)
-        s_a = tracking.azimuth_sigma_rad(beamwidth_rad=bw, sinr_linear=acc)
-        s_v = tracking.range_rate_sigma_mps(
-            wavelength_m=radar.wavelength_m, cpi_s=cpi, sinr_linear=acc
-        )
-        # the tracker is 2-D: the measured range is the ground range (the altitude is known
-        # to the radar from its elevation beam; DESIGN §4 tracks in the plane)
-        ground = math.sqrt(
-            max(
-                geom.range_m[k] ** 2 - (state.target_pos_m[k, 2] - state.platform_pos_m[2]) ** 2,
-                1.0,
-            )
-        )
-        r_m = ground + s_r * rng.standard_normal()
-        az = float(geom.global_azimuth_rad[k]) + s_a * rng.standard_normal()
-        # ground-plane range-rate (targets and platform fly level): d|r_g|/dt = rdot R / r_g
-        rdot = (
-            float(geom.range_rate_mps[k] * geom.range_m[k] / ground) + s_v * rng.standard_normal()
-        )
-        pos, vel = self._sensor(state)
-        mz = tracking.measurement_from_detection(
-            range_m=max(r_m, 1.0),
-            azimuth_rad=az,
-            time_s=t,
-            sinr_linear=acc,
-            bandwidth_hz=radar.bandwidth_hz,
-            beamwidth_rad=bw,
-            wavelength_m=radar.wavelength_m,
-            cpi_s=cpi,
-            range_rate_mps=rdot,
-            sensor_position_m=pos,
-            sensor_velocity_mps=vel,
-        )
-        return Detection(d_idx, target_id, r_m, az, rdot, _db(ret.sinr), background), mz
-
-    def _false_alarm(
-        self,
-        mode: int,
-        look: float,
-        window: tuple[float, float] | None,
-        d_idx: int,
-        t: float,
-        state,
-        background: bool,
-        rng: np.random.Generator,
-    ) -> tuple[Detection, tracking.Measurement]:
-        """A noise crossing: uniform range in the processed window, uniform angle in the
-        transmit main lobe, output SNR -ln(Pfa) + Exp(1) - 1 (exponential tail)."""
-        radar = self.physics.radar
-        lo, hi = window if window is not None else self._fa_range
-        r_m = rng.uniform(lo, hi)
-        d = radar.spacing_wavelengths
-        n_tx = self.physics.modes[mode].tx_elements
-        u = d * math.sin(look) + rng.uniform(-1.0, 1.0) / n_tx
-        az_arr = math.asin(max(-1.0, min(1.0, u / d)))
-        az = math.pi / 2 - az_arr  # array -> global frame
-        sinr = max(-math.log(radar.pfa) + rng.exponential() - 1.0, 1.0)
-        bw = self.physics.beamwidth_rad(mode, look)
-        cpi = self.physics.modes[mode].n_pulses / radar.prf_hz
-        rdot = rng.uniform(-0.25, 0.25) * radar.wavelength_m * radar.prf_hz
-        pos, vel = self._sensor(state)
-        mz = tracking.measurement_from_detection(
-            range_m=r_m,
-            azimuth_rad=az,
-            time_s=t,
-            sinr_linear=sinr,
-            bandwidth_hz=radar.bandwidth_hz,
-            beamwidth_rad=bw,
-            wavelength_m=radar.wavelength_m,
-            cpi_s=cpi,
-            range_rate_mps=rdot,
-            sensor_position_m=pos,
-            sensor_velocity_mps=vel,
-        )
-        return Detection(d_idx, -1, r_m, az, rdot, _db(sinr), background), mz

@@ -26,7 +26,7 @@ def test_noise_only_optimal_sinr_is_nm_times_snr():
     )
     eng = Engine(scn)
     st = eng.scene.state()
-    from sim.engine.dwell import target_geometry
+    from sim.engine.targets import target_geometry
 
     g = target_geometry(st, eng.radar)
     found = 0
@@ -52,7 +52,7 @@ def test_adaptive_loss_follows_reed_mallett_brennan(engine, fidelity):
     """Mean rho_SMI / rho_opt = (K - NM + 2) / (K + 1); the full-CPI mode computes it from
     simulated training data, the cheap mode draws it: both must agree with the closed form
     (std of the Beta loss / sqrt(n), 5 sigma)."""
-    from sim.engine.dwell import target_geometry
+    from sim.engine.targets import target_geometry
 
     st = engine.scene.state()
     g = target_geometry(st, engine.radar)
@@ -99,7 +99,7 @@ def test_engine_rejects_bad_actions(engine):
 
 
 def test_epoch_options_are_validated():
-    from sim.engine.epoch import EpochConfig
+    from sim.engine.epoch_types import EpochConfig
 
     with pytest.raises(ValueError, match="state_task = 'x'"):
         EpochConfig(state_task="x")

@@ -1,0 +1,105 @@
+"""What one decision epoch is configured with and what it produces: :class:`EpochConfig`
+(the slow-timescale settings), and the logged :class:`EpochResult` with its
+:class:`DwellLog` per CPI and :class:`Detection` per detection. The definitions (frames,
+measured SINR rho_k, resource use C_u) are in the :mod:`sim.engine.epoch` module doc.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import tracking
+
+
+@dataclass(frozen=True)
+class EpochConfig:
+    """Slow-timescale settings. Units in the field names."""
+
+    epoch_s: float = 1.0
+    sinr_floor_db: float = 0.0
+    weight_time: float = 0.5
+    weight_energy: float = 0.5
+    fidelity: str = "cheap"
+    frames: str = "one"
+    background_mode: int | None = None
+    state_task: str = "mean"
+    track_maintenance: str = "action"
+
+    def __post_init__(self) -> None:
+        if self.track_maintenance not in ("action", "background"):
+            raise ValueError(
+                f"EpochConfig: track_maintenance = {self.track_maintenance!r} "
+                "not 'action' or 'background'"
+            )
+        if self.track_maintenance == "background" and self.background_mode is None:
+            raise ValueError(
+                "EpochConfig: track_maintenance = 'background' needs a "
+                "background_mode (the raster that maintains the tracks)"
+            )
+        if self.state_task not in ("mean", "random"):
+            raise ValueError(
+                f"EpochConfig: state_task = {self.state_task!r} not 'mean' or 'random'"
+            )
+        if self.frames not in ("one", "revisit"):
+            raise ValueError(f"EpochConfig: frames = {self.frames!r} not 'one' or 'revisit'")
+        if not self.epoch_s > 0:
+            raise ValueError(f"EpochConfig: epoch_s = {self.epoch_s!r} must be > 0")
+        if min(self.weight_time, self.weight_energy) < 0 or not math.isclose(
+            self.weight_time + self.weight_energy, 1.0
+        ):
+            raise ValueError(
+                f"EpochConfig: weight_time = {self.weight_time!r} and "
+                f"weight_energy = {self.weight_energy!r} must be >= 0 and sum to 1"
+            )
+        if self.fidelity not in ("cheap", "full"):
+            raise ValueError(f"EpochConfig: fidelity = {self.fidelity!r} not 'cheap' or 'full'")
+
+
+@dataclass(frozen=True)
+class Detection:
+    """A detection as logged: true target id (-1 for a false alarm) and what was measured;
+    ``background`` marks detections of the background search raster."""
+
+    dwell: int
+    target_id: int
+    range_m: float
+    azimuth_rad: float
+    range_rate_mps: float
+    sinr_db: float
+    background: bool = False
+
+
+@dataclass(frozen=True)
+class DwellLog:
+    """One CPI: frame, look direction, pulses, the illuminated targets and SINRs (dB)."""
+
+    frame: int
+    look_rad: float
+    n_pulses: int
+    track_id: int
+    target_ids: tuple[int, ...]
+    snr_db: tuple[float, ...]
+    sinr_opt_db: tuple[float, ...]
+    sinr_db: tuple[float, ...]
+    detected: tuple[bool, ...]
+    n_false_alarms: int
+    background: bool = False
+
+
+@dataclass(frozen=True)
+class EpochResult:
+    """What one epoch produced (see the :mod:`sim.engine.epoch` module doc)."""
+
+    t_s: float
+    action: int
+    sinr_db: float
+    time_used_s: float
+    energy_j: float
+    resource_cost: float
+    dwells: tuple[DwellLog, ...]
+    detections: tuple[Detection, ...]
+    tracks: tuple[tracking.Track, ...] = field(repr=False)
+    n_true_targets: int = 0
+    #: platform position (x, y, z) at the start of the epoch [m]
+    platform_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
