@@ -34,8 +34,10 @@ import control
 import physical
 import tracking
 from sim.analysis.seeds import RUN_STREAMS, streams
-from sim.engine.dwell import DwellPhysics, ModeConfig, RadarConfig
-from sim.engine.epoch import EpochConfig, EpochResult, EpochRunner
+from sim.engine.dwell import DwellPhysics
+from sim.engine.epoch import EpochRunner
+from sim.engine.epoch_types import EpochConfig, EpochResult
+from sim.engine.radar import ModeConfig, RadarConfig
 from sim.engine.scene import MovingScene
 
 #: fidelity names of ``run.fidelity`` -> the dwell physics of sim.engine.dwell
