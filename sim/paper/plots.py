@@ -126,7 +126,7 @@ def plot_comparison(rows: list[dict], path: Path) -> None:
 
 
 def table_markdown(rows: list[dict]) -> str:
-    """The Table "Masked Sensing Plan" rows (:func:`~sim.paper.experiments.masked_plan_table`)
+    """The Table "Masked Sensing Plan" rows (:func:`~sim.paper.sections.masked_plan_table`)
     as Markdown."""
     actions = [
         k
