@@ -63,20 +63,7 @@ def measure_target(
     az = float(geom.global_azimuth_rad[k]) + s_a * rng.standard_normal()
     # ground-plane range-rate (targets and platform fly level): d|r_g|/dt = rdot R / r_g
     rdot = float(geom.range_rate_mps[k] * geom.range_m[k] / ground) + s_v * rng.standard_normal()
-    pos, vel = sensor(state)
-    mz = tracking.measurement_from_detection(
-        range_m=max(r_m, 1.0),
-        azimuth_rad=az,
-        time_s=t,
-        sinr_linear=acc,
-        bandwidth_hz=radar.bandwidth_hz,
-        beamwidth_rad=bw,
-        wavelength_m=radar.wavelength_m,
-        cpi_s=cpi,
-        range_rate_mps=rdot,
-        sensor_position_m=pos,
-        sensor_velocity_mps=vel,
-    )
+    mz = _measurement(radar, state, max(r_m, 1.0), az, rdot, t, acc, bw, cpi)
     return Detection(d_idx, target_id, r_m, az, rdot, db(ret.sinr), background), mz
 
 
@@ -107,8 +94,15 @@ def false_alarm(
     bw = physics.beamwidth_rad(mode, look)
     cpi = physics.modes[mode].n_pulses / radar.prf_hz
     rdot = rng.uniform(-0.25, 0.25) * radar.wavelength_m * radar.prf_hz
+    mz = _measurement(radar, state, r_m, az, rdot, t, sinr, bw, cpi)
+    return Detection(d_idx, -1, r_m, az, rdot, db(sinr), background), mz
+
+
+def _measurement(radar, state, r_m, az, rdot, t, sinr, bw, cpi) -> tracking.Measurement:
+    """The tracker's measurement of a detection (accuracies from its SINR, beamwidth and
+    CPI; the platform as the sensor)."""
     pos, vel = sensor(state)
-    mz = tracking.measurement_from_detection(
+    return tracking.measurement_from_detection(
         range_m=r_m,
         azimuth_rad=az,
         time_s=t,
@@ -121,4 +115,3 @@ def false_alarm(
         sensor_position_m=pos,
         sensor_velocity_mps=vel,
     )
-    return Detection(d_idx, -1, r_m, az, rdot, db(sinr), background), mz
