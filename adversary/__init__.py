@@ -27,6 +27,7 @@ from control import ConcentrationFit as ConcentrationFit
 from control import dirichlet_log_marginal as dirichlet_log_marginal
 from control import fit_dirichlet_concentration as fit_dirichlet_concentration
 
+from .crb import PREDICTION_MIN_VISITS as PREDICTION_MIN_VISITS
 from .crb import CRBComparison as CRBComparison
 from .crb import ErrorCurve as ErrorCurve
 from .crb import crb_comparison as crb_comparison

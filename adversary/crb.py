@@ -44,6 +44,10 @@ from .estimate import estimate_bayes, estimate_mle
 from .trajectory import _check_policy, sample_trajectory
 
 PARAMS = ("A", "structured")
+#: expected visits of every row above which the first-order (delta-method) predictions of
+#: :func:`error_curve` are drawn as valid: the multinomial of a row with n visits is then
+#: close to its normal limit (n p >= 5 for the rarer outcomes of a row with p ~ 0.5)
+PREDICTION_MIN_VISITS = 10
 COMPONENTS = ("A", "P", "policy")
 
 
@@ -250,6 +254,11 @@ class ErrorCurve:
     tv_sum_mean, tv_sum_se : (K,) mean and s.e. of the summed TV (l1 sum = 2x)
     tv_sum_crb : (K,) delta-method half-normal prediction (module docstring)
     mean_unvisited : (K,) mean number of unvisited rows of the component
+    tv_sum_crb_capped : (K,) the same prediction with every row's term capped at 1 (a
+        row's TV cannot exceed it; unvisited rows at small N saturate there)
+    valid_fraction : (K,) share of ``tv_sum_crb`` that comes from rows expecting at least
+        :data:`PREDICTION_MIN_VISITS` visits (N pi_r; rows: (i, u) pairs for "A" and "P",
+        states for "policy"): the first-order prediction is trustworthy where it is ~1
     tv_slope : least-squares slope of log tv_sum_mean on log N (-1/2 when consistent at
         the CRB rate; NaN when the error is exactly 0, e.g. a deterministic policy)
     estimator : "mle" or "bayes" (with ``prior``)
@@ -269,6 +278,8 @@ class ErrorCurve:
     tv_sum_se: np.ndarray
     tv_sum_crb: np.ndarray
     mean_unvisited: np.ndarray
+    tv_sum_crb_capped: np.ndarray
+    valid_fraction: np.ndarray
     tv_slope: float
     estimator: str = "mle"
     prior: float | None = None
@@ -337,11 +348,16 @@ def error_curve(
     if unvisited not in ("uniform", "exclude"):
         raise ValueError(f"unvisited must be 'uniform' or 'exclude', got {unvisited!r}")
     n_rows, row_len = {"A": (X * U, X * U), "P": (X * U, X), "policy": (X, U)}[component]
+    row_pi = np.asarray(pi).sum(axis=1) if component == "policy" else np.asarray(pi).ravel()
     try:
         crb = np.linalg.inv(fim(pi, mdp.P, params=params))[sl, sl]
-        trace, sigma_sum, reason = float(np.trace(crb)), _row_sigmas(crb, n_rows, row_len).sum(), ""
+        trace, reason = float(np.trace(crb)), ""
+        row_sigma = _row_sigmas(crb, n_rows, row_len).sum(axis=1)
     except ValueError as exc:  # a zero in pi or P: no FIM matrix
-        trace, sigma_sum, reason = float("nan"), float("nan"), str(exc)
+        trace, reason = float("nan"), str(exc)
+        row_sigma = np.full(n_rows, np.nan)
+    rows_tv = 0.5 * np.sqrt(2.0 / (np.pi * ns))[:, None] * row_sigma  # (K, rows)
+    enough = ns[:, None] * row_pi >= PREDICTION_MIN_VISITS
     theta = parameter_vector(truth, params)[sl]
     sq, sq_se, tv, tv_se, unv = [], [], [], [], []
     for N in ns:
@@ -375,8 +391,10 @@ def error_curve(
         sq_error_crb=trace / ns,
         tv_sum_mean=tv,
         tv_sum_se=np.asarray(tv_se),
-        tv_sum_crb=0.5 * np.sqrt(2.0 / (np.pi * ns)) * sigma_sum,
+        tv_sum_crb=rows_tv.sum(axis=1),
         mean_unvisited=np.asarray(unv),
+        tv_sum_crb_capped=np.minimum(rows_tv, 1.0).sum(axis=1),
+        valid_fraction=np.where(enough, rows_tv, 0.0).sum(axis=1) / rows_tv.sum(axis=1),
         tv_slope=slope,
         estimator=estimator,
         prior=prior if estimator == "bayes" else None,

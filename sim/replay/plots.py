@@ -6,7 +6,9 @@ Files: sinr.png (measured SINR against simulation time, per phase, with the stat
 scene.png (detections and tracks in the platform frame: all, and the last 50 epochs),
 plan.png (each logged plan mu(u|i) and its occupation as heat maps), adversary_error.png
 (the adversary's summed TV error against N: Monte Carlo mean, the first-N-epochs
-realisation, the CRB prediction),
+realisation, and the first-order prediction from the inverse Fisher information — an
+asymptotic approximation, not a bound: it is drawn solid only where every row the prediction
+sums over has enough expected visits, and capped at the largest possible summed TV),
 transitions.png (the empirical P_ij(u) with its credible intervals and counts).
 """
 
@@ -16,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.plotting import subplots
+from sim.plotting import DPI, MIN_FONT_PT, bin_labels, subplots
 from sim.replay.replay import ReplayResult
 from sim.replay.tables import PHASES
 
@@ -42,7 +44,7 @@ def _footer(fig, result: ReplayResult) -> None:
         0.005,
         0.005,
         sp.describe(),
-        fontsize=7,
+        fontsize=MIN_FONT_PT,
         ha="left",
         va="bottom",
         color="k" if sp.complete else "firebrick",
@@ -53,7 +55,7 @@ def _save(fig, result: ReplayResult, path: Path) -> Path:
 
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     _footer(fig, result)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=DPI)
     return path
 
 
@@ -141,7 +143,6 @@ def _plans(result: ReplayResult, path: Path) -> Path:
     kinds = sorted(result.plans, key=lambda k: (k != "unmasked", k))
     labels = result.action_labels
     fig, axes = subplots(2, len(kinds), figsize=(4.2 * len(kinds), 6.4), squeeze=False)
-    bins = result.mdp["bins"] if result.mdp is not None else None
     for c, kind in enumerate(kinds):
         p = result.plans[kind]
         info = result.summary["plans"][kind]
@@ -164,7 +165,7 @@ def _plans(result: ReplayResult, path: Path) -> Path:
                     f"{v:.2f}",
                     ha="center",
                     va="center",
-                    fontsize=6,
+                    fontsize=MIN_FONT_PT,
                     color="w" if v < 0.5 * (vmax or arr.max()) else "k",
                 )
             title = f"{kind} plan {name}"
@@ -172,18 +173,37 @@ def _plans(result: ReplayResult, path: Path) -> Path:
                 title += f"\nlog det F (exact) = {ld if isinstance(ld, str) else f'{ld:.2f}'}"
             ax.set_title(title, fontsize=8)
             ax.set_xticks(range(len(labels)), labels, rotation=25, fontsize=7)
-            rows = bins if bins is not None and len(bins) == arr.shape[0] else range(arr.shape[0])
-            ax.set_yticks(range(arr.shape[0]), [str(b) for b in rows], fontsize=7)
-            ax.set_ylabel("SINR bin")
-            fig.colorbar(im, ax=ax, fraction=0.046)
+            ax.set_yticks(range(arr.shape[0]), _state_names(result, arr.shape[0]), fontsize=7)
+            ax.set_ylabel("SINR bin i (dB)")
+            ax.set_xlabel("action u")
+            fig.colorbar(im, ax=ax, fraction=0.046).set_label(f"{name} (probability)", fontsize=7)
     return _save(fig, result, path)
 
 
-def _adversary(result: ReplayResult, path: Path) -> Path:
+#: share of the first-order prediction that must come from well-visited rows to draw it solid
+PREDICTION_VALID_SHARE = 0.9
 
-    fig, axes = subplots(1, 2, figsize=(10, 4))
+
+def _state_names(result: ReplayResult, n: int) -> list[str]:
+    """dB ranges of the ``n`` states of the logged MDP, or their indices without a grid."""
+    grid = result.summary.get("state_grid")
+    bins = result.mdp["bins"] if result.mdp is not None else range(n)
+    if grid is None or len(bins) != n:
+        return [str(b) for b in range(n)]
+    return bin_labels(grid, bins)
+
+
+def _adversary(result: ReplayResult, path: Path) -> Path:
+    """Monte Carlo error of the adversary's MLE against N, the first-N-epochs realisation,
+    and the first-order prediction 1/2 sqrt(2/(pi N)) sum_e s_e (:func:`adversary.error_curve`):
+    an asymptotic approximation from F^-1, not a lower bound. At small N rows with few visits
+    saturate (a row's TV is at most 1) and the prediction overshoots, so every row's term is
+    capped at 1, and the line is solid only where rows expecting >=
+    ``adversary.PREDICTION_MIN_VISITS`` visits carry :data:`PREDICTION_VALID_SHARE` of it."""
+
+    fig, axes = subplots(1, 2, figsize=(10.5, 4.2))
     for ax, comp, name in zip(
-        axes, ("policy", "P"), ("plan mu(u|j)", "transitions P_ij(u)"), strict=True
+        axes, ("policy", "P"), ("plan μ(u|j)", "transitions P_ij(u)"), strict=True
     ):
         cv = result.curves.get(comp)
         if cv is not None:
@@ -195,13 +215,27 @@ def _adversary(result: ReplayResult, path: Path) -> Path:
                 fmt="o-",
                 ms=4,
                 lw=1,
-                label=f"Monte Carlo mean ({cv.n_runs} runs)",
+                label=f"Monte Carlo mean ± s.e. ({cv.n_runs} runs)",
             )
             if cv.crb_available:
-                ax.plot(n, cv.tv_sum_crb, "k--", lw=1, label="CRB (delta method)")
+                pred = cv.tv_sum_crb_capped
+                ok = cv.valid_fraction >= PREDICTION_VALID_SHARE
+                ax.plot(
+                    n,
+                    pred,
+                    "k:",
+                    lw=1,
+                    label="first-order prediction from F\u207b\u00b9, rows capped at 1 "
+                    "(dashed where valid)",
+                )
+                ax.plot(np.where(ok, n, np.nan), np.where(ok, pred, np.nan), "k--", lw=1.2)
             else:
                 ax.text(
-                    0.02, 0.02, "no CRB: " + cv.crb_reason[:60], transform=ax.transAxes, fontsize=6
+                    0.02,
+                    0.02,
+                    "no first-order prediction: " + cv.crb_reason[:50],
+                    transform=ax.transAxes,
+                    fontsize=MIN_FONT_PT,
                 )
         ob = result.observed_error
         if ob is not None:
@@ -209,11 +243,11 @@ def _adversary(result: ReplayResult, path: Path) -> Path:
         ax.set_xscale("log")
         if ax.has_data():
             ys = [ln.get_ydata() for ln in ax.get_lines()]
-            if all(np.all(np.asarray(y, dtype=float) > 0) for y in ys if len(y)):
+            if all(np.all(np.asarray(y, dtype=float)[np.isfinite(y)] > 0) for y in ys if len(y)):
                 ax.set_yscale("log")
-            ax.legend(fontsize=7)
+            ax.legend(fontsize=MIN_FONT_PT)
         ax.set_xlabel("adversary sample size N (epochs)")
-        ax.set_ylabel("summed TV error (unvisited rows uniform)")
+        ax.set_ylabel("summed TV error (sum over rows, 0..rows)")
         ax.set_title(f"adversary's error on the {name}", fontsize=9)
     return _save(fig, result, path)
 
@@ -223,8 +257,8 @@ def _transitions(result: ReplayResult, path: Path) -> Path:
     m = result.mdp
     P, lo, hi, N = m["P"], m["P_lower"], m["P_upper"], m["counts"]
     U, X, _ = P.shape
-    bins = m["bins"]
-    fig, axes = subplots(U, X, figsize=(1.9 * X + 1, 1.6 * U + 0.8), squeeze=False, sharey=True)
+    names = _state_names(result, X)
+    fig, axes = subplots(U, X, figsize=(2.1 * X + 1, 1.9 * U + 1.0), squeeze=False, sharey=True)
     j = np.arange(X)
     for u in range(U):
         for i in range(X):
@@ -239,14 +273,19 @@ def _transitions(result: ReplayResult, path: Path) -> Path:
                 lw=0.7,
             )
             ax.set_title(
-                f"{result.action_labels[u]}, bin {bins[i]}: n={int(N[u, i].sum())}", fontsize=6
+                f"{result.action_labels[u]}, i = {names[i]} dB: n = {int(N[u, i].sum())}",
+                fontsize=MIN_FONT_PT,
             )
-            ax.set_xticks(j, [str(b) for b in bins], fontsize=5)
-            ax.tick_params(axis="y", labelsize=5)
+            ax.set_xticks(j, names if u == U - 1 else [""] * X, fontsize=MIN_FONT_PT, rotation=90)
+            ax.tick_params(axis="y", labelsize=MIN_FONT_PT)
             ax.set_ylim(0, 1)
+            if i == 0:
+                ax.set_ylabel("P_ij(u) (probability)", fontsize=MIN_FONT_PT)
+            if u == U - 1:
+                ax.set_xlabel("next SINR bin j (dB)", fontsize=MIN_FONT_PT)
     fig.suptitle(
-        f"empirical P_ij(u) (posterior mean) with {100 * m['level']:.0f} % credible "
-        f"intervals; x: next bin j",
-        fontsize=8,
+        f"empirical P_ij(u) (posterior mean, bars) with {100 * m['level']:.0f} % credible "
+        "intervals; rows: action u, columns: SINR bin i",
+        fontsize=9,
     )
     return _save(fig, result, path)

@@ -15,6 +15,7 @@
 
 from sim.scenario.fields import ConfigError as ConfigError
 from sim.scenario.fields import Issue as Issue
+from sim.scenario.fields import units as units
 from sim.scenario.io import add_scenario_arguments as add_scenario_arguments
 from sim.scenario.io import load_scenario as load_scenario
 from sim.scenario.io import scenario_from_args as scenario_from_args

@@ -23,8 +23,10 @@ from matplotlib import ticker
 from scipy import stats
 
 from sim.jsonio import write_json
-from sim.plotting import subplots
+from sim.plotting import save, subplots
+from sim.scenario import Scenario, units
 from sim.study.points import POINT_FUNCTIONS
+from sim.study.quantities import quantity
 from sim.study.spec import StudySpec, Task, point_parameters
 
 
@@ -197,30 +199,97 @@ def _short_names(keys: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def sweep_axes(summary: dict) -> list[list[str]]:
+    """The swept keys drawn as one x axis each: a key alone, or a linked group (its keys
+    move together), or every key in ``list`` mode; in the order of ``parameters``."""
+    params = list(summary["parameters"])
+    if summary["sweep_mode"] == "list":
+        return [params]
+    linked = [list(g) for g in summary.get("linked", [])]
+    axes, seen = [], set()
+    for k in params:
+        if k in seen:
+            continue
+        group = next((g for g in linked if k in g), [k])
+        axes.append(group)
+        seen.update(group)
+    return axes
+
+
+def _param_unit(key: str, values: Sequence[Any]) -> str:
+    """Unit of a swept scenario key from its field spec (list indices dropped)."""
+    spec_units = units(Scenario)
+    bare = ".".join(p for p in key.split(".") if not p.isdigit())
+    if bare in spec_units:
+        return spec_units[bare]
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return "count"
+    return "as in the scenario"
+
+
+def _geometric(values: Sequence[float]) -> bool:
+    """True for positive sweeps more evenly spaced in log than in linear (e.g. doubling)."""
+    v = np.sort(np.asarray(values, dtype=float))
+    if v.size < 3 or v[0] <= 0:
+        return bool(v.size == 2 and v[0] > 0 and v[1] / v[0] >= 4)
+    lin, log = np.diff(v), np.diff(np.log(v))
+    return bool(np.std(log) / np.mean(log) < np.std(lin) / np.mean(lin))
+
+
+def _undefined_panel(
+    ax, q: str, defined: list[dict], points: list[dict], key: str, name: str
+) -> None:
+    """A quantity defined at fewer than two values of the axis: no curve, but a note of
+    where it is defined and its value there (e.g. a fit that needs two reachable states)."""
+    lines = [f"defined at {len(defined)} of {len(points)} points"]
+    for pt in defined[:4]:
+        lines.append(f"{name} = {pt['params'][key]}: mean {pt['quantities'][q]['mean']:.4g}")
+    lines = list(dict.fromkeys(lines))
+    ax.text(
+        0.5, 0.5, "\n".join(lines), ha="center", va="center", fontsize=8, transform=ax.transAxes
+    )
+    ax.set_axis_off()
+
+
 def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
-    """One PNG per swept parameter: a panel per quantity, mean against the parameter with
-    its 95 % band across seeds, one line per combination of the other swept values."""
+    """One PNG per swept axis with >= 2 values (a key, or a linked group drawn as one axis):
+    a panel per quantity, mean against the parameter with its 95 % confidence band across
+    seeds clipped to the quantity's range (:mod:`sim.study.quantities`), one line per
+    combination of the other swept values; log x for geometric sweeps, log y for p-values.
+    An axis with one value is no sweep and gets no figure."""
 
     plot_dir.mkdir(parents=True, exist_ok=True)
     params = summary["parameters"]
     quantities = summary["quantities"]
     short = _short_names(list(params))
     written = []
-    together = {k: set(params) if summary["sweep_mode"] == "list" else {k} for k in params}
-    for g in summary.get("linked", []):
-        for k in g:
-            together[k] = set(g)
-    for key, values in params.items():
-        others = [k for k in params if k not in together[key]]
+    swept = [ks for ks in sweep_axes(summary) if len(params[ks[0]]) >= 2]
+    for keys in swept:
+        key, values = keys[0], params[keys[0]]
+        # one line per value of the other swept axes (a linked group counts as one)
+        others = [ks[0] for ks in swept if ks is not keys]
         groups: dict[tuple, list[dict]] = {}
         for pt in summary["points"]:
             g = tuple(pt["params"][k] for k in others)
             groups.setdefault(g, []).append(pt)
         ncol = min(3, len(quantities))
         nrow = math.ceil(len(quantities) / ncol)
-        fig, axes = subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False)
+        fig, axes = subplots(nrow, ncol, figsize=(4.4 * ncol, 3.3 * nrow), squeeze=False)
         numeric = _numeric(values)
+        logx = numeric and _geometric(values)
+        ticks = [
+            "/".join(f"{params[k][i]:g}" if _numeric([params[k][i]]) else str(params[k][i])
+                     for k in keys)
+            for i in range(len(values))
+        ]  # fmt: skip
+        xlabel = " / ".join(f"{short[k]} ({_param_unit(k, params[k])})" for k in keys)
         for ax, q in zip(axes.ravel(), quantities, strict=False):
+            info = quantity(q)
+            ax.set_title(q, fontsize=9)
+            defined = [pt for pt in summary["points"] if pt["quantities"][q]["mean"] is not None]
+            if len({str(pt["params"][key]) for pt in defined}) < 2:
+                _undefined_panel(ax, q, defined, summary["points"], key, short[key])
+                continue
             for g, pts in groups.items():
                 pts = sorted(pts, key=lambda pt: values.index(pt["params"][key]))
                 x = np.array(
@@ -234,59 +303,62 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
                 m = np.array([np.nan if s["mean"] is None else s["mean"] for s in st])
                 lo = np.array([np.nan if s["ci95"] is None else s["ci95"][0] for s in st])
                 hi = np.array([np.nan if s["ci95"] is None else s["ci95"][1] for s in st])
-                label = ", ".join(f"{short[k]}={v}" for k, v in zip(others, g, strict=True))
+                lo, hi = np.clip(lo, info.lo, info.hi), np.clip(hi, info.lo, info.hi)
+                label = ", ".join(f"{short[k]} = {v}" for k, v in zip(others, g, strict=True))
                 (line,) = ax.plot(x, m, marker="o", label=label or None)
                 ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
-            ax.set_title(q, fontsize=9)
-            ax.set_xlabel(key)
-            if numeric and min(values) > 0 and max(values) / min(values) >= 10:
-                ax.set_xscale("log")  # geometric sweeps (budgets, sample sizes)
+            ax.set_ylabel(info.axis_label, fontsize=8)
+            ax.set_xlabel(xlabel, fontsize=8)
+            if info.log and ax.has_data():
+                ax.set_yscale("log")
+            if logx:
+                ax.set_xscale("log")  # geometric sweeps (doubling cells, budgets, sizes)
                 ax.xaxis.set_minor_locator(ticker.NullLocator())
-                ax.set_xticks(list(values), [f"{v:g}" for v in values])
-            if not numeric:
-                ax.set_xticks(range(len(values)), [str(v) for v in values])
+            ax.set_xticks(list(values) if numeric else range(len(values)), ticks, fontsize=7)
             ax.grid(alpha=0.3)
         for ax in axes.ravel()[len(quantities) :]:
             ax.set_visible(False)
         if others and len(groups) > 1:
             axes.ravel()[0].legend(fontsize=7)
+        n_seeds = summary["seeds_per_point"]
         fig.suptitle(
-            f"{summary['study']}: mean and 95% band over {summary['seeds_per_point']} seed(s)",
+            f"{summary['study']}: mean and 95 % confidence band over {n_seeds} seed(s)"
+            + (" (one seed: no band)" if n_seeds < 2 else ""),
             fontsize=10,
         )
-        fig.tight_layout(rect=(0, 0, 1, 0.97))
         path = plot_dir / f"vs_{key.replace('.', '_')}.png"
-        fig.savefig(path, dpi=110)
-        written.append(path)
+        written.append(save(fig, path, rect=(0, 0, 1, 0.97)))
     fitted = [pt for pt in summary["points"] if pt.get("fit")][:24]
     if fitted:
         legend_rows = math.ceil(len(fitted) / 2) if len(fitted) > 1 else 0
-        height = 3.4 + 0.16 * legend_rows
+        height = 3.4 + 0.18 * legend_rows
         fig, axes = subplots(1, 3, figsize=(13.0, height))
         for pt in fitted:
             label = ", ".join(f"{short[k]}={v}" for k, v in pt["params"].items())
             for ax, name in zip(axes, ("K", "t", "C_u"), strict=True):
                 m = np.array([np.nan if v is None else v for v in pt["fit"][name]["mean"]])
                 ax.plot(np.arange(m.size), m, marker=".", label=label or None)
-        for ax, name, xl in zip(
-            axes, ("K_i", "t_u", "C_u"), ("state (SINR bin)", "action", "action"), strict=True
+        for ax, name, xl, yl in zip(
+            axes,
+            ("K_i", "t_u", "C_u"),
+            ("state i (SINR bin index)", "action u (index)", "action u (index)"),
+            ("K_i (1/dB, with t_u)", "t_u (relative, max t_max)", "C_u (cost weight, 1)"),
+            strict=True,
         ):
             ax.set_title(f"fitted {name} (mean over seeds)", fontsize=9)
             ax.set_xlabel(xl)
+            ax.set_ylabel(yl)
             ax.grid(alpha=0.3)
             ax.xaxis.set_major_locator(ticker.MaxNLocator(integer=True))
         bottom = 0.0
         handles, labels = axes[0].get_legend_handles_labels()
         if legend_rows and labels:
-            bottom = 0.16 * legend_rows / height + 0.02
-            fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=6, frameon=False)
+            bottom = 0.18 * legend_rows / height + 0.02
+            fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=7, frameon=False)
         fig.suptitle(
             f"{summary['study']}: the paper's model fitted to each point "
             f"(max t_u = {fitted[0]['fit']['t_max']:g})",
             fontsize=10,
         )
-        fig.tight_layout(rect=(0, bottom, 1, 0.93))
-        path = plot_dir / "fit_parameters.png"
-        fig.savefig(path, dpi=110)
-        written.append(path)
+        written.append(save(fig, plot_dir / "fit_parameters.png", rect=(0, bottom, 1, 0.93)))
     return written
