@@ -48,7 +48,7 @@ def plot_fimvpert(rows: list[dict], path: Path) -> None:
     axes[1].set_title("(b) paper's eq:detFIM1 form; x: eq:ECCMLog1 literal")
     for ax in axes:
         ax.set_xlabel("total cost perturbation [%]")
-        ax.set_ylabel("log det F")
+        ax.set_ylabel("log det F (nats)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle("Fig. FIMvPert: Fisher information vs cost perturbation (paper model)")
@@ -62,7 +62,7 @@ def plot_sweep(rows: list[dict], path: Path, *, kind: str) -> None:
     the total cost perturbation vs gamma2; one line per gamma1."""
     pert_key, pert_label = {
         "state_action": ("cost_change", "state-action perturbation sum (c - c0)^2"),
-        "transition": ("transition_perturbation_l1", "transition perturbation sum |P - P0|"),
+        "transition": ("transition_perturbation_l1", "transition perturbation sum |P - P0| (probability)"),
     }[kind]
     fig = Figure(figsize=(14, 4.2))
     axes = fig.subplots(1, 3)
@@ -85,7 +85,7 @@ def plot_sweep(rows: list[dict], path: Path, *, kind: str) -> None:
                 label=f"gamma1 = {g1:g}",
             )
     for ax, lab in zip(
-        axes, ("log det F (exact form)", pert_label, "total cost perturbation [%]"), strict=True
+        axes, ("log det F, exact form (nats)", pert_label, "total cost perturbation [%]"), strict=True
     ):
         ax.set_xlabel("gamma2 (Fisher weight)")
         ax.set_ylabel(lab)

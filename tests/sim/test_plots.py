@@ -17,13 +17,14 @@ from matplotlib.image import AxesImage
 
 from sim import load_scenario, scenario_to_toml
 from sim.analysis.run import run_scenario
+from sim.cli.main import main
 from sim.plotting import DPI, MIN_FONT_PT, bin_labels
 from sim.replay.plots import plot_replay
 from sim.replay.replay import replay_file
 from sim.study.quantities import quantity
 from sim.study.report import plot_summary, sweep_axes
 
-UNIT = re.compile(r"\(.+\)")
+UNIT = re.compile(r"\(.+\)|\[.+\]")
 QUALITATIVE = {"tab10", "tab20", "Set1", "Set2", "Set3", "Pastel1", "Paired", "Dark2"}
 
 
@@ -235,3 +236,11 @@ def test_study_figures_one_per_axis_clipped_bands_log_scales(saved, tmp_path):
     note = [ax for ax in cells_fig.axes if ax.get_title() == "masked_cost"][0]
     assert not note.axison and "defined at 2 of 8 points" in note.texts[0].get_text()
     assert math.isclose(quantity("fit_p_value").hi, 1.0)
+
+
+def test_mask_front_figure_follows_the_conventions(saved, tmp_path, capsys):
+    assert main(["mask", "scenarios/paper.toml", "--budget", "0.2", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert [p.rsplit("/", 1)[-1] for _, p, _ in saved] == ["front.png"]
+    for fig, path, dpi in saved:
+        assert problems(fig, dpi) == [], path
