@@ -73,6 +73,10 @@ from .plan import evaluate_policy as evaluate_policy
 from .plan import relative_value_iteration as relative_value_iteration
 from .plan import solve_plan as solve_plan
 from .plan import stationary_occupation as stationary_occupation
+from .state_design import Feature as Feature
+from .state_design import StateDesign as StateDesign
+from .state_design import lump_states as lump_states
+from .state_design import select_state as select_state
 
 #: The registry of Fisher forms (name -> (form, block)), :data:`control.fisher.FORMS`.
 FISHER_FORMS = fisher.FORMS
