@@ -33,8 +33,12 @@ from .fit import TransitionFit as TransitionFit
 from .fit import fit_costs as fit_costs
 from .fit import fit_paper_model as fit_paper_model
 from .fit import fit_transitions as fit_transitions
+from .markov import MarkovPower as MarkovPower
 from .markov import MarkovTest as MarkovTest
+from .markov import bootstrap_p_value as bootstrap_p_value
+from .markov import joint_test as joint_test
 from .markov import markov_order_test as markov_order_test
+from .markov import markov_power as markov_power
 from .masking import CostMaskingResult as CostMaskingResult
 from .masking import FisherTerm as FisherTerm
 from .masking import MaskingProblem as MaskingProblem

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from .markov import MarkovTest, markov_order_test
+from .markov import MarkovPower, MarkovTest, bootstrap_p_value, joint_test, markov_power
 
 
 @dataclass(frozen=True)
@@ -60,12 +60,14 @@ class Feature:
 
 @dataclass(frozen=True)
 class SelectionStep:
-    """One round of the forward selection: the test of the state before it, the BIC of the
+    """One round of the forward selection: the test of the state before it (``p_value``: the
+    one the decision used, bootstrap or asymptotic), the BIC of the
     state before it (``bic_current``) and with each remaining candidate, and what was added
     (None: the round stopped the selection, ``reason`` says why)."""
 
     features: tuple[str, ...]
     test: MarkovTest
+    p_value: float
     bic_current: float
     bic: dict[str, float]
     added: str | None
@@ -75,6 +77,7 @@ class SelectionStep:
         return {
             "features": list(self.features),
             "markov_test": self.test.to_dict(),
+            "p_value": self.p_value,
             "bic_current": self.bic_current,
             "bic_with": dict(self.bic),
             "added": self.added,
@@ -89,7 +92,10 @@ class StateDesign:
 
     steps : the forward selection, round by round; merges : the lumping, (stage, a, b, p)
     per merge (:func:`lump_states`); test : the Markov test of the
-    final state; markov_ok : test.p_value >= alpha.
+    final state, ``p_value`` the one used (bootstrap or asymptotic); markov_ok : p_value >=
+    alpha; power : the final test's power against
+    the second-order model fitted to the same data (:func:`control.markov_power`; None
+    when not asked for) — a pass is evidence only where it is high.
     """
 
     n_core: int
@@ -99,13 +105,15 @@ class StateDesign:
     n_states: int
     alpha: float
     test: MarkovTest
+    p_value: float
     steps: tuple[SelectionStep, ...] = ()
     merges: tuple[tuple[str, int, int, float], ...] = ()
     candidates: tuple[str, ...] = field(default=())
+    power: MarkovPower | None = None
 
     @property
     def markov_ok(self) -> bool:
-        return bool(self.test.p_value >= self.alpha)
+        return bool(self.p_value >= self.alpha)
 
     def product(self, core: np.ndarray, features: Mapping[str, np.ndarray]) -> np.ndarray:
         """Product-state label of (s_k, f_k) (mixed radix, the SINR bin most significant)."""
@@ -136,7 +144,9 @@ class StateDesign:
             "state_core_bin": self.core_of_state().tolist(),
             "alpha": self.alpha,
             "markov_test": self.test.to_dict(),
+            "p_value": self.p_value,
             "markov_ok": self.markov_ok,
+            "markov_test_power": None if self.power is None else self.power.to_dict(),
             "selection": [s.to_dict() for s in self.steps],
             "merges": [list(m) for m in self.merges],
         }
@@ -147,13 +157,6 @@ def _product(core: np.ndarray, feats: Sequence[np.ndarray], levels: Sequence[int
     for lab, n in zip(feats, levels, strict=True):
         x = x * int(n) + np.asarray(lab, dtype=int)
     return x
-
-
-def markov_test(states: np.ndarray, actions: np.ndarray, n_states: int, n_actions: int):
-    """Order 1 against order 2 jointly with the previous action: h_k = (x_{k-1}, u_{k-1})."""
-    s, a = np.asarray(states, dtype=int), np.asarray(actions, dtype=int)
-    h = np.concatenate([[0], s[:-1] * n_actions + a[:-1]])
-    return markov_order_test(s, a, n_states, n_actions, previous=h, n_previous=n_states * n_actions)
 
 
 def core_bic(states: np.ndarray, actions: np.ndarray, core: np.ndarray, n_actions: int) -> float:
@@ -181,6 +184,8 @@ def select_state(
     alpha: float = 0.01,
     max_features: int = 2,
     lump_alpha: float = 0.05,
+    rng: np.random.Generator | None = None,
+    n_sims: int = 199,
 ) -> StateDesign:
     """Forward selection of features, then lumping (module doc).
 
@@ -188,6 +193,10 @@ def select_state(
     candidates : the features to choose from, each aligned with ``core``.
     alpha : level of the Markov test; lump_alpha : merge two states while their homogeneity
     test's p-value is at least this.
+    rng : when given, every decision uses the parametric-bootstrap p-value
+    (:func:`control.bootstrap_p_value`, ``n_sims`` sequences; the chi^2 approximation is
+    liberal on the sparse tables of product states) and the final test's power is
+    estimated (:func:`control.markov_power`); without it, the asymptotic p-values.
     """
     core = np.asarray(core, dtype=int)
     actions = np.asarray(actions, dtype=int)
@@ -211,6 +220,12 @@ def select_state(
             f"select_state: alpha = {alpha!r}, lump_alpha = {lump_alpha!r} not in (0, 1)"
         )
 
+    if rng is not None and (n_sims + 1) * alpha < 2:
+        raise ValueError(
+            f"select_state: n_sims = {n_sims!r} bootstrap sequences cannot resolve alpha = "
+            f"{alpha!r} (the smallest p-value is 1 / (n_sims + 1)); need n_sims >= "
+            f"{int(np.ceil(2 / alpha)) - 1}"
+        )
     chosen: list[str] = []
     steps: list[SelectionStep] = []
 
@@ -219,24 +234,30 @@ def select_state(
         x = _product(core, [by_name[n].labels for n in names], levels)
         return x, n_core * int(np.prod(levels)) if levels else n_core
 
+    def p_of(x: np.ndarray, nx: int, test: MarkovTest) -> float:
+        if rng is None:
+            return test.p_value
+        return bootstrap_p_value(x, actions, nx, n_actions, n_sims=n_sims, rng=rng)
+
     while True:
         x, nx = state_of(chosen)
-        test = markov_test(x, actions, nx, n_actions)
+        test = joint_test(x, actions, nx, n_actions)
+        p = p_of(x, nx, test)
         bic_now = core_bic(x, actions, core, n_actions)
         rest = [n for n in by_name if n not in chosen]
         bics = {n: core_bic(state_of([*chosen, n])[0], actions, core, n_actions) for n in rest}
-        if test.p_value >= alpha:
-            reason = f"Markov test passes (p = {test.p_value:.3g} >= {alpha:g})"
+        if p >= alpha:
+            reason = f"Markov test passes (p = {p:.3g} >= {alpha:g})"
         elif len(chosen) >= max_features:
             reason = f"max_features = {max_features} reached; the test still rejects"
         elif not rest or min(bics.values()) >= bic_now:
             reason = "no candidate lowers the BIC; the test still rejects"
         else:
             best = min(bics, key=bics.get)
-            steps.append(SelectionStep(tuple(chosen), test, bic_now, bics, best, "lowest BIC"))
+            steps.append(SelectionStep(tuple(chosen), test, p, bic_now, bics, best, "lowest BIC"))
             chosen.append(best)
             continue
-        steps.append(SelectionStep(tuple(chosen), test, bic_now, bics, None, reason))
+        steps.append(SelectionStep(tuple(chosen), test, p, bic_now, bics, None, reason))
         break
 
     x, nx = state_of(chosen)
@@ -244,6 +265,13 @@ def select_state(
     lump, merges = lump_states(x, actions, n_core, levels, n_actions, alpha=lump_alpha)
     states = lump[x]
     n_states = int(lump.max()) + 1
+    final_test = joint_test(states, actions, n_states, n_actions)
+    final_p = p_of(states, n_states, final_test)
+    power = None
+    if rng is not None:
+        power = markov_power(
+            states, actions, n_states, n_actions, alpha=alpha, n_sims=n_sims, rng=rng
+        )
     return StateDesign(
         n_core=n_core,
         features=tuple(chosen),
@@ -251,10 +279,12 @@ def select_state(
         lump=lump,
         n_states=n_states,
         alpha=alpha,
-        test=markov_test(states, actions, n_states, n_actions),
+        test=final_test,
+        p_value=final_p,
         steps=tuple(steps),
         merges=tuple(merges),
         candidates=tuple(by_name),
+        power=power,
     )
 
 

@@ -13,7 +13,13 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from control.markov import markov_order_test
+from control.markov import (
+    bootstrap_p_value,
+    joint_test,
+    markov_order_test,
+    markov_power,
+    simulate_conditional,
+)
 from control.state_design import Feature, core_bic, lump_states, select_state
 
 N_CORE, N_ACT, N_EPOCHS = 4, 2, 3000
@@ -138,5 +144,47 @@ def test_bad_input_is_refused_with_the_field_named():
     s = np.zeros(10, dtype=int)
     with pytest.raises(ValueError, match="feature 'f' has shape"):
         select_state(s, s, 2, 1, [Feature("f", np.zeros(5, dtype=int), 2)])
+    with pytest.raises(ValueError, match="need n_sims >= 199"):
+        select_state(s, s, 2, 1, [], rng=np.random.default_rng(0), n_sims=49)
     with pytest.raises(ValueError, match="labels must be 1-D in 0..1"):
         Feature("g", np.array([0, 2]), 2)
+
+
+def _first_order_chain(rng, n=3000, X=4, U=2):
+    P1 = rng.dirichlet(np.ones(X) * 2, size=(X, U))
+    a = rng.integers(U, size=n + 1)
+    return np.broadcast_to(P1, (X * U, X, U, X)).copy(), a
+
+
+def test_the_chi2_g_test_is_liberal_on_sparse_tables_and_the_bootstrap_holds_its_level():
+    """A first-order chain (4 states, 2 actions, 3000 steps): the asymptotic joint test
+    rejects far above its nominal 1 % (measured 5 %), which is why select_state decides by
+    the parametric bootstrap; the bootstrap's rejection rate stays within the binomial
+    bound of its level."""
+    rng = np.random.default_rng(0)
+    P2, a = _first_order_chain(rng)
+    sims = simulate_conditional(P2, 0, 1, a, 2, 400, rng)
+    asym = np.array([joint_test(x, a, 4, 2).p_value for x in sims])
+    assert (asym < 0.01).sum() > stats.binom.ppf(0.999, 400, 0.01)  # liberal
+    boot = np.array([bootstrap_p_value(x, a, 4, 2, n_sims=39, rng=rng) for x in sims[:60]])
+    assert (boot < 0.1).sum() <= stats.binom.ppf(0.999, 60, 0.1)
+
+
+def test_power_and_bootstrap_decisions_in_the_selection():
+    rng = np.random.default_rng(1)
+    s, u, z = _process(rng, effect=0.9)
+    # the SINR-only state rejected by the bootstrap too, and the test had power there
+    assert bootstrap_p_value(s, u, N_CORE, N_ACT, n_sims=49, rng=rng) == pytest.approx(1 / 50)
+    assert markov_power(s, u, N_CORE, N_ACT, n_sims=50, rng=rng).power >= 0.9
+    d = select_state(s, u, N_CORE, N_ACT, _candidates(s, z, rng), rng=rng)
+    assert d.features == ("range",) and d.markov_ok and d.p_value >= 0.01
+    assert d.power is not None and 0.0 <= d.power.power <= 1.0
+    again = select_state(
+        s,
+        u,
+        N_CORE,
+        N_ACT,
+        _candidates(s, z, np.random.default_rng(1)),
+        rng=np.random.default_rng(9),
+    )
+    assert again.features == d.features
