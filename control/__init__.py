@@ -81,6 +81,9 @@ from .state_design import Feature as Feature
 from .state_design import StateDesign as StateDesign
 from .state_design import lump_states as lump_states
 from .state_design import select_state as select_state
+from .support_prior import PriorComparison as PriorComparison
+from .support_prior import compare_priors as compare_priors
+from .support_prior import support_alpha as support_alpha
 
 #: The registry of Fisher forms (name -> (form, block)), :data:`control.fisher.FORMS`.
 FISHER_FORMS = fisher.FORMS
