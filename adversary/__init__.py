@@ -44,6 +44,9 @@ from .estimate import estimate_bayes as estimate_bayes
 from .estimate import estimate_from_counts as estimate_from_counts
 from .estimate import estimate_mle as estimate_mle
 from .estimate import transition_counts as transition_counts
+from .hmm_fisher import ObservedFIM as ObservedFIM
+from .hmm_fisher import observed_fim as observed_fim
+from .hmm_fisher import observed_score as observed_score
 from .trajectory import Confusion as Confusion
 from .trajectory import Trajectory as Trajectory
 from .trajectory import observe as observe
