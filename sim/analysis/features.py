@@ -86,9 +86,7 @@ class FeatureCuts:
     bin_map: tuple[int, ...]
 
     @classmethod
-    def fit(
-        cls, raw: dict[str, np.ndarray], action_labels: Sequence[str], bin_map: Sequence[int]
-    ):
+    def fit(cls, raw: dict[str, np.ndarray], action_labels: Sequence[str], bin_map: Sequence[int]):
         """Terciles of the exploration's values (duplicates dropped); ``bin_map`` maps the
         SINR grid's bins to the reachable states (:attr:`control.EmpiricalMDP.bin_map`)."""
         edges = {}

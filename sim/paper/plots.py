@@ -62,7 +62,10 @@ def plot_sweep(rows: list[dict], path: Path, *, kind: str) -> None:
     the total cost perturbation vs gamma2; one line per gamma1."""
     pert_key, pert_label = {
         "state_action": ("cost_change", "state-action perturbation sum (c - c0)^2"),
-        "transition": ("transition_perturbation_l1", "transition perturbation sum |P - P0| (probability)"),
+        "transition": (
+            "transition_perturbation_l1",
+            "transition perturbation sum |P - P0| (probability)",
+        ),
     }[kind]
     fig = Figure(figsize=(14, 4.2))
     axes = fig.subplots(1, 3)
@@ -84,9 +87,8 @@ def plot_sweep(rows: list[dict], path: Path, *, kind: str) -> None:
                 color=col,
                 label=f"gamma1 = {g1:g}",
             )
-    for ax, lab in zip(
-        axes, ("log det F, exact form (nats)", pert_label, "total cost perturbation [%]"), strict=True
-    ):
+    labels = ("log det F, exact form (nats)", pert_label, "total cost perturbation [%]")
+    for ax, lab in zip(axes, labels, strict=True):
         ax.set_xlabel("gamma2 (Fisher weight)")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
