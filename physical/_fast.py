@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.linalg.blas import zherk, ztrsm
-from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr
+from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr, zunmqr
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
 
@@ -177,11 +177,12 @@ def track_subspace(S, U, theta, A, c, *, blocks, rank, K):
 
 def _eigh_top(H, *, rank, K, n, keep):
     """Eigenvalues (m,) descending and the eigenvectors (m, r') of the r' leading ones of
-    the Hermitian H (lower triangle), r' = :func:`lr_rank` of the eigenvalues (None when
-    r' > keep or r' = m). Same algebra as zheevd, less work: the tridiagonal reduction
-    (zhetrd), the real tridiagonal eigendecomposition by divide and conquer (dstevd), and
-    the back-transformation of only the r' vectors needed (zheevd's complex zstedc and
-    back-transformation of all m vectors cost twice as much at m ~ 80)."""
+    the Hermitian H (lower triangle, F-ordered, overwritten), r' = :func:`lr_rank` of the
+    eigenvalues (None when r' > keep or r' = m). Same algebra as zheevd, less work: the
+    tridiagonal reduction (zhetrd), the real tridiagonal eigendecomposition by divide and
+    conquer (dstevd), and the Householder reflectors applied to only the r' vectors needed
+    (zunmqr; zheevd's complex zstedc and back-transformation of all m vectors cost about
+    twice as much at m ~ 80, and forming the reflectors' product by zungqr 15-25 % more)."""
     m = H.shape[0]
     qr, d, e, tau, info = zhetrd(H, lower=1, lwork=32 * m, overwrite_a=1)
     if info != 0:
@@ -193,14 +194,12 @@ def _eigh_top(H, *, rank, K, n, keep):
     rr = lr_rank(ev / K, rank=rank, K=K, n=n)
     if rr > keep or rr >= m:
         return ev, None
-    zt = z[:, m - rr :][:, ::-1]  # (m, rr) real, descending
-    # H = Qt T Qt^H, Qt = diag(1, Qs) with Qs the reflectors of zhetrd(lower) below row 0
-    Qs, _, info = zungqr(qr[1:, :-1], tau, lwork=32 * m, overwrite_a=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"zungqr failed with info = {info}")
-    Y = np.empty((m, rr), dtype=complex)
-    Y[0] = zt[0]
-    Y[1:] = Qs @ zt[1:]
+    Y = np.empty((m, rr), dtype=complex, order="F")
+    Y[:] = z[:, m - rr :][:, ::-1]  # descending
+    if rr:  # H = Qt T Qt^H, Qt = diag(1, Qs), Qs the reflectors of zhetrd(lower) below row 0
+        Y[1:], _, info = zunmqr("L", "N", qr[1:, :-1], tau, Y[1:], lwork=32 * rr)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"zunmqr failed with info = {info}")
     return ev, Y
 
 

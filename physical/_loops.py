@@ -18,7 +18,15 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.linalg.blas import zgemm
 
-from ._fast import SMIChunk, lr_rank, noise_edge, smi_chunk, subspace_residual, track_subspace
+from ._fast import (
+    SMIChunk,
+    _eigh_top,
+    lr_rank,
+    noise_edge,
+    smi_chunk,
+    subspace_residual,
+    track_subspace,
+)
 from .adaptive import estimate_rank
 from .steering import steering_vector
 
@@ -418,12 +426,17 @@ def _try_track(S, sub: _Subspace, change: _Change, look: _Look, *, nblk: int,
 
 
 def _full_subspace(S: np.ndarray, proc: Processor) -> _Subspace:
-    """The clutter subspace of S from a full eigendecomposition of S / K (rank by lr_rank)."""
-    n, K = proc.n, proc.training_cells
-    lam, E = np.linalg.eigh(S / K)
-    r = lr_rank(lam[::-1], rank=proc.rank, K=K, n=n)
-    lam_next = max(K * lam[n - r - 1], proc.noise_edge_of_S)
-    return _Subspace(E[:, n - r :][:, ::-1], K * lam[n - r :][::-1], lam_next)
+    """The clutter subspace of S from a full eigendecomposition (rank by lr_rank): all
+    eigenvalues, and only the r leading eigenvectors back-transformed
+    (:func:`physical._fast._eigh_top`; 1.3-1.8x cheaper than numpy's eigh at NM = 256)."""
+    n = proc.n
+    # S.T = conj(S) is S's F-ordered view: its lower triangle is S's upper one conjugated,
+    # i.e. S's lower one (Hermitian); copied, as the eigensolver overwrites it
+    ev, Y = _eigh_top(np.array(S.T, order="F"), rank=proc.rank, K=proc.training_cells, n=n,
+                      keep=n - 2)  # fmt: skip
+    r = Y.shape[1]
+    # eigenvectors of conj(S) are the conjugates of S's
+    return _Subspace(Y.conj(), ev[:r].copy(), max(ev[r], proc.noise_edge_of_S))
 
 
 def _lr_forms(sub: _Subspace, look: _Look) -> _LRForms:

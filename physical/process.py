@@ -26,6 +26,7 @@ above (moved to the other side at the edges of the data).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -156,6 +157,19 @@ def process_cpi(
                      sinr_estimates=maps.sinr)  # fmt: skip
 
 
+# ANMF's and AMF's closed forms invert a quadrature by Brent's method (about 20 ms each):
+# computed once per (detector, pfa, NM, K, rank) in a process, not once per call
+_cached_threshold = lru_cache(maxsize=1024)(detection_threshold)
+
+
+def _closed_form(detector: str, pfa, n: int, K: int, *, rank: int | None) -> float:
+    """detection_threshold, cached; uncached for an unhashable pfa (its check then names it)."""
+    try:
+        return _cached_threshold(detector, pfa, n, K, rank=rank)
+    except TypeError:
+        return detection_threshold(detector, pfa, n, K, rank=rank)
+
+
 def _auto_lr_threshold(proc: Processor, d: str) -> bool:
     """Whether detector d's threshold follows each bin's estimated rank."""
     return d == "lr-anmf" and proc.rank == "auto"
@@ -176,7 +190,7 @@ def _thresholds(proc: Processor, given: dict[str, float] | None, pfa: float) -> 
                 thr[d] = float("nan")
             else:
                 lr_rank = proc.rank if d == "lr-anmf" else None
-                thr[d] = detection_threshold(d, pfa, proc.n, proc.training_cells, rank=lr_rank)
+                thr[d] = _closed_form(d, pfa, proc.n, proc.training_cells, rank=lr_rank)
     return thr
 
 
@@ -189,7 +203,7 @@ def _reports(cb: CPIBins, proc: Processor, maps: Maps, thr: dict[str, float], pf
         for i, b in enumerate(cb.bins):
             t = thr[d]
             if _auto_lr_threshold(proc, d):
-                t = detection_threshold("lr-anmf", pfa, n, K, rank=int(min(maps.ranks[i], n - 2)))
+                t = _closed_form("lr-anmf", pfa, n, K, rank=int(min(maps.ranks[i], n - 2)))
             for j in np.nonzero(stats[i] > t)[0]:
                 out.append(Detection(int(b), float(cb.dopplers[j]), float(cb.spatial_freq[b]), d,
                                      float(stats[i, j]), float(t), float(sinr[i, j])))  # fmt: skip
