@@ -222,24 +222,24 @@ def _lanczos(S, U, theta, A, c, *, blocks):
     Q = np.empty((n, m), dtype=complex, order="F")
     Qh = np.empty((m, n), dtype=complex)  # Q^H, kept alongside (no conjugate copies)
     Q[:, :r] = U
-    Qh[:r] = U.conj().T
+    np.conjugate(U.T, out=Qh[:r])
     H = np.zeros((m, m), dtype=complex, order="F")
     UA = Qh[:r] @ A
     H[:r, :r] = (UA * c) @ UA.conj().T
     H[np.arange(r), np.arange(r)] += theta
     Kb = _orth_block(A, Q[:, :r], Qh[:r])
     Q[:, r : r + a] = Kb
-    Qh[r : r + a] = Kb.conj().T
+    np.conjugate(Kb.T, out=Qh[r : r + a])
     for j in range(blocks):
         lo, hi = r + a * j, r + a * (j + 1)
         W = S @ Q[:, lo:hi]
         C = Qh[:hi] @ W  # (hi, a): [U, K_0..K_j]^H S K_j
-        H[lo:hi, :hi] = C.conj().T  # row block j of the lower triangle
+        np.conjugate(C.T, out=H[lo:hi, :hi])  # row block j of the lower triangle
         if j + 1 < blocks:
             W -= Q[:, :hi] @ C
             Kb = _cholqr(W, C, Q[:, :hi], Qh[:hi])
             Q[:, hi : hi + a] = Kb
-            Qh[hi : hi + a] = Kb.conj().T
+            np.conjugate(Kb.T, out=Qh[hi : hi + a])
     return Q, H
 
 
@@ -250,8 +250,9 @@ def _cholqr(W, C, Q, Qh):
     Householder QR, another pass after a near rank loss) when R is ill-conditioned (the
     loss of orthogonality of Cholesky QR grows as cond^2)."""
     G = W.conj().T @ W
-    g = np.real(G.diagonal())
-    if np.any(g < 0.01 * (g + np.sum(np.abs(C) ** 2, axis=0))):
+    g = G.diagonal().real
+    Ca = np.abs(C)  # |c|^2 > 99 |w|^2  <=>  |w|^2 < 0.01 |w0|^2 (few small calls: per block)
+    if ((Ca * Ca).sum(axis=0) > 99.0 * g).any():
         W -= Q @ (Qh @ W)
         G = W.conj().T @ W
     R, info = zpotrf(G, lower=0, clean=1, overwrite_a=1)
