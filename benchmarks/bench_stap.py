@@ -1,16 +1,24 @@
-"""STAP fast path against a plain per-bin loop (issue 6): N = M = 16, K = 512, 500 bins.
+"""STAP fast path against the plain per-bin loop and its kernel floor, per detector.
 
-Both paths run in this process on the same simulated CPI (Ward clutter, beta = 1, a
-jammer, targets, one in the training cells of others) with the four detectors (LR-ANMF at
-a fixed rank, ANMF, AMF, Kelly). Prints the median wall and CPU time of each path
-over ``--repeats`` runs, their ratio, the load average before and after, the largest
-difference of the statistics (absolute for the bounded ANMF/Kelly/LR-ANMF, relative to
-the map's largest value for the AMF), and the achieved GFLOP/s of each path (by its own
-flop count, on CPU time) against a large complex matrix multiply on this machine. An
-extra line, not the headline ratio: the fast path on range segments across ``--workers``
-processes (wall time; each segment starts with a full eigh).
+One simulated CPI (N = M = 16, NM = 256, K = 512, 2 guard cells, 500 bins under test; Ward
+clutter with beta = 1, a 30 dB jammer, four -10 dB targets, two in each other's training
+cells), processed by :func:`physical.process_cpi` for each detector alone and for all four
+together (LR-ANMF at the rank measured on the first bin's spectrum), three ways:
 
-    python benchmarks/bench_stap.py [--repeats 3] [--bins 500] [--workers 2]
+* plain: ``fast=False``, the per-bin loop (R_hat, Cholesky, full eigh per bin);
+* fast: ``fast=True``;
+* floor: the kernel floor of that fast run, the BLAS/LAPACK calls it made, alone
+  (recorded from the run and replayed back to back; definition in ``_stap_floor.py``).
+
+Timings are paired and interleaved: every repeat runs every case's three paths, the
+order of the paths rotating from repeat to repeat; each line gives the median CPU time
+over the repeats with its range, and the ratios plain/fast and fast/floor as the median
+(range) of the per-repeat ratios. Also printed: the largest |fast - plain| per detector
+(absolute for the bounded statistics, relative to the largest value for the AMF), the
+counts (fall-backs, full eigh, Cholesky), whether the detections are the same, the floor
+split by step, and the 1-min load average before and after.
+
+    python benchmarks/bench_stap.py [--quick] [--repeats 5] [--bins 500] [--profile]
 """
 
 import os
@@ -19,7 +27,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import cProfile  # noqa: E402
-import multiprocessing as mp  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -28,45 +35,21 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _stap_floor import Operands, record, replay  # noqa: E402
 
 import physical as ph  # noqa: E402
 
-
-def flops_plain(n: int, K: int, D: int, r: int) -> float:
-    """Real flops of one plain bin: S (8 K n^2), Cholesky (4/3 n^3), solves (8 n^2 (1+D)),
-    Hermitian eigh (about 4 x 9 n^3 for complex, counted as tridiagonal reduction + QR)."""
-    return 8 * K * n**2 + 4 / 3 * n**3 + 8 * n**2 * (1 + D) + 36 * n**3 / 1.0
+ALL = ("lr-anmf", "anmf", "amf", "kelly")
+CASES = {"all four": ALL, **{d: (d,) for d in ALL}}
+PATHS = ("plain", "fast", "floor")
 
 
-def flops_fast(n: int, K: int, D: int, r: int, k: int = 8, a: int = 4, L: int = 32) -> float:
-    """Real flops of one fast bin (dominant terms): the S update (8 a n^2), k Krylov
-    products (8 a n^2 each), their projection against [U, K_0..K_j] (one pass, 16 n a
-    (r + a (j + 1)), and a second for the first block), the Rayleigh-Ritz eigenproblem of
-    dimension m = r + a k (nominally 36 m^3 as a full Hermitian eigh, like the plain
-    loop's count; the code does less: tridiagonal reduction, real divide and conquer and
-    the back-transformation of r vectors), the Ritz vectors (8 n m r), the residual probes
-    (8 n^2 a + 16 n r a); SMI per chunk of L bins: S_C by zherk (4 (K - 2L) n^2), Cholesky
-    (4/3 n^3), the triangular solve of L + D + 4L columns (4 n^2 each), the Grams
-    (8 n (4L)^2) and the 2L-dimensional Cholesky cores (4/3 (2L)^3 per bin), over L bins."""
-    m = r + a * k
-    track = 8 * a * n**2 * (k + 1) + sum(16 * n * a * (r + a * (j + 1)) for j in range(k))
-    track += 16 * n * a * (r + a) + 36 * m**3 + 8 * n * m * r + 8 * n**2 * a + 16 * n * r * a
-    smi = (4 * (K - 2 * L) * n**2 + 4 / 3 * n**3 + 4 * n**2 * (5 * L + D)
-           + 8 * n * (4 * L) ** 2) / L + 4 / 3 * (2 * L) ** 3  # fmt: skip
-    return track + smi
-
-
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--bins", type=int, default=500)
-    p.add_argument("--profile", action="store_true", help="profile the fast path only")
-    p.add_argument("--workers", type=int, default=2,
-                   help="extra line: the fast path on range segments across this many "
-                        "processes (0: skip); not part of the headline ratio")  # fmt: skip
-    args = p.parse_args()
+def _cpi(n_bins: int):
+    """The benchmark's scene, CPI, bins under test and process_cpi keywords."""
     N = M = 16
-    n, K, G = N * M, 512, 2
+    K, G = 512, 2
     base = ph.Scene(array=ph.ArrayConfig(n_elements=N), waveform=ph.WaveformConfig(n_pulses=M))
     scene = ph.Scene(
         array=base.array,
@@ -75,127 +58,136 @@ def main() -> int:
         clutter=ph.ClutterConfig(gamma_db=-10.0),
         jammers=(ph.JammerConfig(azimuth_deg=-30.0, jnr_db=30.0),),
     )
-    n_total = args.bins + K + 2 * G + 2
+    n_total = n_bins + K + 2 * G + 2
     first = K // 2 + G + 1
-    bins = np.arange(first, first + args.bins)
+    bins = np.arange(first, first + n_bins)
     targets = tuple(
         ph.TargetConfig(range_bin=int(b), azimuth_deg=0.0, doppler=0.25, snr_db=-10.0)
         for b in bins[(np.array([0.02, 0.4, 0.406, 0.8]) * bins.size).astype(int)]
     )
-    rng = np.random.default_rng(6)
-    cpi = ph.simulate_cpi(scene, first_range_m=40e3, n_bins=n_total, rng=rng, targets=targets)
-    lam = np.linalg.eigvalsh(ph.interference_covariance(scene, float(cpi.ranges_m[bins[0]])))
-    # LR-ANMF rank from the measured eigen-spectrum of the first bin's R_hat (fixed after)
+    cpi = ph.simulate_cpi(scene, first_range_m=40e3, n_bins=n_total,
+                          rng=np.random.default_rng(6), targets=targets)  # fmt: skip
     win = ph.training_window(n_total, int(bins[0]), K=K, guard_cells=G)
     r = ph.estimate_rank(np.linalg.eigvalsh(ph.sample_covariance(cpi.data[win])), K=K)
-    brennan = ph.brennan_rank(N, M, scene.beta) + M * len(scene.jammers)
-    kw = dict(
-        n_elements=N, n_pulses=M, spatial_freq=0.0, training_cells=K, guard_cells=G, bins=bins,
-        detectors=("lr-anmf", "anmf", "amf", "kelly"), rank=r,
-    )  # fmt: skip
+    kw = dict(n_elements=N, n_pulses=M, spatial_freq=0.0, training_cells=K, guard_cells=G,
+              bins=bins, rank=r)  # fmt: skip
+    lam = np.linalg.eigvalsh(ph.interference_covariance(scene, float(cpi.ranges_m[bins[0]])))
+    head = (f"N = M = {N}, NM = {N * M}, K = {K}, guard = {G}, bins = {n_bins}, rank r = {r} "
+            f"(Brennan + M per jammer: {ph.brennan_rank(N, M, scene.beta) + M}), cond(R_u) = "
+            f"{lam[-1] / lam[0]:.2e}, OPENBLAS_NUM_THREADS = "
+            f"{os.environ['OPENBLAS_NUM_THREADS']}")  # fmt: skip
+    return cpi, kw, head
+
+
+def _timed(fn):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.process_time() - c0, time.perf_counter() - t0
+
+
+def _span(xs, fmt="{:.3f}"):
+    return f"{fmt.format(statistics.median(xs))} [{fmt.format(min(xs))}, {fmt.format(max(xs))}]"
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="64 bins, 5 repeats (a smoke run)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--bins", type=int, default=500)
+    p.add_argument("--profile", action="store_true", help="profile the fast path only")
+    args = p.parse_args()
+    if args.quick:
+        args.bins, args.repeats = 64, 5
+    if args.repeats < 1 or args.bins < 2:
+        p.error(f"--repeats >= 1 and --bins >= 2 needed, got {args.repeats}, {args.bins}")
+    cpi, kw, head = _cpi(args.bins)
     if args.profile:
-        cProfile.runctx("ph.process_cpi(cpi.data, fast=True, **kw)", globals(), locals(),
-                        sort="cumtime")  # fmt: skip
+        cProfile.runctx("ph.process_cpi(cpi.data, fast=True, detectors=ALL, **kw)", globals(),
+                        locals(), sort="cumtime")  # fmt: skip
         return 0
-    load0 = os.getloadavg()
-    times: dict[bool, list[float]] = {False: [], True: []}
-    cpu: dict[bool, list[float]] = {False: [], True: []}
-    res = {}
-    for _ in range(args.repeats):
-        for fast in (True, False):
-            t0, c0 = time.perf_counter(), time.process_time()
-            res[fast] = ph.process_cpi(cpi.data, fast=fast, **kw)
-            times[fast].append(time.perf_counter() - t0)
-            cpu[fast].append(time.process_time() - c0)
-    # matmul reference: complex 1024^3, 8 real flops per complex MAC
-    A = (rng.standard_normal((1024, 1024)) + 1j * rng.standard_normal((1024, 1024))).astype(complex)
-    mm = []  # CPU time, like the GFLOP/s of the two paths (wall time is load-dependent)
-    for _ in range(3):
-        t0 = time.process_time()
-        A @ A
-        mm.append(time.process_time() - t0)
-    mm_gflops = 8 * 1024**3 / statistics.median(mm) / 1e9
-    load1 = os.getloadavg()
-    t_plain, t_fast = statistics.median(times[False]), statistics.median(times[True])
-    D = res[True].dopplers.size
-    c_plain, c_fast = statistics.median(cpu[False]), statistics.median(cpu[True])
-    gf_plain = flops_plain(n, K, D, r) * args.bins / c_plain / 1e9
-    gf_fast = flops_fast(n, K, D, r) * args.bins / c_fast / 1e9
-    print(f"N = M = {N}, NM = {n}, K = {K}, guard = {G}, bins = {args.bins}, rank r = {r}, "
-          f"(Brennan + M per jammer: {brennan}), cond(R_u) = {lam[-1] / lam[0]:.2e}, "
-          f"OPENBLAS_NUM_THREADS = {os.environ['OPENBLAS_NUM_THREADS']}")  # fmt: skip
-    fr = res[True]
-    print(f"plain per-bin loop : median {t_plain:8.3f} s wall, {c_plain:8.3f} s CPU "
-          f"({args.repeats} runs; CPU {', '.join(f'{x:.2f}' for x in cpu[False])})")  # fmt: skip
-    print(f"fast path          : median {t_fast:8.3f} s wall, {c_fast:8.3f} s CPU "
-          f"(CPU runs {', '.join(f'{x:.2f}' for x in cpu[True])}; residual-check fall-backs "
-          f"{fr.fallbacks}, full eigh {fr.eigendecompositions}, Cholesky "
-          f"{fr.refactorisations})")  # fmt: skip
-    print(f"per bin            : plain {c_plain / args.bins * 1e3:.2f} ms, fast "
-          f"{c_fast / args.bins * 1e3:.2f} ms CPU")  # fmt: skip
-    print(f"speed-up           : {t_plain / t_fast:8.1f} x wall, {c_plain / c_fast:.1f} x CPU "
-          f"(1-min load average {load0[0]:.1f} before, {load1[0]:.1f} after the timed runs, "
-          f"on {os.cpu_count()} cores)")  # fmt: skip
-    for d, a in res[True].statistics.items():
-        b = res[False].statistics[d]
-        diff = np.max(np.abs(a - b)) / (np.max(np.abs(b)) if d == "amf" else 1.0)
-        kind = "relative to max" if d == "amf" else "absolute"
-        print(f"max |fast - plain| {d:8s}: {diff:.2e} ({kind})")
-    print(f"large matmul       : {mm_gflops:8.2f} GFLOP/s (complex 1024^3, CPU time)")
-    print(f"plain loop achieves: {gf_plain:8.2f} GFLOP/s (CPU time) = {gf_plain / mm_gflops:.0%} "
-          f"of matmul")  # fmt: skip
-    print(f"fast path achieves : {gf_fast:8.2f} GFLOP/s (CPU time, its own flop count "
-          f"{flops_fast(n, K, D, r) / 1e6:.0f} vs plain {flops_plain(n, K, D, r) / 1e6:.0f} "
-          f"MFLOP per bin) = {gf_fast / mm_gflops:.0%} of matmul")  # fmt: skip
-    dets = sorted({(x.range_bin, x.detector) for x in res[True].detections})
-    same = [(x.range_bin, x.detector, x.doppler) for x in res[True].detections] == [
-        (x.range_bin, x.detector, x.doppler) for x in res[False].detections
-    ]
-    print(f"detections (bin, detector) at Pfa 1e-6: {dets}; same reports as plain: {same}")
-    if args.workers > 1:
-        _parallel_line(cpi.data, kw, res[False], args, t_plain)
+    print(head)
+    events, results = {}, {}
+    for name, dets in CASES.items():  # record each fast run's calls (untimed)
+        with record([]) as ev:
+            ph.process_cpi(cpi.data, fast=True, detectors=dets, **kw)
+        events[name] = ev
+    track = [e for e in events["all four"] if e[0] == "track"]
+    kmax = max((e[3] for e in track), default=1)
+    K, bins = kw["training_cells"], kw["bins"]
+    windows = [ph.training_window(cpi.data.shape[0], int(b), K=K, guard_cells=kw["guard_cells"])
+               for b in bins[:2]]  # fmt: skip
+    V = ph.steering_vector(0.0, np.arange(16) / 16 - 0.5, n_elements=16, n_pulses=16)
+    ops = Operands(cpi.data, windows, bins, V, K=K, kmax=kmax, rmax=kw["rank"])
+    for name in CASES:  # warm the operands' Lanczos bases (not timed)
+        replay(events[name], ops)
+    cpu = {(c, q): [] for c in CASES for q in PATHS}
+    wall = {(c, q): [] for c in CASES for q in PATHS}
+    load0 = os.getloadavg()[0]
+    for rep in range(args.repeats):
+        for name, dets in CASES.items():
+            run = {
+                "plain": lambda d=dets: ph.process_cpi(cpi.data, fast=False, detectors=d, **kw),
+                "fast": lambda d=dets: ph.process_cpi(cpi.data, fast=True, detectors=d, **kw),
+                "floor": lambda name=name: replay(events[name], ops),
+            }
+            for q in PATHS[rep % 3 :] + PATHS[: rep % 3]:
+                out, c, w = _timed(run[q])
+                cpu[name, q].append(c)
+                wall[name, q].append(w)
+                if rep == 0 and q != "floor":
+                    results[name, q] = out
+    load1 = os.getloadavg()[0]
+    print(f"{args.repeats} paired repeats, CPU s: median [min, max]; 1-min load average "
+          f"{load0:.1f} before, {load1:.1f} after, {os.cpu_count()} cores")  # fmt: skip
+    for name in CASES:
+        pc, fc, lc = (cpu[name, q] for q in PATHS)
+        sp = [a / b for a, b in zip(pc, fc, strict=True)]
+        fl = [a / b for a, b in zip(fc, lc, strict=True)]
+        ms = 1e3 / args.bins
+        w_ratio = statistics.median(wall[name, "plain"]) / statistics.median(wall[name, "fast"])
+        print(f"{name:9s} plain {_span(pc)}  fast {_span(fc)}  floor {_span(lc)}  | per bin: "
+              f"{statistics.median(pc) * ms:.2f} / {statistics.median(fc) * ms:.2f} / "
+              f"{statistics.median(lc) * ms:.2f} ms | plain/fast {_span(sp, '{:.2f}')} x, "
+              f"fast/floor {_span(fl, '{:.2f}')} x | wall plain/fast {w_ratio:.2f} x")  # fmt: skip
+    _checks(results)
+    _floor_split(events["all four"], ops, args.bins)
     return 0
 
 
-_DATA = None  # the CPI, inherited by the forked workers (not pickled per task)
+def _checks(results) -> None:
+    """Differences fast - plain, counts and detections of every case."""
+    for name in CASES:
+        f, q = results[name, "fast"], results[name, "plain"]
+        diffs = []
+        for d, a in f.statistics.items():
+            b = q.statistics[d]
+            scale = np.max(np.abs(b)) if d == "amf" else 1.0
+            diffs.append(f"{d} {np.max(np.abs(a - b)) / scale:.1e}")
+        same = [(x.range_bin, x.detector, x.doppler) for x in f.detections] == [
+            (x.range_bin, x.detector, x.doppler) for x in q.detections
+        ]
+        hits = sorted({(x.range_bin, x.detector) for x in f.detections})
+        hits = hits if name == "all four" else ""
+        print(f"{name:9s} max |fast - plain|: {', '.join(diffs)} (AMF relative to its max); "
+              f"fall-backs {f.fallbacks}, full eigh {f.eigendecompositions} (plain "
+              f"{q.eigendecompositions}), Cholesky {f.refactorisations} (plain "
+              f"{q.refactorisations}); same detections: {same} {hits}")  # fmt: skip
 
 
-def _segment(task):
-    seg, kw = task
-    return ph.process_cpi(_DATA, fast=True, **{**kw, "bins": seg})
-
-
-def _parallel_line(data, kw, plain, args, t_plain):
-    """Extra, not the headline: the bins under test split into ``workers`` consecutive
-    segments (multiples of the 32-bin chunk, each started by a full eigh), one process
-    each; wall time from submitting to having all results, pool already started."""
-    global _DATA
-    _DATA = data
-    bins = kw["bins"]
-    cuts = np.linspace(0, bins.size / 32, args.workers + 1).round().astype(int) * 32
-    ends = np.minimum(cuts, bins.size)
-    ends[-1] = bins.size
-    segs = [bins[a:b] for a, b in zip(ends[:-1], ends[1:], strict=True)]
-    walls = []
-    with mp.get_context("fork").Pool(args.workers) as pool:
-        pool.map(_segment, [(s[:32], kw) for s in segs])  # warm-up (imports, caches)
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            parts = pool.map(_segment, [(s, kw) for s in segs])
-            walls.append(time.perf_counter() - t0)
-    t_par = statistics.median(walls)
-    diff = max(
-        np.max(np.abs(np.concatenate([q.statistics[d] for q in parts]) - plain.statistics[d]))
-        / (np.max(np.abs(plain.statistics[d])) if d == "amf" else 1.0)
-        for d in plain.statistics
-    )
-    got = sorted((x.range_bin, x.detector, x.doppler) for q in parts for x in q.detections)
-    same = got == sorted((x.range_bin, x.detector, x.doppler) for x in plain.detections)
-    print(f"EXTRA (not the headline): fast path on {args.workers} processes (range segments of "
-          f"{[s.size for s in segs]} bins): median {t_par:.3f} s wall ({args.repeats} runs: "
-          f"{', '.join(f'{x:.2f}' for x in walls)}), {t_plain / t_par:.1f} x the plain loop's "
-          f"wall; max |diff| {diff:.2e}; same detections: {same}; full eigh "
-          f"{sum(q.eigendecompositions for q in parts)}")  # fmt: skip
+def _floor_split(events, ops, n_bins) -> None:
+    """The floor of the all-four run by step (median of 3 replays of that step's calls)."""
+    track = [e for e in events if e[0] == "track"]
+    ks = [e[3] for e in track]
+    m = np.mean([e[1] + e[2] * e[3] for e in track])
+    parts = []
+    for kind in ("track", "residual", "forms", "update", "sum", "smi", "eigh"):
+        sel = [e for e in events if e[0] == kind]
+        if sel:
+            t = statistics.median(_timed(lambda s=sel: replay(s, ops))[1] for _ in range(3))
+            parts.append(f"{kind} {t / n_bins * 1e3:.3f}")
+    print(f"floor of 'all four' by step, ms per bin: {', '.join(parts)}; tracking steps "
+          f"{len(track)}, Krylov blocks mean {np.mean(ks):.1f} (min {min(ks)}, max {max(ks)}), "
+          f"Rayleigh-Ritz dimension mean {m:.0f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -21,7 +21,6 @@ from scipy.linalg.blas import zgemm
 from ._fast import (
     SMIChunk,
     _eigh_top,
-    lr_rank,
     noise_edge,
     smi_chunk,
     subspace_residual,
@@ -140,8 +139,9 @@ class Maps:
             ranks=np.zeros(n_bins, dtype=int),
         )
 
-    def put_smi(self, i: int, qvx: np.ndarray, qvv: np.ndarray, qxx: float, K: int) -> None:
-        """Row i of the SMI detectors from the quadratic forms of R_hat^{-1}: AMF
+    def put_smi(self, i, qvx: np.ndarray, qvv: np.ndarray, qxx, K: int) -> None:
+        """Row(s) i (an int, or an index array with qvx, qvv (L, D) and qxx (L, 1)) of the
+        SMI detectors from the quadratic forms of R_hat^{-1}: AMF
         |v^H R^-1 x|^2 / v^H R^-1 v, ANMF = AMF / x^H R^-1 x, Kelly = AMF / (K + x^H R^-1 x);
         SINR estimate max(AMF - 1, 0)."""
         amf = np.abs(qvx) ** 2 / qvv
@@ -308,8 +308,7 @@ def fast_loop(cb: CPIBins, proc: Processor, fs: FastSettings, maps: Maps) -> Cou
         if proc.want_smi:
             pieces = _smi_pieces(cb, proc, pos, Vs, v_index, max_extra=2 * fs.chunk)
             for part, ch in pieces:
-                for j, i in enumerate(part):
-                    maps.put_smi(i, ch.qvx[j], ch.qvv[j], float(ch.qxx[j]), K)
+                maps.put_smi(part, ch.qvx, ch.qvv, ch.qxx[:, None], K)
             refactorisations += len(pieces)
             base = pieces[0][1] if len(pieces) == 1 else None  # the chunk processed whole
         if not proc.want_lr:
