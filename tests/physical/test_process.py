@@ -321,3 +321,52 @@ def test_subspace_residual_carries_the_extra_columns_through_the_product_with_s(
     assert subspace_residual(S, U, theta, ev[::-1][6]).S_extra is None
     empty = subspace_residual(S, U[:, :0], theta[:0], 1.0, extra=A)
     assert empty.estimate == 0.0 and np.allclose(empty.S_extra, S @ A)
+
+
+@pytest.mark.parametrize("detector", ["lr-anmf", "anmf", "amf", "kelly"])
+def test_fast_path_matches_the_plain_loop_for_each_detector_alone(detector):
+    """Each detector on its own (the SMI chunks without the LR-ANMF's S, the tracker without
+    the SMI path's S_C): statistics, SINR estimates, ranks and reports as the plain loop."""
+    cpi, kw = _tracking_case()
+    kw["detectors"] = (detector,)
+    fast = ph.process_cpi(cpi.data, fast=True, **kw)
+    plain = ph.process_cpi(cpi.data, fast=False, **kw)
+    assert _max_diff(fast, plain) < 1e-9
+    np.testing.assert_allclose(fast.sinr_estimates[detector], plain.sinr_estimates[detector],
+                               rtol=1e-6, atol=1e-9)  # fmt: skip
+    if detector == "lr-anmf":
+        np.testing.assert_array_equal(fast.ranks, plain.ranks)
+        assert fast.eigendecompositions <= 3 + fast.fallbacks
+    else:
+        assert fast.refactorisations < plain.refactorisations / 10
+    assert [(x.range_bin, x.doppler) for x in fast.detections] == [
+        (x.range_bin, x.doppler) for x in plain.detections
+    ]
+    scale = np.max(plain.statistics[detector]) if detector == "amf" else 1.0
+    got, ref = ([x.statistic for x in r.detections] for r in (fast, plain))
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * scale)
+
+
+def test_fast_path_with_loading_and_consecutive_bins_tracks_and_matches_the_plain_loop():
+    """Loaded SMI (R_hat + 2 I) and the loaded S under the tracker (consecutive bins: the
+    subspace is tracked, not re-decomposed), rank "auto"."""
+    cpi, kw = _tracking_case()
+    kw.update(loading=2.0, rank="auto", thresholds={d: 0.5 for d in kw["detectors"]})
+    fast = ph.process_cpi(cpi.data, fast=True, **kw)
+    plain = ph.process_cpi(cpi.data, fast=False, **kw)
+    np.testing.assert_array_equal(fast.ranks, plain.ranks)
+    assert fast.eigendecompositions <= 3 + fast.fallbacks
+    assert _max_diff(fast, plain) < 1e-9
+
+
+def test_closed_form_thresholds_are_the_detectors_and_follow_pfa_and_k():
+    """The thresholds process_cpi reports (cached per setting) are detection_threshold's, and
+    a change of pfa or K changes them."""
+    x = np.random.default_rng(0).standard_normal((120, 24)) + 0j
+    kw = dict(n_elements=4, n_pulses=6, spatial_freq=0.0, bins=np.arange(60, 62),
+              detectors=("anmf", "amf", "kelly", "lr-anmf"), rank=5)  # fmt: skip
+    for pfa, K in ((1e-6, 48), (1e-4, 48), (1e-6, 64), (1e-6, 48)):
+        thr = ph.process_cpi(x, training_cells=K, pfa=pfa, **kw).thresholds
+        for d in kw["detectors"]:
+            ref = ph.detection_threshold(d, pfa, 24, K, rank=5 if d == "lr-anmf" else None)
+            assert thr[d] == ref, (d, pfa, K)
