@@ -18,14 +18,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.linalg.blas import zgemm
 
-from ._fast import (
-    SMIChunk,
-    _eigh_top,
-    noise_edge,
-    smi_chunk,
-    subspace_residual,
-    track_subspace,
-)
+from ._fast import SMIChunk, _eigh_top, noise_edge, smi_chunk, subspace_residual, track_subspace
 from .adaptive import estimate_rank
 from .steering import steering_vector
 
