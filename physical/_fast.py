@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.linalg.blas import zherk, ztrsm
-from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr
+from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr, zunmqr
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
 
@@ -177,11 +177,12 @@ def track_subspace(S, U, theta, A, c, *, blocks, rank, K):
 
 def _eigh_top(H, *, rank, K, n, keep):
     """Eigenvalues (m,) descending and the eigenvectors (m, r') of the r' leading ones of
-    the Hermitian H (lower triangle), r' = :func:`lr_rank` of the eigenvalues (None when
-    r' > keep or r' = m). Same algebra as zheevd, less work: the tridiagonal reduction
-    (zhetrd), the real tridiagonal eigendecomposition by divide and conquer (dstevd), and
-    the back-transformation of only the r' vectors needed (zheevd's complex zstedc and
-    back-transformation of all m vectors cost twice as much at m ~ 80)."""
+    the Hermitian H (lower triangle, F-ordered, overwritten), r' = :func:`lr_rank` of the
+    eigenvalues (None when r' > keep or r' = m). Same algebra as zheevd, less work: the
+    tridiagonal reduction (zhetrd), the real tridiagonal eigendecomposition by divide and
+    conquer (dstevd), and the Householder reflectors applied to only the r' vectors needed
+    (zunmqr; zheevd's complex zstedc and back-transformation of all m vectors cost about
+    twice as much at m ~ 80, and forming the reflectors' product by zungqr 15-25 % more)."""
     m = H.shape[0]
     qr, d, e, tau, info = zhetrd(H, lower=1, lwork=32 * m, overwrite_a=1)
     if info != 0:
@@ -193,14 +194,12 @@ def _eigh_top(H, *, rank, K, n, keep):
     rr = lr_rank(ev / K, rank=rank, K=K, n=n)
     if rr > keep or rr >= m:
         return ev, None
-    zt = z[:, m - rr :][:, ::-1]  # (m, rr) real, descending
-    # H = Qt T Qt^H, Qt = diag(1, Qs) with Qs the reflectors of zhetrd(lower) below row 0
-    Qs, _, info = zungqr(qr[1:, :-1], tau, lwork=32 * m, overwrite_a=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"zungqr failed with info = {info}")
-    Y = np.empty((m, rr), dtype=complex)
-    Y[0] = zt[0]
-    Y[1:] = Qs @ zt[1:]
+    Y = np.empty((m, rr), dtype=complex, order="F")
+    Y[:] = z[:, m - rr :][:, ::-1]  # descending
+    if rr:  # H = Qt T Qt^H, Qt = diag(1, Qs), Qs the reflectors of zhetrd(lower) below row 0
+        Y[1:], _, info = zunmqr("L", "N", qr[1:, :-1], tau, Y[1:], lwork=32 * rr)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"zunmqr failed with info = {info}")
     return ev, Y
 
 
@@ -223,24 +222,24 @@ def _lanczos(S, U, theta, A, c, *, blocks):
     Q = np.empty((n, m), dtype=complex, order="F")
     Qh = np.empty((m, n), dtype=complex)  # Q^H, kept alongside (no conjugate copies)
     Q[:, :r] = U
-    Qh[:r] = U.conj().T
+    np.conjugate(U.T, out=Qh[:r])
     H = np.zeros((m, m), dtype=complex, order="F")
     UA = Qh[:r] @ A
     H[:r, :r] = (UA * c) @ UA.conj().T
     H[np.arange(r), np.arange(r)] += theta
     Kb = _orth_block(A, Q[:, :r], Qh[:r])
     Q[:, r : r + a] = Kb
-    Qh[r : r + a] = Kb.conj().T
+    np.conjugate(Kb.T, out=Qh[r : r + a])
     for j in range(blocks):
         lo, hi = r + a * j, r + a * (j + 1)
         W = S @ Q[:, lo:hi]
         C = Qh[:hi] @ W  # (hi, a): [U, K_0..K_j]^H S K_j
-        H[lo:hi, :hi] = C.conj().T  # row block j of the lower triangle
+        np.conjugate(C.T, out=H[lo:hi, :hi])  # row block j of the lower triangle
         if j + 1 < blocks:
             W -= Q[:, :hi] @ C
             Kb = _cholqr(W, C, Q[:, :hi], Qh[:hi])
             Q[:, hi : hi + a] = Kb
-            Qh[hi : hi + a] = Kb.conj().T
+            np.conjugate(Kb.T, out=Qh[hi : hi + a])
     return Q, H
 
 
@@ -251,8 +250,9 @@ def _cholqr(W, C, Q, Qh):
     Householder QR, another pass after a near rank loss) when R is ill-conditioned (the
     loss of orthogonality of Cholesky QR grows as cond^2)."""
     G = W.conj().T @ W
-    g = np.real(G.diagonal())
-    if np.any(g < 0.01 * (g + np.sum(np.abs(C) ** 2, axis=0))):
+    g = G.diagonal().real
+    Ca = np.abs(C)  # |c|^2 > 99 |w|^2  <=>  |w|^2 < 0.01 |w0|^2 (few small calls: per block)
+    if ((Ca * Ca).sum(axis=0) > 99.0 * g).any():
         W -= Q @ (Qh @ W)
         G = W.conj().T @ W
     R, info = zpotrf(G, lower=0, clean=1, overwrite_a=1)
