@@ -41,7 +41,10 @@ def observed_score(
     observed: Trajectory, mu: np.ndarray, P: np.ndarray, confusion: Confusion
 ) -> np.ndarray:
     """The observed-data score at (mu, P) of ``observed`` (module doc), structured order:
-    mu(u|j) (u < U-1) at j*(U-1) + u, then P_ij(u) (j < X-1) at X(U-1) + (i*U + u)*(X-1) + j."""
+    mu(u|j) (u < U-1) at j*(U-1) + u, then P_ij(u) (j < X-1) at X(U-1) + (i*U + u)*(X-1) + j.
+
+    observed : the misread trajectory; mu (X, U), P (U, X, X) : the parameters at which the
+    score is taken; confusion : the :class:`Confusion` the labels were read through."""
     mu, P = np.asarray(mu, float), np.asarray(P, float)
     U, X, _ = P.shape
     B = confusion.emission(X, U)
@@ -80,7 +83,10 @@ def observed_fim(
     rng: np.random.Generator,
 ) -> ObservedFIM:
     """Monte Carlo F_N of the sequence the adversary reads through ``confusion`` when the
-    radar runs ``policy`` on ``mdp`` (module doc)."""
+    radar runs ``policy`` on ``mdp`` (module doc).
+
+    n_steps : transitions N per simulated sequence; n_runs : sequences R; rng : the source
+    of the trajectories and of the misreadings."""
     if int(n_steps) != n_steps or n_steps < 2 or int(n_runs) != n_runs or n_runs < 2:
         raise ValueError(
             f"observed_fim: n_steps = {n_steps!r} and n_runs = {n_runs!r} must be >= 2"
