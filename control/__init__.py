@@ -1,4 +1,4 @@
-"""Control layer: the MDP, the LP sensing plan, the adversary's Fisher information, masking.
+"""Control layer: the MDP, the sensing plan (policy iteration; LP and RVI cross-checks), the adversary's Fisher information, masking.
 
 Implements the paper's Sec. "Fisher Information for a Markov Decision Process" and
 "Minimizing Fisher Information to Mask Sensing Plan" (DESIGN §5). Conventions
@@ -14,6 +14,9 @@ same posterior); :func:`markov_order_test` -> :class:`MarkovTest` (module ``mark
 """
 
 from . import fisher as fisher
+from .chains import ChainValues as ChainValues
+from .chains import closed_classes as closed_classes
+from .chains import evaluate_chain as evaluate_chain
 from .dirichlet import ConcentrationFit as ConcentrationFit
 from .dirichlet import dirichlet_draws as dirichlet_draws
 from .dirichlet import dirichlet_log_marginal as dirichlet_log_marginal
@@ -74,6 +77,7 @@ from .plan import PlanResult as PlanResult
 from .plan import PlanSolverError as PlanSolverError
 from .plan import RVIResult as RVIResult
 from .plan import evaluate_policy as evaluate_policy
+from .plan import policy_iteration as policy_iteration
 from .plan import relative_value_iteration as relative_value_iteration
 from .plan import solve_plan as solve_plan
 from .plan import stationary_occupation as stationary_occupation
