@@ -1,4 +1,5 @@
-"""Control layer: the MDP, the sensing plan (policy iteration; LP and RVI cross-checks), the adversary's Fisher information, masking.
+"""Control layer: the MDP, the sensing plan (policy iteration; LP and RVI cross-checks),
+the adversary's Fisher information, masking.
 
 Implements the paper's Sec. "Fisher Information for a Markov Decision Process" and
 "Minimizing Fisher Information to Mask Sensing Plan" (DESIGN §5). Conventions

@@ -27,6 +27,8 @@ def closed_classes(P_mu: np.ndarray) -> list[np.ndarray]:
     """The closed (recurrent) classes of the chain P_mu (X, X), each an int array of states
     in increasing order, the classes ordered by their smallest state."""
     support = np.asarray(P_mu) > 0.0
+    if support.all():  # the common case (every entry of an empirical or the paper's P > 0)
+        return [np.arange(support.shape[0])]
     n_comp, labels = connected_components(csr_matrix(support), directed=True, connection="strong")
     if n_comp == 1:
         return [np.arange(support.shape[0])]

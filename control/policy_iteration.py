@@ -54,7 +54,14 @@ def policy_iteration(mdp: MDP, *, max_iter: int = 1000) -> PlanResult:
     rows = np.arange(n_states)
     actions = np.argmin(c, axis=1)
     multichain_steps = 0
-    for iteration in range(1, max_iter + 1):
+    iteration = 0
+    while True:
+        iteration += 1
+        if iteration > max_iter:
+            raise PlanSolverError(
+                f"policy_iteration: the policy still changes after {max_iter} steps "
+                "(raise max_iter, or check the costs for ties at round-off scale)"
+            )
         P_d = P[actions, rows, :]  # row i is P[d(i), i, :]
         values = evaluate_chain(P_d, c[rows, actions])
         g, h = values.gain, values.bias
@@ -79,11 +86,6 @@ def policy_iteration(mdp: MDP, *, max_iter: int = 1000) -> PlanResult:
         if not np.any(better):
             break
         actions = np.where(better, np.argmin(q_adm, axis=1), actions)
-    else:
-        raise PlanSolverError(
-            f"policy_iteration: the policy still changes after {max_iter} steps "
-            "(raise max_iter, or check the costs for ties at round-off scale)"
-        )
     # eq:LPPrim's optimum: the cheapest closed class of the optimal policy (ties: the class
     # with the smallest state)
     cheapest = min(values.classes, key=lambda s: float(g[s[0]]))

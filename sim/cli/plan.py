@@ -1,15 +1,18 @@
-"""`mfrsim plan SCENARIO`: the LP sensing plan (eq:LPPrim) and the adversary's log det F.
+"""`mfrsim plan SCENARIO`: the sensing plan (eq:LPPrim) and the adversary's log det F.
 
-Prints the plan table (policy per state), the average cost, the solver status and a check
-against relative value iteration, then log det F in every form (exact, paper's eq:detFIM1,
-structured both/policy/transition) for the LP plan (+-inf where the plan is deterministic),
-for the LP plan mixed with the uniform policy (weight ``--mix``), and for the uniform
-policy, whose values are finite.
+Prints the plan table (policy per state), the average cost, and the plan by its three
+methods side by side (policy iteration, which `control.solve_plan` uses; the LP, cvxpy +
+Clarabel; relative value iteration): the gain of each, its difference from policy
+iteration, its time and whether the actions agree. Then log det F in every form (exact,
+paper's eq:detFIM1, structured both/policy/transition) for the plan ("LP plan": eq:LPPrim's
+optimum; +-inf where it is deterministic), for the plan mixed with the uniform policy
+(weight ``--mix``), and for the uniform policy, whose values are finite.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,7 +23,19 @@ from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.jsonio import write_json
 from sim.scenario.io import add_scenario_arguments, scenario_from_args
 
-HELP = "the LP sensing plan (eq:LPPrim), its cost and log det F in every form"
+HELP = "the sensing plan (eq:LPPrim) by three methods, its cost and log det F in every form"
+
+#: The plan's methods as printed, in order: name -> (solver of an MDP, the method's own value
+#: of the average cost g: policy iteration's Poisson solve, the LP's objective as Clarabel
+#: returned it (before purification), the midpoint of RVI's bounds).
+METHODS = {
+    "policy iteration": (control.solve_plan, lambda r: r.gain),
+    "LP (cvxpy + Clarabel)": (
+        lambda mdp: control.solve_plan(mdp, method="lp"),
+        lambda r: r.lp_cost,
+    ),
+    "relative value iteration": (control.relative_value_iteration, lambda r: r.cost),
+}
 
 #: Row labels of the log det table (and keys of the JSON summary), per Fisher form of
 #: control.fisher.FORMS, in the registry's order.
@@ -92,12 +107,20 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 < args.mix <= 1.0:
         raise InputError(f"command line: --mix must be in (0, 1], got {args.mix!r}")
     mdp = control.paper_model(config)
+    results, gains, seconds = {}, {}, {}
     try:
-        plan = control.solve_plan(mdp)
-        rvi = control.relative_value_iteration(mdp)
+        for name, (solve, own_gain) in METHODS.items():
+            t0 = time.perf_counter()
+            results[name] = solve(mdp)
+            seconds[name] = time.perf_counter() - t0
+            gains[name] = float(own_gain(results[name]))
     except control.PlanSolverError as exc:
         print(f"mfrsim plan: {exc}")
         return EXIT_FAILED
+    plan = results["policy iteration"]
+    g_pi = gains["policy iteration"]
+    max_diff = max(abs(g - g_pi) for g in gains.values())
+    actions_agree = all(np.array_equal(r.actions, plan.actions) for r in results.values())
 
     labels = mdp.action_labels
     rho = config.bin_sinr_db()
@@ -106,19 +129,28 @@ def run(args: argparse.Namespace) -> int:
         f"chi = {config.chi:g} dB, bin SINR = {config.sinr_point}"
     )
     head = f"{'state':>12} {'rho_dB':>7} " + " ".join(f"{a:>12}" for a in labels) + "  action"
-    print("\nsensing plan mu(u|i) (eq:LPPrim)")
+    print("\nsensing plan mu(u|i) (eq:LPPrim, by policy iteration)")
     print(head)
     for i in range(mdp.n_states):
         row = " ".join(f"{p:12.6f}" for p in plan.policy[i])
         print(f"{mdp.state_labels[i]:>12} {rho[i]:7.2f} {row}  {labels[plan.actions[i]]}")
     print(f"\naverage cost       {plan.cost:.12f}")
     print(
-        f"solver status      {plan.status} (Clarabel; deterministic={plan.deterministic}, "
-        f"purified to vertex={plan.purified})"
+        f"solver status      {plan.status} (policy iteration, "
+        f"{plan.solver_stats['iterations']} steps; the optimal policy's chain is "
+        f"{plan.policy_chain})"
     )
+    print(f"\n{'method':>26} {'average cost':>16} {'|g - g_PI|':>11} {'time':>10}  actions")
+    for name, r in results.items():
+        same = "same" if np.array_equal(r.actions, plan.actions) else "DIFFERENT"
+        print(
+            f"{name:>26} {gains[name]:16.12f} {abs(gains[name] - g_pi):11.2e} "
+            f"{1e3 * seconds[name]:7.2f} ms  {same}"
+        )
+    verdict = "agree" if actions_agree and max_diff <= 1e-10 else "DISAGREE"
     print(
-        f"RVI average cost   {rvi.cost:.12f} (|LP - RVI| = {abs(plan.cost - rvi.cost):.2e}, "
-        f"{rvi.iterations} iterations)"
+        f"{'all three ' + verdict:>26}: max |difference| {max_diff:.2e}, "
+        f"actions {'equal' if actions_agree else 'differ'}"
     )
 
     uniform = control.stationary_occupation(mdp.P, np.full(plan.policy.shape, 1 / mdp.n_actions))
@@ -150,7 +182,12 @@ def run(args: argparse.Namespace) -> int:
             "sinr_point": config.sinr_point,
             "status": plan.status,
             "cost": plan.cost,
-            "rvi_cost": rvi.cost,
+            "rvi_cost": gains["relative value iteration"],
+            "methods": {
+                name: {"cost": gains[name], "actions": [labels[a] for a in r.actions]}
+                for name, r in results.items()
+            },
+            "max_cost_difference": max_diff,
             "actions": [labels[a] for a in plan.actions],
             "policy": plan.policy.tolist(),
             "logdet": {k: {lab: _fmt(v) for lab, v in col.items()} for k, col in columns.items()},

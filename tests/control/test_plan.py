@@ -221,9 +221,7 @@ def test_communicating_mdp_through_multichain_policies():
 def test_closed_classes_and_chain_values_against_closed_forms():
     # 0 <-> 1 (rates p, q) closed; 2 -> {0, 3} transient; 3 absorbing
     p, q = 0.3, 0.15
-    P = np.array(
-        [[1 - p, p, 0, 0], [q, 1 - q, 0, 0], [0.25, 0, 0.5, 0.25], [0, 0, 0, 1.0]]
-    )
+    P = np.array([[1 - p, p, 0, 0], [q, 1 - q, 0, 0], [0.25, 0, 0.5, 0.25], [0, 0, 0, 1.0]])
     c = np.array([2.0, 5.0, 7.0, 4.0])
     classes = closed_classes(P)
     assert [list(s) for s in classes] == [[0, 1], [3]]

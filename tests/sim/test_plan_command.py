@@ -1,4 +1,4 @@
-"""`mfrsim plan`: the README's main-job command."""
+"""`mfrsim plan`: the README's main-job command (the plan by three methods, log det F)."""
 
 import json
 import re
@@ -20,7 +20,20 @@ def test_plan_prints_table_cost_status_and_every_logdet(capsys, tmp_path):
     out = capsys.readouterr().out
     plan = control.solve_plan(control.paper_model())
     assert f"average cost       {plan.cost:.12f}" in out
-    assert "solver status      optimal" in out
+    assert "solver status      optimal (policy iteration, 3 steps;" in out
+    # the three methods, each with its own value of g, agree (independent references)
+    lp = control.solve_plan(control.paper_model(), method="lp")
+    rvi = control.relative_value_iteration(control.paper_model())
+    rows = {m.group(1): m for m in re.finditer(
+        r"^ *(policy iteration|LP \(cvxpy \+ Clarabel\)|relative value iteration) +"
+        r"([0-9.]+) +([0-9.e+-]+) +([0-9.]+) ms +(\w+)$", out, re.M)}  # fmt: skip
+    assert set(rows) == {"policy iteration", "LP (cvxpy + Clarabel)", "relative value iteration"}
+    for name, g in [("policy iteration", plan.gain), ("LP (cvxpy + Clarabel)", lp.lp_cost),
+                    ("relative value iteration", rvi.cost)]:  # fmt: skip
+        assert float(rows[name].group(2)) == pytest.approx(g, abs=1e-12)
+        assert float(rows[name].group(3)) == pytest.approx(abs(g - plan.gain), abs=1e-15)
+        assert float(rows[name].group(4)) > 0 and rows[name].group(5) == "same"
+    assert "all three agree: max |difference|" in out
     for label in ("exact", "paper (eq:detFIM1)", "structured mu+P", "structured mu (policy)"):
         assert label in out
     assert "+inf" in out and "-inf" in out  # the deterministic plan, shown honestly
@@ -32,6 +45,9 @@ def test_plan_prints_table_cost_status_and_every_logdet(capsys, tmp_path):
         pytest.approx(expected, rel=1e-5)
     )
     assert summary["cost"] == pytest.approx(plan.cost, abs=1e-12)
+    assert summary["methods"]["LP (cvxpy + Clarabel)"]["cost"] == pytest.approx(lp.lp_cost)
+    assert summary["methods"]["relative value iteration"]["actions"] == summary["actions"]
+    assert summary["max_cost_difference"] <= 1e-10
 
 
 def test_plan_options_override_the_scenario(capsys):
