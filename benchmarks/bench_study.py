@@ -1,12 +1,17 @@
 """Study execution speed: points per second, speed-up from 1 to 2 workers, Dask overhead.
 
 Runs the same study (the paper-model point; N_TASKS tasks) as
-  * baseline: a plain in-process loop over the tasks (no executor, no store),
+  * baseline: a plain in-process loop over the tasks (no executor, no store; run once
+    untimed first, so its one-time imports are not counted),
   * the process pool with 1 and 2 workers (spawn start-up included),
   * a Dask LocalCluster with 2 single-threaded worker processes (start-up included),
-REPEATS times each, and prints the median wall time, points per second and the ratios.
-Every run also checks that its summary equals the 1-worker pool's (results must not depend
-on the backend). Usage: python benchmarks/bench_study.py [--tasks N] [--repeats R]
+REPEATS times, paired and interleaved (every repeat runs every backend once, in turn), and
+prints the median wall time, points per second and each ratio as the median of the
+per-repeat ratios with its min-max spread: 1 -> 2 pool workers and Dask against the pool
+compare like with like (same store, same tasks); the pool against the in-process loop is
+the cost of the executor and the store. Every run also checks that its summary equals the
+1-worker pool's (results must not depend on the backend).
+Usage: python benchmarks/bench_study.py [--tasks N] [--repeats R]
 """
 
 from __future__ import annotations
@@ -17,10 +22,11 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_name] = "1"
 
 import argparse  # noqa: E402
-import statistics  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.toml"
@@ -48,8 +54,10 @@ posterior_draws = 16
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", type=int, default=16)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
+    if args.repeats < 5:
+        ap.error(f"--repeats must be >= 5 for a median and its spread, got {args.repeats}")
 
     from sim.study.points import run_task
     from sim.study.runner import run_study
@@ -95,36 +103,45 @@ def main() -> None:
         runs["process pool, 1 worker"] = pool(1)
         runs["process pool, 2 workers"] = pool(2)
         runs["dask LocalCluster, 2 workers"] = dask_local
-        medians = {}
-        for name, fn in runs.items():
-            times = []
-            for _ in range(args.repeats):
+        # paired and interleaved: every repeat runs every backend once, in turn, so each
+        # ratio is taken between runs made under the same load
+        baseline()  # untimed: the in-process loop's one-time imports and caches
+        times: dict[str, list[float]] = {name: [] for name in runs}
+        for _ in range(args.repeats):
+            for name, fn in runs.items():
                 t0 = time.perf_counter()
                 fn()
-                times.append(time.perf_counter() - t0)
-            medians[name] = statistics.median(times)
+                times[name].append(time.perf_counter() - t0)
+        wall = {name: np.array(v) for name, v in times.items()}
+        for name, v in wall.items():
             print(
-                f"{name:32s} median {medians[name]:7.2f} s  ({n / medians[name]:6.2f} points/s)"
-                f"  runs: {', '.join(f'{t:.2f}' for t in times)}"
+                f"{name:32s} median {np.median(v):7.2f} s  ({n / np.median(v):6.2f} points/s)"
+                f"  runs: {', '.join(f'{x:.2f}' for x in v)}"
             )
-        b = medians["baseline (in-process loop)"]
-        p1 = medians["process pool, 1 worker"]
-        p2 = medians["process pool, 2 workers"]
-        dk = medians["dask LocalCluster, 2 workers"]
+        b = wall["baseline (in-process loop)"]
+        p1 = wall["process pool, 1 worker"]
+        p2 = wall["process pool, 2 workers"]
+        dk = wall["dask LocalCluster, 2 workers"]
         load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
         print(
-            f"\n{n} tasks, {os.cpu_count()} CPUs (shared; load average {load}), "
-            f"medians of {args.repeats} runs"
+            f"\n{n} tasks, {os.cpu_count()} CPUs (shared; load average {load}), wall times of "
+            f"{args.repeats} paired interleaved repeats; ratios: median [min - max] over repeats"
         )
-        print(f"speed-up 1 -> 2 workers (pool):            {p1 / p2:.2f}x")
+        print(f"speed-up 1 -> 2 workers (pool):            {_ratio(p1, p2)}")
         print(
-            f"pool (1 worker) vs in-process loop:        {p1 / b:.2f}x the time "
-            f"(start-up {p1 - b:+.2f} s)"
+            f"pool (1 worker) vs in-process loop:        {_ratio(p1, b)} the time "
+            f"(start-up and store {np.median(p1 - b):+.2f} s)"
         )
         print(
-            f"Dask LocalCluster vs pool, 2 workers:      {dk / p2:.2f}x the time "
-            f"(overhead {dk - p2:+.2f} s)"
+            f"Dask LocalCluster vs pool, 2 workers:      {_ratio(dk, p2)} the time "
+            f"(overhead {np.median(dk - p2):+.2f} s)"
         )
+
+
+def _ratio(a: np.ndarray, b: np.ndarray) -> str:
+    """Median and min-max of the per-repeat ratio a / b."""
+    r = a / b
+    return f"{np.median(r):.2f}x [{r.min():.2f} - {r.max():.2f}]"
 
 
 if __name__ == "__main__":
