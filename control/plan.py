@@ -6,7 +6,8 @@ returning the same optimum (tests/control/test_plan.py checks them against each 
 
 * :func:`solve_plan` (default ``method="policy_iteration"``, ``control.policy_iteration``):
   Howard's policy iteration with Puterman's multichain improvement rule; exact (one linear
-  solve per step), deterministic, 50-2000x faster than the LP (``benchmarks/bench_plan.py``);
+  solve per step), deterministic, 40-250x faster than the cvxpy LP at 10 x 4 .. 200 x 10
+  (CPU time, ``benchmarks/bench_plan.py``);
 * ``solve_plan(mdp, method="lp")`` (:class:`PlanLP`, module ``plan_lp``): eq:LPPrim with
   cvxpy + Clarabel over the occupation measure, purified to its vertex;
 * :func:`relative_value_iteration`: h <- T h - (T h)(ref) on the aperiodic transform

@@ -15,7 +15,7 @@ plan never visits the action comes from policy improvement with the plan's exact
 values (:func:`_improve_unvisited`).
 
 ``control.solve_plan`` uses policy iteration by default (``control.policy_iteration``, the
-same optimum 50-2000x faster, ``benchmarks/bench_plan.py``); the LP is its cross-check
+same optimum 40-250x faster in CPU time, ``benchmarks/bench_plan.py``); the LP is its cross-check
 (``solve_plan(mdp, method="lp")``).
 """
 

@@ -45,8 +45,9 @@ class PlanResult:
     gains : (X,) optimal average cost from each start state (policy iteration; constant
         unless the MDP is multichain with start-dependent optimum), None for the LP.
     solver_stats : iterations and solve time [s]; policy iteration adds
-        ``"optimality_gap_bound"`` (g - min(T h - h) >= g - g*, Puterman 1994, Thm. 8.5.5)
-        and ``"multichain_steps"`` (iterations that needed the multichain evaluation).
+        ``"optimality_gap_bound"`` (max_i q_d(i) - min_u q(i,u) = g - min(T h - h), which
+        bounds g - g* (the value-iteration bounds, Puterman 1994, §8.5)) and
+        ``"multichain_steps"`` (iterations that needed the multichain evaluation).
     """
 
     pi: np.ndarray
