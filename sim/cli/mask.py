@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import control
+from sim.cli.args import count, seed
 from sim.cli.plan import paper_config_from_args
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.jsonio import write_json
@@ -63,15 +64,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="ccp",
         help="convex-concave procedure (default) or SLSQP multistart",
     )
-    parser.add_argument("--n-starts", type=int, default=200, help="multistart starts")
+    parser.add_argument("--n-starts", type=count(1), default=200, help="multistart starts")
     parser.add_argument(
         "--multistart-seed",
-        type=int,
+        type=seed,
         default=0,
         help="seed of the multistart's random starts (default 0)",
     )
     parser.add_argument(
-        "--front-points", type=int, default=20, help="budgets on the front plot (0: no front)"
+        "--front-points", type=count(0), default=20, help="budgets on the front plot (0: no front)"
     )
     parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
     parser.add_argument("--out", type=Path, default=None, help="output directory")

@@ -17,6 +17,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sim import paper
+from sim.cli.args import seed
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 
 HELP = "reproduce the paper's Sec. V: figures, the masked-plan table, CSV and a JSON summary"
@@ -43,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(exact, default; or the paper's eq:detFIM1 form) or the equations' "
         "terms as printed (literal)",
     )
-    parser.add_argument("--seed", type=int, default=2024, help="root seed (default 2024)")
+    parser.add_argument("--seed", type=seed, default=2024, help="root seed (default 2024)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not loaded yet
 
+from sim.cli.args import count, seed
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
 from sim.replay.plots import plot_replay
 from sim.replay.replay import ReplayError, replay_log, write_summary
@@ -27,22 +28,12 @@ from sim.replay.tables import open_run_log
 HELP = "rebuild a run from its MCAP (even a truncated one): adversary, Fisher info, plots"
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
-    return v
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", type=Path, metavar="RUN.mcap", help="the run's MCAP log")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument(
         "--adversary-samples",
-        type=_positive_int,
+        type=count(1),
         nargs="+",
         default=None,
         metavar="N",
@@ -51,17 +42,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--adversary-trials",
-        type=int,
+        type=count(0),
         default=None,
         metavar="R",
         help="Monte Carlo runs per N (default adversary.n_trials; 0 = none)",
     )
     parser.add_argument(
-        "--seed", type=int, default=None, help="Monte Carlo seed (default: the run's seed)"
+        "--seed", type=seed, default=None, help="Monte Carlo seed (default: the run's seed)"
     )
     parser.add_argument(
         "--min-pair-visits",
-        type=_positive_int,
+        type=count(2),
         default=50,
         help="only if /control/mdp was not recovered: re-estimate the "
         "empirical MDP with this threshold (default 50, as mfrsim run)",

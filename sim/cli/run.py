@@ -18,6 +18,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not 
 from tqdm import tqdm
 
 from sim.analysis.run import run_scenario
+from sim.cli.args import count
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
 from sim.scenario.io import add_scenario_arguments, scenario_from_args, scenario_to_toml
 from sim.scenario.sections import SCAN_MODES
@@ -47,10 +48,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--min-pair-visits",
-        type=int,
-        default=50,
-        help="a SINR bin is reachable when explored >= this many times per "
-        "action (default 50); rarer bins merge into the nearest",
+        type=count(2),
+        default=None,
+        metavar="N",
+        help="a SINR bin is reachable when explored >= N times per action; rarer bins "
+        "merge into the nearest (default: the scenario's run.min_pair_visits, 50 unless set)",
     )
 
 
@@ -85,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if bg != "auto":  # the flag is --set run.background_search=...
         args.overrides = [*args.overrides, f"run.background_search={bg}"]
+    if args.min_pair_visits is not None:  # validated with the scenario, before any work
+        args.overrides = [*args.overrides, f"run.min_pair_visits={args.min_pair_visits}"]
     scn = scenario_from_args(args)
     if scn.control.model != "empirical":
         raise InputError(
@@ -101,11 +105,18 @@ def run(args: argparse.Namespace) -> int:
             plots=scn.run.plots and not args.no_plots,
             progress=_progress(not args.no_progress),
             scenario_toml=scenario_to_toml(scn),
-            min_pair_visits=args.min_pair_visits,
+            min_pair_visits=scn.run.min_pair_visits,
             background=None if bg == "none" else bg,
         )
     except (ValueError, RuntimeError) as exc:
         print(f"mfrsim run: failed: {exc}", file=sys.stderr)
+        if "min_pair_visits" in str(exc):
+            print(
+                f"hint: run.min_pair_visits = {scn.run.min_pair_visits}; lower it with "
+                "`--min-pair-visits N` (or the scenario's [run] min_pair_visits), or raise "
+                "run.exploration_epochs",
+                file=sys.stderr,
+            )
         return EXIT_FAILED
     emp = summary["empirical_mdp"]
     ins = summary["inside_predicted"]

@@ -7,6 +7,7 @@ import os
 import sys
 import time
 
+from sim.cli.args import count
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.study.execute import StudyRunError
 from sim.study.runner import run_study
@@ -28,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=count(1),
         default=os.cpu_count() or 1,
         metavar="N",
         help="worker processes (default: number of CPUs)",
@@ -47,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--batch-size",
-        type=int,
+        type=count(1),
         default=None,
         metavar="B",
         help="tasks per submitted batch (default: ~4 batches per worker)",
@@ -61,10 +62,6 @@ def run(args: argparse.Namespace) -> int:
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
 
-    if args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
-    if args.batch_size is not None and args.batch_size < 1:
-        raise InputError(f"--batch-size must be >= 1, got {args.batch_size}")
     t0 = time.perf_counter()
     try:
         res = run_study(

@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from sim.cli import args as cli_args
 from sim.errors import InputError
 from sim.scenario.fields import ConfigError, Issue, build, plain, units
 from sim.scenario.scenario import Scenario
@@ -163,13 +164,25 @@ def with_legacy_defaults(
     return out
 
 
-def parse_toml_text(text: str, source: str) -> dict[str, Any]:
+def toml_problem(text: str) -> tuple[dict[str, Any] | None, str | None]:
+    """``(document, None)``, or ``(None, why)`` when ``text`` is not TOML that Python can hold:
+    a syntax error, an integer of more than 4300 digits (``int``'s conversion limit) or
+    arrays nested too deep to parse (a RecursionError) — reported, never a traceback."""
     try:
-        return tomllib.loads(text)
+        return tomllib.loads(text), None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(
-            [Issue(source, "", dataclasses.MISSING, f"not valid TOML: {exc}")]
-        ) from None
+        return None, f"not valid TOML: {exc}"
+    except ValueError as exc:  # int("9" * 5000): the digit limit
+        return None, f"not readable TOML: {str(exc).split(';')[0]}"
+    except RecursionError:
+        return None, "not readable TOML: values nested too deep"
+
+
+def parse_toml_text(text: str, source: str) -> dict[str, Any]:
+    data, why = toml_problem(text)
+    if why is not None:
+        raise ConfigError([Issue(source, "", dataclasses.MISSING, why)])
+    return data
 
 
 def scenario_from_dict(
@@ -327,7 +340,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, positional: bool 
         help="override one scenario key (repeatable), e.g. "
         "--set radar.waveform.prf_hz=4000 --set control.model=paper",
     )
-    parser.add_argument("--seed", type=int, default=None, metavar="N", help="override run.seed")
+    parser.add_argument(
+        "--seed", type=cli_args.seed, default=None, metavar="N", help="override run.seed"
+    )
 
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:

@@ -275,6 +275,14 @@ class RunSection:
     closed_loop_epochs: int = spec(
         1200, unit="epochs", doc="closed-loop phase under the (masked) plan", ge=0, le=10_000_000
     )
+    min_pair_visits: int = spec(
+        50,
+        doc="a SINR bin is a state of the empirical MDP when explored >= this many times "
+        "per action (rarer bins merge into the nearest); `mfrsim run --min-pair-visits` "
+        "overrides it",
+        ge=2,
+        le=10_000_000,
+    )
     exploration: str = spec(
         "round_robin", doc="action choice while exploring", choices=("round_robin", "uniform")
     )

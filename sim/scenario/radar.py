@@ -317,7 +317,8 @@ class RadarSection:
         "scan modes: beam spacing (sector / n_beams) <= the 3 dB beamwidth "
         "0.886 / (N d/lambda) rad (no gaps)",
         "fine_scan has at least as many beams as coarse_scan",
-        'adaptive = "smi" or "loaded_smi": training_cells >= N * n_pulses of every mode',
+        "training_cells >= N * n_pulses + 1 of every mode (the engine's sample covariance "
+        "of the training cells must be non-singular, whatever the adaptive method)",
         'rank = "fixed": fixed_rank < N * n_pulses of every mode',
     )
 
@@ -365,13 +366,14 @@ class RadarSection:
                     )
             nm = self.array.n_elements * m.n_pulses
             nm_min = nm if nm_min is None else min(nm_min, nm)
-            if self.processing.adaptive != "low_rank" and self.processing.training_cells < nm:
+            if self.processing.training_cells < nm + 1:
                 out.append(
                     (
                         "processing.training_cells",
                         self.processing.training_cells,
-                        f"SMI needs >= N * M = {nm} cells for mode {name} (sample "
-                        "covariance singular otherwise)",
+                        f"must be >= N * M + 1 = {nm + 1} for mode {name} (N = "
+                        f"{self.array.n_elements} elements, M = {m.n_pulses} pulses): the sample "
+                        "covariance of the training cells is singular otherwise",
                     )
                 )
         if (

@@ -25,6 +25,7 @@ used; they still take (valid) defaults.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,12 +35,19 @@ from sim.scenario.model import AdversarySection, ControlSection, RunSection
 from sim.scenario.radar import SCAN_MODES, ModeSection, PlatformSection, RadarSection
 from sim.scenario.targets import TargetSection, default_targets
 
+#: a scenario name usable as one path component on every OS (no separator, no '..')
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
+
 
 @dataclass(frozen=True)
 class Scenario:
     """One scenario: every section, validated, frozen. ``Scenario()`` is the default."""
 
-    name: str = spec("default", doc="scenario name (used in output file names)")
+    name: str = spec(
+        "default",
+        doc="scenario name: a safe file name (letters, digits, '.', '_', '-'; not starting "
+        "with '.'; at most 100 characters), the run's folder run.output_dir/<name>",
+    )
     description: str = spec("", doc="free text")
     platform: PlatformSection = spec(doc="platform", default_factory=PlatformSection)
     radar: RadarSection = spec(doc="radar", default_factory=RadarSection)
@@ -51,12 +59,15 @@ class Scenario:
     adversary: AdversarySection = spec(doc="adversary", default_factory=AdversarySection)
     run: RunSection = spec(doc="run", default_factory=RunSection)
     _doc_rules = (
+        "name is a safe file name: 1 to 100 of the characters A-Z a-z 0-9 . _ -, not "
+        "starting with '.' (it names the output folder; '../x' or '' would write elsewhere)",
         "target names are unique; every target starts inside the surveillance region",
         "scan modes: one frame n_beams * dwell_s <= run.epoch_s; track modes: revisit_s <= "
         "run.epoch_s",
         "track modes: timeline load n_targets * n_beams * dwell_s / revisit_s <= 1",
         'control.model = "empirical": at least one target, and exploration_epochs >= '
-        "n_states * len(actions) (every state-action pair can be tried)",
+        "n_states * len(actions) (every state-action pair can be tried) and >= "
+        "run.min_pair_visits * len(actions) (at least one SINR bin can become a state)",
         'control.model = "empirical": run.background_search is one of control.actions, or '
         '"none" with run.track_maintenance = "action"',
     )
@@ -66,6 +77,15 @@ class Scenario:
 
     def _consistency(self) -> list[tuple[str, Any, str]]:
         out: list[tuple[str, Any, str]] = []
+        if not SAFE_NAME.fullmatch(self.name):
+            out.append(
+                (
+                    "name",
+                    self.name,
+                    "must be a safe file name: 1 to 100 of the characters A-Z a-z 0-9 . _ -, "
+                    "not starting with '.' (it names the run's output folder)",
+                )
+            )
         seen: dict[str, int] = {}
         (x0, x1), (y0, y1) = self.environment.surveillance_x_m, self.environment.surveillance_y_m
         for k, t in enumerate(self.targets):
@@ -149,6 +169,17 @@ class Scenario:
                         "run.exploration_epochs",
                         self.run.exploration_epochs,
                         f"must be >= n_states * len(actions) = {pairs} for the empirical model",
+                    )
+                )
+            need = self.run.min_pair_visits * len(self.control.actions)
+            if self.run.exploration_epochs < need:
+                out.append(
+                    (
+                        "run.exploration_epochs",
+                        self.run.exploration_epochs,
+                        f"must be >= run.min_pair_visits * len(actions) = {need}: no SINR bin "
+                        "can become a state otherwise (lower run.min_pair_visits, or "
+                        "`mfrsim run --min-pair-visits N`)",
                     )
                 )
         return out

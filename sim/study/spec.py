@@ -48,7 +48,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -57,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from sim.errors import StudyFileError
+from sim.scenario.io import toml_problem
 from sim.study.measures import LEGACY_QUANTITIES
 from sim.study.points import POINT_FUNCTIONS
 
@@ -128,15 +128,29 @@ def _is_scalar(v: Any) -> bool:
     return isinstance(v, bool | int | float | str)
 
 
+def _read_toml(file: Path, study: Path, key: str) -> dict:
+    """``file`` parsed; a missing, unreadable, binary or non-TOML file is a StudyFileError
+    naming it (and ``key`` of the study file ``study`` that points to it)."""
+    try:
+        text = file.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise StudyFileError(f"study file {str(file)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        why = "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else exc.strerror
+        where = f"study {study.name}: {key}: {file}" if key else f"study file {str(file)!r}"
+        raise StudyFileError(f"{where}: cannot read ({why})") from None
+    data, why = toml_problem(text)
+    if why is not None:
+        if key:
+            raise _err(study, key, f"{file.name} is {why}")
+        raise StudyFileError(f"study {study.name}: {why}")
+    return data
+
+
 def load_study(path: str | Path) -> StudySpec:
     """Read and validate a study file; raises :class:`StudyFileError` on any problem."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise StudyFileError(f"study file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyFileError(f"study {path.name}: not valid TOML: {exc}") from None
+    raw = _read_toml(path, path, "")
     unknown = set(raw) - _TOP_KEYS
     if unknown:
         raise _err(path, sorted(unknown)[0], f"unknown table; expected {sorted(_TOP_KEYS)}")
@@ -162,10 +176,7 @@ def load_study(path: str | Path) -> StudySpec:
             "study.scenario",
             f"base scenario {st['scenario']!r} not found next to the study file",
         )
-    try:
-        base = tomllib.loads(scen.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise _err(path, "study.scenario", f"{scen.name} is not valid TOML: {exc}") from None
+    base = _read_toml(scen, path, "study.scenario")
     seed = st.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _err(path, "study.seed", f"must be an integer >= 0, got {seed!r}")
@@ -425,6 +436,9 @@ def build_tasks(spec: StudySpec) -> list[Task]:
                 if k.startswith(ANALYSIS_PREFIX)
             }
         )
+        if "min_pair_visits" in analysis:  # the analysis' threshold is the scenario's too,
+            # so the scenario's rule exploration_epochs >= min_pair_visits * |U| checks it
+            set_key(scen, "run.min_pair_visits", analysis["min_pair_visits"])
         for where, kv in (("overrides", spec.overrides), ("sweep.parameters", scen_params)):
             for k, v in kv.items():
                 try:

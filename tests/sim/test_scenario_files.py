@@ -89,6 +89,7 @@ def test_overrides_and_seed_apply():
         None,
         overrides=[
             "radar.array.n_elements=16",
+            "radar.processing.training_cells=300",  # >= N M + 1 = 257 for 16 x 16
             "radar.modes.fine_scan.n_beams=32",
             "radar.modes.coarse_scan.n_beams=24",
             "targets.1.rcs_class=helicopter",
@@ -140,8 +141,8 @@ def test_later_override_wins_and_seed_is_last():
             "environment.jammers.0.on_intervals_s=[[0.0, 10.5], [20, 30]]",
         ],
         [
-            'description="quote \\" backslash \\\\ tab\\t newline\\n unicode \u00e9\u03c7 \U0001f4e1"',  # noqa: E501
-            "name=x=y",
+            'description="a=b quote \\" backslash \\\\ tab\\t newline\\n unicode \u00e9\u03c7 \U0001f4e1"',  # noqa: E501
+            "name=x.y-z_1",  # a safe file name (a name with '=' or '/' is refused)
         ],
         [
             "environment.clutter.enabled=false",

@@ -94,7 +94,19 @@ CASES: list[tuple[str, str, str, str]] = [
         "smi-too-few-cells",
         '[radar.processing]\nadaptive = "smi"\ntraining_cells = 100',
         "radar.processing.training_cells",
-        "SMI needs >= N * M = 128 cells for mode fine_scan",
+        "must be >= N * M + 1 = 129 for mode fine_scan",
+    ),
+    (
+        "low-rank-too-few-cells",
+        "[radar.processing]\ntraining_cells = 10",
+        "radar.processing.training_cells",
+        "must be >= N * M + 1 = 129 for mode fine_scan",
+    ),
+    (
+        "64-elements-default-cells",
+        "[radar.array]\nn_elements = 64",
+        "radar.processing.training_cells",
+        "must be >= N * M + 1 = 1025 for mode fine_scan",
     ),
     (
         "range-bins-too-few",
