@@ -44,3 +44,13 @@ def seed(text: str) -> int:
 def count(lo: int = 1) -> Callable[[str], int]:
     """A count: an integer in ``lo``..COUNT_MAX."""
     return int_range(lo, COUNT_MAX)
+
+
+def add_force_argument(parser: argparse.ArgumentParser) -> None:
+    """``--force``: replace a non-empty ``--out`` folder (sim.cli.outdir)."""
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a non-empty --out folder (only once the new output is complete; "
+        "without it a non-empty folder is refused)",
+    )

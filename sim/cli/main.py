@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
-from pathlib import Path
 
 from sim import __version__
 from sim.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, InputError
@@ -50,29 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_out_dir(out: object) -> None:
-    """Create ``--out DIR`` before any work, so an unwritable place fails at once, not after."""
-
-    if out is None:
-        return
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(
-            f"--out {out}: cannot create the directory: {exc.strerror or exc}"
-        ) from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise InputError(f"--out {out}: the directory is not writable")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        _check_out_dir(getattr(args, "out", None))
         return int(args._run(args) or 0)
     except InputError as exc:
         print(f"mfrsim {args.command}: error: {exc}", file=sys.stderr)

@@ -20,7 +20,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import control
-from sim.cli.args import count, seed
+from sim.cli.args import add_force_argument, count, seed
+from sim.cli.outdir import StagedOutput
 from sim.cli.plan import paper_config_from_args
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.jsonio import write_json
@@ -75,7 +76,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--front-points", type=count(0), default=20, help="budgets on the front plot (0: no front)"
     )
     parser.add_argument("--chi", type=float, default=None, help="override chi [dB] (eq:Cost)")
-    parser.add_argument("--out", type=Path, default=None, help="output directory")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (a non-empty one is refused unless --force)",
+    )
+    add_force_argument(parser)
 
 
 def fisher_form_from_args(args: argparse.Namespace) -> str:
@@ -118,6 +125,26 @@ def _result_summary(res) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    stage = None
+    if args.out is not None:
+        stage = StagedOutput(args.out, force=args.force, inputs=[args.scenario], what="mask")
+    try:
+        code = _run(args, None if stage is None else stage.path)
+    except BaseException:
+        if stage is not None:
+            stage.keep("mask")
+        raise
+    if stage is not None:
+        names = sorted(p.name for p in stage.path.iterdir())
+        if names:
+            stage.commit()
+            print(f"\nwrote {', '.join(names)} to {args.out}")
+        else:
+            stage.keep("mask")
+    return code
+
+
+def _run(args: argparse.Namespace, out: Path | None) -> int:
     config = paper_config_from_args(args)
     if args.chi is not None:
         try:
@@ -193,9 +220,8 @@ def run(args: argparse.Namespace) -> int:
     if args.front_points:
         budgets = prob.b_max * np.geomspace(1e-2, 1.0, args.front_points)
         front = prob.front(budgets)
-    if args.out is not None:
+    if out is not None:
         try:
-            args.out.mkdir(parents=True, exist_ok=True)
             summary = {
                 "model": "paper",
                 "chi": config.chi,
@@ -225,17 +251,16 @@ def run(args: argparse.Namespace) -> int:
                     for r in front
                 ],
             }
-            write_json(args.out / "summary.json", summary)  # sim.jsonio: inf as "inf"
+            write_json(out / "summary.json", summary)  # sim.jsonio: inf as "inf"
             rows = ["state," + ",".join(labels)] + [
                 f"{mdp.state_labels[i]}," + ",".join(f"{p:.10g}" for p in res.policy[i])
                 for i in range(mdp.n_states)
             ]
-            (args.out / "plan.csv").write_text("\n".join(rows) + "\n")
+            (out / "plan.csv").write_text("\n".join(rows) + "\n")
             if front:
-                _plot_front(front, res, fisher_form, args.out / "front.png")
+                _plot_front(front, res, fisher_form, out / "front.png")
         except OSError as exc:
             raise InputError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
-        print(f"\nwrote summary.json, plan.csv{', front.png' if front else ''} to {args.out}")
     ok = res.converged and all(r.converged for r in front)
     return EXIT_OK if ok else EXIT_FAILED
 

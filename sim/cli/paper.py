@@ -17,7 +17,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sim import paper
-from sim.cli.args import seed
+from sim.cli.args import add_force_argument, seed
+from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 
 HELP = "reproduce the paper's Sec. V: figures, the masked-plan table, CSV and a JSON summary"
@@ -29,8 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         required=True,
         type=Path,
         metavar="DIR",
-        help="output directory (created if missing)",
+        help="output directory (created if missing; a non-empty one is refused unless --force)",
     )
+    add_force_argument(parser)
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -51,13 +53,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
 
     out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
     try:
         make = paper.quick_config if args.quick else paper.PaperRunConfig
         cfg = make(fisher=args.fisher, seed=args.seed)
     except ValueError as exc:
         raise InputError(str(exc)) from exc
+    stage = StagedOutput(out, force=args.force, what="paper output")
+    stage.announce("paper")
     show = not args.no_progress and sys.stderr.isatty()
     bar = tqdm(
         total=cfg.n_tasks(),
@@ -74,9 +76,13 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     try:
-        summary = paper.run_paper(out, cfg, tick=tick)
+        summary = paper.run_paper(stage.path, cfg, tick=tick)
+    except BaseException:
+        stage.keep("paper")
+        raise
     finally:
         bar.close()
+    stage.commit()
     elapsed = time.perf_counter() - t0
     ok = summary["state_action"]["all_monotone"] and summary["transition"]["all_monotone"]
     for name in paper.OUTPUTS:

@@ -19,7 +19,8 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not loaded yet
 
-from sim.cli.args import count, seed
+from sim.cli.args import add_force_argument, count, seed
+from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
 from sim.replay.plots import plot_replay
 from sim.replay.replay import ReplayError, replay_log, write_summary
@@ -30,7 +31,14 @@ HELP = "rebuild a run from its MCAP (even a truncated one): adversary, Fisher in
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", type=Path, metavar="RUN.mcap", help="the run's MCAP log")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="output directory: not the run folder it reads (e.g. RUN/replay); a non-empty "
+        "one is refused unless --force",
+    )
+    add_force_argument(parser)
     parser.add_argument(
         "--adversary-samples",
         type=count(1),
@@ -94,6 +102,17 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--sinr-noise-db {args.sinr_noise_db}: must be a number >= 0")
     if args.action_confusion is not None and not 0 <= args.action_confusion <= 1:
         raise InputError(f"--action-confusion {args.action_confusion}: must be in [0, 1]")
+    stage = StagedOutput(args.out, force=args.force, inputs=[args.log], what="replay")
+    try:
+        res = _replay(args, stage.path)
+    except BaseException:
+        stage.keep("replay")
+        raise
+    stage.commit()
+    return _report(args, res)
+
+
+def _replay(args: argparse.Namespace, out: Path):
     try:
         log = open_run_log(args.log)
     except (FileNotFoundError, ReplayError) as exc:
@@ -107,9 +126,13 @@ def run(args: argparse.Namespace) -> int:
         sinr_noise_db=args.sinr_noise_db,
         action_confusion=args.action_confusion,
     )
-    write_summary(res, args.out)
+    write_summary(res, out)
     if not args.no_plots:
-        plot_replay(res, args.out)
+        plot_replay(res, out)
+    return res
+
+
+def _report(args: argparse.Namespace, res) -> int:
     s = res.summary
     print(res.span.describe())
     sp = s["span"]

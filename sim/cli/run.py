@@ -18,7 +18,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not 
 from tqdm import tqdm
 
 from sim.analysis.run import run_scenario
-from sim.cli.args import count
+from sim.cli.args import add_force_argument, count
+from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
 from sim.scenario.io import add_scenario_arguments, scenario_from_args, scenario_to_toml
 from sim.scenario.sections import SCAN_MODES
@@ -33,8 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out",
         type=Path,
         default=None,
-        help="output directory (default: run.output_dir/<scenario name>)",
+        help="output directory (default: run.output_dir/<scenario name>); a non-empty "
+        "one is refused unless --force",
     )
+    add_force_argument(parser)
     parser.add_argument("--no-log", action="store_true", help="do not write run.mcap")
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -97,10 +100,12 @@ def run(args: argparse.Namespace) -> int:
         )
     bg = scn.run.background_search
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
+    stage = StagedOutput(out, force=args.force, inputs=[args.scenario], what="run")
+    stage.announce("run")
     try:
         summary, tm = run_scenario(
             scn,
-            out,
+            stage.path,
             log=scn.run.log and not args.no_log,
             plots=scn.run.plots and not args.no_plots,
             progress=_progress(not args.no_progress),
@@ -109,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
             background=None if bg == "none" else bg,
         )
     except (ValueError, RuntimeError) as exc:
+        stage.keep("run")
         print(f"mfrsim run: failed: {exc}", file=sys.stderr)
         if "min_pair_visits" in str(exc):
             print(
@@ -118,6 +124,10 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         return EXIT_FAILED
+    except BaseException:
+        stage.keep("run")
+        raise
+    stage.commit()
     emp = summary["empirical_mdp"]
     ins = summary["inside_predicted"]
     print(f"scenario {summary['scenario']!r} seed {summary['seed']} -> {out}")

@@ -8,6 +8,7 @@ import sys
 import time
 
 from sim.cli.args import count
+from sim.cli.outdir import check_study_dir
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.study.execute import StudyRunError
 from sim.study.runner import run_study
@@ -25,7 +26,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         required=True,
         metavar="DIR",
         help="output directory (points/, results.csv, summary.json, plots/); "
-        "rerunning into the same DIR resumes",
+        "rerunning into the same DIR resumes; another non-empty folder is refused "
+        "unless --force",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="empty a non-empty --out folder first (no resume)",
     )
     parser.add_argument(
         "--workers",
@@ -62,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
 
+    check_study_dir(args.out, force=args.force)
     t0 = time.perf_counter()
     try:
         res = run_study(
