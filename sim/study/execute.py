@@ -11,6 +11,10 @@
   start method and one BLAS thread per worker (``OPENBLAS_NUM_THREADS`` and friends are set
   in the parent's environment before the pool starts, so the workers' numpy starts
   single-threaded, and again in the worker initializer for any process they start).
+* **No orphans.** Every worker (pool or LocalCluster) ends within about a second of the
+  parent's end, however it ends — SIGINT, SIGTERM or SIGKILL (:func:`die_with_parent`:
+  ``PR_SET_PDEATHSIG`` on Linux, a parent-pid watch everywhere). Workers of a remote Dask
+  scheduler are not ours and are left alone.
 * **Dask distributed** (optional extra ``dask``): ``"local"`` starts a LocalCluster with
   ``workers`` single-threaded worker processes; any other string is a scheduler address; a
   ``distributed.Client`` may also be passed. dask is imported only here, lazily.
@@ -24,12 +28,17 @@ function of its scenario and seed, and aggregation orders tasks by (point, repli
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import functools
 import hashlib
 import json
 import math
 import os
+import signal
+import sys
 import tempfile
+import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -70,8 +79,40 @@ def _children_single_blas_thread():
                 os.environ[name] = value
 
 
-def _init_worker() -> None:
+#: seconds between a worker's checks that its parent is alive
+PARENT_POLL_S = 0.5
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """End this (worker) process when ``parent_pid``, its parent, ends — however it ends:
+    SIGKILL and SIGTERM leave no chance to stop the workers, so the workers watch.
+
+    On Linux the kernel sends SIGKILL at the parent's death (``prctl(PR_SET_PDEATHSIG)``
+    through ctypes); everywhere a daemon thread polls ``os.getppid()`` every
+    :data:`PARENT_POLL_S` s (an orphan is re-parented, so its parent pid changes) and calls
+    ``os._exit``. Both check once at once, for a parent that died before the call."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # no libc prctl: the thread below still watches
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="mfrsim-parent-watch", daemon=True).start()
+
+
+def _init_worker(parent_pid: int) -> None:
     single_blas_thread_env()
+    die_with_parent(parent_pid)
 
 
 @dataclass(frozen=True)
@@ -241,7 +282,9 @@ def run_tasks(
 
 def _run_pool(payloads, point, workers, collect) -> None:
     ctx = get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+    ) as pool:
         # the workers start during the submissions: they import numpy single-threaded
         with _children_single_blas_thread():
             futures = {pool.submit(run_batch, point, p) for p in payloads}
@@ -260,8 +303,26 @@ def _run_pool(payloads, point, workers, collect) -> None:
         except BaseException:
             for f in futures:
                 f.cancel()
+            # end the running batches now (their tasks rerun on resume; finished ones are
+            # stored): shutdown alone would wait for them, and so would interpreter exit
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
             pool.shutdown(wait=True, cancel_futures=True)
             raise
+
+
+def _parent_watch_plugin(parent_pid: int):
+    """A Dask WorkerPlugin running :func:`die_with_parent` in every worker of a LocalCluster
+    (also in one its nanny restarts)."""
+    from distributed import WorkerPlugin
+
+    class ParentWatch(WorkerPlugin):
+        name = "mfrsim-parent-watch"
+
+        def setup(self, worker) -> None:
+            die_with_parent(parent_pid)
+
+    return ParentWatch()
 
 
 def dask_client(address: str, workers: int):
@@ -279,7 +340,10 @@ def dask_client(address: str, workers: int):
             cluster = LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
             )
-        return Client(cluster)
+        client = Client(cluster)
+        # the LocalCluster's workers are this process's children: they end with it
+        client.register_plugin(_parent_watch_plugin(os.getpid()))
+        return client
     try:
         return Client(address, timeout="10s")
     except OSError as exc:
