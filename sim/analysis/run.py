@@ -241,10 +241,14 @@ def _pipeline(
 
     t0 = time.perf_counter()
     c = scn.control
+    step = _ticker(progress, "MDP, plans, prediction", 5) or (lambda: None)
     tr = Transitions.from_records(records["exploration"])
     emp = estimate_mdp(tr, c, level=settings.level, min_pair_visits=settings.min_pair_visits)
+    step()
     tests = markov_tests(tr, emp.bin_map, emp.n_states, emp.n_actions)
+    step()
     plans = scenario_plans(emp, c)
+    step()
     masked = plans["masked"]
     if not masked.converged:
         raise RuntimeError(
@@ -253,6 +257,7 @@ def _pipeline(
         )
     lds = logdets(plans, emp.P)
     sens = prior_sensitivity(emp, c, masked.policy)
+    step()
     tm.control_s += time.perf_counter() - t0
     if recorder is not None:
         write_mdp(
@@ -275,6 +280,7 @@ def _pipeline(
         n_draws=settings.n_draws,
         level=settings.level,
     )
+    step()
     tm.prediction_s += time.perf_counter() - t0
     t0 = time.perf_counter()
     eng.closed_loop(

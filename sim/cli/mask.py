@@ -25,6 +25,7 @@ from sim.cli.outdir import StagedOutput
 from sim.cli.plan import paper_config_from_args
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.jsonio import write_json
+from sim.progress import progress_bar
 from sim.scenario.io import add_scenario_arguments
 
 HELP = "the masked sensing plan (eq:ECCMLog1) at a cost budget, its numbers and front"
@@ -83,6 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="output directory (a non-empty one is refused unless --force)",
     )
     add_force_argument(parser)
+    parser.add_argument("--no-progress", action="store_true", help="no progress display")
 
 
 def fisher_form_from_args(args: argparse.Namespace) -> str:
@@ -157,15 +159,20 @@ def _run(args: argparse.Namespace, out: Path | None) -> int:
         raise InputError(f"command line: --front-points must be >= 0, got {args.front_points}")
     fisher_form = fisher_form_from_args(args)
     mdp = control.paper_model(config)
+    bar = progress_bar(3, "mask: LP plan", "step", enabled=not args.no_progress, leave=False)
     try:
         pi0 = control.solve_plan(mdp).pi
     except control.PlanSolverError as exc:
+        bar.close()
         print(f"mfrsim mask: {exc}")
         return EXIT_FAILED
+    bar.update(1)
+    bar.set_description(f"mask: masked plan ({args.solver})")
     try:
         prob = control.MaskingProblem(mdp, pi0, fisher_form=fisher_form, pi_min=args.pi_min)
         prob.check_budget(args.budget)
     except ValueError as exc:
+        bar.close()
         raise InputError(f"command line: {exc}") from exc
     if args.solver == "ccp":
         res = prob.solve_budget(args.budget)
@@ -178,7 +185,11 @@ def _run(args: argparse.Namespace, out: Path | None) -> int:
             n_starts=args.n_starts,
         )
         res, averaged = ms.best, ms.averaged
+    bar.update(1)
+    bar.set_description("mask: max-entropy plan")
     maxent = control.max_entropy_plan(mdp, pi0, args.budget)
+    bar.update(1)
+    bar.close()
 
     labels = mdp.action_labels
     print(
@@ -219,7 +230,11 @@ def _run(args: argparse.Namespace, out: Path | None) -> int:
     front = []
     if args.front_points:
         budgets = prob.b_max * np.geomspace(1e-2, 1.0, args.front_points)
-        front = prob.front(budgets)
+        with progress_bar(
+            1, f"mask: front ({args.front_points} budgets)", "step", enabled=not args.no_progress
+        ) as bar:
+            front = prob.front(budgets)
+            bar.update(1)
     if out is not None:
         try:
             summary = {

@@ -22,6 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not 
 from sim.cli.args import add_force_argument, count, seed
 from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
+from sim.progress import progress_bar
 from sim.replay.plots import plot_replay
 from sim.replay.replay import ReplayError, replay_log, write_summary
 from sim.replay.tables import open_run_log
@@ -39,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "one is refused unless --force",
     )
     add_force_argument(parser)
+    parser.add_argument("--no-progress", action="store_true", help="no progress display")
     parser.add_argument(
         "--adversary-samples",
         type=count(1),
@@ -113,11 +115,27 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace, out: Path):
-    try:
-        log = open_run_log(args.log)
-    except (FileNotFoundError, ReplayError) as exc:
-        raise InputError(str(exc)) from None
-    res = replay_log(
+    with progress_bar(
+        3, "replay: reading the log", "step", enabled=not args.no_progress, leave=False
+    ) as bar:
+        try:
+            log = open_run_log(args.log)
+        except (FileNotFoundError, ReplayError) as exc:
+            raise InputError(str(exc)) from None
+        bar.update(1)
+        bar.set_description("replay: trajectory, Fisher information, adversary")
+        res = _rebuild(args, log)
+        bar.update(1)
+        bar.set_description("replay: summary and plots")
+        write_summary(res, out)
+        if not args.no_plots:
+            plot_replay(res, out)
+        bar.update(1)
+    return res
+
+
+def _rebuild(args: argparse.Namespace, log):
+    return replay_log(
         log,
         sample_sizes=args.adversary_samples,
         n_trials=args.adversary_trials,
@@ -126,10 +144,6 @@ def _replay(args: argparse.Namespace, out: Path):
         sinr_noise_db=args.sinr_noise_db,
         action_confusion=args.action_confusion,
     )
-    write_summary(res, out)
-    if not args.no_plots:
-        plot_replay(res, out)
-    return res
 
 
 def _report(args: argparse.Namespace, res) -> int:

@@ -15,12 +15,11 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not loaded yet
 
-from tqdm import tqdm
-
 from sim.analysis.run import run_scenario
 from sim.cli.args import add_force_argument, count
 from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
+from sim.progress import PhaseBars
 from sim.scenario.io import add_scenario_arguments, scenario_from_args, scenario_to_toml
 from sim.scenario.sections import SCAN_MODES
 
@@ -59,27 +58,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _progress(enabled: bool):
-    if not enabled:
-        return None
-
-    bars = []
-
-    def make(name: str, n: int):
-        bar = tqdm(total=n, desc=name, unit="epoch", file=sys.stderr, leave=True)
-        bars.append(bar)
-        bar.update(0)
-
-        def tick() -> None:
-            bar.update(1)
-            if bar.n >= bar.total:
-                bar.close()
-
-        return tick
-
-    return make
-
-
 def run(args: argparse.Namespace) -> int:
 
     bg = args.background_search
@@ -102,13 +80,14 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
     stage = StagedOutput(out, force=args.force, inputs=[args.scenario], what="run")
     stage.announce("run")
+    bars = None if args.no_progress else PhaseBars(units={"MDP, plans, prediction": "step"})
     try:
         summary, tm = run_scenario(
             scn,
             stage.path,
             log=scn.run.log and not args.no_log,
             plots=scn.run.plots and not args.no_plots,
-            progress=_progress(not args.no_progress),
+            progress=bars,
             scenario_toml=scenario_to_toml(scn),
             min_pair_visits=scn.run.min_pair_visits,
             background=None if bg == "none" else bg,
@@ -127,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
     except BaseException:
         stage.keep("run")
         raise
+    finally:
+        if bars is not None:
+            bars.close()
     stage.commit()
     emp = summary["empirical_mdp"]
     ins = summary["inside_predicted"]

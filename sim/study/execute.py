@@ -48,9 +48,8 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from sim.errors import StudyRunError
+from sim.progress import progress_bar
 from sim.study.points import run_task
 from sim.study.spec import Task
 
@@ -247,14 +246,7 @@ def run_tasks(
     batches = _batches(pending, workers, batch_size)
     payloads = [[(t.key, t.scenario, t.seed, t.analysis) for t in b] for b in batches]
 
-    bar = tqdm(
-        total=len(tasks),
-        initial=reused,
-        disable=not progress,
-        unit="task",
-        desc="study",
-        leave=False,
-    )
+    bar = progress_bar(len(tasks), "study", "task", enabled=progress, initial=reused, leave=False)
 
     def collect(results: list[tuple]) -> None:
         for key, result, error in results:

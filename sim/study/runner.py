@@ -19,9 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from sim.progress import progress_bar
 from sim.study.execute import RunOutcome, run_tasks
 from sim.study.report import write_outputs
-from sim.study.spec import StudySpec, build_tasks, load_study, quick_spec
+from sim.study.spec import StudySpec, build_tasks, load_study, n_points, quick_spec
+
+#: grids of at least this many points show a progress display while they expand
+EXPANSION_BAR_POINTS = 1000
 
 
 @dataclass(frozen=True)
@@ -56,7 +60,12 @@ def run_study(
     spec = study if isinstance(study, StudySpec) else load_study(study)
     if quick:
         spec = quick_spec(spec)
-    tasks = build_tasks(spec)
+    n = n_points(spec)
+    # a large grid takes a while to expand and validate (~0.1 ms per point): show it
+    with progress_bar(
+        n, "study: grid", "point", enabled=progress and n >= EXPANSION_BAR_POINTS, leave=False
+    ) as bar:
+        tasks = build_tasks(spec, tick=bar.update)
     out = Path(out_dir)
     outcome = run_tasks(
         tasks,

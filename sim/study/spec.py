@@ -48,7 +48,7 @@ import hashlib
 import itertools
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -419,9 +419,16 @@ def task_key(point: str, analysis: Mapping, scenario: Mapping, seed: int) -> str
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
-def build_tasks(spec: StudySpec) -> list[Task]:
+def n_points(spec: StudySpec) -> int:
+    """The number of points of :func:`point_parameters`, without building them."""
+    axes = _axes(spec, spec.parameters)
+    return math.prod(len(spec.parameters[g[0]]) for g in axes) if axes else 1
+
+
+def build_tasks(spec: StudySpec, *, tick: Callable[[], None] | None = None) -> list[Task]:
     """Every (point, replicate) with its resolved scenario and seed, validated by the point
-    function (errors name the study file and the offending key)."""
+    function (errors name the study file and the offending key). ``tick()`` after each
+    point (a progress display)."""
 
     pf = POINT_FUNCTIONS[spec.point]
     tasks = []
@@ -457,6 +464,8 @@ def build_tasks(spec: StudySpec) -> list[Task]:
             seed = point_seed(spec.seed, p, r)
             key = task_key(spec.point, analysis, resolved, seed)
             tasks.append(Task(p, r, tuple(params.items()), resolved, seed, key, analysis))
+        if tick is not None:
+            tick()
     return tasks
 
 
