@@ -140,13 +140,14 @@ def run_scenario(
     fidelity: str | None = None,
     n_draws: int = 1000,
     level: float = 0.99,
-    min_pair_visits: int = 50,
+    min_pair_visits: int | None = None,
     background: str | None = "auto",
     epoch_options: dict[str, str] | None = None,
 ) -> tuple[dict[str, Any], RunTimings]:
     """Run the whole pipeline (module doc); returns (summary, timings).
 
     out_dir : where run.mcap, summary.json and the plots go (None: write nothing).
+    min_pair_visits : override ``run.min_pair_visits`` (None: the scenario's).
     log, plots : override ``run.log`` / ``run.plots``. validate : check every message
     against its schema while writing. progress(phase, n) -> tick callable (progress bars).
     background : a scan action run as a background search raster in every epoch
@@ -158,6 +159,8 @@ def run_scenario(
     """
     background = resolve_background(scenario, background)
     scenario = scenario_as_run(scenario, background, epoch_options)
+    if min_pair_visits is None:
+        min_pair_visits = scenario.run.min_pair_visits
     settings = RunSettings(fidelity, n_draws, level, min_pair_visits, background)
     t_start = time.perf_counter()
     tm = RunTimings()

@@ -1,0 +1,84 @@
+"""Every shipped scenario and study runs with its command's defaults (issue 20, part 7).
+
+Which command and form, and why (CPU seconds measured on the loaded 2-core machine):
+
+* ``test-small.toml``: ``mfrsim run`` with every default, in full (300 + 200 epochs; its
+  ``[run] min_pair_visits = 10`` is what lets it run without flags; ~8 s CPU).
+* ``paper.toml``: ``mfrsim plan`` and ``mfrsim mask`` with their defaults (the 20-budget
+  front included; ~5 s CPU). ``mfrsim run`` refuses it by design (control.model = "paper").
+* ``default.toml``: ``validate`` here; its full run with the defaults (2000 + 1200 epochs,
+  ~3 min at this load) is the fixture of tests/sim/test_engine_physics.py
+  (``run_scenario(load_scenario(None))``; default.toml is ``Scenario()``, checked in
+  test_scenario_files.py), so it is not run twice.
+* ``engine.toml``: ``validate`` and a shortened run (200 + 50 epochs, min_pair_visits 5):
+  its full run takes as long as default.toml's, and its exploration (2000 epochs) already
+  runs in test_engine_physics.py.
+* ``studies/*.toml``: ``mfrsim study --quick``: cnr_training.toml here (~16 s CPU),
+  paper_exploration.toml in test_study.py (with its numbers checked).
+
+Measured: this module 33 s CPU, 143 s wall at load ~9 on 2 cores.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sim.cli.main import EXIT_OK, main
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
+STUDIES = sorted((ROOT / "scenarios" / "studies").glob("*.toml"))
+
+
+def test_the_list_of_shipped_files_is_the_one_this_module_covers():
+    assert [p.name for p in SCENARIOS] == [
+        "default.toml",
+        "engine.toml",
+        "paper.toml",
+        "test-small.toml",
+    ]
+    assert [p.name for p in STUDIES] == ["cnr_training.toml", "paper_exploration.toml"]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_every_scenario_validates_with_the_defaults(scenario, capsys):
+    assert main(["validate", str(scenario)]) == EXIT_OK
+    assert capsys.readouterr().out.startswith("ok: ")
+
+
+def test_test_small_runs_with_every_default(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", str(ROOT / "scenarios" / "test-small.toml"), "--out", str(out)]) == EXIT_OK
+    s = json.loads((out / "summary.json").read_text())
+    assert s["min_pair_visits"] == 10 and s["n_epochs"]["exploration"] == 300
+    assert {"run.mcap", "sinr.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_paper_scenario_plans_and_masks_with_the_defaults(tmp_path, capsys):
+    paper = str(ROOT / "scenarios" / "paper.toml")
+    assert main(["plan", paper]) == EXIT_OK
+    assert main(["mask", paper, "--out", str(tmp_path / "mask")]) == EXIT_OK
+    front = json.loads((tmp_path / "mask" / "summary.json").read_text())["front"]
+    assert len(front) == 20 and all(p["converged"] for p in front)
+
+
+def test_engine_scenario_runs_shortened(tmp_path, capsys):
+    short = ["run.exploration_epochs=200", "run.closed_loop_epochs=50", "run.min_pair_visits=5"]
+    args = [str(ROOT / "scenarios" / "engine.toml"), "--out", str(tmp_path / "r"), "--no-plots"]
+    code = main(["run", *args, *(a for s in short for a in ("--set", s))])
+    assert code == EXIT_OK
+    assert (tmp_path / "r" / "summary.json").is_file()
+
+
+def test_the_engine_study_runs_quick(tmp_path, capsys):
+    # paper_exploration.toml --quick runs in test_study.py (with its numbers checked)
+    out = tmp_path / "s"
+    study = str(ROOT / "scenarios" / "studies" / "cnr_training.toml")
+    argv = ["study", study, "--quick", "--out", str(out), "--workers", "1", "--no-plots"]
+    assert main(argv) == EXIT_OK
+    assert (out / "results.csv").is_file()
