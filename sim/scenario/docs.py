@@ -82,6 +82,11 @@ the same scenario.
 Exit codes of `mfrsim validate`: **0** the scenario is valid; **2** it is invalid or the
 file cannot be read (the report goes to standard error).
 
+Every rule that makes `mfrsim run`, `plan`, `mask` or `study` refuse a scenario is one of
+the rules below, so a file that `validate` accepts is not refused after the work has
+started, and the commands report a bad file with the same lines (docs/cli.md). Beyond the
+scenario: `run` needs `control.model = "empirical"`, `plan` and `mask` need `"paper"`.
+
 ## Overrides
 
 Every command that takes a scenario accepts `--set KEY.PATH=VALUE` (repeatable, applied in

@@ -142,9 +142,10 @@ def test_full_cpi_fidelity_runs_end_to_end(tmp_path):
             "control.n_states=2",
             "run.exploration_epochs=16",
             "run.closed_loop_epochs=4",
+            "run.min_pair_visits=2",
         ],
     )
-    s, _ = run_scenario(scn, None, log=False, plots=False, min_pair_visits=2, n_draws=5)
+    s, _ = run_scenario(scn, None, log=False, plots=False, n_draws=5)
     assert s["fidelity"] == "full"
     assert s["n_epochs"]["exploration"] == 16 and s["n_epochs"]["closed_loop"] == 4
 
