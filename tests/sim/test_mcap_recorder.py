@@ -339,6 +339,7 @@ def test_from_scenario_logs_the_resolved_scenario(tmp_path):
         None,
         overrides=[
             "radar.array.n_elements=16",
+            "radar.processing.training_cells=300",  # >= N M + 1 = 257 for 16 x 16
             "radar.modes.fine_scan.n_beams=32",
             "radar.modes.coarse_scan.n_beams=20",
         ],
