@@ -7,14 +7,18 @@ DIR/replay.json and PNG plots. When the file was cut, the console, the JSON
 (``span.holds_up_to_s``) and every plot say up to which simulation time it holds.
 See docs/replay.md.
 
-Exit codes: 0 done; 1 with ``--strict``, a number differs from the run's recovered summary;
-2 the file is missing, not MCAP, or not an mfrsim run log.
+Exit codes: 0 done; 1 with ``--strict``, anything was lost (damaged or truncated file, lost
+chunks or messages, a missing or damaged summary section, skipped messages, no message at
+all, no ``run_end``) or a number differs from the run's recovered summary (or there is no
+/run/summary to check against); 2 the file is missing, not MCAP, not an mfrsim run log, of
+an unknown ``log_format_version``, or its messages do not fit replay's tables.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not loaded yet
@@ -86,7 +90,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--strict",
         action="store_true",
-        help="exit 1 if the run's summary was recovered and a number checked against it differs",
+        help="exit 1 on any loss (damage, truncation, lost chunks, messages or summary "
+        "section, no message, no run summary to check) or if a number differs from the "
+        "run's summary",
     )
 
 
@@ -107,15 +113,18 @@ def run(args: argparse.Namespace) -> int:
         log = open_run_log(args.log)
     except (FileNotFoundError, ReplayError) as exc:
         raise InputError(str(exc)) from None
-    res = replay_log(
-        log,
-        sample_sizes=args.adversary_samples,
-        n_trials=args.adversary_trials,
-        seed=args.seed,
-        min_pair_visits=args.min_pair_visits,
-        sinr_noise_db=args.sinr_noise_db,
-        action_confusion=args.action_confusion,
-    )
+    try:
+        res = replay_log(
+            log,
+            sample_sizes=args.adversary_samples,
+            n_trials=args.adversary_trials,
+            seed=args.seed,
+            min_pair_visits=args.min_pair_visits,
+            sinr_noise_db=args.sinr_noise_db,
+            action_confusion=args.action_confusion,
+        )
+    except ReplayError as exc:
+        raise InputError(f"{args.log}: {exc}") from None
     write_summary(res, args.out)
     if not args.no_plots:
         plot_replay(res, args.out)
@@ -159,7 +168,31 @@ def run(args: argparse.Namespace) -> int:
         print(f"run summary check: {chk.get('reason')}")
     for m in s["missing"]:
         print(f"missing: {m}")
+    for m in sp["losses"]:
+        print(f"lost: {m}")
     print(f"-> {args.out}")
-    if args.strict and chk.get("available") and not chk["all_equal"]:
-        return EXIT_FAILED
+    if args.strict:
+        failed = strict_failures(s)
+        for f in failed:
+            print(f"mfrsim replay --strict: {f}", file=sys.stderr)
+        if failed:
+            return EXIT_FAILED
     return EXIT_OK
+
+
+def strict_failures(summary: dict) -> list[str]:
+    """Why ``--strict`` fails on a replay summary ([] = the log is whole and reproduces the
+    run): any loss (damage, truncation, lost chunks or messages, a missing or damaged summary
+    section, skipped messages, no run_end), no message at all, no /run/summary to check
+    against, or a number that differs from it."""
+    sp = summary["span"]
+    out = list(sp["losses"])
+    if sp["messages"] == 0 and not any("no message" in m for m in out):
+        out.append("no message recovered")
+    chk = summary["run_summary_check"]
+    if not chk.get("available"):
+        out.append(f"run summary check not possible: {chk.get('reason')}")
+    elif not chk["all_equal"]:
+        bad = [k for k, c in chk["checks"].items() if not c["equal"]]
+        out.append(f"differs from the run's summary: {', '.join(bad)}")
+    return out

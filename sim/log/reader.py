@@ -5,54 +5,62 @@
 'complete: 4000 messages in 12 chunks (1.2 MB of 1.2 MB)'
 >>> epochs = log.arrays("/control/epoch")           # {"epoch": int array, "sinr_db": ...}
 
-How a damaged file is read (DESIGN §7): the seeking and time-ordered readers of ``mcap``
-need the summary at the end of the file, which a killed writer never wrote. The loader
-walks the records once, front to back, and decodes each chunk as a whole with its CRC
-checked (``mcap.stream_reader.breakup_chunk``); it stops at the first record that is cut
-short, has an unknown opcode, or does not parse to exactly its declared length. (It walks
-the records itself rather than through ``StreamReader``, which skips unknown opcodes
-silently: a damaged opcode byte would drop a whole chunk without a word.) Everything
-before that point is kept; :class:`Recovery` says how many messages and chunks that is,
-at which byte the reading stopped and why. A chunk is all or nothing: the open chunk of
-a killed writer is lost, every closed (flushed) chunk is recovered. The loader never
-raises on a damaged file; only a missing file or one that is not MCAP at all (wrong
-magic bytes) is an error.
+How a damaged file is read (DESIGN §7, docs/runlog.md): :func:`sim.log.scan.scan_mcap`
+parses every record with ``mcap``'s record classes, checks every chunk's CRC, and
+resynchronises on the next intact record or chunk after a damaged one, so every intact chunk
+and record around a damaged byte range is kept (the stock ``StreamReader`` stops at the first
+bad record; the seeking reader needs the summary, which a killed writer never wrote). Channels
+and schemas come from the data section or, when the chunk that held them was lost, from the
+summary's copies. :mod:`sim.log.loss` says what each damaged range held (which topics, how
+many messages, which time span, which metadata records), from the file's own indexes where
+they survived. The summary section's CRC and the data section's CRC (when the writer
+recorded one) are checked. A chunk is all or nothing: the open chunk of a killed writer is
+lost, every closed chunk is recovered. The loader never raises on a damaged file; only a
+missing file or one that is not MCAP at all is an error.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import os
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.data_stream import ReadDataStream
-from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
-from mcap.writer import MCAP0_MAGIC
 
+from sim.log.loss import Damage, Loss, damage_of, indexes_of, total_loss
 from sim.log.recorder import META_END, META_RUN, META_SCENARIO
+from sim.log.scan import MAGIC, Record, Scan, scan_mcap
 from sim.scenario.io import parse_toml_text, scenario_from_dict, with_legacy_defaults
 
 
 @dataclass(frozen=True)
 class Recovery:
-    """How much of a log was read.
+    """How much of a log was read, and what was lost.
 
-    complete : the footer was reached (the writer finished the file).
+    complete : the file is whole and undamaged (footer and closing magic read, no damaged
+        byte range). The writer's own verdict is ``status``.
     n_messages, n_chunks : messages and chunks recovered.
-    bytes_read : offset just past the last record kept (bytes).
-    file_size : size of the file (bytes).
-    stopped_at : offset of the record at which reading stopped, ``None`` if complete.
-    error : why reading stopped (``None`` if complete), e.g. "record cut short".
+    bytes_read : offset up to which the file was read (the start of a truncated tail, or
+        the end of the last intact record); file_size : bytes of the file.
+    stopped_at : where reading could not go on (start of a truncated tail, or the end of a
+        file without a footer), ``None`` when the footer was reached.
+    error : why the file is not complete (``None`` if complete).
     status : the writer's ``run_end`` status (complete/interrupted/error) or ``None`` if the
-        file has no ``run_end`` record (the writer was killed).
-    undecodable : messages whose bytes were not valid JSON (skipped).
+        file has no ``run_end`` record (the writer was killed, or the record was damaged).
+    undecodable : messages whose bytes were not a JSON object or whose channel is unknown
+        (skipped); per topic in ``undecodable_per_topic``.
+    truncated : the file ends inside a record (cut short).
+    damage : every damaged byte range and what it held (:class:`sim.log.loss.Damage`).
+    loss : the totals (:class:`sim.log.loss.Loss`): messages, topics, chunks, metadata,
+        bytes and time span lost.
+    summary_section : "intact", "missing", "damaged (...)" or "not checked (no CRC)".
+    data_crc_ok : the data section's CRC matches (None: the writer recorded none, or the
+        DataEnd record was not reached).
     """
 
     complete: bool
@@ -64,6 +72,48 @@ class Recovery:
     error: str | None = None
     status: str | None = None
     undecodable: int = 0
+    truncated: bool = False
+    damage: tuple[Damage, ...] = ()
+    loss: Loss | None = None
+    undecodable_per_topic: dict[str, int] = field(default_factory=dict)
+    summary_section: str = "missing"
+    data_crc_ok: bool | None = None
+    malformed_per_topic: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def losses(self) -> list[str]:
+        """Every loss or doubt, one line each ([] for a whole, undamaged, finished file)."""
+        out = [f"damaged {d.describe()}" for d in self.damage]
+        lo = self.loss
+        if lo is not None and lo.messages_lost:
+            tops = ", ".join(f"{t} {'?' if k is None else k}" for t, k in lo.topics.items())
+            out.append(
+                f"{lo.messages_lost} of {lo.expected_messages} messages lost ({tops})"
+                if lo.expected_messages is not None
+                else f"{lo.messages_lost} messages lost ({tops})"
+            )
+        if self.undecodable:
+            out.append(
+                "undecodable messages skipped: "
+                + ", ".join(f"{t} {k}" for t, k in self.undecodable_per_topic.items())
+            )
+        if self.malformed_per_topic:
+            out.append(
+                "messages not matching their topic's schema skipped: "
+                + ", ".join(f"{t} {k}" for t, k in self.malformed_per_topic.items())
+            )
+        if self.summary_section not in ("intact", "not checked (no CRC)"):
+            out.append(f"summary section {self.summary_section}")
+        if self.data_crc_ok is False:
+            out.append(
+                "data section CRC mismatch: a record without a CRC of its own (header, "
+                "metadata, index) is damaged, so its content may be wrong"
+            )
+        if not self.complete and not self.damage:
+            out.append(self.error or "incomplete")
+        if self.n_messages == 0:
+            out.append("no message recovered")
+        return out
 
     def summary(self) -> str:
         """One line for the console (no paths)."""
@@ -74,11 +124,29 @@ class Recovery:
         )
         if self.status is not None:
             s += f"; writer status {self.status}"
+        if self.stopped_at is not None:
+            s += f"; stopped at byte {self.stopped_at}"
         if not self.complete:
-            s += f"; stopped at byte {self.stopped_at}: {self.error}"
+            s += f": {self.error}"
         if self.undecodable:
             s += f"; {self.undecodable} undecodable messages skipped"
         return s
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (replay.json's ``span.recovery``)."""
+        return {
+            "complete": self.complete,
+            "truncated": self.truncated,
+            "messages": self.n_messages,
+            "chunks": self.n_chunks,
+            "damaged_ranges": [d.to_dict() for d in self.damage],
+            "loss": None if self.loss is None else self.loss.to_dict(),
+            "undecodable_per_topic": dict(self.undecodable_per_topic),
+            "summary_section": self.summary_section,
+            "data_crc_ok": self.data_crc_ok,
+            "malformed_per_topic": dict(self.malformed_per_topic),
+            "losses": self.losses,
+        }
 
 
 @dataclass(frozen=True)
@@ -122,7 +190,12 @@ class RunLog:
     @property
     def seed(self) -> int | None:
         s = self.metadata.get(META_RUN, {}).get("seed")
-        return None if s is None else int(s)
+        return int(s) if s is not None and s.lstrip("-").isdigit() else None
+
+    @property
+    def format_version(self) -> str | None:
+        """The ``mfrsim`` record's ``log_format_version`` (text, as stored), None if absent."""
+        return self.metadata.get(META_RUN, {}).get("log_format_version")
 
     @property
     def package_version(self) -> str | None:
@@ -205,74 +278,103 @@ def _flat_nums(v: list[Any]) -> bool:
     return all(x is None or (isinstance(x, int | float) and not isinstance(x, bool)) for x in v)
 
 
+def _looks_like_mcap(data: bytes, scan: Scan) -> bool:
+    """A damaged leading magic is tolerated when the rest is clearly MCAP."""
+    if scan.magic_ok:
+        return True
+    return scan.trailing_magic or any(
+        isinstance(r.record, Header | Chunk | Footer) for r in scan.records
+    )
+
+
 def load_log(path: str | os.PathLike[str]) -> RunLog:
     """Read a run's MCAP, complete or damaged (see the module docstring).
 
-    Raises FileNotFoundError for a missing file and ValueError for a file whose first
-    bytes are not the MCAP magic; any damage after that ends the reading quietly and is
+    Raises FileNotFoundError for a missing file and ValueError for a file that is not MCAP
+    (neither its magic bytes nor any MCAP record found); any damage is recovered around and
     described in ``RunLog.recovery``.
     """
     path = Path(path)
-    file_size = path.stat().st_size
+    data = path.read_bytes()
+    n = len(data)
+    if n < len(MAGIC):
+        if data != MAGIC[:n]:
+            raise ValueError(f"{path.name}: not an MCAP file (magic bytes {data!r})")
+        rec = Recovery(False, 0, 0, 0, n, 0, "file ends inside the magic bytes", truncated=True)
+        return RunLog({}, {}, (), rec, {})
+    scan = scan_mcap(data)
+    if not _looks_like_mcap(data, scan):
+        raise ValueError(f"{path.name}: not an MCAP file (magic bytes {data[:8]!r})")
     metadata: dict[str, dict[str, str]] = {}
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
+    raw: list[tuple[int, Message]] = []
+    n_chunks = n_meta = 0
+    footer: Record | None = None
+    data_end: Record | None = None
+    for r in scan.records:
+        inner = r.inner if isinstance(r.record, Chunk) else (r.record,)
+        n_chunks += isinstance(r.record, Chunk)
+        for x in inner:
+            if isinstance(x, Schema):
+                schemas.setdefault(x.id, x)  # the data section's copy first, the summary's next
+            elif isinstance(x, Channel):
+                channels.setdefault(x.id, x)
+            elif isinstance(x, Message):
+                raw.append((r.start, x))
+            elif isinstance(x, Metadata):
+                metadata[x.name] = dict(x.metadata)
+                n_meta += 1
+            elif isinstance(x, Footer):
+                footer = r
+            elif isinstance(x, DataEnd) and data_end is None:
+                data_end = r
     messages: list[LogMessage] = []
-    n_chunks = 0
-    undecodable = 0
-    complete = False
-    error: str | None = None
-    with open(path, "rb") as f:
-        magic = f.read(len(MCAP0_MAGIC))
-        if magic != MCAP0_MAGIC[: len(magic)]:
-            raise ValueError(f"{path.name}: not an MCAP file (magic bytes {magic[:8]!r})")
-        good = f.tell()
-        if len(magic) < len(MCAP0_MAGIC):
-            error = "file ends inside the magic bytes"
-        else:
-            for kind, record, end in _walk(f, good, file_size):
-                if kind == "error":
-                    error = record
-                    break
-                if kind == "skip":
-                    good = end
-                    continue
-                if isinstance(record, Chunk):
-                    try:
-                        inner = breakup_chunk(record, validate_crc=True)
-                    except Exception as exc:  # noqa: BLE001 - any damage ends reading
-                        error = f"chunk at byte {good} does not decode ({_describe(exc)})"
-                        break
-                    n_chunks += 1
-                else:
-                    inner = [record]
-                for r in inner:
-                    if isinstance(r, Schema):
-                        schemas[r.id] = r
-                    elif isinstance(r, Channel):
-                        channels[r.id] = r
-                    elif isinstance(r, Message):
-                        ch = channels.get(r.channel_id)
-                        try:
-                            data = json.loads(r.data)
-                            if ch is None or not isinstance(data, dict):
-                                raise ValueError("no channel or not an object")
-                        except ValueError:
-                            undecodable += 1
-                            continue
-                        messages.append(LogMessage(ch.topic, r.log_time, r.sequence, data))
-                    elif isinstance(r, Metadata):
-                        metadata[r.name] = dict(r.metadata)
-                    elif isinstance(r, Footer):
-                        complete = True
-                good = end
-                if complete:
-                    break
-            if not complete and error is None:
-                error = "file ends without a footer (the writer did not finish)"
+    bad_json: dict[str, int] = {}
+    recovered: dict[int, int] = {}
+    where: list[tuple[int, int]] = []
+    for pos, m in raw:
+        ch = channels.get(m.channel_id)
+        topic = ch.topic if ch is not None else f"<channel {m.channel_id}: topic unknown>"
+        try:
+            payload = json.loads(m.data)
+            if ch is None or not isinstance(payload, dict):
+                raise ValueError("no channel or not an object")
+        except ValueError:
+            bad_json[topic] = bad_json.get(topic, 0) + 1
+            continue
+        recovered[m.channel_id] = recovered.get(m.channel_id, 0) + 1
+        where.append((pos, m.log_time))
+        messages.append(LogMessage(ch.topic, m.log_time, m.sequence, payload))
     by_topic: dict[str, list[LogMessage]] = {}
-    for m in messages:
-        by_topic.setdefault(m.topic, []).append(m)
+    for lm in messages:
+        by_topic.setdefault(lm.topic, []).append(lm)
+    ix = indexes_of(scan, channels, where)
+    damage = tuple(damage_of(b, ix) for b in scan.damaged)
+    loss = total_loss(list(damage), ix, recovered, n_chunks, n_meta)
+    return RunLog(
+        metadata,
+        _topics(channels, schemas, by_topic),
+        tuple(messages),
+        _recovery(
+            data,
+            scan,
+            damage,
+            loss,
+            footer,
+            data_end,
+            len(messages),
+            n_chunks,
+            bad_json,
+            metadata.get(META_END, {}).get("status"),
+        ),
+        by_topic,
+    )
+
+
+def _topics(
+    channels: dict[int, Channel], schemas: dict[int, Schema], by_topic: dict[str, list]
+) -> dict[str, TopicInfo]:
     topics: dict[str, TopicInfo] = {}
     for ch in channels.values():
         sc = schemas.get(ch.schema_id)
@@ -291,93 +393,76 @@ def load_log(path: str | os.PathLike[str]) -> RunLog:
             message_encoding=ch.message_encoding,
             count=len(by_topic.get(ch.topic, [])),
         )
-    recovery = Recovery(
-        complete=complete,
-        n_messages=len(messages),
-        n_chunks=n_chunks,
-        bytes_read=good,
-        file_size=file_size,
-        stopped_at=None if complete else good,
-        error=None if complete else error,
-        status=metadata.get(META_END, {}).get("status"),
-        undecodable=undecodable,
-    )
-    return RunLog(metadata, topics, tuple(messages), recovery, by_topic)
+    return topics
 
 
-#: Records the loader parses (the others our writer emits are indexes, skipped after a
-#: length check). Anything else means damage: mcap's own readers skip unknown opcodes
-#: silently, which would drop a chunk whose opcode byte was hit without a word.
-_PARSED = {
-    Opcode.HEADER: Header,
-    Opcode.FOOTER: Footer,
-    Opcode.SCHEMA: Schema,
-    Opcode.CHANNEL: Channel,
-    Opcode.CHUNK: Chunk,
-    Opcode.METADATA: Metadata,
-    Opcode.DATA_END: DataEnd,
-}
-_SKIPPED = {
-    Opcode.MESSAGE_INDEX,
-    Opcode.CHUNK_INDEX,
-    Opcode.METADATA_INDEX,
-    Opcode.STATISTICS,
-    Opcode.SUMMARY_OFFSET,
-    Opcode.ATTACHMENT,
-    Opcode.ATTACHMENT_INDEX,
-    Opcode.MESSAGE,
-}
-
-
-def _walk(f: Any, start: int, file_size: int) -> Iterator[tuple[str, Any, int]]:
-    """Yield ("record", record, end) or ("skip", None, end) front to back, ("error", text, pos)
-    at the first damage.
-
-    Each record is opcode (1 byte), length (8 bytes little-endian), body; the body must be
-    complete and must parse to exactly its declared length.
-    """
-    pos = start
-    while True:
-        head = f.read(9)
-        if not head:
-            return  # clean end at a record boundary (no footer: caller reports it)
-        if len(head) < 9:
-            yield "error", f"record cut short at byte {pos} (file truncated)", pos
-            return
-        opcode, length = head[0], int.from_bytes(head[1:], "little")
-        if opcode not in _PARSED and opcode not in _SKIPPED and opcode != Opcode.MESSAGE:
-            yield "error", f"unknown record opcode 0x{opcode:02x} at byte {pos} (damaged)", pos
-            return
-        if length > file_size - pos - 9:
-            yield "error", f"record cut short at byte {pos} (file truncated)", pos
-            return
-        body = f.read(length)
-        end = pos + 9 + length
-        if opcode in _PARSED or opcode == Opcode.MESSAGE:
-            stream = ReadDataStream(io.BytesIO(body))
-            try:
-                if opcode == Opcode.MESSAGE:  # unchunked files
-                    record = Message.read(stream, length)
-                else:
-                    record = _PARSED[opcode].read(stream)
-            except Exception as exc:  # noqa: BLE001 - any damage ends reading
-                yield "error", f"record at byte {pos} does not parse ({_describe(exc)})", pos
-                return
-            if stream.count != length:
-                yield "error", f"record at byte {pos} has a wrong length (damaged)", pos
-                return
-            yield "record", record, end
+def _recovery(
+    data: bytes,
+    scan: Scan,
+    damage: tuple[Damage, ...],
+    loss: Loss,
+    footer: Record | None,
+    data_end: Record | None,
+    n_messages: int,
+    n_chunks: int,
+    bad_json: dict[str, int],
+    status: str | None,
+) -> Recovery:
+    n = len(data)
+    data_crc = None
+    if data_end is not None and data_end.record.data_section_crc != 0:
+        data_crc = zlib.crc32(data[: data_end.start]) == data_end.record.data_section_crc
+    summary = "missing"
+    if footer is not None:
+        f = footer.record
+        if f.summary_crc == 0:
+            summary = "not checked (no CRC)"
         else:
-            yield "skip", None, end
-        pos = end
-
-
-def _describe(exc: BaseException) -> str:
-    name = type(exc).__name__
-    if name in ("EndOfFile", "error", "EOFError") or "unpack requires" in str(exc):
-        return "record cut short (file truncated)"
-    if name == "CRCValidationError":
-        return f"chunk CRC mismatch ({exc})"
-    if name == "RecordLengthLimitExceeded":
-        return "record length runs past the end of the file"
-    return f"undecodable record ({name}: {exc})"
+            start = f.summary_start or footer.start
+            ok = zlib.crc32(data[start : footer.start + 25]) == f.summary_crc
+            summary = "intact" if ok else "damaged (summary CRC mismatch)"
+        if f.summary_start == 0:
+            summary = "missing"
+    elif data_end is not None:
+        summary = "damaged (no intact footer)"
+    tail = scan.damaged[-1] if scan.damaged and scan.damaged[-1].end == n else None
+    last_good = max((r.end for r in scan.records), default=min(8, n))
+    complete = (
+        footer is not None
+        and scan.trailing_magic
+        and not damage
+        and not summary.startswith("damaged")
+        and data_crc is not False
+    )
+    if complete:
+        error = None
+    elif tail is not None and tail.truncated:
+        error = f"record cut short at byte {tail.start} (file truncated)"
+    elif damage:
+        error = f"{len(damage)} damaged byte range(s): " + "; ".join(d.describe() for d in damage)
+    elif summary.startswith("damaged"):
+        error = f"summary section {summary}"
+    elif data_crc is False:
+        error = "data section CRC mismatch (a record without a CRC of its own is damaged)"
+    else:
+        error = "file ends without a footer (the writer did not finish)"
+    stopped = None
+    if not (footer is not None and scan.trailing_magic):
+        stopped = tail.start if tail is not None else last_good
+    return Recovery(
+        complete=complete,
+        n_messages=n_messages,
+        n_chunks=n_chunks,
+        bytes_read=stopped if stopped is not None else last_good,
+        file_size=n,
+        stopped_at=stopped,
+        error=error,
+        status=status,
+        undecodable=sum(bad_json.values()),
+        truncated=tail is not None and tail.truncated,
+        damage=damage,
+        loss=loss,
+        undecodable_per_topic=dict(sorted(bad_json.items())),
+        summary_section=summary,
+        data_crc_ok=data_crc,
+    )

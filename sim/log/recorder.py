@@ -205,7 +205,10 @@ class Recorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())
         self._writer = Writer(
-            self._file, chunk_size=self._chunk_size, compression=_COMPRESSION[self._compression]
+            self._file,
+            chunk_size=self._chunk_size,
+            compression=_COMPRESSION[self._compression],
+            enable_data_crcs=True,  # lets the loader detect damage in metadata and indexes
         )
         self._writer.start(profile="", library=f"mfrsim {__version__}")
         run = {

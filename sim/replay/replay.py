@@ -55,7 +55,14 @@ from sim.replay.analyses import (
     plans_of,
     source,
 )
-from sim.replay.tables import PHASES, SceneTable, Span, open_run_log, read_run
+from sim.replay.tables import (
+    PHASES,
+    SceneTable,
+    Span,
+    drop_malformed,
+    open_run_log,
+    read_run,
+)
 from sim.scenario.model import AdversarySection
 
 #: version 2: log det F under control.FISHER_FORMS' names (unchanged), NaN is null
@@ -148,12 +155,39 @@ def replay_file(path: str | Path, **settings: Any) -> ReplayResult:
     return replay_log(open_run_log(path), **settings)
 
 
+#: what a message of an unexpected layout raises deep in the tables and analyses
+_LAYOUT_ERRORS = (KeyError, TypeError, ValueError, IndexError, AttributeError, ArithmeticError)
+
+
 def replay_log(log: RunLog, **settings: Any) -> ReplayResult:
     """Rebuild the run in ``log`` and measure the adversary (module docstring).
 
-    settings : the fields of :class:`ReplaySettings` (keyword-only).
+    settings : the fields of :class:`ReplaySettings` (keyword-only). Messages that do not
+    fit replay's tables are dropped (:func:`sim.replay.tables.drop_malformed`, reported as
+    a loss) and the replay redone; a log that still does not fit raises
+    :class:`ReplayError` naming the error.
     """
     cfg = ReplaySettings(**settings)
+    try:
+        return _replay(log, cfg)
+    except _LAYOUT_ERRORS as first:
+        cleaned = drop_malformed(log)
+        if not cleaned.recovery.malformed_per_topic:
+            raise ReplayError(
+                "replay: the log's messages do not fit replay's tables although they match "
+                f"their schemas ({type(first).__name__}: {first}); the log may be malformed"
+            ) from None
+        try:
+            return _replay(cleaned, cfg)
+        except _LAYOUT_ERRORS as exc:
+            raise ReplayError(
+                "replay: after skipping the messages that break their schemas ("
+                + ", ".join(f"{t} {n}" for t, n in cleaned.recovery.malformed_per_topic.items())
+                + f"), the log still does not fit replay's tables ({type(exc).__name__}: {exc})"
+            ) from None
+
+
+def _replay(log: RunLog, cfg: ReplaySettings) -> ReplayResult:
     run = read_run(log)
     span, epochs, scn, labels = run.span, run.epochs, run.scenario, run.action_labels
     missing: list[str] = []

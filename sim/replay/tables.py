@@ -15,15 +15,18 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import numpy as np
 
+from sim import __version__
 from sim.errors import ReplayError
 from sim.log.reader import RunLog, load_log
-from sim.log.recorder import META_RUN
+from sim.log.recorder import LOG_FORMAT_VERSION, META_RUN
+from sim.log.run_topics import run_registry
 
 PHASES = ("warmup", "exploration", "closed_loop")
 #: The topics `mfrsim run` writes (sim.log.run_topics.run_registry); replay needs /control/epoch.
@@ -66,16 +69,44 @@ class Span:
     reason: str | None
     n_chunks: int
     undecodable: int
+    recovery: dict[str, Any] = field(default_factory=dict)
+    losses: tuple[str, ...] = ()
 
     @property
     def truncated(self) -> bool:
         return not self.complete
+
+    @property
+    def damaged(self) -> bool:
+        """Damaged byte ranges, a damaged summary or a data CRC mismatch (not a clean cut)."""
+        r = self.recovery
+        return bool(
+            [d for d in r.get("damaged_ranges", []) if not d["truncated"]]
+            or str(r.get("summary_section", "")).startswith("damaged")
+            or r.get("data_crc_ok") is False
+        )
 
     def describe(self) -> str:
         """One line for plots and the console: up to which simulation time the data hold."""
         t = "no message" if self.last_time_s is None else f"t <= {self.last_time_s:g} s"
         if self.complete:
             return f"complete run log: {t}"
+        if self.damaged:
+            lo = self.recovery.get("loss") or {}
+            n_lost = lo.get("messages_lost")
+            lost = "messages lost: " + ("unknown" if n_lost is None else str(n_lost))
+            if lo.get("topics"):
+                lost += " (" + ", ".join(sorted(lo["topics"])) + ")"
+            if lo.get("t_first_s") is not None or lo.get("t_last_s") is not None:
+                a, b = lo.get("t_first_s"), lo.get("t_last_s")
+                lost += f" in t {'?' if a is None else f'{a:g}'}-{'?' if b is None else f'{b:g}'} s"
+            if lo.get("metadata_lost"):
+                lost += "; metadata lost: " + ", ".join(lo["metadata_lost"])
+            n_bad = len(self.recovery.get("damaged_ranges", []))
+            return (
+                f"DAMAGED log ({n_bad} damaged byte range(s), {lo.get('bytes_damaged', 0)} "
+                f"bytes; {lost}): holds {t}, {sum(self.messages.values())} messages"
+            )
         if self.stopped_at is None:  # the file is whole, the run was not
             return (
                 f"INCOMPLETE run ({self.reason}): holds {t}, {sum(self.messages.values())} messages"
@@ -102,6 +133,8 @@ class Span:
             "stop_reason": self.reason,
             "chunks": self.n_chunks,
             "undecodable_messages": self.undecodable,
+            "recovery": self.recovery,
+            "losses": list(self.losses),
             "description": self.describe(),
         }
 
@@ -132,6 +165,13 @@ def open_run_log(path: str | os.PathLike[str]) -> RunLog:
             f"replay: {p.name} was cut before any of its records could be recovered "
             f"({log.recovery.summary()})"
         )
+    version = log.format_version
+    if version is not None and version != str(LOG_FORMAT_VERSION):
+        raise ReplayError(
+            f"replay: {p.name}: log_format_version {version!r} in its 'mfrsim' metadata is not "
+            f"one this mfrsim ({__version__}) reads (it reads version {LOG_FORMAT_VERSION}); "
+            "replay it with the mfrsim version that wrote it"
+        )
     if not ours and not meta:
         found = sorted(log.topics) or "none"
         raise ReplayError(
@@ -140,6 +180,43 @@ def open_run_log(path: str | os.PathLike[str]) -> RunLog:
             f"{log.recovery.summary()})"
         )
     return log
+
+
+def drop_malformed(log: RunLog) -> RunLog:
+    """``log`` without the messages of :data:`PROJECT_TOPICS` that break their topic's schema.
+
+    A message is checked against this mfrsim's schema of the topic when the file's channel
+    has the same schema version, else against the schema document stored in the file (a
+    topic with neither is left as it is). The counts skipped per topic go into
+    ``recovery.malformed_per_topic`` (a loss). jsonschema costs 0.2-4 ms a message, so
+    replay calls this only when the log's messages did not fit its tables.
+    """
+    reg = run_registry()
+    bad: dict[str, int] = {}
+    keep: list = []
+    validators: dict[str, Any] = {}
+    for t in PROJECT_TOPICS:
+        info = log.topics.get(t)
+        if info is None:
+            continue
+        if t in reg and reg[t].version == info.schema_version:
+            validators[t] = reg[t].validator()
+        elif info.schema is not None:
+            try:
+                validators[t] = jsonschema.Draft202012Validator(info.schema)
+            except Exception:  # noqa: BLE001 - a damaged stored schema: nothing to check with
+                continue
+    for m in log.messages:
+        v = validators.get(m.topic)
+        if v is not None and not v.is_valid(m.data):
+            bad[m.topic] = bad.get(m.topic, 0) + 1
+        else:
+            keep.append(m)
+    by_topic: dict[str, list] = {}
+    for m in keep:
+        by_topic.setdefault(m.topic, []).append(m)
+    rec = replace(log.recovery, malformed_per_topic=dict(sorted(bad.items())))
+    return RunLog(log.metadata, log.topics, tuple(keep), rec, by_topic)
 
 
 def recovered_span(log: RunLog) -> Span:
@@ -155,6 +232,13 @@ def recovered_span(log: RunLog) -> Span:
     reason = rec.error
     if rec.complete and not complete:
         reason = f"writer finished with status {rec.status!r}"
+    losses = list(rec.losses)
+    if rec.status != "complete":
+        losses.append(
+            "no run_end record (the writer was killed, or the record was lost)"
+            if rec.status is None
+            else f"the writer closed the run as {rec.status!r}"
+        )
     return Span(
         complete=complete,
         writer_status=rec.status,
@@ -168,6 +252,8 @@ def recovered_span(log: RunLog) -> Span:
         reason=None if complete else reason,
         n_chunks=rec.n_chunks,
         undecodable=rec.undecodable,
+        recovery=rec.to_dict(),
+        losses=tuple(losses),
     )
 
 
