@@ -23,6 +23,7 @@ from mcap.records import (
     ChunkIndex,
     DataEnd,
     MessageIndex,
+    Metadata,
     MetadataIndex,
     Statistics,
 )
@@ -110,6 +111,7 @@ class Indexes:
     channels: dict[int, Channel]
     data_end: int | None  # offset of the DataEnd record (start of the summary)
     chunk_starts: list[int]  # offsets of the recovered chunks, sorted
+    meta_starts: set[int]  # offsets of the recovered metadata records
     msg_pos: list[int]  # offset of the chunk (or record) of each recovered message, sorted
     msg_time: list[int]  # its log time (ns), same order
 
@@ -118,6 +120,7 @@ def indexes_of(scan: Scan, channels: dict[int, Channel], msgs: list[tuple[int, i
     """Collect the index records of ``scan``; ``msgs`` = (offset, log_time_ns) per message."""
     stats, cidx, midx, mi, data_end = None, [], [], {}, None
     starts = []
+    meta_starts: set[int] = set()
     for r in scan.records:
         rec = r.record
         if isinstance(rec, Statistics):
@@ -130,6 +133,8 @@ def indexes_of(scan: Scan, channels: dict[int, Channel], msgs: list[tuple[int, i
             mi[r.start] = rec
         elif isinstance(rec, Chunk):
             starts.append(r.start)
+        elif isinstance(rec, Metadata):
+            meta_starts.add(r.start)
         elif isinstance(rec, DataEnd) and data_end is None:
             data_end = r.start
     msgs = sorted(msgs)
@@ -141,6 +146,7 @@ def indexes_of(scan: Scan, channels: dict[int, Channel], msgs: list[tuple[int, i
         channels,
         data_end,
         sorted(starts),
+        meta_starts,
         [p for p, _ in msgs],
         [t for _, t in msgs],
     )
@@ -169,9 +175,19 @@ def _part(bad: Bad, ix: Indexes, lost_chunks: list[ChunkIndex], meta: list[str])
 
 def damage_of(bad: Bad, ix: Indexes) -> Damage:
     """What the damaged range ``bad`` held (module docstring)."""
-    lost = [c for c in ix.chunk_indexes if bad.start <= c.chunk_start_offset < bad.end]
-    meta = tuple(m.name for m in ix.metadata_indexes if bad.start <= m.offset < bad.end)
-    if not meta and bad.opcode == Opcode.METADATA and not ix.metadata_indexes:
+    have = set(ix.chunk_starts)
+    lost = [
+        c
+        for c in ix.chunk_indexes
+        if bad.start <= c.chunk_start_offset < bad.end and c.chunk_start_offset not in have
+    ]
+    meta = tuple(
+        m.name
+        for m in ix.metadata_indexes
+        if bad.start <= m.offset < bad.end and m.offset not in ix.meta_starts
+    )
+    salvaged = bad.start in have or bad.start in ix.meta_starts
+    if not salvaged and not meta and bad.opcode == Opcode.METADATA and not ix.metadata_indexes:
         meta = ("(name unknown: no metadata index survived)",)
     topics: dict[str, int | None] = {}
     times: list[int] = []
@@ -186,7 +202,7 @@ def damage_of(bad: Bad, ix: Indexes) -> Damage:
                 topics[t] = None
             elif topics.get(t, 0) is not None:
                 topics[t] = topics.get(t, 0) + len(m.records)
-    if not lost and bad.opcode == Opcode.CHUNK:
+    if not lost and bad.opcode == Opcode.CHUNK and not salvaged:
         n_chunks = 1
         if not bad.truncated:  # no chunk index: the message indexes after it are its own
             nxt = bisect.bisect_left(ix.chunk_starts, bad.end)
@@ -212,7 +228,7 @@ def damage_of(bad: Bad, ix: Indexes) -> Damage:
         start=bad.start,
         end=bad.end,
         reason=bad.reason,
-        part=_part(bad, ix, lost, list(meta)),
+        part="record prefix (opcode/length)" if salvaged else _part(bad, ix, lost, list(meta)),
         truncated=bad.truncated,
         chunks=n_chunks,
         messages=messages,

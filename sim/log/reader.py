@@ -34,7 +34,7 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metad
 
 from sim.log.loss import Damage, Loss, damage_of, indexes_of, total_loss
 from sim.log.recorder import META_END, META_RUN, META_SCENARIO
-from sim.log.scan import MAGIC, Record, Scan, scan_mcap
+from sim.log.scan import MAGIC, Record, Scan, salvage, scan_mcap
 from sim.scenario.io import parse_toml_text, scenario_from_dict, with_legacy_defaults
 
 
@@ -109,7 +109,7 @@ class Recovery:
                 "data section CRC mismatch: a record without a CRC of its own (header, "
                 "metadata, index) is damaged, so its content may be wrong"
             )
-        if not self.complete and not self.damage:
+        if not (self.complete or self.damage or out):
             out.append(self.error or "incomplete")
         if self.n_messages == 0:
             out.append("no message recovered")
@@ -305,6 +305,7 @@ def load_log(path: str | os.PathLike[str]) -> RunLog:
     scan = scan_mcap(data)
     if not _looks_like_mcap(data, scan):
         raise ValueError(f"{path.name}: not an MCAP file (magic bytes {data[:8]!r})")
+    salvage(data, scan)
     metadata: dict[str, dict[str, str]] = {}
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}

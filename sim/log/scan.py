@@ -124,9 +124,17 @@ def _parse(data: bytes, pos: int) -> tuple[Record | None, str, int | None]:
     if length > n - pos - 9:
         return None, "record runs past the end of the file (cut short or damaged length)", None
     end = pos + 9 + length
+    return _parse_body(data, pos, end, cls)
+
+
+def _parse_body(
+    data: bytes, pos: int, end: int, cls: type[McapRecord]
+) -> tuple[Record | None, str, int | None]:
+    """Parse data[pos + 9 : end] as a ``cls`` record (exactly; a chunk CRC-checked)."""
+    length = end - pos - 9
     stream = ReadDataStream(io.BytesIO(data[pos + 9 : end]))
     try:
-        rec = Message.read(stream, length) if op == Opcode.MESSAGE else cls.read(stream)
+        rec = Message.read(stream, length) if cls is Message else cls.read(stream)
     except Exception as exc:  # noqa: BLE001 - any parse failure is damage
         return None, f"{cls.__name__} record does not parse ({type(exc).__name__})", end
     if stream.count != length:
@@ -227,4 +235,39 @@ def scan_mcap(data: bytes) -> Scan:
     return out
 
 
-__all__ = ["MAGIC", "Bad", "Record", "Scan", "scan_mcap"]
+def salvage(data: bytes, scan: Scan) -> None:
+    """Recover chunks and metadata records inside damaged ranges through the summary's indexes.
+
+    A ChunkIndex or MetadataIndex gives a record's offset and length, so a record whose
+    opcode or length field was hit (its body intact) is still read, as ``mcap``'s seeking
+    reader would. The record is kept, its 9-byte prefix stays a damaged range, and the rest of
+    the range is split around it. ``scan`` is updated in place.
+    """
+    hints = [
+        (r.record.chunk_start_offset, r.record.chunk_length, Chunk)
+        for r in scan.records
+        if isinstance(r.record, ChunkIndex)
+    ] + [
+        (r.record.offset, r.record.length, Metadata)
+        for r in scan.records
+        if isinstance(r.record, MetadataIndex)
+    ]
+    for o, length, cls in sorted(hints):
+        for k, bad in enumerate(scan.damaged):
+            if bad.start <= o < bad.end and o + length <= len(data) and length >= 9:
+                rec = _parse_body(data, o, o + length, cls)[0]
+                if rec is None:
+                    break
+                parts = [Bad(bad.start, o, bad.reason, bad.opcode)] if o > bad.start else []
+                parts.append(Bad(o, o + 9, f"{bad.reason}; record read through its index"))
+                if o + length < bad.end:
+                    parts.append(
+                        Bad(o + length, bad.end, bad.reason, data[o + length], bad.truncated)
+                    )
+                scan.damaged[k : k + 1] = parts
+                scan.records.append(rec)
+                scan.records.sort(key=lambda r: r.start)
+                break
+
+
+__all__ = ["MAGIC", "Bad", "Record", "Scan", "salvage", "scan_mcap"]
