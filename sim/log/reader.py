@@ -424,9 +424,10 @@ def _recovery(
             summary = "intact" if ok else "damaged (summary CRC mismatch)"
         if f.summary_start == 0:
             summary = "missing"
-    elif data_end is not None:
-        summary = "damaged (no intact footer)"
     tail = scan.damaged[-1] if scan.damaged and scan.damaged[-1].end == n else None
+    if footer is None and data_end is not None:
+        cut = tail is not None and tail.truncated
+        summary = "cut short (file truncated)" if cut else "damaged (no intact footer)"
     last_good = max((r.end for r in scan.records), default=min(8, n))
     complete = (
         footer is not None

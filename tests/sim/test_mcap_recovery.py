@@ -152,15 +152,15 @@ def test_cut_at_every_byte_offset_recovers_exactly_the_complete_chunks(tmp_path)
         r = log.recovery
         assert r.n_messages == expected and r.file_size == b
         assert r.bytes_read <= b
-        assert r.complete == (b >= len(data) - 8), b  # footer read (magic may be missing)
-        if not r.complete:
-            assert r.stopped_at == r.bytes_read and r.error
+        assert r.complete == (b == len(data)), b  # a missing closing magic is a cut too
+        if b < len(data) - 8:  # cut before the footer was read
+            assert r.stopped_at == r.bytes_read and r.error and r.losses, b
     # metadata recovered as soon as its records are complete
     cut.write_bytes(data[: chunks[0][0]])
     assert load_log(cut).seed == 1
 
 
-def test_random_byte_corruption_never_crashes_and_keeps_a_prefix(tmp_path):
+def test_random_byte_corruption_never_crashes_and_keeps_intact_chunks(tmp_path):
     full = tmp_path / "full.mcap"
     msgs = _small_log(full)
     data = bytearray(full.read_bytes())
@@ -174,9 +174,11 @@ def test_random_byte_corruption_never_crashes_and_keeps_a_prefix(tmp_path):
         bad.write_bytes(bytes(d))
         log = load_log(bad)
         got = log.records("/t/x")
-        # chunks are CRC-checked: whatever comes back is a prefix of the true messages
-        assert got == msgs[: len(got)]
-        assert log.recovery.complete or log.recovery.error
+        # chunks are CRC-checked and the loader resynchronises after a damaged one: what
+        # comes back is the true messages with whole chunks missing, in file order
+        it = iter(msgs)
+        assert all(any(g == m for m in it) for g in got)
+        assert log.recovery.error and log.recovery.losses  # every flip is noticed
 
 
 def test_truncated_magic_and_empty_file(tmp_path):

@@ -392,7 +392,7 @@ def test_misreading_adversary_from_the_log(run_dir, full):
     assert replay_file(run_dir[0] / "run.mcap", **kw).summary == a.summary
 
 
-def test_a_damaged_chunk_ends_the_span_there(run_dir, tmp_path):
+def test_a_damaged_chunk_loses_that_chunk_only(run_dir, tmp_path):
     out, _ = run_dir
     data = bytearray((out / "run.mcap").read_bytes())
     whole = load_log(out / "run.mcap")
@@ -402,11 +402,13 @@ def test_a_damaged_chunk_ends_the_span_there(run_dir, tmp_path):
     f.write_bytes(bytes(data))
     res = replay_file(f, n_trials=0, min_pair_visits=MIN_PAIR_VISITS)
     sp = res.summary["span"]
-    assert sp["truncated"] and sp["bytes_used"] <= mid < sp["file_size"]
-    assert sp["stop_reason"] is not None and sp["stopped_at_byte"] == sp["bytes_used"]
+    assert sp["truncated"] and "DAMAGED" in sp["description"]
+    (dmg,) = sp["recovery"]["damaged_ranges"]
+    assert dmg["start_byte"] <= mid < dmg["end_byte"] and dmg["chunks_lost"] == 1
     k = sp["messages"]
-    assert 0 < k < len(whole.messages)
-    assert sp["holds_up_to_s"] == max(m.log_time_ns for m in whole.messages[:k]) * 1e-9
+    assert k == len(whole.messages) - dmg["messages_lost"] and dmg["messages_lost"] > 0
+    assert sp["holds_up_to_s"] == max(m.log_time_ns for m in whole.messages) * 1e-9
+    assert res.summary["run_summary_check"]["available"]  # the summary past it survived
 
 
 def test_a_run_closed_as_interrupted_is_whole_but_incomplete(tmp_path):
