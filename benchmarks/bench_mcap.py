@@ -7,8 +7,11 @@ floor any JSON MCAP writer pays: chunking, zstd, indexes). Ours: ``sim.Recorder.
 with a dict per message, so it includes JSON encoding of numpy values, the sequence
 counter and the flush rule (``flush_every_messages=1000``, as a run flushing every few
 epochs would). Also shown: ours with ``validate=True`` (jsonschema per message, the test
-setting) and the loader's read rate. Messages are ``/control/epoch`` records plus one
-``/physical/cpi`` record with 64-bin arrays per 4 epochs. Prints medians and ratios.
+setting), the loader's read rate against mcap's own ``StreamReader``, and the loader's
+recovery speed on the same file with one damaged chunk mid-file and cut at 80 %. Messages are
+``/control/epoch`` records plus one ``/physical/cpi`` record with 64-bin arrays per 4
+epochs. Every measurement runs once per repeat, interleaved; prints the medians and, for each
+ratio, the median of the per-repeat ratios with their min-max.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from mcap.records import Message  # noqa: E402
+from mcap.stream_reader import StreamReader  # noqa: E402
 from mcap.writer import Writer  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -98,59 +103,82 @@ def recorder(path: Path, msgs: list[tuple[str, dict, float]], validate: bool) ->
     return time.perf_counter() - t0
 
 
+def stock_read(path: Path) -> int:
+    """mcap's own StreamReader over the whole file, chunks CRC-checked (the stock floor)."""
+    n = 0
+    with open(path, "rb") as f:
+        for r in StreamReader(f, validate_crcs=True).records:
+            n += isinstance(r, Message)
+    return n
+
+
+def _timed(fn, *a) -> float:
+    t0 = time.perf_counter()
+    fn(*a)
+    return time.perf_counter() - t0
+
+
+def _ratio_line(label: str, num: list[float], den: list[float]) -> str:
+    """Median and spread (min-max) of the per-repeat ratios num/den (paired repeats)."""
+    r = sorted(a / b for a, b in zip(num, den, strict=True))
+    return f"  {label:<44} {statistics.median(r):6.2f}  (min {r[0]:.2f}, max {r[-1]:.2f})"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--messages", type=int, default=20000)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
     n = args.messages
     msgs = make_messages(n)
     encoded = [(tp, encode_message(m), int(round(t * 1e9))) for tp, m, t in msgs]
+    m = max(n // 10, 1)  # validation is slow: fewer messages, scaled to the same count
     rows: dict[str, list[float]] = {
-        "raw": [],
-        "encode": [],
-        "ours": [],
-        "ours_validate": [],
-        "load": [],
+        k: [] for k in ("raw", "encode", "ours", "ours_validate", "load", "stock", "damaged", "cut")
     }
     with tempfile.TemporaryDirectory() as d:
-        p = Path(d) / "bench.mcap"
-        for _ in range(args.repeats):
+        p, bad, cut = Path(d) / "bench.mcap", Path(d) / "bad.mcap", Path(d) / "cut.mcap"
+        for _ in range(args.repeats):  # every measurement once per repeat, interleaved
             rows["raw"].append(raw_mcap(p, encoded))
-            t0 = time.perf_counter()
-            for _, msg, _ in msgs:
-                encode_message(msg)
-            rows["encode"].append(time.perf_counter() - t0)
+            rows["encode"].append(_timed(lambda: [encode_message(x) for _, x, _ in msgs]))
             rows["ours"].append(recorder(p, msgs, validate=False))
             size = p.stat().st_size
-            t0 = time.perf_counter()
-            log = load_log(p)
-            rows["load"].append(time.perf_counter() - t0)
-            assert log.recovery.n_messages == n
-        # validation is slow: fewer messages, scaled to the same count
-        m = max(n // 10, 1)
-        for _ in range(args.repeats):
+            data = bytearray(p.read_bytes())
+            data[len(data) // 2] ^= 0xFF  # one damaged chunk mid-file
+            bad.write_bytes(bytes(data))
+            cut.write_bytes(bytes(data[: int(0.8 * len(data))]))
+            rows["stock"].append(_timed(stock_read, p))
+            rows["load"].append(_timed(load_log, p))
+            rows["damaged"].append(_timed(load_log, bad))
+            rows["cut"].append(_timed(load_log, cut))
+            log, dlog = load_log(p), load_log(bad)
+            assert log.recovery.n_messages == n and log.recovery.complete
+            assert dlog.recovery.damage and dlog.recovery.loss.messages_lost > 0
+            lost = dlog.recovery.loss.messages_lost
             rows["ours_validate"].append(recorder(p, msgs[:m], validate=True) * n / m)
     med = {k: statistics.median(v) for k, v in rows.items()}
     rate = {k: n / v for k, v in med.items()}
     print(
         f"{n} messages (4:1 /control/epoch : /physical/cpi with 3x64 arrays), "
-        f"{args.repeats} repeats, medians"
+        f"{args.repeats} paired, interleaved repeats; medians (rates) and median per-repeat "
+        "ratios with their min-max"
     )
     print(f"  raw mcap add_message (pre-encoded): {rate['raw']:>10.0f} msg/s")
-    print(
-        f"  sim.Recorder.write (dict -> JSON):  {rate['ours']:>10.0f} msg/s  "
-        f"(ratio ours/raw time {med['ours'] / med['raw']:.2f})"
-    )
-    print(
-        f"  JSON encoding alone (encode_message): {rate['encode']:>8.0f} msg/s  "
-        f"(raw + encoding = {(med['raw'] + med['encode']) / med['raw']:.2f} x raw time)"
-    )
-    print(
-        f"  sim.Recorder.write, validate=True:  {rate['ours_validate']:>10.0f} msg/s  "
-        f"(ratio {med['ours_validate'] / med['raw']:.2f})"
-    )
-    print(f"  sim.load_log (walk + decode):       {rate['load']:>10.0f} msg/s")
+    print(f"  sim.Recorder.write (dict -> JSON):  {rate['ours']:>10.0f} msg/s")
+    print(f"  JSON encoding alone (encode_message): {rate['encode']:>8.0f} msg/s")
+    print(f"  sim.Recorder.write, validate=True:  {rate['ours_validate']:>10.0f} msg/s")
+    print(f"  mcap StreamReader (CRCs checked):   {rate['stock']:>10.0f} msg/s")
+    print(f"  sim.load_log, intact file:          {rate['load']:>10.0f} msg/s")
+    print(f"  sim.load_log, one damaged chunk:    {rate['damaged']:>10.0f} msg/s ({lost} lost)")
+    print(f"  sim.load_log, cut at 80 %:          {rate['cut']:>10.0f} msg/s")
+    print("ratios (time / time, paired per repeat):")
+    print(_ratio_line("Recorder.write / raw add_message", rows["ours"], rows["raw"]))
+    enc_raw = [a + b for a, b in zip(rows["raw"], rows["encode"], strict=True)]
+    print(_ratio_line("(raw + JSON encoding) / raw", enc_raw, rows["raw"]))
+    print(_ratio_line("Recorder.write, validate=True / raw", rows["ours_validate"], rows["raw"]))
+    print(_ratio_line("load_log intact / mcap StreamReader", rows["load"], rows["stock"]))
+    print(_ratio_line("load_log one damaged chunk / intact", rows["damaged"], rows["load"]))
+    print(_ratio_line("load_log cut at 80 % / intact", rows["cut"], rows["load"]))
     print(
         f"  log file (zstd chunks): {size} bytes; raw JSON bytes of all messages: "
         f"{sum(len(e[1]) for e in encoded)}"
