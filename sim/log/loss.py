@@ -314,4 +314,115 @@ def total_loss(
     )
 
 
-__all__ = ["Damage", "Indexes", "Loss", "damage_of", "indexes_of", "total_loss"]
+@dataclass(frozen=True)
+class Recovery:
+    """How much of a log was read, and what was lost.
+
+    complete : the file is whole and undamaged (footer and closing magic read, no damaged
+        byte range). The writer's own verdict is ``status``.
+    n_messages, n_chunks : messages and chunks recovered.
+    bytes_read : offset up to which the file was read (the start of a truncated tail, or
+        the end of the last intact record); file_size : bytes of the file.
+    stopped_at : where reading could not go on (start of a truncated tail, or the end of a
+        file without a footer), ``None`` when the footer was reached.
+    error : why the file is not complete (``None`` if complete).
+    status : the writer's ``run_end`` status (complete/interrupted/error) or ``None`` if the
+        file has no ``run_end`` record (the writer was killed, or the record was damaged).
+    undecodable : messages whose bytes were not a JSON object or whose channel is unknown
+        (skipped); per topic in ``undecodable_per_topic``.
+    truncated : the file ends inside a record (cut short).
+    damage : every damaged byte range and what it held (:class:`sim.log.loss.Damage`).
+    loss : the totals (:class:`sim.log.loss.Loss`): messages, topics, chunks, metadata,
+        bytes and time span lost.
+    summary_section : "intact", "missing", "damaged (...)" or "not checked (no CRC)".
+    data_crc_ok : the data section's CRC matches (None: the writer recorded none, or the
+        DataEnd record was not reached).
+    """
+
+    complete: bool
+    n_messages: int
+    n_chunks: int
+    bytes_read: int
+    file_size: int
+    stopped_at: int | None = None
+    error: str | None = None
+    status: str | None = None
+    undecodable: int = 0
+    truncated: bool = False
+    damage: tuple[Damage, ...] = ()
+    loss: Loss | None = None
+    undecodable_per_topic: dict[str, int] = field(default_factory=dict)
+    summary_section: str = "missing"
+    data_crc_ok: bool | None = None
+    malformed_per_topic: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def losses(self) -> list[str]:
+        """Every loss or doubt, one line each ([] for a whole, undamaged, finished file)."""
+        out = [f"damaged {d.describe()}" for d in self.damage]
+        lo = self.loss
+        if lo is not None and lo.messages_lost:
+            tops = ", ".join(f"{t} {'?' if k is None else k}" for t, k in lo.topics.items())
+            out.append(
+                f"{lo.messages_lost} of {lo.expected_messages} messages lost ({tops})"
+                if lo.expected_messages is not None
+                else f"{lo.messages_lost} messages lost ({tops})"
+            )
+        if self.undecodable:
+            out.append(
+                "undecodable messages skipped: "
+                + ", ".join(f"{t} {k}" for t, k in self.undecodable_per_topic.items())
+            )
+        if self.malformed_per_topic:
+            out.append(
+                "messages not matching their topic's schema skipped: "
+                + ", ".join(f"{t} {k}" for t, k in self.malformed_per_topic.items())
+            )
+        if self.summary_section not in ("intact", "not checked (no CRC)"):
+            out.append(f"summary section {self.summary_section}")
+        if self.data_crc_ok is False:
+            out.append(
+                "data section CRC mismatch: a record without a CRC of its own (header, "
+                "metadata, index) is damaged, so its content may be wrong"
+            )
+        if not (self.complete or self.damage or out):
+            out.append(self.error or "incomplete")
+        if self.n_messages == 0:
+            out.append("no message recovered")
+        return out
+
+    def summary(self) -> str:
+        """One line for the console (no paths)."""
+        head = "complete" if self.complete else "incomplete"
+        s = (
+            f"{head}: {self.n_messages} messages in {self.n_chunks} chunks "
+            f"({self.bytes_read} of {self.file_size} bytes)"
+        )
+        if self.status is not None:
+            s += f"; writer status {self.status}"
+        if self.stopped_at is not None:
+            s += f"; stopped at byte {self.stopped_at}"
+        if not self.complete:
+            s += f": {self.error}"
+        if self.undecodable:
+            s += f"; {self.undecodable} undecodable messages skipped"
+        return s
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (replay.json's ``span.recovery``)."""
+        return {
+            "complete": self.complete,
+            "truncated": self.truncated,
+            "messages": self.n_messages,
+            "chunks": self.n_chunks,
+            "damaged_ranges": [d.to_dict() for d in self.damage],
+            "loss": None if self.loss is None else self.loss.to_dict(),
+            "undecodable_per_topic": dict(self.undecodable_per_topic),
+            "summary_section": self.summary_section,
+            "data_crc_ok": self.data_crc_ok,
+            "malformed_per_topic": dict(self.malformed_per_topic),
+            "losses": self.losses,
+        }
+
+
+__all__ = ["Damage", "Indexes", "Loss", "Recovery", "damage_of", "indexes_of", "total_loss"]

@@ -55,11 +55,11 @@ from sim.replay.analyses import (
     plans_of,
     source,
 )
+from sim.replay.malformed import drop_malformed
 from sim.replay.tables import (
     PHASES,
     SceneTable,
     Span,
-    drop_malformed,
     open_run_log,
     read_run,
 )

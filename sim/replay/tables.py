@@ -15,18 +15,16 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 
 from sim import __version__
 from sim.errors import ReplayError
 from sim.log.reader import RunLog, load_log
 from sim.log.recorder import LOG_FORMAT_VERSION, META_RUN
-from sim.log.run_topics import run_registry
 
 PHASES = ("warmup", "exploration", "closed_loop")
 #: The topics `mfrsim run` writes (sim.log.run_topics.run_registry); replay needs /control/epoch.
@@ -180,43 +178,6 @@ def open_run_log(path: str | os.PathLike[str]) -> RunLog:
             f"{log.recovery.summary()})"
         )
     return log
-
-
-def drop_malformed(log: RunLog) -> RunLog:
-    """``log`` without the messages of :data:`PROJECT_TOPICS` that break their topic's schema.
-
-    A message is checked against this mfrsim's schema of the topic when the file's channel
-    has the same schema version, else against the schema document stored in the file (a
-    topic with neither is left as it is). The counts skipped per topic go into
-    ``recovery.malformed_per_topic`` (a loss). jsonschema costs 0.2-4 ms a message, so
-    replay calls this only when the log's messages did not fit its tables.
-    """
-    reg = run_registry()
-    bad: dict[str, int] = {}
-    keep: list = []
-    validators: dict[str, Any] = {}
-    for t in PROJECT_TOPICS:
-        info = log.topics.get(t)
-        if info is None:
-            continue
-        if t in reg and reg[t].version == info.schema_version:
-            validators[t] = reg[t].validator()
-        elif info.schema is not None:
-            try:
-                validators[t] = jsonschema.Draft202012Validator(info.schema)
-            except Exception:  # noqa: BLE001 - a damaged stored schema: nothing to check with
-                continue
-    for m in log.messages:
-        v = validators.get(m.topic)
-        if v is not None and not v.is_valid(m.data):
-            bad[m.topic] = bad.get(m.topic, 0) + 1
-        else:
-            keep.append(m)
-    by_topic: dict[str, list] = {}
-    for m in keep:
-        by_topic.setdefault(m.topic, []).append(m)
-    rec = replace(log.recovery, malformed_per_topic=dict(sorted(bad.items())))
-    return RunLog(log.metadata, log.topics, tuple(keep), rec, by_topic)
 
 
 def recovered_span(log: RunLog) -> Span:
