@@ -191,6 +191,23 @@ def test_a_flip_in_every_chunk_loses_exactly_that_chunk(intact, tmp_path):
             assert r.loss.topics == topics
 
 
+def test_without_a_summary_the_message_indexes_say_what_a_lost_chunk_held(intact, tmp_path):
+    data, chunks = intact
+    data_end = next(a for name, a, _ in _records(data) if name == "DataEnd")
+    for start, end, msgs in chunks[1::9]:  # a killed writer's file, one chunk damaged
+        d = bytearray(data[:data_end])
+        d[(start + end) // 2] ^= 0x5A
+        r = _check(bytes(d), tmp_path).recovery
+        (dmg,) = r.damage
+        topics: dict[str, int] = {}
+        for m in msgs:
+            topics[m[0]] = topics.get(m[0], 0) + 1
+        assert (dmg.start, dmg.end, dmg.chunks, dmg.exact_span) == (start, end, 1, True)
+        assert dmg.topics == topics and r.loss.messages_lost == len(msgs)
+        assert r.loss.expected_messages is None and r.summary_section == "missing"
+        assert (dmg.t_first_ns, dmg.t_last_ns) == (min(m[1] for m in msgs), max(m[1] for m in msgs))
+
+
 def _records(data):
     fh = io.BytesIO(data)
     out, pos = [], 8
