@@ -380,7 +380,8 @@ class Recovery:
             )
         if self.summary_section not in ("intact", "not checked (no CRC)"):
             out.append(f"summary section {self.summary_section}")
-        if self.data_crc_ok is False:
+        if self.data_crc_ok is False and all(d.part == "summary section" for d in self.damage):
+            # unexplained by a damaged range of the data section
             out.append(
                 "data section CRC mismatch: a record without a CRC of its own (header, "
                 "metadata, index) is damaged, so its content may be wrong"
