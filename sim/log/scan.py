@@ -15,6 +15,9 @@ scan marks a *damaged range* and resynchronises on the next intact record:
    after it is intact too (or it ends at the end of the file), so a few bytes of a damaged
    chunk that happen to parse as, say, a 17-byte SummaryOffset are not taken for a record.
 
+A record whose opcode byte alone was hit is still read as a chunk when its body parses as one
+and matches the chunk's CRC; its 9-byte prefix is reported as a damaged range.
+
 Nothing here raises on a damaged file. ``mcap``'s ``StreamReader`` would stop at the first
 bad record (or skip an unknown opcode silently); its seeking reader needs an intact summary.
 """
@@ -198,6 +201,15 @@ def _resync(data: bytes, arr: np.ndarray, pos: int, hint: int | None) -> tuple[i
     return len(data), None
 
 
+def _chunk_by_crc(data: bytes, pos: int) -> Record | None:
+    """The record at ``pos`` read as a chunk whatever its opcode, if its CRC matches."""
+    length = int.from_bytes(data[pos + 1 : pos + 9], "little")
+    if length > len(data) - pos - 9:
+        return None
+    rec = _parse_body(data, pos, pos + 9 + length, Chunk)[0]
+    return rec if rec is not None and rec.record.uncompressed_crc != 0 else None
+
+
 def scan_mcap(data: bytes) -> Scan:
     """Every intact record of ``data`` and every damaged range (module docstring).
 
@@ -222,8 +234,14 @@ def scan_mcap(data: bytes) -> Scan:
                     out.damaged.append(Bad(pos, n, "bytes after the closing magic"))
                 break
             continue
-        nxt, rec = _resync(data, arr, pos, hint)
         op = data[pos]
+        rec = _chunk_by_crc(data, pos) if op not in _TYPES else None
+        if rec is not None:  # only the opcode byte was hit: the CRC vouches for the chunk
+            out.damaged.append(Bad(pos, pos + 9, f"{reason}; chunk read by its CRC", op))
+            out.records.append(rec)
+            pos = rec.end
+            continue
+        nxt, rec = _resync(data, arr, pos, hint)
         if rec is None and n - pos >= 8 and data[n - 8 :] == MAGIC:
             out.trailing_magic = True  # the closing magic is there: the end is damaged, not cut
             if pos < n - 8:
@@ -252,7 +270,10 @@ def salvage(data: bytes, scan: Scan) -> None:
         for r in scan.records
         if isinstance(r.record, MetadataIndex)
     ]
+    have = {r.start for r in scan.records}
     for o, length, cls in sorted(hints):
+        if o in have:  # already read (e.g. a chunk read by its CRC)
+            continue
         for k, bad in enumerate(scan.damaged):
             if bad.start <= o < bad.end and o + length <= len(data) and length >= 9:
                 rec = _parse_body(data, o, o + length, cls)[0]

@@ -142,6 +142,7 @@ def _check(data: bytes, tmp_path, name="d.mcap"):
     # a hit channel record in the summary gives the stock reader a garbled topic name
     missing = {m for m in ref if m[0] in _TRUE_TOPICS} - _ours(log)
     assert not missing, sorted(missing)[:3]
+    assert len(_ours(log)) == len(log.messages)  # no message read twice
     for k, v in meta.items():
         if _TRUE_META.get(k) == v:
             assert log.metadata.get(k) == v, k
@@ -194,11 +195,17 @@ def test_a_flip_in_every_chunk_loses_exactly_that_chunk(intact, tmp_path):
 def test_without_a_summary_the_message_indexes_say_what_a_lost_chunk_held(intact, tmp_path):
     data, chunks = intact
     data_end = next(a for name, a, _ in _records(data) if name == "DataEnd")
-    for start, end, msgs in chunks[1::9]:  # a killed writer's file, one chunk damaged
+    n = sum(len(c[2]) for c in chunks)
+    cases = [(c, (c[0] + c[1]) // 2) for c in chunks[1::9]] + [(c, c[0]) for c in chunks[2::9]]
+    for (start, end, msgs), off in cases:  # a killed writer's file, one chunk damaged
         d = bytearray(data[:data_end])
-        d[(start + end) // 2] ^= 0x5A
-        r = _check(bytes(d), tmp_path).recovery
+        d[off] ^= 0x5A  # in the payload, or the opcode byte
+        log = _check(bytes(d), tmp_path)
+        r = log.recovery
         (dmg,) = r.damage
+        if off == start:  # the opcode byte: the chunk is read by its CRC, nothing lost
+            assert (dmg.start, dmg.end, dmg.chunks, r.n_messages) == (start, start + 9, 0, n)
+            continue
         topics: dict[str, int] = {}
         for m in msgs:
             topics[m[0]] = topics.get(m[0], 0) + 1
