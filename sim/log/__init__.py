@@ -4,8 +4,9 @@
   topics a run writes (:func:`run_registry`);
 - :mod:`~sim.log.recorder`: :class:`Recorder`, the crash-safe writer (a context manager,
   metadata first, periodic flushes);
-- :mod:`~sim.log.reader`: :func:`load_log`, which recovers every complete chunk of a
-  damaged or truncated file and says what was lost.
+- :mod:`~sim.log.reader`: :func:`load_log`, which recovers every intact chunk and record of
+  a damaged or truncated file (:mod:`~sim.log.scan`, a resynchronising record scan) and
+  says what was lost (:mod:`~sim.log.loss`: per damaged byte range and in total).
 """
 
 from sim.log.reader import RunLog as RunLog

@@ -230,7 +230,7 @@ def load_log(path: str | os.PathLike[str]) -> RunLog:
             payload = json.loads(m.data)
             if ch is None or not isinstance(payload, dict):
                 raise ValueError("no channel or not an object")
-        except ValueError:
+        except (ValueError, RecursionError):  # not JSON, not an object, or nested too deep
             bad_json[topic] = bad_json.get(topic, 0) + 1
             continue
         recovered[m.channel_id] = recovered.get(m.channel_id, 0) + 1

@@ -19,6 +19,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import Writer
 
 import sim.log.recorder
 from sim import Recorder, load_log, load_scenario, scenario_to_toml
@@ -357,11 +358,22 @@ def test_malformed_messages_are_skipped_or_refused_cleanly(tmp_path, capsys):
             rec.write(t, {"nonsense": [1, 2, {"x": None}]}, time_s=0.0)
     code, cap = _replay(q, tmp_path, capsys)
     assert code in (0, 2), cap.err
+    # JSON nested deeper than Python's recursion limit
+    deep = tmp_path / "deep.mcap"
+    with open(deep, "wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="mfrsim")
+        w.add_metadata("mfrsim", {"package": "mfrsim", "log_format_version": "1"})
+        sid = w.register_schema("mfrsim.control.epoch.v2", "jsonschema", b"{}")
+        cid = w.register_channel("/control/epoch", "json", sid, {"schema_version": "2"})
+        w.add_message(cid, 0, b'{"epoch":0,"x":' + b"[" * 5000 + b"]" * 5000 + b"}", 0)
+        w.finish()
+    assert load_log(deep).recovery.undecodable_per_topic == {"/control/epoch": 1}
+    code, cap = _replay(deep, tmp_path, capsys)
+    assert code in (0, 2), cap.err
 
 
 def test_a_foreign_mcap_is_refused(tmp_path, capsys):
-    from mcap.writer import Writer
-
     p = tmp_path / "foreign.mcap"
     with open(p, "wb") as f:
         w = Writer(f)
