@@ -295,6 +295,18 @@ def test_cli_strict_exit_codes(run_file, intact, tmp_path, capsys):
     assert s["span"]["messages"] == sum(len(c[2]) for c in chunks) - len(msgs)
     code, cap = _replay(bad, tmp_path, capsys, "--strict")
     assert code == 1 and "--strict: damaged bytes" in cap.err
+    # header, each metadata record (mfrsim, scenario, ...) and the summary, hit: replays,
+    # strict fails
+    recs = _records(data)
+    hits = [12] + [a + 14 for name, a, _ in recs if name == "Metadata"]
+    hits.append(next(a for name, a, _ in recs if name == "ChunkIndex") + 30)
+    for off in hits:
+        d = bytearray(data)
+        d[off] ^= 0x80
+        bad.write_bytes(bytes(d))
+        assert _replay(bad, tmp_path, capsys)[0] == 0, off
+        code, cap = _replay(bad, tmp_path, capsys, "--strict")
+        assert code == 1 and "--strict:" in cap.err, off
     # no message (cut after the metadata), no summary section (cut before DataEnd)
     data_end = next(a for name, a, _ in _records(data) if name == "DataEnd")
     for b in (chunks[0][0], data_end):
