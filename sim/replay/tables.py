@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sim import __version__
 from sim.errors import ReplayError
 from sim.log.reader import RunLog, load_log
-from sim.log.recorder import META_RUN
+from sim.log.recorder import LOG_FORMAT_VERSION, META_RUN
 
 PHASES = ("warmup", "exploration", "closed_loop")
 #: The topics `mfrsim run` writes (sim.log.run_topics.run_registry); replay needs /control/epoch.
@@ -66,16 +67,44 @@ class Span:
     reason: str | None
     n_chunks: int
     undecodable: int
+    recovery: dict[str, Any] = field(default_factory=dict)
+    losses: tuple[str, ...] = ()
 
     @property
     def truncated(self) -> bool:
         return not self.complete
+
+    @property
+    def damaged(self) -> bool:
+        """Damaged byte ranges, a damaged summary or a data CRC mismatch (not a clean cut)."""
+        r = self.recovery
+        return bool(
+            [d for d in r.get("damaged_ranges", []) if not d["truncated"]]
+            or str(r.get("summary_section", "")).startswith("damaged")
+            or r.get("data_crc_ok") is False
+        )
 
     def describe(self) -> str:
         """One line for plots and the console: up to which simulation time the data hold."""
         t = "no message" if self.last_time_s is None else f"t <= {self.last_time_s:g} s"
         if self.complete:
             return f"complete run log: {t}"
+        if self.damaged:
+            lo = self.recovery.get("loss") or {}
+            n_lost = lo.get("messages_lost")
+            lost = "messages lost: " + ("unknown" if n_lost is None else str(n_lost))
+            if lo.get("topics"):
+                lost += " (" + ", ".join(sorted(lo["topics"])) + ")"
+            if lo.get("t_first_s") is not None or lo.get("t_last_s") is not None:
+                a, b = lo.get("t_first_s"), lo.get("t_last_s")
+                lost += f" in t {'?' if a is None else f'{a:g}'}-{'?' if b is None else f'{b:g}'} s"
+            if lo.get("metadata_lost"):
+                lost += "; metadata lost: " + ", ".join(lo["metadata_lost"])
+            n_bad = len(self.recovery.get("damaged_ranges", []))
+            return (
+                f"DAMAGED log ({n_bad} damaged byte range(s), {lo.get('bytes_damaged', 0)} "
+                f"bytes; {lost}): holds {t}, {sum(self.messages.values())} messages"
+            )
         if self.stopped_at is None:  # the file is whole, the run was not
             return (
                 f"INCOMPLETE run ({self.reason}): holds {t}, {sum(self.messages.values())} messages"
@@ -102,6 +131,8 @@ class Span:
             "stop_reason": self.reason,
             "chunks": self.n_chunks,
             "undecodable_messages": self.undecodable,
+            "recovery": self.recovery,
+            "losses": list(self.losses),
             "description": self.describe(),
         }
 
@@ -132,6 +163,13 @@ def open_run_log(path: str | os.PathLike[str]) -> RunLog:
             f"replay: {p.name} was cut before any of its records could be recovered "
             f"({log.recovery.summary()})"
         )
+    version = log.format_version
+    if version is not None and version != str(LOG_FORMAT_VERSION):
+        raise ReplayError(
+            f"replay: {p.name}: log_format_version {version!r} in its 'mfrsim' metadata is not "
+            f"one this mfrsim ({__version__}) reads (it reads version {LOG_FORMAT_VERSION}); "
+            "replay it with the mfrsim version that wrote it"
+        )
     if not ours and not meta:
         found = sorted(log.topics) or "none"
         raise ReplayError(
@@ -155,6 +193,13 @@ def recovered_span(log: RunLog) -> Span:
     reason = rec.error
     if rec.complete and not complete:
         reason = f"writer finished with status {rec.status!r}"
+    losses = list(rec.losses)
+    if rec.status != "complete":
+        losses.append(
+            "no run_end record (the writer was killed, or the record was lost)"
+            if rec.status is None
+            else f"the writer closed the run as {rec.status!r}"
+        )
     return Span(
         complete=complete,
         writer_status=rec.status,
@@ -168,6 +213,8 @@ def recovered_span(log: RunLog) -> Span:
         reason=None if complete else reason,
         n_chunks=rec.n_chunks,
         undecodable=rec.undecodable,
+        recovery=rec.to_dict(),
+        losses=tuple(losses),
     )
 
 
