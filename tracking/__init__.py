@@ -6,7 +6,7 @@ objects whose accuracies follow from the detection's SINR and the waveform and a
 (:func:`measurement_from_detection`); a :class:`Tracker` (parts passed to its constructor)
 turns them, one :meth:`Tracker.step` per dwell or epoch, into confirmed, classified
 :class:`Track` objects. Metrics: :func:`nees`, :func:`nis`, :func:`ospa`, :func:`gospa`,
-:func:`track_quality`. See docs/tracking.md.
+:func:`track_quality`, :func:`track_breaks`. See docs/tracking.md.
 
 This package imports no other project package: ``sim`` translates detections into
 measurements with plain numbers.
@@ -35,11 +35,17 @@ from .metrics import gospa_decomposition as gospa_decomposition
 from .metrics import nees as nees
 from .metrics import nis as nis
 from .metrics import ospa as ospa
+from .metrics import track_breaks as track_breaks
 from .metrics import track_quality as track_quality
 from .models import ConstantVelocity as ConstantVelocity
+from .models import ContinuousConstantVelocity as ContinuousConstantVelocity
 from .models import NearlyConstantAcceleration as NearlyConstantAcceleration
 from .tracker import Track as Track
 from .tracker import Tracker as Tracker
 
 MEASUREMENT_MODELS = {"polar-ekf": PolarEKF, "converted": ConvertedKF}
-MOTION_MODELS = {"cv": ConstantVelocity, "nca": NearlyConstantAcceleration}
+MOTION_MODELS = {
+    "cv": ConstantVelocity,
+    "cwna": ContinuousConstantVelocity,
+    "nca": NearlyConstantAcceleration,
+}

@@ -102,6 +102,41 @@ def gate_distances(
     return out
 
 
+def speed_gate(
+    gated: Gated,
+    single: np.ndarray,
+    X0: np.ndarray,
+    P0: np.ndarray,
+    t0: np.ndarray,
+    ma: MeasurementArrays,
+    motion: MotionModel,
+    max_speed_mps: float,
+    gamma: float,
+) -> Gated:
+    """Drop the pairs of single-hit tracks (``single`` (n,) bool: velocity known only from
+    the prior) whose measurement is farther than a target of speed ``max_speed_mps`` can
+    reach: ||z_c - p0|| > v_max (tau - t0) + sqrt(gamma (lambda_max(P0_pos) +
+    lambda_max(R_c))), with p0, P0 the track's initiating position and covariance at t0,
+    z_c, R_c the converted measurement at tau and gamma the 2-D chi^2 gate threshold (so
+    the position errors of both ends are allowed at the gate probability). The classical
+    velocity gate of two-point initiation (Blackman & Popoli 1999, Sec. 3.4)."""
+    if not (np.isfinite(max_speed_mps) and len(gated.track)):
+        return gated
+    sel = single[gated.track]
+    if not sel.any():
+        return gated
+    i, j = gated.track[sel], gated.meas[sel]
+    pidx = list(motion.position_index)
+    zc, Rc = ma.cartesian()
+    d = np.linalg.norm(zc[j] - X0[i][:, pidx], axis=1)
+    lam_P = np.linalg.eigvalsh(P0[i][:, pidx][:, :, pidx])[:, -1]
+    lam_R = np.linalg.eigvalsh(Rc[j])[:, -1]
+    reach = max_speed_mps * (ma.time_s[j] - t0[i]) + np.sqrt(gamma * (lam_P + lam_R))
+    keep = ~sel
+    keep[sel] = d <= reach
+    return Gated(gated.track[keep], gated.meas[keep], gated.d2[keep], gated.dim[keep])
+
+
 def inside_confirmed_gates(
     gated: Gated, confirmed: np.ndarray, associator: GNNAssociator
 ) -> set[int]:

@@ -29,14 +29,21 @@ class MeasurementInitiator:
     sigma_rdot^2; the unknown components have mean 0 and std ``speed_std_mps``.
     exclude_gated_by_confirmed : do not start tracks on measurements inside the gate of a
         confirmed track (they are most likely split or extra detections of that target).
+    max_speed_mps : the fastest target expected [m/s]; a track with only its initiating
+        hit may take a measurement only within the distance such a target covers (plus
+        both position errors at the gate probability), :func:`tracking.gating.speed_gate`.
+        inf (default) disables it.
     """
 
     speed_std_mps: float = 300.0
     exclude_gated_by_confirmed: bool = True
+    max_speed_mps: float = math.inf
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.speed_std_mps) and self.speed_std_mps > 0):
             raise ValueError(f"speed_std_mps must be finite and > 0, got {self.speed_std_mps!r}")
+        if not self.max_speed_mps > 0:
+            raise ValueError(f"max_speed_mps must be > 0, got {self.max_speed_mps!r}")
 
     def initiate(self, meas: Measurement, motion: MotionModel) -> tuple[np.ndarray, np.ndarray]:
         """State (dx,) and covariance (dx, dx) of a track started on one measurement."""

@@ -150,6 +150,47 @@ def gospa(X, Y, c: float, p: float = 2.0, *, alpha: float = 2.0) -> float:
     return float(total ** (1.0 / p))
 
 
+def track_breaks(truths, tracks, track_ids, *, threshold_m: float, truth_ids=None) -> int:
+    """Number of track breaks over a run: times a truth's paired track id differs from the
+    id it was last paired with (a truth paired to track 3, then nothing, then track 7 is
+    one break; 3, nothing, 3 is none).
+
+    truths, tracks : per step, (k, 2) truth and confirmed-track positions; track_ids : per
+        step, the (k,) ids of the track rows; truth_ids : per step, the ids of the truth
+        rows (default: the row index, for truths listed in the same order every step).
+    Pairs come from the optimal one-to-one assignment on min(distance, threshold_m),
+    counted only below threshold_m (GOSPA's assignment with c = threshold_m).
+    """
+    if not (len(truths) == len(tracks) == len(track_ids)):
+        raise ValueError(
+            f"truths, tracks and track_ids need one entry per step, got {len(truths)}, "
+            f"{len(tracks)} and {len(track_ids)}"
+        )
+    if truth_ids is not None and len(truth_ids) != len(truths):
+        raise ValueError(f"truth_ids needs one entry per step, got {len(truth_ids)}")
+    if not (math.isfinite(threshold_m) and threshold_m > 0):
+        raise ValueError(f"threshold_m must be finite and > 0, got {threshold_m!r}")
+    last: dict = {}
+    breaks = 0
+    for k, (X, Y) in enumerate(zip(truths, tracks, strict=True)):
+        X, Y = _points("truth", X), _points("tracks", Y)
+        ids = np.asarray(track_ids[k]).reshape(-1)
+        tid = np.arange(len(X)) if truth_ids is None else np.asarray(truth_ids[k]).reshape(-1)
+        if len(ids) != len(Y) or len(tid) != len(X):
+            raise ValueError(f"step {k}: ids and positions differ in length")
+        if not (len(X) and len(Y)):
+            continue
+        D = cdist(X, Y)
+        rows, cols = linear_sum_assignment(np.minimum(D, threshold_m))
+        for r, c in zip(rows, cols, strict=True):
+            if D[r, c] < threshold_m:
+                key, trk = tid[r].item(), ids[c].item()
+                if key in last and last[key] != trk:
+                    breaks += 1
+                last[key] = trk
+    return breaks
+
+
 @dataclass(frozen=True)
 class TrackQuality:
     """completeness: fraction of (truth, step) pairs covered by a confirmed track;

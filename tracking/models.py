@@ -1,8 +1,10 @@
-r"""Motion models: constant velocity (default) and nearly constant acceleration, 2-D.
+r"""Motion models: constant velocity (default; discrete or continuous white-noise
+acceleration) and nearly constant acceleration, 2-D.
 
 State ordering follows filterpy's ``order_by_dim=True`` with ``block_size=2``:
 
 * :class:`ConstantVelocity`             x = [x, vx, y, vy]            (m, m/s)
+* :class:`ContinuousConstantVelocity`   the same state, continuous white-noise acceleration
 * :class:`NearlyConstantAcceleration`   x = [x, vx, ax, y, vy, ay]    (m, m/s, m/s^2)
 
 Process noise is filterpy's ``Q_discrete_white_noise`` (piecewise-constant white noise,
@@ -13,7 +15,10 @@ G = [dt^2/2, dt] (CV, q = accel variance) or G = [dt^2/2, dt, 1] (CA, q = varian
 acceleration increment per step). Its ``var`` argument is a variance (filterpy 2.0 keeps
 the 1.x signature ``Q_discrete_white_noise(dim, dt, var, block_size, order_by_dim)``).
 
-Irregular revisits: this discrete model is not time-consistent (two predictions of dt/2
+:class:`ContinuousConstantVelocity` has the continuous white-noise acceleration Q instead
+(ibid., Sec. 6.2.2), which is time-consistent.
+
+Irregular revisits: the discrete models are not time-consistent (two predictions of dt/2
 do not give one of dt), so the tracker always predicts from a track's last update straight
 to the measurement time, one interval, never chaining coast predictions.
 """
@@ -26,7 +31,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
+from filterpy.common import Q_continuous_white_noise, Q_discrete_white_noise
 
 
 def _check_dts(dts) -> np.ndarray:
@@ -123,28 +128,17 @@ class MotionModel(ABC):
         return X, P
 
 
-@dataclass(frozen=True)
-class ConstantVelocity(MotionModel):
-    """Nearly-constant-velocity model, x = [x, vx, y, vy], accel_std_mps2 = sqrt(q)."""
-
-    accel_std_mps2: float = 5.0
+class _ConstantVelocityKinematics(MotionModel):
+    """x = [x, vx, y, vy] and its transition; the subclasses differ in Q only."""
 
     dim_x = 4
     position_index = (0, 2)
     velocity_index = (1, 3)
 
-    def __post_init__(self) -> None:
-        if not math.isfinite(self.accel_std_mps2) or self.accel_std_mps2 < 0:
-            raise ValueError(f"accel_std_mps2 must be finite and >= 0, got {self.accel_std_mps2!r}")
-
     def F(self, dt: float) -> np.ndarray:
         dt = _check_dt(dt)
         f = np.array([[1.0, dt], [0.0, 1.0]])
         return np.kron(np.eye(2), f)
-
-    def Q(self, dt: float) -> np.ndarray:
-        dt = _check_dt(dt)
-        return Q_discrete_white_noise(dim=2, dt=dt, var=self.accel_std_mps2**2, block_size=2)
 
     def F_batch(self, dts) -> np.ndarray:
         """(n, 4, 4) transition matrices for dt (n,)."""
@@ -153,10 +147,67 @@ class ConstantVelocity(MotionModel):
         F[:, 0, 1] = F[:, 2, 3] = dts
         return F
 
+
+@dataclass(frozen=True)
+class ConstantVelocity(_ConstantVelocityKinematics):
+    """Nearly-constant-velocity model with discrete white-noise acceleration (piecewise
+    constant over each interval), x = [x, vx, y, vy], accel_std_mps2 = sqrt(q)."""
+
+    accel_std_mps2: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.accel_std_mps2) or self.accel_std_mps2 < 0:
+            raise ValueError(f"accel_std_mps2 must be finite and >= 0, got {self.accel_std_mps2!r}")
+
+    def Q(self, dt: float) -> np.ndarray:
+        dt = _check_dt(dt)
+        return Q_discrete_white_noise(dim=2, dt=dt, var=self.accel_std_mps2**2, block_size=2)
+
     def Q_batch(self, dts) -> np.ndarray:
         """(n, 4, 4) Q_discrete_white_noise(2, dt, q, block_size=2) for dt (n,)."""
         powers = np.array([[4.0, 3.0], [3.0, 2.0]])  # G = [dt^2/2, dt]
         return _batch_Q(2, _check_dts(dts), self.accel_std_mps2**2, powers)
+
+
+@dataclass(frozen=True)
+class ContinuousConstantVelocity(_ConstantVelocityKinematics):
+    r"""Nearly-constant-velocity model with continuous white-noise acceleration (CWNA) of
+    power spectral density q = q_density_m2ps3 [m^2/s^3] per axis, x = [x, vx, y, vy].
+
+    Per axis Q(dt) = q [[dt^3/3, dt^2/2], [dt^2/2, dt]] (Bar-Shalom, Li & Kirubarajan
+    2001, Sec. 6.2.2, eq. 6.2.2-12; filterpy ``Q_continuous_white_noise``; Stone Soup's
+    ``ConstantVelocity``). Unlike the discrete model this one is time-consistent:
+    predicting over a then b equals predicting over a + b, so irregular revisits need no
+    special care. The velocity random walk grows as q dt.
+    """
+
+    q_density_m2ps3: float = 1.0
+
+    def __post_init__(self) -> None:
+        q = self.q_density_m2ps3
+        if not math.isfinite(q) or q < 0:
+            raise ValueError(f"q_density_m2ps3 must be finite and >= 0, got {q!r}")
+
+    def Q(self, dt: float) -> np.ndarray:
+        dt = _check_dt(dt)
+        return Q_continuous_white_noise(
+            dim=2, dt=dt, spectral_density=self.q_density_m2ps3, block_size=2
+        )
+
+    def Q_batch(self, dts) -> np.ndarray:
+        """(n, 4, 4) Q_continuous_white_noise(2, dt, q, block_size=2) for dt (n,)."""
+        dts = _check_dts(dts)
+        blk = self.q_density_m2ps3 * np.stack(
+            [
+                np.stack([dts**3 / 3.0, dts**2 / 2.0], -1),
+                np.stack([dts**2 / 2.0, dts], -1),
+            ],
+            -2,
+        )
+        out = np.zeros((len(dts), 4, 4))
+        out[:, :2, :2] = blk
+        out[:, 2:, 2:] = blk
+        return out
 
 
 @dataclass(frozen=True)

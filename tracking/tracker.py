@@ -14,7 +14,9 @@ Per step (each a method below, or a function of :mod:`tracking.gating`):
    the discrete-white-noise model is not time-consistent, so coasts are never chained)
    -- :meth:`Tracker._predict_all`;
 3. gate (chi^2 on the innovation, with a conservative k-d-tree pre-gate in Cartesian
-   space; :func:`tracking.gating.gate`) and assign by GNN (:mod:`tracking.association`);
+   space; :func:`tracking.gating.gate`; tracks with only their initiating hit also pass
+   the initiator's speed gate, :func:`tracking.gating.speed_gate`) and assign by GNN
+   (:mod:`tracking.association`);
 4. update assigned tracks with filterpy (:meth:`Tracker._update`), count a miss for every
    unassigned track the dwell looked at (``visited``), coast the others, and add the RCS
    evidence of the classifier (:meth:`Tracker._scored`);
@@ -39,7 +41,7 @@ import numpy as np
 from .association import GNNAssociator
 from .classify import BayesClassifier
 from .filters import KalmanUpdate, MeasurementArrays, MeasurementModel, PolarEKF, mahalanobis_sq
-from .gating import gate, inside_confirmed_gates
+from .gating import gate, inside_confirmed_gates, speed_gate
 from .management import MeasurementInitiator as MeasurementInitiator
 from .management import Status
 from .management import TrackManagement as TrackManagement
@@ -221,6 +223,18 @@ class Tracker:
             self.measurement_model,
             self.associator,
         )
+        if ma is not None and recs and math.isfinite(self.initiator.max_speed_mps):
+            gated = speed_gate(
+                gated,
+                np.array([r.hits == 1 for r in recs], dtype=bool),
+                np.array([r.x for r in recs]),
+                np.array([r.P for r in recs]),
+                np.array([r.last_update_s for r in recs]),
+                ma,
+                self.motion,
+                self.initiator.max_speed_mps,
+                self.associator.threshold(2),
+            )
         pairs = self.associator.assign(
             len(recs), len(meas), gated.track, gated.meas, gated.d2, gated.dim
         )

@@ -60,6 +60,7 @@ def _simulate(model, rng, *, moving_sensor, motion=None):
 
 
 NCA = tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.5, accel_std_mps2=5.0)
+CWNA = tracking.ContinuousConstantVelocity(q_density_m2ps3=ACC**2)
 
 
 @pytest.mark.slow
@@ -70,8 +71,15 @@ NCA = tracking.NearlyConstantAcceleration(accel_increment_std_mps2=0.5, accel_st
         (tracking.PolarEKF(range_rate="gate"), 2, False, None),
         (tracking.ConvertedKF(), 2, False, None),
         (tracking.PolarEKF(), 3, True, NCA),
+        (tracking.PolarEKF(range_rate="ignore"), 2, False, CWNA),
     ],
-    ids=["ekf-rdot-moving-sensor", "ekf-rdot-gate-only", "converted", "nca-ekf-rdot"],
+    ids=[
+        "ekf-rdot-moving-sensor",
+        "ekf-rdot-gate-only",
+        "converted",
+        "nca-ekf-rdot",
+        "cwna-ekf-no-rdot",
+    ],
 )
 def test_monte_carlo_nees_and_nis_lie_in_chi_square_bands(model, nis_dim, moving, motion):
     rng = np.random.default_rng(20261213)

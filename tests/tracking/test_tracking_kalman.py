@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from filterpy.common import Q_discrete_white_noise
+from filterpy.common import Q_continuous_white_noise, Q_discrete_white_noise
 
 import tracking
 from tracking.filters import MeasurementArrays, polar_h, polar_jacobian, wrap_angle
@@ -39,6 +39,38 @@ def test_cv_and_nca_process_noise_match_bar_shalom_closed_forms():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="dt must be"):
             tracking.ConstantVelocity().F(bad)
+
+
+def test_continuous_white_noise_cv_matches_closed_form_and_filterpy():
+    dt, q = 0.37, 2.5
+    Q = tracking.ContinuousConstantVelocity(q_density_m2ps3=q).Q(dt)
+    blk = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])  # BLK (6.2.2-12)
+    np.testing.assert_allclose(Q, np.kron(np.eye(2), blk), rtol=1e-14)
+    m = tracking.ContinuousConstantVelocity(q_density_m2ps3=q)
+    dts = np.array([0.01, 0.4, 1.0, 3.3, 17.0])
+    Qb, Fb = m.Q_batch(dts), m.F_batch(dts)
+    for k, d in enumerate(dts):
+        ref = Q_continuous_white_noise(dim=2, dt=d, spectral_density=q, block_size=2)
+        np.testing.assert_allclose(Qb[k], ref, rtol=1e-14)
+        np.testing.assert_array_equal(Fb[k], tracking.ConstantVelocity().F(d))
+    with pytest.raises(ValueError, match="q_density_m2ps3"):
+        tracking.ContinuousConstantVelocity(q_density_m2ps3=-1.0)
+
+
+def _two_step_cov(motion, P, a, b):
+    """P predicted over a, then over b, and over a + b in one interval."""
+    Pa = motion.F(a) @ P @ motion.F(a).T + motion.Q(a)
+    return motion.F(b) @ Pa @ motion.F(b).T + motion.Q(b), motion.F(a + b) @ P @ motion.F(
+        a + b
+    ).T + motion.Q(a + b)
+
+
+def test_continuous_model_is_time_consistent_and_the_discrete_one_is_not():
+    P = np.diag([100.0, 4.0, 100.0, 4.0])
+    two, one = _two_step_cov(tracking.ContinuousConstantVelocity(1.3), P, 0.7, 1.9)
+    np.testing.assert_allclose(two, one, rtol=1e-13)
+    two, one = _two_step_cov(tracking.ConstantVelocity(np.sqrt(1.3)), P, 0.7, 1.9)
+    assert np.abs(two - one).max() > 0.1  # piecewise-constant noise: not time-consistent
 
 
 def test_converted_filter_matches_hand_written_kalman_filter():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import tracking
+from tracking.filters import MeasurementArrays
 
 V = np.array([100.0, -40.0])
 P0 = np.array([20e3, 10e3])
@@ -185,7 +186,62 @@ def test_bad_visited_raises_and_leaves_the_tracker_untouched():
     _same(_state(tr), before)
 
 
+def _plain(t, pos):
+    """A detection without range-rate (the velocity of a new track is all prior)."""
+    p = np.asarray(pos, float)
+    return tracking.Measurement(
+        range_m=float(np.hypot(*p)),
+        azimuth_rad=float(np.arctan2(p[1], p[0])),
+        time_s=t,
+        sigma_range_m=10.0,
+        sigma_azimuth_rad=1e-3,
+    )
+
+
+@pytest.mark.parametrize("max_speed, associated", [(np.inf, True), (1000.0, True), (300.0, False)])
+def test_speed_gate_keeps_a_single_hit_track_off_an_unreachable_detection(max_speed, associated):
+    # second detection 700 m cross-range from the first, 1 s later: inside the chi^2 gate of
+    # the 300 m/s velocity prior, but out of reach of a 300 m/s target
+    u = P0 / np.hypot(*P0)
+    p2 = P0 + 700.0 * np.array([-u[1], u[0]])
+    tr = tracking.Tracker(
+        initiator=tracking.MeasurementInitiator(max_speed_mps=max_speed),
+        management=tracking.TrackManagement(confirm_m=2, confirm_n=3),
+    )
+    tr.step([_plain(1.0, P0)], 1.0)
+    out = tr.step([_plain(2.0, p2)], 2.0)
+    if associated:
+        assert [(x.track_id, x.hits, x.status) for x in out] == [(1, 2, "confirmed")]
+    else:
+        assert [(x.track_id, x.hits) for x in out] == [(1, 1), (2, 1)]
+
+
+def test_speed_gate_boundary_is_v_max_dt_plus_both_position_errors():
+    from tracking.gating import Gated, speed_gate
+
+    m = tracking.ConstantVelocity()
+    ma = MeasurementArrays.from_measurements([_plain(3.0, P0 + [0.0, d]) for d in (0.0, 0.0)])
+    zc, Rc = ma.cartesian()
+    X0 = np.zeros((2, 4))
+    P0c = np.tile(np.diag([400.0, 1e4, 900.0, 1e4]), (2, 1, 1))
+    gamma = 13.8
+    reach = 100.0 * 2.0 + np.sqrt(gamma * (900.0 + np.linalg.eigvalsh(Rc[0])[-1]))
+    d = np.linalg.norm(zc[0])
+    # track 0 starts just close enough (at distance reach - 1 m), track 1 just too far
+    for k, dist in enumerate((reach - 1.0, reach + 1.0)):
+        X0[k, [0, 2]] = zc[0] * (1.0 - dist / d)
+    g = Gated(np.array([0, 1]), np.array([0, 1]), np.array([1.0, 1.0]), np.array([2, 2]))
+    single = np.array([True, True])
+    out = speed_gate(g, single, X0, P0c, np.array([1.0, 1.0]), ma, m, 100.0, gamma)
+    assert out.track.tolist() == [0]
+    # a track with more than its initiating hit is never speed-gated
+    out = speed_gate(g, np.array([True, False]), X0, P0c, np.array([1.0, 1.0]), ma, m, 100.0, gamma)
+    assert out.track.tolist() == [0, 1]
+
+
 def test_bad_configuration_is_refused():
+    with pytest.raises(ValueError, match="max_speed_mps"):
+        tracking.MeasurementInitiator(max_speed_mps=0.0)
     with pytest.raises(ValueError, match="confirm_m <= confirm_n"):
         tracking.TrackManagement(confirm_m=4, confirm_n=3)
     with pytest.raises(ValueError, match="accel_std_mps2"):

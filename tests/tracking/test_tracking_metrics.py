@@ -73,3 +73,28 @@ def test_track_quality_counts_covered_truths_and_false_tracks():
     q = tracking.track_quality(truths, tracks, threshold_m=10.0)
     assert (q.n_covered, q.n_truth_steps, q.n_false) == (3, 4, 1)
     assert q.completeness == pytest.approx(0.75) and q.false_track_rate == pytest.approx(0.5)
+
+
+def test_track_breaks_count_changes_of_the_paired_track_id():
+    X = np.array([[0.0, 0.0], [1000.0, 0.0]])
+    truths = [X] * 5
+    # truth 0: tracks 3, none, 3, 7, 7 -> one break; truth 1: 5 throughout, then a track
+    # 50 m off (beyond the threshold) which is no pairing
+    tracks = [
+        np.array([[1.0, 0.0], [1001.0, 0.0]]),
+        np.array([[1001.0, 0.0]]),
+        np.array([[1.0, 0.0], [1001.0, 0.0]]),
+        np.array([[1.0, 0.0], [1001.0, 0.0]]),
+        np.array([[1.0, 0.0], [1050.0, 0.0]]),
+    ]
+    ids = [[3, 5], [5], [3, 5], [7, 5], [7, 9]]
+    assert tracking.track_breaks(truths, tracks, ids, threshold_m=10.0) == 1
+    # the same with truths listed in swapped order each step, named by truth_ids
+    sw = [X[::-1]] * 5
+    assert tracking.track_breaks(sw, tracks, ids, threshold_m=10.0, truth_ids=[[1, 0]] * 5) == 1
+    # truth 1 now meets track 9 inside the threshold: a second break
+    assert tracking.track_breaks(truths, tracks, ids, threshold_m=100.0) == 2
+    with pytest.raises(ValueError, match="one entry per step"):
+        tracking.track_breaks(truths, tracks[:4], ids, threshold_m=10.0)
+    with pytest.raises(ValueError, match="ids and positions"):
+        tracking.track_breaks(truths, tracks, [[3]] * 5, threshold_m=10.0)
