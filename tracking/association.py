@@ -35,9 +35,19 @@ def _chi2_ppf(p: float, dim: int) -> float:
 
 @dataclass(frozen=True)
 class GNNAssociator:
-    """Global nearest neighbour with a chi^2 gate of probability gate_probability."""
+    """Global nearest neighbour with a chi^2 gate of probability gate_probability.
+
+    confirmed_first : assign confirmed tracks first and let tentative tracks compete only
+        for the measurements they left (the tracker passes the ranks to :meth:`assign`).
+        d^2 alone compares pairs whose S differ by orders of magnitude: a tentative track's
+        wide gate gives a small d^2 to anything near it, so in one joint assignment it can
+        take a target's detection from the target's confirmed track (a break, and a
+        duplicate track). Stone Soup's MultiTargetTracker does the same (its initiator
+        sees only the detections its tracks left).
+    """
 
     gate_probability: float = 0.999
+    confirmed_first: bool = True
 
     def __post_init__(self) -> None:
         p = self.gate_probability
@@ -56,16 +66,32 @@ class GNNAssociator:
         j: np.ndarray,
         d2: np.ndarray,
         dims: np.ndarray,
+        *,
+        rank: np.ndarray | None = None,
     ) -> list[tuple[int, int]]:
         """Optimal GNN assignment over candidate pairs.
 
         i, j : (K,) track and measurement indices of candidate pairs (unique pairs)
         d2 : (K,) squared Mahalanobis distances;  dims : (K,) gate dimension of each pair
+        rank : optional (n_tracks,) integers: tracks of the lowest rank are assigned first,
+            the next rank then competes for the measurements left, and so on.
         Returns the assigned (track, measurement) pairs sorted by track index.
         """
         i = np.asarray(i, dtype=np.intp)
         j = np.asarray(j, dtype=np.intp)
         d2 = np.asarray(d2, dtype=float)
+        if rank is not None:
+            rank = np.asarray(rank)
+            if rank.shape != (n_tracks,):
+                raise ValueError(f"rank must have shape ({n_tracks},), got {rank.shape}")
+            out: list[tuple[int, int]] = []
+            used = np.zeros(n_meas, dtype=bool)
+            for level in np.unique(rank[i]):
+                sel = (rank[i] == level) & ~used[j]
+                got = self.assign(n_tracks, n_meas, i[sel], j[sel], d2[sel], np.asarray(dims)[sel])
+                used[[m for _, m in got]] = True
+                out += got
+            return sorted(out)
         u, inv = np.unique(np.asarray(dims, dtype=int), return_inverse=True)
         gam = np.array([self.threshold(int(m)) for m in u])[inv]
         keep = d2 < gam

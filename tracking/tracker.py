@@ -235,8 +235,11 @@ class Tracker:
                 self.initiator.max_speed_mps,
                 self.associator.threshold(2),
             )
+        rank = None
+        if self.associator.confirmed_first:
+            rank = np.array([r.status != "confirmed" for r in recs], dtype=int)
         pairs = self.associator.assign(
-            len(recs), len(meas), gated.track, gated.meas, gated.d2, gated.dim
+            len(recs), len(meas), gated.track, gated.meas, gated.d2, gated.dim, rank=rank
         )
         updates = self._update(recs, meas, ma, pairs)  # computed aside; committed below
         assigned = dict(pairs)
