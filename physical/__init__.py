@@ -34,6 +34,7 @@ from .covariance import clutter_patches as clutter_patches
 from .covariance import icm_taper as icm_taper
 from .covariance import interference_covariance as interference_covariance
 from .covariance import jammer_covariance as jammer_covariance
+from .covariance import look_spatial_frequency as look_spatial_frequency
 from .covariance import pattern_gain as pattern_gain
 from .covariance import radar_constant as radar_constant
 from .data import CPIData as CPIData
@@ -44,12 +45,15 @@ from .detect import amf as amf
 from .detect import anmf as anmf
 from .detect import kelly_glrt as kelly_glrt
 from .detect import lr_anmf as lr_anmf
+from .epoch import SINR_METHODS as SINR_METHODS
 from .epoch import TargetSINR as TargetSINR
+from .epoch import asymptotic_rank as asymptotic_rank
 from .epoch import target_sinr as target_sinr
 from .process import CPIResult as CPIResult
 from .process import Detection as Detection
 from .process import process_cpi as process_cpi
 from .process import training_window as training_window
+from .shortcut import detector_statistic_draw as detector_statistic_draw
 from .sinr import adaptive_sinr as adaptive_sinr
 from .sinr import optimal_sinr as optimal_sinr
 from .sinr import sinr_loss as sinr_loss
@@ -57,7 +61,9 @@ from .sinr import smi_loss_draw as smi_loss_draw
 from .sinr import smi_loss_mean as smi_loss_mean
 from .sinr import swerling_amplitudes as swerling_amplitudes
 from .sinr import target_snr as target_snr
+from .steering import beamwidth_rad as beamwidth_rad
 from .steering import clutter_doppler as clutter_doppler
+from .steering import main_lobe_halfwidth as main_lobe_halfwidth
 from .steering import radial_velocity_to_doppler as radial_velocity_to_doppler
 from .steering import spatial_frequency as spatial_frequency
 from .steering import steering_vector as steering_vector
@@ -65,6 +71,10 @@ from .threshold import CalibratedThreshold as CalibratedThreshold
 from .threshold import calibrate_threshold as calibrate_threshold
 from .threshold import detection_threshold as detection_threshold
 from .threshold import false_alarm_probability as false_alarm_probability
+from .window import WindowOutcome as WindowOutcome
+from .window import WindowTarget as WindowTarget
+from .window import process_window as process_window
+from .window import window_bins as window_bins
 
 #: scenario-file names of the detectors -> their functions (all take x, R_hat, V; kelly also K)
 DETECTORS = {"anmf": anmf, "amf": amf, "kelly": kelly_glrt, "lr-anmf": lr_anmf}

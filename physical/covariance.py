@@ -66,20 +66,27 @@ def radar_constant(scene: Scene) -> float:
     return num / den
 
 
-def _look_spatial_frequency(scene: Scene, range_m: float, look_azimuth_deg: float) -> float:
+def look_spatial_frequency(scene: Scene, range_m, look_azimuth_deg) -> np.ndarray | float:
+    """vartheta_L, the spatial frequency the transmit beam is steered to for a look azimuth
+    (deg) at slant range ``range_m``: the look direction at the ground's depression there
+    (the convention of the clutter and of :func:`physical.target_snr`). Broadcasts."""
     h = scene.platform.altitude_m
-    elev = -math.asin(min(h / range_m, 1.0))
-    return float(spatial_frequency(scene, math.radians(look_azimuth_deg), elev))
+    elev = -np.arcsin(np.minimum(h / np.asarray(range_m, dtype=float), 1.0))
+    out = spatial_frequency(scene, np.radians(look_azimuth_deg), elev)
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def pattern_gain(
-    scene: Scene, azimuth_rad: np.ndarray, spatial_freq: np.ndarray, look_spatial_freq: float
+    scene: Scene, azimuth_rad: np.ndarray, spatial_freq: np.ndarray, look_spatial_freq
 ) -> np.ndarray:
-    """f(phi)^4 |AF(vartheta - vartheta_L)|^2 / N: two-way pattern without G_e^2 (linear)."""
-    n = scene.array.n_elements
+    """f(phi)^4 |AF_Ntx(vartheta - vartheta_L)|^2 / N_tx: the two-way pattern without G_e^2
+    (linear): the element pattern f on transmit and receive and the array factor of the
+    N_tx-element transmit aperture (``scene.array.n_tx``; peak N_tx on the look). Broadcasts
+    over its arguments."""
+    n_tx = scene.array.n_tx
     f2 = element_voltage(scene.array, azimuth_rad) ** 2
-    x = np.asarray(spatial_freq) - look_spatial_freq
-    af = np.abs(spatial_steering(x, n_elements=n).sum(axis=-1)) ** 2 / n
+    x = np.asarray(spatial_freq) - np.asarray(look_spatial_freq)
+    af = np.abs(spatial_steering(x, n_elements=n_tx).sum(axis=-1)) ** 2 / n_tx
     return f2 * f2 * af
 
 
@@ -115,7 +122,7 @@ def clutter_patches(
     h = scene.platform.altitude_m
     phi = -math.pi + 2 * math.pi * (np.arange(cl.n_patches) + 0.5) / cl.n_patches
     dphi = 2 * math.pi / cl.n_patches
-    vl = _look_spatial_frequency(scene, range_m, look_azimuth_deg)
+    vl = look_spatial_frequency(scene, range_m, look_azimuth_deg)
     gamma = 10.0 ** (cl.gamma_db / 10.0)
     dr = C_MPS / (2.0 * scene.waveform.bandwidth_hz)
     const = radar_constant(scene)
@@ -213,11 +220,23 @@ def interference_covariance(
 
 @dataclass(frozen=True, eq=False)
 class CachedCovariance:
-    """R_u of one range ring with its lower Cholesky factor (R_u = L L^H)."""
+    """R_u of one range ring with its lower Cholesky factor (R_u = L L^H); :meth:`eigen`
+    adds its eigendecomposition on first use (O((NM)^3), kept)."""
 
     range_m: float
     covariance: np.ndarray
     cholesky: np.ndarray
+
+    def eigen(self) -> tuple[np.ndarray, np.ndarray]:
+        """(eigenvalues ascending (NM,), eigenvectors (NM, NM)) of R_u, computed once."""
+        eig = self.__dict__.get("_eigen")
+        if eig is None:
+            lam, U = np.linalg.eigh(self.covariance)
+            lam.setflags(write=False)
+            U.setflags(write=False)
+            eig = (lam, U)
+            object.__setattr__(self, "_eigen", eig)
+        return eig
 
 
 class CovarianceCache:

@@ -1,30 +1,54 @@
-"""Cheap per-epoch SINR of a target, for the simulation engine (DESIGN §2, §3).
+"""Per-target SINR for the simulation engine, vectorised over targets (DESIGN §2, §3).
 
-:func:`target_sinr` gives the optimal and the adaptive output SINR of one target at a given
-range, azimuth, radial velocity and RCS without simulating a whole CPI. Costs, with n = NM
-and R_u from a :class:`~physical.CovarianceCache` hit (a miss adds O(n^2 P + n^3/3)):
+:func:`target_sinr` gives the optimal and the adaptive output SINR of T targets at given
+ranges, azimuths, radial velocities and RCS without simulating whole CPIs. Costs per
+target, with n = NM and R_u from a :class:`~physical.CovarianceCache` hit (a miss adds
+O(n^2 P + n^3/3)); the triangular solves of all targets that share an R_u are one call:
 
-* ``method="optimal"``: clairvoyant weights R_u^{-1} v — two triangular solves, O(n^2);
+* ``method="optimal"``: clairvoyant weights R_u^{-1} v, O(n^2);
 * ``method="smi-beta"``: the optimal value times an SMI loss drawn from its exact
-  Beta(K - n + 2, n - 1) law (Reed-Mallett-Brennan) — O(n^2). The law is exact when the
-  target's signal is proportional to the assumed steering vector (ideal array, Swerling
-  0/1/3) and the training cells are target-free Gaussian; with array errors or Swerling 2/4
-  it applies the loss to the clairvoyant mismatched SINR (an approximation);
+  Beta(K - n + 2, n - 1) law (Reed-Mallett-Brennan), O(n^2). Exact when the target's
+  signal is proportional to the steering vector (ideal array, ``matched``) and the training
+  cells are target-free Gaussian; otherwise the loss is applied to the clairvoyant
+  mismatched SINR (an approximation);
+* ``method="low-rank-beta"``: the clairvoyant eigencanceler w = (I - U_r U_r^H) v on the
+  r principal eigenvectors of the TRUE R_u, times a loss ~ Beta(K - r + 1, r), the
+  asymptotic law of the estimated-subspace loss for interference well above the noise
+  (Haimovich 1997). r is ``rank`` or, by default, the rank :func:`physical.estimate_rank`
+  finds on the large-K sample spectrum (each spike lambda > 1 + sqrt(c) seen at
+  lambda (1 + c / (lambda - 1)), c = n/K). Calibrated against the data-level processor
+  (tests/physical/test_shortcut.py): mean loss within 0.5 %, spread ~15 % narrower (the
+  estimated rank fluctuates by one). O(n r) per target plus one eigh per R_u (cached);
+* ``method="loaded-beta"``: the clairvoyant loaded weights (R_u + delta I)^{-1} v times the
+  same Beta(K - r + 1, r) loss (loaded SMI converges like the eigencanceler, Carlson 1988;
+  an approximation, stated, not calibrated);
 * ``method="smi" | "loaded" | "low-rank"``: K training snapshots drawn from CN(0, R_u)
   (O(K n^2)), the sample covariance, its weights (O(n^3)) and their SINR on the true R_u.
+
+SINRs are those of the target's mean RCS (``rcs_m2``); ``fluctuation`` is this CPI's
+coherent power factor |mean_m a_m|^2 of its Swerling amplitudes a_m (mean 1 for the
+per-CPI cases 0, 1, 3; for the pulse-to-pulse cases 2, 4 it is the matched filter's
+coherent gain in white noise, mean about 1/M).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from .adaptive import estimate_rank, low_rank_weights, sample_covariance, smi_weights
+from .adaptive import (
+    estimate_rank,
+    low_rank_weights,
+    marchenko_pastur_edge,
+    sample_covariance,
+    smi_weights,
+)
 from .config import Scene
-from .covariance import CovarianceCache, interference_covariance
+from .covariance import CachedCovariance, CovarianceCache, interference_covariance
 from .sinr import smi_loss_draw, swerling_amplitudes, target_snr
 from .steering import (
     element_errors,
@@ -35,126 +59,216 @@ from .steering import (
     temporal_steering,
 )
 
-SINR_METHODS = ("optimal", "smi-beta", "smi", "loaded", "low-rank")
+SINR_METHODS = ("optimal", "smi-beta", "low-rank-beta", "loaded-beta", "smi", "loaded", "low-rank")
+BETA_METHODS = ("smi-beta", "low-rank-beta", "loaded-beta")
 
 
 @dataclass(frozen=True)
 class TargetSINR:
-    """Result of :func:`target_sinr` (all linear, not dB).
+    """Result of :func:`target_sinr` (linear, not dB); floats for scalar inputs, else (T,).
 
     snr : mean SNR per element per pulse from the radar equation
-    optimal_sinr : s^H R_u^{-1} s for the realised signal s (clairvoyant, matched to s)
+    optimal_sinr : s^H R_u^{-1} s for the mean-RCS signal s (clairvoyant, matched to s)
     adaptive_sinr : |w^H s|^2 / (w^H R_u w) for the method's weights
     spatial_freq, doppler : the target's vartheta (cycles/element) and omega (cycles/pulse)
-    method : the method used; rank : the low-rank processor's rank (else None)
+    method; rank : the low-rank / loaded processor's rank (else None)
+    fluctuation : this CPI's coherent power factor; amplitudes : (T, M) Swerling amplitudes
+    steering : (T, NM) the processor's steering vectors; signal : (T, NM) the mean-RCS
+    signals s (this CPI's echo is s with its pulses scaled by ``amplitudes``)
     """
 
-    snr: float
-    optimal_sinr: float
-    adaptive_sinr: float
-    spatial_freq: float
-    doppler: float
+    snr: np.ndarray | float
+    optimal_sinr: np.ndarray | float
+    adaptive_sinr: np.ndarray | float
+    spatial_freq: np.ndarray | float
+    doppler: np.ndarray | float
     method: str
-    rank: int | None = None
+    rank: np.ndarray | int | None = None
+    fluctuation: np.ndarray | float = 1.0
+    amplitudes: np.ndarray | None = None
+    steering: np.ndarray | None = None
+    signal: np.ndarray | None = None
+
+
+def asymptotic_rank(eigenvalues: np.ndarray, K: int, *, margin: float = 1.5) -> int:
+    """The rank :func:`physical.estimate_rank` finds on R_hat for K -> large at fixed c =
+    n/K: the eigenvalues lambda of R_u (noise 1) whose sample image lambda (1 + c/(lambda-1))
+    (a spike beyond 1 + sqrt(c); the bulk ends at the Marchenko-Pastur edge) exceeds
+    ``margin`` times the edge."""
+    lam = np.asarray(eigenvalues, dtype=float)
+    c = lam.size / K
+    spike = lam > 1.0 + math.sqrt(c)
+    img = np.where(spike, lam * (1.0 + c / np.where(spike, lam - 1.0, 1.0)), 0.0)
+    return int(np.sum(img > margin * marchenko_pastur_edge(lam.size, K)))
+
+
+def _cached_rank(e: CachedCovariance, K: int) -> int:
+    """:func:`asymptotic_rank` of a cached R_u for K training cells, kept on the entry."""
+    memo = e.__dict__.setdefault("_asymptotic_ranks", {})
+    if K not in memo:
+        memo[K] = asymptotic_rank(e.eigen()[0], K)
+    return memo[K]
+
+
+def _entries(scene, range_m, look_deg, cache, covariances) -> list[CachedCovariance]:
+    if covariances is not None:
+        if len(covariances) != range_m.size:
+            raise ValueError(
+                f"target_sinr: {len(covariances)} covariances for {range_m.size} targets"
+            )
+        return list(covariances)
+    out = []
+    for r, lk in zip(range_m, look_deg, strict=True):
+        if cache is not None:
+            out.append(cache.get(float(r), look_azimuth_deg=float(lk)))
+        else:
+            R = interference_covariance(scene, float(r), look_azimuth_deg=float(lk))
+            out.append(CachedCovariance(float(r), R, np.linalg.cholesky(R)))
+    return out
+
+
+def _check(method, training_cells, n, loading):
+    if method not in SINR_METHODS:
+        raise ValueError(f"target_sinr: method must be one of {SINR_METHODS}, got {method!r}")
+    if method == "optimal":
+        return
+    if not isinstance(training_cells, int | np.integer) or training_cells < 1:
+        raise ValueError(
+            f"target_sinr: method {method!r} needs training_cells = K >= 1, got {training_cells!r}"
+        )
+    if method in ("smi", "smi-beta") and training_cells < n:
+        raise ValueError(
+            f"target_sinr: SMI needs K >= NM = {n} (got K = {training_cells}); "
+            f"use method='loaded' or 'low-rank'"
+        )
+    if method in ("loaded", "loaded-beta") and not loading > 0:
+        raise ValueError(f"target_sinr: method {method!r} needs loading > 0, got {loading!r}")
 
 
 def target_sinr(
     scene: Scene,
     *,
-    range_m: float,
-    azimuth_deg: float,
-    radial_velocity_mps: float,
-    rcs_m2: float,
+    range_m,
+    azimuth_deg,
+    radial_velocity_mps,
+    rcs_m2,
     rng: np.random.Generator,
-    swerling: int = 0,
-    look_azimuth_deg: float | None = None,
+    swerling=0,
+    look_azimuth_deg=None,
+    elevation_deg=None,
     training_cells: int | None = None,
     method: str = "smi-beta",
     loading: float = 0.0,
     rank: int | None = None,
     cache: CovarianceCache | None = None,
+    covariances: Sequence[CachedCovariance] | None = None,
+    matched: bool = False,
 ) -> TargetSINR:
-    """Optimal and adaptive output SINR of one target (see the module docstring for costs).
+    """Optimal and adaptive output SINR of T targets (module docstring for methods, costs).
 
     range_m : slant range (m); azimuth_deg : from broadside; radial_velocity_mps : closing
     speed relative to the platform (> 0 approaching); rcs_m2 : mean RCS; swerling : 0-4;
-    look_azimuth_deg : beam and steering azimuth (default: the target's, i.e. on beam);
-    training_cells : K (required for every method but "optimal"); loading : diagonal load
-    for "loaded"; rank : low-rank processor's rank (default: estimated from the sample
-    eigen-spectrum, :func:`physical.estimate_rank`); cache : R_u cache keyed by range ring.
-    The processor steers to (look azimuth, target Doppler) with an ideal-array steering
-    vector; the target's signal includes element errors and Swerling fluctuation.
+    look_azimuth_deg : transmit beam azimuth (default: the target's); elevation_deg : the
+    target's (default: the ground's depression at its range); all broadcast to (T,).
+    training_cells : K (every method but "optimal"); loading : diagonal load for the loaded
+    methods; rank : the low-rank processor's rank (default: estimated, see the module doc);
+    cache : R_u cache keyed by range ring; covariances : T cached R_u (overrides ``cache``).
+    The processor steers with an ideal-array steering vector to (the look, or with
+    ``matched`` the target's own spatial frequency, and the target's Doppler); the signal
+    includes element errors.
     """
-    if method not in SINR_METHODS:
-        raise ValueError(f"target_sinr: method must be one of {SINR_METHODS}, got {method!r}")
     n_el, n_p = scene.array.n_elements, scene.waveform.n_pulses
     n = n_el * n_p
-    if method != "optimal":
-        if not isinstance(training_cells, int) or training_cells < 1:
-            raise ValueError(
-                f"target_sinr: method {method!r} needs training_cells = K >= 1, "
-                f"got {training_cells!r}"
-            )
-        if method in ("smi", "smi-beta") and training_cells < n:
-            raise ValueError(
-                f"target_sinr: SMI needs K >= NM = {n} (got K = {training_cells}); "
-                f"use method='loaded' or 'low-rank'"
-            )
-    look = azimuth_deg if look_azimuth_deg is None else look_azimuth_deg
-    if cache is not None:
-        entry = cache.get(range_m, look_azimuth_deg=look)
-        R, L = entry.covariance, entry.cholesky
-    else:
-        R = interference_covariance(scene, range_m, look_azimuth_deg=look)
-        L = np.linalg.cholesky(R)
-    snr = target_snr(
-        scene, range_m=range_m, rcs_m2=rcs_m2, azimuth_deg=azimuth_deg, look_azimuth_deg=look
+    _check(method, training_cells, n, loading)
+    scalar = all(
+        np.ndim(a) == 0
+        for a in (range_m, azimuth_deg, radial_velocity_mps, rcs_m2, look_azimuth_deg, swerling)
     )
+    look_in = azimuth_deg if look_azimuth_deg is None else look_azimuth_deg
+    r_m, az, vr, rcs, look, sw = (
+        np.atleast_1d(a).astype(float)
+        for a in np.broadcast_arrays(range_m, azimuth_deg, radial_velocity_mps, rcs_m2, look_in,
+                                     swerling)  # fmt: skip
+    )
+    sw = sw.astype(int)
+    T = r_m.size
     h = scene.platform.altitude_m
-    el = -math.asin(min(h / range_m, 1.0))
-    th_t = float(spatial_frequency(scene, math.radians(azimuth_deg), el))
-    th_l = float(spatial_frequency(scene, math.radians(look), el))
-    om = float(radial_velocity_to_doppler(scene, radial_velocity_mps))
-    amp = swerling_amplitudes(swerling, n_pulses=n_p, rng=rng)
-    a_true = spatial_steering(th_t, n_elements=n_el) * element_errors(scene.array)
-    b_true = temporal_steering(om, n_pulses=n_p) * amp
-    s = math.sqrt(snr) * (b_true[:, None] * a_true[None, :]).ravel()
-    v = steering_vector(th_l, om, n_elements=n_el, n_pulses=n_p)
-
-    def rinv(x: np.ndarray) -> np.ndarray:  # R^{-1} x from the Cholesky factor, O(n^2)
-        y = solve_triangular(L, x, lower=True)
-        return solve_triangular(L.conj().T, y, lower=False)
-
-    def sinr_of(w: np.ndarray) -> float:
-        return float(np.abs(np.vdot(w, s)) ** 2 / np.real(np.vdot(w, R @ w)))
-
-    opt = float(np.real(np.vdot(s, rinv(s))))
-    used_rank = None
-    if method in ("optimal", "smi-beta"):
-        adapt = sinr_of(rinv(v))
-        if method == "smi-beta":
-            adapt *= float(smi_loss_draw(n, training_cells, rng=rng))
-    else:
-        W = rng.standard_normal((training_cells, n)) + 1j * rng.standard_normal((training_cells, n))
-        Z = (W / math.sqrt(2.0)) @ L.T  # rows z_k = L w_k ~ CN(0, R_u)
-        if method == "low-rank":
-            R_hat = sample_covariance(Z, allow_singular=True)
-            used_rank = rank
-            if used_rank is None:
-                used_rank = estimate_rank(np.linalg.eigvalsh(R_hat), K=training_cells)
-            w = low_rank_weights(R_hat, v, rank=used_rank)
-        else:
-            lam = loading if method == "loaded" else 0.0
-            if method == "loaded" and lam <= 0:
-                raise ValueError(f"target_sinr: method 'loaded' needs loading > 0, got {loading!r}")
-            w = smi_weights(sample_covariance(Z, loading=lam), v)
-        adapt = sinr_of(w)
-    return TargetSINR(
-        snr=snr,
-        optimal_sinr=opt,
-        adaptive_sinr=adapt,
-        spatial_freq=th_t,
-        doppler=om,
-        method=method,
-        rank=used_rank,
+    el = (
+        -np.arcsin(np.minimum(h / r_m, 1.0))
+        if elevation_deg is None
+        else np.radians(np.broadcast_to(np.asarray(elevation_deg, float), (T,)))
     )
+    entries = _entries(scene, r_m, look, cache, covariances)
+    snr = np.atleast_1d(target_snr(scene, range_m=r_m, rcs_m2=rcs, azimuth_deg=az,
+                                   look_azimuth_deg=look, elevation_deg=np.degrees(el)))  # fmt: skip
+    th_t = np.asarray(spatial_frequency(scene, np.radians(az), el), float).reshape(T)
+    th_l = th_t if matched else np.asarray(
+        spatial_frequency(scene, np.radians(look), el), float).reshape(T)  # fmt: skip
+    om = np.asarray(radial_velocity_to_doppler(scene, vr), float).reshape(T)
+    amp = swerling_amplitudes(sw, n_pulses=n_p, rng=rng)  # (T, M)
+    fluct = np.abs(amp.mean(axis=1)) ** 2
+    a_true = spatial_steering(th_t, n_elements=n_el) * element_errors(scene.array)
+    b = temporal_steering(om, n_pulses=n_p)
+    S = np.sqrt(snr)[:, None] * (b[:, :, None] * a_true[:, None, :]).reshape(T, n)
+    V = steering_vector(th_l, om, n_elements=n_el, n_pulses=n_p)
+    opt, adapt = np.empty(T), np.empty(T)
+    ranks = np.zeros(T, dtype=int) if method in ("low-rank-beta", "loaded-beta", "low-rank") else None
+    groups: dict[int, list[int]] = {}
+    for q, e in enumerate(entries):
+        groups.setdefault(id(e), []).append(q)
+    for idx in groups.values():
+        e, ii = entries[idx[0]], np.asarray(idx)
+        # one triangular solve for every signal and steering vector sharing this R_u
+        Y = solve_triangular(e.cholesky, np.concatenate([S[ii].T, V[ii].T], axis=1),
+                             lower=True, check_finite=False)  # fmt: skip
+        ys, yv = Y[:, : ii.size], Y[:, ii.size :]
+        opt[ii] = np.sum(np.abs(ys) ** 2, axis=0)
+        if method in ("optimal", "smi-beta"):  # w = R^-1 v: |v^H R^-1 s|^2 / v^H R^-1 v
+            adapt[ii] = np.abs(np.sum(yv.conj() * ys, axis=0)) ** 2 / np.sum(np.abs(yv) ** 2, 0)
+        elif method in ("low-rank-beta", "loaded-beta"):
+            lam, U = e.eigen()
+            r = _cached_rank(e, int(training_cells)) if rank is None else int(rank)
+            ranks[ii] = r
+            # in R_u's eigenbasis: w = P_perp v (low rank) or (R_u + delta I)^-1 v (loaded)
+            cv, cs = U.conj().T @ V[ii].T, U.conj().T @ S[ii].T
+            if method == "low-rank-beta":
+                f = np.r_[np.ones(n - r), np.zeros(r)][:, None]
+            else:
+                f = 1.0 / (lam + loading)[:, None]
+            num = np.abs(np.sum(f * cv.conj() * cs, axis=0)) ** 2
+            adapt[ii] = num / np.sum(lam[:, None] * np.abs(f * cv) ** 2, axis=0)
+        else:
+            for q in ii:
+                adapt[q], rq = _data_level(e, V[q], S[q], method, int(training_cells), loading,
+                                           rank, rng)  # fmt: skip
+                if ranks is not None:
+                    ranks[q] = rq
+    if method == "smi-beta":
+        adapt *= smi_loss_draw(n, int(training_cells), rng=rng, size=T)
+    elif method in ("low-rank-beta", "loaded-beta"):
+        K = int(training_cells)
+        adapt *= rng.beta(np.maximum(K - ranks + 1, 1), np.maximum(ranks, 1e-12))
+    out = TargetSINR(snr=snr, optimal_sinr=opt, adaptive_sinr=adapt, spatial_freq=th_t,
+                     doppler=om, method=method, rank=ranks, fluctuation=fluct,
+                     amplitudes=amp, steering=V, signal=S)  # fmt: skip
+    if not scalar:
+        return out
+    return TargetSINR(float(snr[0]), float(opt[0]), float(adapt[0]), float(th_t[0]),
+                      float(om[0]), method, None if ranks is None else int(ranks[0]),
+                      float(fluct[0]), amp, V, S)  # fmt: skip
+
+
+def _data_level(e, v, s, method, K, loading, rank, rng) -> tuple[float, int]:
+    """SINR of the weights of ``method`` trained on K snapshots drawn from CN(0, R_u)."""
+    n = v.size
+    W = rng.standard_normal((K, n)) + 1j * rng.standard_normal((K, n))
+    Z = (W / math.sqrt(2.0)) @ e.cholesky.T  # rows z_k = L w_k ~ CN(0, R_u)
+    used = 0
+    if method == "low-rank":
+        R_hat = sample_covariance(Z, allow_singular=True)
+        used = estimate_rank(np.linalg.eigvalsh(R_hat), K=K) if rank is None else int(rank)
+        w = low_rank_weights(R_hat, v, rank=used)
+    else:
+        w = smi_weights(sample_covariance(Z, loading=loading if method == "loaded" else 0.0), v)
+    R = e.covariance
+    return float(np.abs(np.vdot(w, s)) ** 2 / np.real(np.vdot(w, R @ w))), used

@@ -14,7 +14,7 @@ import numpy as np
 
 from ._checks import as_covariance, last_dim
 from .config import Scene
-from .covariance import _look_spatial_frequency, pattern_gain, radar_constant
+from .covariance import look_spatial_frequency, pattern_gain, radar_constant
 from .steering import spatial_frequency
 
 SWERLING_CASES = (0, 1, 2, 3, 4)
@@ -80,44 +80,70 @@ def smi_loss_draw(n: int, K: int, *, rng: np.random.Generator, size=None) -> np.
 def target_snr(
     scene: Scene,
     *,
-    range_m: float,
-    rcs_m2: float,
-    azimuth_deg: float,
-    look_azimuth_deg: float | None = None,
-    elevation_deg: float | None = None,
-) -> float:
+    range_m,
+    rcs_m2,
+    azimuth_deg,
+    look_azimuth_deg=None,
+    elevation_deg=None,
+) -> np.ndarray | float:
     """Target SNR per element per pulse from the radar equation (linear).
 
     SNR = P_t tau G_t g lambda^2 sigma / ((4 pi)^3 k T0 F L_s R^4), with the same element
-    and transmit patterns as the clutter (transmit beam at ``look_azimuth_deg``, default
-    the target's azimuth). ``elevation_deg`` defaults to the depression of the ground at
-    that range (a low-flying or ground target). Integration over NM adds the array and
-    pulse gain: in white noise the optimal output SINR is NM * SNR.
+    and transmit patterns as the clutter (:func:`physical.pattern_gain`: transmit beam of
+    ``scene.array.n_tx`` elements at ``look_azimuth_deg``, default the target's azimuth).
+    ``elevation_deg`` defaults to the depression of the ground at that range (a low-flying or
+    ground target). Integration over NM adds the array and pulse gain: in white noise the
+    optimal output SINR is NM * SNR. Every argument broadcasts (vectorised over targets); a
+    float for scalar arguments.
     """
-    if not (math.isfinite(range_m) and range_m > 0):
+    rng_m = np.asarray(range_m, dtype=float)
+    rcs = np.asarray(rcs_m2, dtype=float)
+    if not np.all(np.isfinite(rng_m) & (rng_m > 0)):
         raise ValueError(f"target_snr: range_m must be > 0, got {range_m!r}")
-    if not (math.isfinite(rcs_m2) and rcs_m2 >= 0):
+    if not np.all(np.isfinite(rcs) & (rcs >= 0)):
         raise ValueError(f"target_snr: rcs_m2 must be >= 0, got {rcs_m2!r}")
     look = azimuth_deg if look_azimuth_deg is None else look_azimuth_deg
     h = scene.platform.altitude_m
-    el = -math.asin(min(h / range_m, 1.0)) if elevation_deg is None else math.radians(elevation_deg)
-    az = math.radians(azimuth_deg)
+    el = (
+        -np.arcsin(np.minimum(h / rng_m, 1.0))
+        if elevation_deg is None
+        else np.radians(np.asarray(elevation_deg, dtype=float))
+    )
+    az = np.radians(np.asarray(azimuth_deg, dtype=float))
     th = spatial_frequency(scene, az, el)
-    vl = _look_spatial_frequency(scene, range_m, look)
-    g = float(pattern_gain(scene, np.asarray(az), np.asarray(th), vl))
-    return radar_constant(scene) * g * rcs_m2 / range_m**4
+    vl = look_spatial_frequency(scene, rng_m, look)
+    out = radar_constant(scene) * pattern_gain(scene, az, th, vl) * rcs / rng_m**4
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def swerling_amplitudes(
-    case: int, *, n_pulses: int, rng: np.random.Generator, size: tuple[int, ...] = ()
+    case, *, n_pulses: int, rng: np.random.Generator, size: tuple[int, ...] = ()
 ) -> np.ndarray:
-    """Complex target amplitudes per pulse, E|a_m|^2 = 1: (*size, M) complex.
+    """Complex target amplitudes per pulse, E|a_m|^2 = 1: (*size, M) complex for an int
+    ``case``, (*case.shape, M) for an array of cases (one target each, vectorised).
 
     0: constant RCS, random phase; 1: RCS exponential, constant over the CPI; 2: RCS
     exponential and independent from pulse to pulse; 3: RCS chi^2 with 4 degrees of freedom
     (Gamma(2, 1/2)) per CPI; 4: the same per pulse. Pulse-to-pulse cases (2, 4) also draw
     an independent phase per pulse, which spreads the target's Doppler.
     """
+    if np.ndim(case) > 0:
+        cases = np.asarray(case)
+        bad = ~np.isin(cases, SWERLING_CASES)
+        if bad.any():
+            raise ValueError(
+                f"swerling case must be one of {SWERLING_CASES}, got {cases[bad][0]!r}"
+            )
+        shape = (*cases.shape, n_pulses)
+        per_pulse = np.isin(cases, (2, 4))[..., None]
+        first = np.zeros(n_pulses, dtype=int)  # per-CPI cases repeat pulse 0
+        idx = np.where(per_pulse, np.arange(n_pulses), first)
+        phase = np.take_along_axis(np.exp(2j * np.pi * rng.random(shape)), idx, axis=-1)
+        expo = np.take_along_axis(rng.exponential(1.0, shape), idx, axis=-1)
+        gam = np.take_along_axis(rng.gamma(2.0, 0.5, shape), idx, axis=-1)
+        c = cases[..., None]
+        power = np.where(c == 0, 1.0, np.where(c <= 2, expo, gam))
+        return np.sqrt(power) * phase
     if case not in SWERLING_CASES:
         raise ValueError(f"swerling case must be one of {SWERLING_CASES}, got {case!r}")
     per_pulse = case in (2, 4)

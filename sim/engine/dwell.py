@@ -1,49 +1,59 @@
 r"""One dwell of the radar on the true scene: which targets it illuminates, their adaptive
-output SINR, and whether they are detected (DESIGN §2-§3).
+output SINR, and whether the scenario's detector detects them (DESIGN §2-§3).
 
 A *dwell* is one CPI of M pulses on one look direction; a *frame* is the dwells of one
-mode on one scene snapshot (:meth:`DwellPhysics.frame`). The physical layer
-(:mod:`physical`) gives the interference-plus-noise covariance R_u = R_c + R_j + I of the
-range ring at the target (Ward's clutter model with the transmit beam steered to the look
-direction, the barrage jammers that are on, unit noise) and its Cholesky factor, cached
-per (ring, look) in a :class:`physical.CovarianceCache`. For every illuminated target
-(inside the transmit main lobe |vartheta - vartheta_L| < 1/N_tx and the range window):
+mode on one scene snapshot (:meth:`DwellPhysics.frame`). All the physics is
+:mod:`physical`'s; this module chooses what to call. Each mode is a
+:class:`physical.Scene` with its pulses, power and transmit aperture (N_tx elements:
+``ArrayConfig.tx_elements``, so a spoiled beam's target and clutter patterns are both the
+N_tx-element pattern). R_u = R_c + R_j + I of the range ring at the target (Ward clutter
+with the beam steered to the look, the jammers that are on, unit noise) and its Cholesky
+factor are cached per (ring, look) in a :class:`physical.CovarianceCache`. A target is
+illuminated when it is inside the transmit main lobe |vartheta - vartheta_L| <
+:func:`physical.main_lobe_halfwidth` and the range window. For the illuminated targets
+:func:`physical.target_sinr` (vectorised, one triangular solve per shared R_u) gives the
+radar-equation SNR (:func:`physical.target_snr`, the two-way pattern of
+:func:`physical.pattern_gain`), the optimal SINR with the processor steered to the target's
+spatial frequency and Doppler (a receive beam and Doppler filter on the target: no
+straddle loss), the Swerling amplitudes of this CPI (:func:`physical.swerling_amplitudes`)
+and, in the cheap fidelity, the adaptive SINR.
 
-* the echo power per element per pulse from the radar equation
-  sigma_t^2 = K P_mode f(phi)^4 |AF_Ntx(vartheta - vartheta_L)|^2 / N_tx * sigma(alpha) / R^4
-  (K the radar constant per watt, from :func:`physical.target_snr`; the two-way pattern of
-  an N_tx-element transmit aperture and the element pattern f = |cos phi| on receive);
-* the optimal SINR rho_opt = sigma_t^2 v^H R_u^{-1} v (DESIGN §3), v = b(omega) kron a(vartheta)
-  at the target's true spatial frequency and Doppler (relative to the moving platform);
-* the adaptive SINR of the sample-matrix-inverse weights trained on K cells, evaluated
-  with the true R_u: rho = sigma_t^2 |w^H v|^2 / (w^H R_u w).
+The processor is the scenario's: ``radar.processing.adaptive`` (smi, loaded_smi,
+low_rank, with ``rank``: estimated per bin, Brennan's rule or fixed) gives the weights whose
+SINR |w^H s|^2 / (w^H R_u w) (mean RCS, true R_u) is the target's SINR and the MDP's state;
+``radar.processing.detector`` (lr-anmf, anmf, kelly, amf) decides detection at ``pfa``.
 
-Two fidelities, both real physics:
-
-``cheap`` (per-epoch; scenario ``run.fidelity = "fast"``)
-    rho = rho_opt * L with the SMI loss L ~ Beta(K - NM + 2, NM - 1), its exact law for
-    Gaussian, target-free training (Reed, Mallett & Brennan 1974;
-    :func:`physical.smi_loss_draw`). Detection by the adaptive matched filter with the
-    output noise power known: |sqrt(rho g) + n|^2 > -ln(Pfa), n ~ CN(0, 1), g the CPI's
-    Swerling power factor (so Pd = Pfa^{1/(1+rho)} for Swerling 1).
-``full`` (full-CPI; ``run.fidelity = "full_cpi"``)
-    the K training snapshots and the cell under test are drawn from CN(0, R_u) through the
-    cached Cholesky factor, plus the echo sqrt(sigma_t^2 g) e^{j phi} v in the cell under
-    test; R_hat = S/K (:func:`physical.sample_covariance`), w = R_hat^{-1} v, rho from that
-    w (:func:`physical.adaptive_sinr`), and Kelly's GLRT
-    |v^H R^-1 x|^2 / ((v^H R^-1 v)(K + x^H R^-1 x)) against its closed-form threshold
-    1 - Pfa^{1/(K-NM+1)} (Kelly 1986).
+``cheap`` (scenario ``run.fidelity = "fast"``)
+    a statistical shortcut of the same processor and detector. The SINR: SMI rho_opt L,
+    L ~ Beta(K - NM + 2, NM - 1) (RMB, exact); low rank: the clairvoyant eigencanceler
+    on the true R_u's principal subspace times Beta(K - r + 1, r) (Haimovich's asymptotic
+    law, calibrated against the data-level processor); loaded SMI: the clairvoyant loaded
+    weights times the same law (approximation). Detection: the detector's statistic drawn
+    from its law given this CPI's SINR (:func:`physical.detector_statistic_draw`: exact for
+    Kelly, ANMF and AMF; the known-subspace law with the estimated-subspace SINR for the
+    LR-ANMF) against its closed-form threshold. Kelly's loss factor and the weights' RMB
+    loss are drawn independently (their weak dependence through the training data is
+    neglected).
+``full`` (scenario ``run.fidelity = "full_cpi"``)
+    :func:`physical.process_window`: a range window of K + 2G + 1 + 2 ``cpi_margin_bins``
+    bins around each illuminated target (windows of close targets merged, so targets sit in
+    each other's training cells) drawn from CN(0, R_u) of its ring with the targets'
+    echoes, :func:`physical.process_cpi` with the named detector on the target's bin and
+    ``cpi_margin_bins`` bins either side, the named processor's weights trained on the same
+    cells. Crossings in the margin bins are false alarms. ``keep_cpi_data`` keeps each
+    window's data (``last_windows``) for checks.
 
 False alarms: a dwell tests (range cells in its window) * M range-Doppler cells; their
-number is Binomial(cells, Pfa).
+number is Binomial(cells, Pfa) (the detectors are CFAR at Pfa), less the cells the full CPI
+processed, whose crossings are counted instead.
 
 Approximations, stated: the ring covariance is evaluated on a grid of ranges
-(``RING_SPACING_M`` of :mod:`sim.engine.radar`; the target uses its exact range), looks
-are steered on a grid of 1/(4N) in spatial frequency (steering quantisation: the beam
-really points there), the clutter reflectivity of a ring is that of the region under the
-look direction, the clutter of a spoiled beam (N_tx < N) uses the full-aperture transmit
-pattern scaled by N_tx/N (physical has no sub-aperture transmit option), and Swerling 2/4
-are drawn per CPI.
+(``RING_SPACING_M`` of :mod:`sim.engine.radar`; the target uses its exact range) and a
+full-CPI window uses one ring's R_u; looks are steered on a grid of 1/(4N) in spatial
+frequency (steering quantisation: the beam really points there); the clutter reflectivity
+of a ring is that of the region under the look direction; the clutter is Gaussian (no
+texture is drawn); Swerling 2/4 (pulse-to-pulse) echoes are not proportional to the
+steering vector, so the cheap laws are approximations for them.
 
 The radar and its modes (:class:`RadarConfig`, :class:`ModeConfig`) are in
 :mod:`sim.engine.radar`, the targets' geometry and returns (:class:`TargetGeometry`,
@@ -54,9 +64,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 import physical
 from physical import CovarianceCache
@@ -66,10 +76,20 @@ from sim.engine.scene import SceneState
 from sim.engine.targets import TargetGeometry, TargetReturn
 
 FIDELITIES = ("cheap", "full")
+#: the cheap fidelity's shortcut of each adaptive processor (physical.target_sinr methods)
+CHEAP_METHOD = {"smi": "smi-beta", "low-rank": "low-rank-beta", "loaded": "loaded-beta"}
+
+
+@lru_cache(maxsize=4096)
+def _threshold(detector: str, pfa: float, n: int, K: int, rank: int) -> float:
+    """The detector's closed-form threshold (ANMF and AMF invert a quadrature: cached)."""
+    return physical.detection_threshold(
+        detector, pfa, n, K, rank=rank if detector == "lr-anmf" else None
+    )
 
 
 class DwellPhysics:
-    """The physical layer as the engine uses it; one verb: :meth:`dwell`.
+    """The physical layer as the engine uses it; one verb: :meth:`frame`.
 
     Holds one :class:`physical.CovarianceCache` per (mode, clutter gamma, jammer on/off
     pattern); each caches R_u and its Cholesky factor per (ring, look).
@@ -84,44 +104,53 @@ class DwellPhysics:
                     f"exceeds n_elements = {radar.n_elements}"
                 )
             nm = radar.n_elements * m.n_pulses
-            if radar.training_cells < nm + 1:
-                raise ValueError(
-                    f"radar.processing.training_cells = {radar.training_cells} < NM + 1 = "
-                    f"{nm + 1} for mode {m.name!r}: the sample covariance would be singular"
-                )
-        self._caches: dict[tuple, CovarianceCache] = {}
+            if radar.adaptive != "low-rank" or radar.detector != "lr-anmf":
+                if radar.training_cells < nm:
+                    raise ValueError(
+                        f"radar.processing.training_cells = {radar.training_cells} < NM = "
+                        f"{nm} for mode {m.name!r}: SMI weights and the {radar.detector} "
+                        f"detector need K >= NM"
+                    )
         ref = radar.scene
-        # radar constant P_t tau lambda^2 G_e^2 / ((4 pi)^3 k T0 F L) per watt of peak power:
-        # the broadside on-beam SNR of 1 m^2 at 10 km, divided by the transmit gain N
-        self._k_per_w = (
-            physical.target_snr(
+        self.scenes = tuple(
+            dataclasses.replace(
                 ref,
-                range_m=1.0e4,
-                rcs_m2=1.0,
-                azimuth_deg=0.0,
-                look_azimuth_deg=0.0,
-                elevation_deg=0.0,
+                array=dataclasses.replace(ref.array, tx_elements=m.tx_elements),
+                waveform=dataclasses.replace(
+                    ref.waveform, n_pulses=m.n_pulses, peak_power_w=m.peak_power_w
+                ),
             )
-            * 1.0e16
-            / radar.n_elements
-            / ref.waveform.peak_power_w
+            for m in modes
         )
+        self._caches: dict[tuple, CovarianceCache] = {}
         self.cache_hits = 0
         self.cache_misses = 0
+        self.keep_cpi_data = False
+        self.last_windows: list[tuple[np.ndarray, list]] = []
+
+    def rank(self, mode: int) -> int | str:
+        """The low-rank processor's rank for ``mode``: "auto" (estimated per bin), Brennan's
+        rule for its M, or the fixed rank."""
+        r, m = self.radar, self.modes[mode]
+        if r.rank_rule == "estimated":
+            return "auto"
+        nm = r.n_elements * m.n_pulses
+        if r.rank_rule == "brennan":
+            b = physical.brennan_rank(r.n_elements, m.n_pulses, self.scenes[mode].beta)
+        else:
+            b = r.fixed_rank
+        return int(min(b, nm - 2))
 
     def _cache(self, mode: int, gamma_db: float, jams: tuple) -> CovarianceCache:
         key = (mode, gamma_db, jams)
         cache = self._caches.get(key)
         if cache is None:
-            m, ref = self.modes[mode], self.radar.scene
-            # clutter of a spoiled beam: the full-aperture pattern scaled by N_tx / N
-            power = m.peak_power_w * m.tx_elements / self.radar.n_elements
+            ref = self.scenes[mode]
             clutter = (
                 None if ref.clutter is None else dataclasses.replace(ref.clutter, gamma_db=gamma_db)
             )
             scene = dataclasses.replace(
                 ref,
-                waveform=dataclasses.replace(ref.waveform, n_pulses=m.n_pulses, peak_power_w=power),
                 clutter=clutter,
                 jammers=tuple(PhysJammer(azimuth_deg=az, jnr_db=jnr) for az, jnr in jams),
             )
@@ -154,7 +183,8 @@ class DwellPhysics:
         d = self.radar.spacing_wavelengths
         lo, hi = (d * math.sin(math.radians(a)) for a in self.radar.scan_sector_deg)
         u0 = d * math.sin(azimuth_rad)
-        offs = (np.arange(m.n_beams) - (m.n_beams - 1) / 2) / (2 * m.tx_elements)
+        half = physical.main_lobe_halfwidth(self.scenes[mode].array) / 2
+        offs = (np.arange(m.n_beams) - (m.n_beams - 1) / 2) * half
         return [self.snap_look(math.asin(min(max(u0 + o, lo), hi) / d)) for o in offs]
 
     def in_sector(self, azimuth_rad: float, *, margin_rad: float = 0.0) -> bool:
@@ -170,9 +200,8 @@ class DwellPhysics:
         return float(math.asin(max(-1.0, min(1.0, u / d))))
 
     def beamwidth_rad(self, mode: int, look_rad: float) -> float:
-        """Half-power beamwidth 0.886 lambda / (N_tx d cos(look)) of the transmit beam."""
-        m = self.modes[mode]
-        return 0.886 / (m.tx_elements * self.radar.spacing_wavelengths * math.cos(look_rad))
+        """Half-power width of the mode's transmit beam (:func:`physical.beamwidth_rad`)."""
+        return physical.beamwidth_rad(self.scenes[mode].array, look_rad)
 
     # ------------------------------------------------------------------------- dwell
     def dwell(
@@ -215,18 +244,19 @@ class DwellPhysics:
 
         looks_rad : (D,) array azimuths; windows_m : D entries, each (min, max) slant range
         processed or None for all range bins.
-        Returns (per dwell the illuminated targets, (D,) numbers of false alarms). The
-        targets of a dwell are those inside its transmit main lobe (|vartheta - vartheta_L|
-        < 1/N_tx) and its range window.
+        Returns (per dwell the illuminated targets, (D,) numbers of false alarms).
         """
         if fidelity not in FIDELITIES:
             raise ValueError(f"fidelity = {fidelity!r} not one of {FIDELITIES}")
-        r, m = self.radar, self.modes[mode]
+        r, m, scene = self.radar, self.modes[mode], self.scenes[mode]
         looks = np.asarray(looks_rad, dtype=float).reshape(-1)
         D = looks.size
-        d = r.spacing_wavelengths
-        du = geom.spatial_freq[None, :] - d * np.sin(looks)[:, None]  # (D, T)
-        lit = np.abs(du) < 1.0 / m.tx_elements  # main lobe
+        look_u = physical.look_spatial_frequency(
+            scene, geom.range_m[None, :], np.degrees(looks)[:, None]
+        )  # (D, T)
+        lit = np.abs(geom.spatial_freq[None, :] - look_u) < physical.main_lobe_halfwidth(
+            scene.array
+        )
         for k, w in enumerate(windows_m):
             if w is not None:
                 lit[k] &= (geom.range_m >= w[0]) & (geom.range_m <= w[1])
@@ -237,79 +267,20 @@ class DwellPhysics:
             )
             if on
         )
-        nm = r.n_elements * m.n_pulses
-        K = r.training_cells
-        h = r.scene.platform.altitude_m
         dwell_idx, tgt = np.nonzero(lit)  # dwell-major
-        n = dwell_idx.size
         out: list[list[TargetReturn]] = [[] for _ in range(D)]
-        if n:
-            rng_m = geom.range_m[tgt]
-            ring = np.maximum(np.round(rng_m / r.ring_spacing_m) * r.ring_spacing_m, h * 1.05)
-            # two-way pattern: N_tx-element transmit aperture, element pattern f = |cos phi|
-            f = np.abs(np.cos(geom.azimuth_rad[tgt]))
-            af = (
-                np.abs(
-                    np.exp(2j * np.pi * du[dwell_idx, tgt][:, None] * np.arange(m.tx_elements)).sum(
-                        axis=1
-                    )
-                )
-                ** 2
-            )
-            snr = (
-                self._k_per_w
-                * m.peak_power_w
-                * f**4
-                * af
-                / m.tx_elements
-                * state.target_rcs_m2[tgt]
-                / rng_m**4
-            )
-            omega = physical.radial_velocity_to_doppler(r.scene, -geom.range_rate_mps[tgt])
-            V = physical.steering_vector(
-                geom.spatial_freq[tgt], omega, n_elements=r.n_elements, n_pulses=m.n_pulses
-            )
-            g = _fluctuation(state.target_swerling[tgt], rng)  # (n,)
+        processed = np.zeros(D, dtype=np.int64)
+        fa_extra = np.zeros(D, dtype=np.int64)
+        if dwell_idx.size:
+            entries = self._entries(mode, geom, dwell_idx, tgt, looks, jams)
             if fidelity == "cheap":
-                loss = np.asarray(physical.smi_loss_draw(nm, K, rng=rng, size=n), dtype=float)
-                noise = (rng.standard_normal(n) + 1j * rng.standard_normal(n)) / math.sqrt(2)
-            for q in range(n):
-                look = float(looks[dwell_idx[q]])
-                cache = self._cache(mode, self._gamma_db(float(ring[q]), look), jams)
-                h0, m0 = cache.hits, cache.misses
-                cov = cache.get(float(ring[q]), look_azimuth_deg=math.degrees(look))
-                self.cache_hits += cache.hits - h0
-                self.cache_misses += cache.misses - m0
-                y = solve_triangular(cov.cholesky, V[q], lower=True, check_finite=False)
-                sinr_opt = float(snr[q]) * float(np.real(np.vdot(y, y)))  # sigma^2 v^H R^-1 v
-                if fidelity == "cheap":
-                    sinr = sinr_opt * float(loss[q])  # RMB loss factor
-                    # AMF, known output noise: |sqrt(rho g) + n|^2 > -ln Pfa, n ~ CN(0, 1)
-                    z = math.sqrt(sinr * g[q]) + noise[q]
-                    detected = abs(z) ** 2 > -math.log(r.pfa)
-                else:
-                    sinr, detected = _full_cpi(
-                        cov.cholesky,
-                        cov.covariance,
-                        V[q],
-                        float(snr[q]),
-                        float(g[q]),
-                        K,
-                        r.pfa,
-                        rng,
-                    )
-                t = int(tgt[q])
-                out[int(dwell_idx[q])].append(
-                    TargetReturn(
-                        int(state.target_id[t]),
-                        t,
-                        float(snr[q]),
-                        sinr_opt,
-                        float(sinr),
-                        bool(detected),
-                        float(g[q]),
-                    )
+                rets = self._cheap(mode, state, geom, dwell_idx, tgt, looks, entries, rng)
+            else:
+                rets, processed, fa_extra = self._full(
+                    mode, state, geom, dwell_idx, tgt, looks, entries, rng
                 )
+            for q, ret in enumerate(rets):
+                out[int(dwell_idx[q])].append(ret)
         bin_m = r.scene.waveform.range_resolution_m  # c / (2B)
         cells = np.array(
             [
@@ -318,41 +289,125 @@ class DwellPhysics:
             ],
             dtype=np.int64,
         )
-        n_fa = rng.binomial(cells * m.n_pulses, r.pfa)
+        tests = np.maximum(cells * m.n_pulses - processed, 0)
+        n_fa = rng.binomial(tests, r.pfa) + fa_extra
         return out, n_fa
 
+    # ----------------------------------------------------------------- the two fidelities
+    def _entries(self, mode, geom, dwell_idx, tgt, looks, jams) -> list:
+        """The cached R_u of each illuminated (dwell, target): its ring and look."""
+        r = self.radar
+        h = r.scene.platform.altitude_m
+        ring = np.maximum(np.round(geom.range_m[tgt] / r.ring_spacing_m) * r.ring_spacing_m, h * 1.05)
+        out = []
+        for q in range(tgt.size):
+            look = float(looks[dwell_idx[q]])
+            cache = self._cache(mode, self._gamma_db(float(ring[q]), look), jams)
+            h0, m0 = cache.hits, cache.misses
+            out.append(cache.get(float(ring[q]), look_azimuth_deg=math.degrees(look)))
+            self.cache_hits += cache.hits - h0
+            self.cache_misses += cache.misses - m0
+        return out
 
-def _fluctuation(swerling: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Echo power factors of one CPI, mean 1, per target: Swerling 0 steady, 1/2
-    exponential, 3/4 chi^2 with 4 degrees of freedom (cases 2 and 4 are drawn per CPI, not
-    per pulse: a CPI-level approximation of the pulse-to-pulse cases)."""
-    sw = np.asarray(swerling)
-    e = rng.exponential(size=sw.shape)
-    gm = rng.gamma(2.0, 0.5, size=sw.shape)
-    return np.where(sw == 0, 1.0, np.where(sw <= 2, e, gm))
+    def _target_sinr(self, mode, state, geom, dwell_idx, tgt, looks, entries, method, rng):
+        r = self.radar
+        rank = self.rank(mode)
+        return physical.target_sinr(
+            self.scenes[mode],
+            range_m=geom.range_m[tgt],
+            azimuth_deg=np.degrees(geom.azimuth_rad[tgt]),
+            radial_velocity_mps=-geom.range_rate_mps[tgt],
+            rcs_m2=state.target_rcs_m2[tgt],
+            rng=rng,
+            swerling=state.target_swerling[tgt],
+            look_azimuth_deg=np.degrees(looks[dwell_idx]),
+            elevation_deg=np.degrees(geom.elevation_rad[tgt]),
+            training_cells=r.training_cells,
+            method=method,
+            loading=r.loading,
+            rank=None if rank == "auto" else rank,
+            covariances=entries,
+            matched=True,
+        )
 
+    def _cheap(self, mode, state, geom, dwell_idx, tgt, looks, entries, rng):
+        """The statistical shortcut of the named processor and detector (module doc)."""
+        r, m = self.radar, self.modes[mode]
+        n, K = r.n_elements * m.n_pulses, r.training_cells
+        args = (mode, state, geom, dwell_idx, tgt, looks, entries)
+        ts = self._target_sinr(*args, CHEAP_METHOD[r.adaptive], rng)
+        g = ts.fluctuation
+        if r.detector == "lr-anmf":
+            lr = ts if r.adaptive == "low-rank" else self._target_sinr(*args, "low-rank-beta", rng)
+            ranks = np.minimum(lr.rank, n - 2)
+            stat = physical.detector_statistic_draw(
+                "lr-anmf", lr.adaptive_sinr * g, n=n, K=K, rng=rng, rank=ranks
+            )
+        else:
+            ranks = np.zeros(tgt.size, dtype=int)
+            stat = physical.detector_statistic_draw(
+                r.detector, ts.optimal_sinr * g, n=n, K=K, rng=rng
+            )
+        uniq, inv = np.unique(ranks, return_inverse=True)
+        thr = np.array([_threshold(r.detector, r.pfa, n, K, int(k)) for k in uniq])[inv]
+        return [
+            TargetReturn(int(state.target_id[t]), int(t), float(ts.snr[q]),
+                         float(ts.optimal_sinr[q]), float(ts.adaptive_sinr[q]),
+                         bool(stat[q] > thr[q]), float(g[q]))  # fmt: skip
+            for q, t in enumerate(tgt)
+        ]
 
-def _full_cpi(
-    L: np.ndarray,
-    R: np.ndarray,
-    v: np.ndarray,
-    snr: float,
-    g: float,
-    K: int,
-    pfa: float,
-    rng: np.random.Generator,
-) -> tuple[float, bool]:
-    """Data-level SMI + Kelly GLRT for one cell under test (module doc, ``full``)."""
-    nm = v.size
-    z = (rng.standard_normal((K + 1, nm)) + 1j * rng.standard_normal((K + 1, nm))) / math.sqrt(2)
-    X = z @ L.T  # rows ~ CN(0, R_u)
-    train, x = X[:K], X[K]
-    x = x + math.sqrt(snr * g) * np.exp(2j * np.pi * rng.random()) * v  # target echo
-    R_hat = physical.sample_covariance(train)  # S / K
-    w = physical.smi_weights(R_hat, v)  # w = S^{-1} v (scaled)
-    sinr = float(physical.adaptive_sinr(R, w, v, target_power=snr))
-    # Kelly's GLRT |v^H R^-1 x|^2 / ((v^H R^-1 v)(K + x^H R^-1 x)) in R_hat = S / K, and
-    # its closed-form threshold (Pfa = (1 - eta)^(K - NM + 1))
-    eta = float(np.squeeze(physical.kelly_glrt(x[None, :], R_hat, v[None, :], K=K)))
-    thr = physical.detection_threshold("kelly", pfa, nm, K)
-    return sinr, eta > thr
+    def _full(self, mode, state, geom, dwell_idx, tgt, looks, entries, rng):
+        """process_window over each dwell's merged target windows (module doc)."""
+        r, m = self.radar, self.modes[mode]
+        K, G, mg = r.training_cells, r.guard_cells, r.cpi_margin_bins
+        ts = self._target_sinr(mode, state, geom, dwell_idx, tgt, looks, entries, "optimal", rng)
+        n_el = r.n_elements
+        echo = (ts.signal.reshape(-1, m.n_pulses, n_el) * ts.amplitudes[:, :, None]).reshape(
+            tgt.size, -1
+        )
+        rank = self.rank(mode)
+        bin_of = np.round(geom.range_m[tgt] / r.scene.waveform.range_resolution_m).astype(int)
+        half = physical.window_bins(K, G, mg)
+        D = looks.size
+        processed = np.zeros(D, dtype=np.int64)
+        fa_extra = np.zeros(D, dtype=np.int64)
+        outcome: dict[int, tuple[physical.WindowOutcome, int]] = {}
+        self.last_windows = []
+        for k in range(D):
+            qs = sorted(np.nonzero(dwell_idx == k)[0], key=lambda q: bin_of[q])
+            groups: list[list[int]] = []
+            for q in qs:  # merge targets whose windows overlap
+                if groups and bin_of[q] - bin_of[groups[-1][-1]] <= 2 * half:
+                    groups[-1].append(q)
+                else:
+                    groups.append([q])
+            for grp in groups:
+                first = int(bin_of[grp[0]]) - half
+                n_bins = int(bin_of[grp[-1]]) - first + half + 1
+                wts = [
+                    physical.WindowTarget(int(bin_of[q]) - first, echo[q], ts.signal[q],
+                                          ts.steering[q], float(ts.spatial_freq[q]),
+                                          float(ts.doppler[q]))  # fmt: skip
+                    for q in grp
+                ]
+                res, data = physical.process_window(
+                    entries[grp[0]], n_bins, wts, n_elements=n_el, n_pulses=m.n_pulses,
+                    training_cells=K, guard_cells=G, margin=mg, detector=r.detector,
+                    adaptive=r.adaptive, rank=rank, loading=r.loading, pfa=r.pfa, rng=rng,
+                )  # fmt: skip
+                if self.keep_cpi_data:
+                    self.last_windows.append((data, [(int(state.target_id[tgt[q]]), o)
+                                                     for q, o in zip(grp, res, strict=True)]))  # fmt: skip
+                for q, o in zip(grp, res, strict=True):
+                    outcome[q] = (o, first)
+                    processed[k] += o.bins.size
+                    fa_extra[k] += o.n_false_alarms
+        rets = [
+            TargetReturn(int(state.target_id[t]), int(t), float(ts.snr[q]),
+                         float(ts.optimal_sinr[q]), outcome[q][0].sinr, outcome[q][0].detected,
+                         float(ts.fluctuation[q]), cpi=outcome[q][0],
+                         cpi_first_bin=outcome[q][1])  # fmt: skip
+            for q, t in enumerate(tgt)
+        ]
+        return rets, processed, fa_extra

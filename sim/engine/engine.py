@@ -42,6 +42,8 @@ from sim.engine.scene import MovingScene
 
 #: fidelity names of ``run.fidelity`` -> the dwell physics of sim.engine.dwell
 FIDELITY = {"fast": "cheap", "full_cpi": "full"}
+#: scenario names of ``radar.processing.adaptive`` -> physical.process_window's
+ADAPTIVE = {"low_rank": "low-rank", "smi": "smi", "loaded_smi": "loaded"}
 #: generators spawned from the run seed, in this order (sim.analysis.seeds)
 SUBSYSTEMS = RUN_STREAMS
 
@@ -66,6 +68,12 @@ def radar_from_scenario(scn) -> tuple[RadarConfig, tuple[ModeConfig, ...]]:
         training_cells=r.processing.training_cells,
         pfa=r.processing.pfa,
         n_range_bins=r.processing.n_range_bins,
+        detector=r.processing.detector,
+        adaptive=ADAPTIVE[r.processing.adaptive],
+        rank_rule=r.processing.rank,
+        fixed_rank=r.processing.fixed_rank,
+        loading=r.processing.diagonal_loading,
+        guard_cells=r.processing.guard_cells,
         scan_sector_deg=tuple(r.scan_sector_deg),
     )
     modes = []

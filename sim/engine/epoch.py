@@ -315,6 +315,9 @@ class EpochRunner:
                     detected=tuple(r_.detected for r_ in rets),
                     n_false_alarms=int(n_fa),
                     background=background,
+                    cpi=tuple(
+                        (r_.target_id, r_.cpi_first_bin, r_.cpi) for r_ in rets if r_.cpi is not None
+                    ),
                 )
             )
         for tid in sorted(strongest):

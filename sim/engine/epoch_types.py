@@ -85,6 +85,9 @@ class DwellLog:
     detected: tuple[bool, ...]
     n_false_alarms: int
     background: bool = False
+    #: full CPI: per illuminated target (target id, first range bin of its window, its
+    #: physical.WindowOutcome: bins under test, statistics, thresholds, ranks); else empty
+    cpi: tuple = ()
 
 
 @dataclass(frozen=True)

@@ -17,13 +17,26 @@ RING_SPACING_M = 4000.0
 
 @dataclass(frozen=True)
 class RadarConfig:
-    """The radar hardware and processor shared by all modes (from ``[radar]``)."""
+    """The radar hardware and processor shared by all modes (from ``[radar]``).
+
+    detector : "lr-anmf", "anmf", "kelly" or "amf"; adaptive : "low-rank", "smi" or
+    "loaded"; rank_rule : "estimated", "brennan" or "fixed" (with ``fixed_rank``); loading :
+    diagonal load of the loaded weights (noise powers); guard_cells : G each side;
+    cpi_margin_bins : bins either side of a target's bin the full CPI also tests.
+    """
 
     scene: Scene  # physical.Scene at full power, one pulse (reference)
     training_cells: int
     pfa: float
     n_range_bins: int
     scan_sector_deg: tuple[float, float]
+    detector: str = "lr-anmf"
+    adaptive: str = "low-rank"
+    rank_rule: str = "estimated"
+    fixed_rank: int = 0
+    loading: float = 0.0
+    guard_cells: int = 2
+    cpi_margin_bins: int = 1
     track_gate_m: float = 1500.0
     ring_spacing_m: float = RING_SPACING_M
     cache_size: int = 1024

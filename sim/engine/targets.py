@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import physical
+
 from sim.engine.radar import RadarConfig
 from sim.engine.scene import SceneState
 
@@ -54,7 +56,9 @@ class TargetReturn:
 
     sinr : adaptive output SINR with the target's mean RCS at its aspect (DESIGN §3);
     fluctuation : the CPI's echo power factor g (Swerling, mean 1), so ``sinr *
-    fluctuation`` is the SINR of this CPI's echo.
+    fluctuation`` is the SINR of this CPI's echo; cpi : the full-CPI processing of the
+    target's window (:class:`physical.WindowOutcome`, None in the cheap fidelity), whose
+    window starts at range bin ``cpi_first_bin`` (round(R / (c / 2B))).
     """
 
     target_id: int
@@ -64,6 +68,8 @@ class TargetReturn:
     sinr: float
     detected: bool
     fluctuation: float = 1.0
+    cpi: physical.WindowOutcome | None = None
+    cpi_first_bin: int = 0
 
     @property
     def sinr_cpi(self) -> float:

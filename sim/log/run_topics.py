@@ -80,6 +80,35 @@ def run_registry() -> SchemaRegistry:
     )
     reg.register(
         TopicSchema(
+            "/physical/cpi",
+            2,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "cells": _arr(
+                        _obj(
+                            {
+                                "dwell": {"type": "integer", "minimum": 0},
+                                "target": {"type": "integer"},
+                                "detector": {"type": "string"},
+                                "range_bins": _arr({"type": "integer"}),
+                                "statistics": _arr(_num()),
+                                "thresholds": _arr(_num()),
+                                "ranks": _arr({"type": "integer"}),
+                                "detected": {"type": "boolean"},
+                                "sinr_db": _num(),
+                            }
+                        )
+                    ),
+                }
+            ),
+            "full CPI only: per illuminated target the detector's statistic in each range bin "
+            "under test (physical.process_cpi), its threshold, the LR-ANMF rank",
+        ),
+        replace=True,
+    )
+    reg.register(
+        TopicSchema(
             "/physical/detections",
             2,
             _obj(
@@ -249,6 +278,23 @@ class EpochLogger:
             },
             time_s=t,
         )
+        cells = [
+            {
+                "dwell": i,
+                "target": tid,
+                "detector": o.detector,
+                "range_bins": [first + int(b) for b in o.bins],
+                "statistics": [float(x) for x in o.statistics],
+                "thresholds": [float(x) for x in o.thresholds],
+                "ranks": [int(x) for x in o.ranks],
+                "detected": o.detected,
+                "sinr_db": 10.0 * math.log10(max(o.sinr, 1e-30)),
+            }
+            for i, d in enumerate(res.dwells)
+            for tid, first, o in d.cpi
+        ]
+        if cells:
+            rec.write("/physical/cpi", {"epoch": k, "cells": cells}, time_s=t)
         rec.write(
             "/physical/detections",
             {

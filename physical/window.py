@@ -1,0 +1,139 @@
+r"""A full CPI over a range window of one dwell: data, :func:`physical.process_cpi` on the
+cells under test around each target, and the adaptive SINR of the named processor on the
+true R_u (the engine's full-CPI fidelity, DESIGN §3).
+
+The window holds B = K + 2G + 1 + 2 margin bins around each target's bin (windows of
+targets closer than that are merged into one, so a target can sit in another's training
+cells). Every bin is drawn from CN(0, R_u) of the window's ring (the R_u of the first
+target's range and look: one range ring per window, an approximation over the window's
+B c/(2B_w) metres; clutter texture is not drawn, the clutter is Gaussian), and each
+target's echo sqrt(snr) (a_m b_m) kron a(vartheta) is added in its bin. For each target
+``process_cpi`` runs the named detector steered to the target (its spatial frequency and
+Doppler, one hypothesis) on its bin and ``margin`` bins either side; its statistic at its
+bin against the detector's threshold decides the detection, and crossings in the other
+cells under test are false alarms. The weights of the named adaptive processor, trained on
+the same training cells as process_cpi's (:func:`physical.training_window`), give the
+target's SINR |w^H s|^2 / (w^H R_u w) for its mean-RCS signal s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .adaptive import estimate_rank, low_rank_weights, sample_covariance, smi_weights
+from .covariance import CachedCovariance
+from .data import complex_normal
+from .process import process_cpi, training_window
+from .sinr import adaptive_sinr
+from .threshold import detection_threshold
+
+ADAPTIVE = ("smi", "loaded", "low-rank")
+
+
+@dataclass(frozen=True)
+class WindowTarget:
+    """A target in a window: its bin (index into the window), its CPI echo (NM,) (with the
+    Swerling amplitudes), its mean-RCS signal (NM,) and the processor's steering (NM,)."""
+
+    bin: int
+    echo: np.ndarray
+    mean_signal: np.ndarray
+    steering: np.ndarray
+    spatial_freq: float
+    doppler: float
+
+
+@dataclass(frozen=True, eq=False)
+class WindowOutcome:
+    """One target's processing: ``bins`` (2 margin + 1,) the window bins under test,
+    ``statistics`` (same,) the detector's statistic there, ``thresholds`` (same,) its
+    threshold per bin, ``ranks`` (same,) the LR-ANMF ranks (0 for the SMI detectors),
+    ``detected`` (statistic at the target's bin above its threshold), ``n_false_alarms``
+    (crossings in the other bins), ``sinr`` the named processor's SINR on the true R_u and
+    ``rank`` its rank (low-rank; else 0); ``detector`` its name."""
+
+    bins: np.ndarray
+    statistics: np.ndarray
+    thresholds: np.ndarray
+    ranks: np.ndarray
+    detected: bool
+    n_false_alarms: int
+    sinr: float
+    rank: int
+    detector: str = ""
+
+
+def window_bins(K: int, guard_cells: int, margin: int) -> int:
+    """Half-width K/2 + G + margin (bins) a target needs on each side of its bin."""
+    return K - K // 2 + guard_cells + margin
+
+
+def process_window(
+    entry: CachedCovariance,
+    n_bins: int,
+    targets: list[WindowTarget],
+    *,
+    n_elements: int,
+    n_pulses: int,
+    training_cells: int,
+    guard_cells: int,
+    margin: int,
+    detector: str,
+    adaptive: str,
+    rank: int | str,
+    loading: float,
+    pfa: float,
+    rng: np.random.Generator,
+) -> tuple[list[WindowOutcome], np.ndarray]:
+    """Draw a window of ``n_bins`` bins with ``targets``, process them (module doc).
+
+    rank : "auto" (estimated per bin, :func:`physical.estimate_rank`) or an int, for the
+    LR-ANMF and the low-rank weights; loading : diagonal load of the "loaded" weights (the
+    detectors run unloaded, with their closed-form thresholds).
+    Returns (one :class:`WindowOutcome` per target, the data (B, NM))."""
+    if adaptive not in ADAPTIVE:
+        raise ValueError(f"process_window: adaptive must be one of {ADAPTIVE}, got {adaptive!r}")
+    n = n_elements * n_pulses
+    K = training_cells
+    data = complex_normal(rng, (n_bins, n)) @ entry.cholesky.T  # rows ~ CN(0, R_u)
+    for t in targets:
+        data[t.bin] += t.echo
+    out = []
+    for t in targets:
+        cut = np.arange(max(t.bin - margin, 0), min(t.bin + margin + 1, n_bins))
+        res = process_cpi(data, n_elements=n_elements, n_pulses=n_pulses,
+                          spatial_freq=t.spatial_freq, training_cells=K,
+                          guard_cells=guard_cells, bins=cut, dopplers=np.array([t.doppler]),
+                          detectors=(detector,), rank=rank, pfa=pfa)  # fmt: skip
+        stats = res.statistics[detector][:, 0]
+        if detector == "lr-anmf":
+            ranks = np.minimum(res.ranks, n - 2).astype(int)
+            thr = np.array([detection_threshold("lr-anmf", pfa, n, K, rank=int(r)) for r in ranks])
+        else:
+            ranks = np.zeros(cut.size, dtype=int)
+            thr = np.full(cut.size, res.thresholds[detector])
+        cross = stats > thr
+        at = int(np.nonzero(cut == t.bin)[0][0])
+        sinr, used = _weights_sinr(entry, data, t, K, guard_cells, adaptive, rank, loading)
+        out.append(WindowOutcome(cut, stats, thr, ranks, bool(cross[at]),
+                                 int(cross.sum() - cross[at]), sinr, used, detector))  # fmt: skip
+    return out, data
+
+
+def _weights_sinr(entry, data, t: WindowTarget, K, G, adaptive, rank, loading):
+    """SINR |w^H s|^2 / (w^H R_u w) of the named processor trained on t's training cells."""
+    win = training_window(data.shape[0], t.bin, K=K, guard_cells=G)
+    Z = data[win]
+    used = 0
+    if adaptive == "low-rank":
+        R_hat = sample_covariance(Z, allow_singular=True)
+        used = estimate_rank(np.linalg.eigvalsh(R_hat), K=K) if rank == "auto" else int(rank)
+        w = low_rank_weights(R_hat, t.steering, rank=min(used, t.steering.size - 1))
+    else:
+        w = smi_weights(sample_covariance(Z, loading=loading if adaptive == "loaded" else 0.0),
+                        t.steering)  # fmt: skip
+    val = float(adaptive_sinr(entry.covariance, w, t.mean_signal))
+    return (val if math.isfinite(val) else 0.0), int(used)
