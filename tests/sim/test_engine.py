@@ -20,6 +20,11 @@ def engine():
     return Engine(load_scenario(SMALL))
 
 
+@pytest.fixture(scope="module")
+def smi_engine():
+    return Engine(load_scenario(SMALL, overrides=['radar.processing.adaptive="smi"']))
+
+
 def test_noise_only_optimal_sinr_is_nm_times_snr():
     scn = load_scenario(
         SMALL, overrides=["environment.clutter.enabled=false", "environment.jammers=[]"]
@@ -48,12 +53,13 @@ def test_noise_only_optimal_sinr_is_nm_times_snr():
 
 
 @pytest.mark.parametrize("fidelity", ["cheap", "full"])
-def test_adaptive_loss_follows_reed_mallett_brennan(engine, fidelity):
-    """Mean rho_SMI / rho_opt = (K - NM + 2) / (K + 1); the full-CPI mode computes it from
-    simulated training data, the cheap mode draws it: both must agree with the closed form
-    (std of the Beta loss / sqrt(n), 5 sigma)."""
+def test_adaptive_loss_follows_reed_mallett_brennan(smi_engine, fidelity):
+    """With adaptive = "smi": mean rho_SMI / rho_opt = (K - NM + 2) / (K + 1); the full-CPI
+    mode computes it from simulated training data, the cheap mode draws it: both must agree
+    with the closed form (std of the Beta loss / sqrt(n), 5 sigma)."""
     from sim.engine.targets import target_geometry
 
+    engine = smi_engine
     st = engine.scene.state()
     g = target_geometry(st, engine.radar)
     mode = 1
