@@ -1,93 +1,160 @@
-"""Engine speed: epochs per second in the cheap (per-epoch) and the full-CPI fidelity, the
-share of wall time per layer (physics, tracking, control, prediction, logging), and a run
-with logging on against the same run with logging off, in one process.
+"""Engine speed: epochs per second of the default scene per detector in both fidelities,
+the share of time per layer (physical / tracking / control / logging), the cheap
+fidelity's batched triangular solves against one solve per target (issue 22.4), and the
+projected time of a full-CPI LR-ANMF exploration of the default scenario.
 
-    python benchmarks/bench_engine.py
+    python benchmarks/bench_engine.py [--full-epochs 6] [--repeats 3]
 
-Scenario: the default (scenarios/default.toml) with 600 exploration and 300 closed-loop
-epochs (the full default run is printed by ``mfrsim run``). Medians of REPEATS runs.
+Scenario: scenarios/default.toml with ``radar.processing.detector`` set per row (adaptive
+low_rank for lr-anmf, smi for the SMI detectors). Layers: "physical" is the dwell physics
+(DwellPhysics.frame), "tracking" the tracker's step, "control" the rest of the epoch
+(planning the dwells, measurements, the state), "logging" the run-log observer. Epochs/s
+from ``time.process_time`` after a warm-up that fills the covariance cache; medians of
+``--repeats`` runs, interleaved across detectors. The machine is shared (2 cores, 9 agents):
+quote the ratios.
 """
 
 import os
 
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
+import argparse  # noqa: E402
 import statistics  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
+import numpy as np  # noqa: E402
+from scipy.linalg import solve_triangular  # noqa: E402
+
 from sim import load_scenario  # noqa: E402
-from sim.analysis.run import run_scenario  # noqa: E402
 from sim.engine.engine import Engine  # noqa: E402
+from sim.log.recorder import Recorder  # noqa: E402
+from sim.log.run_topics import EpochLogger, run_registry  # noqa: E402
 
-REPEATS = 3
-OVERRIDES = ["run.exploration_epochs=600", "run.closed_loop_epochs=300"]
+DETECTORS = {"lr-anmf": "low_rank", "kelly": "smi", "anmf": "smi", "amf": "smi"}
 
 
-def timed_tracker(eng: Engine) -> dict:
-    """Wrap the tracker's step to separate tracking time from the physics."""
-    acc = {"tracking_s": 0.0}
-    step = eng.tracker.step
+def _wrap(obj, name, acc, key):
+    f = getattr(obj, name)
 
     def wrapped(*a, **k):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         try:
-            return step(*a, **k)
+            return f(*a, **k)
         finally:
-            acc["tracking_s"] += time.perf_counter() - t0
+            acc[key] += time.process_time() - t0
 
-    eng.tracker.step = wrapped
-    return acc
+    setattr(obj, name, wrapped)
 
 
-def epochs_per_second(fidelity: str, n: int, warm: int) -> tuple[float, float]:
-    """Steady-state epochs/s: ``warm`` exploration epochs first fill the covariance cache."""
-    scn = load_scenario("scenarios/default.toml")
-    eng = Engine(scn, fidelity=fidelity)
-    acc = timed_tracker(eng)
-    eng.warm_up(8)
-    eng.explore(warm)
-    acc["tracking_s"] = 0.0
-    t0 = time.perf_counter()
-    eng.explore(n)
-    dt = time.perf_counter() - t0
-    return n / dt, acc["tracking_s"] / dt
+def run(detector: str, fidelity: str, n: int, warm: int, log: bool) -> dict:
+    """epochs/s and per-layer shares of ``n`` exploration epochs after ``warm``."""
+    scn = load_scenario(
+        "scenarios/default.toml",
+        overrides=[f'radar.processing.detector="{detector}"',
+                   f'radar.processing.adaptive="{DETECTORS[detector]}"'],  # fmt: skip
+    )
+    acc = {"physical": 0.0, "tracking": 0.0, "logging": 0.0}
+    with tempfile.TemporaryDirectory() as d:
+        rec = Recorder(os.path.join(d, "run.mcap"), registry=run_registry()) if log else None
+        eng = Engine(scn, fidelity=fidelity)
+        if rec is not None:
+            rec.open()
+            logger = EpochLogger(rec, eng.action_labels)
+
+            def observe(r):
+                t0 = time.process_time()
+                logger(r)
+                acc["logging"] += time.process_time() - t0
+
+            eng.observers = (observe,)
+        _wrap(eng.physics, "frame", acc, "physical")
+        _wrap(eng.tracker, "step", acc, "tracking")
+        eng.warm_up(4)
+        eng.explore(warm)
+        for k in acc:
+            acc[k] = 0.0
+        t0 = time.process_time()
+        eng.explore(n)
+        dt = time.process_time() - t0
+        if rec is not None:
+            rec.close()
+    acc["control"] = dt - sum(acc.values())
+    return {"eps": n / dt, **{k: v / dt for k, v in acc.items()}}
+
+
+def _one_rhs_per_call(L, B, **kw):
+    """The unbatched baseline: one solve_triangular call per right-hand side."""
+    B = np.asarray(B)
+    if B.ndim == 1:
+        return solve_triangular(L, B, **kw)
+    return np.stack([solve_triangular(L, B[:, j], **kw) for j in range(B.shape[1])], axis=1)
+
+
+def engine_batching_gain(repeats: int, n: int) -> None:
+    """Cheap-fidelity epochs/s with physical.target_sinr's batched solves against one
+    solve per target (same results), interleaved."""
+    import physical.epoch as pe
+
+    rates = {"batched": [], "one per target": []}
+    for _ in range(repeats):
+        for name in rates:
+            pe.solve_triangular = solve_triangular if name == "batched" else _one_rhs_per_call
+            try:
+                rates[name].append(run("lr-anmf", "cheap", n, 150, log=False)["eps"])
+            finally:
+                pe.solve_triangular = solve_triangular
+    b, o = (statistics.median(rates[k]) for k in ("batched", "one per target"))
+    print(f"cheap lr-anmf, batched solves {b:.1f} epochs/s vs one solve per target {o:.1f} "
+          f"epochs/s: x{b / o:.2f} (runs {rates})")
+
+
+def solve_batching(repeats: int) -> tuple[float, float]:
+    """One triangular solve per target against one call for 64 right-hand sides (NM = 128)."""
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((128, 128)) + 1j * rng.standard_normal((128, 128))
+    L = np.linalg.cholesky(A @ A.conj().T + 128 * np.eye(128))
+    V = rng.standard_normal((128, 64)) + 1j * rng.standard_normal((128, 64))
+    single, batched = [], []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        for _ in range(20):
+            for j in range(64):
+                solve_triangular(L, V[:, j], lower=True, check_finite=False)
+        single.append((time.process_time() - t0) / 20)
+        t0 = time.process_time()
+        for _ in range(20):
+            solve_triangular(L, V, lower=True, check_finite=False)
+        batched.append((time.process_time() - t0) / 20)
+    return statistics.median(single), statistics.median(batched)
 
 
 def main() -> None:
-    scn = load_scenario("scenarios/default.toml", overrides=OVERRIDES)
-    totals = {False: [], True: []}
-    last = {}
-    for _ in range(REPEATS):  # interleaved: logging off, then on
-        for log in (False, True):
-            with tempfile.TemporaryDirectory() as d:
-                _, tm = run_scenario(scn, d, log=log, plots=False, min_pair_visits=20)
-            totals[log].append(tm.total_s)
-            last[log] = tm
-    off, on = statistics.median(totals[False]), statistics.median(totals[True])
-    print(
-        f"pipeline, {last[True].n_epochs} epochs, median of {REPEATS}: logging off "
-        f"{off:.2f} s, on {on:.2f} s, ratio on/off {on / off:.3f} (runs off "
-        f"{[round(x, 2) for x in totals[False]]}, on {[round(x, 2) for x in totals[True]]})"
-    )
-    for log in (False, True):
-        tm = last[log]
-        phys = tm.epochs_s - tm.tracking_s - tm.logging_s
-        print(
-            f"  logging {'on ' if log else 'off'} (last run, {tm.total_s:.2f} s): "
-            f"physics+epoch {phys:.2f} s ({phys / tm.total_s:.0%}), tracking "
-            f"{tm.tracking_s:.2f} s ({tm.tracking_s / tm.total_s:.0%}), control "
-            f"{tm.control_s:.2f} s ({tm.control_s / tm.total_s:.0%}), prediction "
-            f"{tm.prediction_s:.2f} s ({tm.prediction_s / tm.total_s:.0%}), logging "
-            f"{tm.logging_s:.2f} s ({tm.logging_s / tm.total_s:.0%}); "
-            f"{tm.n_epochs / tm.epochs_s:.1f} epochs/s; cache {tm.extra}"
-        )
-    for fid, n, warm in (("cheap", 300, 300), ("full", 40, 40)):
-        rates, shares = zip(*(epochs_per_second(fid, n, warm) for _ in range(REPEATS)), strict=True)
-        print(
-            f"fidelity {fid:5s}: {statistics.median(rates):7.1f} epochs/s "
-            f"(tracking {statistics.median(shares):.0%} of the epoch time)"
-        )
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cheap-epochs", type=int, default=200)
+    ap.add_argument("--full-epochs", type=int, default=4)
+    args = ap.parse_args()
+    s, b = solve_batching(args.repeats)
+    print(f"triangular solves, 64 RHS at NM = 128: one per call {s * 1e3:.2f} ms, batched "
+          f"{b * 1e3:.2f} ms, ratio {s / b:.1f}x")  # fmt: skip
+    engine_batching_gain(args.repeats, args.cheap_epochs)
+    for fid, n, warm in (("cheap", args.cheap_epochs, 150), ("full", args.full_epochs, 2)):
+        rows = {d: [] for d in DETECTORS}
+        for _ in range(args.repeats):  # interleaved across detectors
+            for det in DETECTORS:
+                rows[det].append(run(det, fid, n, warm, log=True))
+        for det, rs in rows.items():
+            eps = [r["eps"] for r in rs]
+            med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
+            print(f"{fid:5s} {det:7s}: {med['eps']:8.2f} epochs/s (runs "
+                  f"{[round(x, 2) for x in eps]}); physical {med['physical']:.0%}, tracking "
+                  f"{med['tracking']:.0%}, control {med['control']:.0%}, logging "
+                  f"{med['logging']:.0%}")  # fmt: skip
+            if fid == "full" and det == "lr-anmf":
+                n_ex = load_scenario("scenarios/default.toml").run.exploration_epochs
+                print(f"      full-CPI LR-ANMF exploration of the default ({n_ex} epochs): "
+                      f"{n_ex / med['eps'] / 60:.0f} min projected (target: < 10 min)")  # fmt: skip
 
 
 if __name__ == "__main__":

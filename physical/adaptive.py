@@ -67,12 +67,24 @@ def clutter_subspace(R_hat: np.ndarray, *, rank: int) -> np.ndarray:
     return U[..., n - rank :]
 
 
-def low_rank_weights(R_hat: np.ndarray, v: np.ndarray, *, rank: int) -> np.ndarray:
+def low_rank_weights(
+    R_hat: np.ndarray | None,
+    v: np.ndarray,
+    *,
+    rank: int | None = None,
+    subspace: np.ndarray | None = None,
+) -> np.ndarray:
     """Eigencanceler weights w = P_perp v, P_perp = I - U_r U_r^H (Haimovich 1996).
 
-    R_hat : (NM, NM) or (..., NM, NM); v : (..., NM). Returns like v.
+    R_hat : (NM, NM) or (..., NM, NM) with ``rank`` r (U_r its r principal eigenvectors), or
+    ``subspace`` U_r (NM, r) orthonormal, given; v : (..., NM). Returns like v.
     """
-    U = clutter_subspace(R_hat, rank=rank)
+    if subspace is not None:
+        U = np.asarray(subspace)
+    elif R_hat is None or rank is None:
+        raise ValueError("low_rank_weights: give R_hat with rank, or subspace")
+    else:
+        U = clutter_subspace(R_hat, rank=rank)
     v = last_dim(v, U.shape[-2], "low_rank_weights: v")
     if U.ndim == 2:
         return v - (v @ U.conj()) @ U.T
@@ -83,6 +95,14 @@ def low_rank_weights(R_hat: np.ndarray, v: np.ndarray, *, rank: int) -> np.ndarr
 def marchenko_pastur_edge(n: int, K: int, *, noise_power: float = 1.0) -> float:
     """Upper edge sigma^2 (1 + sqrt(n/K))^2 of the white-noise sample-eigenvalue spectrum."""
     return noise_power * (1.0 + np.sqrt(n / K)) ** 2
+
+
+def rank_threshold(n: int, K: int, *, noise_power: float = 1.0, margin: float = 1.5) -> float:
+    """The eigenvalue above which :func:`estimate_rank` counts a clutter eigenvalue:
+    ``margin`` x the Marchenko-Pastur edge of R_hat = S/K for n = NM and K cells."""
+    if not (margin >= 1):
+        raise ValueError(f"estimate_rank: margin must be >= 1, got {margin!r}")
+    return margin * marchenko_pastur_edge(n, K, noise_power=noise_power)
 
 
 def estimate_rank(
@@ -98,9 +118,8 @@ def estimate_rank(
     lam = np.asarray(eigenvalues, dtype=float)
     if lam.ndim != 1:
         raise ValueError(f"estimate_rank: eigenvalues must be 1-D, got shape {lam.shape}")
-    if not (margin >= 1):
-        raise ValueError(f"estimate_rank: margin must be >= 1, got {margin!r}")
-    return int(np.sum(lam > margin * marchenko_pastur_edge(lam.size, K, noise_power=noise_power)))
+    thr = rank_threshold(lam.size, K, noise_power=noise_power, margin=margin)
+    return int(np.sum(lam > thr))
 
 
 def brennan_rank(n_elements: int, n_pulses: int, beta: float) -> int:

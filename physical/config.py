@@ -54,9 +54,6 @@ class ArrayConfig:
     gain_errors_db, phase_errors_deg : optional per-element errors (length N, or empty for
         an ideal array); they multiply every physical response (clutter, jammer, target)
         but not the steering vectors the processor assumes.
-    tx_elements : N_tx, the transmit aperture (N_tx contiguous elements; None = all N). A
-        spoiled beam (N_tx < N) is 1/N_tx wide in spatial frequency (first null) and has
-        N_tx, not N, times the element's peak transmit gain; receive always uses all N.
     """
 
     n_elements: int = 16
@@ -65,19 +62,11 @@ class ArrayConfig:
     backlobe_db: float = -30.0
     gain_errors_db: tuple[float, ...] = field(default=())
     phase_errors_deg: tuple[float, ...] = field(default=())
-    tx_elements: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_elements, int) or self.n_elements < 1:
             raise ValueError(
                 f"ArrayConfig: n_elements must be an int >= 1, got {self.n_elements!r}"
-            )
-        if self.tx_elements is not None and not (
-            isinstance(self.tx_elements, int) and 1 <= self.tx_elements <= self.n_elements
-        ):
-            raise ValueError(
-                f"ArrayConfig: tx_elements must be None or an int in [1, n_elements = "
-                f"{self.n_elements}], got {self.tx_elements!r}"
             )
         _positive("ArrayConfig", "spacing_wavelengths", self.spacing_wavelengths)
         _finite("ArrayConfig", "element_gain_db", self.element_gain_db)
@@ -94,11 +83,6 @@ class ArrayConfig:
             for e in errs:
                 _finite("ArrayConfig", name, e)
             object.__setattr__(self, name, errs)
-
-    @property
-    def n_tx(self) -> int:
-        """N_tx, the number of transmit elements (``tx_elements``, default all N)."""
-        return self.n_elements if self.tx_elements is None else self.tx_elements
 
 
 @dataclass(frozen=True)
@@ -251,9 +235,13 @@ class JammerConfig:
 
 @dataclass(frozen=True)
 class Scene:
-    """Everything the covariances need: array, waveform, platform, clutter, jammers.
+    """Everything the covariances need: array, waveform, platform, clutter, jammers, and
+    the transmit aperture.
 
-    ``clutter=None`` means no clutter (noise and jammers only).
+    ``clutter=None`` means no clutter (noise and jammers only). ``tx_elements`` : N_tx
+    contiguous elements transmit (None = all N; a mode's setting). A spoiled beam
+    (N_tx < N) is 1/N_tx wide in spatial frequency (first null) and has N_tx, not N, times
+    the element's peak transmit gain; receive always uses all N elements.
     """
 
     array: ArrayConfig = field(default_factory=ArrayConfig)
@@ -261,8 +249,18 @@ class Scene:
     platform: PlatformConfig = field(default_factory=PlatformConfig)
     clutter: ClutterConfig | None = field(default_factory=ClutterConfig)
     jammers: tuple[JammerConfig, ...] = field(default=())
+    tx_elements: int | None = None
 
     def __post_init__(self) -> None:
+        if self.tx_elements is not None and not (
+            isinstance(self.tx_elements, int)
+            and isinstance(self.array, ArrayConfig)
+            and 1 <= self.tx_elements <= self.array.n_elements
+        ):
+            raise ValueError(
+                f"Scene: tx_elements must be None or an int in [1, n_elements], "
+                f"got {self.tx_elements!r}"
+            )
         for name, cls in (
             ("array", ArrayConfig),
             ("waveform", WaveformConfig),
@@ -285,6 +283,11 @@ class Scene:
     @property
     def n_elements(self) -> int:
         return self.array.n_elements
+
+    @property
+    def n_tx(self) -> int:
+        """N_tx, the number of transmit elements (``tx_elements``, default all N)."""
+        return self.array.n_elements if self.tx_elements is None else self.tx_elements
 
     @property
     def n_pulses(self) -> int:

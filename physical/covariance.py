@@ -81,9 +81,9 @@ def pattern_gain(
 ) -> np.ndarray:
     """f(phi)^4 |AF_Ntx(vartheta - vartheta_L)|^2 / N_tx: the two-way pattern without G_e^2
     (linear): the element pattern f on transmit and receive and the array factor of the
-    N_tx-element transmit aperture (``scene.array.n_tx``; peak N_tx on the look). Broadcasts
+    N_tx-element transmit aperture (``scene.n_tx``; peak N_tx on the look). Broadcasts
     over its arguments."""
-    n_tx = scene.array.n_tx
+    n_tx = scene.n_tx
     f2 = element_voltage(scene.array, azimuth_rad) ** 2
     x = np.asarray(spatial_freq) - np.asarray(look_spatial_freq)
     af = np.abs(spatial_steering(x, n_elements=n_tx).sum(axis=-1)) ** 2 / n_tx
@@ -227,14 +227,15 @@ class CachedCovariance:
     covariance: np.ndarray
     cholesky: np.ndarray
 
-    def eigen(self) -> tuple[np.ndarray, np.ndarray]:
-        """(eigenvalues ascending (NM,), eigenvectors (NM, NM)) of R_u, computed once."""
+    def eigen(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(eigenvalues ascending (NM,), eigenvectors U (NM, NM), U^H) of R_u, computed once."""
         eig = self.__dict__.get("_eigen")
         if eig is None:
             lam, U = np.linalg.eigh(self.covariance)
-            lam.setflags(write=False)
-            U.setflags(write=False)
-            eig = (lam, U)
+            Uh = np.ascontiguousarray(U.conj().T)
+            for a in (lam, U, Uh):
+                a.setflags(write=False)
+            eig = (lam, U, Uh)
             object.__setattr__(self, "_eigen", eig)
         return eig
 

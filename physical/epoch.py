@@ -226,11 +226,11 @@ def target_sinr(
         if method in ("optimal", "smi-beta"):  # w = R^-1 v: |v^H R^-1 s|^2 / v^H R^-1 v
             adapt[ii] = np.abs(np.sum(yv.conj() * ys, axis=0)) ** 2 / np.sum(np.abs(yv) ** 2, 0)
         elif method in ("low-rank-beta", "loaded-beta"):
-            lam, U = e.eigen()
+            lam, _, Uh = e.eigen()
             r = _cached_rank(e, int(training_cells)) if rank is None else int(rank)
             ranks[ii] = r
             # in R_u's eigenbasis: w = P_perp v (low rank) or (R_u + delta I)^-1 v (loaded)
-            cv, cs = U.conj().T @ V[ii].T, U.conj().T @ S[ii].T
+            cv, cs = Uh @ V[ii].T, Uh @ S[ii].T
             if method == "low-rank-beta":
                 f = np.r_[np.ones(n - r), np.zeros(r)][:, None]
             else:

@@ -90,7 +90,7 @@ def target_snr(
 
     SNR = P_t tau G_t g lambda^2 sigma / ((4 pi)^3 k T0 F L_s R^4), with the same element
     and transmit patterns as the clutter (:func:`physical.pattern_gain`: transmit beam of
-    ``scene.array.n_tx`` elements at ``look_azimuth_deg``, default the target's azimuth).
+    ``scene.n_tx`` elements at ``look_azimuth_deg``, default the target's azimuth).
     ``elevation_deg`` defaults to the depression of the ground at that range (a low-flying or
     ground target). Integration over NM adds the array and pulse gain: in white noise the
     optimal output SINR is NM * SNR. Every argument broadcasts (vectorised over targets); a

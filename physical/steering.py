@@ -81,14 +81,15 @@ def radial_velocity_to_doppler(scene: Scene, radial_velocity_mps: np.ndarray) ->
     return 2.0 * np.asarray(radial_velocity_mps, float) / (wf.wavelength_m * wf.prf_hz)
 
 
-def beamwidth_rad(array: ArrayConfig, look_rad) -> np.ndarray | float:
+def beamwidth_rad(scene: Scene, look_rad) -> np.ndarray | float:
     """Half-power width 0.886 / (N_tx d cos(look)) (rad) of the transmit beam at array
-    azimuth ``look_rad`` (uniform N_tx-element aperture, ``array.n_tx``). Broadcasts."""
-    out = 0.886 / (array.n_tx * array.spacing_wavelengths * np.cos(np.asarray(look_rad, float)))
+    azimuth ``look_rad`` (uniform N_tx-element aperture, ``scene.n_tx``). Broadcasts."""
+    d = scene.array.spacing_wavelengths
+    out = 0.886 / (scene.n_tx * d * np.cos(np.asarray(look_rad, float)))
     return float(out) if np.ndim(out) == 0 else out
 
 
-def main_lobe_halfwidth(array: ArrayConfig) -> float:
+def main_lobe_halfwidth(scene: Scene) -> float:
     """1 / N_tx: the spatial-frequency offset of the transmit pattern's first null from the
     look; |vartheta - vartheta_L| below it is inside the main lobe."""
-    return 1.0 / array.n_tx
+    return 1.0 / scene.n_tx

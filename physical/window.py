@@ -23,7 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .adaptive import estimate_rank, low_rank_weights, sample_covariance, smi_weights
+from scipy.linalg import eigh
+
+from .adaptive import low_rank_weights, rank_threshold, sample_covariance, smi_weights
 from .covariance import CachedCovariance
 from .data import complex_normal
 from .process import process_cpi, training_window
@@ -130,8 +132,13 @@ def _weights_sinr(entry, data, t: WindowTarget, K, G, adaptive, rank, loading):
     used = 0
     if adaptive == "low-rank":
         R_hat = sample_covariance(Z, allow_singular=True)
-        used = estimate_rank(np.linalg.eigvalsh(R_hat), K=K) if rank == "auto" else int(rank)
-        w = low_rank_weights(R_hat, t.steering, rank=min(used, t.steering.size - 1))
+        n = t.steering.size
+        if rank == "auto":  # estimate_rank's eigenvalues and their vectors in one call
+            lam, U = eigh(R_hat, subset_by_value=(rank_threshold(n, K), np.inf), driver="evr")
+        else:
+            lam, U = eigh(R_hat, subset_by_index=(n - int(rank), n - 1), driver="evr")
+        used = lam.size
+        w = low_rank_weights(None, t.steering, subspace=U)
     else:
         w = smi_weights(sample_covariance(Z, loading=loading if adaptive == "loaded" else 0.0),
                         t.steering)  # fmt: skip

@@ -5,7 +5,7 @@ A *dwell* is one CPI of M pulses on one look direction; a *frame* is the dwells 
 mode on one scene snapshot (:meth:`DwellPhysics.frame`). All the physics is
 :mod:`physical`'s; this module chooses what to call. Each mode is a
 :class:`physical.Scene` with its pulses, power and transmit aperture (N_tx elements:
-``ArrayConfig.tx_elements``, so a spoiled beam's target and clutter patterns are both the
+``Scene.tx_elements``, so a spoiled beam's target and clutter patterns are both the
 N_tx-element pattern). R_u = R_c + R_j + I of the range ring at the target (Ward clutter
 with the beam steered to the look, the jammers that are on, unit noise) and its Cholesky
 factor are cached per (ring, look) in a :class:`physical.CovarianceCache`. A target is
@@ -115,7 +115,7 @@ class DwellPhysics:
         self.scenes = tuple(
             dataclasses.replace(
                 ref,
-                array=dataclasses.replace(ref.array, tx_elements=m.tx_elements),
+                tx_elements=m.tx_elements,
                 waveform=dataclasses.replace(
                     ref.waveform, n_pulses=m.n_pulses, peak_power_w=m.peak_power_w
                 ),
@@ -183,7 +183,7 @@ class DwellPhysics:
         d = self.radar.spacing_wavelengths
         lo, hi = (d * math.sin(math.radians(a)) for a in self.radar.scan_sector_deg)
         u0 = d * math.sin(azimuth_rad)
-        half = physical.main_lobe_halfwidth(self.scenes[mode].array) / 2
+        half = physical.main_lobe_halfwidth(self.scenes[mode]) / 2
         offs = (np.arange(m.n_beams) - (m.n_beams - 1) / 2) * half
         return [self.snap_look(math.asin(min(max(u0 + o, lo), hi) / d)) for o in offs]
 
@@ -201,7 +201,7 @@ class DwellPhysics:
 
     def beamwidth_rad(self, mode: int, look_rad: float) -> float:
         """Half-power width of the mode's transmit beam (:func:`physical.beamwidth_rad`)."""
-        return physical.beamwidth_rad(self.scenes[mode].array, look_rad)
+        return physical.beamwidth_rad(self.scenes[mode], look_rad)
 
     # ------------------------------------------------------------------------- dwell
     def dwell(
@@ -254,9 +254,7 @@ class DwellPhysics:
         look_u = physical.look_spatial_frequency(
             scene, geom.range_m[None, :], np.degrees(looks)[:, None]
         )  # (D, T)
-        lit = np.abs(geom.spatial_freq[None, :] - look_u) < physical.main_lobe_halfwidth(
-            scene.array
-        )
+        lit = np.abs(geom.spatial_freq[None, :] - look_u) < physical.main_lobe_halfwidth(scene)
         for k, w in enumerate(windows_m):
             if w is not None:
                 lit[k] &= (geom.range_m >= w[0]) & (geom.range_m <= w[1])

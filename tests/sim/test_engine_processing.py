@@ -46,7 +46,7 @@ def test_snr_and_optimal_sinr_are_physicals(mode_name):
     st, g, lit = _lit(eng, mode)
     assert lit
     scene = eng.physics.scenes[mode]
-    assert scene.array.n_tx == eng.modes[mode].tx_elements
+    assert scene.n_tx == eng.modes[mode].tx_elements
     off = 0
     for look, r in lit:
         k = r.index
@@ -81,10 +81,10 @@ def test_spoiled_beam_has_n_tx_over_n_of_the_on_look_gain():
     kw = dict(range_m=30e3, rcs_m2=1.0, azimuth_deg=20.0, look_azimuth_deg=20.0)
     p_ratio = coarse.waveform.peak_power_w / fine.waveform.peak_power_w
     ratio = physical.target_snr(coarse, **kw) / physical.target_snr(fine, **kw) / p_ratio
-    assert ratio == pytest.approx(coarse.array.n_tx / fine.array.n_tx, rel=1e-12)
+    assert ratio == pytest.approx(coarse.n_tx / fine.n_tx, rel=1e-12)
     # first null of the spoiled pattern at 1/N_tx from the look
     u0 = float(physical.look_spatial_frequency(coarse, 30e3, 0.0))
-    null = physical.pattern_gain(coarse, np.array(0.0), np.array(u0 + 1 / coarse.array.n_tx), u0)
+    null = physical.pattern_gain(coarse, np.array(0.0), np.array(u0 + 1 / coarse.n_tx), u0)
     assert float(null) < 1e-20
 
 
