@@ -51,8 +51,10 @@ def run(detector: str, fidelity: str, n: int, warm: int, log: bool) -> dict:
     """epochs/s and per-layer shares of ``n`` exploration epochs after ``warm``."""
     scn = load_scenario(
         "scenarios/default.toml",
-        overrides=[f'radar.processing.detector="{detector}"',
-                   f'radar.processing.adaptive="{DETECTORS[detector]}"'],  # fmt: skip
+        overrides=[
+            f'radar.processing.detector="{detector}"',
+            f'radar.processing.adaptive="{DETECTORS[detector]}"',
+        ],
     )
     acc = {"physical": 0.0, "tracking": 0.0, "logging": 0.0}
     with tempfile.TemporaryDirectory() as d:
@@ -105,8 +107,10 @@ def engine_batching_gain(repeats: int, n: int) -> None:
             finally:
                 pe.solve_triangular = solve_triangular
     b, o = (statistics.median(rates[k]) for k in ("batched", "one per target"))
-    print(f"cheap lr-anmf, batched solves {b:.1f} epochs/s vs one solve per target {o:.1f} "
-          f"epochs/s: x{b / o:.2f} (runs {rates})")
+    print(
+        f"cheap lr-anmf, batched solves {b:.1f} epochs/s vs one solve per target {o:.1f} "
+        f"epochs/s: x{b / o:.2f} (runs {rates})"
+    )
 
 
 def solve_batching(repeats: int) -> tuple[float, float]:
@@ -136,8 +140,10 @@ def main() -> None:
     ap.add_argument("--full-epochs", type=int, default=4)
     args = ap.parse_args()
     s, b = solve_batching(args.repeats)
-    print(f"triangular solves, 64 RHS at NM = 128: one per call {s * 1e3:.2f} ms, batched "
-          f"{b * 1e3:.2f} ms, ratio {s / b:.1f}x")  # fmt: skip
+    print(
+        f"triangular solves, 64 RHS at NM = 128: one per call {s * 1e3:.2f} ms, batched "
+        f"{b * 1e3:.2f} ms, ratio {s / b:.1f}x"
+    )
     engine_batching_gain(args.repeats, args.cheap_epochs)
     for fid, n, warm in (("cheap", args.cheap_epochs, 150), ("full", args.full_epochs, 2)):
         rows = {d: [] for d in DETECTORS}
@@ -147,14 +153,18 @@ def main() -> None:
         for det, rs in rows.items():
             eps = [r["eps"] for r in rs]
             med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
-            print(f"{fid:5s} {det:7s}: {med['eps']:8.2f} epochs/s (runs "
-                  f"{[round(x, 2) for x in eps]}); physical {med['physical']:.0%}, tracking "
-                  f"{med['tracking']:.0%}, control {med['control']:.0%}, logging "
-                  f"{med['logging']:.0%}")  # fmt: skip
+            print(
+                f"{fid:5s} {det:7s}: {med['eps']:8.2f} epochs/s (runs "
+                f"{[round(x, 2) for x in eps]}); physical {med['physical']:.0%}, tracking "
+                f"{med['tracking']:.0%}, control {med['control']:.0%}, logging "
+                f"{med['logging']:.0%}"
+            )
             if fid == "full" and det == "lr-anmf":
                 n_ex = load_scenario("scenarios/default.toml").run.exploration_epochs
-                print(f"      full-CPI LR-ANMF exploration of the default ({n_ex} epochs): "
-                      f"{n_ex / med['eps'] / 60:.0f} min projected (target: < 10 min)")  # fmt: skip
+                print(
+                    f"      full-CPI LR-ANMF exploration of the default ({n_ex} epochs): "
+                    f"{n_ex / med['eps'] / 60:.0f} min projected (target: < 10 min)"
+                )
 
 
 if __name__ == "__main__":

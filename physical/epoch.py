@@ -21,7 +21,9 @@ O(n^2 P + n^3/3)); the triangular solves of all targets that share an R_u are on
   estimated rank fluctuates by one). O(n r) per target plus one eigh per R_u (cached);
 * ``method="loaded-beta"``: the clairvoyant loaded weights (R_u + delta I)^{-1} v times the
   same Beta(K - r + 1, r) loss (loaded SMI converges like the eigencanceler, Carlson 1988;
-  an approximation, stated, not calibrated);
+  an approximation). Against the data-level loaded SMI (NM = 16, K = 32 and 64): the loss
+  law agrees at delta = 10 (KS p 0.25-0.29) and is 3-4 % optimistic at delta = 1 (mean
+  0.783 vs 0.750 at K = 32, 0.889 vs 0.868 at K = 64; KS rejects);
 * ``method="smi" | "loaded" | "low-rank"``: K training snapshots drawn from CN(0, R_u)
   (O(K n^2)), the sample covariance, its weights (O(n^3)) and their SINR on the true R_u.
 
@@ -187,8 +189,9 @@ def target_sinr(
     look_in = azimuth_deg if look_azimuth_deg is None else look_azimuth_deg
     r_m, az, vr, rcs, look, sw = (
         np.atleast_1d(a).astype(float)
-        for a in np.broadcast_arrays(range_m, azimuth_deg, radial_velocity_mps, rcs_m2, look_in,
-                                     swerling)  # fmt: skip
+        for a in np.broadcast_arrays(
+            range_m, azimuth_deg, radial_velocity_mps, rcs_m2, look_in, swerling
+        )
     )
     sw = sw.astype(int)
     T = r_m.size
@@ -199,11 +202,22 @@ def target_sinr(
         else np.radians(np.broadcast_to(np.asarray(elevation_deg, float), (T,)))
     )
     entries = _entries(scene, r_m, look, cache, covariances)
-    snr = np.atleast_1d(target_snr(scene, range_m=r_m, rcs_m2=rcs, azimuth_deg=az,
-                                   look_azimuth_deg=look, elevation_deg=np.degrees(el)))  # fmt: skip
+    snr = np.atleast_1d(
+        target_snr(
+            scene,
+            range_m=r_m,
+            rcs_m2=rcs,
+            azimuth_deg=az,
+            look_azimuth_deg=look,
+            elevation_deg=np.degrees(el),
+        )
+    )
     th_t = np.asarray(spatial_frequency(scene, np.radians(az), el), float).reshape(T)
-    th_l = th_t if matched else np.asarray(
-        spatial_frequency(scene, np.radians(look), el), float).reshape(T)  # fmt: skip
+    th_l = (
+        th_t
+        if matched
+        else np.asarray(spatial_frequency(scene, np.radians(look), el), float).reshape(T)
+    )
     om = np.asarray(radial_velocity_to_doppler(scene, vr), float).reshape(T)
     amp = swerling_amplitudes(sw, n_pulses=n_p, rng=rng)  # (T, M)
     fluct = np.abs(amp.mean(axis=1)) ** 2
@@ -212,15 +226,18 @@ def target_sinr(
     S = np.sqrt(snr)[:, None] * (b[:, :, None] * a_true[:, None, :]).reshape(T, n)
     V = steering_vector(th_l, om, n_elements=n_el, n_pulses=n_p)
     opt, adapt = np.empty(T), np.empty(T)
-    ranks = np.zeros(T, dtype=int) if method in ("low-rank-beta", "loaded-beta", "low-rank") else None
+    ranks = (
+        np.zeros(T, dtype=int) if method in ("low-rank-beta", "loaded-beta", "low-rank") else None
+    )
     groups: dict[int, list[int]] = {}
     for q, e in enumerate(entries):
         groups.setdefault(id(e), []).append(q)
     for idx in groups.values():
         e, ii = entries[idx[0]], np.asarray(idx)
         # one triangular solve for every signal and steering vector sharing this R_u
-        Y = solve_triangular(e.cholesky, np.concatenate([S[ii].T, V[ii].T], axis=1),
-                             lower=True, check_finite=False)  # fmt: skip
+        Y = solve_triangular(
+            e.cholesky, np.concatenate([S[ii].T, V[ii].T], axis=1), lower=True, check_finite=False
+        )
         ys, yv = Y[:, : ii.size], Y[:, ii.size :]
         opt[ii] = np.sum(np.abs(ys) ** 2, axis=0)
         if method in ("optimal", "smi-beta"):  # w = R^-1 v: |v^H R^-1 s|^2 / v^H R^-1 v
@@ -239,8 +256,9 @@ def target_sinr(
             adapt[ii] = num / np.sum(lam[:, None] * np.abs(f * cv) ** 2, axis=0)
         else:
             for q in ii:
-                adapt[q], rq = _data_level(e, V[q], S[q], method, int(training_cells), loading,
-                                           rank, rng)  # fmt: skip
+                adapt[q], rq = _data_level(
+                    e, V[q], S[q], method, int(training_cells), loading, rank, rng
+                )
                 if ranks is not None:
                     ranks[q] = rq
     if method == "smi-beta":
@@ -248,14 +266,34 @@ def target_sinr(
     elif method in ("low-rank-beta", "loaded-beta"):
         K = int(training_cells)
         adapt *= rng.beta(np.maximum(K - ranks + 1, 1), np.maximum(ranks, 1e-12))
-    out = TargetSINR(snr=snr, optimal_sinr=opt, adaptive_sinr=adapt, spatial_freq=th_t,
-                     doppler=om, method=method, rank=ranks, fluctuation=fluct,
-                     amplitudes=amp, steering=V, signal=S)  # fmt: skip
+    out = TargetSINR(
+        snr=snr,
+        optimal_sinr=opt,
+        adaptive_sinr=adapt,
+        spatial_freq=th_t,
+        doppler=om,
+        method=method,
+        rank=ranks,
+        fluctuation=fluct,
+        amplitudes=amp,
+        steering=V,
+        signal=S,
+    )
     if not scalar:
         return out
-    return TargetSINR(float(snr[0]), float(opt[0]), float(adapt[0]), float(th_t[0]),
-                      float(om[0]), method, None if ranks is None else int(ranks[0]),
-                      float(fluct[0]), amp, V, S)  # fmt: skip
+    return TargetSINR(
+        float(snr[0]),
+        float(opt[0]),
+        float(adapt[0]),
+        float(th_t[0]),
+        float(om[0]),
+        method,
+        None if ranks is None else int(ranks[0]),
+        float(fluct[0]),
+        amp,
+        V,
+        S,
+    )
 
 
 def _data_level(e, v, s, method, K, loading, rank, rng) -> tuple[float, int]:

@@ -8,8 +8,6 @@ rho = sigma_t^2 v^H R_u^{-1} v.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ._checks import as_covariance, last_dim

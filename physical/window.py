@@ -6,8 +6,11 @@ The window holds B = K + 2G + 1 + 2 margin bins around each target's bin (window
 targets closer than that are merged into one, so a target can sit in another's training
 cells). Every bin is drawn from CN(0, R_u) of the window's ring (the R_u of the first
 target's range and look: one range ring per window, an approximation over the window's
-B c/(2B_w) metres; clutter texture is not drawn, the clutter is Gaussian), and each
-target's echo sqrt(snr) (a_m b_m) kron a(vartheta) is added in its bin. For each target
+B c/(2B_w) metres); with a clutter texture (``texture_shape`` nu) the clutter of bin b is
+scaled by sqrt(tau_b), tau_b ~ Gamma(nu, 1/nu) (compound-Gaussian, as
+:func:`physical.simulate_cpi`): x_b = sqrt(tau_b) c_b + n_b, c_b ~ CN(0, R_c), n_b ~
+CN(0, R_u - R_c) (:func:`clutter_split`). Each target's echo sqrt(snr) (a_m b_m) kron
+a(vartheta) is added in its bin. For each target
 ``process_cpi`` runs the named detector steered to the target (its spatial frequency and
 Doppler, one hypothesis) on its bin and ``margin`` bins either side; its statistic at its
 bin against the detector's threshold decides the detection, and crossings in the other
@@ -22,11 +25,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from scipy.linalg import eigh
 
 from .adaptive import low_rank_weights, rank_threshold, sample_covariance, smi_weights
-from .covariance import CachedCovariance
+from .covariance import CachedCovariance, clutter_covariance
 from .data import complex_normal
 from .process import process_cpi, training_window
 from .sinr import adaptive_sinr
@@ -68,6 +70,20 @@ class WindowOutcome:
     detector: str = ""
 
 
+def clutter_split(entry: CachedCovariance, scene, look_azimuth_deg: float):
+    """(F_c, L_n): R_c = F_c F_c^H (eigen-factor of the ring's clutter covariance, its
+    eigenvalues above 1e-12 of the largest) and the Cholesky factor of R_u - R_c (jammers and
+    noise), for compound-Gaussian windows; computed once per cache entry."""
+    memo = entry.__dict__.get("_clutter_split")
+    if memo is None:
+        Rc = clutter_covariance(scene, entry.range_m, look_azimuth_deg=look_azimuth_deg)
+        lam, U = np.linalg.eigh(Rc)
+        keep = lam > 1e-12 * max(lam[-1], 1e-300)
+        memo = (U[:, keep] * np.sqrt(lam[keep]), np.linalg.cholesky(entry.covariance - Rc))
+        object.__setattr__(entry, "_clutter_split", memo)
+    return memo
+
+
 def window_bins(K: int, guard_cells: int, margin: int) -> int:
     """Half-width K/2 + G + margin (bins) a target needs on each side of its bin."""
     return K - K // 2 + guard_cells + margin
@@ -89,27 +105,47 @@ def process_window(
     loading: float,
     pfa: float,
     rng: np.random.Generator,
+    texture_shape: float | None = None,
+    scene=None,
+    look_azimuth_deg: float = 0.0,
 ) -> tuple[list[WindowOutcome], np.ndarray]:
     """Draw a window of ``n_bins`` bins with ``targets``, process them (module doc).
 
     rank : "auto" (estimated per bin, :func:`physical.estimate_rank`) or an int, for the
     LR-ANMF and the low-rank weights; loading : diagonal load of the "loaded" weights (the
-    detectors run unloaded, with their closed-form thresholds).
+    detectors run unloaded, with their closed-form thresholds); texture_shape : nu of a
+    compound-Gaussian clutter (None: Gaussian), which needs the ring's ``scene`` and
+    ``look_azimuth_deg`` (those of ``entry``) to split R_u.
     Returns (one :class:`WindowOutcome` per target, the data (B, NM))."""
     if adaptive not in ADAPTIVE:
         raise ValueError(f"process_window: adaptive must be one of {ADAPTIVE}, got {adaptive!r}")
     n = n_elements * n_pulses
     K = training_cells
-    data = complex_normal(rng, (n_bins, n)) @ entry.cholesky.T  # rows ~ CN(0, R_u)
+    if texture_shape is None:
+        data = complex_normal(rng, (n_bins, n)) @ entry.cholesky.T  # rows ~ CN(0, R_u)
+    else:
+        Fc, Ln = clutter_split(entry, scene, look_azimuth_deg)
+        tau = rng.gamma(texture_shape, 1.0 / texture_shape, n_bins)
+        clutter = complex_normal(rng, (n_bins, Fc.shape[1])) @ Fc.T
+        data = np.sqrt(tau)[:, None] * clutter + complex_normal(rng, (n_bins, n)) @ Ln.T
     for t in targets:
         data[t.bin] += t.echo
     out = []
     for t in targets:
         cut = np.arange(max(t.bin - margin, 0), min(t.bin + margin + 1, n_bins))
-        res = process_cpi(data, n_elements=n_elements, n_pulses=n_pulses,
-                          spatial_freq=t.spatial_freq, training_cells=K,
-                          guard_cells=guard_cells, bins=cut, dopplers=np.array([t.doppler]),
-                          detectors=(detector,), rank=rank, pfa=pfa)  # fmt: skip
+        res = process_cpi(
+            data,
+            n_elements=n_elements,
+            n_pulses=n_pulses,
+            spatial_freq=t.spatial_freq,
+            training_cells=K,
+            guard_cells=guard_cells,
+            bins=cut,
+            dopplers=np.array([t.doppler]),
+            detectors=(detector,),
+            rank=rank,
+            pfa=pfa,
+        )
         stats = res.statistics[detector][:, 0]
         if detector == "lr-anmf":
             ranks = np.minimum(res.ranks, n - 2).astype(int)
@@ -120,8 +156,19 @@ def process_window(
         cross = stats > thr
         at = int(np.nonzero(cut == t.bin)[0][0])
         sinr, used = _weights_sinr(entry, data, t, K, guard_cells, adaptive, rank, loading)
-        out.append(WindowOutcome(cut, stats, thr, ranks, bool(cross[at]),
-                                 int(cross.sum() - cross[at]), sinr, used, detector))  # fmt: skip
+        out.append(
+            WindowOutcome(
+                cut,
+                stats,
+                thr,
+                ranks,
+                bool(cross[at]),
+                int(cross.sum() - cross[at]),
+                sinr,
+                used,
+                detector,
+            )
+        )
     return out, data
 
 
@@ -140,7 +187,8 @@ def _weights_sinr(entry, data, t: WindowTarget, K, G, adaptive, rank, loading):
         used = lam.size
         w = low_rank_weights(None, t.steering, subspace=U)
     else:
-        w = smi_weights(sample_covariance(Z, loading=loading if adaptive == "loaded" else 0.0),
-                        t.steering)  # fmt: skip
+        w = smi_weights(
+            sample_covariance(Z, loading=loading if adaptive == "loaded" else 0.0), t.steering
+        )
     val = float(adaptive_sinr(entry.covariance, w, t.mean_signal))
     return (val if math.isfinite(val) else 0.0), int(used)

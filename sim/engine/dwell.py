@@ -51,8 +51,9 @@ Approximations, stated: the ring covariance is evaluated on a grid of ranges
 (``RING_SPACING_M`` of :mod:`sim.engine.radar`; the target uses its exact range) and a
 full-CPI window uses one ring's R_u; looks are steered on a grid of 1/(4N) in spatial
 frequency (steering quantisation: the beam really points there); the clutter reflectivity
-of a ring is that of the region under the look direction; the clutter is Gaussian (no
-texture is drawn); Swerling 2/4 (pulse-to-pulse) echoes are not proportional to the
+of a ring is that of the region under the look direction; a clutter texture
+(``environment.clutter.texture_shape``) is drawn by the full CPI only (the cheap laws are
+those of Gaussian clutter); Swerling 2/4 (pulse-to-pulse) echoes are not proportional to the
 steering vector, so the cheap laws are approximations for them.
 
 The radar and its modes (:class:`RadarConfig`, :class:`ModeConfig`) are in
@@ -123,6 +124,7 @@ class DwellPhysics:
             for m in modes
         )
         self._caches: dict[tuple, CovarianceCache] = {}
+        self._banks: list = []
         self.cache_hits = 0
         self.cache_misses = 0
         self.keep_cpi_data = False
@@ -296,13 +298,17 @@ class DwellPhysics:
         """The cached R_u of each illuminated (dwell, target): its ring and look."""
         r = self.radar
         h = r.scene.platform.altitude_m
-        ring = np.maximum(np.round(geom.range_m[tgt] / r.ring_spacing_m) * r.ring_spacing_m, h * 1.05)
+        ring = np.maximum(
+            np.round(geom.range_m[tgt] / r.ring_spacing_m) * r.ring_spacing_m, h * 1.05
+        )
         out = []
+        self._banks = []  # the scene of each entry's cache (for the clutter split)
         for q in range(tgt.size):
             look = float(looks[dwell_idx[q]])
             cache = self._cache(mode, self._gamma_db(float(ring[q]), look), jams)
             h0, m0 = cache.hits, cache.misses
             out.append(cache.get(float(ring[q]), look_azimuth_deg=math.degrees(look)))
+            self._banks.append(cache.scene)
             self.cache_hits += cache.hits - h0
             self.cache_misses += cache.misses - m0
         return out
@@ -349,9 +355,15 @@ class DwellPhysics:
         uniq, inv = np.unique(ranks, return_inverse=True)
         thr = np.array([_threshold(r.detector, r.pfa, n, K, int(k)) for k in uniq])[inv]
         return [
-            TargetReturn(int(state.target_id[t]), int(t), float(ts.snr[q]),
-                         float(ts.optimal_sinr[q]), float(ts.adaptive_sinr[q]),
-                         bool(stat[q] > thr[q]), float(g[q]))  # fmt: skip
+            TargetReturn(
+                int(state.target_id[t]),
+                int(t),
+                float(ts.snr[q]),
+                float(ts.optimal_sinr[q]),
+                float(ts.adaptive_sinr[q]),
+                bool(stat[q] > thr[q]),
+                float(g[q]),
+            )
             for q, t in enumerate(tgt)
         ]
 
@@ -371,6 +383,9 @@ class DwellPhysics:
         processed = np.zeros(D, dtype=np.int64)
         fa_extra = np.zeros(D, dtype=np.int64)
         outcome: dict[int, tuple[physical.WindowOutcome, int]] = {}
+        clutter = r.scene.clutter
+        texture = None if clutter is None else clutter.texture_shape
+        banks = self._banks
         self.last_windows = []
         for k in range(D):
             qs = sorted(np.nonzero(dwell_idx == k)[0], key=lambda q: bin_of[q])
@@ -384,28 +399,62 @@ class DwellPhysics:
                 first = int(bin_of[grp[0]]) - half
                 n_bins = int(bin_of[grp[-1]]) - first + half + 1
                 wts = [
-                    physical.WindowTarget(int(bin_of[q]) - first, echo[q], ts.signal[q],
-                                          ts.steering[q], float(ts.spatial_freq[q]),
-                                          float(ts.doppler[q]))  # fmt: skip
+                    physical.WindowTarget(
+                        int(bin_of[q]) - first,
+                        echo[q],
+                        ts.signal[q],
+                        ts.steering[q],
+                        float(ts.spatial_freq[q]),
+                        float(ts.doppler[q]),
+                    )
                     for q in grp
                 ]
+                q0 = grp[0]
                 res, data = physical.process_window(
-                    entries[grp[0]], n_bins, wts, n_elements=n_el, n_pulses=m.n_pulses,
-                    training_cells=K, guard_cells=G, margin=mg, detector=r.detector,
-                    adaptive=r.adaptive, rank=rank, loading=r.loading, pfa=r.pfa, rng=rng,
-                )  # fmt: skip
+                    entries[q0],
+                    n_bins,
+                    wts,
+                    n_elements=n_el,
+                    n_pulses=m.n_pulses,
+                    training_cells=K,
+                    guard_cells=G,
+                    margin=mg,
+                    detector=r.detector,
+                    adaptive=r.adaptive,
+                    rank=rank,
+                    loading=r.loading,
+                    pfa=r.pfa,
+                    rng=rng,
+                    texture_shape=texture,
+                    scene=banks[q0],
+                    look_azimuth_deg=math.degrees(float(looks[dwell_idx[q0]])),
+                )
                 if self.keep_cpi_data:
-                    self.last_windows.append((data, [(int(state.target_id[tgt[q]]), o)
-                                                     for q, o in zip(grp, res, strict=True)]))  # fmt: skip
+                    self.last_windows.append(
+                        (
+                            data,
+                            [
+                                (int(state.target_id[tgt[q]]), o)
+                                for q, o in zip(grp, res, strict=True)
+                            ],
+                        )
+                    )
                 for q, o in zip(grp, res, strict=True):
                     outcome[q] = (o, first)
                     processed[k] += o.bins.size
                     fa_extra[k] += o.n_false_alarms
         rets = [
-            TargetReturn(int(state.target_id[t]), int(t), float(ts.snr[q]),
-                         float(ts.optimal_sinr[q]), outcome[q][0].sinr, outcome[q][0].detected,
-                         float(ts.fluctuation[q]), cpi=outcome[q][0],
-                         cpi_first_bin=outcome[q][1])  # fmt: skip
+            TargetReturn(
+                int(state.target_id[t]),
+                int(t),
+                float(ts.snr[q]),
+                float(ts.optimal_sinr[q]),
+                outcome[q][0].sinr,
+                outcome[q][0].detected,
+                float(ts.fluctuation[q]),
+                cpi=outcome[q][0],
+                cpi_first_bin=outcome[q][1],
+            )
             for q, t in enumerate(tgt)
         ]
         return rets, processed, fa_extra

@@ -316,7 +316,9 @@ class EpochRunner:
                     n_false_alarms=int(n_fa),
                     background=background,
                     cpi=tuple(
-                        (r_.target_id, r_.cpi_first_bin, r_.cpi) for r_ in rets if r_.cpi is not None
+                        (r_.target_id, r_.cpi_first_bin, r_.cpi)
+                        for r_ in rets
+                        if r_.cpi is not None
                     ),
                 )
             )

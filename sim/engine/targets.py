@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import numpy as np
 
 import physical
-
 from sim.engine.radar import RadarConfig
 from sim.engine.scene import SceneState
 

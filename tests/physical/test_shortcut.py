@@ -45,13 +45,25 @@ def full_cpi(detector, adaptive, K, rcs, seed):
     half = ph.window_bins(K, G, mg)
     for _ in range(TRIALS):
         t, _ = _target(s, entry, rng, rcs)
-        wt = ph.WindowTarget(half, t.signal[0], t.signal[0], t.steering[0],
-                             float(t.spatial_freq), float(t.doppler))  # fmt: skip
+        wt = ph.WindowTarget(
+            half, t.signal[0], t.signal[0], t.steering[0], float(t.spatial_freq), float(t.doppler)
+        )
         (o,), _ = ph.process_window(
-            entry, 2 * half + 1, [wt], n_elements=N, n_pulses=M, training_cells=K,
-            guard_cells=G, margin=mg, detector=detector, adaptive=adaptive, rank="auto",
-            loading=0.0, pfa=PFA, rng=rng,
-        )  # fmt: skip
+            entry,
+            2 * half + 1,
+            [wt],
+            n_elements=N,
+            n_pulses=M,
+            training_cells=K,
+            guard_cells=G,
+            margin=mg,
+            detector=detector,
+            adaptive=adaptive,
+            rank="auto",
+            loading=0.0,
+            pfa=PFA,
+            rng=rng,
+        )
         det.append(o.detected)
         loss.append(o.sinr / t.optimal_sinr)
     return np.array(det), np.array(loss)
@@ -62,15 +74,21 @@ def shortcut(detector, adaptive, K, rcs, seed):
     entry = ph.CovarianceCache(s).get(30e3, look_azimuth_deg=5.0)
     rng = np.random.default_rng(seed)
     method = {"smi": "smi-beta", "low-rank": "low-rank-beta"}[adaptive]
-    kw = dict(range_m=np.full(TRIALS, 30e3), azimuth_deg=5.0, radial_velocity_mps=40.0,
-              rcs_m2=rcs, rng=rng, training_cells=K, covariances=[entry] * TRIALS,
-              matched=True)  # fmt: skip
+    kw = dict(
+        range_m=np.full(TRIALS, 30e3),
+        azimuth_deg=5.0,
+        radial_velocity_mps=40.0,
+        rcs_m2=rcs,
+        rng=rng,
+        training_cells=K,
+        covariances=[entry] * TRIALS,
+        matched=True,
+    )
     t = ph.target_sinr(s, method=method, **kw)
     lr = t if adaptive == "low-rank" else ph.target_sinr(s, method="low-rank-beta", **kw)
     if detector == "lr-anmf":
         rank = np.minimum(lr.rank, NM - 2)
-        stat = ph.detector_statistic_draw(detector, lr.adaptive_sinr, n=NM, K=K, rng=rng,
-                                          rank=rank)  # fmt: skip
+        stat = ph.detector_statistic_draw(detector, lr.adaptive_sinr, n=NM, K=K, rng=rng, rank=rank)
         thr = np.array([ph.detection_threshold("lr-anmf", PFA, NM, K, rank=int(r)) for r in rank])
     else:
         stat = ph.detector_statistic_draw(detector, t.optimal_sinr, n=NM, K=K, rng=rng)

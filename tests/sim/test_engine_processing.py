@@ -33,8 +33,15 @@ def _lit(eng, mode, fidelity="cheap", seed=0):
     g = target_geometry(st, eng.radar)
     out = []
     for look in eng.physics.beam_grid(mode):
-        rets, _ = eng.physics.dwell(st, g, mode=mode, look_rad=float(look), range_window_m=None,
-                                    fidelity=fidelity, rng=np.random.default_rng(seed))  # fmt: skip
+        rets, _ = eng.physics.dwell(
+            st,
+            g,
+            mode=mode,
+            look_rad=float(look),
+            range_window_m=None,
+            fidelity=fidelity,
+            rng=np.random.default_rng(seed),
+        )
         out += [(float(look), r) for r in rets]
     return st, g, out
 
@@ -51,33 +58,49 @@ def test_snr_and_optimal_sinr_are_physicals(mode_name):
     for look, r in lit:
         k = r.index
         snr = physical.target_snr(
-            scene, range_m=g.range_m[k], rcs_m2=st.target_rcs_m2[k],
-            azimuth_deg=math.degrees(g.azimuth_rad[k]), look_azimuth_deg=math.degrees(look),
+            scene,
+            range_m=g.range_m[k],
+            rcs_m2=st.target_rcs_m2[k],
+            azimuth_deg=math.degrees(g.azimuth_rad[k]),
+            look_azimuth_deg=math.degrees(look),
             elevation_deg=math.degrees(g.elevation_rad[k]),
-        )  # fmt: skip
+        )
         assert r.snr == pytest.approx(snr, rel=1e-12)
         off += abs(math.degrees(look - g.azimuth_rad[k])) > 1.0
         # optimal SINR from R_u built here, matched steering (ideal array)
-        ring = max(round(g.range_m[k] / eng.radar.ring_spacing_m) * eng.radar.ring_spacing_m,
-                   1.05 * eng.radar.scene.platform.altitude_m)  # fmt: skip
-        cache = eng.physics._cache(mode, eng.physics._gamma_db(ring, look), tuple(
-            (round(float(a), 1), float(j)) for a, j, on in
-            zip(st.jammer_azimuth_deg, st.jammer_jnr_db, st.jammer_on, strict=True) if on))  # fmt: skip
+        ring = max(
+            round(g.range_m[k] / eng.radar.ring_spacing_m) * eng.radar.ring_spacing_m,
+            1.05 * eng.radar.scene.platform.altitude_m,
+        )
+        cache = eng.physics._cache(
+            mode,
+            eng.physics._gamma_db(ring, look),
+            tuple(
+                (round(float(a), 1), float(j))
+                for a, j, on in zip(
+                    st.jammer_azimuth_deg, st.jammer_jnr_db, st.jammer_on, strict=True
+                )
+                if on
+            ),
+        )
         sc = cache.scene
         ring_m = cache.get(ring, look_azimuth_deg=math.degrees(look)).range_m
         R = physical.interference_covariance(sc, ring_m, look_azimuth_deg=math.degrees(look))
         om = physical.radial_velocity_to_doppler(sc, -g.range_rate_mps[k])
-        v = physical.steering_vector(g.spatial_freq[k], om, n_elements=8,
-                                     n_pulses=eng.modes[mode].n_pulses)  # fmt: skip
-        assert r.sinr_opt == pytest.approx(float(physical.optimal_sinr(R, v, target_power=snr)),
-                                           rel=1e-6)  # fmt: skip
+        v = physical.steering_vector(
+            g.spatial_freq[k], om, n_elements=8, n_pulses=eng.modes[mode].n_pulses
+        )
+        assert r.sinr_opt == pytest.approx(
+            float(physical.optimal_sinr(R, v, target_power=snr)), rel=1e-6
+        )
     assert off > 0  # some returns are off the look direction (pattern loss exercised)
 
 
 def test_spoiled_beam_has_n_tx_over_n_of_the_on_look_gain():
     eng = _engine()
-    fine, coarse = (eng.physics.scenes[eng.action_labels.index(m)] for m in ("fine_scan",
-                                                                            "coarse_scan"))  # fmt: skip
+    fine, coarse = (
+        eng.physics.scenes[eng.action_labels.index(m)] for m in ("fine_scan", "coarse_scan")
+    )
     kw = dict(range_m=30e3, rcs_m2=1.0, azimuth_deg=20.0, look_azimuth_deg=20.0)
     p_ratio = coarse.waveform.peak_power_w / fine.waveform.peak_power_w
     ratio = physical.target_snr(coarse, **kw) / physical.target_snr(fine, **kw) / p_ratio
@@ -111,11 +134,19 @@ def test_logged_statistics_are_process_cpis_on_the_same_data(full_runs):
             for tid, o in outs:
                 ret = next(r for _, r in lit if r.target_id == tid and r.cpi is o)
                 ref = physical.process_cpi(
-                    data, n_elements=n_el, n_pulses=eng.modes[0].n_pulses,
-                    spatial_freq=_u(eng, ret), training_cells=K,
-                    guard_cells=G, bins=o.bins, dopplers=np.array([_om(eng, ret)]),
-                    detectors=(det,), rank="auto", pfa=eng.radar.pfa, fast=False,
-                )  # fmt: skip
+                    data,
+                    n_elements=n_el,
+                    n_pulses=eng.modes[0].n_pulses,
+                    spatial_freq=_u(eng, ret),
+                    training_cells=K,
+                    guard_cells=G,
+                    bins=o.bins,
+                    dopplers=np.array([_om(eng, ret)]),
+                    detectors=(det,),
+                    rank="auto",
+                    pfa=eng.radar.pfa,
+                    fast=False,
+                )
                 np.testing.assert_allclose(o.statistics, ref.statistics[det][:, 0], rtol=1e-7)
                 g = target_geometry(eng.scene.state(), eng.radar)
                 res = eng.radar.scene.waveform.range_resolution_m
