@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+import physical
 import tracking
 from sim.engine.dwell import DwellPhysics
 from sim.engine.epoch_types import Detection
@@ -86,8 +87,9 @@ def false_alarm(
     lo, hi = window if window is not None else fa_range_m
     r_m = rng.uniform(lo, hi)
     d = radar.spacing_wavelengths
-    n_tx = physics.modes[mode].tx_elements
-    u = d * math.sin(look) + rng.uniform(-1.0, 1.0) / n_tx
+    scene = physics.scenes[mode]
+    u_look = float(physical.look_spatial_frequency(scene, r_m, math.degrees(look)))
+    u = u_look + rng.uniform(-1.0, 1.0) * physical.main_lobe_halfwidth(scene)
     az_arr = math.asin(max(-1.0, min(1.0, u / d)))
     az = math.pi / 2 - az_arr  # array -> global frame
     sinr = max(-math.log(radar.pfa) + rng.exponential() - 1.0, 1.0)
