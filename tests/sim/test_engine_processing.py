@@ -9,6 +9,7 @@
   detector is the one that ran: "kelly" and "lr-anmf" give different runs.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -199,3 +200,30 @@ def test_full_cpi_epochs_log_per_bin_statistics():
     for c, (i, tid, o) in zip(logged, want, strict=True):
         assert c["dwell"] == i and c["target"] == tid and c["detector"] == "lr-anmf"
         np.testing.assert_allclose(c["statistics"], o.statistics, rtol=1e-15)
+
+
+@functools.cache
+def _cheap_trace(*overrides):
+    eng = _engine(*overrides)
+    out = []
+    for k in range(2):
+        r = eng.step(k % eng.n_actions, "warmup").result
+        out.append([(tuple(d.sinr_db), tuple(d.detected)) for d in r.dwells])
+    return out
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ['radar.processing.detector="kelly"'],
+        ['radar.processing.detector="anmf"'],
+        ['radar.processing.detector="amf"'],
+        ['radar.processing.adaptive="smi"'],
+        ['radar.processing.adaptive="loaded_smi"', "radar.processing.diagonal_loading=1.0"],
+        ['radar.processing.rank="brennan"'],
+        ['radar.processing.rank="fixed"', "radar.processing.fixed_rank=10"],
+    ],
+)
+def test_every_processing_key_changes_the_cheap_dwells(overrides):
+    """Same seed, one processing key changed: the dwells' SINRs or detections change."""
+    assert _cheap_trace(*overrides) != _cheap_trace()
