@@ -68,6 +68,7 @@ from .steering import radial_velocity_to_doppler as radial_velocity_to_doppler
 from .steering import spatial_frequency as spatial_frequency
 from .steering import steering_vector as steering_vector
 from .threshold import CalibratedThreshold as CalibratedThreshold
+from .threshold import cached_detection_threshold as cached_detection_threshold
 from .threshold import calibrate_threshold as calibrate_threshold
 from .threshold import detection_threshold as detection_threshold
 from .threshold import false_alarm_probability as false_alarm_probability

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.integrate import quad
@@ -228,3 +229,11 @@ def calibrate_threshold(
         pfa_ci=(surv(hi), surv(lo)), n_samples=n_samples, n_exceedances=int(np.sum(y > u)),
         shape=float(xi), scale=float(sigma),
     )  # fmt: skip
+
+
+@lru_cache(maxsize=4096)
+def cached_detection_threshold(
+    detector: str, pfa: float, n: int, K: int | None, rank: int | None = None
+) -> float:
+    """:func:`detection_threshold`, memoised (ANMF and AMF invert a quadrature, ~0.1 s)."""
+    return detection_threshold(detector, pfa, n, K, rank=rank)

@@ -32,7 +32,7 @@ from .covariance import CachedCovariance, clutter_covariance
 from .data import complex_normal
 from .process import process_cpi, training_window
 from .sinr import adaptive_sinr
-from .threshold import detection_threshold
+from .threshold import cached_detection_threshold
 
 ADAPTIVE = ("smi", "loaded", "low-rank")
 
@@ -130,9 +130,11 @@ def process_window(
         data = np.sqrt(tau)[:, None] * clutter + complex_normal(rng, (n_bins, n)) @ Ln.T
     for t in targets:
         data[t.bin] += t.echo
+    thr_smi = None if detector == "lr-anmf" else cached_detection_threshold(detector, pfa, n, K)
     out = []
     for t in targets:
         cut = np.arange(max(t.bin - margin, 0), min(t.bin + margin + 1, n_bins))
+        given = None if detector == "lr-anmf" else {detector: thr_smi}
         res = process_cpi(
             data,
             n_elements=n_elements,
@@ -145,11 +147,14 @@ def process_window(
             detectors=(detector,),
             rank=rank,
             pfa=pfa,
+            thresholds=given,
         )
         stats = res.statistics[detector][:, 0]
         if detector == "lr-anmf":
             ranks = np.minimum(res.ranks, n - 2).astype(int)
-            thr = np.array([detection_threshold("lr-anmf", pfa, n, K, rank=int(r)) for r in ranks])
+            thr = np.array(
+                [cached_detection_threshold("lr-anmf", pfa, n, K, int(r)) for r in ranks]
+            )
         else:
             ranks = np.zeros(cut.size, dtype=int)
             thr = np.full(cut.size, res.thresholds[detector])

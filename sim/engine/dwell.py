@@ -65,7 +65,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from functools import lru_cache
 
 import numpy as np
 
@@ -79,14 +78,6 @@ from sim.engine.targets import TargetGeometry, TargetReturn
 FIDELITIES = ("cheap", "full")
 #: the cheap fidelity's shortcut of each adaptive processor (physical.target_sinr methods)
 CHEAP_METHOD = {"smi": "smi-beta", "low-rank": "low-rank-beta", "loaded": "loaded-beta"}
-
-
-@lru_cache(maxsize=4096)
-def _threshold(detector: str, pfa: float, n: int, K: int, rank: int) -> float:
-    """The detector's closed-form threshold (ANMF and AMF invert a quadrature: cached)."""
-    return physical.detection_threshold(
-        detector, pfa, n, K, rank=rank if detector == "lr-anmf" else None
-    )
 
 
 class DwellPhysics:
@@ -353,7 +344,10 @@ class DwellPhysics:
                 r.detector, ts.optimal_sinr * g, n=n, K=K, rng=rng
             )
         uniq, inv = np.unique(ranks, return_inverse=True)
-        thr = np.array([_threshold(r.detector, r.pfa, n, K, int(k)) for k in uniq])[inv]
+        rk = [int(k) if r.detector == "lr-anmf" else None for k in uniq]
+        thr = np.array(
+            [physical.cached_detection_threshold(r.detector, r.pfa, n, K, k) for k in rk]
+        )[inv]
         return [
             TargetReturn(
                 int(state.target_id[t]),
