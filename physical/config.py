@@ -235,9 +235,13 @@ class JammerConfig:
 
 @dataclass(frozen=True)
 class Scene:
-    """Everything the covariances need: array, waveform, platform, clutter, jammers.
+    """Everything the covariances need: array, waveform, platform, clutter, jammers, and
+    the transmit aperture.
 
-    ``clutter=None`` means no clutter (noise and jammers only).
+    ``clutter=None`` means no clutter (noise and jammers only). ``tx_elements`` : N_tx
+    contiguous elements transmit (None = all N; a mode's setting). A spoiled beam
+    (N_tx < N) is 1/N_tx wide in spatial frequency (first null) and has N_tx, not N, times
+    the element's peak transmit gain; receive always uses all N elements.
     """
 
     array: ArrayConfig = field(default_factory=ArrayConfig)
@@ -245,8 +249,18 @@ class Scene:
     platform: PlatformConfig = field(default_factory=PlatformConfig)
     clutter: ClutterConfig | None = field(default_factory=ClutterConfig)
     jammers: tuple[JammerConfig, ...] = field(default=())
+    tx_elements: int | None = None
 
     def __post_init__(self) -> None:
+        if self.tx_elements is not None and not (
+            isinstance(self.tx_elements, int)
+            and isinstance(self.array, ArrayConfig)
+            and 1 <= self.tx_elements <= self.array.n_elements
+        ):
+            raise ValueError(
+                f"Scene: tx_elements must be None or an int in [1, n_elements], "
+                f"got {self.tx_elements!r}"
+            )
         for name, cls in (
             ("array", ArrayConfig),
             ("waveform", WaveformConfig),
@@ -269,6 +283,11 @@ class Scene:
     @property
     def n_elements(self) -> int:
         return self.array.n_elements
+
+    @property
+    def n_tx(self) -> int:
+        """N_tx, the number of transmit elements (``tx_elements``, default all N)."""
+        return self.array.n_elements if self.tx_elements is None else self.tx_elements
 
     @property
     def n_pulses(self) -> int:
