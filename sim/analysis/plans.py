@@ -4,9 +4,11 @@ r"""Steps 2-4 of the pipeline: the empirical MDP, its plans, and log det F in ev
   ``[control]`` prior, chi and state grid, and the two Markov-order tests (order 1 against
   order 2, and against the previous action);
 - :func:`solve_plans`: the unmasked plan (eq:LPPrim, :func:`control.solve_plan`) and the
-  masked plan (eq:ECCMLog1 at a cost budget, ``control.MaskingProblem``, in the Fisher form
-  ``control.fisher_form`` of the scenario, floor ``masking.pi_min``);
-- :func:`logdets`: log det F of a plan in every form of ``control.FISHER_FORMS``.
+  masked plan of :class:`MaskingSettings` (:func:`solve_masked`; from the scenario's
+  ``[control.masking]`` and ``control.fisher_form``: eq:ECCMLog1 at a cost budget by CCP
+  or multistart, Algorithm 1 or Algorithm 2; ``mfrsim mask`` solves the same way);
+- :func:`logdets`: log det F of a plan in every form of ``control.FISHER_FORMS``;
+- :func:`analyse_exploration`: all of these on an exploration, with their warnings.
 
 ``mfrsim run``, the study's points and ``mfrsim replay`` all call these.
 """
@@ -14,12 +16,14 @@ r"""Steps 2-4 of the pipeline: the empirical MDP, its plans, and log det F in ev
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 import control
+from sim.analysis.checks import markov_warnings, solver_warnings
 from sim.analysis.explore import Transitions
 
 #: Dirichlet concentrations of the prior-sensitivity sweep of ``mfrsim run``
@@ -78,65 +82,156 @@ class Plan:
         return bool(self.info.get("converged", True))
 
 
-def solve_plans(
-    mdp: control.MDP,
-    *,
-    budget: float,
-    fisher_form: str = "exact",
-    pi_min: float = 0.0,
-    masked: bool = True,
-) -> dict[str, Plan]:
-    """``{"unmasked": LP plan, "masked": min log det F(fisher_form) s.t. c.pi <= (1 +
-    budget) c.pi0}``. A budget beyond b_max cannot lower log det F further: the
-    unconstrained minimiser is returned, flagged ``budget_clipped_to_b_max``.
-    ``masked=False`` (``masking.problem = "none"``) gives the unmasked plan for both."""
-    p0 = control.solve_plan(mdp)
-    plans = {
-        "unmasked": Plan(
-            p0.pi,
-            p0.policy,
-            float(p0.cost),
-            {"status": p0.status, "deterministic": bool(p0.deterministic)},
+@dataclass(frozen=True)
+class MaskingSettings:
+    """How the masked plan is made (``[control.masking]`` and ``control.fisher_form``, or
+    ``mfrsim mask``'s flags): ``problem`` "none" (the unmasked plan), "total_cost"
+    (eq:ECCMLog1 at ``budget``, by ``solver`` "ccp" or "multistart" with ``n_starts``
+    starts drawn from ``seed``, floor ``pi_min``), "state_action_cost" (eq:ECCMLogCost,
+    Algorithm 1) or "transition" (eq:ECCMLogTransition, Algorithm 2) at ``gamma1``,
+    ``gamma2``; the Fisher term is log det F(``fisher_form``)."""
+
+    problem: str = "total_cost"
+    fisher_form: str = "exact"
+    budget: float = 0.2
+    solver: str = "ccp"
+    n_starts: int = 200
+    gamma1: float = 1.0
+    gamma2: float = 1e-6
+    pi_min: float = 0.0
+    seed: int = 0
+
+    @classmethod
+    def from_control(cls, control_section, seed: int = 0) -> MaskingSettings:
+        m = control_section.masking
+        return cls(
+            problem=m.problem,
+            fisher_form=control_section.fisher_form,
+            budget=m.budget,
+            solver=m.solver,
+            n_starts=m.n_starts,
+            gamma1=m.gamma1,
+            gamma2=m.gamma2,
+            pi_min=m.pi_min,
+            seed=int(seed),
         )
-    }
-    if not masked:
-        plans["masked"] = plans["unmasked"]
-        return plans
-    prob = control.MaskingProblem(mdp, p0.pi, fisher_form=fisher_form, pi_min=pi_min)
-    b_max = prob.b_max
-    clipped = budget > b_max
-    m = prob.unconstrained if clipped else prob.solve_budget(budget)
-    plans["masked"] = Plan(
-        m.pi,
-        m.policy,
-        float(m.cost),
-        {
+
+    def resolved(self) -> dict[str, Any]:
+        """The settings that act on this problem (summary.json's ``settings.masking``)."""
+        out: dict[str, Any] = {"problem": self.problem}
+        if self.problem == "none":
+            return out
+        out["fisher_form"] = control.canonical_form(self.fisher_form)
+        if self.problem == "total_cost":
+            out |= {"budget": self.budget, "solver": self.solver, "pi_min": self.pi_min}
+            if self.solver == "multistart":
+                out |= {"n_starts": self.n_starts, "seed": self.seed}
+        else:
+            out |= {"gamma1": self.gamma1, "gamma2": self.gamma2}
+        return out
+
+
+def _lp_plan(p0: control.PlanResult) -> Plan:
+    info = {"status": p0.status, "deterministic": bool(p0.deterministic)}
+    return Plan(p0.pi, p0.policy, float(p0.cost), info)
+
+
+def solve_masked(
+    mdp: control.MDP, p0: control.PlanResult, settings: MaskingSettings
+) -> tuple[Plan, Any]:
+    """The masked plan of ``settings`` from the unmasked plan ``p0``: (Plan, the solver's
+    own result: ``control.MaskingResult``, ``MultistartResult``, ``CostMaskingResult``,
+    ``TransitionMaskingResult``, or None for problem "none").
+
+    The Plan's ``pi`` is the occupation the policy has under the true ``mdp.P`` (for
+    Algorithm 2 the solver's pi is stationary for its perturbed P instead) and ``cost`` is
+    c0 . pi, the cost the plan runs at."""
+    s = settings
+    if s.problem == "none":
+        return _lp_plan(p0), None
+    form = control.canonical_form(s.fisher_form)
+    if s.problem == "total_cost":
+        prob = control.MaskingProblem(mdp, p0.pi, fisher_form=form, pi_min=s.pi_min)
+        b_max = prob.b_max
+        clipped = s.budget > b_max
+        raw = None
+        if s.solver == "multistart":
+            raw = control.masking_multistart(
+                prob,
+                rng=np.random.default_rng(s.seed),
+                budget=min(s.budget, b_max),
+                n_starts=s.n_starts,
+            )
+            m = raw.best
+        else:
+            m = prob.unconstrained if clipped else prob.solve_budget(s.budget)
+            raw = m
+        info = {
+            "problem": s.problem,
+            "solver": s.solver,
             "status": m.status,
             "converged": bool(m.converged),
-            "budget": budget,
+            "budget": s.budget,
             "b_max": float(b_max),
             "budget_clipped_to_b_max": bool(clipped),
             "budget_active": bool(m.budget_active),
             "multiplier": float(m.multiplier),
             "kkt_residual": float(m.kkt_residual),
-            "form": control.canonical_form(fisher_form),
+            "form": form,
             "cost_perturbation": float(m.cost_perturbation),
             "floor_binds": bool(m.floor_binds),
-        },
-    )
-    return plans
+        }
+        if s.solver == "multistart":
+            info |= {"n_starts": s.n_starts, "n_converged": int(raw.n_converged)}
+        return Plan(m.pi, m.policy, float(m.cost), info), raw
+    alg = control.mask_costs if s.problem == "state_action_cost" else control.mask_transitions
+    r = alg(mdp, p0.pi, gamma1=s.gamma1, gamma2=s.gamma2, fisher=form)
+    pi = control.stationary_occupation(mdp.P, r.policy)
+    cost = float(np.sum(np.asarray(mdp.c) * pi))
+    info = {
+        "problem": s.problem,
+        "solver": "bcd",
+        "status": r.status,
+        "converged": bool(r.converged),
+        "iterations": int(r.iterations),
+        "gamma1": s.gamma1,
+        "gamma2": s.gamma2,
+        "form": form,
+        "residual": float(r.residual),
+        "cost_perturbation": (cost - float(p0.cost)) / float(p0.cost),
+    }
+    if s.problem == "state_action_cost":
+        info["cost_change"] = float(r.cost_change)
+    else:
+        info |= {
+            "transition_perturbation": float(r.transition_perturbation),
+            "solver_cost_perturbation": float(r.cost_perturbation),
+        }
+    return Plan(pi, r.policy, cost, info), r
 
 
-def scenario_plans(emp: control.EmpiricalMDP, control_section) -> dict[str, Plan]:
-    """:func:`solve_plans` with the scenario's ``[control]`` (budget, Fisher form, floor)."""
-    c = control_section
-    return solve_plans(
-        emp.mdp(),
-        budget=c.masking.budget,
-        fisher_form=c.fisher_form,
-        pi_min=c.masking.pi_min,
-        masked=c.masking.problem != "none",
-    )
+def solve_plans(
+    mdp: control.MDP,
+    *,
+    budget: float = 0.2,
+    fisher_form: str = "exact",
+    pi_min: float = 0.0,
+    settings: MaskingSettings | None = None,
+) -> dict[str, Plan]:
+    """``{"unmasked": LP plan (eq:LPPrim), "masked": :func:`solve_masked`}``; without
+    ``settings``, eq:ECCMLog1 at ``budget`` by CCP: min log det F(fisher_form) s.t. c.pi
+    <= (1 + budget) c.pi0. A budget beyond b_max cannot lower log det F further: the
+    unconstrained minimiser is returned, flagged ``budget_clipped_to_b_max``."""
+    if settings is None:
+        settings = MaskingSettings(budget=budget, fisher_form=fisher_form, pi_min=pi_min)
+    p0 = control.solve_plan(mdp)
+    return {"unmasked": _lp_plan(p0), "masked": solve_masked(mdp, p0, settings)[0]}
+
+
+def scenario_plans(emp: control.EmpiricalMDP, control_section, seed: int = 0) -> dict[str, Plan]:
+    """:func:`solve_plans` with the scenario's ``[control]`` (:meth:`MaskingSettings.
+    from_control`; ``seed`` draws the multistart's starts)."""
+    return solve_plans(emp.mdp(), settings=MaskingSettings.from_control(control_section, seed))
 
 
 def logdets(plans: dict[str, Plan], P: np.ndarray) -> dict[str, dict[str, float]]:
@@ -178,13 +273,14 @@ def action_effect(emp: control.EmpiricalMDP) -> list[dict]:
 
 
 def prior_sensitivity(
-    emp: control.EmpiricalMDP, control_section, masked_policy: np.ndarray
+    emp: control.EmpiricalMDP, control_section, masked_policy: np.ndarray, seed: int = 0
 ) -> list[dict]:
-    """The masked plan for other Dirichlet concentrations alpha (same counts)."""
+    """The masked plan (same settings) for other Dirichlet concentrations alpha (same
+    counts)."""
     out = []
     for a in PRIOR_SWEEP:
         P = control.dirichlet_mean(emp.counts, a)
-        plans = scenario_plans(dataclasses.replace(emp, P=P), control_section)
+        plans = scenario_plans(dataclasses.replace(emp, P=P), control_section, seed)
         out.append(
             {
                 "alpha": a,
@@ -195,3 +291,38 @@ def prior_sensitivity(
             }
         )
     return out
+
+
+@dataclass(frozen=True)
+class ExplorationAnalysis:
+    """Steps 3-4 of the pipeline on the exploration's transitions (module doc)."""
+
+    emp: Any
+    tests: dict
+    masking: MaskingSettings
+    plans: dict
+    logdets: dict
+    prior_sensitivity: list
+    warnings: tuple
+
+
+def analyse_exploration(
+    tr: Transitions, control_section, seed: int, *, level: float, min_pair_visits: int
+) -> ExplorationAnalysis:
+    """The empirical MDP, its Markov tests, the plans of ``[control]`` (the multistart's
+    starts drawn from ``seed``), log det F and the prior sweep, with the warnings of the
+    tests and solvers (:mod:`sim.analysis.checks`)."""
+    c = control_section
+    emp = estimate_mdp(tr, c, level=level, min_pair_visits=min_pair_visits)
+    tests = markov_tests(tr, emp.bin_map, emp.n_states, emp.n_actions)
+    plans = scenario_plans(emp, c, seed)
+    sens = prior_sensitivity(emp, c, plans["masked"].policy, seed)
+    return ExplorationAnalysis(
+        emp,
+        tests,
+        MaskingSettings.from_control(c, seed),
+        plans,
+        logdets(plans, emp.P),
+        sens,
+        tuple(markov_warnings(tests, level) + solver_warnings(plans)),
+    )

@@ -38,29 +38,33 @@ from typing import Any
 import numpy as np
 
 import tracking
+from sim.analysis.checks import interval_warnings
 from sim.analysis.closed_loop import compare_realised, predict_closed_loop, trajectory_stats
 from sim.analysis.explore import Transitions, explore
-from sim.analysis.plans import (
-    action_effect,
-    estimate_mdp,
-    logdets,
-    markov_tests,
-    prior_sensitivity,
-    scenario_plans,
-)
+from sim.analysis.plans import action_effect, analyse_exploration
 from sim.analysis.plots import plot_run
 from sim.engine import Engine, EpochRecord, resolve_background
+from sim.engine.engine import FIDELITY
 from sim.jsonio import to_json, write_json
 from sim.log.reader import load_log
 from sim.log.recorder import Recorder
-from sim.log.run_topics import EpochLogger, run_registry, write_estimate, write_mdp
+from sim.log.run_topics import (
+    EpochLogger,
+    TopicSelection,
+    run_registry,
+    write_estimate,
+    write_mdp,
+)
 from sim.scenario.io import scenario_to_toml
 
 #: version 3: log det F under the names of control.FISHER_FORMS (unchanged), the masked
-#: plan's info says whether it converged, NaN is null (sim.jsonio)
-SUMMARY_VERSION = 3
-READABLE_SUMMARY_VERSIONS = (2, 3)
+#: plan's info says whether it converged, NaN is null (sim.jsonio); version 4: "settings"
+#: (the resolved settings that ran), "warnings" (sim.analysis.checks), fidelity "fast"
+SUMMARY_VERSION = 4
+READABLE_SUMMARY_VERSIONS = (2, 3, 4)
 Progress = Callable[[str, int], Callable[[], None]]
+#: the engine's dwell physics -> the word of ``run.fidelity`` (the summary uses the latter)
+SCENARIO_FIDELITY = {v: k for k, v in FIDELITY.items()}
 
 
 class TimedTracker:
@@ -172,19 +176,24 @@ def run_scenario(
         out.mkdir(parents=True, exist_ok=True)
     recorder = None
     if out is not None and log:
-        recorder = Recorder(
-            out / "run.mcap",
-            registry=run_registry(),
-            scenario_toml=scenario_toml or scenario_to_toml(scenario),
-            seed=scenario.seed,
-            chunk_size_bytes=rc.log_chunk_size_bytes,
-            compression=rc.log_compression,
-            validate=validate,
-            flush_interval_s=None,
-            flush_every_messages=4 * rc.log_flush_every_epochs,
-            metadata={
-                "run_settings": settings.metadata(fidelity if fidelity is not None else rc.fidelity)
-            },
+        recorder = TopicSelection(
+            Recorder(
+                out / "run.mcap",
+                registry=run_registry(),
+                scenario_toml=scenario_toml or scenario_to_toml(scenario),
+                seed=scenario.seed,
+                chunk_size_bytes=rc.log_chunk_size_bytes,
+                compression=rc.log_compression,
+                validate=validate,
+                flush_interval_s=None,
+                flush_every_messages=4 * rc.log_flush_every_epochs,
+                metadata={
+                    "run_settings": settings.metadata(
+                        fidelity if fidelity is not None else rc.fidelity
+                    )
+                },
+            ),
+            rc.log_topics,
         )
     try:
         if recorder is not None:
@@ -246,21 +255,16 @@ def _pipeline(
     c = scn.control
     step = _ticker(progress, "MDP, plans, prediction", 5) or (lambda: None)
     tr = Transitions.from_records(records["exploration"])
-    emp = estimate_mdp(tr, c, level=settings.level, min_pair_visits=settings.min_pair_visits)
-    step()
-    tests = markov_tests(tr, emp.bin_map, emp.n_states, emp.n_actions)
-    step()
-    plans = scenario_plans(emp, c)
-    step()
-    masked = plans["masked"]
-    if not masked.converged:
-        raise RuntimeError(
-            f"masking did not converge (status {masked.info['status']!r}, "
-            f"KKT residual {masked.info['kkt_residual']:.3g})"
-        )
-    lds = logdets(plans, emp.P)
-    sens = prior_sensitivity(emp, c, masked.policy)
-    step()
+    a = analyse_exploration(
+        tr,
+        c,
+        scn.seed,
+        level=settings.level,
+        min_pair_visits=settings.min_pair_visits,
+        tick=step,
+    )
+    emp, tests, plans, lds, sens = a.emp, a.tests, a.plans, a.logdets, a.prior_sensitivity
+    masked, masking, warnings = plans["masked"], a.masking, list(a.warnings)
     tm.control_s += time.perf_counter() - t0
     if recorder is not None:
         write_mdp(
@@ -308,6 +312,7 @@ def _pipeline(
             tv_P=real.tv_P,
         )
     realised, inside = compare_realised(real, pred, draws)
+    warnings += interval_warnings(inside, realised, pred)
     tm.logging_s = lg.seconds
     tm.tracking_s = tracker.seconds
     tm.n_epochs = eng.k
@@ -317,7 +322,24 @@ def _pipeline(
             "summary_version": SUMMARY_VERSION,
             "scenario": scn.name,
             "seed": scn.seed,
-            "fidelity": eng.epoch_config.fidelity,
+            "fidelity": SCENARIO_FIDELITY[eng.epoch_config.fidelity],
+            "settings": {
+                "control": {
+                    "model": c.model,
+                    "cost": c.cost,
+                    "chi_db": c.chi_db,
+                    "prior": c.prior_alpha,
+                    "masking": masking.resolved(),
+                },
+                "run": {
+                    "exploration": scn.run.exploration,
+                    "log_topics": sorted(recorder.topics) if recorder is not None else [],
+                    "n_draws": settings.n_draws,
+                    "level": settings.level,
+                    "min_pair_visits": settings.min_pair_visits,
+                },
+            },
+            "warnings": [w.to_dict() for w in warnings],
             "background_search": settings.background,
             "epoch": {
                 "state_task": eng.epoch_config.state_task,

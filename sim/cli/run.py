@@ -4,6 +4,11 @@ Exploration -> empirical MDP (P with Dirichlet intervals, c = C_rho C_u, counts)
 unmasked and the masked plan -> closed loop under the masked plan while the adversary
 watches. Writes DIR/run.mcap, DIR/summary.json and PNG plots; timings go to the console.
 See docs/engine.md.
+
+Bad results are printed last as WARNING lines and kept in summary.json's ``warnings``
+(sim.analysis.checks). Exit code: 1 if a plan's solver did not converge (the run's masked
+plan is not the optimum it claims); with ``--strict`` also 1 if the Markov test rejects or
+the closed loop falls outside a predicted interval; otherwise 0.
 """
 
 from __future__ import annotations
@@ -15,10 +20,11 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective if numpy is not loaded yet
 
+from sim.analysis.checks import ResultWarning, exit_code, print_warnings
 from sim.analysis.run import run_scenario
 from sim.cli.args import add_force_argument, count
 from sim.cli.outdir import StagedOutput
-from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
+from sim.errors import EXIT_FAILED, InputError  # noqa: E402
 from sim.progress import PhaseBars
 from sim.scenario.io import add_scenario_arguments, scenario_from_args, scenario_to_toml
 from sim.scenario.sections import SCAN_MODES
@@ -55,6 +61,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="a SINR bin is reachable when explored >= N times per action; rarer bins "
         "merge into the nearest (default: the scenario's run.min_pair_visits, 50 unless set)",
+    )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 on any warning (a rejected Markov test, the closed loop outside a "
+        "predicted interval), not only on a solver that did not converge",
     )
 
 
@@ -140,8 +152,9 @@ def run(args: argparse.Namespace) -> int:
     r, pr = summary["realised"], summary["predicted"]
     print(
         f"closed loop: cost {r['cost']:.5f} (predicted {pr['cost_interval'][0]:.5f}.."
-        f"{pr['cost_interval'][1]:.5f}), adversary TV(mu) {r['adversary_tv_policy']:.3f} "
-        f"(predicted {pr['tv_policy_interval'][0]:.3f}..{pr['tv_policy_interval'][1]:.3f})"
+        f"{pr['cost_interval'][1]:.5f}), adversary TV(mu) summed over states "
+        f"{r['adversary_tv_policy']:.3f} (predicted {pr['tv_policy_interval'][0]:.3f}.."
+        f"{pr['tv_policy_interval'][1]:.3f})"
     )
     print(f"inside predicted intervals: {ins}")
     rate = tm.n_epochs / tm.epochs_s if tm.epochs_s else float("nan")
@@ -150,4 +163,6 @@ def run(args: argparse.Namespace) -> int:
         f"(logging {tm.logging_s:.1f} s, control {tm.control_s:.1f} s, prediction "
         f"{tm.prediction_s:.1f} s)"
     )
-    return EXIT_OK
+    warnings = [ResultWarning(**w) for w in summary["warnings"]]
+    print_warnings("mfrsim run", warnings)
+    return exit_code(warnings, strict=args.strict)

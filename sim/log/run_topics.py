@@ -44,6 +44,38 @@ def _obj(props, required=None, extra=False):
 _LOGDETS = {"type": "object", "additionalProperties": {"type": ["number", "string"]}}
 
 
+#: the topics ``mfrsim run`` writes (``run.log_topics`` selects among them)
+RUN_TOPICS = (
+    "/physical/dwells",
+    "/physical/detections",
+    "/tracking/tracks",
+    "/control/epoch",
+    "/control/mdp",
+    "/control/plan",
+    "/adversary/estimate",
+    "/run/summary",
+)
+
+
+class TopicSelection:
+    """A :class:`Recorder` that writes only the ``topics`` selected (``run.log_topics``;
+    empty: all); every other attribute is the recorder's."""
+
+    def __init__(self, recorder: Recorder, topics: tuple[str, ...] = ()) -> None:
+        unknown = [t for t in topics if t not in RUN_TOPICS]
+        if unknown:
+            raise ValueError(f"log_topics: {unknown} are not topics of a run {list(RUN_TOPICS)}")
+        self.recorder = recorder
+        self.topics = frozenset(topics or RUN_TOPICS)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.recorder, name)
+
+    def write(self, topic: str, message: Any, **kw: Any) -> None:
+        if topic in self.topics:
+            self.recorder.write(topic, message, **kw)
+
+
 def run_registry() -> SchemaRegistry:
     """The default layer topics plus the engine's (new topics v1, extended ones v2)."""
     reg = default_registry().copy()

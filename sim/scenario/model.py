@@ -14,12 +14,38 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from control import FISHER_FORMS as _FORM_REGISTRY
-from control import PaperModelConfig
+from control import PaperModelConfig, library_term
 from sim.scenario.fields import MISSING, Issue, check, spec
 from sim.scenario.radar import MODE_NAMES, SCAN_MODES
 
 #: the values of control.fisher_form: the names of the registry control.FISHER_FORMS
 FISHER_FORMS = tuple(_FORM_REGISTRY)
+#: the values of control.masking.problem
+MASKING_PROBLEMS = ("none", "total_cost", "state_action_cost", "transition")
+
+
+def _bcd_forms(need_log_p: bool) -> tuple[str, ...]:
+    """The Fisher forms Algorithm 1 (``need_log_p`` False) or 2 (True) accepts: those with
+    a well-posed masking term (``control.library_term``; Algorithm 2 also needs its
+    log P part, p < 0)."""
+    out = []
+    for name in FISHER_FORMS:
+        try:
+            term = library_term(name, 2, 2)
+        except ValueError:
+            continue
+        if term.p < 0 or not need_log_p:
+            out.append(name)
+    return tuple(out)
+
+
+#: control.fisher_form values each masking problem accepts (None: every form)
+PROBLEM_FORMS: dict[str, tuple[str, ...] | None] = {
+    "none": None,
+    "total_cost": None,
+    "state_action_cost": _bcd_forms(False),
+    "transition": _bcd_forms(True),
+}
 
 
 @dataclass(frozen=True)
@@ -28,29 +54,76 @@ class MaskingSection:
 
     problem: str = spec(
         "total_cost",
-        doc="none; total-cost perturbation (eq:ECCMLog1); "
-        "state-action cost (eq:ECCMLogCost); transition (eq:ECCMLogTransition)",
-        choices=("none", "total_cost", "state_action_cost", "transition"),
+        doc="none (the unmasked plan runs); total-cost perturbation (eq:ECCMLog1 at "
+        "`budget`); state-action cost (eq:ECCMLogCost, Algorithm 1 at `gamma1`, `gamma2`); "
+        "transition (eq:ECCMLogTransition, Algorithm 2 at `gamma1`, `gamma2`)",
+        choices=MASKING_PROBLEMS,
     )
     budget: float = spec(
         0.2,
         unit="fraction",
-        doc="allowed extra average cost: c0.pi <= (1 + budget) c0.pi0",
+        doc="allowed extra average cost: c0.pi <= (1 + budget) c0.pi0 (problem = total_cost)",
         ge=0,
         le=10,
     )
     solver: str = spec(
         "ccp",
-        doc="convex-concave procedure, or SciPy multistart (paper-style)",
+        doc="solver of problem = total_cost: convex-concave procedure, or SciPy SLSQP "
+        "multistart (paper-style, best of `n_starts`); Algorithms 1 and 2 are their own "
+        "block coordinate descents",
         choices=("ccp", "multistart"),
     )
-    n_starts: int = spec(200, doc="random starts of the multistart solver", ge=1, le=100000)
-    pi_min: float = spec(
-        0.0, doc="floor pi(i,u) >= pi_min (needed by the structured P blocks)", ge=0, lt=1
+    n_starts: int = spec(
+        200, doc="random starts of the multistart solver (solver = multistart)", ge=1, le=100000
     )
+    gamma1: float = spec(
+        1.0,
+        doc="Algorithm 1: weight of ||c - c0||^2; Algorithm 2: weight of ||P - P0||_1 "
+        "(problem = state_action_cost, transition)",
+        gt=0,
+        le=1e6,
+    )
+    gamma2: float = spec(
+        1e-6,
+        unit="cost^2",
+        doc="weight of the Fisher term log det F(fisher_form) in Algorithms 1 and 2 "
+        "(problem = state_action_cost, transition); eq:ECCMLog1's gamma = 2 Delta / lambda "
+        "relates it to a budget (test-small at 20 %: about 6e-7)",
+        gt=0,
+        le=1e6,
+    )
+    pi_min: float = spec(
+        0.0,
+        doc="floor pi(i,u) >= pi_min (needed by the structured P blocks; problem = total_cost)",
+        ge=0,
+        lt=1,
+    )
+    _doc_rules = ("solver = multistart and pi_min > 0 need problem = total_cost",)
 
     def __post_init__(self) -> None:
         check(self)
+
+    def _consistency(self) -> list[tuple[str, Any, str]]:
+        out: list[tuple[str, Any, str]] = []
+        if self.solver == "multistart" and self.problem != "total_cost":
+            out.append(
+                (
+                    "solver",
+                    self.solver,
+                    f"applies to problem = 'total_cost' only (problem = {self.problem!r} is "
+                    "solved by its own block coordinate descent)",
+                )
+            )
+        if self.pi_min > 0 and self.problem not in ("none", "total_cost"):
+            out.append(
+                (
+                    "pi_min",
+                    self.pi_min,
+                    f"applies to problem = 'total_cost' only (Algorithms 1 and 2 have no "
+                    f"floor; problem = {self.problem!r})",
+                )
+            )
+        return out
 
 
 @dataclass(frozen=True)
@@ -81,9 +154,9 @@ class ControlSection:
     )
     cost: str = spec(
         "paper",
-        doc="cost: C_rho C_u of eq:Cost from measured SINR and spent "
-        "timeline/energy; or track error; or missed detections",
-        choices=("paper", "track_error", "missed_detections"),
+        doc="cost: C_rho C_u of eq:Cost from the measured SINR and the spent "
+        "timeline/energy (the only cost implemented; the key names it for the reader)",
+        choices=("paper",),
     )
     chi_db: float = spec(
         10.0, unit="dB", doc="chi of C_rho = 1 - tanh(rho_dB / chi)", gt=0, le=1000
@@ -116,7 +189,9 @@ class ControlSection:
     )
     _doc_rules = (
         "sinr_min_db < sinr_max_db; actions are unique",
-        "structured_p / structured_both with a masking problem need masking.pi_min > 0",
+        "structured_p / structured_both with masking.problem = total_cost need masking.pi_min > 0",
+        "masking.problem = state_action_cost needs fisher_form exact, paper or "
+        "structured_mu; transition needs exact or paper",
     )
 
     def __post_init__(self) -> None:
@@ -135,7 +210,7 @@ class ControlSection:
             out.append(("actions", list(self.actions), "must not repeat an action"))
         if (
             self.fisher_form in ("structured_p", "structured_both")
-            and self.masking.problem != "none"
+            and self.masking.problem == "total_cost"
             and self.masking.pi_min <= 0
         ):
             out.append(
@@ -144,6 +219,16 @@ class ControlSection:
                     self.masking.pi_min,
                     f"must be > 0 to mask with fisher_form = {self.fisher_form!r} (its "
                     "log det -> -inf at the unmasked plan)",
+                )
+            )
+        forms = PROBLEM_FORMS[self.masking.problem]
+        if forms is not None and self.fisher_form not in forms:
+            out.append(
+                (
+                    "fisher_form",
+                    self.fisher_form,
+                    f"masking.problem = {self.masking.problem!r} needs one of {list(forms)} "
+                    "(the other forms' masking term is ill-posed)",
                 )
             )
         return out
@@ -316,7 +401,11 @@ class RunSection:
     )
     log: bool = spec(True, doc="write the MCAP run log")
     plots: bool = spec(True, doc="write PNG plots")
-    log_topics: tuple[str, ...] = spec((), doc="topics to log (empty: all)")
+    log_topics: tuple[str, ...] = spec(
+        (),
+        doc="topics to log, e.g. ['/control/epoch', '/control/mdp', '/run/summary'] "
+        "(empty: all; replay needs /control/epoch, /control/mdp and /control/plan)",
+    )
     log_chunk_size_bytes: int = spec(
         1 << 20, unit="bytes", doc="MCAP chunk size", ge=1024, le=1 << 30
     )
@@ -328,7 +417,10 @@ class RunSection:
         le=10_000_000,
     )
     log_compression: str = spec("zstd", doc="chunk compression", choices=("zstd", "none"))
-    _doc_rules = ("exploration_epochs + closed_loop_epochs >= 1",)
+    _doc_rules = (
+        "exploration_epochs + closed_loop_epochs >= 1",
+        "log_topics are topics of a run (docs/runlog.md), each once",
+    )
 
     def __post_init__(self) -> None:
         check(self)
@@ -343,7 +435,13 @@ class RunSection:
                     "exploration_epochs + closed_loop_epochs must be >= 1",
                 )
             )
+        from sim.log.run_topics import RUN_TOPICS  # here: sim.log imports sim.scenario
+
         for k, t in enumerate(self.log_topics):
-            if not (t.startswith("/") and len(t) > 1):
-                out.append((f"log_topics[{k}]", t, "must be a topic such as '/control/epoch'"))
+            if t not in RUN_TOPICS:
+                out.append(
+                    (f"log_topics[{k}]", t, f"is not a topic of a run (one of {list(RUN_TOPICS)})")
+                )
+        if len(set(self.log_topics)) != len(self.log_topics):
+            out.append(("log_topics", list(self.log_topics), "must not repeat a topic"))
         return out

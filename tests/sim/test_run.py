@@ -146,7 +146,7 @@ def test_full_cpi_fidelity_runs_end_to_end(tmp_path):
         ],
     )
     s, _ = run_scenario(scn, None, log=False, plots=False, n_draws=5)
-    assert s["fidelity"] == "full"
+    assert s["fidelity"] == "full_cpi"
     assert s["n_epochs"]["exploration"] == 16 and s["n_epochs"]["closed_loop"] == 4
 
 
