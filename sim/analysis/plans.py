@@ -137,7 +137,10 @@ def _lp_plan(p0: control.PlanResult) -> Plan:
 
 
 def solve_masked(
-    mdp: control.MDP, p0: control.PlanResult, settings: MaskingSettings
+    mdp: control.MDP,
+    p0: control.PlanResult,
+    settings: MaskingSettings,
+    problem: control.MaskingProblem | None = None,
 ) -> tuple[Plan, Any]:
     """The masked plan of ``settings`` from the unmasked plan ``p0``: (Plan, the solver's
     own result: ``control.MaskingResult``, ``MultistartResult``, ``CostMaskingResult``,
@@ -145,13 +148,14 @@ def solve_masked(
 
     The Plan's ``pi`` is the occupation the policy has under the true ``mdp.P`` (for
     Algorithm 2 the solver's pi is stationary for its perturbed P instead) and ``cost`` is
-    c0 . pi, the cost the plan runs at."""
+    c0 . pi, the cost the plan runs at. ``problem``: the eq:ECCMLog1 problem of these
+    settings if the caller has built it already (``mfrsim mask``)."""
     s = settings
     if s.problem == "none":
         return _lp_plan(p0), None
     form = control.canonical_form(s.fisher_form)
     if s.problem == "total_cost":
-        prob = control.MaskingProblem(mdp, p0.pi, fisher_form=form, pi_min=s.pi_min)
+        prob = problem or control.MaskingProblem(mdp, p0.pi, fisher_form=form, pi_min=s.pi_min)
         b_max = prob.b_max
         clipped = s.budget > b_max
         raw = None
