@@ -311,16 +311,22 @@ class ExplorationAnalysis:
 
 
 def analyse_exploration(
-    tr: Transitions, control_section, seed: int, *, level: float, min_pair_visits: int
+    tr: Transitions,
+    control_section,
+    seed: int,
+    *,
+    level: float,
+    min_pair_visits: int,
+    prior_sweep: bool = True,
 ) -> ExplorationAnalysis:
     """The empirical MDP, its Markov tests, the plans of ``[control]`` (the multistart's
-    starts drawn from ``seed``), log det F and the prior sweep, with the warnings of the
-    tests and solvers (:mod:`sim.analysis.checks`)."""
+    starts drawn from ``seed``), log det F and the prior sweep (``prior_sweep``; else
+    empty), with the warnings of the tests and solvers (:mod:`sim.analysis.checks`)."""
     c = control_section
     emp = estimate_mdp(tr, c, level=level, min_pair_visits=min_pair_visits)
     tests = markov_tests(tr, emp.bin_map, emp.n_states, emp.n_actions)
     plans = scenario_plans(emp, c, seed)
-    sens = prior_sensitivity(emp, c, plans["masked"].policy, seed)
+    sens = prior_sensitivity(emp, c, plans["masked"].policy, seed) if prior_sweep else []
     return ExplorationAnalysis(
         emp,
         tests,

@@ -5,6 +5,11 @@ FIMvPert, Table "Masked Sensing Plan", Figs. StateAction and TransMat, Fig. Comp
 docs/paper-comparison.md sets them beside the paper's. The default objective is the
 library's gamma * log det F (exact form); ``--fisher literal`` runs Algorithms 1 and 2 on
 the equations as printed. Timing goes to stderr only, never into the summary.
+
+Failed checks are printed last as WARNING lines and kept in summary.json's ``warnings``.
+Exit code 1 if one of our solvers (CCP, Algorithm 1, Algorithm 2) did not converge or a
+block coordinate descent was not monotone; the paper-style SLSQP baseline not converging
+is a warning (exit 1 only with ``--strict``).
 """
 
 from __future__ import annotations
@@ -17,9 +22,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sim import paper
+from sim.analysis.checks import ResultWarning, exit_code, print_warnings
 from sim.cli.args import add_force_argument, seed
 from sim.cli.outdir import StagedOutput
-from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+from sim.errors import InputError
 
 HELP = "reproduce the paper's Sec. V: figures, the masked-plan table, CSV and a JSON summary"
 
@@ -48,6 +54,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=seed, default=2024, help="root seed (default 2024)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 on any warning, also the SLSQP baseline's non-convergence",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,7 +95,6 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     stage.commit()
     elapsed = time.perf_counter() - t0
-    ok = summary["state_action"]["all_monotone"] and summary["transition"]["all_monotone"]
     for name in paper.OUTPUTS:
         print(f"wrote {out / name}")
     print(
@@ -96,4 +106,6 @@ def run(args: argparse.Namespace) -> int:
         f"monotone: {summary['transition']['all_monotone']}"
     )
     print(f"elapsed {elapsed:.1f} s", file=sys.stderr)
-    return EXIT_OK if ok else EXIT_FAILED
+    warnings = [ResultWarning(**w) for w in summary["warnings"]]
+    print_warnings("mfrsim paper", warnings)
+    return exit_code(warnings, strict=args.strict)

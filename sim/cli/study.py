@@ -7,9 +7,10 @@ import os
 import sys
 import time
 
+from sim.analysis.checks import ResultWarning, exit_code, print_warnings
 from sim.cli.args import count
 from sim.cli.outdir import check_study_dir
-from sim.errors import EXIT_FAILED, EXIT_OK, InputError
+from sim.errors import EXIT_FAILED, InputError
 from sim.study.execute import StudyRunError
 from sim.study.runner import run_study
 from sim.study.spec import StudyFileError
@@ -62,6 +63,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 on any warning (e.g. a fitted chi or K_i at a bound), not only on "
+        "failed tasks",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,4 +104,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}/results.csv, summary.json" + ("" if args.no_plots else ", plots/"))
     for key, tb in list(o.failed.items())[:3]:
         print(f"task {key} failed:\n{tb}", file=sys.stderr)
-    return EXIT_FAILED if o.failed else EXIT_OK
+    warnings = [ResultWarning(**w) for w in res.summary.get("warnings", [])]
+    print_warnings("mfrsim study", warnings)
+    return EXIT_FAILED if o.failed else exit_code(warnings, strict=args.strict)

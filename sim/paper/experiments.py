@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from sim.analysis.checks import ResultWarning
 from sim.jsonio import to_json, write_json
 from sim.paper import plots as paper_plots
 from sim.paper.config import COMPARISON_PLANS as COMPARISON_PLANS
@@ -135,9 +136,43 @@ def run_paper(out: Path, cfg: PaperRunConfig, *, tick: Tick = no_tick) -> dict:
         },
         "outputs": list(OUTPUTS),
     }
+    warnings = paper_warnings(fim, table["plans"], sa, tr)
+    summary["warnings"] = [w.to_dict() for w in warnings]
     summary = to_json(_rounded(summary))
     write_json(out / "summary.json", summary)
     return summary
+
+
+def paper_warnings(
+    fim: list[dict], table_plans: list[dict], sa: list[dict], tr: list[dict]
+) -> list[ResultWarning]:
+    """The sections' failed checks (sim.analysis.checks): our solvers (CCP, Algorithms 1
+    and 2) not converged or not monotone fail the command; the SLSQP baseline not
+    converging is reported only (it is the paper-style method under test)."""
+    out: list[ResultWarning] = []
+
+    def bad(rows, what, *, field="converged", fails=True, label=lambda r: ""):
+        miss = [r for r in rows if not r[field]]
+        if miss:
+            shown = ", ".join(label(r) for r in miss[:5]) + (" ..." if len(miss) > 5 else "")
+            out.append(
+                ResultWarning(
+                    f"{what}.{'not_' + field}",
+                    f"{what}: {len(miss)} of {len(rows)} runs not {field} ({shown})",
+                    fails=fails,
+                )
+            )
+
+    bad(fim, "fimvpert", label=lambda r: f"chi {r['chi']:g}, {r['objective'][:24]}")
+    ours = [r for r in table_plans if not r["method"].startswith("slsqp")]
+    slsqp = [r for r in table_plans if r["method"].startswith("slsqp")]
+    bad(ours, "table.ccp", label=lambda r: r["form"])
+    bad(slsqp, "table.slsqp", fails=False, label=lambda r: f"{r['form']} {r['method']}")
+    g = lambda r: f"gamma1 {r['gamma1']:g}, gamma2 {r['gamma2']:g}"  # noqa: E731
+    for rows, name in ((sa, "algorithm1"), (tr, "algorithm2")):
+        bad(rows, name, label=g)
+        bad(rows, name, field="monotone", label=g)
+    return out
 
 
 def _fim_summary(rows: list[dict]) -> dict:

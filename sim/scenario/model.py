@@ -190,6 +190,7 @@ class ControlSection:
     _doc_rules = (
         "sinr_min_db < sinr_max_db; actions are unique",
         "structured_p / structured_both with masking.problem = total_cost need masking.pi_min > 0",
+        "masking.pi_min < 1 / (n_states * len(actions))",
         "masking.problem = state_action_cost needs fisher_form exact, paper or "
         "structured_mu; transition needs exact or paper",
     )
@@ -219,6 +220,16 @@ class ControlSection:
                     self.masking.pi_min,
                     f"must be > 0 to mask with fisher_form = {self.fisher_form!r} (its "
                     "log det -> -inf at the unmasked plan)",
+                )
+            )
+        n_pairs = self.n_states * len(self.actions)
+        if not self.masking.pi_min < 1.0 / n_pairs:
+            out.append(
+                (
+                    "masking.pi_min",
+                    self.masking.pi_min,
+                    f"must be < 1 / (n_states * len(actions)) = {1.0 / n_pairs:.4g} (a plan "
+                    "puts pi >= pi_min on every state-action pair)",
                 )
             )
         forms = PROBLEM_FORMS[self.masking.problem]

@@ -64,6 +64,27 @@ def finite(x: Any) -> float | None:
     return x if np.isfinite(x) else None
 
 
+#: a fitted row with this much mass on one state has its K_i at the edge of the parameter
+#: space: the likelihood keeps rising as |K_i| -> inf, and the finite K_i is where Newton
+#: stopped, not an estimate
+DEGENERATE_ROW = 1.0 - 1e-6
+
+
+def fit_bounds(fit: control.PaperModelFit) -> dict:
+    """Which fitted parameters sit at a bound, i.e. are not estimates: ``chi_at_bound``
+    (chi at an end of its search interval, ``control.fit_costs``) and ``K_at_bound``, the
+    states i whose K_i is unidentified (a visited row (u, i) of the fit degenerate, mass
+    >= DEGENERATE_ROW on one state, or a non-finite standard error)."""
+    tr = fit.transitions
+    degenerate = (tr.P.max(axis=-1) >= DEGENERATE_ROW) & tr.visited  # (U, X)
+    K_ok = np.isfinite(tr.K)
+    bad = K_ok & (degenerate.any(axis=0) | ~np.isfinite(tr.K_se))
+    return {
+        "chi_at_bound": bool(fit.costs.at_bound),
+        "K_at_bound": [int(i) for i in np.flatnonzero(bad)],
+    }
+
+
 def _fit_quantities(
     counts: np.ndarray, c_hat: np.ndarray, sinr_db: np.ndarray
 ) -> tuple[dict[str, float | None], dict]:
@@ -72,7 +93,7 @@ def _fit_quantities(
         fit = control.fit_paper_model(counts, c_hat, sinr_db)
     except ValueError as exc:  # e.g. one reachable state: eq:TransProb is then unidentifiable
         return {f"fit_{k}": None for k in names}, {"error": str(exc)}
-    fs = fit.summary()
+    fs = fit.summary() | fit_bounds(fit)
     return {
         "fit_tv_mean": fs["tv_mean"],
         "fit_tv_max": fs["tv_max"],

@@ -22,6 +22,7 @@ import numpy as np
 from matplotlib import ticker
 from scipy import stats
 
+from sim.analysis.checks import ResultWarning
 from sim.jsonio import write_json
 from sim.plotting import save, subplots
 from sim.scenario import Scenario, units
@@ -80,7 +81,47 @@ def _fit_stats(recs: Sequence[dict]) -> dict[str, Any] | None:
             "std": float(chi.std(ddof=1)) if chi.size > 1 else None,
         },
         "positive": [bool(f["positive"]) for f, _ in fits],
+        # per seed: parameters at a bound of the fit are not estimates (measures.fit_bounds)
+        "chi_at_bound": [bool(f.get("chi_at_bound", False)) for f, _ in fits],
+        "K_at_bound": [list(f.get("K_at_bound", [])) for f, _ in fits],
     }
+
+
+def fit_warnings(points: Sequence[dict]) -> list[ResultWarning]:
+    """Points whose fitted chi or K_i sit at a bound (shown as numbers, they are not
+    estimates: the data do not identify them)."""
+    chi, K = [], []
+    for pt in points:
+        f = pt.get("fit")
+        if not f:
+            continue
+        if any(f.get("chi_at_bound", [])):
+            chi.append(pt["index"])
+        if any(f.get("K_at_bound", [])):
+            K.append(pt["index"])
+    out = []
+    if chi:
+        out.append(
+            ResultWarning(
+                "fit_at_bound.chi",
+                f"fitted chi at a bound of its search interval (not identified) at "
+                f"{len(chi)} of {len(points)} points (indices {_short_list(chi)})",
+            )
+        )
+    if K:
+        out.append(
+            ResultWarning(
+                "fit_at_bound.K",
+                f"fitted K_i at the edge of the parameter space (a degenerate row: the "
+                f"likelihood rises as |K_i| -> inf) at {len(K)} of {len(points)} points "
+                f"(indices {_short_list(K)})",
+            )
+        )
+    return out
+
+
+def _short_list(xs: Sequence[int], n: int = 8) -> str:
+    return ", ".join(map(str, xs[:n])) + (" ..." if len(xs) > n else "")
 
 
 def aggregate(
@@ -135,6 +176,7 @@ def aggregate(
         "n_done": sum(t.key in records for t in tasks),
         "n_failed": sum(t.key in failed for t in tasks),
         "points": points,
+        "warnings": [w.to_dict() for w in fit_warnings(points)],
     }
 
 
