@@ -64,6 +64,62 @@ def test_quick_run_writes_every_output(quick_run):
     # every CSV row names its objective
     with open(out / "state_action.csv") as f:
         assert all("exact" in r["objective"] for r in csv.DictReader(f))
+    # the warnings are the sections' own failures, recomputed here; exit code 0 needs ours
+    codes = {w["code"] for w in s["warnings"]}
+    ours = [p for p in s["table"]["plans"] if p["method"] == "ccp"]
+    fim = [r for per in s["fimvpert"]["by_chi"].values() for rs in per.values() for r in rs]
+    expect = {
+        "fimvpert.not_converged": not all(r["converged"] for r in fim),
+        "table.ccp.not_converged": not all(p["converged"] for p in ours),
+        "algorithm1.not_converged": not s["state_action"]["all_converged"],
+        "algorithm2.not_converged": not s["transition"]["all_converged"],
+        "algorithm1.not_monotone": not s["state_action"]["all_monotone"],
+        "algorithm2.not_monotone": not s["transition"]["all_monotone"],
+    }
+    assert {k for k, v in expect.items() if v} == codes - {"table.slsqp.not_converged"}
+    assert not any(w["fails"] for w in s["warnings"])  # code == 0 above
+
+
+def test_paper_exit_code_follows_the_warnings():
+    from sim.analysis.checks import exit_code
+
+    row = {"converged": True, "monotone": True, "gamma1": 1.0, "gamma2": 1.0}
+    ok = paper.paper_warnings([], [], [row], [row])
+    assert ok == [] and exit_code(ok) == 0
+    bad = paper.paper_warnings([], [], [row | {"converged": False}], [row])
+    assert [w.code for w in bad] == ["algorithm1.not_converged"] and exit_code(bad) == 1
+    slsqp = {"form": "exact", "method": "slsqp-best-of-3", "converged": False}
+    soft = paper.paper_warnings([], [slsqp], [row], [row])
+    assert exit_code(soft) == 0 and exit_code(soft, strict=True) == 1
+
+
+def test_coarse_tracking_claim_holds_at_20_percent_only():
+    """docs/paper-comparison.md: no optimum puts most weight on coarse tracking in every bin
+    at the 20 % budget, but at the printed table's 67.5 % the exact and paper forms do."""
+    mdp = control.paper_model(chi=10.0)
+    pi0 = control.solve_plan(mdp).pi
+    ct = mdp.action_labels.index("coarse_track")
+    printed = paper.printed_table_evaluation(10.0)["centre"]["cost_perturbation"]
+    assert printed == pytest.approx(0.675, abs=5e-4)
+    for form, dominant_at_printed in (("exact", 9), ("paper", 10), ("structured_mu", 0)):
+        prob = control.MaskingProblem(mdp, pi0, fisher_form=form)
+        at20 = prob.solve_budget(0.2).policy[:, ct]
+        assert np.sum(at20 >= 0.5) <= 1, form  # at most the paper form's one randomised bin
+        assert not np.all((at20 >= 0.70) & (at20 <= 0.95)), form
+        atp = prob.solve_budget(printed).policy[:, ct]
+        assert np.sum(atp >= 0.5) == dominant_at_printed, (form, atp.round(3))
+
+
+def test_absolute_cost_ordering_in_chi_is_not_monotone():
+    """docs/paper-comparison.md: exact log det F = 3300 costs 0.0195, 0.0217, 0.0109 more
+    than the LP plan at chi = 5, 10, 20 (found by bisection on the budget)."""
+    for chi, increase in ((5.0, 0.01954), (10.0, 0.02169), (20.0, 0.01088)):
+        mdp = control.paper_model(chi=chi)
+        p0 = control.solve_plan(mdp)
+        prob = control.MaskingProblem(mdp, p0.pi, fisher_form="exact")
+        below = prob.solve_budget((increase - 5e-5) / p0.cost).logdet_forms["exact"]
+        above = prob.solve_budget((increase + 5e-5) / p0.cost).logdet_forms["exact"]
+        assert above < 3300.0 < below, chi  # log det F falls as the budget grows
 
 
 def test_printed_table_cost_perturbation_is_recomputed_independently():

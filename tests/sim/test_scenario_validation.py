@@ -339,7 +339,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "bad-topic",
         '[run]\nlog_topics = ["control"]',
         "run.log_topics[0]",
-        "must be a topic such as '/control/epoch'",
+        "is not a topic of a run (one of ['/physical/dwells'",
     ),
     # 6 targets x 3 beams x 6 ms / 20 ms = 5.4.
     (
