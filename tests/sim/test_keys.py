@@ -2,8 +2,9 @@
 
 The keys are generated from the scenario's field specs (sim.scenario.fields): every key of
 [control] (with [control.masking]), [run], [radar.processing] and [adversary]. Each is
-changed in turn to another valid value (the next choice, the negated bool, a number moved
-inside its bounds, a shorter array; the first candidate the loader accepts) and the effect
+changed in turn to another valid value (the next choice, the negated bool, a positive
+scale doubled or halved, another number moved by a tenth of its range, a shorter array; the
+first candidate the loader accepts) and the effect
 is looked for where the key acts:
 
 * ``ENGINE`` keys: the exploration's epoch records of a short engine run (states, actions,
@@ -197,9 +198,11 @@ def _candidates(key: str, tp, fs, current) -> list:
     hi = fs.le if fs.le is not None else fs.lt
     if base is int:
         vals = [current + 1, current - 1, 2 * current]
-    else:  # a tenth of the allowed span (a change that matters), then factors of two
+    elif lo is not None and lo >= 0 and current > 0:  # a positive scale: a factor of two
+        vals = [2 * current, current / 2]
+    else:  # a tenth of the allowed span (a change that matters)
         step = (hi - lo) / 10 if lo is not None and hi is not None else max(1.0, abs(current))
-        vals = [current + step, current - step, 2 * current, current / 2]
+        vals = [current + step, current - step]
     return [v for v in vals if (lo is None or v > lo or v == fs.ge) and (hi is None or v < hi)]
 
 

@@ -149,3 +149,27 @@ def test_out_that_is_a_file_is_bad_input(tmp_path, capsys):
     f.write_text("x")
     assert main(["paper", "--quick", "--out", str(f), "--no-progress"]) == EXIT_BAD_INPUT
     assert "not a directory" in capsys.readouterr().err
+
+
+def test_algorithm_1_total_cost_falls_with_gamma1_and_rises_along_the_diagonal():
+    """docs/paper-comparison.md: at fixed gamma2 = 1e-5 raising gamma1 lowers the total
+    cost perturbation (69 % -> 23 %); it rises only when gamma1 and gamma2 rise together."""
+    mdp = control.paper_model(chi=10.0)
+    pi0 = control.solve_plan(mdp).pi
+
+    def b(g1: float, g2: float) -> float:
+        r = control.mask_costs(mdp, pi0, gamma1=g1, gamma2=g2)
+        assert r.converged
+        return r.cost_perturbation
+
+    assert b(0.01, 1e-5) == pytest.approx(0.695, abs=1e-3)
+    assert b(100.0, 1e-5) == pytest.approx(0.228, abs=1e-3)
+    assert b(0.01, 1e-6) == pytest.approx(0.464, abs=1e-3) < b(100.0, 1e-2)
+
+
+def test_algorithm_2_needs_41_iterations_at_gamma1_1e4_gamma2_1():
+    """docs/paper-comparison.md: the grid's slowest Algorithm 2 run (the paper's stopping
+    rule, l1 step <= 1e-7) takes 41 iterations, not <= 40."""
+    mdp = control.paper_model(chi=10.0)
+    r = control.mask_transitions(mdp, control.solve_plan(mdp).pi, gamma1=1e-4, gamma2=1.0)
+    assert r.converged and r.iterations == 41
