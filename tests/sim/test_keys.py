@@ -130,8 +130,10 @@ CANDIDATES = {
 #: keys wired into the engine on branch `engine` (issue 16.2): strict xfail until merged.
 #: Today the engine runs SMI with AMF (fast) or Kelly (full CPI) whatever the scenario names,
 #: so the low-rank processor's rank, the loaded SMI's loading and the guard cells around the
-#: cell under test never reach it.
+#: cell under test never reach it; every dwell's range window sets its false-alarm cells, so
+#: the full CPI's B (n_range_bins) is read only for a dwell without one.
 AWAITING_ENGINE = {
+    "radar.processing.n_range_bins",
     "radar.processing.detector",
     "radar.processing.adaptive",
     "radar.processing.guard_cells",
