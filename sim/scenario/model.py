@@ -78,7 +78,7 @@ class MaskingSection:
     )
     gamma1: float = spec(
         1.0,
-        doc="Algorithm 1: weight of ||c - c0||^2; Algorithm 2: weight of ||P - P0||_1 "
+        doc="Algorithm 1: weight of sum (c - c0)^2; Algorithm 2: weight of sum abs(P - P0) "
         "(problem = state_action_cost, transition)",
         gt=0,
         le=1e6,
