@@ -164,7 +164,8 @@ def test_algorithm_1_total_cost_falls_with_gamma1_and_rises_along_the_diagonal()
 
     assert b(0.01, 1e-5) == pytest.approx(0.695, abs=1e-3)
     assert b(100.0, 1e-5) == pytest.approx(0.228, abs=1e-3)
-    assert b(0.01, 1e-6) == pytest.approx(0.464, abs=1e-3) < b(100.0, 1e-2)
+    low, high = b(0.01, 1e-6), b(100.0, 1e-2)
+    assert low == pytest.approx(0.464, abs=1e-3) and high == pytest.approx(0.923, abs=1e-3)
 
 
 def test_algorithm_2_needs_41_iterations_at_gamma1_1e4_gamma2_1():
