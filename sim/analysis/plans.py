@@ -318,15 +318,22 @@ def analyse_exploration(
     level: float,
     min_pair_visits: int,
     prior_sweep: bool = True,
+    tick: Callable[[], None] | None = None,
 ) -> ExplorationAnalysis:
     """The empirical MDP, its Markov tests, the plans of ``[control]`` (the multistart's
     starts drawn from ``seed``), log det F and the prior sweep (``prior_sweep``; else
-    empty), with the warnings of the tests and solvers (:mod:`sim.analysis.checks`)."""
+    empty), with the warnings of the tests and solvers (:mod:`sim.analysis.checks`).
+    ``tick()`` after each of these four steps (a progress bar)."""
+    step = tick or (lambda: None)
     c = control_section
     emp = estimate_mdp(tr, c, level=level, min_pair_visits=min_pair_visits)
+    step()
     tests = markov_tests(tr, emp.bin_map, emp.n_states, emp.n_actions)
+    step()
     plans = scenario_plans(emp, c, seed)
+    step()
     sens = prior_sensitivity(emp, c, plans["masked"].policy, seed) if prior_sweep else []
+    step()
     return ExplorationAnalysis(
         emp,
         tests,

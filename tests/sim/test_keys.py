@@ -40,9 +40,13 @@ from sim.scenario.fields import SPEC_KEY, ConfigError, hints, is_spec_class, spl
 from sim.scenario.scenario import Scenario
 
 SCENARIO = "scenarios/test-small.toml"
-#: the micro scenario: 3 SINR bins, few epochs (every pair visited >= MIN_PAIR_VISITS times)
-MICRO = ["control.n_states=3", "run.exploration_epochs=36", "run.closed_loop_epochs=8"]
-MIN_PAIR_VISITS = 2
+#: the micro scenario: 3 SINR bins, few epochs (every pair visited >= run.min_pair_visits times)
+MICRO = [
+    "control.n_states=3",
+    "run.exploration_epochs=36",
+    "run.closed_loop_epochs=8",
+    "run.min_pair_visits=2",
+]
 #: the engine keys' exploration is shorter still (the least that n_states = 4 allows)
 ENGINE_MICRO = ["run.exploration_epochs=16"]
 SECTIONS = ("control", "run", "radar.processing", "adversary")
@@ -83,6 +87,7 @@ ANALYSIS = {
     "control.masking.gamma1",
     "control.masking.gamma2",
     "control.masking.pi_min",
+    "run.min_pair_visits",
 }
 OUTPUT = {
     "run.closed_loop_epochs",
@@ -249,7 +254,12 @@ def _analysis(overrides: tuple[str, ...], tr: Transitions) -> str:
         return _ANALYSES[overrides]
     scn = load_scenario(SCENARIO, overrides=overrides)
     a = analyse_exploration(
-        tr, scn.control, scn.seed, level=0.99, min_pair_visits=MIN_PAIR_VISITS, prior_sweep=False
+        tr,
+        scn.control,
+        scn.seed,
+        level=0.99,
+        min_pair_visits=scn.run.min_pair_visits,
+        prior_sweep=False,
     )
     parts = [a.emp.to_dict(), a.masking.resolved()]
     for p in a.plans.values():
@@ -267,7 +277,7 @@ def exploration():
 
 def _outputs(overrides, out) -> dict[str, bytes]:
     scn = load_scenario(SCENARIO, overrides=overrides)
-    run_scenario(scn, out, min_pair_visits=MIN_PAIR_VISITS, n_draws=5)
+    run_scenario(scn, out, n_draws=5)
     return {p.name: p.read_bytes() for p in sorted(out.iterdir())}
 
 
@@ -336,7 +346,7 @@ def test_summary_records_the_settings_that_ran(tmp_path):
             'run.log_topics=["/control/epoch", "/run/summary"]',
         ],
     )
-    s, _ = run_scenario(scn, tmp_path, plots=False, min_pair_visits=MIN_PAIR_VISITS, n_draws=5)
+    s, _ = run_scenario(scn, tmp_path, plots=False, n_draws=5)
     assert s["settings"]["control"]["masking"] == {
         "problem": "transition",
         "fisher_form": "paper",
