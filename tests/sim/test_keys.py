@@ -131,6 +131,8 @@ CANDIDATES = {
     "run.log_topics": [["/control/epoch", "/control/mdp", "/control/plan", "/run/summary"]],
     "control.masking.n_starts": [3],
     "control.masking.pi_min": [0.01],
+    # 3 changes nothing here (bin 2 has 2 visits: merged either way); 4 merges bin 0 too
+    "run.min_pair_visits": [4],
 }
 #: keys wired into the engine on branch `engine` (issue 16.2): strict xfail until merged.
 #: Today the engine runs SMI with AMF (fast) or Kelly (full CPI) whatever the scenario names,
