@@ -17,9 +17,9 @@ is looked for where the key acts:
 A key that acts elsewhere or only labels is listed in ``ELSEWHERE`` with its reason; a key
 in no list fails the test (declare where a new key acts). ``CONTEXT`` gives the settings a
 key needs to act (e.g. ``masking.n_starts`` with ``solver = multistart``), applied to the
-baseline and the change alike. ``AWAITING_ENGINE``: the detector and adaptive processor
-the scenario names do not reach the engine yet (branch ``engine``, issue 16.2); their tests
-are strict xfails and fail loudly once they take effect: then delete them from the set.
+baseline and the change alike. ``AWAITING_ENGINE``: keys that do not reach the engine
+yet (issue 16.2); their tests are strict xfails and fail loudly once they take effect: then
+delete them from the set.
 """
 
 from __future__ import annotations
@@ -134,19 +134,15 @@ CANDIDATES = {
     # 3 changes nothing here (bin 2 has 2 visits: merged either way); 4 merges bin 0 too
     "run.min_pair_visits": [4],
 }
-#: keys wired into the engine on branch `engine` (issue 16.2): strict xfail until merged.
-#: Today the engine runs SMI with AMF (fast) or Kelly (full CPI) whatever the scenario names,
-#: so the low-rank processor's rank, the loaded SMI's loading and the guard cells around the
-#: cell under test never reach it; every dwell's range window sets its false-alarm cells, so
-#: the full CPI's B (n_range_bins) is read only for a dwell without one.
+#: keys that do not reach the fast fidelity's engine yet (issue 16.2): strict xfail, so the
+#: test fails loudly once they take effect (then delete them here). Every dwell's range
+#: window sets its false-alarm cells, so the full CPI's B (n_range_bins) is read only for a
+#: dwell without one, and the guard cells around the cell under test are not modelled by
+#: the fast fidelity's statistical shortcut. (The detector, the adaptive processor, its
+#: rank and the diagonal loading were here until branch `engine` was merged: they act now.)
 AWAITING_ENGINE = {
-    "radar.processing.n_range_bins",
-    "radar.processing.detector",
-    "radar.processing.adaptive",
     "radar.processing.guard_cells",
-    "radar.processing.rank",
-    "radar.processing.fixed_rank",
-    "radar.processing.diagonal_loading",
+    "radar.processing.n_range_bins",
 }
 
 
@@ -305,7 +301,7 @@ def _params(group: set[str]):
         if key in AWAITING_ENGINE:
             marks.append(
                 pytest.mark.xfail(
-                    strict=True, reason="wired into the engine on branch `engine` (16.2)"
+                    strict=True, reason="does not reach the fast fidelity's engine yet (16.2)"
                 )
             )
         out.append(pytest.param(key, tp, fs, id=key, marks=marks))
