@@ -112,15 +112,20 @@ def test_run_warns_at_the_end_records_and_exits_by_strictness(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_run_with_a_solver_that_does_not_converge_exits_1(tmp_path, capsys):
-    # SLSQP meets the budget only to its ftol: control.masking_multistart reports it as not
-    # converged on this MDP (budget excess ~6e-8 > 1e-8), and the run must say so
+    # SLSQP from 3 starts on the micro MDP: it fails from every start (the run stops with a
+    # message) or meets the budget only to its ftol (reported as not converged); either way
+    # the run must say so and exit 1
     argv = ["run", SCENARIO, *sum((["--set", o] for o in MICRO), [])]
     argv += ["--set", "control.masking.solver=multistart", "--set", "control.masking.n_starts=3"]
     argv += ["--min-pair-visits", "2", "--no-plots", "--no-progress", "--out", str(tmp_path)]
     code = main(argv)
+    err = capsys.readouterr().err
+    if not (tmp_path / "summary.json").is_file():  # SLSQP failed from every start
+        assert code == 1 and "mfrsim run: failed:" in err
+        return
     s = json.loads((tmp_path / "summary.json").read_text())
     converged = s["plans"]["masked"]["info"]["converged"]
     assert code == (0 if converged else 1)  # the other warnings need --strict to fail
     if not converged:
         assert "solver_not_converged.masked" in {w["code"] for w in s["warnings"]}
-        assert "WARNING [solver_not_converged.masked]" in capsys.readouterr().err
+        assert "WARNING [solver_not_converged.masked]" in err
