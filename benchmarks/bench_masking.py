@@ -1,19 +1,33 @@
-"""Masking front: the default CCP solver against the paper-style 200-start SLSQP multistart.
+"""Masking at scale: the Newton route against the Clarabel route on the same problems.
 
-    python benchmarks/bench_masking.py [--points 30] [--starts 200] [--slsqp-points K]
-                                       [--form exact] [--large]
+    python benchmarks/bench_masking.py [--quick] [--sizes 10 50 100 200] [--repeats 5]
+                                       [--old-repeats R] [--budget 0.2] [--front-points 8]
+                                       [--slsqp-starts N]
 
-On the 10x4 paper model (chi = 10, bin centres), for ``--points`` budgets spread
-geometrically over [b_max/100, b_max]: the default solver traces the whole front
-(warm-started, documented starts); SLSQP from ``--starts`` random feasible starts solves
-``--slsqp-points`` of those budgets (all of them with ``--slsqp-points 0``; the default is
-every 10th, because 30 x 200 SLSQP runs take minutes on these shared 2-core machines). Prints
-per point the two objectives and which is lower (relative to 1e-6 max(1, |f|)), the wall
-time per point of each (CCP: the whole front's time over its points; SLSQP: the median
-per point), and their ratio. SLSQP's best may exceed the budget by up to
-its acceptance slack (1e-6 relative), so "same cost" re-solves CCP at the cost SLSQP
-reached and gives (f_CCP - f_SLSQP)/max(1, |f|) there. ``--large`` adds a 50x8 random MDP
-(3 budgets, SLSQP from 3 starts at one budget; its 200-start time is extrapolated and labelled so).
+For each |X| in ``--sizes`` (4 actions): a random MDP (``control.random_mdp``, seed |X|), its
+unmasked plan, and the exact-form budget problem at cost budget ``--budget`` (b = 0.2: 20 %
+more cost than the unmasked plan; the same b for both routes, checked against both b_max).
+Each repeat solves it from scratch by both routes, alternated (old, new, old, new, ...):
+``MaskingProblem(..., solver="clarabel")`` (today's solver: CCP steps as cvxpy + Clarabel
+exponential-cone programs, dense KKT polish) and ``solver="newton"`` (the default: barrier
+Newton CCP steps, block-structured polish). The time of a solve is the CPU time
+(``time.process_time``, one BLAS thread) of b_max (the unconstrained minimiser) plus
+``solve_budget(b)``, the whole cost of ``mask_budget``. Printed per size: medians and
+[min, max] over the repeats, the paired ratio old/new (median over repeats of the per-repeat
+ratio, with its spread), the relative objective gap (f_new - f_old) / |f_old| (< 0: the
+new route lower; "equally good" means <= 1e-6), both KKT residuals, and the growth exponent
+of each route (slope of log t against log |X|, least squares, and between neighbouring
+sizes). The time to an equally good answer is the new route's time when its gap is
+<= 1e-6 (it stops at its own answer), else reported as "not reached".
+
+``--front-points K`` (sizes <= 50): the front at K budgets geometric over
+[b_max / 100, b_max] (b_max the smaller of the two routes'), both routes, paired, with the
+worst gap over the points. ``--slsqp-starts N``: on the 10x4 paper model, at 3 budgets,
+SLSQP from N random starts (the paper-style baseline) against one cold default solve per
+budget, paired; best objectives compared. ``--old-repeats``: repeats of the Clarabel route
+at |X| >= 100 (default: ``--repeats``), where one of its solves takes minutes; the new
+route still runs ``--repeats`` times, and the paired ratio uses the pairs that exist.
+``--quick``: sizes 10 and 50, 3 repeats, a 5-point front, no SLSQP.
 """
 
 import os
@@ -28,128 +42,157 @@ import numpy as np  # noqa: E402
 import control  # noqa: E402
 from control.masking.multistart import masking_multistart  # noqa: E402
 
+ROUTES = ("clarabel", "newton")
+EQUAL_RTOL = 1e-6
 
-def bench(mdp, *, form, n_points, n_starts, slsqp_every, label):
-    pi0 = control.solve_plan(mdp).pi
-    t = time.perf_counter()
-    prob = control.MaskingProblem(mdp, pi0, form=form)
+
+def timed_solve(mdp, pi0, budget, solver):
+    """(cpu seconds, b_max, result) of b_max + solve_budget from a fresh problem."""
+    t = time.process_time()
+    prob = control.MaskingProblem(mdp, pi0, fisher_form="exact", solver=solver)
     b_max = prob.b_max
-    t_bmax = time.perf_counter() - t
+    res = prob.solve_budget(budget)
+    return time.process_time() - t, b_max, res
+
+
+def spread(v):
+    v = np.asarray(v, dtype=float)
+    return f"{np.median(v):8.3f} [{v.min():.3f}, {v.max():.3f}]"
+
+
+def bench_size(X, *, budget, repeats, old_repeats):
+    mdp = control.random_mdp(X, 4, np.random.default_rng(X))
+    pi0 = control.solve_plan(mdp).pi
+    times = {r: [] for r in ROUTES}
+    out = {}
+    for k in range(repeats):
+        for route in ROUTES:
+            if route == "clarabel" and k >= old_repeats:
+                continue
+            t, b_max, res = timed_solve(mdp, pi0, budget, route)
+            times[route].append(t)
+            out[route] = (b_max, res)
+    (bo, ro), (bn, rn) = out["clarabel"], out["newton"]
+    gap = (rn.objective - ro.objective) / abs(ro.objective)
+    ratios = [o / n for o, n in zip(times["clarabel"], times["newton"])]
+    print(
+        f"\n|X| = {X:3d} x 4, b = {budget:g} (b_max: clarabel {bo:.6g}, newton {bn:.6g}); "
+        f"repeats: clarabel {len(times['clarabel'])}, newton {len(times['newton'])}"
+    )
+    for route, r in (("clarabel", ro), ("newton", rn)):
+        print(
+            f"  {route:8s} cpu s {spread(times[route])}  f = {r.objective:.12g}  "
+            f"KKT {r.kkt_residual:.2g}  start {r.start}  {r.status}"
+        )
+    equal = gap <= EQUAL_RTOL
+    tte = f"{np.median(times['newton']):.3f} s" if equal else "not reached"
+    print(
+        f"  gap (f_new - f_old)/|f_old| = {gap:.3g} ({'equally good' if equal else 'WORSE'}); "
+        f"time to an equally good answer {tte}; paired ratio old/new "
+        f"{np.median(ratios):.1f}x [{min(ratios):.1f}, {max(ratios):.1f}]"
+    )
+    return {
+        "t_old": float(np.median(times["clarabel"])),
+        "t_new": float(np.median(times["newton"])),
+        "gap": gap,
+        "kkt_old": ro.kkt_residual,
+        "kkt_new": rn.kkt_residual,
+    }
+
+
+def bench_front(X, *, n_points, repeats):
+    mdp = control.random_mdp(X, 4, np.random.default_rng(X))
+    pi0 = control.solve_plan(mdp).pi
+    b_max = min(control.MaskingProblem(mdp, pi0, solver=r).b_max for r in ROUTES)
     budgets = b_max * np.geomspace(1e-2, 1.0, n_points)
-    t = time.perf_counter()
-    front = prob.front(budgets)  # the library's front: two warm-started passes
-    t_front = time.perf_counter() - t
-    t_pts = [t_front / n_points]  # per point: the whole front's time / its points
+    times = {r: [] for r in ROUTES}
+    fronts = {}
+    for _ in range(repeats):
+        for route in ROUTES:
+            t = time.process_time()
+            prob = control.MaskingProblem(mdp, pi0, solver=route)
+            fronts[route] = prob.front(budgets)
+            times[route].append(time.process_time() - t)
+    fo = np.array([r.objective for r in fronts["clarabel"]])
+    fn = np.array([r.objective for r in fronts["newton"]])
+    gaps = (fn - fo) / np.abs(fo)
+    kkt = max(r.kkt_residual for r in fronts["newton"])
+    ratios = [o / n for o, n in zip(times["clarabel"], times["newton"])]
     print(
-        f"\n{label}: |X| = {mdp.n_states}, |U| = {mdp.n_actions}, form {form}, "
-        f"b_max = {b_max:.6g} (found in {t_bmax:.2f} s)"
+        f"\nfront |X| = {X} x 4, {n_points} budgets over [b_max/100, b_max], b_max = "
+        f"{b_max:.6g}, {repeats} repeats\n  clarabel cpu s {spread(times['clarabel'])}\n"
+        f"  newton   cpu s {spread(times['newton'])}  max KKT {kkt:.2g}\n  worst gap "
+        f"{gaps.max():.3g}, best {gaps.min():.3g} (< 0: newton lower); paired ratio "
+        f"{np.median(ratios):.1f}x [{min(ratios):.1f}, {max(ratios):.1f}]"
     )
-    print(
-        f"default (CCP) front: {n_points} budgets in {t_front:.2f} s = "
-        f"{t_pts[0]:.3f} s/point, all converged: {all(r.converged for r in front)}, "
-        f"max KKT residual {max(r.kkt_residual for r in front):.2g}"
-    )
-    idx = range(0, n_points, slsqp_every) if slsqp_every else range(n_points)
-    rows, t_ms = [], []
-    rng = np.random.default_rng(20200407)
-    for k in idx:
-        t = time.perf_counter()
-        try:
-            ms = masking_multistart(prob, rng=rng, budget=budgets[k], n_starts=n_starts)
-        except RuntimeError:
-            t_ms.append(time.perf_counter() - t)
-            rows.append((k, front[k].objective, np.nan, 0, np.nan, np.nan))
-            continue
-        t_ms.append(time.perf_counter() - t)
-        # SLSQP's best may exceed the budget by up to FEAS_TOL; CCP at the cost it reached
-        b_ms = min(max(ms.best.cost_perturbation, budgets[k]), b_max)
-        f_at = prob.solve_budget(b_ms, warm_start=front[k].pi).objective
-        rows.append(
-            (k, front[k].objective, ms.best.objective, ms.n_converged, ms.averaged.objective, f_at)
-        )
-    print(
-        f"{'b':>10} {'CCP f':>16} {'SLSQP best f':>16} {'ok runs':>7} {'lower':>6} "
-        f"{'(ccp-best)/max(1,|f|)':>22} {'same cost':>10} {'avg-policy f':>16}"
-    )
-    never_worse = True
-    for k, f, f_ms, n_ok, f_avg, f_at in rows:
-        if not np.isfinite(f_ms):
-            print(f"{budgets[k]:10.4g} {f:16.9f} {'all failed':>16} {n_ok:7d}")
-            continue
-        rel = (f - f_ms) / max(1.0, abs(f_ms))
-        lower = "CCP" if rel < -1e-6 else ("SLSQP" if rel > 1e-6 else "tie")
-        never_worse &= rel <= 1e-6
-        rel_at = (f_at - f_ms) / max(1.0, abs(f_ms))
-        print(
-            f"{budgets[k]:10.4g} {f:16.9f} {f_ms:16.9f} {n_ok:7d} {lower:>6} {rel:22.3g} "
-            f"{rel_at:10.2g} {f_avg:16.9f}"
-        )
-    ratio = np.median(t_ms) / np.median(t_pts)
-    print(
-        f"SLSQP x{n_starts}: median {np.median(t_ms):.2f} s/point over {len(t_ms)} points; "
-        f"ratio SLSQP/CCP per point = {ratio:.1f}x (target >= 50x); CCP never worse "
-        f"than SLSQP's best by > 1e-6 max(1,|f|): {never_worse}"
-    )
-    return ratio, never_worse
 
 
-def bench_large(n_starts):
-    mdp = control.random_mdp(50, 8, np.random.default_rng(0))
+def bench_slsqp(n_starts, repeats):
+    mdp = control.paper_model()
     pi0 = control.solve_plan(mdp).pi
-    t = time.perf_counter()
     prob = control.MaskingProblem(mdp, pi0)
-    b_max = prob.b_max
-    t_bmax = time.perf_counter() - t
-    print(
-        f"\nrandom MDP: |X| = 50, |U| = 8, form exact, b_max = {b_max:.6g} "
-        f"(found in {t_bmax:.1f} s, {prob.unconstrained.status})"
-    )
-    times, res = [], None
-    for b in b_max * np.array([0.05, 0.2, 0.5]):
-        t = time.perf_counter()
-        res = prob.solve_budget(b)
-        times.append(time.perf_counter() - t)
+    print(f"\npaper model 10x4: default solve (cold) against SLSQP x {n_starts}, paired")
+    for b in prob.b_max * np.array([0.05, 0.3, 0.8]):
+        t_ours, t_ms = [], []
+        for k in range(repeats):
+            t = time.process_time()
+            ours = control.MaskingProblem(mdp, pi0).solve_budget(b)
+            t_ours.append(time.process_time() - t)
+            t = time.process_time()
+            ms = masking_multistart(prob, rng=np.random.default_rng(k), budget=b, n_starts=n_starts)
+            t_ms.append(time.process_time() - t)
+        rel = (ours.objective - ms.best.objective) / max(1.0, abs(ms.best.objective))
         print(
-            f"  b = {b:.4g}: CCP {times[-1]:.2f} s, {res.status}, KKT {res.kkt_residual:.2g}, "
-            f"f = {res.objective:.9g}"
+            f"  b = {b:.4g}: ours {spread(t_ours)} s f = {ours.objective:.10g}; SLSQP "
+            f"{spread(t_ms)} s best f = {ms.best.objective:.10g} ({ms.n_converged} ok); "
+            f"(ours - best)/max(1,|f|) = {rel:.2g}; ratio "
+            f"{np.median(np.array(t_ms) / np.array(t_ours)):.1f}x"
         )
-    k = 3
-    t = time.perf_counter()
-    try:
-        ms = masking_multistart(prob, rng=np.random.default_rng(1), budget=b, n_starts=k)
-        best = f"best f = {ms.best.objective:.9g} ({ms.n_converged}/{k} runs ok)"
-    except RuntimeError as exc:
-        best = str(exc)
-    dt = (time.perf_counter() - t) / k
-    print(
-        f"  SLSQP at b = {b:.4g}: {dt:.2f} s/run, {best}; 200 starts would take "
-        f"~{200 * dt:.0f} s (extrapolated) = {200 * dt / times[-1]:.0f}x the CCP point"
+
+
+def growth(sizes, t):
+    lx, lt = np.log(sizes), np.log(t)
+    slope = np.polyfit(lx, lt, 1)[0]
+    steps = ", ".join(
+        f"{sizes[k]}->{sizes[k + 1]}: {np.diff(lt)[k] / np.diff(lx)[k]:.2f}"
+        for k in range(len(sizes) - 1)
     )
+    return f"{slope:.2f} (pairwise {steps})"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--points", type=int, default=30)
-    ap.add_argument("--starts", type=int, default=200)
-    ap.add_argument(
-        "--slsqp-points",
-        type=int,
-        default=10,
-        help="run SLSQP at every K-th budget (0: at every budget)",
-    )
-    ap.add_argument("--form", default="exact", choices=("exact", "paper"))
-    ap.add_argument("--large", action="store_true", help="also the 50x8 random MDP")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10, 50, 100, 200])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--old-repeats", type=int, default=None)
+    ap.add_argument("--budget", type=float, default=0.2)
+    ap.add_argument("--front-points", type=int, default=8)
+    ap.add_argument("--slsqp-starts", type=int, default=0)
     args = ap.parse_args()
-    bench(
-        control.paper_model(),
-        form=args.form,
-        n_points=args.points,
-        n_starts=args.starts,
-        slsqp_every=args.slsqp_points,
-        label="paper model",
-    )
-    if args.large:
-        bench_large(args.starts)
+    if args.quick:
+        args.sizes, args.repeats, args.front_points, args.slsqp_starts = [10, 50], 3, 5, 0
+    rows = {}
+    for X in args.sizes:
+        old = args.repeats if X < 100 or args.old_repeats is None else args.old_repeats
+        rows[X] = bench_size(X, budget=args.budget, repeats=args.repeats, old_repeats=old)
+    sizes = np.array(args.sizes)
+    print("\nsummary (median cpu s; targets 2 s @ 50, 5 s @ 100, 20 s @ 200)")
+    print(f"{'|X|':>5} {'clarabel':>10} {'newton':>10} {'ratio':>7} {'gap':>10} {'KKT new':>9}")
+    for X in args.sizes:
+        r = rows[X]
+        print(
+            f"{X:5d} {r['t_old']:10.3f} {r['t_new']:10.3f} {r['t_old'] / r['t_new']:7.1f} "
+            f"{r['gap']:10.2g} {r['kkt_new']:9.2g}"
+        )
+    if len(sizes) > 1:
+        for route, key in (("clarabel", "t_old"), ("newton", "t_new")):
+            t = np.array([rows[X][key] for X in args.sizes])
+            print(f"growth exponent of t with |X|, {route}: {growth(sizes, t)}")
+    for X in [s for s in args.sizes if s <= 50] if args.front_points else []:
+        bench_front(X, n_points=args.front_points, repeats=min(args.repeats, 3))
+    if args.slsqp_starts:
+        bench_slsqp(args.slsqp_starts, min(args.repeats, 3))
 
 
 if __name__ == "__main__":

@@ -37,9 +37,8 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
-from scipy.linalg import null_space
-
 from .common import DC, Polytope
+from .polish import newton_polish
 
 #: Clarabel settings for the convex subproblems (tighter than its defaults, so that the
 #: CCP's objective decrease is not buried in solver noise).
@@ -51,8 +50,6 @@ CLARABEL_SETTINGS = {
 }
 #: Floor of the per-step variable scaling s = max(x_k, SCALE_FLOOR / (X U)) (module doc).
 SCALE_FLOOR = 1e-3
-#: Relative excess of c0 . x over the budget that the Newton polish accepts (rounding).
-BUDGET_FEAS_RTOL = 1e-12
 #: Fallback for a step whose answer failed or broke the constraints.
 TIGHT_SETTINGS = {
     "tol_gap_abs": 1e-10,
@@ -148,6 +145,11 @@ class CCPSolver:
         if self.mode == "budget":  # gamma mode: set with the objective's scale (_step)
             self._c_s.value = self._ctil * s
 
+    def _set_budget(self, budget_cost: float | None) -> None:
+        """The budget of the next steps, as ctil . x <= b (None: a bound that never binds)."""
+        top = float(np.max(self._ctil)) + 1.0
+        self._B.value = top if budget_cost is None else budget_cost / self.cost0 - 1.0
+
     # -- the true objective ---------------------------------------------------------------
     def objective(self, x: np.ndarray, gamma: float | None = None) -> float:
         """Budget mode: L(x). Gamma mode: (c0 . x - cost0)^2 + gamma L(x)."""
@@ -220,8 +222,7 @@ class CCPSolver:
         if self.mode == "gamma" and (gamma is None or not gamma > 0):
             raise ValueError(f"gamma must be > 0, got {gamma!r}")
         if self.mode == "budget":
-            top = float(np.max(self._ctil)) + 1.0  # no budget: a bound that never binds
-            self._B.value = top if budget_cost is None else budget_cost / self.cost0 - 1.0
+            self._set_budget(budget_cost)
         x = np.asarray(x_start, dtype=float).copy()
         if self.pi_min > 0:  # linearise at a point of the floored box (pi0 has zeros)
             x = np.maximum(x, self.pi_min)
@@ -239,116 +240,6 @@ class CCPSolver:
             if quiet >= 2:
                 return CCPRun(x, f, k, True, "converged", lam)
         return CCPRun(x, f, max_iter, False, status, lam)
-
-
-def newton_polish(
-    poly: Polytope,
-    dc: DC,
-    x: np.ndarray,
-    *,
-    budget_cost: float | None,
-    gamma: float | None,
-    cost0: float,
-    max_iter: int = 30,
-) -> np.ndarray | None:
-    """Newton's method on the KKT equations at an interior CCP answer x (X*U,; all x > 0).
-
-    Equations: grad f(x) + A^T nu + lam ctil = 0, A x = (0, 1), and, when the budget is
-    taken as active, ctil . x = budget_cost / cost0 - 1 with ctil = (c - cost0) / cost0 (the
-    budget c . x <= budget_cost on the simplex, in the CCP's well-scaled form, divided by
-    ||ctil||_inf); f = L (gamma
-    None) or (c . x - cost0)^2 + gamma L. Hessian of L: -a S^T diag(1/pi_X^2) S -
-    b diag(1/pi^2). Steps are halved to keep x > 0 and to decrease the residual.
-
-    The budget's activity is a guess: first "active" if |c . x / budget_cost - 1| <= 1e-6 at
-    x, else "inactive"; then the other guess. An answer is returned only if it is a KKT point
-    of the inequality-constrained problem: with the budget active, lam >= 0; with it
-    inactive, c . x <= budget_cost (1 + BUDGET_FEAS_RTOL). (Dropping the budget and keeping
-    whatever Newton reached once returned the budget-free minimiser, 8.6x over the budget.)
-    Returns the polished x, or None when no guess gives such a point with a residual below
-    1e-12 (stationarity relative to max(1, ||grad||_inf), constraints absolute) and a Hessian
-    positive definite on the tangent space of the active constraints (not a saddle).
-    """
-    x = np.asarray(x, dtype=float).copy()
-    if np.any(x <= 0):
-        return None
-    if budget_cost is None:
-        return _newton_kkt(poly, dc, x, budget=None, gamma=gamma, cost0=cost0, max_iter=max_iter)
-    b = budget_cost / cost0 - 1.0
-    near = abs(poly.c @ x / budget_cost - 1.0) <= 1e-6
-    for active in (near, not near):
-        xp = _newton_kkt(
-            poly, dc, x, budget=b if active else None, gamma=gamma, cost0=cost0, max_iter=max_iter
-        )
-        if xp is not None and (active or poly.c @ xp <= budget_cost * (1 + BUDGET_FEAS_RTOL)):
-            return xp
-    return None
-
-
-def _newton_kkt(poly, dc, x, *, budget, gamma, cost0, max_iter):
-    """Newton on the KKT equations with the budget row ctil . x = budget (None: no row);
-    see :func:`newton_polish`. Returns x or None (no convergence, lam < 0, or a saddle)."""
-    A, rhs = poly.equality(drop_redundant=True)
-    c = poly.c
-    X = poly.n_states
-    if budget is not None:
-        ctil = (c - cost0) / cost0
-        top = float(np.max(np.abs(ctil))) or 1.0  # unit row: the absolute tolerance fits it
-        G = np.vstack([A, (ctil / top)[None]])
-        g_rhs = np.append(rhs, budget / top)
-    else:
-        G, g_rhs = A, rhs
-    n = poly.n
-
-    def grad_hess(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        px = poly.S @ x
-        g = dc.grad(x, X)
-        H = -dc.a * (poly.S.T * (1.0 / px**2)) @ poly.S - np.diag(dc.b / x**2)
-        if gamma is not None:
-            g = 2.0 * (c @ x - cost0) * c + gamma * g
-            H = 2.0 * np.outer(c, c) + gamma * H
-        return g, H
-
-    g, H = grad_hess(x)
-    mult = np.linalg.lstsq(G.T, -g, rcond=None)[0]
-    scale = max(1.0, float(np.max(np.abs(g))))
-
-    def residual(x, mult, g) -> np.ndarray:
-        # stationarity relative to the gradient's size, constraints (rows O(1)) absolute
-        return np.concatenate([(g + G.T @ mult) / scale, G @ x - g_rhs])
-
-    r = residual(x, mult, g)
-    m = G.shape[0]
-    for _ in range(max_iter):
-        if np.max(np.abs(r)) <= 1e-13:
-            break
-        K = np.block([[H, G.T], [G, np.zeros((m, m))]])
-        try:
-            step = np.linalg.solve(K, -np.concatenate([r[:n] * scale, r[n:]]))
-        except np.linalg.LinAlgError:
-            return None
-        dx, dm = step[:n], step[n:]
-        t = 1.0
-        while t > 1e-8:
-            xn = x + t * dx
-            if np.all(xn > 0):
-                gn, Hn = grad_hess(xn)
-                rn = residual(xn, mult + t * dm, gn)
-                if np.linalg.norm(rn) < np.linalg.norm(r):
-                    break
-            t *= 0.5
-        else:
-            return None
-        x, mult, g, H, r = xn, mult + t * dm, gn, Hn, rn
-    if np.max(np.abs(r)) > 1e-12:
-        return None
-    if budget is not None and mult[-1] < 0:
-        return None
-    # second-order sufficient condition: H positive definite on the tangent space of G
-    Z = null_space(G)
-    if Z.shape[1] and np.linalg.eigvalsh(Z.T @ H @ Z)[0] <= 0:
-        return None
-    return x
 
 
 def gamma_step(poly, dc, x0: np.ndarray, gamma: float, cost0: float):

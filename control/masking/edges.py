@@ -47,6 +47,50 @@ def deterministic_occupation(P: np.ndarray, D: np.ndarray) -> np.ndarray:
     return pi
 
 
+def near_px_cost(
+    P: np.ndarray, c: np.ndarray, bases: list[np.ndarray], D: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """State marginals (K, X) and costs (K,) of deterministic plans D (K, X), each of which
+    differs from one of ``bases`` (a list of plans (X,)) in at most one state.
+
+    A change of state r's action changes one row of P_d: P' = P_d + e_r delta^T. With the
+    fundamental matrix Z = (I - P_d + 1 p^T)^-1 of the base, the stationary law of P' is
+    p' = p + p_r / (1 - (delta^T Z)_r) delta^T Z (Sherman–Morrison; delta 1 = 0, Z 1 = 1),
+    O(X^2) per plan after one O(X^3) inverse per base, instead of O(X^3) per plan
+    (:func:`deterministic_occupation`).
+    """
+    D = np.asarray(D, dtype=np.intp)
+    X = D.shape[1]
+    ar = np.arange(X)
+    px = np.empty(D.shape, dtype=float)
+    done = np.zeros(D.shape[0], dtype=bool)
+    for base in bases:
+        diff = D != base[None]
+        rows = np.flatnonzero(~done & (diff.sum(axis=1) <= 1))
+        if rows.size == 0:
+            continue
+        p = deterministic_occupation(P, base[None])[0].sum(axis=1)
+        Pd = P[base, ar, :]
+        Z = np.linalg.inv(np.eye(X) - Pd + np.outer(np.ones(X), p))
+        out = np.tile(p, (rows.size, 1))
+        changed = diff[rows].any(axis=1)
+        k = rows[changed]
+        if k.size:
+            r = np.argmax(diff[k], axis=1)
+            delta = P[D[k, r], r, :] - P[base[r], r, :]  # (k, X)
+            dZ = delta @ Z
+            coef = p[r] / (1.0 - dZ[np.arange(k.size), r])
+            out[changed] = p[None] + coef[:, None] * dZ
+        px[rows] = out
+        done[rows] = True
+    if not done.all():
+        raise ValueError("near_px_cost: a plan differs from every base in more than one state")
+    px = np.clip(px, 0.0, None)
+    px /= px.sum(axis=1, keepdims=True)
+    cost = np.sum(px * np.asarray(c, dtype=float)[ar[None, :], D], axis=1)
+    return px, cost
+
+
 def _check_concave(dc: DC) -> None:
     if not (dc.b == 0.0 and dc.a > 0.0):
         raise ValueError(
@@ -154,16 +198,10 @@ def edge_search(
         cand_a, cand_b = _pairs_around(pair_a[0], None if dB is None else pair_b[0], U)
         cand_a = np.vstack([pair_a, cand_a])
         cand_b = np.vstack([pair_b, cand_b])
-        piA = deterministic_occupation(mdp.P, cand_a)
-        piB = deterministic_occupation(mdp.P, cand_b)
-        vals, ts = _best_on_edges(
-            piA.sum(axis=2),
-            piB.sum(axis=2),
-            np.einsum("kiu,iu->k", piA, c),
-            np.einsum("kiu,iu->k", piB, c),
-            dc.a,
-            B,
-        )
+        bases = [pair_a[0]] if dB is None else [pair_a[0], pair_b[0]]
+        pxA, cA = near_px_cost(mdp.P, c, bases, cand_a)
+        pxB, cB = near_px_cost(mdp.P, c, bases, cand_b)
+        vals, ts = _best_on_edges(pxA, pxB, cA, cB, dc.a, B)
         if moves == 0:
             cur_val, cur_t = vals[0], ts[0]
         k = int(np.argmin(vals))

@@ -37,7 +37,8 @@ from scipy.optimize import linprog
 from .. import fisher
 from ..fisher import logdet_table
 from ..mdp import MDP
-from .ccp import CCPSolver, newton_polish
+from .barrier import BarrierCCPSolver, LPCCPSolver, barrier_applicable, lp_applicable
+from .ccp import CCPSolver
 from .common import (
     DC,
     check_pi0,
@@ -47,6 +48,7 @@ from .common import (
     uniform_policy_plan,
 )
 from .edges import edge_search, edge_search_gamma
+from .polish import newton_polish
 from .result import ACTIVE_TOL, KKT_TOL, MaskingResult, kkt_residual
 
 #: Extra random CCP starts for a concave objective, and their fixed seed.
@@ -57,6 +59,10 @@ PAPER_START_FULL_N = 100
 #: The front's forward pass adds the "paper" start at every this many points.
 FRONT_PAPER_EVERY = 5
 RANDOM_START_SEED = 20200407
+#: Solvers of the budget problem: "newton" (default: CCP steps by barrier Newton,
+#: :mod:`control.masking.barrier`, and the block-structured KKT polish) and "clarabel" (the
+#: CCP steps as cvxpy + Clarabel exponential-cone programs and the dense polish).
+SOLVERS = ("newton", "clarabel")
 
 
 class MaskingProblem:
@@ -89,7 +95,11 @@ class MaskingProblem:
         scale: float = 1.0,
         pi_min: float = 0.0,
         n_random_starts: int | None = None,
+        solver: str = "newton",
     ) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"solver = {solver!r} must be one of {SOLVERS}")
+        self.solver = solver
         self.mdp = mdp
         self.pi0, self.cost0 = check_pi0(mdp, pi0)
         if fisher_form is not None:
@@ -124,9 +134,19 @@ class MaskingProblem:
         if np.any(mdp.P <= 0) and self.dc.a > 0:
             self._check_states_always_visited()
         self.concave = self.dc.b == 0.0 and self.dc.a > 0.0 and self.pi_min == 0.0
-        self._budget_solver = CCPSolver(
-            self.poly, self.dc, cost0=self.cost0, mode="budget", pi_min=self.pi_min
-        )
+        # the Newton route: CCP steps by barrier Newton, block-structured polish
+        fast = solver == "newton"
+        if fast and barrier_applicable(self.dc, "budget", self.pi_min):
+            self._budget_solver = BarrierCCPSolver(
+                self.poly, self.dc, cost0=self.cost0, pi0=self.pi0
+            )
+        elif fast and lp_applicable(self.dc, "budget", self.pi_min):
+            self._budget_solver = LPCCPSolver(self.poly, self.dc, cost0=self.cost0, P=mdp.P)
+        else:
+            self._budget_solver = CCPSolver(
+                self.poly, self.dc, cost0=self.cost0, mode="budget", pi_min=self.pi_min
+            )
+        self._structured = fast
         self._gamma_solver: CCPSolver | None = None
         self._paper_problem: MaskingProblem | None = None
         self._starts = {
@@ -238,7 +258,13 @@ class MaskingProblem:
             x = run.x
             failed = run.status.startswith("subproblem")
             xp = newton_polish(
-                self.poly, self.dc, x, budget_cost=budget_cost, gamma=gamma, cost0=self.cost0
+                self.poly,
+                self.dc,
+                x,
+                budget_cost=budget_cost,
+                gamma=gamma,
+                cost0=self.cost0,
+                structured=self._structured,
             )
             # CCP's point may sit over the budget or off balance by the solver's tolerance,
             # which lowers its objective by ~1e-9 relative: compare at CCP's tolerance
@@ -291,6 +317,7 @@ class MaskingProblem:
                 self.mdp,
                 self.pi0,
                 coefficients=(1.0, 0.0),
+                solver=self.solver,
                 n_random_starts=CONCAVE_RANDOM_STARTS if self.poly.n <= PAPER_START_FULL_N else 0,
             )
         pp = self._paper_problem

@@ -80,7 +80,15 @@ def kkt_residual(
         lo.append(np.zeros(at_bound.size))
     M = np.hstack(cols)
     lower = np.concatenate(lo)
-    fit = lsq_linear(M, -grad, bounds=(lower, np.full(lower.size, np.inf)), method="bvls")
-    r = grad + M @ fit.x
-    lam = float(fit.x[poly.n_states + 1]) if active_budget else 0.0
+    if at_bound.size:
+        z = lsq_linear(M, -grad, bounds=(lower, np.full(lower.size, np.inf)), method="bvls").x
+    else:
+        # at most one sign constraint (lambda >= 0): the bounded least squares is the plain
+        # one if its lambda >= 0, else the plain one without the budget column (lambda = 0)
+        # -- the same answer as BVLS, without its O(n) active-set sweeps
+        z = np.linalg.lstsq(M, -grad, rcond=None)[0]
+        if active_budget and z[-1] < 0:
+            z = np.append(np.linalg.lstsq(M[:, :-1], -grad, rcond=None)[0], 0.0)
+    r = grad + M @ z
+    lam = float(z[poly.n_states + 1]) if active_budget else 0.0
     return float(np.max(np.abs(r)) / max(1.0, float(np.max(np.abs(grad))))), lam
