@@ -74,7 +74,7 @@ def bench_size(X, *, budget, repeats, old_repeats):
             out[route] = (b_max, res)
     (bo, ro), (bn, rn) = out["clarabel"], out["newton"]
     gap = (rn.objective - ro.objective) / abs(ro.objective)
-    ratios = [o / n for o, n in zip(times["clarabel"], times["newton"])]
+    ratios = [o / n for o, n in zip(times["clarabel"], times["newton"], strict=False)]
     print(
         f"\n|X| = {X:3d} x 4, b = {budget:g} (b_max: clarabel {bo:.6g}, newton {bn:.6g}); "
         f"repeats: clarabel {len(times['clarabel'])}, newton {len(times['newton'])}"
@@ -117,7 +117,7 @@ def bench_front(X, *, n_points, repeats):
     fn = np.array([r.objective for r in fronts["newton"]])
     gaps = (fn - fo) / np.abs(fo)
     kkt = max(r.kkt_residual for r in fronts["newton"])
-    ratios = [o / n for o, n in zip(times["clarabel"], times["newton"])]
+    ratios = [o / n for o, n in zip(times["clarabel"], times["newton"], strict=False)]
     print(
         f"\nfront |X| = {X} x 4, {n_points} budgets over [b_max/100, b_max], b_max = "
         f"{b_max:.6g}, {repeats} repeats\n  clarabel cpu s {spread(times['clarabel'])}\n"

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
+from scipy.linalg.blas import dsyrk
 
 from .ccp import SCALE_FLOOR, CCPSolver
 from .common import DC, Polytope
@@ -63,7 +64,10 @@ def barrier_newton(
         return w - 1.0 / y + Gs.T @ nu, Gs @ y - h
 
     def factor(d):
-        return cho_factor((Gs * d) @ Gs.T, check_finite=False)
+        # G diag(y^2) G^T = B B^T with B = G diag(y): a symmetric rank-k update (half the
+        # flops of the general product), lower triangle only
+        M = dsyrk(1.0, Gs * np.sqrt(d), lower=1)
+        return cho_factor(M, lower=True, check_finite=False)
 
     try:
         d = y * y
@@ -160,10 +164,12 @@ class BarrierCCPSolver(CCPSolver):
         w = self.dc.concave_grad(x, self.poly.n_states) * s / self.dc.convex_b
         ok = "optimal (Newton)"
         if self._beta is not None and self._active and np.all(x > 0):
-            if self._ctil @ x > self._beta:
-                out = self._solve(s, w, self._on_budget(x), True)
-                if out is not None:
-                    return out[0], ok, out[1]
+            # the previous step's answer lies on the budget up to rounding: start there (a
+            # residual of ~1e-16 is removed by the first full Newton step)
+            x_on = self._on_budget(x) if self._ctil @ x > self._beta else x
+            out = self._solve(s, w, x_on, True)
+            if out is not None:
+                return out[0], ok, out[1]
         out = self._solve(s, w, s, False)
         if out is None:
             return None, "Newton step failed (budget-free step)", np.nan

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
+
 from .common import DC, Polytope
 from .polish import newton_polish
 

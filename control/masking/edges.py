@@ -179,11 +179,19 @@ def _point_from_x(x: np.ndarray, X: int, U: int) -> tuple[np.ndarray, np.ndarray
 
 
 def edge_search(
-    mdp: MDP, dc: DC, x_start: np.ndarray, *, budget_cost: float | None, max_moves: int = 500
+    mdp: MDP,
+    dc: DC,
+    x_start: np.ndarray,
+    *,
+    budget_cost: float | None,
+    max_moves: int = 500,
+    rank_one: bool = True,
 ) -> EdgePoint:
     """Local search over the vertices of the cost-sliced polytope, from the edge nearest to
     ``x_start`` (X*U,). Steepest descent over the moves of the module doc; stops when no move
     lowers L by more than 1e-13 max(1, |L|). ``budget_cost`` None: no budget (vertices only).
+    ``rank_one`` : the candidates' stationary laws by :func:`near_px_cost` (O(X^2) each);
+    False: one O(X^3) solve each (:func:`deterministic_occupation`, the Clarabel route's).
     """
     _check_concave(dc)
     X, U = mdp.n_states, mdp.n_actions
@@ -198,9 +206,15 @@ def edge_search(
         cand_a, cand_b = _pairs_around(pair_a[0], None if dB is None else pair_b[0], U)
         cand_a = np.vstack([pair_a, cand_a])
         cand_b = np.vstack([pair_b, cand_b])
-        bases = [pair_a[0]] if dB is None else [pair_a[0], pair_b[0]]
-        pxA, cA = near_px_cost(mdp.P, c, bases, cand_a)
-        pxB, cB = near_px_cost(mdp.P, c, bases, cand_b)
+        if rank_one:
+            bases = [pair_a[0]] if dB is None else [pair_a[0], pair_b[0]]
+            pxA, cA = near_px_cost(mdp.P, c, bases, cand_a)
+            pxB, cB = near_px_cost(mdp.P, c, bases, cand_b)
+        else:
+            piA = deterministic_occupation(mdp.P, cand_a)
+            piB = deterministic_occupation(mdp.P, cand_b)
+            pxA, cA = piA.sum(axis=2), np.einsum("kiu,iu->k", piA, c)
+            pxB, cB = piB.sum(axis=2), np.einsum("kiu,iu->k", piB, c)
         vals, ts = _best_on_edges(pxA, pxB, cA, cB, dc.a, B)
         if moves == 0:
             cur_val, cur_t = vals[0], ts[0]

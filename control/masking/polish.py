@@ -25,7 +25,8 @@ Two linear algebras for the same Newton iteration (``structured``):
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import null_space
+from scipy.linalg import lstsq, null_space
+from scipy.linalg.blas import dsyrk
 
 from .common import DC, Polytope
 
@@ -100,32 +101,45 @@ class _DenseHessian:
 
 
 class _BlockHessian:
-    """H block diagonal, blocks (X, U, U): KKT solves by the Schur complement G H^-1 G^T."""
+    """H block diagonal, blocks (X, U, U): KKT solves by the Schur complement G H^-1 G^T,
+    formed from the blocks' eigendecompositions H_i = Q diag(lam) Q^T as B_+ B_+^T - B_- B_-^T
+    with B = G Q |lam|^-1/2 split by the sign of lam (two symmetric rank-k updates: half the
+    flops of G (H^-1 G^T))."""
 
     def __init__(self, blocks: np.ndarray) -> None:
-        ev = np.linalg.eigvalsh(blocks)
+        ev, Q = np.linalg.eigh(blocks)
         top = np.max(np.abs(ev), axis=1)
         if np.any(np.min(np.abs(ev), axis=1) <= BLOCK_SINGULAR_RTOL * top):
             raise np.linalg.LinAlgError("a Hessian block is singular")
-        self.blocks, self.n_negative = blocks, int(np.sum(ev < 0))
-        self.inv = np.linalg.inv(blocks)
-        self._schur: np.ndarray | None = None
+        self.ev, self.Q = ev, Q
+        self.n_negative = int(np.sum(ev < 0))
 
     def _hinv(self, v: np.ndarray) -> np.ndarray:
-        """H^-1 applied to the columns of v (n, k)."""
-        X, U, _ = self.inv.shape
-        return np.einsum("xuv,xvk->xuk", self.inv, v.reshape(X, U, -1)).reshape(X * U, -1)
+        """H^-1 v for v (n,)."""
+        X, U = self.ev.shape
+        z = np.einsum("xvu,xv->xu", self.Q, v.reshape(X, U)) / self.ev
+        return np.einsum("xuv,xv->xu", self.Q, z).reshape(-1)
+
+    def schur(self, G: np.ndarray) -> np.ndarray:
+        """G H^-1 G^T (m, m)."""
+        X, U = self.ev.shape
+        m = G.shape[0]
+        # (X, m, U) @ (X, U, U): one batched BLAS product (einsum here does not use BLAS)
+        B = np.matmul(G.reshape(m, X, U).transpose(1, 0, 2), self.Q)
+        B = (B / np.sqrt(np.abs(self.ev))[:, None, :]).transpose(1, 0, 2).reshape(m, -1)
+        neg = (self.ev < 0).reshape(-1)
+        M = dsyrk(1.0, B[:, ~neg], lower=1)
+        if neg.any():
+            M = M - dsyrk(1.0, B[:, neg], lower=1)
+        return np.tril(M) + np.tril(M, -1).T
 
     def kkt_solve(self, G: np.ndarray, r1: np.ndarray, r2: np.ndarray):
-        HiGt = self._hinv(G.T)  # (n, m)
-        self._schur = G @ HiGt
-        Hr1 = self._hinv(r1[:, None])[:, 0]
-        dm = np.linalg.solve(self._schur, G @ Hr1 - r2)
-        return Hr1 - HiGt @ dm, dm
+        Hr1 = self._hinv(r1)
+        dm = np.linalg.solve(self.schur(G), G @ Hr1 - r2)
+        return Hr1 - self._hinv(G.T @ dm), dm
 
     def reduced_positive_definite(self, G: np.ndarray) -> bool:
-        schur = G @ self._hinv(G.T)
-        ev = np.linalg.eigvalsh(0.5 * (schur + schur.T))
+        ev = np.linalg.eigvalsh(self.schur(G))
         if np.min(np.abs(ev)) <= 1e-14 * np.max(np.abs(ev)):
             return False
         return self.n_negative + int(np.sum(ev > 0)) == G.shape[0]
@@ -170,7 +184,7 @@ def _newton_kkt(poly, dc, x, *, budget, gamma, cost0, max_iter, structured=False
         if not structured:
             return None
         return _newton_kkt(poly, dc, x, budget=budget, gamma=gamma, cost0=cost0, max_iter=max_iter)
-    mult = np.linalg.lstsq(G.T, -g, rcond=None)[0]
+    mult = lstsq(G.T, -g, lapack_driver="gelsy", check_finite=False)[0]
     scale = max(1.0, float(np.max(np.abs(g))))
 
     def residual(x, mult, g) -> np.ndarray:

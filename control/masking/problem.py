@@ -63,6 +63,11 @@ RANDOM_START_SEED = 20200407
 #: :mod:`control.masking.barrier`, and the block-structured KKT polish) and "clarabel" (the
 #: CCP steps as cvxpy + Clarabel exponential-cone programs and the dense polish).
 SOLVERS = ("newton", "clarabel")
+#: Newton steps of the polish in the Newton route (the Clarabel route: 30). Measured on the
+#: 50x4 benchmark problem: every polish that succeeded took <= 9 steps, and 11 of the 24
+#: that failed ran all 30 (the CCP then continues).
+NEWTON_POLISH_ITER = 15
+FINAL_POLISH_ITER = 100
 
 
 class MaskingProblem:
@@ -193,7 +198,9 @@ class MaskingProblem:
             bc = (1.0 + budget) * self.cost0
             grad = gL
             objective = L
-        res, lam = kkt_residual(self.poly, x, grad, budget_cost=bc, pi_min=self.pi_min)
+        res, lam = kkt_residual(
+            self.poly, x, grad, budget_cost=bc, pi_min=self.pi_min, bvls_always=not self._structured
+        )
         active = bc is not None and cost >= bc * (1 - ACTIVE_TOL)
         if budget is not None:
             gamma = 2.0 * delta / lam if lam > 0 else np.inf
@@ -252,28 +259,36 @@ class MaskingProblem:
             run = solver.run(x0, max_iter=max_iter, **kw)
             return run, run.x
         done, x, chunk = 0, x0, 4
-        while True:
-            run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
-            done += run.iterations
-            x = run.x
-            failed = run.status.startswith("subproblem")
+
+        def polish(run, n_iter):
+            """Newton's point from run.x, or None (not a strict local minimum, or higher)."""
             xp = newton_polish(
                 self.poly,
                 self.dc,
-                x,
+                run.x,
                 budget_cost=budget_cost,
                 gamma=gamma,
                 cost0=self.cost0,
                 structured=self._structured,
+                max_iter=n_iter,
             )
             # CCP's point may sit over the budget or off balance by the solver's tolerance,
             # which lowers its objective by ~1e-9 relative: compare at CCP's tolerance
             if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-7 * max(
                 1.0, abs(run.objective)
             ):
-                return replace(
-                    run, converged=True, status="converged (CCP + Newton)", iterations=done
-                ), xp
+                return xp
+            return None
+
+        polished = "converged (CCP + Newton)"
+        while True:
+            run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
+            done += run.iterations
+            x = run.x
+            failed = run.status.startswith("subproblem")
+            xp = polish(run, NEWTON_POLISH_ITER if self._structured else 30)
+            if xp is not None:
+                return replace(run, converged=True, status=polished, iterations=done), xp
             if failed:  # a CCP step failed and Newton could not finish from its last point
                 return replace(run, iterations=done), x
             if run.converged or done >= max_iter:
@@ -282,6 +297,14 @@ class MaskingProblem:
         if done >= max_iter:
             return replace(run, iterations=done), x
         more = solver.run(x, max_iter=max_iter - done, **kw)
+        if self._structured and not more.status.startswith("subproblem"):
+            # CCP stalls at a KKT residual of ~1e-6 where the concave part dominates; Newton
+            # from its final point, given FINAL_POLISH_ITER steps for a long damped phase
+            # (measured: 31-50 steps on the 50x4 front), ends it
+            xp = polish(more, FINAL_POLISH_ITER)
+            if xp is not None:
+                it = done + more.iterations
+                return replace(more, converged=True, status=polished, iterations=it), xp
         return replace(more, iterations=done + more.iterations), more.x
 
     def _starts_with(
@@ -333,7 +356,9 @@ class MaskingProblem:
             run, x = self._ccp_then_newton(self._budget_solver, x0, budget_cost, None, max_iter)
             moves = None
             if self.concave:
-                edge = edge_search(self.mdp, self.dc, run.x, budget_cost=budget_cost)
+                edge = edge_search(
+                    self.mdp, self.dc, run.x, budget_cost=budget_cost, rank_one=self._structured
+                )
                 # the edge point is exact; the LP's vertex is only as exact as Clarabel
                 ev = self.dc.value(edge.x, self.mdp.n_states)
                 if ev <= run.objective + 1e-9 * max(1.0, abs(run.objective)):
@@ -354,7 +379,9 @@ class MaskingProblem:
         for name, x0 in self._starts.items():
             run, x = self._ccp_then_newton(self._budget_solver, x0, None, None, 300)
             if self.concave:
-                x = edge_search(self.mdp, self.dc, run.x, budget_cost=None).x
+                x = edge_search(
+                    self.mdp, self.dc, run.x, budget_cost=None, rank_one=self._structured
+                ).x
             res = self._result(x, run, budget=None, gamma=0.0, start=name, solver="ccp")
             key = (not res.converged, res.logdet)
             if best is None or key < best_key:
@@ -434,7 +461,9 @@ class MaskingProblem:
         documented starts for a concave one. Every point carries its KKT check."""
         default = starts is None and not self.concave
         if default:
-            starts = ("pi0",)
+            # the Newton route's starts are cheap: every documented one but "paper" (which
+            # solves a second problem) at every point; the Clarabel route: "pi0" alone
+            starts = tuple(self._starts) if self._structured else ("pi0",)
         bs = np.sort(np.asarray(budgets, dtype=float))
         out, warm = [], None
         for k, b in enumerate(bs):

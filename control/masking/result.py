@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import lstsq
 from scipy.optimize import lsq_linear
 
 #: A result whose KKT residual exceeds this is reported as not converged.
@@ -59,14 +60,21 @@ class MaskingResult:
 
 
 def kkt_residual(
-    poly, x: np.ndarray, grad: np.ndarray, *, budget_cost: float | None, pi_min: float = 0.0
+    poly,
+    x: np.ndarray,
+    grad: np.ndarray,
+    *,
+    budget_cost: float | None,
+    pi_min: float = 0.0,
+    bvls_always: bool = False,
 ) -> tuple[float, float]:
     """Stationarity residual of min f s.t. x in Pi (and c0 . x <= budget_cost), x >= pi_min.
 
     Finds multipliers nu (free, equalities), lambda >= 0 (budget, if active) and s >= 0
     (bounds at pi_min) minimising ||grad + E^T nu_E + 1 nu_1 + lambda c - s|| by bounded
     least squares and returns (||residual||_inf / max(1, ||grad||_inf), lambda).
-    grad : (X*U,) gradient of the objective at x.
+    grad : (X*U,) gradient of the objective at x. bvls_always : BVLS even when no bound
+    is at zero (the Clarabel route's, and today's, way; the same answer, slower).
     """
     cols = [poly.E.T, np.ones((poly.n, 1))]
     lo = [np.full(poly.n_states + 1, -np.inf)]
@@ -80,15 +88,16 @@ def kkt_residual(
         lo.append(np.zeros(at_bound.size))
     M = np.hstack(cols)
     lower = np.concatenate(lo)
-    if at_bound.size:
+    if at_bound.size or bvls_always:
         z = lsq_linear(M, -grad, bounds=(lower, np.full(lower.size, np.inf)), method="bvls").x
     else:
         # at most one sign constraint (lambda >= 0): the bounded least squares is the plain
         # one if its lambda >= 0, else the plain one without the budget column (lambda = 0)
         # -- the same answer as BVLS, without its O(n) active-set sweeps
-        z = np.linalg.lstsq(M, -grad, rcond=None)[0]
+        z = lstsq(M, -grad, lapack_driver="gelsy", check_finite=False)[0]
         if active_budget and z[-1] < 0:
-            z = np.append(np.linalg.lstsq(M[:, :-1], -grad, rcond=None)[0], 0.0)
+            z = lstsq(M[:, :-1], -grad, lapack_driver="gelsy", check_finite=False)[0]
+            z = np.append(z, 0.0)
     r = grad + M @ z
     lam = float(z[poly.n_states + 1]) if active_budget else 0.0
     return float(np.max(np.abs(r)) / max(1.0, float(np.max(np.abs(grad))))), lam
