@@ -58,7 +58,12 @@ def test_default_solver_no_worse_than_slsqp_multistart_best(form):
         ours = prob.solve_budget(b)
         ms = multistart(prob, rng=np.random.default_rng(5), budget=b, n_starts=15)
         assert ours.converged
-        assert _no_worse(ours.objective, ms.best.objective), (b, ours.objective, ms.best.objective)
+        # SLSQP's accepted runs may exceed the budget by up to 1e-6 relative (FEAS_TOL), and
+        # that slack alone lowers f by ~lambda * 1e-6 (here 1.9e-6 relative): compare at the
+        # cost SLSQP reached
+        b_ms = min(max(ms.best.cost_perturbation, b), prob.b_max)
+        f = prob.solve_budget(b_ms, warm_start=ours.pi).objective if b_ms > b else ours.objective
+        assert _no_worse(f, ms.best.objective), (b, f, ms.best.objective)
         # the averaged policy of the runs is no optimum: never better than the best run
         assert ms.averaged.objective >= ms.best.objective - 1e-9 * abs(ms.best.objective) or (
             ms.averaged.cost_perturbation > b
