@@ -2,7 +2,7 @@
 
     python benchmarks/bench_masking.py [--quick] [--sizes 10 50 100 200] [--repeats 5]
                                        [--old-repeats R] [--budget 0.2] [--front-points 8]
-                                       [--slsqp-starts N]
+                                       [--slsqp-starts N] [--starts N]
 
 For each |X| in ``--sizes`` (4 actions): a random MDP (``control.random_mdp``, seed |X|), its
 unmasked plan, and the exact-form budget problem at cost budget ``--budget`` (b = 0.2: 20 %
@@ -27,6 +27,8 @@ SLSQP from N random starts (the paper-style baseline) against one cold default s
 budget, paired; best objectives compared. ``--old-repeats``: repeats of the Clarabel route
 at |X| >= 100 (default: ``--repeats``), where one of its solves takes minutes; the new
 route still runs ``--repeats`` times, and the paired ratio uses the pairs that exist.
+``--starts N``: instead of the timings, which documented start wins (each alone, Newton
+route) on N random models per size at 0.05, 0.3 and 0.8 b_max.
 ``--quick``: sizes 10 and 50, 3 repeats, a 5-point front, no SLSQP.
 """
 
@@ -150,6 +152,33 @@ def bench_slsqp(n_starts, repeats):
         )
 
 
+def bench_starts(sizes, n_seeds):
+    """Which documented start wins: per size, seed (random_mdp seed 1000 |X| + s) and budget
+    (0.05, 0.3, 0.8 b_max), each start alone by the Newton route; prints each start's
+    relative gap to the best and counts how often each is within 1e-6 of it."""
+    print("\nstarts: relative gap of each start alone to the best of all (Newton route)")
+    for X in sizes:
+        wins = {}
+        for seed in range(n_seeds):
+            mdp = control.random_mdp(X, 4, np.random.default_rng(1000 * X + seed))
+            prob = control.MaskingProblem(mdp, control.solve_plan(mdp).pi)
+            for frac in (0.05, 0.3, 0.8):
+                b = frac * prob.b_max
+                names = list(prob._starts_with(None, None, b))
+                f = {}
+                for name in names:
+                    r = prob.solve_budget(b, starts=(name,))
+                    f[name] = r.objective if r.converged else np.inf
+                best = min(f.values())
+                gaps = {k: (v - best) / abs(best) for k, v in f.items()}
+                for k, g in gaps.items():
+                    wins[k] = wins.get(k, 0) + (g <= EQUAL_RTOL)
+                row = " ".join(f"{k} {g:.1e}" for k, g in gaps.items())
+                print(f"  {X}x4 seed {seed} b = {frac} b_max: {row}")
+        total = 3 * n_seeds
+        print(f"  {X}x4: best (within 1e-6) in {total} problems: {wins}")
+
+
 def growth(sizes, t):
     lx, lt = np.log(sizes), np.log(t)
     slope = np.polyfit(lx, lt, 1)[0]
@@ -169,9 +198,15 @@ def main() -> None:
     ap.add_argument("--budget", type=float, default=0.2)
     ap.add_argument("--front-points", type=int, default=8)
     ap.add_argument("--slsqp-starts", type=int, default=0)
+    ap.add_argument(
+        "--starts", type=int, default=0, help="measure which start wins on N seeds per size"
+    )
     args = ap.parse_args()
     if args.quick:
         args.sizes, args.repeats, args.front_points, args.slsqp_starts = [10, 50], 3, 5, 0
+    if args.starts:
+        bench_starts(args.sizes, args.starts)
+        return
     rows = {}
     for X in args.sizes:
         old = args.repeats if X < 100 or args.old_repeats is None else args.old_repeats

@@ -17,8 +17,12 @@ module                   what it implements
                          residual computed afresh at the answer, for every solver)
 :mod:`.common`           the DC split of L, the occupation polytope (eq:LPPrim) as matrices,
                          checks of pi0 and of the descent settings
-:mod:`.ccp`              the default solver: convex–concave procedure (Clarabel subproblems)
-                         with a Newton polish on the KKT equations
+:mod:`.ccp`              the convex–concave procedure (CCP), its steps as cvxpy + Clarabel
+                         programs (the "clarabel" route; gamma mode and floors always)
+:mod:`.barrier`          the default ("newton") route's CCP steps: barrier Newton for the DC
+                         forms, policy iteration on the Lagrangian for the concave form's LPs
+:mod:`.polish`           Newton on the KKT equations (dense, or block-structured with an
+                         inertia second-order check)
 :mod:`.edges`            edge search for a concave L (the paper's form): the minimiser lies
                          on an edge of the polytope between deterministic plans
 :mod:`.multistart`       the paper-style baseline: SLSQP from N random starts, best-of-N and

@@ -10,14 +10,18 @@ Two ways to pose the total-cost perturbation problem over the occupation polytop
 * gamma (eq:ECCMLog1 with the library's scaling):
       min_{pi in Pi} (c0 . (pi - pi0))^2 + gamma L(pi).
 
-Default solver: the convex–concave procedure (:mod:`control.masking.ccp`) from documented
-starts, keeping the best: "pi0" (linearise the concave part at the unmasked plan), "uniform"
-(at the uniform-policy plan), "warm" (a caller's point, e.g. the previous point of a
-front), "random-k" (plans of seeded random policies) and, for a DC objective in budget
-form, "paper" (the answer of the concave sum_j log pi_X problem at the same budget). For a
-concave L (b_L = 0: the paper's form) every CCP step is an LP and each run ends
-with :func:`control.masking.edges.edge_search`. Every result carries a KKT residual computed
-afresh from the gradient at the answer (:func:`control.masking.result.kkt_residual`).
+Solver (``solver=``): the convex–concave procedure from documented starts, its steps
+solved by Newton's method on the problem's structure (:mod:`control.masking.barrier`,
+"newton", the default) or by cvxpy + Clarabel (:mod:`control.masking.ccp`, "clarabel", the
+earlier route, kept for comparison); each run ends with the Newton polish
+(:mod:`control.masking.polish`). Starts, keeping the best: "pi0" (linearise the concave
+part at the unmasked plan), "uniform" (at the uniform-policy plan), "warm" (a caller's
+point, e.g. the previous point of a front), "random-k" (plans of seeded random policies)
+and, for a DC objective in budget form, "paper" (the answer of the concave sum_j log pi_X
+problem at the same budget). For a concave L (b_L = 0: the paper's form) every CCP step
+is an LP and each run ends with :func:`control.masking.edges.edge_search`. Every result
+carries a KKT residual computed afresh from the gradient at the answer
+(:func:`control.masking.result.kkt_residual`).
 
 Forms (registry names of :data:`control.fisher.FORMS`): "exact" (default), "paper",
 "structured_mu" (structured, block "policy"). "structured_p" and "structured_both" have
@@ -86,6 +90,11 @@ class MaskingProblem:
     n_random_starts : extra CCP starts, the plans of Dirichlet(1) random policies drawn
         from the fixed seed RANDOM_START_SEED (reproducible); default CONCAVE_RANDOM_STARTS
         for the concave (paper's) form, DC_RANDOM_STARTS otherwise (both have local optima).
+    solver : "newton" (default) or "clarabel" (:data:`SOLVERS`): how the budget problem's
+        CCP steps and polish are solved; gamma mode and floors pi_min > 0 use Clarabel's
+        steps in both. The two routes take the same CCP steps up to the subproblem solver's
+        accuracy (the Newton steps are exact to ~1e-12; Clarabel's first step from a vertex
+        such as pi0 can be off by 1e-5 in its objective, which can lead to another basin).
     """
 
     def __init__(
@@ -456,8 +465,9 @@ class MaskingProblem:
         """The trade-off front at ``budgets`` (returned sorted ascending), in two warm-started
         passes: up the budgets (each point from its predecessor, plus ``starts``), then down
         (each point from its successor's answer alone), keeping the better answer per point,
-        so a better basin found anywhere propagates along the front. ``starts`` default:
-        ("pi0",) for a DC objective, plus "paper" at every FRONT_PAPER_EVERY-th point; all
+        so a better basin found anywhere propagates along the front. ``starts`` default for
+        a DC objective: every documented start but "paper" in the Newton route (("pi0",) in
+        the Clarabel route), plus "paper" at every FRONT_PAPER_EVERY-th point; all
         documented starts for a concave one. Every point carries its KKT check."""
         default = starts is None and not self.concave
         if default:
