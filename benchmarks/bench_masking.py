@@ -74,6 +74,21 @@ def bench_size(X, *, budget, repeats, old_repeats):
             t, b_max, res = timed_solve(mdp, pi0, budget, route)
             times[route].append(t)
             out[route] = (b_max, res)
+    if "clarabel" not in out:  # --old-repeats 0: the Newton route alone
+        bn, rn = out["newton"]
+        print(
+            f"\n|X| = {X:3d} x 4, b = {budget:g} (b_max newton {bn:.6g}); newton alone, "
+            f"{repeats} repeats\n  newton   cpu s {spread(times['newton'])}  f = "
+            f"{rn.objective:.12g}  KKT {rn.kkt_residual:.2g}  start {rn.start}  {rn.status}"
+        )
+        t_new = float(np.median(times["newton"]))
+        return {
+            "t_old": np.nan,
+            "t_new": t_new,
+            "gap": np.nan,
+            "kkt_old": np.nan,
+            "kkt_new": rn.kkt_residual,
+        }
     (bo, ro), (bn, rn) = out["clarabel"], out["newton"]
     gap = (rn.objective - ro.objective) / abs(ro.objective)
     ratios = [o / n for o, n in zip(times["clarabel"], times["newton"], strict=False)]
