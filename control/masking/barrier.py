@@ -30,9 +30,11 @@ import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 from scipy.linalg.blas import dsyrk
 
+from ..mdp import MDP
+from ..plan_types import PlanSolverError
+from ..policy_iteration import policy_iteration
 from .ccp import SCALE_FLOOR, CCPSolver
 from .common import DC, Polytope
-from .edges import deterministic_occupation
 
 #: Newton's stopping tolerance: relative dual residual y (w + G^T nu) - 1 and the absolute
 #: constraint residual, both in the sup norm.
@@ -192,64 +194,42 @@ def lp_applicable(dc: DC, mode: str, pi_min: float) -> bool:
     return mode == "budget" and dc.b == 0.0 and dc.a > 0.0 and pi_min == 0.0
 
 
-def _policy_iteration(P: np.ndarray, cost: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Average-cost policy iteration (unichain P (U, X, X), cost (X, U)) from plan d (X,):
-    an optimal deterministic plan. Evaluation g + h = c_d + P_d h with h[0] = 0; improvement
-    keeps the current action unless another is lower by more than 1e-12 relative."""
-    U, X, _ = P.shape
-    ar = np.arange(X)
-    for _ in range(10 * X + 100):
-        M = np.eye(X) - P[d, ar, :]
-        M[:, 0] = 1.0  # unknowns (g, h_1..h_{X-1}); h_0 = 0 and column 0 carries g
-        sol = np.linalg.solve(M, cost[ar, d])
-        h = np.concatenate([[0.0], sol[1:]])
-        q = cost + np.einsum("uij,j->iu", P, h)
-        cur = q[ar, d]
-        best = np.argmin(q, axis=1)
-        better = q[ar, best] < cur - 1e-12 * np.maximum(1.0, np.abs(cur))
-        if not better.any():
-            return d
-        d = np.where(better, best, d)
-    raise RuntimeError("policy iteration did not terminate")
-
-
-def lagrangian_lp(P, c, w, ctil, beta, d0):
+def lagrangian_lp(P, w, ctil, beta):
     """min w . x over the occupation polytope with ctil . x <= beta (beta None: no budget),
     exactly: the Lagrangian min (w + lam ctil) . x is an average-cost MDP, solved by policy
     iteration; its value is concave and piecewise linear in lam, and the cutting-plane
     search over its breakpoints ends at lam* with two optimal plans on either side of the
     budget, whose mixture on the budget is the LP's optimum (complementary slackness).
     Returns (x (X*U,), lam)."""
-    X, U = c.shape
+    X, U = w.shape
 
-    def plan(lam, d):
-        d = _policy_iteration(P, w + lam * ctil, d)
-        x = deterministic_occupation(P, d[None])[0]
-        return d, x, float(np.sum(w * x)), float(np.sum(ctil * x))
+    def plan(lam):
+        """(x, w . x, ctil . x) of the Lagrangian's optimal plan (control.policy_iteration)."""
+        x = policy_iteration(MDP(P, w + lam * ctil)).pi
+        return x, float(np.sum(w * x)), float(np.sum(ctil * x))
 
-    d, x, wx, cx = plan(0.0, d0)
-    if beta is None or cx <= beta:
-        return x.ravel(), 0.0
-    lo = (d, x, wx, cx)  # over the budget
+    lo = plan(0.0)
+    if beta is None or lo[2] <= beta:
+        return lo[0].ravel(), 0.0
     lam = float(np.max(np.abs(w))) / max(float(np.max(np.abs(ctil))), 1e-300)
-    while True:
-        hi = plan(lam, d)
-        if hi[3] <= beta:
+    while True:  # lo: a plan over the budget, hi: one within it
+        hi = plan(lam)
+        if hi[2] <= beta:
             break
         lo, lam = hi, 2.0 * lam
     for _ in range(10 * X * U + 100):
-        # lines w.x_d + lam ctil.x_d of the two plans meet at lam_x
-        lam_x = (hi[2] - lo[2]) / (lo[3] - hi[3])
-        mid = plan(lam_x, hi[0])
-        val = mid[2] + lam_x * mid[3]
-        if val >= hi[2] + lam_x * hi[3] - 1e-12 * max(1.0, abs(val)):
+        # the lines w.x + lam ctil.x of the two plans meet at lam_x
+        lam_x = (hi[1] - lo[1]) / (lo[2] - hi[2])
+        mid = plan(lam_x)
+        val = mid[1] + lam_x * mid[2]
+        if val >= hi[1] + lam_x * hi[2] - 1e-12 * max(1.0, abs(val)):
             break  # both plans optimal at lam_x
-        if mid[3] > beta:
+        if mid[2] > beta:
             lo = mid
         else:
             hi = mid
-    theta = (beta - hi[3]) / (lo[3] - hi[3])
-    x = theta * lo[1] + (1.0 - theta) * hi[1]
+    theta = (beta - hi[2]) / (lo[2] - hi[2])
+    x = theta * lo[0] + (1.0 - theta) * hi[0]
     return x.ravel(), lam_x
 
 
@@ -266,7 +246,7 @@ class LPCCPSolver(CCPSolver):
         self._A, self._h = poly.equality(drop_redundant=True)
         self._ctil = (poly.c - cost0) / cost0
         self._beta: float | None = None
-        self._P, self._c = P, poly.c.reshape(poly.n_states, poly.n_actions)
+        self._P = P
 
     def _set_budget(self, budget_cost: float | None) -> None:
         self._beta = None if budget_cost is None else budget_cost / self.cost0 - 1.0
@@ -276,12 +256,9 @@ class LPCCPSolver(CCPSolver):
         x = np.asarray(x, dtype=float)
         w = self.dc.concave_grad(x, X)
         w = (w / float(np.max(np.abs(w)))).reshape(X, U)  # same minimiser, O(1) costs
-        d0 = np.argmax(x.reshape(X, U), axis=1)
         try:
-            x_new, lam = lagrangian_lp(
-                self._P, self._c, w, self._ctil.reshape(X, U), self._beta, d0
-            )
-        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            x_new, lam = lagrangian_lp(self._P, w, self._ctil.reshape(X, U), self._beta)
+        except (PlanSolverError, np.linalg.LinAlgError) as exc:
             return None, f"policy iteration: {exc}", np.nan
         x_new = np.clip(x_new, 0.0, None)
         return x_new / x_new.sum(), "optimal (policy iteration)", lam

@@ -101,7 +101,7 @@ def test_lagrangian_lp_matches_highs():
     cost0 = np.sum(mdp.c * pi0)
     ctil = (mdp.c - cost0) / cost0
     for beta in (0.05, 0.3, None):
-        x, lam = lagrangian_lp(mdp.P, mdp.c, w, ctil, beta, np.argmax(pi0, axis=1))
+        x, lam = lagrangian_lp(mdp.P, w, ctil, beta)
         ub = {} if beta is None else {"A_ub": ctil.ravel()[None], "b_ub": [beta]}
         ref = linprog(w.ravel(), A_eq=A, b_eq=h, bounds=(0, None), method="highs", **ub)
         assert ref.status == 0
