@@ -466,19 +466,21 @@ class MaskingProblem:
         passes: up the budgets (each point from its predecessor, plus ``starts``), then down
         (each point from its successor's answer alone), keeping the better answer per point,
         so a better basin found anywhere propagates along the front. ``starts`` default for
-        a DC objective: every documented start but "paper" in the Newton route (("pi0",) in
-        the Clarabel route), plus "paper" at every FRONT_PAPER_EVERY-th point; all
+        a DC objective: every documented start at every point in the Newton route; ("pi0",)
+        plus "paper" at every FRONT_PAPER_EVERY-th point in the Clarabel route; all
         documented starts for a concave one. Every point carries its KKT check."""
         default = starts is None and not self.concave
         if default:
-            # the Newton route's starts are cheap: every documented one but "paper" (which
-            # solves a second problem) at every point; the Clarabel route: "pi0" alone
+            # the Newton route's starts are cheap: every documented one at every point (with
+            # "pi0" alone and "paper" at every 5th, the 10x4 and 50x4 fronts were up to
+            # 0.26 % worse than the Clarabel route's at some points); Clarabel: "pi0" alone
             starts = tuple(self._starts) if self._structured else ("pi0",)
         bs = np.sort(np.asarray(budgets, dtype=float))
         out, warm = [], None
         for k, b in enumerate(bs):
             these = starts
-            if default and self._paper_start_possible(b) and k % FRONT_PAPER_EVERY == 0:
+            every = 1 if self._structured else FRONT_PAPER_EVERY
+            if default and self._paper_start_possible(b) and k % every == 0:
                 these = (*starts, "paper")
             res = self.solve_budget(b, warm_start=warm, starts=these)
             out.append(res)
