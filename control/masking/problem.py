@@ -261,7 +261,8 @@ class MaskingProblem:
         kept when it solves them, passes the second-order check (reduced Hessian positive
         definite: a strict local minimum) and does not raise the objective by more than
         1e-7 relative (the chunk's tolerance). If CCP
-        converges and Newton still fails, CCP continues to its tight tolerance (1e-9).
+        converges and Newton still fails, CCP continues to its tight tolerance (1e-9), and
+        in the Newton route one last polish of FINAL_POLISH_ITER steps follows.
         Returns (CCPRun, x)."""
         kw = {"budget_cost": budget_cost} if solver.mode == "budget" else {"gamma": gamma}
         if self.dc.b >= 0:
