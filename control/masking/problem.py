@@ -10,14 +10,18 @@ Two ways to pose the total-cost perturbation problem over the occupation polytop
 * gamma (eq:ECCMLog1 with the library's scaling):
       min_{pi in Pi} (c0 . (pi - pi0))^2 + gamma L(pi).
 
-Default solver: the convex–concave procedure (:mod:`control.masking.ccp`) from documented
-starts, keeping the best: "pi0" (linearise the concave part at the unmasked plan), "uniform"
-(at the uniform-policy plan), "warm" (a caller's point, e.g. the previous point of a
-front), "random-k" (plans of seeded random policies) and, for a DC objective in budget
-form, "paper" (the answer of the concave sum_j log pi_X problem at the same budget). For a
-concave L (b_L = 0: the paper's form) every CCP step is an LP and each run ends
-with :func:`control.masking.edges.edge_search`. Every result carries a KKT residual computed
-afresh from the gradient at the answer (:func:`control.masking.result.kkt_residual`).
+Solver (``solver=``): the convex–concave procedure from documented starts, its steps
+solved by Newton's method on the problem's structure (:mod:`control.masking.barrier`,
+"newton", the default) or by cvxpy + Clarabel (:mod:`control.masking.ccp`, "clarabel", the
+earlier route, kept for comparison); each run ends with the Newton polish
+(:mod:`control.masking.polish`). Starts, keeping the best: "pi0" (linearise the concave
+part at the unmasked plan), "uniform" (at the uniform-policy plan), "warm" (a caller's
+point, e.g. the previous point of a front), "random-k" (plans of seeded random policies)
+and, for a DC objective in budget form, "paper" (the answer of the concave sum_j log pi_X
+problem at the same budget). For a concave L (b_L = 0: the paper's form) every CCP step
+is an LP and each run ends with :func:`control.masking.edges.edge_search`. Every result
+carries a KKT residual computed afresh from the gradient at the answer
+(:func:`control.masking.result.kkt_residual`).
 
 Forms (registry names of :data:`control.fisher.FORMS`): "exact" (default), "paper",
 "structured_mu" (structured, block "policy"). "structured_p" and "structured_both" have
@@ -37,7 +41,8 @@ from scipy.optimize import linprog
 from .. import fisher
 from ..fisher import logdet_table
 from ..mdp import MDP
-from .ccp import CCPSolver, newton_polish
+from .barrier import BarrierCCPSolver, LPCCPSolver, barrier_applicable, lp_applicable
+from .ccp import CCPSolver
 from .common import (
     DC,
     check_pi0,
@@ -47,6 +52,7 @@ from .common import (
     uniform_policy_plan,
 )
 from .edges import edge_search, edge_search_gamma
+from .polish import newton_polish
 from .result import ACTIVE_TOL, KKT_TOL, MaskingResult, kkt_residual
 
 #: Extra random CCP starts for a concave objective, and their fixed seed.
@@ -57,6 +63,15 @@ PAPER_START_FULL_N = 100
 #: The front's forward pass adds the "paper" start at every this many points.
 FRONT_PAPER_EVERY = 5
 RANDOM_START_SEED = 20200407
+#: Solvers of the budget problem: "newton" (default: CCP steps by barrier Newton,
+#: :mod:`control.masking.barrier`, and the block-structured KKT polish) and "clarabel" (the
+#: CCP steps as cvxpy + Clarabel exponential-cone programs and the dense polish).
+SOLVERS = ("newton", "clarabel")
+#: Newton steps of the polish in the Newton route (the Clarabel route: 30). Measured on the
+#: 50x4 benchmark problem: every polish that succeeded took <= 9 steps, and 11 of the 24
+#: that failed ran all 30 (the CCP then continues).
+NEWTON_POLISH_ITER = 15
+FINAL_POLISH_ITER = 100
 
 
 class MaskingProblem:
@@ -75,6 +90,11 @@ class MaskingProblem:
     n_random_starts : extra CCP starts, the plans of Dirichlet(1) random policies drawn
         from the fixed seed RANDOM_START_SEED (reproducible); default CONCAVE_RANDOM_STARTS
         for the concave (paper's) form, DC_RANDOM_STARTS otherwise (both have local optima).
+    solver : "newton" (default) or "clarabel" (:data:`SOLVERS`): how the budget problem's
+        CCP steps and polish are solved; gamma mode and floors pi_min > 0 use Clarabel's
+        steps in both. The two routes take the same CCP steps up to the subproblem solver's
+        accuracy (the Newton steps are exact to ~1e-12; Clarabel's first step from a vertex
+        such as pi0 can be off by 1e-5 in its objective, which can lead to another basin).
     """
 
     def __init__(
@@ -89,7 +109,11 @@ class MaskingProblem:
         scale: float = 1.0,
         pi_min: float = 0.0,
         n_random_starts: int | None = None,
+        solver: str = "newton",
     ) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"solver = {solver!r} must be one of {SOLVERS}")
+        self.solver = solver
         self.mdp = mdp
         self.pi0, self.cost0 = check_pi0(mdp, pi0)
         if fisher_form is not None:
@@ -124,9 +148,19 @@ class MaskingProblem:
         if np.any(mdp.P <= 0) and self.dc.a > 0:
             self._check_states_always_visited()
         self.concave = self.dc.b == 0.0 and self.dc.a > 0.0 and self.pi_min == 0.0
-        self._budget_solver = CCPSolver(
-            self.poly, self.dc, cost0=self.cost0, mode="budget", pi_min=self.pi_min
-        )
+        # the Newton route: CCP steps by barrier Newton, block-structured polish
+        fast = solver == "newton"
+        if fast and barrier_applicable(self.dc, "budget", self.pi_min):
+            self._budget_solver = BarrierCCPSolver(
+                self.poly, self.dc, cost0=self.cost0, pi0=self.pi0
+            )
+        elif fast and lp_applicable(self.dc, "budget", self.pi_min):
+            self._budget_solver = LPCCPSolver(self.poly, self.dc, cost0=self.cost0, P=mdp.P)
+        else:
+            self._budget_solver = CCPSolver(
+                self.poly, self.dc, cost0=self.cost0, mode="budget", pi_min=self.pi_min
+            )
+        self._structured = fast
         self._gamma_solver: CCPSolver | None = None
         self._paper_problem: MaskingProblem | None = None
         self._starts = {
@@ -173,7 +207,9 @@ class MaskingProblem:
             bc = (1.0 + budget) * self.cost0
             grad = gL
             objective = L
-        res, lam = kkt_residual(self.poly, x, grad, budget_cost=bc, pi_min=self.pi_min)
+        res, lam = kkt_residual(
+            self.poly, x, grad, budget_cost=bc, pi_min=self.pi_min, bvls_always=not self._structured
+        )
         active = bc is not None and cost >= bc * (1 - ACTIVE_TOL)
         if budget is not None:
             gamma = 2.0 * delta / lam if lam > 0 else np.inf
@@ -225,29 +261,44 @@ class MaskingProblem:
         kept when it solves them, passes the second-order check (reduced Hessian positive
         definite: a strict local minimum) and does not raise the objective by more than
         1e-7 relative (the chunk's tolerance). If CCP
-        converges and Newton still fails, CCP continues to its tight tolerance (1e-9).
+        converges and Newton still fails, CCP continues to its tight tolerance (1e-9), and
+        in the Newton route one last polish of FINAL_POLISH_ITER steps follows.
         Returns (CCPRun, x)."""
         kw = {"budget_cost": budget_cost} if solver.mode == "budget" else {"gamma": gamma}
         if self.dc.b >= 0:
             run = solver.run(x0, max_iter=max_iter, **kw)
             return run, run.x
         done, x, chunk = 0, x0, 4
-        while True:
-            run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
-            done += run.iterations
-            x = run.x
-            failed = run.status.startswith("subproblem")
+
+        def polish(run, n_iter):
+            """Newton's point from run.x, or None (not a strict local minimum, or higher)."""
             xp = newton_polish(
-                self.poly, self.dc, x, budget_cost=budget_cost, gamma=gamma, cost0=self.cost0
+                self.poly,
+                self.dc,
+                run.x,
+                budget_cost=budget_cost,
+                gamma=gamma,
+                cost0=self.cost0,
+                structured=self._structured,
+                max_iter=n_iter,
             )
             # CCP's point may sit over the budget or off balance by the solver's tolerance,
             # which lowers its objective by ~1e-9 relative: compare at CCP's tolerance
             if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-7 * max(
                 1.0, abs(run.objective)
             ):
-                return replace(
-                    run, converged=True, status="converged (CCP + Newton)", iterations=done
-                ), xp
+                return xp
+            return None
+
+        polished = "converged (CCP + Newton)"
+        while True:
+            run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
+            done += run.iterations
+            x = run.x
+            failed = run.status.startswith("subproblem")
+            xp = polish(run, NEWTON_POLISH_ITER if self._structured else 30)
+            if xp is not None:
+                return replace(run, converged=True, status=polished, iterations=done), xp
             if failed:  # a CCP step failed and Newton could not finish from its last point
                 return replace(run, iterations=done), x
             if run.converged or done >= max_iter:
@@ -256,6 +307,14 @@ class MaskingProblem:
         if done >= max_iter:
             return replace(run, iterations=done), x
         more = solver.run(x, max_iter=max_iter - done, **kw)
+        if self._structured and not more.status.startswith("subproblem"):
+            # CCP stalls at a KKT residual of ~1e-6 where the concave part dominates; Newton
+            # from its final point, given FINAL_POLISH_ITER steps for a long damped phase
+            # (measured: 31-50 steps on the 50x4 front), ends it
+            xp = polish(more, FINAL_POLISH_ITER)
+            if xp is not None:
+                it = done + more.iterations
+                return replace(more, converged=True, status=polished, iterations=it), xp
         return replace(more, iterations=done + more.iterations), more.x
 
     def _starts_with(
@@ -291,6 +350,7 @@ class MaskingProblem:
                 self.mdp,
                 self.pi0,
                 coefficients=(1.0, 0.0),
+                solver=self.solver,
                 n_random_starts=CONCAVE_RANDOM_STARTS if self.poly.n <= PAPER_START_FULL_N else 0,
             )
         pp = self._paper_problem
@@ -306,7 +366,9 @@ class MaskingProblem:
             run, x = self._ccp_then_newton(self._budget_solver, x0, budget_cost, None, max_iter)
             moves = None
             if self.concave:
-                edge = edge_search(self.mdp, self.dc, run.x, budget_cost=budget_cost)
+                edge = edge_search(
+                    self.mdp, self.dc, run.x, budget_cost=budget_cost, rank_one=self._structured
+                )
                 # the edge point is exact; the LP's vertex is only as exact as Clarabel
                 ev = self.dc.value(edge.x, self.mdp.n_states)
                 if ev <= run.objective + 1e-9 * max(1.0, abs(run.objective)):
@@ -327,7 +389,9 @@ class MaskingProblem:
         for name, x0 in self._starts.items():
             run, x = self._ccp_then_newton(self._budget_solver, x0, None, None, 300)
             if self.concave:
-                x = edge_search(self.mdp, self.dc, run.x, budget_cost=None).x
+                x = edge_search(
+                    self.mdp, self.dc, run.x, budget_cost=None, rank_one=self._structured
+                ).x
             res = self._result(x, run, budget=None, gamma=0.0, start=name, solver="ccp")
             key = (not res.converged, res.logdet)
             if best is None or key < best_key:
@@ -402,17 +466,22 @@ class MaskingProblem:
         """The trade-off front at ``budgets`` (returned sorted ascending), in two warm-started
         passes: up the budgets (each point from its predecessor, plus ``starts``), then down
         (each point from its successor's answer alone), keeping the better answer per point,
-        so a better basin found anywhere propagates along the front. ``starts`` default:
-        ("pi0",) for a DC objective, plus "paper" at every FRONT_PAPER_EVERY-th point; all
+        so a better basin found anywhere propagates along the front. ``starts`` default for
+        a DC objective: every documented start at every point in the Newton route; ("pi0",)
+        plus "paper" at every FRONT_PAPER_EVERY-th point in the Clarabel route; all
         documented starts for a concave one. Every point carries its KKT check."""
         default = starts is None and not self.concave
         if default:
-            starts = ("pi0",)
+            # the Newton route's starts are cheap: every documented one at every point (with
+            # "pi0" alone and "paper" at every 5th, the 10x4 and 50x4 fronts were up to
+            # 0.26 % worse than the Clarabel route's at some points); Clarabel: "pi0" alone
+            starts = tuple(self._starts) if self._structured else ("pi0",)
         bs = np.sort(np.asarray(budgets, dtype=float))
         out, warm = [], None
         for k, b in enumerate(bs):
             these = starts
-            if default and self._paper_start_possible(b) and k % FRONT_PAPER_EVERY == 0:
+            every = 1 if self._structured else FRONT_PAPER_EVERY
+            if default and self._paper_start_possible(b) and k % every == 0:
                 these = (*starts, "paper")
             res = self.solve_budget(b, warm_start=warm, starts=these)
             out.append(res)
