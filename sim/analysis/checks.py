@@ -84,9 +84,16 @@ def interval_warnings(
 
 
 def solver_warnings(plans: Mapping[str, Any], what: str = "") -> list[ResultWarning]:
-    """Plans whose solver did not converge (``plans``: kind -> sim.analysis.plans.Plan)."""
+    """Plans whose solver did not converge, or whose masking was skipped (an unmasked plan
+    that costs nothing) (``plans``: kind -> sim.analysis.plans.Plan)."""
     out = []
     for kind, p in plans.items():
+        if p.info.get("masking_skipped"):
+            out.append(
+                ResultWarning(
+                    f"masking_skipped.{kind}", f"{kind} plan{what}: " + p.info["masking_skipped"]
+                )
+            )
         if not p.converged:
             info = p.info
             res = info.get("kkt_residual", info.get("residual"))

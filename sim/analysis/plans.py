@@ -154,6 +154,15 @@ def solve_masked(
     if s.problem == "none":
         return _lp_plan(p0), None
     form = control.canonical_form(s.fisher_form)
+    if s.problem == "total_cost" and not p0.cost > 0:
+        # the budget (1 + b) c0.pi0 is relative to a plan that costs nothing (e.g. tracking
+        # modes that spend nothing while there is no track): no masking is defined
+        plan = _lp_plan(p0)
+        why = (
+            f"the unmasked plan costs c0 . pi0 = {p0.cost!r}, so a budget relative to it "
+            "is undefined; the masked plan is the unmasked one"
+        )
+        return Plan(plan.pi, plan.policy, plan.cost, {**plan.info, "masking_skipped": why}), None
     if s.problem == "total_cost":
         prob = problem or control.MaskingProblem(mdp, p0.pi, fisher_form=form, pi_min=s.pi_min)
         b_max = prob.b_max

@@ -81,3 +81,20 @@ def test_run_replay_and_study_get_the_same_plans_and_logdets_in_every_form(three
         assert r["logdet"] == p["logdet"] == s["logdet"], kind
         assert r["cost"] == s["cost"]
     assert replay["run_summary_check"]["all_equal"] is True
+
+
+def test_a_plan_that_costs_nothing_is_not_masked_and_says_so():
+    """Tracking modes with no track spend nothing: the unmasked plan can cost 0, and the
+    budget (1 + b) c0 . pi0 is then undefined — the run keeps the unmasked plan and warns."""
+    from sim.analysis.checks import solver_warnings
+    from sim.analysis.plans import MaskingSettings, solve_masked
+
+    P = np.full((2, 2, 2), 0.5)
+    c = np.array([[0.0, 1.0], [0.0, 1.0]])
+    mdp = control.MDP(P=P, c=c)
+    p0 = control.solve_plan(mdp)
+    assert p0.cost == 0.0
+    plan, raw = solve_masked(mdp, p0, MaskingSettings(problem="total_cost", budget=0.2))
+    assert raw is None and np.array_equal(plan.policy, p0.policy)
+    (w,) = solver_warnings({"masked": plan})
+    assert w.code == "masking_skipped.masked" and not w.fails and "c0 . pi0 = 0.0" in w.message

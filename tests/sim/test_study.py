@@ -233,12 +233,14 @@ quantities = ["logdet_exact", "reachable_states", "sinr_mean_db"]
 [overrides]
 "run.exploration_epochs" = 24
 "control.n_states" = 4
-# a small array and few pulses (NM = 16) keep the physics cheap in a unit test
+# a small array and few pulses (NM = 32) keep the physics cheap in a unit test; with 4
+# pulses the engine's LR-ANMF detects nothing, every track mode then costs nothing and the
+# masking has no budget to be relative to (sim.analysis.plans.solve_masked skips it)
 "radar.array.n_elements" = 4
-"radar.modes.fine_scan.n_pulses" = 4
-"radar.modes.coarse_scan.n_pulses" = 4
-"radar.modes.fine_track.n_pulses" = 4
-"radar.modes.coarse_track.n_pulses" = 4
+"radar.modes.fine_scan.n_pulses" = 8
+"radar.modes.coarse_scan.n_pulses" = 8
+"radar.modes.fine_track.n_pulses" = 8
+"radar.modes.coarse_track.n_pulses" = 8
 "radar.processing.training_cells" = 64
 "environment.clutter.n_patches" = 30
 [analysis]
