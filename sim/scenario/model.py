@@ -384,8 +384,10 @@ class RunSection:
     )
     fidelity: str = spec(
         "fast",
-        doc="fast: STAP on the cells and beams that matter; "
-        "full_cpi: every range bin (detection maps)",
+        doc="fast: the named detector's statistic and SINR loss drawn from their laws "
+        "(physical.detector_statistic_draw); full_cpi: physical.process_cpi on a window of "
+        "training and test range bins around each illuminated target (per-bin statistics "
+        "logged)",
         choices=("fast", "full_cpi"),
     )
     background_search: str = spec(
