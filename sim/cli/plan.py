@@ -22,6 +22,7 @@ import control
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError
 from sim.jsonio import write_json
 from sim.scenario.io import add_scenario_arguments, scenario_from_args
+from sim.scenario.model import command_model_issue
 
 HELP = "the sensing plan (eq:LPPrim) by three methods, its cost and log det F in every form"
 
@@ -74,13 +75,9 @@ def paper_config_from_args(args: argparse.Namespace) -> control.PaperModelConfig
     scenario whose ``control.model`` is "empirical" needs the physics: `mfrsim run`.
     """
     scenario = scenario_from_args(args)
-    if scenario.control.model != "paper":
-        source = args.scenario or "<default>"
-        raise InputError(
-            f"{source}: control.model = {scenario.control.model!r}: `mfrsim "
-            f"{args.command}` works on the paper model (control.model = 'paper'); "
-            "the empirical model is estimated from the physics by `mfrsim run`"
-        )
+    issue = command_model_issue(scenario.control, args.command)
+    if issue is not None:
+        raise InputError(f"{args.scenario or '<default>'}: {issue}")
     return scenario.control.paper_config
 
 

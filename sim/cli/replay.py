@@ -172,7 +172,11 @@ def _report(args: argparse.Namespace, res) -> int:
     adv = s["adversary"]
     if adv.get("available"):
         e = adv["mle"].get("error_uniform")
-        err = "" if e is None else (f": TV(mu) {e['tv_policy']:.3f}, TV(P) {e['tv_P']:.3f}")
+        err = (
+            ""
+            if e is None
+            else f": TV(mu) {e['tv_policy']:.3f}, TV(P) {e['tv_P']:.3f} (summed over rows)"
+        )
         print(f"adversary MLE from {adv['n_samples']} closed-loop epochs{err}")
         mr = adv.get("misreading", {})
         if "em" in mr:
@@ -181,7 +185,7 @@ def _report(args: argparse.Namespace, res) -> int:
                 print(
                     f"misreading adversary (SINR noise {mr['sinr_noise_db']} dB, action "
                     f"confusion {mr['action_confusion']}): MLE on misread labels TV(mu) "
-                    f"{e1['tv_policy']:.3f}, EM TV(mu) {e2['tv_policy']:.3f} "
+                    f"{e1['tv_policy']:.3f}, EM TV(mu) {e2['tv_policy']:.3f} (summed over states) "
                     f"(converged {mr['em']['info']['converged']})"
                 )
     chk = s["run_summary_check"]

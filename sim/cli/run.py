@@ -27,6 +27,7 @@ from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, InputError  # noqa: E402
 from sim.progress import PhaseBars
 from sim.scenario.io import add_scenario_arguments, scenario_from_args, scenario_to_toml
+from sim.scenario.model import command_model_issue
 from sim.scenario.sections import SCAN_MODES
 
 HELP = "run a scenario end to end (exploration, empirical MDP, masked plan, closed loop)"
@@ -83,11 +84,9 @@ def run(args: argparse.Namespace) -> int:
     if args.min_pair_visits is not None:  # validated with the scenario, before any work
         args.overrides = [*args.overrides, f"run.min_pair_visits={args.min_pair_visits}"]
     scn = scenario_from_args(args)
-    if scn.control.model != "empirical":
-        raise InputError(
-            f"control.model = {scn.control.model!r}: `mfrsim run` needs the "
-            "empirical model (use `mfrsim plan` for the paper's model)"
-        )
+    issue = command_model_issue(scn.control, "run")
+    if issue is not None:
+        raise InputError(f"{args.scenario or '<default>'}: {issue}")
     bg = scn.run.background_search
     out = args.out if args.out is not None else Path(scn.run.output_dir) / scn.name
     stage = StagedOutput(out, force=args.force, inputs=[args.scenario], what="run")

@@ -458,3 +458,22 @@ class RunSection:
         if len(set(self.log_topics)) != len(self.log_topics):
             out.append(("log_topics", list(self.log_topics), "must not repeat a topic"))
         return out
+
+
+#: the ``control.model`` each command works on (`mfrsim validate --for COMMAND` checks it)
+COMMAND_MODEL = {"run": "empirical", "plan": "paper", "mask": "paper"}
+
+
+def command_model_issue(control_section, command: str) -> str | None:
+    """Why ``command`` refuses a scenario with this ``[control]`` section's model (None:
+    it accepts it): `run` estimates the empirical model from the physics, `plan` and `mask`
+    work on the paper's model."""
+    need = COMMAND_MODEL[command]
+    if control_section.model == need:
+        return None
+    other = "`mfrsim run`" if need == "paper" else "`mfrsim plan` / `mfrsim mask`"
+    return (
+        f"control.model = {control_section.model!r}: `mfrsim {command}` works on the "
+        f"{need} model (control.model = {need!r}); the {control_section.model} model is "
+        f"for {other}"
+    )

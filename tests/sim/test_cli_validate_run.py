@@ -112,3 +112,26 @@ def test_integer_arguments_are_range_checked_at_parse_time(tmp_path, capsys, arg
     assert "must be an integer" in err or "is not an integer" in err
     assert len(err) < 2000  # a 5000-digit value is not echoed whole
     assert not any(tmp_path.iterdir())
+
+
+PAPER = str(Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml")
+
+
+@pytest.mark.parametrize(
+    ("scenario", "command"),
+    [(PAPER, "run"), (SMALL, "plan"), (SMALL, "mask")],
+)
+def test_validate_for_a_command_refuses_what_that_command_refuses(
+    tmp_path, capsys, scenario, command
+):
+    """The command's own rule (the control.model it works on): `validate --for COMMAND` and
+    the command give the same exit-2 report, before any work."""
+    assert main(["validate", scenario]) == 0
+    capsys.readouterr()
+    assert main(["validate", scenario, "--for", command]) == EXIT_BAD_INPUT
+    report = capsys.readouterr().err.split("error: ", 1)[1]
+    argv = [command, scenario] + (["--out", str(tmp_path / "o")] if command == "run" else [])
+    assert main(argv) == EXIT_BAD_INPUT
+    assert capsys.readouterr().err.split("error: ", 1)[1] == report
+    assert "control.model" in report
+    assert not (tmp_path / "o").exists()
