@@ -273,7 +273,8 @@ def test_random_multi_byte_damage_never_raises_and_beats_the_stock_reader(intact
 
 
 def _replay(path, tmp_path, capsys, *extra):
-    code = main(["replay", str(path), "--out", str(tmp_path / "o"), *REPLAY, *extra])
+    # --force: the cases replay one after another into the same folder
+    code = main(["replay", str(path), "--out", str(tmp_path / "o"), "--force", *REPLAY, *extra])
     cap = capsys.readouterr()
     assert "Traceback" not in cap.err + cap.out
     return code, cap

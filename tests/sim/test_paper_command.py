@@ -168,9 +168,13 @@ def test_algorithm_1_total_cost_falls_with_gamma1_and_rises_along_the_diagonal()
     assert low == pytest.approx(0.464, abs=1e-3) and high == pytest.approx(0.923, abs=1e-3)
 
 
-def test_algorithm_2_needs_41_iterations_at_gamma1_1e4_gamma2_1():
+def test_algorithm_2_slowest_grid_run_takes_37_iterations():
     """docs/paper-comparison.md: the grid's slowest Algorithm 2 run (the paper's stopping
-    rule, l1 step <= 1e-7) takes 41 iterations, not <= 40."""
+    rule, l1 step <= 1e-7) takes 37 iterations at gamma1 = 1e-4, gamma2 = 10 with the
+    Newton-route CCP (41 at gamma2 = 1 with the Clarabel route before it)."""
     mdp = control.paper_model(chi=10.0)
-    r = control.mask_transitions(mdp, control.solve_plan(mdp).pi, gamma1=1e-4, gamma2=1.0)
-    assert r.converged and r.iterations == 41
+    pi0 = control.solve_plan(mdp).pi
+    r = control.mask_transitions(mdp, pi0, gamma1=1e-4, gamma2=10.0)
+    assert r.converged and r.iterations == 37
+    r = control.mask_transitions(mdp, pi0, gamma1=1e-4, gamma2=1.0)
+    assert r.converged and r.iterations == 36
