@@ -25,19 +25,11 @@ from sim import __version__
 from sim.errors import ReplayError
 from sim.log.reader import RunLog, load_log
 from sim.log.recorder import LOG_FORMAT_VERSION, META_RUN
+from sim.log.run_topics import RUN_TOPICS
 
 PHASES = ("warmup", "exploration", "closed_loop")
-#: The topics `mfrsim run` writes (sim.log.run_topics.run_registry); replay needs /control/epoch.
-PROJECT_TOPICS = (
-    "/physical/dwells",
-    "/physical/detections",
-    "/tracking/tracks",
-    "/control/epoch",
-    "/control/mdp",
-    "/control/plan",
-    "/adversary/estimate",
-    "/run/summary",
-)
+#: The topics `mfrsim run` writes (sim.log.run_topics.RUN_TOPICS); replay needs /control/epoch.
+PROJECT_TOPICS = RUN_TOPICS
 
 
 @dataclass(frozen=True)
