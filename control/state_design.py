@@ -306,13 +306,6 @@ def _homogeneity(Na: np.ndarray, Nb: np.ndarray) -> tuple[float, int]:
     return G, dof
 
 
-def _counts(block: np.ndarray, x: np.ndarray, a: np.ndarray, n_actions: int) -> np.ndarray:
-    B = int(block.max()) + 1
-    N = np.zeros((B, n_actions, B))
-    np.add.at(N, (block[x[:-1]], a[:-1], block[x[1:]]), 1)
-    return N
-
-
 def _p_value(G: float, dof: int) -> float:
     return float(stats.chi2.sf(G, dof)) if dof > 0 else 1.0
 
@@ -359,6 +352,7 @@ def lump_states(
 
     while True:  # stage 1: levels of a feature
         best = None
+        frm = partition(maps)  # the rows compared: blocks of the current partition
         for f, m in enumerate(maps):
             groups = np.unique(m)
             for gi in range(groups.size):
@@ -366,9 +360,7 @@ def lump_states(
                     g1, g2 = groups[gi], groups[gj]
                     trial = [mm.copy() for mm in maps]
                     trial[f][m == g2] = g1
-                    into = partition(trial)
-                    frm = partition(maps)
-                    N = _counts_between(frm, into, x, a, n_actions)
+                    N = _counts_between(frm, partition(trial), x, a, n_actions)
                     G, dof = 0.0, 0
                     for b1 in np.unique(frm[seen & (m[digits[:, 1 + f]] == g1)]):
                         rep = digits[np.flatnonzero(frm == b1)[0]].copy()
@@ -390,7 +382,7 @@ def lump_states(
     block = partition(maps)
     width = n_prod // n_core
     while True:  # stage 2: states of one bin
-        N = _counts(block, x, a, n_actions)
+        N = _counts_between(block, block, x, a, n_actions)
         B = N.shape[0]
         first = np.array([int(np.flatnonzero(block == b)[0]) for b in range(B)])
         core = first // width
