@@ -258,9 +258,9 @@ def sweep_axes(summary: dict) -> list[list[str]]:
     return axes
 
 
-def _param_unit(key: str, values: Sequence[Any]) -> str:
-    """Unit of a swept scenario key from its field spec (list indices dropped)."""
-    spec_units = units(Scenario)
+def _param_unit(key: str, values: Sequence[Any], spec_units: dict[str, str]) -> str:
+    """Unit of a swept scenario key from its field spec (``spec_units``: sim.scenario.units;
+    list indices dropped)."""
     bare = ".".join(p for p in key.split(".") if not p.isdigit())
     if bare in spec_units:
         return spec_units[bare]
@@ -306,6 +306,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     short = _short_names(list(params))
     written = []
     swept = [ks for ks in sweep_axes(summary) if len(params[ks[0]]) >= 2]
+    spec_units = units(Scenario)
     for keys in swept:
         key, values = keys[0], params[keys[0]]
         # one line per value of the other swept axes (a linked group counts as one)
@@ -324,7 +325,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
                      for k in keys)
             for i in range(len(values))
         ]  # fmt: skip
-        xlabel = " / ".join(f"{short[k]} ({_param_unit(k, params[k])})" for k in keys)
+        xlabel = " / ".join(f"{short[k]} ({_param_unit(k, params[k], spec_units)})" for k in keys)
         for ax, q in zip(axes.ravel(), quantities, strict=False):
             info = quantity(q)
             ax.set_title(q, fontsize=9)
