@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from matplotlib.figure import Figure
 
 import control
 from sim.cli.main import EXIT_BAD_INPUT, main
 from sim.paper import experiments as paper
+from tests.sim.test_plots import problems, saved_figures
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -20,15 +20,9 @@ def quick_run(tmp_path_factory):
     """`mfrsim paper --quick`, once; every figure it saves is kept for the plot checks."""
     out = tmp_path_factory.mktemp("paper")
     figures.clear()
-    original = Figure.savefig
-
-    def spy(self, fname, *args, **kwargs):
-        figures.append((self, str(fname), kwargs.get("dpi", self.dpi)))
-        return original(self, fname, *args, **kwargs)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(Figure, "savefig", spy)
+    with saved_figures() as saved:
         code = main(["paper", "--quick", "--out", str(out), "--no-progress"])
+    figures.extend(saved)
     return code, out
 
 
@@ -38,8 +32,6 @@ figures: list = []
 
 @pytest.mark.slow
 def test_every_paper_figure_follows_the_plot_conventions(quick_run):
-    from tests.sim.test_plots import problems
-
     assert {p.rsplit("/", 1)[-1] for _, p, _ in figures} == {
         n for n in paper.OUTPUTS if n.endswith(".png")
     }

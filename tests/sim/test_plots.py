@@ -6,6 +6,7 @@ one micro run, its replay, and a synthetic study summary."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 
@@ -28,9 +29,9 @@ UNIT = re.compile(r"\(.+\)|\[.+\]")
 QUALITATIVE = {"tab10", "tab20", "Set1", "Set2", "Set3", "Pastel1", "Paired", "Dark2"}
 
 
-@pytest.fixture()
-def saved(monkeypatch):
-    """(figure, path, dpi) of every savefig while the test runs."""
+@contextlib.contextmanager
+def saved_figures():
+    """Collects (figure, path, dpi) of every ``Figure.savefig`` inside the block."""
     out: list[tuple[Figure, str, float]] = []
     original = Figure.savefig
 
@@ -38,8 +39,16 @@ def saved(monkeypatch):
         out.append((self, str(fname), kwargs.get("dpi", self.dpi)))
         return original(self, fname, *args, **kwargs)
 
-    monkeypatch.setattr(Figure, "savefig", spy)
-    return out
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", spy)
+        yield out
+
+
+@pytest.fixture()
+def saved():
+    """(figure, path, dpi) of every savefig while the test runs."""
+    with saved_figures() as out:
+        yield out
 
 
 def _categorical(axis) -> bool:
@@ -116,15 +125,7 @@ def run_and_replay(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     overrides = ["run.exploration_epochs=80", "run.closed_loop_epochs=60"]
     scn = load_scenario("scenarios/test-small.toml", overrides=overrides, seed=0)
-    figs: list[tuple[Figure, str, float]] = []
-    original = Figure.savefig
-
-    def spy(self, fname, *args, **kwargs):
-        figs.append((self, str(fname), kwargs.get("dpi", self.dpi)))
-        return original(self, fname, *args, **kwargs)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(Figure, "savefig", spy)
+    with saved_figures() as figs:
         run_scenario(scn, out, plots=True, min_pair_visits=2, n_draws=20,
                      scenario_toml=scenario_to_toml(scn))  # fmt: skip
         res = replay_file(out / "run.mcap", sample_sizes=(20, 60, 200), n_trials=5)
