@@ -61,6 +61,9 @@ from .sinr import smi_loss_draw as smi_loss_draw
 from .sinr import smi_loss_mean as smi_loss_mean
 from .sinr import swerling_amplitudes as swerling_amplitudes
 from .sinr import target_snr as target_snr
+from .spectrum import SPECTRUM_METHODS as SPECTRUM_METHODS
+from .spectrum import AngleDopplerSpectrum as AngleDopplerSpectrum
+from .spectrum import angle_doppler_spectrum as angle_doppler_spectrum
 from .steering import beamwidth_rad as beamwidth_rad
 from .steering import clutter_doppler as clutter_doppler
 from .steering import main_lobe_halfwidth as main_lobe_halfwidth

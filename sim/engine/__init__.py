@@ -19,4 +19,5 @@ from sim.engine.engine import EpochRecord as EpochRecord
 from sim.engine.engine import resolve_background as resolve_background
 from sim.engine.epoch_types import EpochConfig as EpochConfig
 from sim.engine.epoch_types import EpochResult as EpochResult
+from sim.engine.epoch_types import Truth as Truth
 from sim.engine.scene import MovingScene as MovingScene

@@ -74,7 +74,7 @@ import numpy as np
 
 import tracking
 from sim.engine.dwell import DwellPhysics
-from sim.engine.epoch_types import Detection, DwellLog, EpochConfig, EpochResult
+from sim.engine.epoch_types import Detection, DwellLog, EpochConfig, EpochResult, Truth
 from sim.engine.measurement import db, false_alarm, measure_target
 from sim.engine.scene import MovingScene
 from sim.engine.targets import TargetGeometry, TargetReturn, target_geometry
@@ -191,6 +191,7 @@ class EpochRunner:
                 meas += bg.measurements
                 visited = None  # the raster covers every track
             tracks = self.tracker.step(meas, state.t_s, visited=visited)
+            truth = Truth.of(state)
             scene.advance(frame_dt, scene_rng)
         use = self._resource_use(action, n_dwells, n_frames)
         return EpochResult(
@@ -205,6 +206,7 @@ class EpochRunner:
             tracks=tracks,
             n_true_targets=n_true,
             platform_position_m=plat0,
+            truth=truth,
         )
 
     # ---------------------------------------------------------------------- the steps

@@ -1,13 +1,16 @@
 """What one decision epoch is configured with and what it produces: :class:`EpochConfig`
 (the slow-timescale settings), and the logged :class:`EpochResult` with its
-:class:`DwellLog` per CPI and :class:`Detection` per detection. The definitions (frames,
-measured SINR rho_k, resource use C_u) are in the :mod:`sim.engine.epoch` module doc.
+:class:`DwellLog` per CPI, :class:`Detection` per detection and the :class:`Truth` it ran
+on. The definitions (frames, measured SINR rho_k, resource use C_u) are in the
+:mod:`sim.engine.epoch` module doc.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 import tracking
 
@@ -91,6 +94,37 @@ class DwellLog:
 
 
 @dataclass(frozen=True)
+class Truth:
+    """The true scene when the epoch's tracks were last updated (its last frame), kept
+    apart from anything the radar measured: platform and targets in the ground frame [m,
+    m/s], each target's id (a reborn target gets a new one), mean RCS at its current aspect
+    towards the platform [m^2] and Swerling case. Target arrays are (T, 3) and (T,)."""
+
+    t_s: float
+    platform_position_m: np.ndarray
+    platform_velocity_mps: np.ndarray
+    target_id: np.ndarray
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    rcs_m2: np.ndarray
+    swerling: np.ndarray
+
+    @classmethod
+    def of(cls, state) -> Truth:
+        """From a :class:`sim.engine.scene.SceneState` (copied: the scene moves on)."""
+        return cls(
+            t_s=float(state.t_s),
+            platform_position_m=np.array(state.platform_pos_m, float),
+            platform_velocity_mps=np.array(state.platform_vel_mps, float),
+            target_id=np.array(state.target_id, int),
+            position_m=np.array(state.target_pos_m, float),
+            velocity_mps=np.array(state.target_vel_mps, float),
+            rcs_m2=np.array(state.target_rcs_m2, float),
+            swerling=np.array(state.target_swerling, int),
+        )
+
+
+@dataclass(frozen=True)
 class EpochResult:
     """What one epoch produced (see the :mod:`sim.engine.epoch` module doc)."""
 
@@ -106,3 +140,5 @@ class EpochResult:
     n_true_targets: int = 0
     #: platform position (x, y, z) at the start of the epoch [m]
     platform_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the true scene at the epoch's last tracker update (None only for hand-built results)
+    truth: Truth | None = field(default=None, repr=False, compare=False)

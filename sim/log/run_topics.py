@@ -2,9 +2,9 @@ r"""The topics of a run log and the messages ``mfrsim run`` writes (DESIGN §7, 
 
 :func:`run_registry` is the default layer topics plus the engine's (new topics v1, extended
 ones v2). :class:`EpochLogger` is an engine observer (``Engine(observers=...)``) that turns
-each epoch into /physical/dwells, /physical/detections, /tracking/tracks and /control/epoch
-messages; :func:`write_analysis` writes the empirical MDP, the plans and the adversary's
-estimate.
+each epoch into /physical/dwells, /physical/detections, /tracking/tracks, /control/epoch
+and /truth/targets messages; :func:`write_analysis` writes the empirical MDP, the plans and
+the adversary's estimate.
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ RUN_TOPICS = (
     "/physical/detections",
     "/tracking/tracks",
     "/control/epoch",
+    "/truth/targets",
     "/control/mdp",
     "/control/plan",
     "/adversary/estimate",
@@ -259,6 +260,33 @@ def run_registry() -> SchemaRegistry:
         ),
         replace=True,
     )
+    vec3 = {"type": "array", "items": _num(), "minItems": 3, "maxItems": 3}
+    reg.register(
+        TopicSchema(
+            "/truth/targets",
+            1,
+            _obj(
+                {
+                    "epoch": {"type": "integer", "minimum": 0},
+                    "t_s": _num(),
+                    "platform": _obj({"position_m": vec3, "velocity_mps": vec3}),
+                    "targets": _arr(
+                        _obj(
+                            {
+                                "id": {"type": "integer"},
+                                "position_m": vec3,
+                                "velocity_mps": vec3,
+                                "rcs_m2": {"type": "number", "minimum": 0},
+                                "swerling": {"type": "integer"},
+                            }
+                        )
+                    ),
+                }
+            ),
+            "ground truth (never measured): platform and targets at the epoch's last track "
+            "update, ground frame, mean RCS at the aspect towards the platform",
+        )
+    )
     reg.register(
         TopicSchema(
             "/run/summary",
@@ -383,7 +411,31 @@ class EpochLogger:
             },
             time_s=t,
         )
+        if res.truth is not None:
+            rec.write("/truth/targets", truth_message(k, res.truth), time_s=t)
         self.seconds += time.perf_counter() - t0
+
+
+def truth_message(k: int, truth) -> dict[str, Any]:
+    """The /truth/targets message of epoch ``k`` (:class:`sim.engine.Truth`)."""
+    return {
+        "epoch": k,
+        "t_s": truth.t_s,
+        "platform": {
+            "position_m": truth.platform_position_m.tolist(),
+            "velocity_mps": truth.platform_velocity_mps.tolist(),
+        },
+        "targets": [
+            {
+                "id": int(truth.target_id[i]),
+                "position_m": truth.position_m[i].tolist(),
+                "velocity_mps": truth.velocity_mps[i].tolist(),
+                "rcs_m2": float(truth.rcs_m2[i]),
+                "swerling": int(truth.swerling[i]),
+            }
+            for i in range(truth.target_id.size)
+        ],
+    }
 
 
 def write_mdp(

@@ -169,3 +169,20 @@ def test_run_settings_metadata_and_platform_position_are_logged(two_runs):
     np.testing.assert_allclose(pos[:, 0], scn.platform.velocity_mps * t, rtol=1e-9, atol=1e-6)
     np.testing.assert_allclose(pos[:, 1], 0.0, atol=1e-6)
     np.testing.assert_allclose(pos[:, 2], scn.platform.altitude_m, rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_truth_is_logged_apart_from_measurements(two_runs):
+    a, _ = two_runs
+    log = load_run(a).log
+    scn = load_scenario("scenarios/test-small.toml", overrides=OVERRIDES)
+    truth = {m.data["epoch"]: m.data for m in log.messages if m.topic == "/truth/targets"}
+    epochs = {m.data["epoch"]: m.data for m in log.messages if m.topic == "/control/epoch"}
+    assert truth.keys() == epochs.keys()
+    for k, tr in truth.items():
+        # the snapshot is taken inside the epoch, on the platform's closed-form path
+        assert epochs[k]["t_s"] <= tr["t_s"] < epochs[k]["t_s"] + scn.run.epoch_s
+        x = scn.platform.velocity_mps * tr["t_s"]
+        np.testing.assert_allclose(tr["platform"]["position_m"][0], x, rtol=1e-9, atol=1e-6)
+        assert len(tr["targets"]) == len(scn.targets)
+        assert all(t["rcs_m2"] > 0 for t in tr["targets"])
