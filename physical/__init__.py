@@ -4,7 +4,8 @@ Implements the fast timescale of the paper's Sec. "Radar-Jammer Interaction": Wa
 airborne clutter (MIT LL TR-1015), barrage jammers and thermal noise; optimal and adaptive
 SINR, always with the interference-plus-noise covariance R_u; SMI, loaded and low-rank
 adaptive processing from K training cells; ANMF/ACE, Kelly's GLRT, AMF and the paper's
-LR-ANMF detector with closed-form or calibrated thresholds. See docs/physical.md.
+LR-ANMF detector with closed-form or calibrated thresholds; an intercept receiver's one-way
+view of the radar's pulses (:mod:`physical.intercept`). See docs/physical.md.
 
 Conventions: snapshots have length NM, pulse-major with the element index fastest
 (``v = b(omega) kron a(vartheta)``); powers are normalised to the thermal noise per element
@@ -49,6 +50,13 @@ from .epoch import SINR_METHODS as SINR_METHODS
 from .epoch import TargetSINR as TargetSINR
 from .epoch import asymptotic_rank as asymptotic_rank
 from .epoch import target_sinr as target_sinr
+from .intercept import PulseDescriptors as PulseDescriptors
+from .intercept import ReceiverConfig as ReceiverConfig
+from .intercept import descriptor_std as descriptor_std
+from .intercept import intercept_pulses as intercept_pulses
+from .intercept import intercepted_power_w as intercepted_power_w
+from .intercept import receiver_noise_w as receiver_noise_w
+from .intercept import transmit_gain as transmit_gain
 from .process import CPIResult as CPIResult
 from .process import Detection as Detection
 from .process import process_cpi as process_cpi

@@ -83,11 +83,21 @@ def pattern_gain(
     (linear): the element pattern f on transmit and receive and the array factor of the
     N_tx-element transmit aperture (``scene.n_tx``; peak N_tx on the look). Broadcasts
     over its arguments."""
+    f2, af = pattern_factors(scene, azimuth_rad, spatial_freq, look_spatial_freq)
+    return f2 * f2 * af
+
+
+def pattern_factors(
+    scene: Scene, azimuth_rad: np.ndarray, spatial_freq: np.ndarray, look_spatial_freq
+) -> tuple[np.ndarray, np.ndarray]:
+    """(f(phi)^2, |AF_Ntx(vartheta - vartheta_L)|^2 / N_tx): the element power pattern and
+    the normalised transmit array factor (peak N_tx on the look), the factors of
+    :func:`pattern_gain` (two-way) and :func:`physical.transmit_gain` (one-way). Broadcasts."""
     n_tx = scene.n_tx
     f2 = element_voltage(scene.array, azimuth_rad) ** 2
     x = np.asarray(spatial_freq) - np.asarray(look_spatial_freq)
     af = np.abs(spatial_steering(x, n_elements=n_tx).sum(axis=-1)) ** 2 / n_tx
-    return f2 * f2 * af
+    return f2, af
 
 
 def clutter_rings(scene: Scene, range_m: float) -> np.ndarray:
