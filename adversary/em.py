@@ -134,12 +134,14 @@ def estimate_em(
         raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
     B = confusion.emission(n_states, n_actions)
     M = n_states * n_actions
-    naive = transition_counts(observed, n_states, n_actions)
-    N_P, N_mu = marginal_counts(naive, n_states, n_actions)
+    V = confusion.n_observed_actions(n_actions)  # V > U: extra outcomes ("not intercepted")
+    naive = transition_counts(observed, n_states, V)
+    N_P, N_mu = marginal_counts(naive, n_states, V)
+    N_P, N_mu = N_P[:n_actions], N_mu[:, :n_actions]
     P = 0.5 * _normalise_rows(N_P) + 0.5 / n_states
     mu = 0.5 * _normalise_rows(N_mu) + 0.5 / n_actions
     rho = np.full(M, 1.0 / M)
-    Bo = B[:, observed.augmented(n_actions)].T  # (n+1, M) likelihood of o_k given y_k
+    Bo = B[:, confusion.observed_index(observed, n_actions)].T  # (n+1, M) p(o_k | y_k)
     loglik_prev = -np.inf
     converged = False
     it = 0

@@ -49,7 +49,7 @@ def observed_score(
     U, X, _ = P.shape
     B = confusion.emission(X, U)
     pi = stationary_occupation(P, mu)
-    Bo = B[:, observed.augmented(U)].T
+    Bo = B[:, confusion.observed_index(observed, U)].T
     xi, _, _ = forward_backward(_structured_A(mu, P), pi.ravel(), Bo)
     xP, xmu = marginal_counts(xi, X, U)  # (U, X, X) E[N_iuj], (X, U) E[M_ju]
     s_mu = xmu[:, :-1] / mu[:, :-1] - (xmu[:, -1] / mu[:, -1])[:, None]  # (X, U-1)

@@ -103,7 +103,9 @@ class Confusion:
     """How the adversary misreads what it sees: C[true, observed], rows stochastic.
 
     states : (X, X) or None (states read correctly)
-    actions : (U, U) or None (actions read correctly)
+    actions : (U, V) with V >= U, or None (actions read correctly); V > U adds observed
+        outcomes that are no action, e.g. the intercept receiver's "not intercepted"
+        (docs/intercept.md): observed action labels then run over 0..V-1
     State and action errors are independent of each other and across epochs.
     """
 
@@ -116,20 +118,33 @@ class Confusion:
             if C is None:
                 continue
             C = _check_stochastic(f"Confusion.{name}", C)
-            if C.shape[0] != C.shape[1]:
+            if name == "states" and C.shape[0] != C.shape[1]:
                 raise ValueError(f"Confusion.{name} must be square, got shape {C.shape}")
+            if name == "actions" and C.shape[1] < C.shape[0]:
+                raise ValueError(
+                    f"Confusion.{name} must be (U, V) with V >= U, got shape {C.shape}"
+                )
             object.__setattr__(self, name, C)
 
+    def n_observed_actions(self, n_actions: int) -> int:
+        """V, the number of observed action labels (U without an action confusion)."""
+        return n_actions if self.actions is None else int(self.actions.shape[1])
+
     def emission(self, n_states: int, n_actions: int) -> np.ndarray:
-        """(M, M) B[(i,u), (i',u')] = Cs[i,i'] Ca[u,u'], M = X*U, augmented order."""
+        """(M, X*V) B[(i,u), (i',u')] = Cs[i,i'] Ca[u,u'], M = X*U, augmented order (the
+        observed index is x~ * V + u~, :meth:`observed_index`; V = U for a square Ca)."""
         Cs = np.eye(n_states) if self.states is None else self.states
         Ca = np.eye(n_actions) if self.actions is None else self.actions
-        if Cs.shape != (n_states, n_states) or Ca.shape != (n_actions, n_actions):
+        if Cs.shape != (n_states, n_states) or Ca.shape[0] != n_actions:
             raise ValueError(
                 f"Confusion shapes {Cs.shape}, {Ca.shape} do not match X = {n_states}, "
                 f"U = {n_actions}"
             )
         return np.kron(Cs, Ca)
+
+    def observed_index(self, observed: Trajectory, n_actions: int) -> np.ndarray:
+        """(n+1,) int, the column of :meth:`emission` of each observed (x~_k, u~_k)."""
+        return observed.augmented(self.n_observed_actions(n_actions))
 
 
 def _check_stochastic(name: str, C: np.ndarray) -> np.ndarray:

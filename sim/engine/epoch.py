@@ -151,8 +151,10 @@ class EpochRunner:
         n_dwells = 0
         n_true = 0
         plat0: tuple[float, float, float] | None = None
+        states = []
         for f in range(n_frames):
             state = scene.state()
+            states.append(state)
             if plat0 is None:
                 plat0 = tuple(float(v) for v in state.platform_pos_m)
             n_true = max(n_true, int(state.target_id.size))
@@ -207,6 +209,7 @@ class EpochRunner:
             n_true_targets=n_true,
             platform_position_m=plat0,
             truth=truth,
+            scene_states=tuple(states),
         )
 
     # ---------------------------------------------------------------------- the steps

@@ -142,3 +142,6 @@ class EpochResult:
     platform_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: the true scene at the epoch's last tracker update (None only for hand-built results)
     truth: Truth | None = field(default=None, repr=False, compare=False)
+    #: the scene snapshot of each frame (sim.engine.scene.SceneState), for observers that
+    #: need the truth of a frame (the intercept receiver, docs/intercept.md)
+    scene_states: tuple = field(default=(), repr=False, compare=False)

@@ -39,7 +39,7 @@ class SceneState:
     platform_pos_m (3,), platform_vel_mps (3,); target_pos_m (T, 3) in the ground frame,
     target_vel_mps (T, 3), target_rcs_m2 (T,) mean RCS at the current aspect, target_id (T,)
     int (a reborn target gets a new id), target_swerling (T,) int; jammer_azimuth_deg (J,),
-    jammer_jnr_db (J,), jammer_on (J,) bool.
+    jammer_jnr_db (J,), jammer_on (J,) bool; target_slot (T,) int (the target's [[targets]] index).
     """
 
     t_s: float
@@ -53,6 +53,9 @@ class SceneState:
     jammer_azimuth_deg: np.ndarray
     jammer_jnr_db: np.ndarray
     jammer_on: np.ndarray
+    #: (T,) int, each live target's slot in the scenario's [[targets]] (a reborn target
+    #: keeps its slot, gets a new id)
+    target_slot: np.ndarray | None = None
 
 
 class MovingScene:
@@ -170,4 +173,5 @@ class MovingScene:
             jammer_azimuth_deg=jaz,
             jammer_jnr_db=np.array([j.jnr_db for j in jams]),
             jammer_on=self._jam_on.copy(),
+            target_slot=np.flatnonzero(a),
         )

@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 from control import FISHER_FORMS as _FORM_REGISTRY
 from control import PaperModelConfig, library_term
+from physical import ReceiverConfig
 from sim.scenario.fields import MISSING, Issue, check, spec
 from sim.scenario.radar import MODE_NAMES, SCAN_MODES
 
@@ -310,6 +311,106 @@ class ControlSection:
 
 
 @dataclass(frozen=True)
+class ReceiverSection:
+    """The listening adversary's intercept receiver (``[adversary.receiver]``, issue 19;
+    docs/intercept.md): where it is, its physics (``physical.ReceiverConfig``) and what its
+    mode classifier is trained on."""
+
+    enabled: bool = spec(
+        False,
+        doc="run the intercept receiver and the listening adversary beside the label "
+        "adversary (false: the label adversary only)",
+    )
+    host: str = spec(
+        "fixed",
+        doc="fixed: at position_m in the frame that paces the platform (a stand-off ESM "
+        "platform); target: on the target of slot host_target (its RWR)",
+        choices=("fixed", "target"),
+    )
+    host_target: int = spec(
+        0, doc="index into [[targets]] of the host (host = target)", ge=0, le=99
+    )
+    position_m: tuple[float, float, float] = spec(
+        (0.0, 60000.0, 3000.0),
+        unit="m",
+        doc="fixed host: (along-track x relative to the platform, cross-track y, altitude z)",
+        ge=-1e7,
+        le=1e7,
+    )
+    sensitivity_dbm: float = spec(
+        -65.0,
+        unit="dBm",
+        doc="a pulse is detected when its measured power exceeds this",
+        ge=-150,
+        le=50,
+    )
+    bandwidth_hz: float = spec(
+        10e6, unit="Hz", doc="receiver bandwidth B of the noise k T0 B F", gt=0, le=1e11
+    )
+    noise_figure_db: float = spec(10.0, unit="dB", doc="noise figure F", ge=0, le=40)
+    antenna_gain_db: float = spec(0.0, unit="dBi", doc="antenna gain G_r", ge=-30, le=50)
+    losses_db: float = spec(
+        3.0,
+        unit="dB",
+        doc="L of the one-way equation (line, polarisation, atmosphere)",
+        ge=0,
+        le=60,
+    )
+    rise_time_s: float = spec(
+        100e-9,
+        unit="s",
+        doc="leading-edge rise time t_r of the TOA and PW accuracy laws",
+        gt=0,
+        le=1e-3,
+    )
+    df_beamwidth_deg: float = spec(
+        60.0,
+        unit="deg",
+        doc="DF antenna beamwidth theta_B of the AOA accuracy law",
+        gt=0,
+        le=360,
+    )
+    training_epochs: int = spec(
+        200,
+        unit="epochs",
+        doc="labelled emissions the mode classifier is trained on: an exploration run of "
+        "the same scenario with its own seed (the listener stream)",
+        ge=8,
+        le=1_000_000,
+    )
+    range_classes_km: tuple[float, ...] = spec(
+        (40.0, 80.0),
+        unit="km",
+        doc="edges of the host's own-range classes, the receiver's side of the state",
+        gt=0,
+        le=10000,
+        max_len=20,
+    )
+    _doc_rules = ("range_classes_km strictly increasing",)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+    def _consistency(self) -> list[tuple[str, Any, str]]:
+        s = self.range_classes_km
+        if any(b <= a for a, b in zip(s, s[1:], strict=False)):
+            return [("range_classes_km", list(s), "must be strictly increasing")]
+        return []
+
+    def to_config(self):
+        """``physical.ReceiverConfig`` of the physics keys."""
+        return ReceiverConfig(
+            sensitivity_dbm=self.sensitivity_dbm,
+            bandwidth_hz=self.bandwidth_hz,
+            noise_figure_db=self.noise_figure_db,
+            antenna_gain_db=self.antenna_gain_db,
+            losses_db=self.losses_db,
+            rise_time_s=self.rise_time_s,
+            df_beamwidth_deg=self.df_beamwidth_deg,
+        )
+
+
+@dataclass(frozen=True)
 class AdversarySection:
     """The adversary observing (x_k, u_k): its observation noise and estimator (DESIGN §6)."""
 
@@ -339,6 +440,9 @@ class AdversarySection:
         max_len=50,
     )
     n_trials: int = spec(50, doc="Monte Carlo repetitions per sample size", ge=1, le=100000)
+    receiver: ReceiverSection = spec(
+        doc="intercept receiver (the listening adversary)", default_factory=ReceiverSection
+    )
     _doc_rules = ("sample_sizes strictly increasing",)
 
     def __post_init__(self) -> None:

@@ -70,6 +70,7 @@ class Scenario:
         "run.min_pair_visits * len(actions) (at least one SINR bin can become a state)",
         'control.model = "empirical": run.background_search is one of control.actions, or '
         '"none" with run.track_maintenance = "action"',
+        'adversary.receiver (enabled, host = "target"): host_target < the number of targets',
     )
 
     def __post_init__(self) -> None:
@@ -182,6 +183,15 @@ class Scenario:
                         "`mfrsim run --min-pair-visits N`)",
                     )
                 )
+        rx = self.adversary.receiver
+        if rx.enabled and rx.host == "target" and rx.host_target >= len(self.targets):
+            out.append(
+                (
+                    "adversary.receiver.host_target",
+                    rx.host_target,
+                    f"is not a target slot: the scenario has {len(self.targets)} [[targets]]",
+                )
+            )
         return out
 
     # conveniences for the engine ----------------------------------------------------
