@@ -45,6 +45,8 @@ from sim.analysis.plans import action_effect, analyse_exploration
 from sim.analysis.plots import plot_run
 from sim.engine import Engine, EpochRecord, resolve_background
 from sim.engine.engine import FIDELITY
+from sim.intercept.listener import RunListener
+from sim.intercept.topics import LISTENER_TOPICS
 from sim.jsonio import to_json, write_json
 from sim.log.reader import load_log
 from sim.log.recorder import Recorder
@@ -214,6 +216,15 @@ def run_scenario(
     return summary, tm
 
 
+def written_topics(recorder, scn) -> list[str]:
+    """The topics the run writes: the selection, less the listener's when the receiver is
+    off (docs/intercept.md)."""
+    if recorder is None:
+        return []
+    on = scn.adversary.receiver.enabled
+    return sorted(t for t in recorder.topics if on or t not in LISTENER_TOPICS)
+
+
 def _ticker(progress: Progress | None, name: str, n: int):
     return progress(name, n) if progress is not None else None
 
@@ -290,6 +301,7 @@ def _pipeline(
     step()
     tm.prediction_s += time.perf_counter() - t0
     t0 = time.perf_counter()
+    listener = RunListener.attach(eng, recorder)
     eng.closed_loop(
         masked.policy, emp.bin_map, n_cl, progress=_ticker(progress, "closed loop", n_cl)
     )
@@ -333,7 +345,7 @@ def _pipeline(
                 },
                 "run": {
                     "exploration": scn.run.exploration,
-                    "log_topics": sorted(recorder.topics) if recorder is not None else [],
+                    "log_topics": written_topics(recorder, scn),
                     "n_draws": settings.n_draws,
                     "level": settings.level,
                     "min_pair_visits": settings.min_pair_visits,
@@ -383,6 +395,15 @@ def _pipeline(
             },
         }
     )
+    if listener is not None:
+        engine_kwargs = {
+            "fidelity": settings.fidelity,
+            "background": settings.background,
+            "epoch_options": epoch_options,
+        }
+        summary["listening_adversary"] = to_json(
+            listener.finish(engine_kwargs, emp, s_cl, a_cl, masked.policy, t_s=t_end)
+        )
     if recorder is not None:
         recorder.write("/run/summary", {"summary": summary}, time_s=t_end)
     return summary

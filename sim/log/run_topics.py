@@ -63,11 +63,14 @@ class TopicSelection:
     empty: all); every other attribute is the recorder's."""
 
     def __init__(self, recorder: Recorder, topics: tuple[str, ...] = ()) -> None:
-        unknown = [t for t in topics if t not in RUN_TOPICS]
+        from sim.intercept.topics import LISTENER_TOPICS  # here: sim.intercept imports sim.log
+
+        known = RUN_TOPICS + LISTENER_TOPICS
+        unknown = [t for t in topics if t not in known]
         if unknown:
-            raise ValueError(f"log_topics: {unknown} are not topics of a run {list(RUN_TOPICS)}")
+            raise ValueError(f"log_topics: {unknown} are not topics of a run {list(known)}")
         self.recorder = recorder
-        self.topics = frozenset(topics or RUN_TOPICS)
+        self.topics = frozenset(topics or known)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.recorder, name)
@@ -295,6 +298,9 @@ def run_registry() -> SchemaRegistry:
             "the run's summary.json content, for replay comparison",
         )
     )
+    from sim.intercept.topics import register_listener_topics  # sim.intercept imports sim.log
+
+    register_listener_topics(reg)
     return reg
 
 

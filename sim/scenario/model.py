@@ -552,12 +552,14 @@ class RunSection:
                     "exploration_epochs + closed_loop_epochs must be >= 1",
                 )
             )
+        from sim.intercept.topics import LISTENER_TOPICS
         from sim.log.run_topics import RUN_TOPICS  # here: sim.log imports sim.scenario
 
+        known = RUN_TOPICS + LISTENER_TOPICS
         for k, t in enumerate(self.log_topics):
-            if t not in RUN_TOPICS:
+            if t not in known:
                 out.append(
-                    (f"log_topics[{k}]", t, f"is not a topic of a run (one of {list(RUN_TOPICS)})")
+                    (f"log_topics[{k}]", t, f"is not a topic of a run (one of {list(known)})")
                 )
         if len(set(self.log_topics)) != len(self.log_topics):
             out.append(("log_topics", list(self.log_topics), "must not repeat a topic"))

@@ -98,7 +98,25 @@ OUTPUT = {
     "run.log_flush_every_epochs",
     "run.log_compression",
 }
+#: [adversary.receiver] keys: they act on the listening adversary (its intercepts of a
+#: cached exploration, its training), checked by test_receiver_key_changes_the_listener
+LISTENER = {
+    "adversary.receiver.host",
+    "adversary.receiver.host_target",
+    "adversary.receiver.position_m",
+    "adversary.receiver.sensitivity_dbm",
+    "adversary.receiver.bandwidth_hz",
+    "adversary.receiver.noise_figure_db",
+    "adversary.receiver.antenna_gain_db",
+    "adversary.receiver.losses_db",
+    "adversary.receiver.rise_time_s",
+    "adversary.receiver.df_beamwidth_deg",
+    "adversary.receiver.training_epochs",
+    "adversary.receiver.range_classes_km",
+}
 ELSEWHERE = {
+    "adversary.receiver.enabled": "adds the listening adversary to mfrsim run "
+    "(tests/sim/test_intercept_run.py: summary block, topics, byte-identical when off)",
     "control.model": "selects the command: 'paper' is refused by mfrsim run and read by "
     "mfrsim plan / mask (tests/sim/test_plan_command.py)",
     "control.cost": "one choice ('paper', eq:Cost): names the cost for the reader",
@@ -126,6 +144,9 @@ CONTEXT = {
         "radar.processing.diagonal_loading=1.0",
     ],
 }
+_RX = ["adversary.receiver.enabled=true", "adversary.receiver.training_epochs=8"]
+CONTEXT.update({k: list(_RX) for k in LISTENER})
+CONTEXT["adversary.receiver.host_target"] = [*_RX, 'adversary.receiver.host="target"']
 #: candidate values where the generic rule cannot make one
 CANDIDATES = {
     "run.log_topics": [["/control/epoch", "/control/mdp", "/control/plan", "/run/summary"]],
@@ -286,7 +307,7 @@ def baseline_outputs(tmp_path_factory):
 
 def test_every_key_of_the_sections_is_declared():
     keys = {k for k, _, _ in KEYS}
-    declared = ENGINE | ANALYSIS | OUTPUT | set(ELSEWHERE)
+    declared = ENGINE | ANALYSIS | OUTPUT | LISTENER | set(ELSEWHERE)
     assert keys - declared == set(), "declare where these keys act"
     assert declared - keys - {"control.paper"} == set(), "stale declarations"
     assert not (ENGINE & ANALYSIS or ENGINE & OUTPUT or ANALYSIS & OUTPUT)
@@ -363,3 +384,40 @@ def test_summary_records_the_settings_that_ran(tmp_path):
     pi = np.array(s["plans"]["masked"]["occupation"])
     inflow = np.einsum("iu,uij->j", pi, P)
     np.testing.assert_allclose(pi.sum(axis=1), inflow, atol=1e-9)
+
+
+@functools.cache
+def _listened_records() -> tuple:
+    """A short exploration's records and its engine (the receiver keys do not reach it)."""
+    scn = load_scenario(SCENARIO, overrides=MICRO + ENGINE_MICRO)
+    recs: list = []
+    eng = Engine(scn, observers=(recs.append,))
+    explore(eng)
+    return eng, tuple(recs)
+
+
+@functools.cache
+def _listener_fingerprint(overrides: tuple[str, ...]) -> str:
+    import numpy as np
+
+    from sim.intercept import Interceptor, train_listener
+
+    scn = load_scenario(SCENARIO, overrides=overrides)
+    eng, recs = _listened_records()
+    rx = scn.adversary.receiver
+    icp = Interceptor(rx, eng.physics, eng.epoch_config.background_mode)
+    rng = np.random.default_rng(5)
+    ics = [icp.epoch(r, rng) for r in recs if r.phase == "exploration"]
+    n = eng.grid.n_bins
+    tr = train_listener(scn, {}, np.arange(n), n, np.random.default_rng(6))
+    return repr(
+        [[ic.features.tolist(), ic.received.tolist(), ic.range_class] for ic in ics]
+    ) + repr(tr.to_dict())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("key", "tp", "fs"), _params(LISTENER))
+def test_receiver_key_changes_the_listener(key, tp, fs):
+    base, change, v = _changed(key, tp, fs)
+    new = _listener_fingerprint((*base, change))
+    assert new != _listener_fingerprint(tuple(base)), f"{key} = {v!r}"
