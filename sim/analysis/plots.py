@@ -13,17 +13,24 @@ from sim.plotting import bin_labels, save, subplots
 
 
 def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
-    """Write sinr.png, transitions.png, plans.png, occupation.png into ``out_dir``."""
+    """Write sinr.png, transitions.png, plans.png, occupation.png (and listener.png for a
+    run with a listening adversary) into ``out_dir``."""
 
     out = Path(out_dir)
     emp = summary["empirical_mdp"]
     names = bin_labels(summary["state_grid"], emp["bins"])
-    return [
+    files = [
         _sinr(summary, out / "sinr.png"),
         _transitions(summary, names, out / "transitions.png"),
         _plans(summary, names, out / "plans.png"),
         _occupation(summary, names, out / "occupation.png"),
     ]
+    if "listening_adversary" in summary:  # [adversary.receiver] (docs/intercept.md)
+        from sim.intercept.plots import plot_listener
+
+        block = summary["listening_adversary"]
+        files.append(plot_listener(block, summary["action_labels"], out / "listener.png"))
+    return files
 
 
 def _sinr(summary: dict, path: Path) -> Path:

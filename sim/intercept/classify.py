@@ -15,9 +15,12 @@ the on/off pattern of the scene's jammers (up to ``MAX_JAMMERS``) — mapped to 
 state most frequent with that view in training (unseen views: the most frequent state).
 
 Confusions: C[true, inferred] estimated by 2-fold cross-validation on the training epochs
-(fit on one half, count on the other, both ways), with a pseudo-count of 1/2 per cell
-(Jeffreys), so an outcome training never produced keeps a small probability and EM's
-likelihood never vanishes.
+(fit on one half, count on the other, both ways): each row the out-of-fold frequencies
+(uniform for a row training never visited), floored at ``FLOOR`` and renormalised, so an
+outcome training never produced keeps a small probability (EM's likelihood never
+vanishes) while rows that training saw alike stay exactly alike (a pseudo-count per cell
+would make rows differ with their visit counts, and EM would read that difference as
+information: an out-of-range receiver would "learn" the most trained mode).
 """
 
 from __future__ import annotations
@@ -28,8 +31,8 @@ import numpy as np
 
 #: shrinkage lambda of the pooled covariance
 SHRINKAGE = 0.1
-#: pseudo-count per cell of the cross-validated confusion matrices
-PSEUDO_COUNT = 0.5
+#: floor of every entry of the cross-validated confusion matrices (before renormalising)
+FLOOR = 1e-4
 #: jammers beyond this many are left out of the state view (2^J views per range class)
 MAX_JAMMERS = 4
 
@@ -140,10 +143,13 @@ def n_views(n_range_classes: int, n_jammers: int) -> int:
 
 
 def confusion(true: np.ndarray, inferred: np.ndarray, n_true: int, n_inferred: int) -> np.ndarray:
-    """(n_true, n_inferred) row-stochastic C[true, inferred] with the pseudo-count."""
-    C = np.full((n_true, n_inferred), PSEUDO_COUNT)
-    np.add.at(C, (np.asarray(true, int), np.asarray(inferred, int)), 1.0)
-    return C / C.sum(axis=1, keepdims=True)
+    """(n_true, n_inferred) row-stochastic C[true, inferred] (module doc: frequencies,
+    uniform for an unvisited row, floored at FLOOR)."""
+    N = np.zeros((n_true, n_inferred))
+    np.add.at(N, (np.asarray(true, int), np.asarray(inferred, int)), 1.0)
+    n = N.sum(axis=1, keepdims=True)
+    freq = np.where(n > 0, N / np.maximum(n, 1.0), 1.0 / n_inferred)
+    return (freq + FLOOR) / (1.0 + n_inferred * FLOOR)
 
 
 def cross_validated(fit, predict_of, n: int) -> np.ndarray:

@@ -9,7 +9,8 @@ plan.png (each logged plan mu(u|i) and its occupation as heat maps), adversary_e
 realisation, and the first-order prediction from the inverse Fisher information — an
 asymptotic approximation, not a bound: it is drawn solid only where every row the prediction
 sums over has enough expected visits, and capped at the largest possible summed TV),
-transitions.png (the empirical P_ij(u) with its credible intervals and counts).
+transitions.png (the empirical P_ij(u) with its credible intervals and counts),
+listener.png (the listening adversary, recomputed from the file: docs/intercept.md).
 """
 
 from __future__ import annotations
@@ -35,6 +36,12 @@ def plot_replay(result: ReplayResult, out_dir: str | Path) -> list[Path]:
         files.append(_adversary(result, out / "adversary_error.png"))
     if result.mdp is not None:
         files.append(_transitions(result, out / "transitions.png"))
+    if "listening_adversary" in result.summary:  # docs/intercept.md
+        from sim.intercept.plots import plot_listener
+
+        block = result.summary["listening_adversary"]
+        path = out / "listener.png"
+        files.append(plot_listener(block, list(result.action_labels), path, result.span.describe()))
     return files
 
 

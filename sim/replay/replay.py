@@ -23,7 +23,9 @@ network:
 6. the adversary's **error against N**: on the first N observed epochs (one realisation),
    and by Monte Carlo (:func:`adversary.error_curve`, the MLE on chains drawn from the
    empirical MDP under the masked plan) with the Cramér-Rao prediction (eq:CRB);
-7. a **check against the run's own summary** (/run/summary) where it was recovered.
+7. a **check against the run's own summary** (/run/summary) where it was recovered;
+8. the **listening adversary** where the run had one (:mod:`sim.intercept.replay`: the
+   classification and the EM estimate recomputed from the file, docs/intercept.md).
 
 :func:`replay_log` returns a :class:`ReplayResult`; its ``summary`` holds results only (no
 times, no paths) and depends only on the file's content and the settings, so one file
@@ -43,6 +45,7 @@ import numpy as np
 import adversary
 from sim.analysis.closed_loop import occupation
 from sim.errors import ReplayError
+from sim.intercept.replay import replay_listener
 from sim.jsonio import to_json, write_json
 from sim.log.reader import RunLog
 from sim.replay.adversary import adversary_estimates, error_vs_n, noisy_adversary
@@ -272,6 +275,13 @@ def _replay(log: RunLog, cfg: ReplaySettings) -> ReplayResult:
         "error_vs_n": curve_info,
         "scene": run.scene.to_dict(),
     }
+    listening = None
+    if traj is not None and masked is not None:
+        listening = replay_listener(
+            log, cl["epoch"], traj.states, traj.actions, mdp["P"], masked["policy"], labels
+        )
+    if listening is not None:  # only for a run with [adversary.receiver] (docs/intercept.md)
+        summary["listening_adversary"] = listening
     summary["run_summary_check"] = check_run_summary(run, summary)
     if not summary["run_summary_check"]["available"]:
         missing.append(
