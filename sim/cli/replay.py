@@ -178,6 +178,15 @@ def _report(args: argparse.Namespace, res) -> int:
             else f": TV(mu) {e['tv_policy']:.3f}, TV(P) {e['tv_P']:.3f} (summed over rows)"
         )
         print(f"adversary MLE from {adv['n_samples']} closed-loop epochs{err}")
+        la = s.get("listening_adversary")
+        if la is not None:  # docs/intercept.md
+            same = la["classified_matches_log"] and la["estimate_max_abs_diff_vs_log"] == 0
+            how = "exactly as logged" if same else "DIFFERS from the log"
+            print(
+                f"listening adversary (EM from {la['n_epochs']} listened epochs): TV(mu) "
+                f"{la['error']['tv_policy']:.3f}, TV(P) {la['error']['tv_P']:.3f}; "
+                f"recomputed from the file {how}"
+            )
         mr = adv.get("misreading", {})
         if "em" in mr:
             e1, e2 = mr["mle_on_misread"].get("error_uniform"), mr["em"].get("error_uniform")

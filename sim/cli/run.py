@@ -156,6 +156,14 @@ def run(args: argparse.Namespace) -> int:
         f"{pr['tv_policy_interval'][1]:.3f})"
     )
     print(f"inside predicted intervals: {ins}")
+    la = summary.get("listening_adversary")
+    if la is not None:  # docs/intercept.md
+        print(
+            f"listening adversary: {la['intercept_fraction']:.0%} of {la['n_epochs']} epochs "
+            f"intercepted, mode classified right in {la['classified_accuracy']:.0%}; EM "
+            f"TV(mu) {la['error']['tv_policy']:.3f}, TV(P) {la['error']['tv_P']:.3f} "
+            f"(label adversary {r['adversary_tv_policy']:.3f}, {r['adversary_tv_P']:.3f})"
+        )
     rate = tm.n_epochs / tm.epochs_s if tm.epochs_s else float("nan")
     print(
         f"timing: {tm.total_s:.1f} s total, {tm.n_epochs} epochs at {rate:.1f} epochs/s "

@@ -312,9 +312,7 @@ class ControlSection:
 
 @dataclass(frozen=True)
 class ReceiverSection:
-    """The listening adversary's intercept receiver (``[adversary.receiver]``, issue 19;
-    docs/intercept.md): where it is, its physics (``physical.ReceiverConfig``) and what its
-    mode classifier is trained on."""
+    """The listening adversary's intercept receiver: host, physics, training (docs/intercept.md)."""
 
     enabled: bool = spec(
         False,
