@@ -157,7 +157,9 @@ class Interceptor:
         with np.errstate(divide="ignore"):
             gain_db = 10 * np.log10(gain)
             snr_db = 10 * np.log10(power / noise)
-        r0 = float(rng_m[0]) if D else math.nan
+        st0 = res.scene_states[0]
+        p0 = receiver_position(self.section, st0)  # the host's range, with or without dwells
+        r0 = math.nan if p0 is None else float(np.linalg.norm(p0 - st0.platform_pos_m))
         return EpochIntercepts(
             mode=mode,
             emitted=emitted,

@@ -148,3 +148,15 @@ def test_out_of_range_receiver_intercepts_nothing_and_learns_nothing():
     seq = adversary.Trajectory(np.zeros(n, int), np.full(n, U))
     est = adversary.estimate_em(seq, X, U, adversary.Confusion(actions=C))
     np.testing.assert_allclose(est.policy, 1.0 / U, atol=1e-12)
+
+
+def test_bad_receiver_settings_are_named():
+    from sim.scenario.fields import ConfigError
+
+    with pytest.raises(ConfigError, match="adversary.receiver.host_target"):
+        load_scenario(SCENARIO, overrides=[*RX, 'adversary.receiver.host="target"',
+                                           "adversary.receiver.host_target=6"])  # fmt: skip
+    with pytest.raises(ConfigError, match="range_classes_km"):
+        load_scenario(SCENARIO, overrides=["adversary.receiver.range_classes_km=[80.0, 40.0]"])
+    with pytest.raises(ConfigError, match="sensitivity_dbm"):
+        load_scenario(SCENARIO, overrides=["adversary.receiver.sensitivity_dbm=-400.0"])
