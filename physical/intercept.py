@@ -114,7 +114,7 @@ def intercepted_power_w(scene: Scene, receiver: ReceiverConfig, range_m, gain_t)
 
 
 def receiver_noise_w(receiver: ReceiverConfig) -> float:
-    """k T0 B F (W)."""
+    """Receiver noise power k T0 B F (W) in the bandwidth B with noise figure F."""
     return K_BOLTZMANN * T0_K * receiver.bandwidth_hz * 10.0 ** (receiver.noise_figure_db / 10.0)
 
 
