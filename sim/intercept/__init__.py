@@ -11,6 +11,7 @@ from sim.intercept.listener import InterceptObserver as InterceptObserver
 from sim.intercept.listener import ListenerTraining as ListenerTraining
 from sim.intercept.listener import listen as listen
 from sim.intercept.listener import listener_rng as listener_rng
+from sim.intercept.listener import listener_rngs as listener_rngs
 from sim.intercept.listener import make_interceptor as make_interceptor
 from sim.intercept.listener import observed_sequence as observed_sequence
 from sim.intercept.listener import train_listener as train_listener
