@@ -14,6 +14,9 @@ possibly misread through a :class:`Confusion` (:func:`observe`). From it:
   re-exported here);
 * :func:`estimate_em` — EM with a known confusion matrix (the count MLE on misread labels
   is biased);
+* :func:`estimate_em_joint` — EM (L-BFGS or SQUAREM accelerated) with the state confusion
+  estimated jointly and the action confusion known (it is not identifiable from the
+  sequence: :mod:`adversary.em_joint`);
 * :func:`estimation_error` — total variation per row, summed, and the paper's l1 sum, with
   unvisited rows scored as "uniform" or "exclude" and always counted;
 * :func:`crb_comparison`, :func:`error_curve` — N*Cov against F^{-1} of
@@ -34,6 +37,9 @@ from .crb import crb_comparison as crb_comparison
 from .crb import error_curve as error_curve
 from .crb import parameter_vector as parameter_vector
 from .em import estimate_em as estimate_em
+from .em_joint import JointEstimate as JointEstimate
+from .em_joint import estimate_em_joint as estimate_em_joint
+from .em_joint import hmm_log_likelihood as hmm_log_likelihood
 from .error import ComponentError as ComponentError
 from .error import ErrorReport as ErrorReport
 from .error import TrueModel as TrueModel

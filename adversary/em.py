@@ -98,6 +98,16 @@ def forward_backward(
     beta_hat only needs its direction, propagated backwards like alpha.
     Returns xi (M, M) = sum_k P(y_k=m, y_{k+1}=n | o), gamma_0 (M,) and log p(o).
     """
+    alpha, beta, c = posteriors(A, rho, Bo)
+    xi = A * (alpha[:-1].T @ (Bo[1:] * beta[1:] / c[1:, None]))
+    return xi, alpha[0] * beta[0], float(np.log(c).sum())
+
+
+def posteriors(
+    A: np.ndarray, rho: np.ndarray, Bo: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rabiner's scaled alpha_hat (n+1, M), beta_hat (n+1, M) and c (n+1,) of
+    :func:`forward_backward`; alpha_hat * beta_hat is P(y_k | o) (each row sums to 1)."""
     a0 = rho * Bo[0]
     alpha = _propagate(a0, A, Bo[1:], transpose=False)
     c = np.empty(Bo.shape[0])
@@ -105,8 +115,7 @@ def forward_backward(
     c[1:] = ((alpha[:-1] @ A) * Bo[1:]).sum(axis=1)
     back = _propagate(np.ones(A.shape[0]), A, Bo[1:][::-1], transpose=True)[::-1]
     beta = back / np.sum(alpha * back, axis=1, keepdims=True)
-    xi = A * (alpha[:-1].T @ (Bo[1:] * beta[1:] / c[1:, None]))
-    return xi, alpha[0] * beta[0], float(np.log(c).sum())
+    return alpha, beta, c
 
 
 def estimate_em(

@@ -33,6 +33,7 @@ import numpy as np
 from control import MDP, stationary_occupation
 
 from .em import _structured_A, forward_backward
+from .em_joint import joint_score
 from .estimate import marginal_counts
 from .trajectory import Confusion, Trajectory, observe, sample_trajectory
 
@@ -81,12 +82,15 @@ def observed_fim(
     n_steps: int,
     n_runs: int,
     rng: np.random.Generator,
+    with_state_confusion: bool = False,
 ) -> ObservedFIM:
     """Monte Carlo F_N of the sequence the adversary reads through ``confusion`` when the
     radar runs ``policy`` on ``mdp`` (module doc).
 
     n_steps : transitions N per simulated sequence; n_runs : sequences R; rng : the source
-    of the trajectories and of the misreadings."""
+    of the trajectories and of the misreadings; with_state_confusion : also the entries
+    Cs[i, i'] (i' < X-1) of the state confusion, estimated jointly
+    (:func:`adversary.estimate_em_joint`; score :func:`adversary.em_joint.joint_score`)."""
     if int(n_steps) != n_steps or n_steps < 2 or int(n_runs) != n_runs or n_runs < 2:
         raise ValueError(
             f"observed_fim: n_steps = {n_steps!r} and n_runs = {n_runs!r} must be >= 2"
@@ -96,7 +100,14 @@ def observed_fim(
     for _ in range(int(n_runs)):
         traj = sample_trajectory(mdp, mu, int(n_steps), rng)
         obs = observe(traj, confusion, rng) if _noisy(confusion) else traj
-        scores.append(observed_score(obs, mu, mdp.P, confusion) / np.sqrt(n_steps))
+        if with_state_confusion:
+            X, U = mdp.n_states, mdp.n_actions
+            Cs = np.eye(X) if confusion.states is None else confusion.states
+            Ca = np.eye(U) if confusion.actions is None else confusion.actions
+            s = joint_score(obs, mu, mdp.P, Cs, Ca)
+        else:
+            s = observed_score(obs, mu, mdp.P, confusion)
+        scores.append(s / np.sqrt(n_steps))
     scores = np.asarray(scores)
     outer = scores[:, :, None] * scores[:, None, :]
     return ObservedFIM(

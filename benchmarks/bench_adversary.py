@@ -1,6 +1,7 @@
 """Adversary throughput on 10^6-step trajectories against vectorised numpy baselines.
 
-Run: python benchmarks/bench_adversary.py [--repeats R]   (about half a minute on one core)
+Run: python benchmarks/bench_adversary.py [--repeats R] [--section counts|em|all]
+[--em-plain]   (counts: about half a minute on one core; em: a few minutes)
 
 * estimation (the same trajectory, the same counts):
   - floor: a bare np.bincount of the augmented pairs and a row normalisation of A (the
@@ -15,6 +16,15 @@ Run: python benchmarks/bench_adversary.py [--repeats R]   (about half a minute o
   - adversary.sample_trajectory (blocked walkers with coupling, vectorised);
   - floor: n i.i.d. draws from the stationary joint law with one np.searchsorted (what
     the draws cost without the chain's dependence; not a sampler of the chain).
+* EM on a misread sequence (section "em"; 3 x 2 MDP, states misread 10 %, actions 10 %,
+  10^4 transitions, the same sequence for every method):
+  - adversary.estimate_em with the confusion known (tol 1e-7), the reference;
+  - adversary.estimate_em_joint (the state confusion estimated): method "lbfgs" (ours:
+    L-BFGS on the row logits with the score from Fisher's identity, then SQUAREM to the
+    EM-step tolerance), "squarem" (SQUAREM alone) and, with --em-plain, "em" (plain
+    Baum-Welch; slow: thousands of steps), with their E-step counts and log-likelihoods;
+  - the ridge of a free action confusion: the joint EM also re-estimating Ca, from two
+    starts, ends at equal likelihoods with different Ca and (mu, P) (not identifiable).
 Every repeat runs every method once, in turn (paired, interleaved); times are CPU times
 (time.process_time); each ratio is the median over repeats of that repeat's ratio, with its
 min-max spread. MDP: 10 states x 4 actions (the paper's size), random interior plan.
@@ -91,12 +101,67 @@ def report(title, t, ref, unit):
         print(line)
 
 
+def em_section(repeats, plain):
+    from control import MDP
+
+    Xs, Us, n = 3, 2, 10_000
+    rng = np.random.default_rng(7)
+    P = 0.9 * rng.dirichlet(np.ones(Xs) * 0.8, size=(Us, Xs)) + 0.1 / Xs
+    mu = rng.dirichlet(np.ones(Us) * 3, size=Xs)
+    mdp = MDP(P=P, c=np.ones((Xs, Us)))
+    Cs = 0.9 * np.eye(Xs) + 0.1 / Xs
+    Ca = 0.9 * np.eye(Us) + 0.1 / Us
+    conf = adv.Confusion(states=Cs, actions=Ca)
+    rng = np.random.default_rng(100)
+    obs = adv.observe(adv.sample_trajectory(mdp, mu, n, rng), conf, rng)
+    Cs0 = 0.8 * np.eye(Xs) + 0.2 / Xs
+    runs = {
+        "estimate_em, confusion known": lambda: adv.estimate_em(obs, Xs, Us, conf, tol=1e-7),
+        "joint, lbfgs (ours)": lambda: adv.estimate_em_joint(obs, Xs, Us, Ca, Cs0, method="lbfgs"),
+        "joint, squarem": lambda: adv.estimate_em_joint(obs, Xs, Us, Ca, Cs0, method="squarem"),
+    }
+    if plain:
+        runs["joint, plain EM"] = lambda: adv.estimate_em_joint(
+            obs, Xs, Us, Ca, Cs0, method="em", max_iter=20_000
+        )
+    print(f"\nEM on a misread 3 x 2 sequence of {n} transitions; {repeats} paired repeats")
+    for k, fn in runs.items():
+        r = fn()
+        if isinstance(r, adv.JointEstimate):
+            err = np.abs(r.state_confusion - Cs).max()
+            print(f"  {k:<30} E-steps {r.em_steps:5d}  converged {r.converged}  "
+                  f"log p(o) {r.log_likelihood:.4f}  max|Cs_hat - Cs| {err:.3f}")  # fmt: skip
+        else:
+            print(f"  {k:<30} E-steps {r.info['iterations']:5d}  log p(o) "
+                  f"{r.info['log_likelihood']:.4f} (at the true Cs)")  # fmt: skip
+    t = paired(runs, repeats)
+    ref = "estimate_em, confusion known"
+    print(f"EM (CPU s; ratio = time / {ref!r}, median [min - max] over repeats)")
+    for k, v in t.items():
+        ratio = v / t[ref]
+        print(f"  {k:<30} {np.median(v):8.3f} s [{v.min():.3f} - {v.max():.3f}]  "
+              f"{np.median(ratio):6.2f}x [{ratio.min():.2f} - {ratio.max():.2f}]")  # fmt: skip
+    print("free action confusion (not identifiable): joint L-BFGS also over Ca, two starts")
+    for a in (0.8, 0.95):
+        Ca0 = a * np.eye(Us) + (1 - a) / Us
+        r = adv.estimate_em_joint(obs, Xs, Us, Ca0, Cs0, method="lbfgs", _estimate_actions=True)
+        print(f"  Ca start diag {a + (1 - a) / Us:.3f}: log p(o) {r.log_likelihood:.4f}, "
+              f"Ca_hat diag {np.round(np.diag(r.action_confusion), 3)}, "
+              f"mu_hat[0] {np.round(r.estimate.policy[0], 3)}")  # fmt: skip
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--section", choices=("counts", "em", "all"), default="all")
+    ap.add_argument("--em-plain", action="store_true", help="also time plain Baum-Welch")
     args = ap.parse_args()
     if args.repeats < 5:
         ap.error(f"--repeats must be >= 5 for a median and its spread, got {args.repeats}")
+    if args.section in ("em", "all"):
+        em_section(args.repeats, args.em_plain)
+    if args.section == "em":
+        return
     rng = np.random.default_rng(0)
     mdp = random_mdp(X, U, rng)
     mu = rng.dirichlet(np.ones(U), size=X)

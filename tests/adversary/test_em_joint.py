@@ -1,0 +1,125 @@
+"""EM with the state confusion estimated jointly (adversary.em_joint): recovery of a known
+HMM's mu, P and state confusion within the observed-FIM (CRB) error, the action confusion's
+non-identifiability as an exact likelihood ridge, and the methods' agreement."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import control
+from adversary import (
+    Confusion,
+    estimate_em_joint,
+    hmm_log_likelihood,
+    observe,
+    sample_trajectory,
+)
+from adversary.hmm_fisher import observed_fim
+
+X, U = 3, 2
+
+
+@pytest.fixture(scope="module")
+def hmm():
+    rng = np.random.default_rng(7)
+    P = 0.9 * rng.dirichlet(np.ones(X) * 0.8, size=(U, X)) + 0.1 / X
+    mu = rng.dirichlet(np.ones(U) * 3, size=X)
+    Cs = 0.9 * np.eye(X) + 0.1 / X
+    Ca = 0.9 * np.eye(U) + 0.1 / U
+    return control.MDP(P=P, c=np.ones((X, U))), mu, Cs, Ca
+
+
+def _theta(mu, P, Cs):
+    return np.concatenate(
+        [mu[:, :-1].ravel(), P[..., :-1].transpose(1, 0, 2).ravel(), Cs[:, :-1].ravel()]
+    )
+
+
+@pytest.mark.slow
+def test_joint_em_recovers_mu_p_and_the_state_confusion_within_the_crb(hmm):
+    mdp, mu, Cs, Ca = hmm
+    conf = Confusion(states=Cs, actions=Ca)
+    fim = observed_fim(
+        mdp, mu, conf, n_steps=1000, n_runs=300, rng=np.random.default_rng(1),
+        with_state_confusion=True,
+    )  # fmt: skip
+    F = fim.F
+    p = F.shape[0]
+    assert np.linalg.eigvalsh(F)[0] > 0.02  # identified: the FIM is well conditioned
+    N = 10_000
+    truth = _theta(mu, mdp.P, Cs)
+    qs = []
+    for seed in (100, 101):
+        rng = np.random.default_rng(seed)
+        obs = observe(sample_trajectory(mdp, mu, N, rng), conf, rng)
+        r = estimate_em_joint(obs, X, U, Ca, 0.8 * np.eye(X) + 0.2 / X, method="lbfgs")
+        assert r.converged
+        d = _theta(r.estimate.policy, r.estimate.P, r.state_confusion) - truth
+        qs.append(N * d @ F @ d)
+    # asymptotically N d' F d ~ chi2_p; F is a 300-run Monte Carlo mean (relative error of
+    # its quadratic forms ~ sqrt(2/300) = 8 %), so the 99.9 % quantile is widened by 25 %
+    bound = stats.chi2.ppf(0.999, p) * 1.25
+    assert max(qs) < bound, (qs, bound)
+    # and the pair is not degenerate-small either (both below the 0.1 % lower quantile
+    # would mean the errors are not at the CRB's scale)
+    assert max(qs) > stats.chi2.ppf(0.001, p) * 0.75, qs
+
+
+def test_methods_reach_the_same_maximum_and_squarem_is_monotone(hmm):
+    mdp, mu, Cs, Ca = hmm
+    rng = np.random.default_rng(5)
+    obs = observe(sample_trajectory(mdp, mu, 3000, rng), Confusion(states=Cs, actions=Ca), rng)
+    Cs0 = 0.8 * np.eye(X) + 0.2 / X
+    a = estimate_em_joint(obs, X, U, Ca, Cs0, method="lbfgs", tol=1e-8)
+    b = estimate_em_joint(obs, X, U, Ca, Cs0, method="squarem", tol=1e-8, max_iter=5000)
+    assert a.converged and b.converged
+    # one maximum: the likelihoods agree to 1e-6 relative and the parameters closely
+    assert a.log_likelihood == pytest.approx(b.log_likelihood, rel=1e-6)
+    assert np.abs(a.state_confusion - b.state_confusion).max() < 5e-3
+    assert np.abs(a.estimate.P - b.estimate.P).max() < 5e-3
+    # the answer is a maximum: the likelihood there is not below the truth's
+    ll_true = hmm_log_likelihood(obs, mu, mdp.P, Cs, Ca)
+    ll_hat = hmm_log_likelihood(obs, a.estimate.policy, a.estimate.P, a.state_confusion, Ca)
+    assert ll_hat >= ll_true
+
+
+def test_the_action_confusion_is_not_identifiable_an_exact_ridge(hmm):
+    """Ca = T Ca' with T stochastic: (mu', P') from w' = T^T w gives the same law."""
+    mdp, mu, Cs, Ca = hmm
+    rng = np.random.default_rng(9)
+    obs = observe(sample_trajectory(mdp, mu, 2000, rng), Confusion(states=Cs, actions=Ca), rng)
+    Ca2 = 0.96 * np.eye(U) + 0.04 / U  # a cleaner classifier
+    T = Ca @ np.linalg.inv(Ca2)
+    assert T.min() >= 0 and np.allclose(T.sum(axis=1), 1)
+    w = mu[:, :, None] * mdp.P.transpose(1, 0, 2)  # w_i(u, j)
+    w2 = np.einsum("uv,iuj->ivj", T, w)
+    mu2 = w2.sum(axis=2)
+    P2 = (w2 / mu2[:, :, None]).transpose(1, 0, 2)
+    assert np.abs(mu2 - mu).max() > 0.01  # another plan
+    ll = hmm_log_likelihood(obs, mu, mdp.P, Cs, Ca)
+    ll2 = hmm_log_likelihood(obs, mu2, P2, Cs, Ca2)
+    assert ll2 == pytest.approx(ll, rel=1e-12, abs=1e-9)
+
+
+def test_a_not_intercepted_outcome_and_bad_input(hmm):
+    mdp, mu, Cs, Ca = hmm
+    # K = U + 1 outcomes: the last one "not intercepted" (20 % of epochs, any mode)
+    Ca3 = np.hstack([0.8 * Ca, np.full((U, 1), 0.2)])
+    rng = np.random.default_rng(2)
+    traj = sample_trajectory(mdp, mu, 3000, rng)
+    v = rng.random(traj.actions.size)
+    cum = np.cumsum(Ca3, axis=1)
+    acts = (v[:, None] > cum[traj.actions]).sum(axis=1)
+    from adversary import Trajectory
+
+    obs = Trajectory(traj.states, acts)
+    r = estimate_em_joint(obs, X, U, Ca3, np.eye(X) * 0.8 + 0.2 / X)
+    assert r.converged and r.action_confusion.shape == (U, U + 1)
+    with pytest.raises(ValueError, match="rank < U"):
+        estimate_em_joint(obs, X, U, np.full((U, U + 1), 1 / (U + 1)), np.eye(X))
+    with pytest.raises(ValueError, match="out of range"):
+        estimate_em_joint(obs, X, U, Ca, np.eye(X))
+    with pytest.raises(ValueError, match="method"):
+        estimate_em_joint(obs, X, U, Ca3, np.eye(X), method="newton")
