@@ -30,6 +30,11 @@ from control import ConcentrationFit as ConcentrationFit
 from control import dirichlet_log_marginal as dirichlet_log_marginal
 from control import fit_dirichlet_concentration as fit_dirichlet_concentration
 
+# the listening adversary's closed-form Fisher information is the controller's (control
+# imports no other package, and masking needs it); re-exported here
+from control import intercept_fim as intercept_fim
+from control import intercept_logdet as intercept_logdet
+
 from .crb import PREDICTION_MIN_VISITS as PREDICTION_MIN_VISITS
 from .crb import CRBComparison as CRBComparison
 from .crb import ErrorCurve as ErrorCurve

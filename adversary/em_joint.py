@@ -51,7 +51,8 @@ class JointEstimate:
 
     estimate : the (mu, P) estimate (method "em_joint"; ``transition_counts`` the expected
     hidden counts); state_confusion : (X, X) Cs_hat; action_confusion : (U, K) the Ca used;
-    log_likelihood : log p(o) at the answer's parameters (before the last EM step);
+    log_likelihood : log p(o) (plus the log prior when prior > 1) at the answer's
+    parameters (before the last EM step);
     em_steps : E-steps run (SQUAREM runs about three per cycle); iterations : cycles;
     converged : whether the step tolerance was met."""
 
@@ -68,7 +69,7 @@ class _Model:
     """The observed sequence and the fixed parts of the likelihood; packs and unpacks
     theta = (mu, P, Cs, [Ca,] rho) as one vector for SQUAREM."""
 
-    def __init__(self, observed, X, U, Ca, estimate_actions):
+    def __init__(self, observed, X, U, Ca, estimate_actions, prior=1.0):
         self.X, self.U, self.K = X, U, Ca.shape[1]
         self.xt = observed.states
         self.ut = observed.actions
@@ -82,6 +83,7 @@ class _Model:
                 f"action confusion's {self.K} outcomes"
             )
         self.estimate_actions = estimate_actions
+        self.prior = float(prior)  # symmetric Dirichlet concentration on the rows of mu, P
         self.Ca = Ca
         self.CaO = Ca.T[self.ut]  # (n+1, U): Ca[u, u~_k]
         self.shapes = [(X, U), (U, X, X), (X, X)] + ([(U, self.K)] if estimate_actions else [])
@@ -125,7 +127,12 @@ class _Model:
                 )
             )
         out.append(gamma[0].ravel())
-        return out, float(np.log(c).sum()), xi
+        logpost = float(np.log(c).sum())
+        if self.prior != 1.0:  # the MAP's log posterior; the counts get alpha - 1 each
+            logpost += (self.prior - 1.0) * (np.log(mu).sum() + np.log(P).sum())
+            out[0] = out[0] + (self.prior - 1.0)
+            out[1] = out[1] + (self.prior - 1.0)
+        return out, logpost, xi
 
     def step(self, theta):
         """One EM step: (theta_new, log p(o | theta), xi)."""
@@ -215,6 +222,7 @@ def estimate_em_joint(
     max_iter: int = 2000,
     tol: float = 1e-7,
     method: str = "squarem",
+    prior: float = 1.0,
     _estimate_actions: bool = False,
 ) -> JointEstimate:
     """EM estimate of (mu, P) and of the state confusion Cs (module doc).
@@ -228,7 +236,9 @@ def estimate_em_joint(
     (mu, P, Cs) by more than this; method : "squarem" (default: SQUAREM-accelerated EM),
     "lbfgs" (L-BFGS on the row logits with the score from Fisher's identity, then SQUAREM
     to the tolerance; fewer E-steps where the likelihood is flat) or "em" (plain
-    Baum-Welch). ``_estimate_actions`` also re-estimates Ca: not identifiable (module doc),
+    Baum-Welch); prior : a symmetric Dirichlet(prior) on every row of mu and P (1: none,
+    the MLE; > 1: the MAP, which an uninformative sequence leaves at the uniform prior
+    mean). ``_estimate_actions`` also re-estimates Ca: not identifiable (module doc),
     kept only to show that in benchmarks/bench_adversary.py.
     """
     if not isinstance(observed, Trajectory):
@@ -240,16 +250,18 @@ def estimate_em_joint(
         raise ValueError(f"action_confusion must have shape (U, K >= U), U = {U}; got {Ca.shape}")
     if Cs.shape != (X, X):
         raise ValueError(f"state_confusion must have shape (X, X) = {(X, X)}, got {Cs.shape}")
-    if np.linalg.matrix_rank(Ca) < U:
+    if np.linalg.matrix_rank(Ca) < U and prior == 1.0:
         raise ValueError(
-            "action_confusion has rank < U: two actions are read alike, so (mu, P) are not "
-            "identifiable from the sequence"
+            "action_confusion has rank < U: two actions are read alike, so the MLE of (mu, P) "
+            "is not unique; give a prior > 1 (the MAP)"
         )
     if int(max_iter) != max_iter or max_iter < 1:
         raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    model = _Model(observed, X, U, Ca, _estimate_actions)
+    if not (np.isfinite(prior) and prior >= 1.0):
+        raise ValueError(f"prior (a Dirichlet concentration) must be >= 1, got {prior!r}")
+    model = _Model(observed, X, U, Ca, _estimate_actions, prior)
     mu0, P0 = _start(observed, X, U, Ca)
     parts = [mu0, P0, Cs] + ([Ca] if _estimate_actions else []) + [np.full(X * U, 1 / (X * U))]
     theta = model.pack(parts)
@@ -315,8 +327,8 @@ def joint_score(
     rho = stationary_occupation(P, mu).ravel()
     (xmu, xP, cs, _), _, _ = model.counts(model.pack([mu, P, Cs, rho]))
 
-    def free(n, p):
-        r = n / p
+    def free(n, p):  # an entry held at 0 has no expected count: its term is 0
+        r = np.divide(n, p, out=np.zeros_like(n), where=p > 0)
         return r[..., :-1] - r[..., -1:]
 
     return np.concatenate(

@@ -37,6 +37,9 @@ from .fit import TransitionFit as TransitionFit
 from .fit import fit_costs as fit_costs
 from .fit import fit_paper_model as fit_paper_model
 from .fit import fit_transitions as fit_transitions
+from .intercept_fisher import intercept_fim as intercept_fim
+from .intercept_fisher import intercept_logdet as intercept_logdet
+from .intercept_fisher import intercept_logdet_grad as intercept_logdet_grad
 from .markov import MarkovPower as MarkovPower
 from .markov import MarkovTest as MarkovTest
 from .markov import bootstrap_p_value as bootstrap_p_value

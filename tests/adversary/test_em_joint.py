@@ -117,9 +117,45 @@ def test_a_not_intercepted_outcome_and_bad_input(hmm):
     obs = Trajectory(traj.states, acts)
     r = estimate_em_joint(obs, X, U, Ca3, np.eye(X) * 0.8 + 0.2 / X)
     assert r.converged and r.action_confusion.shape == (U, U + 1)
-    with pytest.raises(ValueError, match="rank < U"):
+    with pytest.raises(ValueError, match="rank < U"):  # the MLE is not unique
         estimate_em_joint(obs, X, U, np.full((U, U + 1), 1 / (U + 1)), np.eye(X))
     with pytest.raises(ValueError, match="out of range"):
         estimate_em_joint(obs, X, U, Ca, np.eye(X))
     with pytest.raises(ValueError, match="method"):
         estimate_em_joint(obs, X, U, Ca3, np.eye(X), method="newton")
+
+
+def test_a_receiver_out_of_range_learns_nothing_beyond_the_prior(hmm):
+    """Every epoch "not intercepted" and no state information: the likelihood is flat, the
+    score is zero (no Fisher information) and the MAP stays at the prior's mean, so the
+    error is the prior's; an in-range receiver on the same radar does better."""
+    from adversary import Trajectory, TrueModel, estimation_error
+    from adversary.em_joint import joint_score
+
+    mdp, mu, Cs, Ca = hmm
+    n = 2000
+    Ca_none = np.hstack([np.zeros((U, U)), np.ones((U, 1))])  # always "not intercepted"
+    Cs_none = np.zeros((X, X))
+    Cs_none[:, 0] = 1.0  # its own state tells it nothing about the radar's
+    blind = Trajectory(np.zeros(n + 1, dtype=int), np.full(n + 1, U))
+    rng = np.random.default_rng(4)
+    for _ in range(3):  # flat: the same log-likelihood (0) at any parameters
+        mu_r = rng.dirichlet(np.ones(U), size=X)
+        P_r = rng.dirichlet(np.ones(X), size=(U, X))
+        assert hmm_log_likelihood(blind, mu_r, P_r, Cs_none, Ca_none) == pytest.approx(0, abs=1e-9)
+    # zero score (to round-off on counts of order n): no Fisher information about (mu, P)
+    s = joint_score(blind, mu, mdp.P, Cs_none, Ca_none)[: X * (U - 1) + X * U * (X - 1)]
+    assert np.abs(s).max() < 1e-10 * n
+    r = estimate_em_joint(blind, X, U, Ca_none, Cs_none, prior=2.0, method="lbfgs")
+    truth = TrueModel(mdp.P, mu)
+    err = estimation_error(r.estimate, truth)
+    assert np.abs(r.estimate.policy - 1 / U).max() < 1e-6
+    assert np.abs(r.estimate.P - 1 / X).max() < 1e-6
+    uniform_err = np.abs(mu - 1 / U).sum() / 2
+    assert err.policy.tv_sum == pytest.approx(uniform_err, rel=1e-5)
+    # in range (the fixture's confusion), the same prior: a smaller error
+    rng = np.random.default_rng(6)
+    obs = observe(sample_trajectory(mdp, mu, n, rng), Confusion(states=Cs, actions=Ca), rng)
+    r_in = estimate_em_joint(obs, X, U, Ca, 0.8 * np.eye(X) + 0.2 / X, prior=2.0)
+    err_in = estimation_error(r_in.estimate, truth)
+    assert err_in.P.tv_sum < 0.5 * err.P.tv_sum
