@@ -69,7 +69,7 @@ class _Model:
     """The observed sequence and the fixed parts of the likelihood; packs and unpacks
     theta = (mu, P, Cs, [Ca,] rho) as one vector for SQUAREM."""
 
-    def __init__(self, observed, X, U, Ca, estimate_actions, prior=1.0):
+    def __init__(self, observed, X, U, Ca, estimate_actions, prior=1.0, exact_states=False):
         self.X, self.U, self.K = X, U, Ca.shape[1]
         self.xt = observed.states
         self.ut = observed.actions
@@ -89,6 +89,7 @@ class _Model:
         self.shapes = [(X, U), (U, X, X), (X, X)] + ([(U, self.K)] if estimate_actions else [])
         self.shapes.append((X * U,))
         self.sizes = [int(np.prod(s)) for s in self.shapes]
+        self.exact_states = exact_states
 
     def pack(self, parts):
         return np.concatenate([np.asarray(p, float).ravel() for p in parts])
@@ -110,11 +111,14 @@ class _Model:
         parts = self.unpack(theta)
         mu, P, Cs, rho = parts[0], parts[1], parts[2], parts[-1]
         Ca = parts[3] if self.estimate_actions else None
-        A = _structured_A(mu, P)
-        Bo = self.emission(Cs, Ca)
-        alpha, beta, c = posteriors(A, rho, Bo)
-        xi = A * (alpha[:-1].T @ (Bo[1:] * beta[1:] / c[1:, None]))
-        gamma = (alpha * beta).reshape(-1, X, U)
+        if self.exact_states:
+            gamma, c, xi = self._exact_posteriors(mu, P, rho, Ca)
+        else:
+            A = _structured_A(mu, P)
+            Bo = self.emission(Cs, Ca)
+            alpha, beta, c = posteriors(A, rho, Bo)
+            xi = A * (alpha[:-1].T @ (Bo[1:] * beta[1:] / c[1:, None]))
+            gamma = (alpha * beta).reshape(-1, X, U)
         xP, xmu = marginal_counts(xi, X, U)
         gx = gamma.sum(axis=2)
         cs = np.stack([np.bincount(self.xt, weights=gx[:, i], minlength=X) for i in range(X)])
@@ -133,6 +137,28 @@ class _Model:
             out[0] = out[0] + (self.prior - 1.0)
             out[1] = out[1] + (self.prior - 1.0)
         return out, logpost, xi
+
+    def _exact_posteriors(self, mu, P, rho, Ca):
+        """States read exactly (Cs = I, which EM keeps): given the observed states the
+        hidden actions are independent, P(u_k = u | o) proportional to
+        mu(u|x_k) Ca[u, u~_k] P_{x_k x_(k+1)}(u) (rho(x_0, u) / mu at k = 0; no P factor at
+        k = n), so the E-step is closed form, O(n U), with no forward-backward."""
+        X, U = self.X, self.U
+        x = self.xt
+        CaO = self.CaO if Ca is None else Ca.T[self.ut]
+        w = mu[x] * CaO
+        w[0] = rho.reshape(X, U)[x[0]] * CaO[0]
+        w[:-1] *= P[:, x[:-1], x[1:]].T
+        c = w.sum(axis=1)
+        post = w / c[:, None]
+        M = X * U
+        m0 = (x[:-1] * U)[:, None, None] * M + (x[1:] * U)[:, None, None]
+        idx = m0 + np.arange(U)[None, :, None] * M + np.arange(U)[None, None, :]
+        pair = post[:-1, :, None] * post[1:, None, :]
+        xi = np.bincount(idx.ravel(), weights=pair.ravel(), minlength=M * M).reshape(M, M)
+        gamma = np.zeros((x.size, X, U))
+        gamma[np.arange(x.size), x] = post
+        return gamma, c, xi
 
     def step(self, theta):
         """One EM step: (theta_new, log p(o | theta), xi)."""
@@ -261,7 +287,8 @@ def estimate_em_joint(
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not (np.isfinite(prior) and prior >= 1.0):
         raise ValueError(f"prior (a Dirichlet concentration) must be >= 1, got {prior!r}")
-    model = _Model(observed, X, U, Ca, _estimate_actions, prior)
+    exact = bool(np.array_equal(Cs, np.eye(X)))  # EM keeps Cs = I: the closed-form E-step
+    model = _Model(observed, X, U, Ca, _estimate_actions, prior, exact)
     mu0, P0 = _start(observed, X, U, Ca)
     parts = [mu0, P0, Cs] + ([Ca] if _estimate_actions else []) + [np.full(X * U, 1 / (X * U))]
     theta = model.pack(parts)

@@ -48,6 +48,7 @@ from .markov import markov_order_test as markov_order_test
 from .markov import markov_power as markov_power
 from .masking import CostMaskingResult as CostMaskingResult
 from .masking import FisherTerm as FisherTerm
+from .masking import InterceptMaskingResult as InterceptMaskingResult
 from .masking import MaskingProblem as MaskingProblem
 from .masking import MaskingResult as MaskingResult
 from .masking import MaxEntropyResult as MaxEntropyResult
@@ -65,6 +66,7 @@ from .masking import literal_term as literal_term
 from .masking import mask_budget as mask_budget
 from .masking import mask_costs as mask_costs
 from .masking import mask_gamma as mask_gamma
+from .masking import mask_intercept as mask_intercept
 from .masking import mask_transitions as mask_transitions
 from .masking import masking_front as masking_front
 from .masking import masking_multistart as masking_multistart

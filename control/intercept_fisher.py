@@ -107,43 +107,81 @@ def intercept_fim(pi: np.ndarray, P: np.ndarray, action_confusion: np.ndarray) -
     return F
 
 
-def intercept_logdet(pi: np.ndarray, P: np.ndarray, action_confusion: np.ndarray) -> float:
+BLOCKS = ("both", "policy")
+
+
+def _local_sets(X: int, U: int, block: str):
+    """Index sets of state i's d local parameters: (kept, nuisance) for log det of the
+    efficient information of the kept ones, log det G - log det G[nuisance]."""
+    d = (U - 1) + U * (X - 1)
+    if block == "both":
+        return np.arange(d), np.arange(0)
+    if block == "policy":
+        return np.arange(U - 1), np.arange(U - 1, d)
+    raise ValueError(f"block must be one of {BLOCKS}, got {block!r}")
+
+
+def _dlogdet(q, g, h, cq, S):
+    """d log det G[S, S] / d mu_v, (X, U) (the formula of :func:`intercept_logdet_grad`)."""
+    if S.size == 0:
+        return np.zeros(cq.shape[:2])
+    gS, hS = g[..., S], h[..., S]
+    Ginv = np.linalg.inv(_G(q, gS))
+    w = np.where(q > 0, 1.0 / np.where(q > 0, q, 1.0), 0.0)
+    Gg = np.einsum("ist,iot->ios", Ginv, gS)
+    quad = np.einsum("ios,ios->io", gS, Gg)
+    return 2 * np.einsum("ios,ivos,io->iv", Gg, hS, w) - np.einsum("io,ivo,io->iv", quad, cq, w**2)
+
+
+def intercept_logdet(
+    pi: np.ndarray, P: np.ndarray, action_confusion: np.ndarray, block: str = "both"
+) -> float:
     """log det F_int (module doc); -inf when a block is singular.
 
-    pi : (X, U) occupation measure; P : (U, X, X); action_confusion : (U, K) Ca."""
+    pi : (X, U) occupation measure; P : (U, X, X); action_confusion : (U, K) Ca;
+    block : "both" (theta = (mu, P)) or "policy" — the efficient information about mu with
+    P a nuisance, F_mumu - F_muP F_PP^-1 F_Pmu (the inverse of the plan's CRB block;
+    log det F - log det F_PP, per state), which equals ``control.fisher.logdet(pi, P,
+    "structured", "policy")`` when Ca = I (there F is block diagonal in mu and P)."""
     pi, P = _as_pi_P(pi, P)
     U, X, _ = P.shape
     Ca = _check_confusion(action_confusion, U)
+    keep, nuis = _local_sets(X, U, block)
     pX = pi.sum(axis=1)
     if pX.min() <= 0:
         return -np.inf
     q, g, _, _ = _blocks(policy_from_occupation(pi), P, Ca)
-    sign, ld = np.linalg.slogdet(_G(q, g))
+    G = _G(q, g)
+    sign, ld = np.linalg.slogdet(G)
     if np.any(sign <= 0):
         return -np.inf
-    return float((U * X - 1) * np.log(pX).sum() + ld.sum())
+    if nuis.size:
+        sn, ldn = np.linalg.slogdet(G[:, nuis][:, :, nuis])
+        if np.any(sn <= 0):
+            return -np.inf
+        ld = ld - ldn
+    return float(keep.size * np.log(pX).sum() + ld.sum())
 
 
 def intercept_logdet_grad(
-    pi: np.ndarray, P: np.ndarray, action_confusion: np.ndarray
+    pi: np.ndarray, P: np.ndarray, action_confusion: np.ndarray, block: str = "both"
 ) -> np.ndarray:
     """d log det F_int / d pi (X, U) (module doc): through pi_X(i) and mu(.|i) = pi(i,.)/pi_X(i),
 
     d log det G_i / d mu_v = sum_o [2 g_o' G_i^-1 h_vo / q_o - (g_o' G_i^-1 g_o) c_vo / q_o^2]
 
-    with g_o = grad q_i(o), h_vo = d g_o / d mu_v and c_vo = d q_o / d mu_v.
-    pi : (X, U) occupation measure (interior rows); P : (U, X, X); action_confusion : Ca."""
+    with g_o = grad q_i(o), h_vo = d g_o / d mu_v and c_vo = d q_o / d mu_v (for "policy" the
+    same formula on the nuisance sub-block is subtracted).
+    pi : (X, U) occupation measure (interior rows); P : (U, X, X); action_confusion : Ca;
+    block : as in :func:`intercept_logdet`."""
     pi, P = _as_pi_P(pi, P)
     U, X, _ = P.shape
     Ca = _check_confusion(action_confusion, U)
+    keep, nuis = _local_sets(X, U, block)
     pX = pi.sum(axis=1)
     mu = policy_from_occupation(pi)
     q, g, h, cq = _blocks(mu, P, Ca)
-    Ginv = np.linalg.inv(_G(q, g))
-    w = np.where(q > 0, 1.0 / np.where(q > 0, q, 1.0), 0.0)
-    Gg = np.einsum("ist,iot->ios", Ginv, g)  # G^-1 g_o
-    quad = np.einsum("ios,ios->io", g, Gg)
-    dmu = 2 * np.einsum("ios,ivos,io->iv", Gg, h, w) - np.einsum("io,ivo,io->iv", quad, cq, w**2)
+    dmu = _dlogdet(q, g, h, cq, np.arange(g.shape[-1])) - _dlogdet(q, g, h, cq, nuis)
     # mu_w = pi_w / pi_X: d mu_w / d pi_u = ([w = u] - mu_w) / pi_X
     grad = (dmu - (dmu * mu).sum(axis=1, keepdims=True)) / pX[:, None]
-    return grad + ((U * X - 1) / pX)[:, None]
+    return grad + (keep.size / pX)[:, None]

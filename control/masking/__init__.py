@@ -33,6 +33,8 @@ module                   what it implements
 :mod:`.paper_objectives` the three objectives with their Fisher terms as printed
                          (:func:`literal_term`) or as the library's log det
                          (:func:`library_term`)
+:mod:`.intercept`        the form "intercept": the listener's closed-form FIM
+                         (:mod:`control.intercept_fisher`) by SLSQP at a budget
 :mod:`.maxent`           the maximum-entropy baseline (Savas et al. 2020) at the same budget
 =======================  =====================================================================
 """
@@ -40,6 +42,8 @@ module                   what it implements
 from .cost import CostMaskingResult as CostMaskingResult
 from .cost import mask_costs as mask_costs
 from .edges import enumerate_edges as enumerate_edges
+from .intercept import InterceptMaskingResult as InterceptMaskingResult
+from .intercept import mask_intercept as mask_intercept
 from .maxent import MaxEntropyResult as MaxEntropyResult
 from .maxent import entropy as entropy
 from .maxent import max_entropy_plan as max_entropy_plan

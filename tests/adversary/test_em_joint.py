@@ -159,3 +159,22 @@ def test_a_receiver_out_of_range_learns_nothing_beyond_the_prior(hmm):
     r_in = estimate_em_joint(obs, X, U, Ca, 0.8 * np.eye(X) + 0.2 / X, prior=2.0)
     err_in = estimation_error(r_in.estimate, truth)
     assert err_in.P.tv_sum < 0.5 * err.P.tv_sum
+
+
+def test_exact_states_closed_form_e_step_equals_forward_backward(hmm):
+    """With Cs = I the hidden actions are independent given the observed states: the
+    closed-form E-step gives forward-backward's counts and likelihood."""
+    from adversary.em_joint import _Model
+
+    mdp, mu, _, _ = hmm
+    Ca3 = np.array([[0.85, 0.1, 0.05], [0.2, 0.7, 0.1]])
+    rng = np.random.default_rng(1)
+    obs = observe(sample_trajectory(mdp, mu, 500, rng), Confusion(actions=Ca3), rng)
+    fb, cf = _Model(obs, X, U, Ca3, False), _Model(obs, X, U, Ca3, False, exact_states=True)
+    rho = np.random.default_rng(2).dirichlet(np.ones(X * U))
+    theta = fb.pack([mu, mdp.P, np.eye(X), rho])
+    (c1, l1, x1), (c2, l2, x2) = fb.counts(theta), cf.counts(theta)
+    assert l1 == pytest.approx(l2, rel=1e-12)
+    assert np.abs(x1 - x2).max() < 1e-10
+    for a, b in zip(c1, c2, strict=True):
+        assert np.abs(a - b).max() < 1e-10

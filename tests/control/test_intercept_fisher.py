@@ -101,3 +101,26 @@ def test_against_the_monte_carlo_score_covariance(model):
     assert z.max() < 4.5, z.max()
     tr = (mc.scores**2).sum(axis=1)
     assert abs(tr.mean() - np.trace(F)) < 4 * tr.std(ddof=1) / np.sqrt(mc.n_runs)
+
+
+def test_policy_block_is_the_efficient_information_about_mu(model):
+    mdp, _, pi = model
+    ld = control.fisher.logdet(pi, mdp.P, "structured", "policy")
+    assert intercept_logdet(pi, mdp.P, np.eye(U), "policy") == pytest.approx(ld, abs=1e-10)
+    g = control.fisher.logdet_grad(pi, mdp.P, "structured", "policy")
+    assert np.abs(intercept_logdet_grad(pi, mdp.P, np.eye(U), "policy") - g).max() < 1e-10
+    # = -log det of the mu block of F^-1 (the plan's CRB)
+    r = X * (U - 1)
+    Finv = np.linalg.inv(intercept_fim(pi, mdp.P, CA3))
+    ref = -np.linalg.slogdet(Finv[:r, :r])[1]
+    assert intercept_logdet(pi, mdp.P, CA3, "policy") == pytest.approx(ref, abs=1e-9)
+    gp = intercept_logdet_grad(pi, mdp.P, CA3, "policy")
+    e = 1e-6
+    for i, u in ((0, 0), (1, 1), (2, 0)):
+        d = np.zeros_like(pi)
+        d[i, u] = e
+        fd = (
+            intercept_logdet(pi + d, mdp.P, CA3, "policy")
+            - intercept_logdet(pi - d, mdp.P, CA3, "policy")
+        ) / (2 * e)
+        assert gp[i, u] == pytest.approx(fd, rel=1e-6, abs=1e-6)
