@@ -267,3 +267,20 @@ def run_task(point: str, scenario: dict, seed: int, analysis: dict) -> dict:
         result = POINT_FUNCTIONS[point].run(scenario, seed, analysis)
     result["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
     return to_json(result)
+
+
+# the listening adversary's point (issue 19; sim/study/listener_point.py)
+from sim.study.listener_point import LISTENER_QUANTITIES, listener_point  # noqa: E402
+
+LISTENER_POINT = PointFunction(
+    name="listener",
+    quantities=LISTENER_QUANTITIES,
+    defaults={
+        "adversary_epochs": ANALYSIS_DEFAULTS["adversary_epochs"],
+        "min_pair_visits": 50,  # as mfrsim run
+        "warmup_epochs": -1,  # -1: 2 |U|, as mfrsim run
+    },
+    resolve=_resolve_engine,
+    run=listener_point,
+)
+POINT_FUNCTIONS[LISTENER_POINT.name] = LISTENER_POINT

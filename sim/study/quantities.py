@@ -66,3 +66,28 @@ def quantity(name: str) -> Quantity:
     if name.startswith("logdet_"):
         return Quantity(f"log det F, form {name[len('logdet_') :]}", "nats")
     return Quantity(name, "as reported")
+
+
+# the listener point's (sim/study/listener_point.py, issue 19)
+QUANTITIES.update(
+    {
+        "listener_intercept_fraction": Quantity(
+            "epochs intercepted (training)", "fraction", 0.0, 1.0
+        ),
+        "listener_mode_accuracy": Quantity("listener's mode read right", "fraction", 0.0, 1.0),
+        "listener_state_accuracy": Quantity(
+            "listener's own state view right", "fraction", 0.0, 1.0
+        ),
+        "listener_logdet_mu": Quantity("listener: log det F about \u03bc", "nats"),
+        "label_logdet_mu": Quantity("label adversary: log det F about \u03bc", "nats"),
+        "listener_info_loss": Quantity("information lost by listening", "nats", 0.0),
+        "listener_info_share": Quantity(
+            "listener's share of the label information", "geometric mean", 0.0, 1.0
+        ),
+        "listener_tv_policy": Quantity("listener's error on \u03bc", _TV, 0.0, 1.0),
+        "listener_tv_P": Quantity("listener's error on P", _TV, 0.0, 1.0),
+        "label_tv_policy": Quantity("label adversary's error on \u03bc", _TV, 0.0, 1.0),
+        "label_tv_P": Quantity("label adversary's error on P", _TV, 0.0, 1.0),
+        "prior_tv_policy": Quantity("prior mean's error on \u03bc", _TV, 0.0, 1.0),
+    }
+)

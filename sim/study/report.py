@@ -235,6 +235,8 @@ def _short_names(keys: Sequence[str]) -> dict[str, str]:
         parts = k.split(".")
         for n in range(1, len(parts) + 1):
             suffix = ".".join(parts[-n:])
+            if parts[-n].isdigit() and n < len(parts):  # an index names nothing alone
+                continue
             if not any(o == suffix or o.endswith("." + suffix) for o in keys if o != k):
                 break
         out[k] = suffix
