@@ -19,9 +19,9 @@ Run: python benchmarks/bench_adversary.py [--repeats R] [--section counts|em|all
 * EM on a misread sequence (section "em"; 3 x 2 MDP, states misread 10 %, actions 10 %,
   10^4 transitions, the same sequence for every method):
   - adversary.estimate_em with the confusion known (tol 1e-7), the reference;
-  - adversary.estimate_em_joint (the state confusion estimated): method "lbfgs" (ours:
-    L-BFGS on the row logits with the score from Fisher's identity, then SQUAREM to the
-    EM-step tolerance), "squarem" (SQUAREM alone) and, with --em-plain, "em" (plain
+  - adversary.estimate_em_joint (the state confusion estimated): method "lbfgs"
+    (L-BFGS on the row logits with the score from Fisher's identity, then SQUAREM to the
+    EM-step tolerance), "squarem" (the default: SQUAREM alone) and, with --em-plain, "em" (plain
     Baum-Welch; slow: thousands of steps), with their E-step counts and log-likelihoods;
   - the ridge of a free action confusion: the joint EM also re-estimating Ca, from two
     starts, ends at equal likelihoods with different Ca and (mu, P) (not identifiable).
@@ -117,8 +117,8 @@ def em_section(repeats, plain):
     Cs0 = 0.8 * np.eye(Xs) + 0.2 / Xs
     runs = {
         "estimate_em, confusion known": lambda: adv.estimate_em(obs, Xs, Us, conf, tol=1e-7),
-        "joint, lbfgs (ours)": lambda: adv.estimate_em_joint(obs, Xs, Us, Ca, Cs0, method="lbfgs"),
-        "joint, squarem": lambda: adv.estimate_em_joint(obs, Xs, Us, Ca, Cs0, method="squarem"),
+        "joint, lbfgs": lambda: adv.estimate_em_joint(obs, Xs, Us, Ca, Cs0, method="lbfgs"),
+        "joint, squarem (default)": lambda: adv.estimate_em_joint(obs, Xs, Us, Ca, Cs0),
     }
     if plain:
         runs["joint, plain EM"] = lambda: adv.estimate_em_joint(

@@ -14,8 +14,8 @@ For every plan: log det of the efficient information about mu for the listener
 (control.fisher.logdet(structured, policy)); the CRB prediction of the listener's
 E|mu_hat - mu|^2 = tr([F_int^-1]_mu)/N; and the Monte Carlo: R seeded trajectories of N
 transitions read through CA, adversary.estimate_em_joint with the state confusion I (the
-known-confusion EM, closed-form E-step), mean squared error and summed TV of mu_hat with
-their standard errors.
+known-confusion EM, closed-form E-step; tol 1e-5, far below the sampling error), mean
+squared error and summed TV of mu_hat with their standard errors.
 """
 
 import os
@@ -81,7 +81,7 @@ def main():
         for _ in range(args.runs):
             traj = adv.sample_trajectory(mdp, mu, args.n, rng)
             obs = adv.observe(traj, conf, rng)
-            est = adv.estimate_em_joint(obs, X, U, CA, np.eye(X)).estimate
+            est = adv.estimate_em_joint(obs, X, U, CA, np.eye(X), tol=1e-5).estimate
             # free entries (u < U-1), the CRB's parameters
             se2.append(float(np.sum((est.policy[:, :-1] - mu[:, :-1]) ** 2)))
             tv.append(0.5 * float(np.abs(est.policy - mu).sum()))

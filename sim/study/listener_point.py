@@ -41,7 +41,7 @@ from sim.analysis.closed_loop import adversary_view
 from sim.analysis.explore import Transitions, explore
 from sim.analysis.plans import estimate_mdp, scenario_plans
 from sim.engine import Engine
-from sim.intercept.listener import listener_rngs, train_listener
+from sim.intercept import listener_rngs, train_listener
 from sim.scenario.io import scenario_from_dict
 from sim.study.measures import finite
 
