@@ -178,3 +178,25 @@ def test_exact_states_closed_form_e_step_equals_forward_backward(hmm):
     assert np.abs(x1 - x2).max() < 1e-10
     for a, b in zip(c1, c2, strict=True):
         assert np.abs(a - b).max() < 1e-10
+
+
+def test_n_cov_of_em_agrees_with_the_closed_form_intercept_fim():
+    """States read exactly, modes through a 3-outcome Ca: N Cov of the EM estimates over
+    R runs against the closed-form F_int^-1 (control.intercept_fim, no Monte Carlo in the
+    reference): t = tr(F N Cov)/p -> 1, 99.9 % CLT band over runs."""
+    mdp = control.random_mdp(X, U, np.random.default_rng(5), concentration=3.0)
+    mu = np.array([[0.3, 0.7], [0.6, 0.4], [0.5, 0.5]])
+    Ca3 = np.array([[0.85, 0.1, 0.05], [0.2, 0.7, 0.1]])
+    F = control.intercept_fim(control.stationary_occupation(mdp.P, mu), mdp.P, Ca3)
+    N, R = 2000, 80
+    rng = np.random.default_rng(12)
+    th = []
+    for _ in range(R):
+        obs = observe(sample_trajectory(mdp, mu, N, rng), Confusion(actions=Ca3), rng)
+        e = estimate_em_joint(obs, X, U, Ca3, np.eye(X), tol=1e-9).estimate
+        th.append(_theta(e.policy, e.P, np.eye(X))[: F.shape[0]])
+    d = np.asarray(th) - np.mean(th, axis=0)
+    p = F.shape[0]
+    q = N * np.einsum("ri,ij,rj->r", d, F, d) / p * R / (R - 1)
+    t, se = q.mean(), q.std(ddof=1) / np.sqrt(R)
+    assert abs(t - 1.0) < stats.norm.ppf(0.9995) * se, (t, se)
