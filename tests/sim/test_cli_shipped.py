@@ -14,7 +14,8 @@ Which command and form, and why (CPU seconds measured on the loaded 2-core machi
   its full run takes as long as default.toml's, and its exploration (2000 epochs) already
   runs in test_engine_physics.py.
 * ``studies/*.toml``: ``mfrsim study --quick``: cnr_training.toml here (~16 s CPU),
-  paper_exploration.toml in test_study.py (with its numbers checked).
+  paper_exploration.toml in test_study.py (with its numbers checked), listener_range.toml
+  in test_study_listener.py (with its numbers checked).
 
 Measured: this module 33 s CPU, 143 s wall at load ~9 on 2 cores.
 """
@@ -42,7 +43,11 @@ def test_the_list_of_shipped_files_is_the_one_this_module_covers():
         "paper.toml",
         "test-small.toml",
     ]
-    assert [p.name for p in STUDIES] == ["cnr_training.toml", "paper_exploration.toml"]
+    assert [p.name for p in STUDIES] == [
+        "cnr_training.toml",
+        "listener_range.toml",  # --quick runs in tests/sim/test_study_listener.py
+        "paper_exploration.toml",
+    ]
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS, ids=[p.stem for p in SCENARIOS])
