@@ -48,6 +48,8 @@ from sim.engine.engine import FIDELITY
 from sim.intercept.listener import RunListener
 from sim.intercept.topics import LISTENER_TOPICS
 from sim.jsonio import to_json, write_json
+from sim.log.foxglove_topics import CompanionLogger
+from sim.log.layout import write_layout
 from sim.log.reader import load_log
 from sim.log.recorder import Recorder
 from sim.log.run_topics import (
@@ -176,6 +178,8 @@ def run_scenario(
     out = None if out_dir is None else Path(out_dir)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+        if log:
+            write_layout(out / "layout.json")
     recorder = None
     if out is not None and log:
         recorder = TopicSelection(
@@ -188,7 +192,7 @@ def run_scenario(
                 compression=rc.log_compression,
                 validate=validate,
                 flush_interval_s=None,
-                flush_every_messages=4 * rc.log_flush_every_epochs,
+                flush_every_messages=None,  # flushed every log_flush_every_epochs epochs
                 metadata={
                     "run_settings": settings.metadata(
                         fidelity if fidelity is not None else rc.fidelity
@@ -240,19 +244,24 @@ def _pipeline(
     tracker = TimedTracker(tracking.Tracker())
     labels = tuple(scn.control.actions)
     lg = EpochLogger(recorder, labels)
+    fox = CompanionLogger(recorder, scn, labels)
     records: dict[str, list[EpochRecord]] = {"warmup": [], "exploration": [], "closed_loop": []}
 
     def keep(r: EpochRecord) -> None:
         records[r.phase].append(r)
+        if recorder is not None and (r.k + 1) % scn.run.log_flush_every_epochs == 0:
+            recorder.flush()  # a killed run loses at most these epochs
 
     eng = Engine(
         scn,
-        observers=(lg, keep),
+        observers=(lg, fox, keep),
         tracker=tracker,
         fidelity=settings.fidelity,
         background=settings.background,
         epoch_options=epoch_options,
     )
+    fox.attach(eng)
+    fox.log(0.0, "info", f"mfrsim run: scenario {scn.name!r}, seed {scn.seed}", "run")
     U = eng.n_actions
     t0 = time.perf_counter()
     explore(
@@ -277,6 +286,7 @@ def _pipeline(
     emp, tests, plans, lds, sens = a.emp, a.tests, a.plans, a.logdets, a.prior_sensitivity
     masked, masking, warnings = plans["masked"], a.masking, list(a.warnings)
     tm.control_s += time.perf_counter() - t0
+    fox.log_analysis(records["exploration"][-1].t_s, plans, tests, warnings)
     if recorder is not None:
         write_mdp(
             recorder,
@@ -300,6 +310,7 @@ def _pipeline(
     )
     step()
     tm.prediction_s += time.perf_counter() - t0
+    fox.watch_adversary(emp.bin_map, emp.P, masked.policy)
     t0 = time.perf_counter()
     listener = RunListener.attach(eng, recorder)
     eng.closed_loop(
@@ -323,9 +334,12 @@ def _pipeline(
             tv_policy=real.tv_policy,
             tv_P=real.tv_P,
         )
+    fox.finish_adversary(eng.k - 1, t_end, cl[-1].next_bin)
     realised, inside = compare_realised(real, pred, draws)
-    warnings += interval_warnings(inside, realised, pred)
-    tm.logging_s = lg.seconds
+    new_warnings = interval_warnings(inside, realised, pred)
+    fox.log_analysis(t_end, {}, {}, new_warnings)
+    warnings += new_warnings
+    tm.logging_s = lg.seconds + fox.seconds
     tm.tracking_s = tracker.seconds
     tm.n_epochs = eng.k
     tm.extra = {"cache_hits": eng.physics.cache_hits, "cache_misses": eng.physics.cache_misses}

@@ -291,12 +291,10 @@ class Recorder:
             ts = self.registry[topic]
             assert self._writer is not None
             sid = self._writer.register_schema(ts.name, "jsonschema", ts.encoded())
-            ch = self._writer.register_channel(
-                topic,
-                "json",
-                sid,
-                {"schema_version": str(ts.version), "description": ts.description},
-            )
+            meta = {"schema_version": str(ts.version), "description": ts.description}
+            if hasattr(ts, "channel_metadata"):  # a foreign schema says where it comes from
+                meta |= ts.channel_metadata()
+            ch = self._writer.register_channel(topic, "json", sid, meta)
             self._channels[topic] = ch
             self._sequence[topic] = 0
         return ch

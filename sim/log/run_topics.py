@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from sim.jsonio import to_json
+from sim.log.foxglove_topics import COMPANION_TOPICS, companion_schemas
 from sim.log.recorder import Recorder
 from sim.log.schemas import SchemaRegistry, TopicSchema, default_registry
 
@@ -59,18 +60,15 @@ RUN_TOPICS = (
 
 
 class TopicSelection:
-    """A :class:`Recorder` that writes only the ``topics`` selected (``run.log_topics``;
-    empty: all); every other attribute is the recorder's."""
+    """A :class:`Recorder` that writes only the ``topics`` selected (``run.log_topics``,
+    resolved by :func:`resolve_log_topics`); every other attribute is the recorder's."""
 
     def __init__(self, recorder: Recorder, topics: tuple[str, ...] = ()) -> None:
-        from sim.intercept.topics import LISTENER_TOPICS  # here: sim.intercept imports sim.log
-
-        known = RUN_TOPICS + LISTENER_TOPICS
-        unknown = [t for t in topics if t not in known]
-        if unknown:
-            raise ValueError(f"log_topics: {unknown} are not topics of a run {list(known)}")
+        issues = log_topics_issues(topics)
+        if issues:
+            raise ValueError("log_topics: " + "; ".join(f"{k} = {v!r} {w}" for k, v, w in issues))
         self.recorder = recorder
-        self.topics = frozenset(topics or known)
+        self.topics = resolve_log_topics(topics)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.recorder, name)
@@ -80,8 +78,62 @@ class TopicSelection:
             self.recorder.write(topic, message, **kw)
 
 
+def topic_groups() -> dict[str, tuple[str, ...]]:
+    """The groups ``run.log_topics`` may name: ``mfrsim``, every mfrsim topic (replay's
+    source, with the listener's ``sim.intercept.LISTENER_TOPICS``), and ``foxglove``, the
+    companion topics in Foxglove's types (``sim.log.foxglove_topics``)."""
+    from sim.intercept.topics import LISTENER_TOPICS  # here: sim.intercept imports sim.log
+
+    return {"mfrsim": RUN_TOPICS + LISTENER_TOPICS, "foxglove": COMPANION_TOPICS}
+
+
+def all_topics() -> tuple[str, ...]:
+    """Every topic a run can write (both groups)."""
+    g = topic_groups()
+    return g["mfrsim"] + g["foxglove"]
+
+
+def _expand(entry: str) -> tuple[str, ...] | None:
+    name = entry[1:] if entry.startswith("-") else entry
+    groups = topic_groups()
+    if name in groups:
+        return groups[name]
+    return (name,) if name in all_topics() else None
+
+
+def log_topics_issues(entries) -> list[tuple[str, Any, str]]:
+    """(key, value, why) for every bad ``run.log_topics`` entry (see :func:`resolve_log_topics`)."""
+    out = []
+    for k, t in enumerate(entries):
+        if not isinstance(t, str) or _expand(t) is None:
+            out.append(
+                (
+                    f"log_topics[{k}]",
+                    t,
+                    f"is not a topic of a run (one of {list(all_topics())}), a group "
+                    f"{sorted(topic_groups())}, or one of these after '-' (drop it)",
+                )
+            )
+    if len(set(entries)) != len(entries):
+        out.append(("log_topics", list(entries), "must not repeat a topic"))
+    return out
+
+
+def resolve_log_topics(entries) -> frozenset[str]:
+    """The topics ``run.log_topics`` selects: the union of its topics and groups
+    (``"mfrsim"``, ``"foxglove"``), minus those given with a leading ``-``; with no topic or
+    group selected (empty, or only drops), every topic minus the drops."""
+    keep = [t for t in entries if not t.startswith("-")]
+    drop = [t for t in entries if t.startswith("-")]
+    sel = {x for t in keep for x in _expand(t)} if keep else set(all_topics())
+    for t in drop:
+        sel -= set(_expand(t))
+    return frozenset(sel)
+
+
 def run_registry() -> SchemaRegistry:
-    """The default layer topics plus the engine's (new topics v1, extended ones v2)."""
+    """The default layer topics plus the engine's (new topics v1, extended ones v2) and
+    the companion topics (:func:`sim.log.foxglove_topics.companion_schemas`)."""
     reg = default_registry().copy()
     reg.register(
         TopicSchema(
@@ -290,6 +342,8 @@ def run_registry() -> SchemaRegistry:
             "update, ground frame, mean RCS at the aspect towards the platform",
         )
     )
+    for ts in companion_schemas():
+        reg.register(ts)
     reg.register(
         TopicSchema(
             "/run/summary",

@@ -518,8 +518,10 @@ class RunSection:
     plots: bool = spec(True, doc="write PNG plots")
     log_topics: tuple[str, ...] = spec(
         (),
-        doc="topics to log, e.g. ['/control/epoch', '/control/mdp', '/run/summary'] "
-        "(empty: all; replay needs /control/epoch, /control/mdp and /control/plan)",
+        doc="topics to log, e.g. ['/control/epoch', '/control/mdp', '/run/summary'], or the "
+        "groups 'mfrsim' / 'foxglove' (the companion topics); a leading '-' drops a topic or "
+        "group, e.g. ['-foxglove'] (empty: all; replay needs /control/epoch, /control/mdp "
+        "and /control/plan)",
     )
     log_chunk_size_bytes: int = spec(
         1 << 20, unit="bytes", doc="MCAP chunk size", ge=1024, le=1 << 30
@@ -534,7 +536,7 @@ class RunSection:
     log_compression: str = spec("zstd", doc="chunk compression", choices=("zstd", "none"))
     _doc_rules = (
         "exploration_epochs + closed_loop_epochs >= 1",
-        "log_topics are topics of a run (docs/runlog.md), each once",
+        "log_topics are topics or groups of a run (docs/runlog.md), maybe after '-', each once",
     )
 
     def __post_init__(self) -> None:
@@ -550,17 +552,9 @@ class RunSection:
                     "exploration_epochs + closed_loop_epochs must be >= 1",
                 )
             )
-        from sim.intercept.topics import LISTENER_TOPICS
-        from sim.log.run_topics import RUN_TOPICS  # here: sim.log imports sim.scenario
+        from sim.log.run_topics import log_topics_issues  # here: sim.log imports sim.scenario
 
-        known = RUN_TOPICS + LISTENER_TOPICS
-        for k, t in enumerate(self.log_topics):
-            if t not in known:
-                out.append(
-                    (f"log_topics[{k}]", t, f"is not a topic of a run (one of {list(known)})")
-                )
-        if len(set(self.log_topics)) != len(self.log_topics):
-            out.append(("log_topics", list(self.log_topics), "must not repeat a topic"))
+        out += log_topics_issues(self.log_topics)
         return out
 
 
