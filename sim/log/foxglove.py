@@ -97,18 +97,14 @@ def quat_z(angle_rad: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(h), "w": math.cos(h)}
 
 
-def quat_between(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
-    """The shortest-arc unit quaternion turning direction ``a`` into direction ``b``."""
-    a = np.asarray(a, float) / np.linalg.norm(a)
-    b = np.asarray(b, float) / np.linalg.norm(b)
-    c = np.cross(a, b)
-    w = 1.0 + float(a @ b)
-    if w < 1e-12:  # opposite: any axis orthogonal to a
-        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        axis /= np.linalg.norm(axis)
-        return {"x": float(axis[0]), "y": float(axis[1]), "z": float(axis[2]), "w": 0.0}
-    q = np.array([c[0], c[1], c[2], w]) / math.sqrt(float(c @ c) + w * w)
-    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
+def quat_towards(v) -> dict[str, float]:
+    """The unit quaternion turning +x towards direction ``v`` (3,) without roll: a yaw
+    psi = atan2(v_y, v_x) about +z after a pitch theta = -atan2(v_z, |v_xy|) about +y,
+    q = q_z(psi) q_y(theta). Closed form (no numpy: called per target and epoch)."""
+    vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
+    yaw, pitch = math.atan2(vy, vx), -math.atan2(vz, math.hypot(vx, vy))
+    cy, sy, cp, sp = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+    return {"x": -sy * sp, "y": cy * sp, "z": sy * cp, "w": cy * cp}
 
 
 def pose(position: dict[str, float] | None = None, orientation: dict | None = None) -> dict:
@@ -122,12 +118,14 @@ def rgba(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
     return {"r": float(r), "g": float(g), "b": float(b), "a": float(a)}
 
 
-def ellipse_2d(cov: np.ndarray) -> tuple[float, float, float]:
+def ellipse_2d(cov) -> tuple[float, float, float]:
     """(1-sigma semi-axis major, minor, angle of the major axis from +x [rad]) of a 2x2
-    position covariance: the square roots of its eigenvalues and the major eigenvector."""
-    lam, vec = np.linalg.eigh(0.5 * (np.asarray(cov, float) + np.asarray(cov, float).T))
-    lam = np.maximum(lam, 0.0)
-    return math.sqrt(lam[1]), math.sqrt(lam[0]), math.atan2(vec[1, 1], vec[0, 1])
+    position covariance [[a, b], [b, c]] (symmetrised): the square roots of its eigenvalues
+    (a + c)/2 +- sqrt(((a - c)/2)^2 + b^2) and the major axis at atan2(2b, a - c)/2."""
+    a, c = float(cov[0][0]), float(cov[1][1])
+    b = 0.5 * (float(cov[0][1]) + float(cov[1][0]))
+    m, d = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)
+    return math.sqrt(max(m + d, 0.0)), math.sqrt(max(m - d, 0.0)), 0.5 * math.atan2(2 * b, a - c)
 
 
 def entity(
@@ -215,7 +213,7 @@ __all__ = [
     "log_message",
     "official_schema_bytes",
     "pose",
-    "quat_between",
+    "quat_towards",
     "quat_z",
     "raw_image_32fc1",
     "rgba",

@@ -8,7 +8,7 @@ Alongside the ``mfrsim.*`` topics (replay's source), ``mfrsim run`` writes (docs
 * ``/foxglove/scene`` (``foxglove.SceneUpdate``) every epoch: the platform, the true
   targets with 30 s velocity arrows, the confirmed / tentative tracks as their 1-sigma
   position ellipses (the 2-D tracker's (x, y) block of ``Track.P``, on the ground) with
-  their last 30 positions as line strips and their ids, every dwell's beam as a wedge of
+  their last 12 positions as line strips and their ids, every dwell's beam as a wedge of
   its half-power width coloured by mode, the jammers (red when on); and every
   ``run.log_flush_every_epochs`` epochs the static surveillance region and terrain
   regions (lifetime 0: they stay);
@@ -52,7 +52,7 @@ from sim.log.foxglove import (
     line,
     log_message,
     pose,
-    quat_between,
+    quat_towards,
     quat_z,
     raw_image_32fc1,
     rgba,
@@ -73,7 +73,7 @@ COMPANION_TOPICS = (
 )
 #: one colour per action (in control.actions order), cycled
 MODE_COLOURS = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.58, 0.4, 0.74))
-HISTORY = 30  # track positions kept for the history line strips
+HISTORY = 12  # track positions kept for the history line strips
 ARROW_S = 30.0  # velocity arrows show this many seconds of flight
 SPECTRUM_DB = 60.0  # dynamic range of the angle-Doppler image
 
@@ -146,6 +146,7 @@ class CompanionLogger:
         self.engine = None
         self._history: dict[int, deque] = {}
         self._adv: dict[str, Any] | None = None
+        self._half_width: dict[tuple[int, float], float] = {}
         e = scenario.environment
         self._reach_m = 1.1 * max(abs(v) for v in (*e.surveillance_x_m, *e.surveillance_y_m))
 
@@ -246,11 +247,11 @@ class CompanionLogger:
         if tr is not None:
             for p, v in zip(tr.position_m, tr.velocity_mps, strict=True):
                 spheres.append({"pose": pose(vec3(*p)), "size": vec3(700, 700, 700)})
-                sp = float(np.linalg.norm(v))
+                sp = math.sqrt(float(v[0]) ** 2 + float(v[1]) ** 2 + float(v[2]) ** 2)
                 if sp > 0:
                     arrows.append(
                         {
-                            "pose": pose(vec3(*p), quat_between([1.0, 0.0, 0.0], v)),
+                            "pose": pose(vec3(*p), quat_towards(v)),
                             "shaft_length": 0.8 * ARROW_S * sp,
                             "shaft_diameter": 150.0,
                             "head_length": 0.2 * ARROW_S * sp,
@@ -281,7 +282,8 @@ class CompanionLogger:
                     continue
                 i, j = trk.position_index
                 x, y = float(trk.x[i]), float(trk.x[j])
-                a, b, ang = ellipse_2d(trk.P[np.ix_([i, j], [i, j])])
+                P = trk.P
+                a, b, ang = ellipse_2d(((P[i, i], P[i, j]), (P[j, i], P[j, j])))
                 spheres.append(
                     {
                         "pose": pose(vec3(x, y, 0.0), quat_z(ang)),
@@ -325,7 +327,10 @@ class CompanionLogger:
         by_mode: dict[int, list] = {}
         for d in r.result.dwells:
             mode = bg if d.background and bg is not None else r.action
-            half = 0.5 * (eng.physics.beamwidth_rad(mode, d.look_rad) if eng else 0.05)
+            half = self._half_width.get((mode, d.look_rad))
+            if half is None:  # looks sit on a grid: a few widths per run
+                half = 0.5 * (eng.physics.beamwidth_rad(mode, d.look_rad) if eng else 0.05)
+                self._half_width[(mode, d.look_rad)] = half
             R = self._reach_m
             by_mode.setdefault(mode, []).extend(
                 (

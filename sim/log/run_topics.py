@@ -9,6 +9,7 @@ the adversary's estimate.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import Any
@@ -133,7 +134,14 @@ def resolve_log_topics(entries) -> frozenset[str]:
 
 def run_registry() -> SchemaRegistry:
     """The default layer topics plus the engine's (new topics v1, extended ones v2) and
-    the companion topics (:func:`sim.log.foxglove_topics.companion_schemas`)."""
+    the companion topics (:func:`sim.log.foxglove_topics.companion_schemas`); a fresh copy
+    of one registry built once per process (checking 17 schemas against the 2020-12
+    meta-schema takes ~0.3 s)."""
+    return _run_registry().copy()
+
+
+@functools.cache
+def _run_registry() -> SchemaRegistry:
     reg = default_registry().copy()
     reg.register(
         TopicSchema(
