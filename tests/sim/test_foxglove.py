@@ -69,11 +69,8 @@ def _by_topic(run, topic):
 
 
 def test_schema_files_are_byte_for_byte_the_documented_ones():
-    table = dict(
-        re.findall(
-            r"^\| (\w+)\.json \| ([0-9a-f]{64}) \|$", (SCHEMA_DIR / "SOURCE.md").read_text(), re.M
-        )
-    )
+    text = (SCHEMA_DIR / "SOURCE.md").read_text()
+    table = dict(re.findall(r"^\| (\w+)\.json \| ([0-9a-f]{64}) \|$", text, re.M))
     assert sorted(table) == sorted(WELL_KNOWN)
     for t in WELL_KNOWN:
         data = (SCHEMA_DIR / f"{t}.json").read_bytes()
