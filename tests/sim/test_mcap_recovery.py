@@ -197,3 +197,75 @@ def test_loader_summary_is_json_friendly(tmp_path):
 
     d = dataclasses.asdict(load_log(full).recovery)
     assert json.loads(json.dumps(d))["n_messages"] == 16
+
+
+RUN_CHILD = textwrap.dedent(
+    """
+    import sys, time
+    from sim import load_scenario
+    from sim.analysis.run import run_scenario
+
+    scn = load_scenario("scenarios/test-small.toml", overrides=[
+        "control.n_states=3", "run.exploration_epochs=36", "run.closed_loop_epochs=8",
+        "run.min_pair_visits=2", "run.log_flush_every_epochs=2"])
+
+    def progress(phase, n):
+        done = [0]
+        def tick():
+            done[0] += 1
+            if phase == "closed loop" and done[0] == 5:   # mid closed loop: wait for the kill
+                print("waiting", flush=True)
+                time.sleep(300)
+        return tick
+
+    run_scenario(scn, sys.argv[1], plots=False, progress=progress)
+    """
+)
+
+
+def test_sigkilled_run_replays_with_its_companion_topics(tmp_path):
+    """A real ``run_scenario`` SIGKILLed in its closed loop: every epoch up to the last
+    flush is in the file, on the mfrsim and the Foxglove topics alike, each well-known
+    schema under its name, every companion message valid, and replay works on it."""
+    import jsonschema
+
+    from sim.log.foxglove import official_schema_bytes
+    from sim.replay import replay_file
+
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", RUN_CHILD, str(out)],
+        stdout=subprocess.PIPE,
+        cwd=ROOT,
+        env=env,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().strip() == "waiting"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = load_log(out / "run.mcap")
+    rec = log.recovery
+    assert not rec.complete and rec.status is None  # killed: no footer, no run_end
+    n_epochs = len(log.records("/control/epoch"))
+    U = len(log.scenario().control.actions)
+    ran = 2 * U + 36 + 5  # warm-up, exploration, 5 closed-loop epochs; flushed every 2
+    assert n_epochs == ran - ran % 2 and n_epochs - 2 * U - 36 == 4
+    for topic in ("/foxglove/scene", "/foxglove/tf", "/plot/epoch", "/truth/targets"):
+        assert len(log.records(topic)) == n_epochs, topic
+    assert len(log.records("/plot/adversary")) == 3  # from the 2nd of the 4 flushed
+    types = {"/foxglove/scene": "SceneUpdate", "/foxglove/tf": "FrameTransforms"}
+    types |= {"/foxglove/angle_doppler": "RawImage", "/foxglove/log": "Log"}
+    for topic, t in types.items():
+        assert log.topics[topic].schema_name == f"foxglove.{t}"
+        doc = json.loads(official_schema_bytes(t))
+        v = jsonschema.validators.validator_for(doc)(doc)
+        assert all(v.is_valid(m) for m in log.records(topic)), topic
+    res = replay_file(out / "run.mcap", n_trials=0, min_pair_visits=2)
+    assert res.summary["epochs"]["closed_loop"]["n"] == 4
+    assert res.summary["span"]["description"].startswith("TRUNCATED log")
