@@ -249,6 +249,7 @@ def test_sigkilled_run_replays_with_its_companion_topics(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        proc.stdout.close()
     log = load_log(out / "run.mcap")
     rec = log.recovery
     assert not rec.complete and rec.status is None  # killed: no footer, no run_end
