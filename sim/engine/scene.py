@@ -89,6 +89,11 @@ class MovingScene:
     def t_s(self) -> float:
         return self._t
 
+    @property
+    def jammer_on(self) -> tuple[bool, ...]:
+        """Each jammer's current on/off state (what :meth:`state` reports, without the rest)."""
+        return tuple(bool(x) for x in self._jam_on)
+
     def _respawn(self, k: int, rng: np.random.Generator) -> None:
         e = self.env
         speed = float(np.hypot(*self._vel[k, :2]))

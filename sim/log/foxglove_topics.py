@@ -34,6 +34,7 @@ Alongside the ``mfrsim.*`` topics (replay's source), ``mfrsim run`` writes (docs
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 from collections import deque
@@ -76,6 +77,26 @@ MODE_COLOURS = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.58,
 HISTORY = 12  # track positions kept for the history line strips
 ARROW_S = 30.0  # velocity arrows show this many seconds of flight
 SPECTRUM_DB = 60.0  # dynamic range of the angle-Doppler image
+
+
+# placeholders of the parts spliced into an encoded SceneUpdate (CompanionLogger._scene)
+_TS, _LINES, _POINTS, _TRIS = '"@ts@"', "@lines@", "@points@", "@triangles@"
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+
+
+def _template(e: dict) -> str:
+    """An entity's JSON with its timestamp left as a placeholder (``.replace(_TS, ...)``)."""
+    return _dumps({**e, "timestamp": "@ts@"})
+
+
+def _line_json(colour: dict, thickness: float) -> tuple[str, str]:
+    """The JSON of a line strip around its points: (head, tail)."""
+    text = _dumps(line([], colour, thickness=thickness) | {"points": _POINTS})
+    head, tail = text.split(f'"{_POINTS}"')
+    return head + "[", "]" + tail
 
 
 def _num():
@@ -146,7 +167,9 @@ class CompanionLogger:
         self.engine = None
         self._history: dict[int, deque] = {}
         self._adv: dict[str, Any] | None = None
-        self._half_width: dict[tuple[int, float], float] = {}
+        self._wedges: dict[tuple[int, float], tuple] = {}
+        self._static_entities: list[str] | None = None
+        self._platform: str | None = None
         e = scenario.environment
         self._reach_m = 1.1 * max(abs(v) for v in (*e.surveillance_x_m, *e.surveillance_y_m))
 
@@ -165,7 +188,7 @@ class CompanionLogger:
         if "/foxglove/tf" in self.on:
             self._write("/foxglove/tf", self._tf(t, plat), t)
         if "/foxglove/scene" in self.on:
-            self._write("/foxglove/scene", self._scene(r, plat), t)
+            self.rec.write_encoded("/foxglove/scene", self._scene(r, plat), time_s=t)
         if k == 0 and "/foxglove/angle_doppler" in self.on:
             for img in self.spectrum_images(t):
                 self.rec.write("/foxglove/angle_doppler", img, time_s=t)
@@ -221,25 +244,30 @@ class CompanionLogger:
             ]
         }
 
-    def _scene(self, r, plat) -> dict:
+    def _scene(self, r, plat) -> bytes:
+        """The epoch's SceneUpdate as JSON bytes. The parts that repeat (history points,
+        beam wedges, the static entities) are encoded once and spliced in as text: JSON
+        encoding is most of the logging cost (benchmarks/bench_logging.py)."""
         res, t = r.result, r.result.t_s
         life = self.scn.run.epoch_s
-        ents = [
-            entity(
-                "platform",
-                t,
-                "platform",
-                lifetime_s=life,
-                cubes=[{"pose": pose(), "size": vec3(1500, 500, 300), "color": rgba(1, 1, 1)}],
-            ),
-            self._truth(res, t, life),
+        ts = _dumps(stamp(t))
+        if self._platform is None:
+            cube = {"pose": pose(), "size": vec3(1500, 500, 300), "color": rgba(1, 1, 1)}
+            self._platform = _template(
+                entity("platform", t, "platform", lifetime_s=life, cubes=[cube])
+            )
+        parts = [
+            self._platform.replace(_TS, ts),
+            _dumps(self._truth(res, t, life)),
             *self._tracks(res, t, life),
             self._beams(r, t, life),
-            self._jammers(t, life, plat),
+            _dumps(self._jammers(t, life, plat)),
         ]
         if r.k % self.scn.run.log_flush_every_epochs == 0:
-            ents += self._static(t)
-        return {"deletions": [], "entities": ents}
+            if self._static_entities is None:
+                self._static_entities = [_template(e) for e in self._static(t)]
+            parts += [e.replace(_TS, ts) for e in self._static_entities]
+        return ('{"deletions":[],"entities":[' + ",".join(parts) + "]}").encode()
 
     def _truth(self, res, t: float, life: float) -> dict:
         tr = res.truth
@@ -271,11 +299,12 @@ class CompanionLogger:
             arrows=arrows,
         )
 
-    def _tracks(self, res, t: float, life: float) -> list[dict]:
+    def _tracks(self, res, t: float, life: float) -> list[str]:
         seen = set()
         out = []
         for status, colour in (("confirmed", rgba(0.3, 0.6, 1.0, 0.6)), ("tentative", None)):
             colour = colour or rgba(1.0, 0.85, 0.2, 0.5)
+            head, tail = _line_json(colour, 1.5)
             spheres, texts, lines = [], [], []
             for trk in res.tracks:
                 if trk.status != status:
@@ -302,55 +331,49 @@ class CompanionLogger:
                     }
                 )
                 h = self._history.setdefault(trk.track_id, deque(maxlen=HISTORY))
-                h.append(vec3(x, y, 0.0))
+                h.append(_dumps(vec3(x, y, 0.0)))  # encoded once, sent HISTORY times
                 seen.add(trk.track_id)
                 if len(h) > 1:
-                    lines.append(line(list(h), colour, thickness=1.5))
-            out.append(
-                entity(
-                    f"tracks/{status}",
-                    t,
-                    "world",
-                    lifetime_s=life,
-                    spheres=spheres,
-                    texts=texts,
-                    lines=lines,
-                )
+                    lines.append(head + ",".join(h) + tail)
+            e = entity(
+                f"tracks/{status}", t, "world", lifetime_s=life, spheres=spheres, texts=texts
             )
+            e["lines"] = _LINES
+            out.append(_dumps(e).replace(f'"{_LINES}"', "[" + ",".join(lines) + "]"))
         for gone in set(self._history) - seen:
             del self._history[gone]
         return out
 
-    def _beams(self, r, t: float, life: float) -> dict:
+    def _beams(self, r, t: float, life: float) -> str:
         eng = self.engine
         bg = None if eng is None else eng.epoch_config.background_mode
-        by_mode: dict[int, list] = {}
+        by_mode: dict[int, list[str]] = {}
         for d in r.result.dwells:
             mode = bg if d.background and bg is not None else r.action
-            half = self._half_width.get((mode, d.look_rad))
-            if half is None:  # looks sit on a grid: a few widths per run
+            wedge = self._wedges.get((mode, d.look_rad))
+            if wedge is None:  # looks sit on a grid: a few wedges per run, encoded once
                 half = 0.5 * (eng.physics.beamwidth_rad(mode, d.look_rad) if eng else 0.05)
-                self._half_width[(mode, d.look_rad)] = half
-            R = self._reach_m
-            by_mode.setdefault(mode, []).extend(
-                (
+                R, a0, a1 = self._reach_m, d.look_rad - half, d.look_rad + half
+                pts = (
                     vec3(0.0, 0.0, 0.0),
-                    vec3(R * math.sin(d.look_rad - half), R * math.cos(d.look_rad - half)),
-                    vec3(R * math.sin(d.look_rad + half), R * math.cos(d.look_rad + half)),
+                    vec3(R * math.sin(a0), R * math.cos(a0)),
+                    vec3(R * math.sin(a1), R * math.cos(a1)),
                 )
-            )
-        tris = [
-            triangles(pts, rgba(*MODE_COLOURS[m % len(MODE_COLOURS)], 0.25))
-            for m, pts in sorted(by_mode.items())
-        ]
+                wedge = self._wedges[(mode, d.look_rad)] = ",".join(_dumps(p) for p in pts)
+            by_mode.setdefault(mode, []).append(wedge)
+        tris = []
+        for m, wedges in sorted(by_mode.items()):
+            tri = triangles([], rgba(*MODE_COLOURS[m % len(MODE_COLOURS)], 0.25))
+            tri["points"] = _POINTS
+            tris.append(_dumps(tri).replace(f'"{_POINTS}"', "[" + ",".join(wedges) + "]"))
         modes = ",".join(self.labels[m] for m in sorted(by_mode))
-        return entity(
-            "beams", t, "array", lifetime_s=life, metadata={"modes": modes}, triangles=tris
-        )
+        e = entity("beams", t, "array", lifetime_s=life, metadata={"modes": modes})
+        e["triangles"] = _TRIS
+        return _dumps(e).replace(f'"{_TRIS}"', "[" + ",".join(tris) + "]")
 
     def _jammers(self, t: float, life: float, plat) -> dict:
         jams = self.scn.environment.jammers
-        on = self.engine.scene.state().jammer_on if self.engine is not None else [True] * len(jams)
+        on = self.engine.scene.jammer_on if self.engine is not None else (True,) * len(jams)
         spheres, segs = [], []
         for j, is_on in zip(jams, on, strict=True):
             p = vec3(j.position_m[0], j.position_m[1], j.position_m[2] - float(plat[2]))
@@ -414,7 +437,7 @@ class CompanionLogger:
         e = self.scn.environment
         ground = 0.5 * (e.surveillance_y_m[0] + e.surveillance_y_m[1])
         slant = math.hypot(ground, self.scn.platform.altitude_m)
-        jam_on = eng.scene.state().jammer_on
+        jam_on = eng.scene.jammer_on
         plat0 = (0.0, 0.0, self.scn.platform.altitude_m)
         jams = tuple(j.to_config(plat0) for j, o in zip(e.jammers, jam_on, strict=True) if o)
         out = []

@@ -310,6 +310,21 @@ class Recorder:
         """Log ``message`` on ``topic`` at simulation time ``time_s`` (s) or ``t_ns`` (ns)."""
         if self._writer is None:
             raise RuntimeError("Recorder: write() outside the 'with' block (file not open)")
+        try:
+            data = encode_message(message)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"Recorder.write: message on {topic} is not valid JSON: {exc}"
+            ) from None
+        self.write_encoded(topic, data, time_s=time_s, t_ns=t_ns)
+
+    def write_encoded(
+        self, topic: str, data: bytes, *, time_s: float | None = None, t_ns: int | None = None
+    ) -> None:
+        """Log one message already encoded as JSON bytes (the caller's duty: compact,
+        no NaN; ``validate=True`` still checks it against the topic's schema)."""
+        if self._writer is None:
+            raise RuntimeError("Recorder: write() outside the 'with' block (file not open)")
         if (time_s is None) == (t_ns is None):
             raise ValueError("Recorder.write: give exactly one of time_s and t_ns")
         if t_ns is None:
@@ -317,12 +332,6 @@ class Recorder:
             t_ns = time_ns(time_s)
         elif isinstance(t_ns, bool) or not isinstance(t_ns, int | np.integer) or t_ns < 0:
             raise ValueError(f"Recorder.write: t_ns {t_ns!r} must be an int >= 0")
-        try:
-            data = encode_message(message)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"Recorder.write: message on {topic} is not valid JSON: {exc}"
-            ) from None
         if self._validate:
             self._check(topic, data)
         self._in_writer = True

@@ -78,6 +78,10 @@ class TopicSelection:
         if topic in self.topics:
             self.recorder.write(topic, message, **kw)
 
+    def write_encoded(self, topic: str, data: bytes, **kw: Any) -> None:
+        if topic in self.topics:
+            self.recorder.write_encoded(topic, data, **kw)
+
 
 def topic_groups() -> dict[str, tuple[str, ...]]:
     """The groups ``run.log_topics`` may name: ``mfrsim``, every mfrsim topic (replay's
