@@ -34,6 +34,7 @@ Alongside the ``mfrsim.*`` topics (replay's source), ``mfrsim run`` writes (docs
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import time
@@ -92,9 +93,10 @@ def _template(e: dict) -> str:
     return _dumps({**e, "timestamp": "@ts@"})
 
 
-def _line_json(colour: dict, thickness: float) -> tuple[str, str]:
-    """The JSON of a line strip around its points: (head, tail)."""
-    text = _dumps(line([], colour, thickness=thickness) | {"points": _POINTS})
+@functools.cache
+def _line_json(colour: tuple[float, ...], thickness: float) -> tuple[str, str]:
+    """The JSON of a line strip of ``colour`` (r, g, b, a) around its points: (head, tail)."""
+    text = _dumps(line([], rgba(*colour), thickness=thickness) | {"points": _POINTS})
     head, tail = text.split(f'"{_POINTS}"')
     return head + "[", "]" + tail
 
@@ -304,7 +306,7 @@ class CompanionLogger:
         out = []
         for status, colour in (("confirmed", rgba(0.3, 0.6, 1.0, 0.6)), ("tentative", None)):
             colour = colour or rgba(1.0, 0.85, 0.2, 0.5)
-            head, tail = _line_json(colour, 1.5)
+            head, tail = _line_json(tuple(colour.values()), 1.5)
             spheres, texts, lines = [], [], []
             for trk in res.tracks:
                 if trk.status != status:

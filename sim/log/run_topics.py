@@ -397,11 +397,11 @@ class EpochLogger:
                         "look_deg": math.degrees(d.look_rad),
                         "n_pulses": d.n_pulses,
                         "track_id": d.track_id,
-                        "targets": list(d.target_ids),
-                        "snr_db": list(d.snr_db),
-                        "sinr_opt_db": list(d.sinr_opt_db),
-                        "sinr_db": list(d.sinr_db),
-                        "detected": list(d.detected),
+                        "targets": d.target_ids,  # tuples: JSON arrays as they are
+                        "snr_db": d.snr_db,
+                        "sinr_opt_db": d.sinr_opt_db,
+                        "sinr_db": d.sinr_db,
+                        "detected": d.detected,
                         "n_false_alarms": d.n_false_alarms,
                         "background": d.background,
                     }
