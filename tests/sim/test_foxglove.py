@@ -20,13 +20,14 @@ from scipy.spatial.transform import Rotation
 
 from sim import load_scenario
 from sim.analysis.run import run_scenario
+from sim.intercept import LISTENER_TOPICS
 from sim.log.foxglove import WELL_KNOWN, ellipse_2d, official_schema_bytes, quat_towards
 from sim.log.foxglove_topics import COMPANION_TOPICS
 from sim.log.layout import layout_bytes, layout_topics
 from sim.log.run_topics import (
-    ALL_TOPICS,
     RUN_TOPICS,
     TopicSelection,
+    all_topics,
     log_topics_issues,
     resolve_log_topics,
 )
@@ -251,11 +252,13 @@ def test_layout_written_beside_the_run_names_logged_topics(run):
 
 
 def test_log_topics_groups_and_drops():
+    ALL_TOPICS = all_topics()
+    assert set(ALL_TOPICS) == set(RUN_TOPICS) | set(LISTENER_TOPICS) | set(COMPANION_TOPICS)
     assert resolve_log_topics(()) == frozenset(ALL_TOPICS)
-    assert resolve_log_topics(["-foxglove"]) == frozenset(RUN_TOPICS)
+    assert resolve_log_topics(["-foxglove"]) == frozenset(RUN_TOPICS + LISTENER_TOPICS)
     assert resolve_log_topics(["foxglove"]) == frozenset(COMPANION_TOPICS)
     assert resolve_log_topics(["mfrsim", "-/run/summary", "/plot/epoch"]) == frozenset(
-        set(RUN_TOPICS) - {"/run/summary"} | {"/plot/epoch"}
+        set(RUN_TOPICS + LISTENER_TOPICS) - {"/run/summary"} | {"/plot/epoch"}
     )
     assert resolve_log_topics(["-/foxglove/scene"]) == frozenset(ALL_TOPICS) - {"/foxglove/scene"}
     (issue,) = log_topics_issues(["/control/epoch", "-nothing"])
