@@ -39,6 +39,7 @@ from .crb import PREDICTION_MIN_VISITS as PREDICTION_MIN_VISITS
 from .crb import CRBComparison as CRBComparison
 from .crb import ErrorCurve as ErrorCurve
 from .crb import crb_comparison as crb_comparison
+from .crb import crb_tv_mean as crb_tv_mean
 from .crb import error_curve as error_curve
 from .crb import parameter_vector as parameter_vector
 from .em import estimate_em as estimate_em

@@ -310,6 +310,32 @@ def _row_sigmas(crb: np.ndarray, n_rows: int, row_len: int) -> np.ndarray:
     return out
 
 
+def _crb_rows(pi: np.ndarray, P: np.ndarray, component: str) -> tuple[float, str, np.ndarray]:
+    """tr(F^{-1}) of ``component``, why there is no FIM ("" if there is), and per row the
+    sum of its entries' asymptotic s.d. (NaN rows when pi or P has a zero)."""
+    X, U = pi.shape
+    params, sl = _component_slice(component, X, U)
+    n_rows, row_len = {"A": (X * U, X * U), "P": (X * U, X), "policy": (X, U)}[component]
+    try:
+        crb = np.linalg.inv(fim(pi, P, params=params))[sl, sl]
+    except ValueError as exc:  # a zero in pi or P: no FIM matrix
+        return float("nan"), str(exc), np.full(n_rows, np.nan)
+    return float(np.trace(crb)), "", _row_sigmas(crb, n_rows, row_len).sum(axis=1)
+
+
+def crb_tv_mean(mdp: MDP, policy: np.ndarray, n_steps: int, component: str = "P") -> float:
+    """The CRB-implied mean TV error per row of ``component`` ("A", "P" or "policy") after
+    ``n_steps`` observed transitions: the delta-method prediction of :func:`error_curve`
+    (module doc), each row's capped at 1 (a TV cannot exceed it; rows visited too rarely
+    for the first-order law to hold reach the cap), averaged over rows; NaN when the FIM
+    matrix does not exist (a zero in the plan or in P). Comparable across models of
+    different size: it is an error, in TV."""
+    _check_run_args(int(n_steps), 2, 0.5)
+    _, pi = _truth(mdp, policy)
+    _, _, row_sigma = _crb_rows(pi, mdp.P, component)
+    return float(np.mean(np.minimum(0.5 * np.sqrt(2.0 / (np.pi * n_steps)) * row_sigma, 1.0)))
+
+
 def error_curve(
     mdp: MDP,
     policy: np.ndarray,
@@ -347,15 +373,8 @@ def error_curve(
         raise ValueError(f"estimator must be 'mle' or 'bayes', got {estimator!r}")
     if unvisited not in ("uniform", "exclude"):
         raise ValueError(f"unvisited must be 'uniform' or 'exclude', got {unvisited!r}")
-    n_rows, row_len = {"A": (X * U, X * U), "P": (X * U, X), "policy": (X, U)}[component]
     row_pi = np.asarray(pi).sum(axis=1) if component == "policy" else np.asarray(pi).ravel()
-    try:
-        crb = np.linalg.inv(fim(pi, mdp.P, params=params))[sl, sl]
-        trace, reason = float(np.trace(crb)), ""
-        row_sigma = _row_sigmas(crb, n_rows, row_len).sum(axis=1)
-    except ValueError as exc:  # a zero in pi or P: no FIM matrix
-        trace, reason = float("nan"), str(exc)
-        row_sigma = np.full(n_rows, np.nan)
+    trace, reason, row_sigma = _crb_rows(pi, mdp.P, component)
     rows_tv = 0.5 * np.sqrt(2.0 / (np.pi * ns))[:, None] * row_sigma  # (K, rows)
     enough = ns[:, None] * row_pi >= PREDICTION_MIN_VISITS
     theta = parameter_vector(truth, params)[sl]

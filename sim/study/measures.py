@@ -7,7 +7,13 @@ r"""What a study measures at one point, on top of the pipeline's empirical MDP a
    plan), its count MLE and total-variation errors of the policy, P and A (unvisited rows
    scored as uniform, :func:`sim.analysis.closed_loop.adversary_view`);
 3. the paper's parametric model fitted to the counts and costs (``control.fit_paper_model``);
-4. robustness: ``posterior_draws`` draws P^(d) ~ Dirichlet(counts + alpha); the masked
+4. comparable measures of what the adversary learns, valid when the number of states differs
+   between points (docs/studies.md, "Comparable measures"): the per-parameter mean log
+   eigenvalue of F, log det F / dim F (``info_per_param_<form>``, the log of the geometric
+   mean eigenvalue); the CRB-implied mean TV error of mu and of P after ``adversary_epochs``
+   observed epochs (``crb_tv_policy``, ``crb_tv_P``, :func:`adversary.crb_tv_mean`); the
+   entropy rate of the observed state-action chain (``entropy_rate``, ``control.entropy``);
+5. robustness: ``posterior_draws`` draws P^(d) ~ Dirichlet(counts + alpha); the masked
    *policy* mu is kept and its stationary occupation under P^(d) gives the cost
    c_hat . pi^(d) and log det F^(d) (form ``masking_form``) the plan would really have if the
    physics were P^(d): their spread across draws is the plan's sensitivity to the
@@ -49,6 +55,11 @@ COMMON_QUANTITIES: tuple[str, ...] = (
     "robust_logdet_q05",
     "robust_logdet_q95",
     "min_visits",
+    *(f"info_per_param_{k}" for k in control.FISHER_FORMS if k != "paper"),
+    "crb_tv_policy",
+    "crb_tv_P",
+    "entropy_rate",
+    "fisher_states",
 )
 #: quantity names of study files written before the Fisher-form registry
 LEGACY_QUANTITIES = {
@@ -103,6 +114,37 @@ def _fit_quantities(
         "fit_cost_r2": fs["cost_r2"],
         "fit_K_max": finite(np.nanmax(fit.transitions.K)),
     }, fs
+
+
+def fisher_dimension(n_states: int, n_actions: int, fisher_form: str) -> int:
+    """The number of free parameters of F in form ``fisher_form`` (the parameter order of
+    ``control.fisher.fim``): M(M-1) entries of A (M = XU) for "exact"; X(U-1) for the mu
+    block, XU(X-1) for the P block, their sum for both. "paper" is not the determinant of
+    any FIM (control.fisher) and has no dimension: ValueError."""
+    X, U = int(n_states), int(n_actions)
+    form, block = control.FISHER_FORMS[control.canonical_form(fisher_form)]
+    if form == "paper":
+        raise ValueError("the paper's form (eq:detFIM1) is no FIM determinant: no dimension")
+    if form == "exact":
+        return X * U * (X * U - 1)
+    n_mu, n_p = X * (U - 1), X * U * (X - 1)
+    return {"policy": n_mu, "transition": n_p, "both": n_mu + n_p}[block]
+
+
+def comparable_measures(
+    mdp: control.MDP, masked: Plan, logdets_masked: Mapping[str, float], n_steps: int
+) -> dict[str, float | None]:
+    """Step 4 of the module doc for the masked plan on ``mdp``."""
+    X, U = mdp.n_states, mdp.n_actions
+    q: dict[str, float | None] = {}
+    for k, v in logdets_masked.items():
+        if k != "paper":
+            q[f"info_per_param_{k}"] = finite(v / fisher_dimension(X, U, k))
+    for comp, name in (("policy", "crb_tv_policy"), ("P", "crb_tv_P")):
+        q[name] = finite(adversary.crb_tv_mean(mdp, masked.policy, n_steps, comp))
+    q["entropy_rate"] = finite(control.entropy(masked.pi, mdp.P, "rate"))
+    q["fisher_states"] = float(X)
+    return q
 
 
 def _robustness(
@@ -190,6 +232,8 @@ def measure(
     q["adversary_tv_policy"] = finite(err.policy.tv_mean)
     q["adversary_tv_P"] = finite(err.P.tv_mean)
     q["adversary_tv_A"] = finite(err.A.tv_mean)
+    n_adv = int(settings["adversary_epochs"])
+    q.update(comparable_measures(mdp, masked, lds["masked"], max(n_adv, 1)))
     fit_q, fs = _fit_quantities(counts, c_hat, sinr_db)
     q.update(fit_q)
     q.update(

@@ -41,6 +41,7 @@ from sim.errors import StudyFileError
 from sim.jsonio import to_json
 from sim.scenario.io import scenario_from_dict, to_plain
 from sim.study.measures import COMMON_QUANTITIES, finite, measure
+from sim.study.physics import PHYSICS_QUANTITIES, physics_quantities
 
 
 def _is_form(v: Any) -> bool:
@@ -230,6 +231,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     )
     out["quantities"]["reachable_states"] = float(emp.n_states)
     out["quantities"]["sinr_mean_db"] = finite(np.mean([r.sinr_db for r in recs]))
+    out["quantities"].update(physics_quantities(recs, scn))
     out["details"]["bins"] = emp.bins.tolist()
     out["details"]["bin_visits"] = emp.bin_visits.tolist()
     out["details"]["empirical_mdp"] = emp.to_dict()
@@ -238,7 +240,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
 
 ENGINE_POINT = PointFunction(
     name="engine",
-    quantities=(*COMMON_QUANTITIES, "reachable_states", "sinr_mean_db"),
+    quantities=(*COMMON_QUANTITIES, "reachable_states", "sinr_mean_db", *PHYSICS_QUANTITIES),
     defaults={
         "adversary_epochs": ANALYSIS_DEFAULTS["adversary_epochs"],
         "posterior_draws": ANALYSIS_DEFAULTS["posterior_draws"],
