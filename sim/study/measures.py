@@ -139,7 +139,8 @@ def comparable_measures(
     q: dict[str, float | None] = {}
     for k, v in logdets_masked.items():
         if k != "paper":
-            q[f"info_per_param_{k}"] = finite(v / fisher_dimension(X, U, k))
+            dim = fisher_dimension(X, U, k)  # 0 for the P block of a one-state model
+            q[f"info_per_param_{k}"] = finite(v / dim) if dim else None
     for comp, name in (("policy", "crb_tv_policy"), ("P", "crb_tv_P")):
         q[name] = finite(adversary.crb_tv_mean(mdp, masked.policy, n_steps, comp))
     q["entropy_rate"] = finite(control.entropy(masked.pi, mdp.P, "rate"))

@@ -37,15 +37,12 @@ PHYSICS_QUANTITIES = (
 )
 
 
-def _jammer_spatial_freqs(scn, platform_m: Sequence[float]) -> np.ndarray:
-    """Spatial frequency d sin(az) of every jammer seen from ``platform_m``."""
+def _jammer_spatial_freqs(scn) -> np.ndarray:
+    """Spatial frequency d sin(az) of every jammer, at the azimuth the engine gives it
+    (``sim.engine.scene``: atan2(x, y) of its position, a fixed direction)."""
     d = scn.radar.array.spacing_wavelengths
-    out = []
-    for j in scn.environment.jammers:
-        dx = j.position_m[0] - platform_m[0]
-        dy = j.position_m[1] - platform_m[1]
-        out.append(d * math.sin(math.atan2(dx, dy)))
-    return np.asarray(out, dtype=float)
+    az = [math.atan2(j.position_m[0], j.position_m[1]) for j in scn.environment.jammers]
+    return d * np.sin(np.asarray(az, dtype=float))
 
 
 def physics_quantities(records: Sequence[EpochRecord], scn) -> dict[str, float | None]:
@@ -56,10 +53,9 @@ def physics_quantities(records: Sequence[EpochRecord], scn) -> dict[str, float |
     d = scn.radar.array.spacing_wavelengths
     half_beam = 1.0 / (2.0 * n_el)
     loss, rmb, beam = [], [], []
+    u_jam = _jammer_spatial_freqs(scn)
     for rec in records:
-        res = rec.result
-        u_jam = _jammer_spatial_freqs(scn, res.platform_position_m)
-        for dw in res.dwells:
+        for dw in rec.result.dwells:
             if not dw.sinr_db:
                 continue
             if smi:

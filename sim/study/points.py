@@ -42,6 +42,7 @@ from sim.jsonio import to_json
 from sim.scenario.io import scenario_from_dict, to_plain
 from sim.study.measures import COMMON_QUANTITIES, finite, measure
 from sim.study.physics import PHYSICS_QUANTITIES, physics_quantities
+from sim.study.synthetic import SYNTHETIC_QUANTITIES, resolve_synthetic, synthetic_point
 
 
 def _is_form(v: Any) -> bool:
@@ -251,9 +252,18 @@ ENGINE_POINT = PointFunction(
     run=engine_point,
 )
 
+SYNTHETIC_POINT = PointFunction(
+    name="synthetic",
+    quantities=SYNTHETIC_QUANTITIES,
+    defaults={},
+    resolve=resolve_synthetic,
+    run=synthetic_point,
+)
+
 POINT_FUNCTIONS: dict[str, PointFunction] = {
     PAPER_POINT.name: PAPER_POINT,
     ENGINE_POINT.name: ENGINE_POINT,
+    SYNTHETIC_POINT.name: SYNTHETIC_POINT,
 }
 
 

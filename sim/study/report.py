@@ -26,6 +26,8 @@ from sim.analysis.checks import ResultWarning
 from sim.jsonio import write_json
 from sim.plotting import save, subplots
 from sim.scenario import Scenario, units
+from sim.study.checks import jammer_check, rmb_check
+from sim.study.effects import paired_effects, record_values
 from sim.study.points import POINT_FUNCTIONS
 from sim.study.quantities import quantity
 from sim.study.spec import StudySpec, Task, point_parameters
@@ -177,6 +179,65 @@ def aggregate(
         "n_failed": sum(t.key in failed for t in tasks),
         "points": points,
         "warnings": [w.to_dict() for w in fit_warnings(points)],
+        **effects_summary(spec, tasks, records),
+    }
+
+
+def study_axes(spec: StudySpec) -> list[list[str]]:
+    return sweep_axes(
+        {
+            "parameters": spec.parameters,
+            "sweep_mode": spec.sweep_mode,
+            "linked": [list(g) for g in spec.linked],
+        }
+    )
+
+
+def effects_summary(spec: StudySpec, tasks: Sequence[Task], records: dict) -> dict:
+    """The paired effects of every axis on every quantity (sim.study.effects), the findings
+    (the first-last effects as text), the replication settings and the physical checks."""
+    rep = spec.replication
+    points = point_parameters(spec)
+    axes = study_axes(spec)
+    extra = ("smi_loss_gap", "smi_loss_mean", "smi_loss_rmb", "jammer_beam_sinr_db")
+    known = POINT_FUNCTIONS[spec.point].quantities
+    names = list(dict.fromkeys([*spec.quantities, *(q for q in extra if q in known)]))
+    values = record_values(tasks, records, names)
+    effects = paired_effects(
+        points,
+        axes,
+        {q: values[q] for q in spec.quantities},
+        level=rep.level,
+        targets=rep.target_half_width,
+    )
+    checks = {}
+    if "smi_loss_gap" in values:
+        rmb = rmb_check(
+            points,
+            values["smi_loss_gap"],
+            values["smi_loss_mean"],
+            values["smi_loss_rmb"],
+            rep.level,
+        )
+        if rmb is not None:
+            checks["rmb"] = rmb
+    if "jammer_beam_sinr_db" in values:
+        jam = jammer_check(points, axes, values["jammer_beam_sinr_db"], rep.level)
+        if jam is not None:
+            checks["jammer"] = jam
+    return {
+        "common_random_numbers": spec.common_random_numbers,
+        "replication": {
+            "target_half_width": rep.target_half_width,
+            "max_seeds": rep.max_seeds,
+            "seed_step": rep.seed_step,
+            "level": rep.level,
+            "seeds_per_point": spec.seeds_per_point,
+            "targets_reached": all(e.target_reached for e in effects),
+        },
+        "effects": [e.to_dict() for e in effects],
+        "findings": [e.text() for e in effects if e.kind == "first-last"],
+        "checks": checks,
     }
 
 

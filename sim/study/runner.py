@@ -15,14 +15,23 @@ The pieces:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from sim.progress import progress_bar
+from sim.study.effects import paired_effects, record_values, unresolved_targets
 from sim.study.execute import RunOutcome, run_tasks
-from sim.study.report import write_outputs
-from sim.study.spec import StudySpec, build_tasks, load_study, n_points, quick_spec
+from sim.study.report import study_axes, write_outputs
+from sim.study.spec import (
+    StudySpec,
+    Task,
+    build_tasks,
+    load_study,
+    n_points,
+    point_parameters,
+    quick_spec,
+)
 
 #: grids of at least this many points show a progress display while they expand
 EXPANSION_BAR_POINTS = 1000
@@ -36,6 +45,8 @@ class StudyResult:
     summary: dict
     outcome: RunOutcome
     out_dir: Path
+    #: rounds of sequential replication run (1: no seeds were added)
+    rounds: int = 1
 
 
 def run_study(
@@ -60,21 +71,53 @@ def run_study(
     spec = study if isinstance(study, StudySpec) else load_study(study)
     if quick:
         spec = quick_spec(spec)
-    n = n_points(spec)
-    # a large grid takes a while to expand and validate (~0.1 ms per point): show it
-    with progress_bar(
-        n, "study: grid", "point", enabled=progress and n >= EXPANSION_BAR_POINTS, leave=False
-    ) as bar:
-        tasks = build_tasks(spec, tick=bar.update)
     out = Path(out_dir)
-    outcome = run_tasks(
-        tasks,
-        point=spec.point,
-        out_dir=out,
-        workers=workers,
-        dask=dask,
-        batch_size=batch_size,
-        progress=progress,
-    )
+    rounds = 0
+    while True:
+        n = n_points(spec)
+        # a large grid takes a while to expand and validate (~0.1 ms per point): show it
+        with progress_bar(
+            n, "study: grid", "point", enabled=progress and n >= EXPANSION_BAR_POINTS, leave=False
+        ) as bar:
+            tasks = build_tasks(spec, tick=bar.update)
+        outcome = run_tasks(
+            tasks,
+            point=spec.point,
+            out_dir=out,
+            workers=workers,
+            dask=dask,
+            batch_size=batch_size,
+            progress=progress,
+        )
+        rounds += 1
+        more = next_seeds(spec, tasks, outcome.records)
+        if more is None or outcome.failed:
+            break
+        spec = replace(spec, seeds_per_point=more)
     summary = write_outputs(out, spec, tasks, outcome.records, outcome.failed, plots=plots)
-    return StudyResult(spec=spec, summary=summary, outcome=outcome, out_dir=out)
+    return StudyResult(spec=spec, summary=summary, outcome=outcome, out_dir=out, rounds=rounds)
+
+
+def next_seeds(spec: StudySpec, tasks: list[Task], records: dict) -> int | None:
+    """Sequential replication ([replication]): the seeds per point of the next round, or
+    None when every targeted first-last effect has reached its half-width or the seeds
+    reached ``max_seeds``. Seeds are added ``seed_step`` at a time (default: the initial
+    seeds_per_point); replicate r's seed does not depend on the round, so earlier results
+    are reused from the store."""
+    rep = spec.replication
+    if not rep.target_half_width or rep.max_seeds is None:
+        return None
+    if spec.seeds_per_point >= rep.max_seeds:
+        return None
+    values = record_values(tasks, records, list(rep.target_half_width))
+    effects = paired_effects(
+        point_parameters(spec),
+        study_axes(spec),
+        values,
+        level=rep.level,
+        targets=rep.target_half_width,
+    )
+    if not unresolved_targets(effects):
+        return None
+    step = rep.seed_step or spec.seeds_per_point
+    return min(rep.max_seeds, spec.seeds_per_point + step)

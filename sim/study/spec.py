@@ -35,10 +35,12 @@ function's setting NAME instead (e.g. the exploration budget of the paper-model 
 Which keys exist is the scenario schema's business: the point function validates each
 resolved scenario, and the error names the study file and the key.
 
-Seeds: replicate r of point p runs with the seed
-``SeedSequence(entropy=study.seed, spawn_key=(p, r)).generate_state(2, uint32)`` (a
-64-bit integer), so a point's seed depends on the study seed and the point's index only,
-never on the number of workers or the order in which points finish.
+Seeds: with common random numbers (``common_random_numbers = true``, the default)
+replicate r runs with the seed ``SeedSequence(entropy=study.seed, spawn_key=(r,))
+.generate_state(2, uint32)`` (a 64-bit integer) at every point, so the same replicate
+draws the same scene, targets and jammer schedule at every point (the run's named streams,
+:mod:`sim.analysis.seeds`); with ``false`` point p's replicate r uses spawn_key=(p, r).
+Either way a seed never depends on the number of workers or the order points finish in.
 """
 
 from __future__ import annotations
@@ -59,12 +61,22 @@ from sim.errors import StudyFileError
 from sim.scenario.io import toml_problem
 from sim.study.measures import LEGACY_QUANTITIES
 from sim.study.points import POINT_FUNCTIONS
+from sim.study.replication import Replication, parse_replication
 
 SWEEP_MODES = ("grid", "list")
 #: swept keys with this prefix set the point function's [analysis] settings, not the scenario
 ANALYSIS_PREFIX = "analysis."
-_STUDY_KEYS = {"name", "description", "scenario", "point", "seed", "seeds_per_point", "quantities"}
-_TOP_KEYS = {"study", "sweep", "overrides", "analysis", "quick"}
+_STUDY_KEYS = {
+    "name",
+    "description",
+    "scenario",
+    "point",
+    "seed",
+    "seeds_per_point",
+    "quantities",
+    "common_random_numbers",
+}
+_TOP_KEYS = {"study", "sweep", "overrides", "analysis", "quick", "replication"}
 _QUICK_KEYS = {"seeds_per_point", "parameters", "overrides", "analysis"}
 
 
@@ -80,6 +92,9 @@ class StudySpec:
     overrides : key path -> value, applied to every point.
     analysis : point-function settings; quantities : names reported in CSV and plots.
     quick : the [quick] table (applied by :func:`quick_spec`).
+    common_random_numbers : replicate r uses the same seed at every point (default), so
+        the points differ by their parameters only and effects are paired differences.
+    replication : the [replication] table (:class:`Replication`).
     """
 
     path: Path
@@ -97,6 +112,8 @@ class StudySpec:
     quantities: tuple[str, ...]
     quick: dict[str, Any] = field(default_factory=dict)
     linked: tuple[tuple[str, ...], ...] = ()
+    common_random_numbers: bool = True
+    replication: Replication = field(default_factory=lambda: Replication())
 
     @property
     def swept_keys(self) -> tuple[str, ...]:
@@ -228,6 +245,10 @@ def load_study(path: str | Path) -> StudySpec:
     if not isinstance(analysis, dict):
         raise _err(path, "[analysis]", "must be a table")
     POINT_FUNCTIONS[point].check_analysis(analysis, where=f"study {path.name}: analysis")
+    crn = st.get("common_random_numbers", True)
+    if not isinstance(crn, bool):
+        raise _err(path, "study.common_random_numbers", f"must be true or false, got {crn!r}")
+    replication = parse_replication(path, raw.get("replication", {}), q, spp)
     quick = raw.get("quick", {})
     if not isinstance(quick, dict) or set(quick) - _QUICK_KEYS:
         raise _err(path, "[quick]", f"must be a table with keys among {sorted(_QUICK_KEYS)}")
@@ -247,6 +268,8 @@ def load_study(path: str | Path) -> StudySpec:
         analysis=dict(analysis),
         quantities=tuple(q),
         quick=quick,
+        common_random_numbers=crn,
+        replication=replication,
     )
     for k in spec.parameters:
         if k in spec.overrides:
@@ -343,8 +366,15 @@ def quick_spec(spec: StudySpec) -> StudySpec:
                 f"keys {list(g)} vary together and need "
                 f"equal-length lists, got {[len(params[k]) for k in g]}",
             )
+    # --quick adds no seeds: its replication stops at its own seeds_per_point
+    rep = replace(spec.replication, max_seeds=spp if spec.replication.max_seeds else None)
     return replace(
-        spec, parameters=params, overrides=overrides, analysis=analysis, seeds_per_point=spp
+        spec,
+        parameters=params,
+        overrides=overrides,
+        analysis=analysis,
+        seeds_per_point=spp,
+        replication=rep,
     )
 
 
@@ -401,9 +431,11 @@ def set_key(table: dict, key: str, value: Any) -> None:
                 node = node[part]
 
 
-def point_seed(study_seed: int, point_index: int, replicate: int) -> int:
-    """64-bit seed of replicate ``replicate`` of point ``point_index`` (module doc)."""
-    ss = np.random.SeedSequence(entropy=study_seed, spawn_key=(point_index, replicate))
+def point_seed(study_seed: int, point_index: int | None, replicate: int) -> int:
+    """64-bit seed of replicate ``replicate`` of point ``point_index`` (module doc);
+    ``point_index`` None: common random numbers, the replicate's seed at every point."""
+    key = (replicate,) if point_index is None else (point_index, replicate)
+    ss = np.random.SeedSequence(entropy=study_seed, spawn_key=key)
     lo, hi = (int(x) for x in ss.generate_state(2, np.uint32))
     return lo | (hi << 32)
 
@@ -461,7 +493,7 @@ def build_tasks(spec: StudySpec, *, tick: Callable[[], None] | None = None) -> l
                 f"scenario {spec.base_scenario.name} with these values is invalid: {exc}",
             ) from None
         for r in range(spec.seeds_per_point):
-            seed = point_seed(spec.seed, p, r)
+            seed = point_seed(spec.seed, None if spec.common_random_numbers else p, r)
             key = task_key(spec.point, analysis, resolved, seed)
             tasks.append(Task(p, r, tuple(params.items()), resolved, seed, key, analysis))
         if tick is not None:
