@@ -37,10 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=count(1),
+        type=count(0),
         default=os.cpu_count() or 1,
         metavar="N",
-        help="worker processes (default: number of CPUs)",
+        help="worker processes (default: number of CPUs; 0: run in this process, no pool)",
     )
     parser.add_argument(
         "--dask",
@@ -77,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
         os.environ[name] = "1"
 
     check_study_dir(args.out, force=args.force)
+    if args.workers == 0 and args.dask:
+        raise InputError("--workers 0 runs in this process and cannot be combined with --dask")
     t0 = time.perf_counter()
     try:
         res = run_study(
@@ -101,7 +103,20 @@ def run(args: argparse.Namespace) -> int:
         f"{res.summary['n_tasks']} tasks: {o.computed} computed, {o.reused} reused, "
         f"{len(o.failed)} failed ({dt:.1f} s)"
     )
-    print(f"wrote {args.out}/results.csv, summary.json" + ("" if args.no_plots else ", plots/"))
+    print(
+        f"wrote {args.out}/results.csv, summary.json, dataset.npz/.json"
+        + ("" if args.no_plots else ", plots/")
+    )
+    rep = res.summary["replication"]
+    if rep["target_half_width"]:
+        print(
+            f"replication: {res.rounds} round(s), {rep['seeds_per_point']} seeds per point; "
+            f"every target half-width reached: {rep['targets_reached']}"
+        )
+    for line in res.summary["findings"]:
+        print(line)
+    for check in res.summary["checks"].values():
+        print(check["text"])
     for key, tb in list(o.failed.items())[:3]:
         print(f"task {key} failed:\n{tb}", file=sys.stderr)
     warnings = [ResultWarning(**w) for w in res.summary.get("warnings", [])]

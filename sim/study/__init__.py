@@ -10,6 +10,8 @@
 
 from sim.errors import StudyFileError as StudyFileError
 from sim.errors import StudyRunError as StudyRunError
+from sim.study.dataset import StudyDataset as StudyDataset
+from sim.study.dataset import load_dataset as load_dataset
 from sim.study.runner import StudyResult as StudyResult
 from sim.study.runner import run_study as run_study
 from sim.study.spec import StudySpec as StudySpec

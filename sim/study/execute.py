@@ -221,12 +221,16 @@ def run_tasks(
 ) -> RunOutcome:
     """Run the tasks not yet in ``out_dir``'s store; return every finished record.
 
-    workers : process-pool size (or LocalCluster size for ``dask="local"``), >= 1.
+    workers : process-pool size (or LocalCluster size for ``dask="local"``), >= 1; 0 runs
+        the tasks in this process, one after the other (no pool to start: for tasks of
+        milliseconds, e.g. the synthetic point, and for tests).
     dask : None (process pool), "local", a scheduler address, or a distributed.Client.
     batch_size : tasks per submitted batch (default: module doc).
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise ValueError(f"workers must be an integer >= 0, got {workers!r}")
+    if workers == 0 and dask is not None:
+        raise ValueError("workers = 0 (run in this process) cannot be combined with dask")
     if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
         raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
     store = PointStore(Path(out_dir))
@@ -263,6 +267,9 @@ def run_tasks(
     try:
         if not payloads:
             pass
+        elif workers == 0:
+            for payload in payloads:
+                collect(run_batch(point, payload))
         elif dask is None:
             _run_pool(payloads, point, workers, collect)
         else:

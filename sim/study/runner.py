@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.progress import progress_bar
+from sim.study.dataset import write_dataset
 from sim.study.effects import paired_effects, record_values, unresolved_targets
 from sim.study.execute import RunOutcome, run_tasks
 from sim.study.report import study_axes, write_outputs
@@ -60,8 +61,9 @@ def run_study(
     progress: bool = False,
     plots: bool = True,
 ) -> StudyResult:
-    """Run (or resume) a study and write DIR/points/*.json, results.csv, summary.json and
-    plots/*.png.
+    """Run (or resume) a study and write DIR/points/*.json, results.csv, summary.json,
+    dataset.npz + dataset.json (:mod:`sim.study.dataset`) and plots/*.png. With a
+    [replication] table, rounds of seeds are added until :func:`next_seeds` says stop.
 
     study : a study file path or a parsed :class:`StudySpec`.
     workers : process-pool size (or LocalCluster size with dask="local").
@@ -95,6 +97,7 @@ def run_study(
             break
         spec = replace(spec, seeds_per_point=more)
     summary = write_outputs(out, spec, tasks, outcome.records, outcome.failed, plots=plots)
+    write_dataset(out, spec, tasks, outcome.records)
     return StudyResult(spec=spec, summary=summary, outcome=outcome, out_dir=out, rounds=rounds)
 
 

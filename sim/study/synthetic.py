@@ -1,7 +1,7 @@
 r"""The synthetic point: a world whose effects are known, to check a study's statistics
 (common random numbers, paired intervals, sequential replication) against the truth.
 
-Base file: a TOML with one table ``[synthetic]`` (``scenarios/studies/synthetic.toml``)::
+Base file: a TOML with one table ``[synthetic]`` (``scenarios/studies/base/synthetic.toml``)::
 
     x = 0.0          # the parameter with an effect
     effect = 1.0     # y shifts by effect * x
