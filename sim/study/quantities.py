@@ -56,6 +56,17 @@ QUANTITIES: dict[str, Quantity] = {
     "true_plan_cost_ratio": Quantity("unmasked plan on the true P: cost / optimum", "ratio", 0.0),
     "true_logdet": Quantity("log det F on the true P", "nats"),
     "logdet_bias": Quantity("log det F: estimated - true", "nats"),
+    "crb_tv_policy": Quantity("CRB-implied error on \u03bc at N", _TV, 0.0, 1.0),
+    "crb_tv_P": Quantity("CRB-implied error on P at N", _TV, 0.0, 1.0),
+    "entropy_rate": Quantity("entropy rate of the observed chain", "nats/epoch", 0.0),
+    "fisher_states": Quantity("states of the Fisher matrix", "count", 0.0),
+    "smi_loss_mean": Quantity("mean SMI loss SINR/SINR_opt", "ratio", 0.0, 1.0),
+    "smi_loss_rmb": Quantity("RMB mean SMI loss (K+2-NM)/(K+1)", "ratio", 0.0, 1.0),
+    "smi_loss_gap": Quantity("SMI loss: measured - RMB", "ratio"),
+    "jammer_beam_sinr_db": Quantity("SINR of targets in the jammer's beam", "dB"),
+    "jammer_beam_dwells": Quantity("target looks in the jammer's beam", "count", 0.0),
+    "y": Quantity("synthetic y", "1"),
+    "w": Quantity("synthetic w", "1"),
 }
 
 
@@ -65,6 +76,9 @@ def quantity(name: str) -> Quantity:
         return QUANTITIES[name]
     if name.startswith("logdet_"):
         return Quantity(f"log det F, form {name[len('logdet_') :]}", "nats")
+    if name.startswith("info_per_param_"):
+        form = name[len("info_per_param_") :]
+        return Quantity(f"log det F / dim F, form {form}", "nats per parameter")
     return Quantity(name, "as reported")
 
 

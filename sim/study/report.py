@@ -153,6 +153,11 @@ def aggregate(
                 "done": len(recs),
                 "failed": sum(t.key in failed for t in ts),
                 "quantities": qstats,
+                # the Fisher matrix's number of states: log det F of different points is
+                # on one scale only where this agrees (sim.study.measures, step 4)
+                "fisher_states": _stats(
+                    [r["result"]["quantities"].get("fisher_states") for r in recs]
+                ),
                 "fit": _fit_stats(recs),
             }
         )
@@ -356,6 +361,21 @@ def _undefined_panel(
     ax.set_axis_off()
 
 
+def _dimension_note(q: str, points: list[dict]) -> str:
+    """For log det F: a warning in the title when the points' Fisher matrices have
+    different numbers of states (the values are then not on one scale)."""
+    if not q.startswith("logdet_"):
+        return ""
+    means = [
+        pt["fisher_states"]["mean"]
+        for pt in points
+        if pt.get("fisher_states", {}).get("mean") is not None
+    ]
+    if not means or max(means) - min(means) < 1e-9:
+        return ""
+    return f"\n(dim F differs: {min(means):.1f}-{max(means):.1f} states; not one scale)"
+
+
 def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     """One PNG per swept axis with >= 2 values (a key, or a linked group drawn as one axis):
     a panel per quantity, mean against the parameter with its 95 % confidence band across
@@ -391,7 +411,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
         xlabel = " / ".join(f"{short[k]} ({_param_unit(k, params[k], spec_units)})" for k in keys)
         for ax, q in zip(axes.ravel(), quantities, strict=False):
             info = quantity(q)
-            ax.set_title(q, fontsize=9)
+            ax.set_title(q + _dimension_note(q, summary["points"]), fontsize=9)
             defined = [pt for pt in summary["points"] if pt["quantities"][q]["mean"] is not None]
             if len({str(pt["params"][key]) for pt in defined}) < 2:
                 _undefined_panel(ax, q, defined, summary["points"], key, short[key])

@@ -13,9 +13,10 @@ Which command and form, and why (CPU seconds measured on the loaded 2-core machi
 * ``engine.toml``: ``validate`` and a shortened run (200 + 50 epochs, min_pair_visits 5):
   its full run takes as long as default.toml's, and its exploration (2000 epochs) already
   runs in test_engine_physics.py.
-* ``studies/*.toml``: ``mfrsim study --quick``: cnr_training.toml here (~16 s CPU),
-  paper_exploration.toml in test_study.py (with its numbers checked), listener_range.toml
-  in test_study_listener.py (with its numbers checked).
+* ``studies/*.toml``: ``mfrsim study --quick``: cnr_training.toml and issue 21's engine
+  studies here (each ~10-16 s CPU), paper_exploration.toml in test_study.py (with its
+  numbers checked), listener_range.toml in test_study_listener.py (with its numbers
+  checked), synthetic_crn.toml in full in test_study_effects.py.
 
 Measured: this module 33 s CPU, 143 s wall at load ~9 on 2 cores.
 """
@@ -44,9 +45,15 @@ def test_the_list_of_shipped_files_is_the_one_this_module_covers():
         "test-small.toml",
     ]
     assert [p.name for p in STUDIES] == [
+        "array_pulses.toml",
+        "clutter_cnr.toml",
         "cnr_training.toml",
+        "jammer_duty.toml",
+        "jammer_power.toml",
         "listener_range.toml",  # --quick runs in tests/sim/test_study_listener.py
         "paper_exploration.toml",
+        "synthetic_crn.toml",
+        "training_support.toml",
     ]
 
 
@@ -87,3 +94,37 @@ def test_the_engine_study_runs_quick(tmp_path, capsys):
     argv = ["study", study, "--quick", "--out", str(out), "--workers", "1", "--no-plots"]
     assert main(argv) == EXIT_OK
     assert (out / "results.csv").is_file()
+
+
+#: issue 21's engine studies (scenarios/studies/base/engine_smi.toml); synthetic_crn.toml runs
+#: in full in test_study_effects.py
+ENGINE_STUDIES = [
+    "training_support.toml",
+    "jammer_power.toml",
+    "clutter_cnr.toml",
+    "jammer_duty.toml",
+    "array_pulses.toml",
+]
+
+
+@pytest.mark.parametrize("name", ENGINE_STUDIES, ids=[n[:-5] for n in ENGINE_STUDIES])
+def test_the_issue_21_studies_run_quick_with_their_checks(name, tmp_path, capsys):
+    out = tmp_path / "s"
+    study = str(ROOT / "scenarios" / "studies" / name)
+    argv = ["study", study, "--quick", "--out", str(out), "--workers", "0", "--no-plots"]
+    assert main(argv) == EXIT_OK
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n_failed"] == 0 and s["n_done"] == s["n_tasks"] == 4
+    assert s["common_random_numbers"] and s["findings"]
+    printed = capsys.readouterr().out
+    assert all(f in printed for f in s["findings"])
+    assert (out / "dataset.npz").is_file() and (out / "dataset.json").is_file()
+    if name in ("training_support.toml", "array_pulses.toml"):
+        rmb = s["checks"]["rmb"]
+        assert len(rmb["points"]) == 2 and rmb["text"] in printed
+        for p in rmb["points"]:
+            assert 0 < p["measured_loss"] < 1 and 0 < p["rmb_loss"] < 1
+    if name in ("jammer_power.toml", "jammer_duty.toml") and "jammer" in s["checks"]:
+        assert s["checks"]["jammer"]["text"] in printed
+    if name == "jammer_power.toml":
+        assert s["checks"]["jammer"]["holds"]

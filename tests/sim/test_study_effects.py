@@ -11,6 +11,7 @@ false-resolution rate of the null parameter.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 from pathlib import Path
 
@@ -19,7 +20,7 @@ import pytest
 from scipy import stats
 
 from sim.errors import StudyFileError
-from sim.study import run_study
+from sim.study import load_dataset, run_study
 from sim.study.effects import paired_effects, paired_interval, record_values
 from sim.study.points import run_task
 from sim.study.report import study_axes
@@ -171,7 +172,19 @@ def test_the_shipped_synthetic_study_reports_the_known_effect_and_the_null(tmp_p
     null = texts[(("synthetic.w_offset",), "y", (0.0,))]
     assert not null["resolved"] and "not resolved at" in null["text"]
     assert any("not resolved at" in f for f in s["findings"])
-    assert (tmp_path / "syn" / "dataset.npz").is_file()
+    # the labelled dataset: axes x replicates, the same numbers as the CSV
+    ds = load_dataset(tmp_path / "syn")
+    S = s["seeds_per_point"]
+    assert ds.dims == ("synthetic.x", "synthetic.w_offset", "replicate")
+    assert ds.coords["synthetic.x"] == {"synthetic.x": [0.0, 1.0]}
+    assert ds.data["y"].shape == (2, 2, S) and len(ds.coords["replicate"]["seed"]) == S
+    rows = list(csv.DictReader((tmp_path / "syn" / "results.csv").open()))
+    for row in rows:
+        i = [0.0, 1.0].index(float(row["synthetic.x"]))
+        j = [0.0, 2.0].index(float(row["synthetic.w_offset"]))
+        assert ds.data["y"][i, j, int(row["replicate"])] == float(row["y"])
+        assert ds.coords["replicate"]["seed"][int(row["replicate"])] == int(row["seed"])
+    assert np.allclose(ds.mean("w")[:, 1] - ds.mean("w")[:, 0], 2.0, atol=0.2)
 
 
 @pytest.mark.parametrize(
