@@ -11,7 +11,8 @@ per-repeat ratios with its min-max spread: 1 -> 2 pool workers and Dask against 
 compare like with like (same store, same tasks); the pool against the in-process loop is
 the cost of the executor and the store. Every run also checks that its summary equals the
 1-worker pool's (results must not depend on the backend).
-Usage: python benchmarks/bench_study.py [--tasks N] [--repeats R]
+Usage: python benchmarks/bench_study.py [--tasks N] [--seeds S] [--repeats R]
+(issue 21's scale case, 100 points x 10 seeds: --tasks 1000 --seeds 10).
 """
 
 from __future__ import annotations
@@ -32,15 +33,15 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.toml"
 
 
-def study_text(n_tasks: int) -> str:
-    chis = ", ".join(f"{5.0 + k:.1f}" for k in range(n_tasks // 2))
+def study_text(n_tasks: int, seeds: int = 2) -> str:
+    chis = ", ".join(f"{5.0 + k:.1f}" for k in range(max(1, n_tasks // seeds)))
     return f"""
 [study]
 name = "bench"
 scenario = "{PAPER}"
 point = "paper-model"
 seed = 1
-seeds_per_point = 2
+seeds_per_point = {seeds}
 quantities = ["logdet_exact", "adversary_tv_policy"]
 [sweep.parameters]
 "control.paper.chi" = [{chis}]
@@ -54,6 +55,7 @@ posterior_draws = 16
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", type=int, default=16)
+    ap.add_argument("--seeds", type=int, default=2, help="seeds per point (points = tasks/seeds)")
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     if args.repeats < 5:
@@ -66,7 +68,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sf = tmp / "bench.toml"
-        sf.write_text(study_text(args.tasks))
+        sf.write_text(study_text(args.tasks, args.seeds))
         tasks = build_tasks(load_study(sf))
         n = len(tasks)
 
