@@ -329,7 +329,12 @@ def crb_tv_mean(mdp: MDP, policy: np.ndarray, n_steps: int, component: str = "P"
     (module doc), each row's capped at 1 (a TV cannot exceed it; rows visited too rarely
     for the first-order law to hold reach the cap), averaged over rows; NaN when the FIM
     matrix does not exist (a zero in the plan or in P). Comparable across models of
-    different size: it is an error, in TV."""
+    different size: it is an error, in TV.
+
+    mdp, policy : the radar's MDP and the plan mu (X, U) the adversary watches.
+    n_steps : N, the number of observed transitions (>= 1).
+    component : "A", "P" or "policy".
+    """
     _check_run_args(int(n_steps), 2, 0.5)
     _, pi = _truth(mdp, policy)
     _, _, row_sigma = _crb_rows(pi, mdp.P, component)

@@ -207,3 +207,32 @@ def test_bad_replication_keys_name_the_key(tmp_path, table, key):
 def test_bad_crn_value_names_the_key(tmp_path):
     with pytest.raises(StudyFileError, match="study.common_random_numbers"):
         _spec(tmp_path, crn="1")
+
+
+def test_comparable_measures_reuse_the_fisher_and_crb_code():
+    # dim F is the size of control.fisher.fim's matrix; the CRB-implied TV is
+    # adversary.error_curve's capped first-order prediction per row
+    import adversary
+    import control
+    from sim.study.measures import fisher_dimension
+
+    rng = np.random.default_rng(3)
+    for X, U in ((2, 2), (3, 2), (4, 3)):
+        P = rng.dirichlet(np.ones(X), size=(U, X))
+        mu = rng.dirichlet(np.ones(U), size=X)
+        pi = control.stationary_occupation(P, mu)
+        assert fisher_dimension(X, U, "exact") == control.fisher.fim(pi, P, "A").shape[0]
+        both = control.fisher.fim(pi, P, "structured").shape[0]
+        assert fisher_dimension(X, U, "structured_both") == both
+        assert (
+            fisher_dimension(X, U, "structured_mu") + fisher_dimension(X, U, "structured_p") == both
+        )
+        mdp = control.MDP(P, np.ones((X, U)))
+        for comp, rows in (("policy", X), ("P", X * U)):
+            curve = adversary.error_curve(
+                mdp, mu, [500], n_runs=2, rng=np.random.default_rng(0), component=comp
+            )
+            got = adversary.crb_tv_mean(mdp, mu, 500, comp)
+            assert got * rows == pytest.approx(curve.tv_sum_crb_capped[0])
+    with pytest.raises(ValueError, match="no FIM determinant"):
+        fisher_dimension(3, 2, "paper")
