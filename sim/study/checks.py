@@ -74,7 +74,8 @@ def jammer_check(
     if not jnr_axes or not values:
         return None
     effects = paired_effects(points, jnr_axes, {"jammer_beam_sinr_db": values}, level=level)
-    steps = [e for e in effects if e.kind == "step" or len({e.start, e.end}) == 2]
+    # neighbouring JNR values; with two values the one step is the first-last effect
+    steps = [e for e in effects if e.kind == "step"] or effects
     steps = [e for e in steps if e.delta is not None]
     if not steps:
         return None
