@@ -178,7 +178,7 @@ def test_the_shipped_synthetic_study_reports_the_known_effect_and_the_null(tmp_p
     assert ds.dims == ("synthetic.x", "synthetic.w_offset", "replicate")
     assert ds.coords["synthetic.x"] == {"synthetic.x": [0.0, 1.0]}
     assert ds.data["y"].shape == (2, 2, S) and len(ds.coords["replicate"]["seed"]) == S
-    rows = list(csv.DictReader((tmp_path / "syn" / "results.csv").open()))
+    rows = list(csv.DictReader((tmp_path / "syn" / "results.csv").read_text().splitlines()))
     for row in rows:
         i = [0.0, 1.0].index(float(row["synthetic.x"]))
         j = [0.0, 2.0].index(float(row["synthetic.w_offset"]))
