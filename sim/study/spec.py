@@ -35,7 +35,7 @@ function's setting NAME instead (e.g. the exploration budget of the paper-model 
 Which keys exist is the scenario schema's business: the point function validates each
 resolved scenario, and the error names the study file and the key.
 
-Seeds: with common random numbers (``common_random_numbers = true``, the default)
+Seeds: with common random numbers (``common_random_numbers = true``; opt-in, default false)
 replicate r runs with the seed ``SeedSequence(entropy=study.seed, spawn_key=(r,))
 .generate_state(2, uint32)`` (a 64-bit integer) at every point, so the same replicate
 draws the same scene, targets and jammer schedule at every point (the run's named streams,
@@ -92,7 +92,7 @@ class StudySpec:
     overrides : key path -> value, applied to every point.
     analysis : point-function settings; quantities : names reported in CSV and plots.
     quick : the [quick] table (applied by :func:`quick_spec`).
-    common_random_numbers : replicate r uses the same seed at every point (default), so
+    common_random_numbers : replicate r uses the same seed at every point (opt-in), so
         the points differ by their parameters only and effects are paired differences.
     replication : the [replication] table (:class:`Replication`).
     """
@@ -112,7 +112,7 @@ class StudySpec:
     quantities: tuple[str, ...]
     quick: dict[str, Any] = field(default_factory=dict)
     linked: tuple[tuple[str, ...], ...] = ()
-    common_random_numbers: bool = True
+    common_random_numbers: bool = False
     replication: Replication = field(default_factory=lambda: Replication())
 
     @property
@@ -245,7 +245,7 @@ def load_study(path: str | Path) -> StudySpec:
     if not isinstance(analysis, dict):
         raise _err(path, "[analysis]", "must be a table")
     POINT_FUNCTIONS[point].check_analysis(analysis, where=f"study {path.name}: analysis")
-    crn = st.get("common_random_numbers", True)
+    crn = st.get("common_random_numbers", False)
     if not isinstance(crn, bool):
         raise _err(path, "study.common_random_numbers", f"must be true or false, got {crn!r}")
     replication = parse_replication(path, raw.get("replication", {}), q, spp)

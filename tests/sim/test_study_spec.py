@@ -55,20 +55,20 @@ def test_grid_expansion_order_seeds_and_keys(tmp_path):
     }  # last key fastest
     tasks = build_tasks(spec)
     assert len(tasks) == 12
-    # common random numbers (the default): replicate r's seed is SeedSequence(study seed,
-    # spawn_key=(r,)) at every point; without them (p, r)
-    ss = np.random.SeedSequence(entropy=5, spawn_key=(1,))
-    lo, hi = ss.generate_state(2, np.uint32)
-    t31 = next(t for t in tasks if (t.point_index, t.replicate) == (3, 1))
-    assert t31.seed == int(lo) | (int(hi) << 32) == point_seed(5, None, 1)
-    assert {t.seed for t in tasks if t.replicate == 1} == {t31.seed}
-    assert len({t.seed for t in tasks}) == 2 and len({t.key for t in tasks}) == 12
-    indep = build_tasks(dataclasses.replace(spec, common_random_numbers=False))
+    # the seed of (point p, replicate r) is SeedSequence(study seed, spawn_key=(p, r)) by
+    # default; with common random numbers it is spawn_key=(r,) at every point
     ss = np.random.SeedSequence(entropy=5, spawn_key=(3, 1))
     lo, hi = ss.generate_state(2, np.uint32)
-    i31 = next(t for t in indep if (t.point_index, t.replicate) == (3, 1))
-    assert i31.seed == int(lo) | (int(hi) << 32) == point_seed(5, 3, 1)
-    assert len({t.seed for t in indep}) == 12
+    t31 = next(t for t in tasks if (t.point_index, t.replicate) == (3, 1))
+    assert t31.seed == int(lo) | (int(hi) << 32) == point_seed(5, 3, 1)
+    assert len({t.seed for t in tasks}) == 12 and len({t.key for t in tasks}) == 12
+    crn = build_tasks(dataclasses.replace(spec, common_random_numbers=True))
+    ss = np.random.SeedSequence(entropy=5, spawn_key=(1,))
+    lo, hi = ss.generate_state(2, np.uint32)
+    c31 = next(t for t in crn if (t.point_index, t.replicate) == (3, 1))
+    assert c31.seed == int(lo) | (int(hi) << 32) == point_seed(5, None, 1)
+    assert {t.seed for t in crn if t.replicate == 1} == {c31.seed}
+    assert len({t.seed for t in crn}) == 2
     # resolved scenario carries the swept values and the model defaults
     assert t31.scenario["control"]["paper"]["chi"] == 10.0
     assert t31.scenario["control"]["paper"]["sinr_point"] == "left"
