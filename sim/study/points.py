@@ -41,6 +41,8 @@ from sim.errors import StudyFileError
 from sim.jsonio import to_json
 from sim.scenario.io import scenario_from_dict, to_plain
 from sim.study.measures import COMMON_QUANTITIES, finite, measure
+from sim.study.physics import PHYSICS_QUANTITIES, physics_quantities
+from sim.study.synthetic import SYNTHETIC_QUANTITIES, resolve_synthetic, synthetic_point
 
 
 def _is_form(v: Any) -> bool:
@@ -230,6 +232,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
     )
     out["quantities"]["reachable_states"] = float(emp.n_states)
     out["quantities"]["sinr_mean_db"] = finite(np.mean([r.sinr_db for r in recs]))
+    out["quantities"].update(physics_quantities(recs, scn))
     out["details"]["bins"] = emp.bins.tolist()
     out["details"]["bin_visits"] = emp.bin_visits.tolist()
     out["details"]["empirical_mdp"] = emp.to_dict()
@@ -238,7 +241,7 @@ def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
 
 ENGINE_POINT = PointFunction(
     name="engine",
-    quantities=(*COMMON_QUANTITIES, "reachable_states", "sinr_mean_db"),
+    quantities=(*COMMON_QUANTITIES, "reachable_states", "sinr_mean_db", *PHYSICS_QUANTITIES),
     defaults={
         "adversary_epochs": ANALYSIS_DEFAULTS["adversary_epochs"],
         "posterior_draws": ANALYSIS_DEFAULTS["posterior_draws"],
@@ -249,9 +252,18 @@ ENGINE_POINT = PointFunction(
     run=engine_point,
 )
 
+SYNTHETIC_POINT = PointFunction(
+    name="synthetic",
+    quantities=SYNTHETIC_QUANTITIES,
+    defaults={},
+    resolve=resolve_synthetic,
+    run=synthetic_point,
+)
+
 POINT_FUNCTIONS: dict[str, PointFunction] = {
     PAPER_POINT.name: PAPER_POINT,
     ENGINE_POINT.name: ENGINE_POINT,
+    SYNTHETIC_POINT.name: SYNTHETIC_POINT,
 }
 
 
