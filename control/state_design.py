@@ -260,30 +260,95 @@ def select_state(
         steps.append(SelectionStep(tuple(chosen), test, p, bic_now, bics, None, reason))
         break
 
-    x, nx = state_of(chosen)
-    levels = tuple(by_name[n].n_levels for n in chosen)
-    lump, merges = lump_states(x, actions, n_core, levels, n_actions, alpha=lump_alpha)
+    return _finish(
+        core,
+        actions,
+        n_core,
+        n_actions,
+        [by_name[n] for n in chosen],
+        alpha=alpha,
+        lump_alpha=lump_alpha,
+        rng=rng,
+        n_sims=n_sims,
+        steps=tuple(steps),
+        candidates=tuple(by_name),
+    )
+
+
+def fixed_state(
+    core: np.ndarray,
+    actions: np.ndarray,
+    n_core: int,
+    n_actions: int,
+    features: Sequence[Feature],
+    *,
+    alpha: float = 0.01,
+    lump_alpha: float | None = None,
+    rng: np.random.Generator | None = None,
+    n_sims: int = 199,
+) -> StateDesign:
+    """The state SINR bin x ``features`` as given (no selection; a scenario that fixes the
+    state, e.g. the paper's SINR-only state with no feature), its Markov test (bootstrap
+    with ``rng``, as :func:`select_state`) and power; lumped only if ``lump_alpha`` is
+    given (else every observed product state is its own state)."""
+    core = np.asarray(core, dtype=int)
+    actions = np.asarray(actions, dtype=int)
+    if core.shape != actions.shape or core.ndim != 1 or core.size < 3:
+        raise ValueError(
+            f"fixed_state: core and actions must be 1-D of one length >= 3, got "
+            f"{core.shape}, {actions.shape}"
+        )
+    return _finish(
+        core,
+        actions,
+        n_core,
+        n_actions,
+        list(features),
+        alpha=alpha,
+        lump_alpha=lump_alpha,
+        rng=rng,
+        n_sims=n_sims,
+        steps=(),
+        candidates=tuple(f.name for f in features),
+    )
+
+
+def _finish(
+    core, actions, n_core, n_actions, feats, *, alpha, lump_alpha, rng, n_sims, steps, candidates
+) -> StateDesign:
+    """Lump the product state of ``feats``, test it (bootstrap p with ``rng``) and its power."""
+    levels = tuple(f.n_levels for f in feats)
+    x = _product(core, [f.labels for f in feats], levels)
+    if lump_alpha is None:
+        n_prod = n_core * int(np.prod(levels)) if levels else n_core
+        lump = np.full(n_prod, -1)
+        seen = np.unique(x)
+        lump[seen] = np.arange(seen.size)
+        merges: list = []
+    else:
+        lump, merges = lump_states(x, actions, n_core, levels, n_actions, alpha=lump_alpha)
     states = lump[x]
     n_states = int(lump.max()) + 1
     final_test = joint_test(states, actions, n_states, n_actions)
-    final_p = p_of(states, n_states, final_test)
+    final_p = final_test.p_value
     power = None
     if rng is not None:
+        final_p = bootstrap_p_value(states, actions, n_states, n_actions, n_sims=n_sims, rng=rng)
         power = markov_power(
             states, actions, n_states, n_actions, alpha=alpha, n_sims=n_sims, rng=rng
         )
     return StateDesign(
         n_core=n_core,
-        features=tuple(chosen),
+        features=tuple(f.name for f in feats),
         levels=levels,
         lump=lump,
         n_states=n_states,
         alpha=alpha,
         test=final_test,
         p_value=final_p,
-        steps=tuple(steps),
+        steps=steps,
         merges=tuple(merges),
-        candidates=tuple(by_name),
+        candidates=candidates,
         power=power,
     )
 

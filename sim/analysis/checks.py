@@ -57,6 +57,32 @@ def markov_warnings(tests: Mapping[str, Any], level: float) -> list[ResultWarnin
     return out
 
 
+def state_warnings(state) -> list[ResultWarning]:
+    """The state of ``[control.state]`` (a :class:`sim.analysis.state.StateMap`, or None)
+    failing its joint Markov test (bootstrap p < 1 %): with ``select = "auto"``, no
+    candidate made the state Markov."""
+    if state is None or state.markov_ok:
+        return []
+    m = state.markov
+    feats = list(state.features) or ["none (SINR bin only)"]
+    if state.select == "auto":
+        why = (
+            f"no candidate of {list(state.design.candidates)} makes the state Markov "
+            f"(selection stopped: {state.design.steps[-1].reason}); chosen features {feats}"
+        )
+    else:
+        why = f"the fixed state (features {feats}) is not Markov"
+    return [
+        ResultWarning(
+            "state_not_markov",
+            f"{why}: joint test (order 1 against order 2 and the previous action) bootstrap "
+            f"p = {m['bootstrap_p']:.3g} < {m['alpha']:g} (G = {m['joint']['statistic']:.4g}, "
+            f"{m['joint']['dof']} dof, {state.n_states} states); the MDP's plans, masking and "
+            "predictions rest on a model the data reject",
+        )
+    ]
+
+
 def interval_warnings(
     inside: Mapping[str, Any], realised: Mapping[str, Any], predicted: Mapping[str, Any]
 ) -> list[ResultWarning]:

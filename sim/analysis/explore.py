@@ -10,12 +10,14 @@ from a replayed log.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 import control
+from sim.analysis.features import raw_of
 from sim.engine import Engine, EpochRecord
 
 Tick = Callable[[], None] | None
@@ -30,21 +32,29 @@ class Transitions:
         transition): ``last_action="zero"`` sets it to 0 (the exploration, as ``mfrsim run``
         logs it), ``"repeat"`` to u_{n-1} (the closed loop, which the adversary watches)
     sinr_db : (n,) rho_k [dB]; resource_cost : (n,) C_u,k of epoch k
+    raw : (n+1,) raw candidate features of x_0..x_n (:func:`sim.analysis.features.raw_of`),
+        None where the epochs' tracks and dwells are not at hand (columns of a log)
     """
 
     bins: np.ndarray
     actions: np.ndarray
     sinr_db: np.ndarray
     resource_cost: np.ndarray
+    raw: dict[str, np.ndarray] | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def from_records(
-        cls, records: Sequence[EpochRecord], *, last_action: str = "zero"
+        cls,
+        records: Sequence[EpochRecord],
+        *,
+        last_action: str = "zero",
+        prev: Sequence[EpochRecord] = (),
     ) -> Transitions:
-        """The transitions of a phase from its epoch records (in order)."""
+        """The transitions of a phase from its epoch records (in order); ``prev`` the epochs
+        before the first (x_0's features; :func:`sim.analysis.features.raw_of`)."""
         if not records:
             raise ValueError("Transitions.from_records: no epoch")
-        return cls.from_columns(
+        tr = cls.from_columns(
             np.array([r.state_bin for r in records]),
             np.array([r.action for r in records]),
             np.array([r.next_bin for r in records]),
@@ -52,6 +62,7 @@ class Transitions:
             np.array([r.resource_cost for r in records]),
             last_action=last_action,
         )
+        return dataclasses.replace(tr, raw=raw_of(records, prev))
 
     @classmethod
     def from_columns(

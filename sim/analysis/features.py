@@ -29,16 +29,11 @@ import numpy as np
 
 import control
 from sim.engine import EpochRecord
+from sim.scenario.model import STATE_FEATURES
 
-#: the candidate features, in the order they are offered to the selection
-CANDIDATES = (
-    "n_confirmed",
-    "track_range",
-    "closing",
-    "interference",
-    "previous_bin",
-    "previous_mode",
-)
+#: the candidate features, in the order they are offered to the selection (the choices of
+#: the scenario key control.state.features)
+CANDIDATES = STATE_FEATURES
 
 
 def raw_features(records: Sequence[EpochRecord]) -> dict[str, np.ndarray]:
@@ -48,9 +43,9 @@ def raw_features(records: Sequence[EpochRecord]) -> dict[str, np.ndarray]:
     pos = np.array([r.result.platform_position_m[:2] for r in records], dtype=float)
     t = np.array([r.t_s for r in records], dtype=float)
     vel = np.zeros((n, 2))
-    if n > 1:
+    if n > 1:  # backward differences: the value at k needs only epochs k - 1 and k (online)
         d = np.diff(pos, axis=0) / np.maximum(np.diff(t), 1e-9)[:, None]
-        vel[:-1], vel[-1] = d, d[-1]
+        vel[1:], vel[0] = d, d[0]
     out = {k: np.full(n, np.nan) for k in ("n_confirmed", "track_range", "closing", "interference")}
     for k, r in enumerate(records):
         conf = [tr for tr in r.result.tracks if tr.status == "confirmed"]
@@ -71,6 +66,23 @@ def raw_features(records: Sequence[EpochRecord]) -> dict[str, np.ndarray]:
             out["interference"][k] = float(np.mean(loss))
     out["previous_bin"] = np.array([r.state_bin for r in records], dtype=float)
     out["previous_mode"] = np.array([r.action for r in records], dtype=float)
+    return out
+
+
+def raw_of(
+    records: Sequence[EpochRecord], prev: Sequence[EpochRecord] = ()
+) -> dict[str, np.ndarray]:
+    """(n+1,) raw features of x_0..x_n for ``records`` (x_{k+1} from record k); x_0 from
+    ``prev[-1]`` (the epochs before the first record; two give x_0 the same platform velocity
+    the online state had), or undefined (NaN; bin and mode 0) when ``prev`` is empty."""
+    prev = list(prev)[-2:]
+    if prev:
+        return {k: v[len(prev) - 1 :] for k, v in raw_features([*prev, *records]).items()}
+    out = {}
+    for k, v in raw_features(records).items():
+        first = 0.0 if k in ("previous_bin", "previous_mode") else np.nan
+        out[k] = np.concatenate([[first], v])
+    out["previous_bin"] = np.maximum(out["previous_bin"], 0.0)
     return out
 
 

@@ -23,25 +23,33 @@ from typing import Any
 import numpy as np
 
 import control
-from sim.analysis.checks import markov_warnings, solver_warnings
+from sim.analysis.checks import markov_warnings, solver_warnings, state_warnings
 from sim.analysis.explore import Transitions
+from sim.analysis.seeds import streams
+from sim.analysis.state import design_state
 
 #: Dirichlet concentrations of the prior-sensitivity sweep of ``mfrsim run``
 PRIOR_SWEEP = (0.1, 0.5, 1.0, 2.0, 5.0)
 
 
 def estimate_mdp(
-    tr: Transitions, control_section, *, level: float = 0.99, min_pair_visits: int = 50
+    tr: Transitions,
+    control_section,
+    *,
+    level: float = 0.99,
+    min_pair_visits: int = 50,
+    n_bins: int | None = None,
 ) -> control.EmpiricalMDP:
     """The empirical MDP of ``tr`` under the scenario's ``[control]`` (prior strength,
-    chi, state grid, actions)."""
+    chi, state grid, actions); ``n_bins``: the labels of ``tr.bins`` when they are not the
+    SINR grid's bins (the states of :func:`state_mdp`)."""
     c = control_section
     return control.estimate_empirical_mdp(
         tr.bins,
         tr.actions,
         tr.sinr_db,
         tr.resource_cost,
-        n_bins=c.n_states,
+        n_bins=c.n_states if n_bins is None else n_bins,
         action_labels=tuple(c.actions),
         alpha=c.prior_alpha,
         level=level,
@@ -317,6 +325,7 @@ class ExplorationAnalysis:
     logdets: dict
     prior_sensitivity: list
     warnings: tuple
+    state: Any = None
 
 
 def analyse_exploration(
@@ -328,6 +337,7 @@ def analyse_exploration(
     min_pair_visits: int,
     prior_sweep: bool = True,
     tick: Callable[[], None] | None = None,
+    state_design: bool = False,
 ) -> ExplorationAnalysis:
     """The empirical MDP, its Markov tests, the plans of ``[control]`` (the multistart's
     starts drawn from ``seed``), log det F and the prior sweep (``prior_sweep``; else
@@ -335,9 +345,15 @@ def analyse_exploration(
     ``tick()`` after each of these four steps (a progress bar)."""
     step = tick or (lambda: None)
     c = control_section
-    emp = estimate_mdp(tr, c, level=level, min_pair_visits=min_pair_visits)
-    step()
-    tests = markov_tests(tr, emp.bin_map, emp.n_states, emp.n_actions)
+    smap = None
+    if c.state.features or state_design:
+        emp, smap = state_mdp(tr, c, seed, level=level, min_pair_visits=min_pair_visits)
+        tests = {k: control.MarkovTest(**smap.markov[k]) for k in ("order", "previous_action")}
+        step()
+    else:
+        emp = estimate_mdp(tr, c, level=level, min_pair_visits=min_pair_visits)
+        step()
+        tests = markov_tests(tr, emp.bin_map, emp.n_states, emp.n_actions)
     step()
     plans = scenario_plans(emp, c, seed)
     step()
@@ -350,5 +366,40 @@ def analyse_exploration(
         plans,
         logdets(plans, emp.P),
         sens,
-        tuple(markov_warnings(tests, level) + solver_warnings(plans)),
+        tuple(state_warnings(smap) + markov_warnings(tests, level) + solver_warnings(plans)),
+        smap,
     )
+
+
+def state_mdp(
+    tr: Transitions, control_section, seed: int, *, level: float, min_pair_visits: int
+) -> tuple[control.EmpiricalMDP, Any]:
+    """The state of ``[control.state]`` (:func:`sim.analysis.state.design_state`, its
+    bootstrap drawn from the run's ``state`` stream) and the empirical MDP on it. The MDP's
+    ``bins`` are the SINR bins that represent its states (the most visited of each state's
+    core, repeated across the states of one bin) and ``bin_map`` the SINR-only projection
+    (bin -> the most visited state of its core); the states themselves come from
+    :class:`sim.analysis.state.StateMap`."""
+    c = control_section
+    if tr.raw is None:
+        raise ValueError(
+            f"control.state.features = {list(c.state.features)} needs the epochs' features "
+            "(tracks, dwells); these transitions carry SINR bins only"
+        )
+    smap = design_state(
+        tr.bins,
+        tr.actions,
+        tr.raw,
+        c.state,
+        n_bins=c.n_states,
+        action_labels=tuple(c.actions),
+        min_pair_visits=min_pair_visits,
+        rng=streams(seed)["state"],
+    )
+    states = smap.states(tr.bins, tr.raw)
+    joint = dataclasses.replace(tr, bins=states, raw=None)
+    emp = estimate_mdp(joint, c, level=level, min_pair_visits=min_pair_visits, n_bins=smap.n_states)
+    biggest = smap.biggest[smap.bin_map]  # grid bin -> its core's most visited state
+    visits = np.bincount(tr.bins[:-1], minlength=c.n_states)
+    emp = dataclasses.replace(emp, bins=smap.state_bin.copy(), bin_map=biggest, bin_visits=visits)
+    return emp, smap

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+import control
 import tracking
 from sim.analysis.checks import interval_warnings
 from sim.analysis.closed_loop import compare_realised, predict_closed_loop, trajectory_stats
@@ -265,7 +266,7 @@ def _pipeline(
     t0 = time.perf_counter()
     c = scn.control
     step = _ticker(progress, "MDP, plans, prediction", 5) or (lambda: None)
-    tr = Transitions.from_records(records["exploration"])
+    tr = Transitions.from_records(records["exploration"], prev=records["warmup"][-2:])
     a = analyse_exploration(
         tr,
         c,
@@ -273,7 +274,9 @@ def _pipeline(
         level=settings.level,
         min_pair_visits=settings.min_pair_visits,
         tick=step,
+        state_design=True,
     )
+    smap = a.state
     emp, tests, plans, lds, sens = a.emp, a.tests, a.plans, a.logdets, a.prior_sensitivity
     masked, masking, warnings = plans["masked"], a.masking, list(a.warnings)
     tm.control_s += time.perf_counter() - t0
@@ -303,13 +306,17 @@ def _pipeline(
     t0 = time.perf_counter()
     listener = RunListener.attach(eng, recorder)
     eng.closed_loop(
-        masked.policy, emp.bin_map, n_cl, progress=_ticker(progress, "closed loop", n_cl)
+        masked.policy,
+        emp.bin_map,
+        n_cl,
+        progress=_ticker(progress, "closed loop", n_cl),
+        state_of=smap.state_after,
     )
     tm.epochs_s += time.perf_counter() - t0
 
     cl = records["closed_loop"]
-    tr_cl = Transitions.from_records(cl, last_action="repeat")
-    s_cl, a_cl, cost_cl = emp.bin_map[tr_cl.bins], tr_cl.actions, tr_cl.costs(c.chi_db)
+    tr_cl = Transitions.from_records(cl, last_action="repeat", prev=records["exploration"][-2:])
+    s_cl, a_cl, cost_cl = smap.states(tr_cl.bins, tr_cl.raw), tr_cl.actions, tr_cl.costs(c.chi_db)
     t0 = time.perf_counter()
     real, view = trajectory_stats(s_cl, a_cl, cost_cl, emp.P, masked.policy)
     tm.control_s += time.perf_counter() - t0
@@ -341,6 +348,7 @@ def _pipeline(
                     "cost": c.cost,
                     "chi_db": c.chi_db,
                     "prior": c.prior_alpha,
+                    "state": {"select": c.state.select, "features": list(c.state.features)},
                     "masking": masking.resolved(),
                 },
                 "run": {
@@ -367,6 +375,14 @@ def _pipeline(
             "empirical_mdp": emp.to_dict(),
             "min_pair_count": int(emp.pair_counts.min()),
             "min_pair_visits": settings.min_pair_visits,
+            "state": {
+                **smap.to_dict(),
+                # the support-aware prior against the symmetric one, by blocked-CV log score
+                # on the exploration (docs/state.md); the MDP uses [control]'s symmetric prior
+                "prior_comparison": control.compare_priors(
+                    smap.states(tr.bins, tr.raw), tr.actions, emp.n_states, emp.n_actions
+                ).to_dict(),
+            },
             "markov_test": tests["order"].to_dict(),
             "markov_test_previous_action": tests["previous_action"].to_dict(),
             "action_effect": action_effect(emp),
@@ -392,6 +408,11 @@ def _pipeline(
             "series": {
                 "sinr_db": {ph: [float(r.sinr_db) for r in records[ph]] for ph in records},
                 "action": {ph: [int(r.action) for r in records[ph]] for ph in records},
+                # x_0..x_n of the MDP's states (the radar's and the adversary's)
+                "state": {
+                    "exploration": smap.states(tr.bins, tr.raw).tolist(),
+                    "closed_loop": s_cl.tolist(),
+                },
             },
         }
     )

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-#: the streams of a run and of a study's engine point, in spawn order
-RUN_STREAMS = ("scene", "physics", "policy", "adversary", "posterior")
+#: the streams of a run and of a study's engine point, in spawn order ("state": the
+#: bootstrap of the state selection, sim.analysis.state)
+RUN_STREAMS = ("scene", "physics", "policy", "adversary", "posterior", "state")
 #: the streams of a study's paper-model point (its world is the paper's model)
 PAPER_POINT_STREAMS = ("exploration", "adversary", "posterior")
 #: replay's Monte Carlo streams: SeedSequence([seed, REPLAY_ENTROPY, i]), i = position

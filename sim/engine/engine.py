@@ -126,6 +126,8 @@ class EpochRecord:
 
 #: an observer of the engine: called with every epoch's record, in order
 Observer = Callable[[EpochRecord], None]
+#: the state after the last epoch from (the epoch before it, the last epoch)
+StateOf = Callable[[EpochRecord | None, EpochRecord], int]
 
 
 class Engine:
@@ -179,6 +181,9 @@ class Engine:
         self.observers = tuple(observers)
         self.k = 0
         self.state_bin: int | None = None
+        #: the last two epochs' records (the closed loop's features need both)
+        self.prev: EpochRecord | None = None
+        self.last: EpochRecord | None = None
 
     @property
     def n_actions(self) -> int:
@@ -207,6 +212,7 @@ class Engine:
         for observe in self.observers:
             observe(rec)
         self.state_bin = nxt
+        self.prev, self.last = self.last, rec
         self.k += 1
         return rec
 
@@ -256,8 +262,11 @@ class Engine:
         n_epochs: int,
         *,
         progress: Callable[[], None] | None = None,
+        state_of: StateOf | None = None,
     ) -> list[EpochRecord]:
-        """``n_epochs`` epochs with u_k ~ policy[bin_map[x_k]] (policy (X, U))."""
+        """``n_epochs`` epochs with u_k ~ policy[x_k] (policy (X, U)): x_k =
+        bin_map[SINR bin of x_k], or ``state_of(prev, last)`` from the last two epochs'
+        records (a state of SINR bin and features: :class:`sim.analysis.state.StateMap`)."""
         policy = np.asarray(policy, dtype=float)
         if policy.ndim != 2 or policy.shape[1] != self.n_actions:
             raise ValueError(
@@ -268,7 +277,11 @@ class Engine:
         rng = self.rng["policy"]
         out = []
         for _ in range(n_epochs):
-            row = cum[int(bin_map[self.state_bin])]
+            if state_of is not None and self.last is not None:
+                x = state_of(self.prev, self.last)
+            else:
+                x = int(bin_map[self.state_bin])
+            row = cum[x]
             u = int(np.searchsorted(row, rng.random(), side="right"))
             out.append(self.step(min(u, self.n_actions - 1), "closed_loop"))
             if progress is not None:

@@ -127,6 +127,50 @@ class MaskingSection:
         return out
 
 
+#: the radar-observable candidate features of the state (sim.analysis.features)
+STATE_FEATURES = (
+    "n_confirmed",
+    "track_range",
+    "closing",
+    "interference",
+    "previous_bin",
+    "previous_mode",
+)
+
+
+@dataclass(frozen=True)
+class StateSection:
+    """The state of the empirical MDP: the SINR bin, extended by radar-observable features
+    (docs/state.md, issue 17)."""
+
+    select: str = spec(
+        "auto",
+        doc="fixed: the state is the SINR bin x `features` as given ([] is the paper's "
+        "SINR-only state); auto: chosen from the exploration data among `features` "
+        "(control.select_state: Markov tests at 1 %, BIC, lumping)",
+        choices=("fixed", "auto"),
+    )
+    features: tuple[str, ...] = spec(
+        STATE_FEATURES,
+        doc="the features of the state (select = fixed) or the candidates offered to the "
+        "selection (select = auto)",
+        choices=STATE_FEATURES,
+        max_len=len(STATE_FEATURES),
+    )
+    _doc_rules = ("select = auto needs at least one candidate in features; no repeats",)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+    def _consistency(self) -> list[tuple[str, Any, str]]:
+        out: list[tuple[str, Any, str]] = []
+        if len(set(self.features)) != len(self.features):
+            out.append(("features", list(self.features), "must not repeat a feature"))
+        if self.select == "auto" and not self.features:
+            out.append(("features", [], "select = 'auto' needs at least one candidate feature"))
+        return out
+
+
 @dataclass(frozen=True)
 class ControlSection:
     """The slow timescale: SINR-bin states, actions, cost, Fisher form, masking, model."""
@@ -187,6 +231,9 @@ class ControlSection:
         doc="the paper's constants, read by "
         'control.PaperModelConfig (model = "paper"; '
         "omitted: its defaults)",
+    )
+    state: StateSection = spec(
+        doc="the state of the empirical MDP (SINR bin x features)", default_factory=StateSection
     )
     _doc_rules = (
         "sinr_min_db < sinr_max_db; actions are unique",

@@ -108,24 +108,29 @@ class TargetSection:
 
 
 def default_targets() -> tuple[TargetSection, ...]:
-    # a package of six fighters holding station relative to the platform (its velocity,
-    # no heading noise) at 13.5-16.5 km and 12.5-15.5 deg: the scene's only slow hidden
-    # process is then the jammer, which the SINR state observes (docs/engine.md)
-    pos = (
-        (2920.0, 13180.0),
-        (3200.0, 13730.0),
-        (3480.0, 14280.0),
-        (3780.0, 14830.0),
-        (4090.0, 15370.0),
-        (4410.0, 15900.0),
-    )
-    return tuple(
-        TargetSection(
-            f"fighter-{i + 1}",
-            (x, y, 6000.0),
-            (100.0, 0.0, 0.0),
-            "fighter",
-            heading_rate_std_dps=0.0,
+    # a moving engagement (issue 17): eight targets of five classes crossing the
+    # surveillance region at their own speeds and headings, with heading noise and one
+    # manoeuvre each for the fighters; on leaving the region each is reborn at a random
+    # point with a random heading (targets entering, crossing and leaving). Range, angle,
+    # Doppler and aspect (hence RCS) all change; the scene "station" (scenarios/station.toml)
+    # is the station-keeping package this replaced.
+    def t(name, x, y, z, vx, vy, cls, rate, manoeuvres=()):
+        return TargetSection(
+            name,
+            (x, y, z),
+            (vx, vy, 0.0),
+            cls,
+            heading_rate_std_dps=rate,
+            manoeuvres=tuple(Manoeuvre(*m) for m in manoeuvres),
         )
-        for i, (x, y) in enumerate(pos)
+
+    return (
+        t("fighter-1", -20e3, 12e3, 6000.0, 220.0, 60.0, "fighter", 2.0, ((600.0, 60.0, 3.0),)),
+        t("fighter-2", 15e3, 40e3, 7000.0, -180.0, -120.0, "fighter", 2.0, ((1500.0, 45.0, -4.0),)),
+        t("fighter-3", 0.0, 25e3, 4000.0, 120.0, 200.0, "fighter", 2.0),
+        t("transport-1", 10e3, 50e3, 9000.0, -160.0, 0.0, "transport", 0.5),
+        t("helicopter-1", -5e3, 8e3, 500.0, 50.0, 30.0, "helicopter", 4.0),
+        t("missile-1", 25e3, 35e3, 3000.0, -250.0, -220.0, "missile", 1.0),
+        t("uav-1", -10e3, 18e3, 2000.0, 40.0, -25.0, "uav", 3.0),
+        t("transport-2", -25e3, 30e3, 8000.0, 150.0, 40.0, "transport", 0.5),
     )

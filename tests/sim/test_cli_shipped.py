@@ -6,10 +6,11 @@ Which command and form, and why (CPU seconds measured on the loaded 2-core machi
   ``[run] min_pair_visits = 10`` is what lets it run without flags; ~8 s CPU).
 * ``paper.toml``: ``mfrsim plan`` and ``mfrsim mask`` with their defaults (the 20-budget
   front included; ~5 s CPU). ``mfrsim run`` refuses it by design (control.model = "paper").
-* ``default.toml``: ``validate`` here; its full run with the defaults (2000 + 1200 epochs,
-  ~3 min at this load) is the fixture of tests/sim/test_engine_physics.py
-  (``run_scenario(load_scenario(None))``; default.toml is ``Scenario()``, checked in
-  test_scenario_files.py), so it is not run twice.
+* ``default.toml`` (the moving engagement; ``Scenario()``, checked in
+  test_scenario_files.py): ``validate`` here; its full runs at seeds 0-9 are
+  benchmarks/eval_state.py's (minutes each at this load, too long for the suite).
+* ``station.toml``: ``validate`` here; its full run (2000 + 1200 epochs) is the fixture of
+  tests/sim/test_engine_physics.py, so it is not run twice.
 * ``engine.toml``: ``validate`` and a shortened run (200 + 50 epochs, min_pair_visits 5):
   its full run takes as long as default.toml's, and its exploration (2000 epochs) already
   runs in test_engine_physics.py.
@@ -41,6 +42,7 @@ def test_the_list_of_shipped_files_is_the_one_this_module_covers():
         "default.toml",
         "engine.toml",
         "paper.toml",
+        "station.toml",
         "test-small.toml",
     ]
     assert [p.name for p in STUDIES] == [

@@ -1,12 +1,15 @@
-"""The statistical checks of issue 9 on the default scenario (scenarios/default.toml, the
-full run: 2000 exploration and 1200 closed-loop epochs, ~20 s at low load).
+"""The statistical checks of issue 9 on the station-keeping scene (scenarios/station.toml,
+the default until issue 17; the full run: 2000 exploration and 1200 closed-loop epochs,
+~20 s at low load), with its fixed SINR-only state.
 
-The default scene is built so that the SINR state is first-order Markov (docs/engine.md): a
+The station scene is built so that the SINR state is first-order Markov (docs/engine.md): a
 formation holding station relative to the platform, a telegraph jammer whose on/off state
 the SINR bins resolve, tracks maintained by the fine background raster, and the Dirichlet
 prior's strength fitted by marginal likelihood. The moving "transit" scene
 (scenarios/engine.toml) is not Markov in SINR, and the test says so.
 """
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +23,8 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def summary():
-    s, _ = run_scenario(load_scenario(None), None, log=False, plots=False)
+    path = Path(__file__).parents[2] / "scenarios" / "station.toml"
+    s, _ = run_scenario(load_scenario(path), None, log=False, plots=False)
     return s
 
 

@@ -88,6 +88,8 @@ ANALYSIS = {
     "control.masking.gamma2",
     "control.masking.pi_min",
     "run.min_pair_visits",
+    "control.state.select",
+    "control.state.features",
 }
 OUTPUT = {
     "run.closed_loop_epochs",
@@ -138,6 +140,7 @@ CONTEXT = {
     "control.masking.gamma2": ["control.masking.problem=state_action_cost"],
     "control.masking.pi_min": ["control.fisher_form=structured_mu"],
     "control.dirichlet_prior": ["control.dirichlet_prior_mode=fixed"],
+    "control.state.select": ['control.state.features=["previous_mode"]'],
     "radar.processing.fixed_rank": ["radar.processing.rank=fixed", "radar.processing.fixed_rank=2"],
     "radar.processing.diagonal_loading": [
         "radar.processing.adaptive=loaded_smi",
@@ -154,6 +157,7 @@ CANDIDATES = {
     "control.masking.pi_min": [0.01],
     # 3 changes nothing here (bin 2 has 2 visits: merged either way); 4 merges bin 0 too
     "run.min_pair_visits": [4],
+    "control.state.features": [["previous_mode"]],
 }
 #: keys that do not reach the fast fidelity's engine yet (issue 16.2): strict xfail, so the
 #: test fails loudly once they take effect (then delete them here). Every dwell's range
@@ -280,7 +284,7 @@ def _analysis(overrides: tuple[str, ...], tr: Transitions) -> str:
         min_pair_visits=scn.run.min_pair_visits,
         prior_sweep=False,
     )
-    parts = [a.emp.to_dict(), a.masking.resolved()]
+    parts = [a.emp.to_dict(), a.masking.resolved(), a.state and a.state.to_dict()]
     for p in a.plans.values():
         parts += [p.policy.round(12).tolist(), p.pi.round(12).tolist(), p.info]
     _ANALYSES[overrides] = repr(parts)

@@ -1,0 +1,230 @@
+r"""The state of the empirical MDP on ``mfrsim run``'s path (``[control.state]``, issue 17).
+
+The exploration runs on a state-free policy (round robin per SINR bin); on its data
+:func:`design_state` fixes the state: the SINR bin (the reachable states of
+:func:`control.reachable_bins`, the core) times the features of ``[control.state]`` — as
+given (``select = "fixed"``, :func:`control.fixed_state`) or chosen among them
+(``select = "auto"``, :func:`control.select_state`: Markov tests at 1 % with bootstrap
+p-values, BIC, lumping). A lumped state where some action was tried fewer than
+``min_pair_visits`` times is merged into the most visited state of its SINR bin
+(repeatedly, the fewest tries first), so that every (state, action) pair of the MDP has
+``min_pair_visits`` transitions (as the SINR-only MDP's reachable bins do); a product
+state the exploration never showed maps to that same most-visited state.
+
+:class:`StateMap` is the result: epoch records -> states, in bulk for the exploration and
+the closed loop (:meth:`StateMap.states`) and online for the engine's closed loop
+(:meth:`StateMap.state_after`), with one lookup table, so the radar's controller, the
+adversary (who observes the same state) and the predictive checks share one state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import control
+from sim.analysis.features import FeatureCuts, raw_features
+from sim.engine import EpochRecord
+
+#: level of the Markov tests of the selection (the issue's 1 %)
+SELECTION_ALPHA = 0.01
+#: lump two states while their homogeneity test gives p >= this
+LUMP_ALPHA = 0.05
+#: bootstrap sequences of every decision (resolves p = 0.005 < 1 %)
+N_SIMS = 199
+
+
+@dataclass(frozen=True, eq=False)
+class StateMap:
+    """Epochs -> states of the empirical MDP (module doc).
+
+    design : the selection's or the fixed state's :class:`control.StateDesign`;
+    cuts : how raw features become levels (None: no feature); bin_map : SINR grid bin ->
+    core state; table : product state of (core, levels of ``design.features``) -> state;
+    state_bin : (X,) the grid bin that represents each state (the reachable bin of its
+    core); state_core : (X,) its core state; visits : (X,) its exploration visits;
+    markov : the final state's tests (``order``, ``previous_action``: asymptotic G tests;
+    ``bootstrap_p``: the parametric-bootstrap p of the joint test).
+    """
+
+    select: str
+    design: control.StateDesign
+    cuts: FeatureCuts | None
+    bin_map: np.ndarray
+    table: np.ndarray
+    state_bin: np.ndarray
+    state_core: np.ndarray
+    visits: np.ndarray
+    markov: dict[str, Any]
+
+    @property
+    def n_states(self) -> int:
+        return int(self.table.max()) + 1
+
+    @property
+    def features(self) -> tuple[str, ...]:
+        return self.design.features
+
+    @property
+    def markov_ok(self) -> bool:
+        """The final state passes the joint Markov test (bootstrap p >= 1 %)."""
+        return bool(self.markov["bootstrap_p"] >= self.design.alpha)
+
+    def _levels(self, raw: dict[str, np.ndarray]) -> list[np.ndarray]:
+        if self.cuts is None:
+            return []
+        lv = self.cuts.levels(raw)
+        return [lv[f][0] for f in self.features]
+
+    def states(self, bins: np.ndarray, raw: dict[str, np.ndarray]) -> np.ndarray:
+        """(n+1,) states of SINR bins ``bins`` (n+1,) with features ``raw`` (``raw_of``)."""
+        core = self.bin_map[np.asarray(bins, dtype=int)]
+        feats = dict(zip(self.features, self._levels(raw), strict=True))
+        return self.table[self.design.product(core, feats)]
+
+    def state_after(self, prev: EpochRecord | None, rec: EpochRecord) -> int:
+        """The state x_{k+1} after epoch ``rec`` (``prev`` the epoch before it): online."""
+        raw = raw_features([rec] if prev is None else [prev, rec])
+        raw = {k: v[-1:] for k, v in raw.items()}
+        return int(self.states(np.array([rec.next_bin]), raw)[0])
+
+    @property
+    def biggest(self) -> np.ndarray:
+        """(n_core,) the most visited state of each core (SINR) state."""
+        out = np.zeros(int(self.state_core.max()) + 1, dtype=int)
+        for c in range(out.size):
+            own = np.flatnonzero(self.state_core == c)
+            out[c] = own[np.argmax(self.visits[own])]
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "select": self.select,
+            "features": list(self.features),
+            "n_states": self.n_states,
+            "markov_ok": self.markov_ok,
+            "markov": self.markov,
+            "state_bin": self.state_bin.tolist(),
+            "state_core": self.state_core.tolist(),
+            "visits": self.visits.tolist(),
+            "table": self.table.tolist(),
+            "core_bin_map": self.bin_map.tolist(),
+            "cuts": None if self.cuts is None else self.cuts.to_dict(),
+            "design": self.design.to_dict(),
+        }
+
+
+def _merge_rare(
+    lumped: np.ndarray, actions: np.ndarray, core_of: np.ndarray, n_actions: int, threshold: int
+) -> np.ndarray:
+    """(B,) lumped state -> final state: a state where some action was tried fewer than
+    ``threshold`` times is merged into the most visited state of its core (the one with the
+    fewest tries first), while its core has two."""
+    B = core_of.size
+    pairs = np.zeros((B, n_actions), dtype=int)
+    np.add.at(pairs, (lumped, actions), 1)
+    to = np.arange(B)
+    alive = pairs.sum(axis=1) > 0
+    while True:
+        rare = [b for b in np.flatnonzero(alive) if pairs[b].min() < threshold]
+        rare = [b for b in rare if np.sum(alive & (core_of == core_of[b])) > 1]
+        if not rare:
+            break
+        b = min(rare, key=lambda i: (pairs[i].min(), pairs[i].sum(), i))
+        peers = np.flatnonzero(alive & (core_of == core_of[b]) & (np.arange(B) != b))
+        big = peers[np.argmax(pairs[peers].sum(axis=1))]
+        pairs[big] += pairs[b]
+        pairs[b], alive[b] = 0, False
+        to[to == b] = big
+    keep = np.flatnonzero(alive)
+    keep = keep[np.lexsort((keep, core_of[keep]))]  # SINR bin first, then block order
+    relabel = np.full(B, -1)
+    relabel[keep] = np.arange(keep.size)
+    return relabel[to]
+
+
+def design_state(
+    bins: np.ndarray,
+    actions: np.ndarray,
+    raw: dict[str, np.ndarray],
+    state_section,
+    *,
+    n_bins: int,
+    action_labels: tuple[str, ...],
+    min_pair_visits: int,
+    rng: np.random.Generator,
+) -> StateMap:
+    """The state of ``[control.state]`` (``state_section``) from the exploration: SINR bins
+    ``bins`` (n+1,), actions (n+1,), features ``raw`` (``raw_of``); the bootstrap
+    draws from ``rng``."""
+    bins = np.asarray(bins, dtype=int)
+    actions = np.asarray(actions, dtype=int)
+    U = len(action_labels)
+    reach, bin_map = control.reachable_bins(
+        np.bincount(bins[:-1], minlength=n_bins), U, min_pair_visits
+    )
+    core = bin_map[bins]
+    n_core = int(reach.size)
+    names = tuple(state_section.features)
+    cuts = None
+    feats: list[control.Feature] = []
+    if names:
+        cuts = FeatureCuts.fit({k: v[1:] for k, v in raw.items()}, action_labels, bin_map)
+        lv = cuts.levels(raw)
+        feats = [control.Feature(n, lv[n][0], lv[n][1]) for n in names]
+    kw = dict(alpha=SELECTION_ALPHA, rng=rng, n_sims=N_SIMS)
+    if state_section.select == "auto":
+        design = control.select_state(
+            core, actions, n_core, U, feats, lump_alpha=LUMP_ALPHA, max_features=2, **kw
+        )
+    else:
+        design = control.fixed_state(core, actions, n_core, U, feats, **kw)
+    chosen = {f.name: f.labels for f in feats if f.name in design.features}
+    lumped = design.labels(core, chosen)
+    to_final = _merge_rare(lumped[:-1], actions[:-1], design.core_of_state(), U, min_pair_visits)
+    # the last state enters no transition: a block seen only there joins its core's biggest
+    table = np.full(design.lump.size, -1)
+    seen = design.lump >= 0
+    table[seen] = to_final[design.lump[seen]]
+    states = table[design.product(core, chosen)]
+    X = int(states[:-1].max()) + 1
+    visits = np.bincount(states[:-1], minlength=X)
+    width = design.lump.size // n_core
+    core_of_state = np.full(X, -1)
+    for p in np.flatnonzero(table >= 0):
+        core_of_state[table[p]] = p // width
+    for c in range(n_core):  # unseen products (and blocks merged away): the core's biggest
+        own = np.flatnonzero(core_of_state == c)
+        big = own[np.argmax(visits[own])]
+        rows = slice(c * width, (c + 1) * width)
+        blk = table[rows]
+        blk[blk < 0] = big
+        table[rows] = blk
+    states = table[design.product(core, chosen)]
+    state_bin = np.array([reach[c] for c in core_of_state])
+    prev_u = np.concatenate([[0], actions[:-1]])
+    tests = {
+        "order": control.markov_order_test(states, actions, X, U),
+        "previous_action": control.markov_order_test(
+            states, actions, X, U, previous=prev_u, n_previous=U
+        ),
+    }
+    boot = (
+        design.p_value
+        if np.array_equal(states, design.labels(core, chosen))
+        else control.bootstrap_p_value(states, actions, X, U, n_sims=N_SIMS, rng=rng)
+    )
+    joint = control.joint_test(states, actions, X, U)
+    markov = {
+        "order": tests["order"].to_dict(),
+        "previous_action": tests["previous_action"].to_dict(),
+        "joint": joint.to_dict(),
+        "bootstrap_p": float(boot),
+        "n_sims": N_SIMS,
+        "alpha": SELECTION_ALPHA,
+    }
+    return StateMap(
+        state_section.select, design, cuts, bin_map, table, state_bin, core_of_state, visits, markov
+    )
