@@ -14,6 +14,7 @@ import adversary
 import control
 from sim.analysis.seeds import replay_streams
 from sim.jsonio import to_json
+from sim.replay.analyses import run_state
 from sim.replay.observe import action_confusion_matrix, misread, state_confusion_matrix
 from sim.replay.tables import PHASES, LoggedRun
 
@@ -156,6 +157,12 @@ def noisy_adversary(run: LoggedRun, bins_seq, traj, mdp, masked, adv_cfg, cfg, X
         return info, {}
     if scn is None:
         info["reason"] = "needs the state grid of the scenario metadata"
+        return info, {}
+    if run_state(run) is not None:
+        info["reason"] = (
+            "the run's state has features beyond the SINR bin "
+            f"({run_state(run)['features']}); the misreading model covers SINR-only states"
+        )
         return info, {}
     grid = control.StateGrid(scn.control.n_states, scn.control.sinr_min_db, scn.control.sinr_max_db)
     sinr_of = {

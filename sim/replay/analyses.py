@@ -37,6 +37,30 @@ def phase_transitions(cols: dict[str, np.ndarray], *, last_action: str = "zero")
     )
 
 
+def run_state(run: LoggedRun) -> dict[str, Any] | None:
+    """The run's state (summary ``state``: sim.analysis.state.StateMap.to_dict) when it has
+    features beyond the SINR bin, else None (the states are then bin_map of the bins)."""
+    if run.summary is None:
+        return None
+    st = run.summary["summary"].get("state")
+    return st if st and st.get("features") else None
+
+
+def phase_states(run: LoggedRun, phase: str, tr: Transitions, mdp) -> np.ndarray:
+    """x_0..x_n of ``phase`` as the run's controller and adversary saw them: the logged
+    state series (a state with features: the SINR bins alone do not give it), else the
+    reachable state of each SINR bin (``mdp["bin_map"]``)."""
+    st = run_state(run)
+    if st is not None:
+        x = np.asarray(run.summary["summary"]["series"]["state"][phase], dtype=int)
+        if x.size == tr.bins.size:
+            return x
+        raise ValueError(
+            f"the logged {phase} state series has {x.size} states, the epochs {tr.bins.size}"
+        )
+    return mdp["bin_map"][tr.bins]
+
+
 def source(run: LoggedRun) -> dict[str, Any]:
     """Where the file came from: package and log format versions, seed, schemas."""
     scn = run.scenario
@@ -94,9 +118,13 @@ def empirical(run: LoggedRun, cfg, missing: list[str]):
         mdp = {k: np.array(d[k], dtype=int if k in ("bins", "bin_map") else float) for k in keys}
         mdp.update(alpha=float(d["alpha"]), level=float(d["level"]), chi=float(d["chi"]))
         X = mdp["bins"].size
-        rebuilt = (
-            _counts_from_epochs(ex, mdp["bin_map"], X, len(labels)) if ex["epoch"].size else None
-        )
+        rebuilt = None
+        if ex["epoch"].size and run_state(run) is not None:
+            x = phase_states(run, "exploration", phase_transitions(ex), mdp)
+            rebuilt = np.zeros((len(labels), X, X))
+            np.add.at(rebuilt, (ex["action"], x[:-1], x[1:]), 1.0)
+        elif ex["epoch"].size:
+            rebuilt = _counts_from_epochs(ex, mdp["bin_map"], X, len(labels))
         info = {
             "source": "logged (/control/mdp)",
             "n_exploration_epochs": int(ex["epoch"].size),
@@ -112,7 +140,7 @@ def empirical(run: LoggedRun, cfg, missing: list[str]):
             # memory layout: the last bit of a log det can depend on it.
             tr = phase_transitions(ex)
             est = adversary.estimate_bayes(
-                adversary.Trajectory(mdp["bin_map"][tr.bins], tr.actions),
+                adversary.Trajectory(phase_states(run, "exploration", tr, mdp), tr.actions),
                 X,
                 len(labels),
                 prior=adversary.DirichletPrior(P=mdp["alpha"]),
@@ -166,9 +194,13 @@ def markov(run: LoggedRun, mdp) -> dict[str, Any]:
     ex = run.epochs["exploration"]
     if mdp is None or ex["epoch"].size < 2:
         return {"recomputed": None, "logged": logged, "equal": None}
-    mt = markov_tests(
-        phase_transitions(ex), mdp["bin_map"], int(mdp["bins"].size), len(run.action_labels)
-    )["order"].to_dict()
+    tr = phase_transitions(ex)
+    X, U = int(mdp["bins"].size), len(run.action_labels)
+    if run_state(run) is not None:  # the state's own sequence (bin_map is its SINR view)
+        x = phase_states(run, "exploration", tr, mdp)
+        mt = control.markov_order_test(x, tr.actions, X, U).to_dict()
+    else:
+        mt = markov_tests(tr, mdp["bin_map"], X, U)["order"].to_dict()
     return {
         "recomputed": mt,
         "logged": logged,

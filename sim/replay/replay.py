@@ -54,8 +54,10 @@ from sim.replay.analyses import (
     empirical,
     markov,
     phase_info,
+    phase_states,
     phase_transitions,
     plans_of,
+    run_state,
     source,
 )
 from sim.replay.malformed import drop_malformed
@@ -224,7 +226,7 @@ def _replay(log: RunLog, cfg: ReplaySettings) -> ReplayResult:
     else:
         tr = phase_transitions(cl, last_action="repeat")
         bins_seq, acts = tr.bins, tr.actions
-        states = mdp["bin_map"][bins_seq]
+        states = phase_states(run, "closed_loop", tr, mdp)
         traj = adversary.Trajectory(states, acts)
         X = mdp["P"].shape[1]
         closed.update(
@@ -269,6 +271,8 @@ def _replay(log: RunLog, cfg: ReplaySettings) -> ReplayResult:
         },
         "empirical_mdp": mdp_info,
         "markov_test": markov_info,
+        # the state the radar and the adversary used (None: the SINR bin alone)
+        "state": run_state(run),
         "plans": plans_info,
         "closed_loop": closed,
         "adversary": adv_info,

@@ -132,3 +132,15 @@ def test_auto_needs_a_candidate():
             "scenarios/test-small.toml",
             overrides=['control.state.select="auto"', "control.state.features=[]"],
         )
+
+
+def test_replay_observes_the_state_the_radar_used(micro):
+    from sim.replay.replay import replay_file
+
+    s, _, out = micro
+    r = replay_file(out / "run.mcap")
+    assert r.trajectory.states.tolist() == s["series"]["state"]["closed_loop"]
+    assert r.summary["empirical_mdp"]["counts_match_exploration_epochs"] is True
+    assert r.summary["markov_test"]["equal"] is True
+    assert r.summary["state"]["table"] == s["state"]["table"]
+    assert r.summary["run_summary_check"]["all_equal"] is True
