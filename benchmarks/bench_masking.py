@@ -30,6 +30,9 @@ route still runs ``--repeats`` times, and the paired ratio uses the pairs that e
 ``--starts N``: instead of the timings, which documented start wins (each alone, Newton
 route) on N random models per size at 0.05, 0.3 and 0.8 b_max.
 ``--quick``: sizes 10 and 50, 3 repeats, a 5-point front, no SLSQP.
+``--structure state``: the same measurements on MDPs shaped like the data-chosen state of
+issue 17 (:func:`state_mdp`: 10 SINR bins x |X|/10 levels of a slow feature, banded and
+sticky rows, a 1e-3 uniform leak) instead of ``random_mdp``'s dense rows.
 """
 
 import os
@@ -62,8 +65,44 @@ def spread(v):
     return f"{np.median(v):8.3f} [{v.min():.3f}, {v.max():.3f}]"
 
 
-def bench_size(X, *, budget, repeats, old_repeats):
-    mdp = control.random_mdp(X, 4, np.random.default_rng(X))
+def state_mdp(X, rng, *, n_core=10, leak=1e-3):
+    """An MDP shaped like the data-chosen state's (issue 17, docs/state.md): X = n_core SINR
+    bins x L = X / n_core levels of a slow feature; under each action the next bin is drawn
+    from a Dirichlet(1) law on the 3 bins around a mean that the action and the level move,
+    and the level stays w.p. 0.95, else steps to a neighbour; every row mixed with
+    ``leak`` uniform (the posterior mean's mass off the observed support). Costs U(0, 1)."""
+    L = X // n_core
+    if L * n_core != X:
+        raise SystemExit(f"--structure state needs |X| a multiple of {n_core}, got {X}")
+    U = 4
+    Pb = np.zeros((U, n_core, L, n_core))
+    for u in range(U):
+        for i in range(n_core):
+            for lev in range(L):
+                m = int(
+                    np.clip(round(i + (u - 1.5) + 2.0 * (lev / max(L - 1, 1) - 0.5)), 0, n_core - 1)
+                )
+                js = np.arange(max(m - 1, 0), min(m + 2, n_core))
+                Pb[u, i, lev, js] = rng.dirichlet(np.ones(js.size))
+    Pl = np.zeros((L, L))
+    for lev in range(L):
+        nb = [v for v in (lev - 1, lev + 1) if 0 <= v < L]
+        Pl[lev, lev] = 0.95 if nb else 1.0
+        for v in nb:
+            Pl[lev, v] = 0.05 / len(nb)
+    # x = (bin i, level l) -> (bin j, level l'): Pb[u, i, l, j] * Pl[l, l']
+    P = np.einsum("uilj,lm->uiljm", Pb, Pl).reshape(U, X, X)
+    P = (1 - leak) * P + leak / X
+    return control.MDP(P, rng.uniform(size=(X, U)))
+
+
+def make_mdp(X, structure):
+    rng = np.random.default_rng(X)
+    return control.random_mdp(X, 4, rng) if structure == "dense" else state_mdp(X, rng)
+
+
+def bench_size(X, *, budget, repeats, old_repeats, structure="dense"):
+    mdp = make_mdp(X, structure)
     pi0 = control.solve_plan(mdp).pi
     times = {r: [] for r in ROUTES}
     out = {}
@@ -216,6 +255,13 @@ def main() -> None:
     ap.add_argument(
         "--starts", type=int, default=0, help="measure which start wins on N seeds per size"
     )
+    ap.add_argument(
+        "--structure",
+        choices=("dense", "state"),
+        default="dense",
+        help="dense: random_mdp; state: the product (SINR bin x slow feature) MDPs of the "
+        "data-chosen state, sparse up to a 1e-3 leak (issue 17)",
+    )
     args = ap.parse_args()
     if args.quick:
         args.sizes, args.repeats, args.front_points, args.slsqp_starts = [10, 50], 3, 5, 0
@@ -225,9 +271,13 @@ def main() -> None:
     rows = {}
     for X in args.sizes:
         old = args.repeats if X < 100 or args.old_repeats is None else args.old_repeats
-        rows[X] = bench_size(X, budget=args.budget, repeats=args.repeats, old_repeats=old)
+        rows[X] = bench_size(
+            X, budget=args.budget, repeats=args.repeats, old_repeats=old, structure=args.structure
+        )
     sizes = np.array(args.sizes)
-    print("\nsummary (median cpu s; targets 2 s @ 50, 5 s @ 100, 20 s @ 200)")
+    print(
+        f"\nsummary ({args.structure} MDPs; median cpu s; targets 2 s @ 50, 5 s @ 100, 20 s @ 200)"
+    )
     print(f"{'|X|':>5} {'clarabel':>10} {'newton':>10} {'ratio':>7} {'gap':>10} {'KKT new':>9}")
     for X in args.sizes:
         r = rows[X]

@@ -40,7 +40,7 @@ def test_default_is_an_s_band_airborne_radar():
     assert 8 <= s.radar.array.n_elements <= 16
     assert all(8 <= m.n_pulses <= 16 for _, m in s.radar.modes.items())
     assert 1e3 <= s.radar.waveform.prf_hz <= 10e3
-    assert 2 <= len(s.targets) <= 6
+    assert 2 <= len(s.targets) <= 8  # the moving engagement: eight targets, five classes
     assert s.control.model == "empirical"
 
 
