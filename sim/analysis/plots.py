@@ -19,6 +19,8 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
     out = Path(out_dir)
     emp = summary["empirical_mdp"]
     names = bin_labels(summary["state_grid"], emp["bins"])
+    if len(set(emp["bins"])) < len(names):  # a state with features: several per bin
+        names = [f"x{i}: {n}" for i, n in enumerate(names)]
     files = [
         _sinr(summary, out / "sinr.png"),
         _transitions(summary, names, out / "transitions.png"),

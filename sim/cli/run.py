@@ -125,10 +125,20 @@ def run(args: argparse.Namespace) -> int:
     ins = summary["inside_predicted"]
     print(f"scenario {summary['scenario']!r} seed {summary['seed']} -> {out}")
     print(
-        f"reachable SINR bins {emp['bins']} of {summary['state_grid']['n_bins']}; "
+        f"reachable SINR bins {sorted(set(emp['bins']))} of "
+        f"{summary['state_grid']['n_bins']}; "
         f"fewest transitions behind a (state, action) pair: {summary['min_pair_count']}"
     )
-    if len(emp["bins"]) < 2:
+    st = summary.get("state")
+    if st is not None:
+        m = st["markov"]
+        print(
+            f"state ({st['select']}): SINR bin x {st['features'] or 'no feature'}, "
+            f"{st['n_states']} states (SINR bin of each {st['state_bin']}); joint Markov test "
+            f"bootstrap p = {m['bootstrap_p']:.3g} "
+            f"({'passes' if st['markov_ok'] else 'REJECTED'} at {m['alpha']:g})"
+        )
+    if len(set(emp["bins"])) < 2:
         print(
             "warning: a single SINR bin is reachable (visits per bin "
             f"{emp['bin_visits']}): the scenario's physics gives the controller nothing to "

@@ -346,7 +346,7 @@ CASES: list[tuple[str, str, str, str]] = [
         "track-timeline-overload",
         "[radar.modes.fine_track]\nrevisit_s = 0.02",
         "radar.modes.fine_track.revisit_s",
-        "timeline load 6 targets * n_beams * dwell_s / revisit_s = 5.4 exceeds 1",
+        "timeline load 8 targets * n_beams * dwell_s / revisit_s = 7.2 exceeds 1",
     ),
     (
         "track-revisit-longer-than-epoch",
@@ -464,7 +464,7 @@ def test_bad_overrides_are_attributed_to_the_command_line():
     with pytest.raises(ConfigError) as info:
         load_scenario(
             None,
-            overrides=["radar.array.n_elements", "targets.7.name=x", "radar.array.n_elements=1.5"],
+            overrides=["radar.array.n_elements", "targets.9.name=x", "radar.array.n_elements=1.5"],
             seed=-2,
         )
     got = [(i.source, i.path, i.rule.split(" (")[0]) for i in info.value.issues]
@@ -474,7 +474,7 @@ def test_bad_overrides_are_attributed_to_the_command_line():
             "radar.array.n_elements",
             "--set 'radar.array.n_elements': expected KEY.PATH=VALUE",
         ),
-        ("--set", "targets[7]", "index out of range"),
+        ("--set", "targets[9]", "index out of range"),
         ("--set", "radar.array.n_elements", "must be int"),
         ("--seed", "run.seed", "must be >= 0 and <= 9223372036854775807"),
     ]
