@@ -122,7 +122,20 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=list(range(10)))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", default=None, help="write the rows here")
+    ap.add_argument(
+        "--rows",
+        nargs="+",
+        default=None,
+        help="print the tables from these files of rows (the JSON lines this script prints "
+        "as runs finish) instead of running",
+    )
     a = ap.parse_args()
+    if a.rows:
+        rows = [json.loads(line) for f in a.rows for line in open(f) if line.startswith("{")]
+        rows = [r for r in rows if r["scenario"] in a.scenarios and r["seed"] in a.seeds]
+        rows.sort(key=lambda r: (a.scenarios.index(r["scenario"]), r["seed"]))
+        report(rows, a.scenarios)
+        return
     jobs = [(p, s) for p in a.scenarios for s in a.seeds]
     rows = []
     with ProcessPoolExecutor(a.jobs) as ex:
@@ -134,8 +147,14 @@ def main() -> None:
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)
-    for p in a.scenarios:
+    report(rows, a.scenarios)
+
+
+def report(rows: list[dict], scenarios: list[str]) -> None:
+    for p in scenarios:
         sel = [r for r in rows if r["scenario"] == p]
+        if not sel:
+            continue
         print(f"\n## {p}\n")
         print(table(sel))
         print()

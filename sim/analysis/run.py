@@ -62,9 +62,10 @@ from sim.scenario.io import scenario_to_toml
 
 #: version 3: log det F under the names of control.FISHER_FORMS (unchanged), the masked
 #: plan's info says whether it converged, NaN is null (sim.jsonio); version 4: "settings"
-#: (the resolved settings that ran), "warnings" (sim.analysis.checks), fidelity "fast"
-SUMMARY_VERSION = 4
-READABLE_SUMMARY_VERSIONS = (2, 3, 4)
+#: (the resolved settings that ran), "warnings" (sim.analysis.checks), fidelity "fast";
+#: version 5: "state" (the MDP's state, sim.analysis.state) and series "state"
+SUMMARY_VERSION = 5
+READABLE_SUMMARY_VERSIONS = (2, 3, 4, 5)
 Progress = Callable[[str, int], Callable[[], None]]
 #: the engine's dwell physics -> the word of ``run.fidelity`` (the summary uses the latter)
 SCENARIO_FIDELITY = {v: k for k, v in FIDELITY.items()}
