@@ -380,9 +380,13 @@ def _pipeline(
                 **smap.to_dict(),
                 # the support-aware prior against the symmetric one, by blocked-CV log score
                 # on the exploration (docs/state.md); the MDP uses [control]'s symmetric prior
-                "prior_comparison": control.compare_priors(
-                    smap.states(tr.bins, tr.raw), tr.actions, emp.n_states, emp.n_actions
-                ).to_dict(),
+                "prior_comparison": (
+                    control.compare_priors(
+                        smap.states(tr.bins, tr.raw), tr.actions, emp.n_states, emp.n_actions
+                    ).to_dict()
+                    if emp.n_states >= 2  # one state: every prior gives P = 1
+                    else None
+                ),
             },
             "markov_test": tests["order"].to_dict(),
             "markov_test_previous_action": tests["previous_action"].to_dict(),
