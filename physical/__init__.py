@@ -26,6 +26,9 @@ from .config import JammerConfig as JammerConfig
 from .config import PlatformConfig as PlatformConfig
 from .config import Scene as Scene
 from .config import WaveformConfig as WaveformConfig
+from .contaminated import ContaminatedDraw as ContaminatedDraw
+from .contaminated import bartlett_wishart_factor as bartlett_wishart_factor
+from .contaminated import contaminated_draw as contaminated_draw
 from .covariance import CachedCovariance as CachedCovariance
 from .covariance import ClutterPatches as ClutterPatches
 from .covariance import CovarianceCache as CovarianceCache

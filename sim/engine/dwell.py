@@ -325,6 +325,36 @@ class DwellPhysics:
             matched=True,
         )
 
+    def _bins(self, geom, tgt) -> np.ndarray:
+        """Range bin (index on the grid c/(2B)) of each illuminated target."""
+        return np.round(geom.range_m[tgt] / self.radar.scene.waveform.range_resolution_m).astype(
+            int
+        )
+
+    def _contaminants(self, geom, dwell_idx, tgt) -> dict[int, tuple[list[int], list[int]]]:
+        """q -> (the q' of the same dwell in q's training cells, those in q's own bin), for
+        the q that have any: the full CPI's layout (:func:`physical.training_window`: G
+        guard cells each side, K/2 training cells below and above)."""
+        r = self.radar
+        K, G = r.training_cells, r.guard_cells
+        half = K - K // 2 + G
+        offs = set(
+            (physical.training_window(2 * half + 1, half, K=K, guard_cells=G) - half).tolist()
+        )
+        bins = self._bins(geom, tgt)
+        out = {}
+        for k in np.unique(dwell_idx):
+            qs = np.nonzero(dwell_idx == k)[0]
+            if qs.size < 2:
+                continue
+            for q in qs:
+                d = bins[qs] - bins[q]
+                tr = [int(p) for p, dd in zip(qs, d, strict=True) if p != q and int(dd) in offs]
+                same = [int(p) for p, dd in zip(qs, d, strict=True) if p != q and dd == 0]
+                if tr or same:
+                    out[int(q)] = (tr, same)
+        return out
+
     def _cheap(self, mode, state, geom, dwell_idx, tgt, looks, entries, rng):
         """The statistical shortcut of the named processor and detector (module doc)."""
         r, m = self.radar, self.modes[mode]
@@ -332,6 +362,7 @@ class DwellPhysics:
         args = (mode, state, geom, dwell_idx, tgt, looks, entries)
         ts = self._target_sinr(*args, CHEAP_METHOD[r.adaptive], rng)
         g = ts.fluctuation
+        sinr = np.array(ts.adaptive_sinr, dtype=float)
         if r.detector == "lr-anmf":
             lr = ts if r.adaptive == "low-rank" else self._target_sinr(*args, "low-rank-beta", rng)
             ranks = np.minimum(lr.rank, n - 2)
@@ -343,6 +374,29 @@ class DwellPhysics:
             stat = physical.detector_statistic_draw(
                 r.detector, ts.optimal_sinr * g, n=n, K=K, rng=rng
             )
+        # targets in each other's training cells (or bin): the contaminated law
+        echo = (
+            ts.signal.reshape(-1, m.n_pulses, r.n_elements) * ts.amplitudes[:, :, None]
+        ).reshape(tgt.size, -1)
+        for q, (tr, same) in self._contaminants(geom, dwell_idx, tgt).items():
+            d = physical.contaminated_draw(
+                entries[q],
+                detector=r.detector,
+                adaptive=None if r.adaptive == "loaded" else r.adaptive,
+                steering=ts.steering[q],
+                echo=echo[q] + echo[same].sum(axis=0),
+                mean_signal=ts.signal[q],
+                training_echoes=echo[tr],
+                K=K,
+                rank=self.rank(mode),
+                fluctuation=float(g[q]),
+                rng=rng,
+            )
+            stat[q] = d.statistic
+            if r.detector == "lr-anmf":
+                ranks[q] = d.rank
+            if math.isfinite(d.sinr):
+                sinr[q] = d.sinr
         uniq, inv = np.unique(ranks, return_inverse=True)
         rk = [int(k) if r.detector == "lr-anmf" else None for k in uniq]
         thr = np.array(
@@ -354,7 +408,7 @@ class DwellPhysics:
                 int(t),
                 float(ts.snr[q]),
                 float(ts.optimal_sinr[q]),
-                float(ts.adaptive_sinr[q]),
+                float(sinr[q]),
                 bool(stat[q] > thr[q]),
                 float(g[q]),
             )
@@ -371,7 +425,7 @@ class DwellPhysics:
             tgt.size, -1
         )
         rank = self.rank(mode)
-        bin_of = np.round(geom.range_m[tgt] / r.scene.waveform.range_resolution_m).astype(int)
+        bin_of = self._bins(geom, tgt)
         half = physical.window_bins(K, G, mg)
         D = looks.size
         processed = np.zeros(D, dtype=np.int64)

@@ -1,0 +1,197 @@
+r"""The cheap fidelity's shortcut for a cell under test whose training cells hold other
+targets' echoes (DESIGN §3): the law of the detector's statistic and of the weights' SINR
+when c of the K training cells are x_j = e_j + z_j (e_j a target's echo, z_j ~ CN(0, R_u)).
+
+SMI detectors (Kelly, ANMF, AMF) and SMI weights: exact. Whiten by R_u = L L^H (v, x, s,
+e_j -> L^-1 .). The K - c target-free cells give W ~ CW_n(K - c, I), drawn by Bartlett's
+decomposition W = T T^H (T lower triangular, |T_ii|^2 ~ Gamma(K - c - i, 1), i = 0..n-1,
+T_ij ~ CN(0, 1) below the diagonal; O(n^2) draws), independent of the cell under test and
+of the contaminated cells y_j = e_j + z_j, z_j ~ CN(0, I). With S = W + Y Y^H (Woodbury)
+
+    S^-1 a = W^-1 a - W^-1 Y (I + Y^H W^-1 Y)^-1 Y^H W^-1 a,  W^-1 = T^-H T^-1,
+
+and q(a, b) = a^H S^-1 b: Kelly = |q(v,x)|^2 / (q(v,v) (1 + q(x,x))), ANMF = |q(v,x)|^2 /
+(q(v,v) q(x,x)), AMF = K |q(v,x)|^2 / q(v,v) (R_hat = S/K, the forms of
+:mod:`physical.detect`), and the SMI weights' SINR |(S^-1 v)^H s|^2 / ||S^-1 v||^2 (the
+whitened form of |w^H s|^2 / (w^H R_u w), w = R_hat^-1 v). Cost O(n^2 (3 + c)) per cell
+against O(K n^2 + n^3) for the data. With c = 0 this is the law of
+:func:`physical.detector_statistic_draw` and RMB's Beta loss.
+
+Low rank (the LR-ANMF and the low-rank weights): approximate, and checked against
+:func:`physical.process_window` by a two-sample test (tests/physical/test_contaminated.py).
+A contaminating echo adds e e^H / K to R_hat; its part e_perp outside the clutter subspace
+U_r of R_u is a spike of population eigenvalue 1 + |e_perp|^2 / K, which the rank
+estimate counts when its sample image passes the threshold (:func:`physical.asymptotic_rank`,
+the rule of ``rank = "auto"``); a fixed rank keeps the r largest of the clutter
+eigenvalues and the spikes. The processor projects out the kept directions (the
+clairvoyant subspace of :func:`physical.target_sinr`'s ``low-rank-beta`` with the
+contaminants' kept directions added), its SINR on the true R_u times the Beta(K - r + 1, r)
+loss of that method; the LR-ANMF statistic is the known-subspace law of
+:func:`physical.detector_statistic_draw` with that SINR and rank. A contaminant below the
+threshold is neglected (it tilts the estimated subspace slightly), as is a second target in
+the cell under test itself for the low-rank path (the SMI path adds its echo to x).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from .covariance import CachedCovariance
+from .data import complex_normal
+from .epoch import _cached_rank, asymptotic_rank
+from .shortcut import SHORTCUT_DETECTORS, detector_statistic_draw
+
+CONTAMINATED_ADAPTIVE = ("smi", "low-rank")
+
+
+@dataclass(frozen=True)
+class ContaminatedDraw:
+    """One cell under test: the detector's ``statistic``, the weights' SINR ``sinr``
+    (linear, on the true R_u, for the mean-RCS signal) and the low-rank ``rank`` used (0
+    when neither the detector nor the weights are low rank)."""
+
+    statistic: float
+    sinr: float
+    rank: int
+
+
+def bartlett_wishart_factor(n: int, dof: int, rng: np.random.Generator) -> np.ndarray:
+    """Lower-triangular T (n, n) with T T^H ~ CW_n(dof, I) (complex Wishart, E = dof I):
+    |T_ii|^2 ~ Gamma(dof - i, 1), T_ij ~ CN(0, 1) for i > j (Bartlett; needs dof >= n)."""
+    if dof < n:
+        raise ValueError(f"bartlett_wishart_factor: needs dof >= n (dof = {dof}, n = {n})")
+    T = np.tril(complex_normal(rng, (n, n)), -1)
+    T[np.diag_indices(n)] = np.sqrt(rng.gamma(dof - np.arange(n), 1.0))
+    return T
+
+
+def _smi_forms(v, x, s, Y, K: int, rng):
+    """(q(v,x), q(v,v), q(x,x), SMI SINR) in whitened coordinates (module doc)."""
+    n, c = v.size, Y.shape[1]
+    T = bartlett_wishart_factor(n, K - c, rng)
+    A = np.column_stack([v, x, s, Y])
+    U = solve_triangular(
+        T, solve_triangular(T, A, lower=True, check_finite=False), lower=True, trans="C"
+    )  # W^-1 A
+    Sa = U[:, :3]
+    if c:
+        M = A[:, 3:].conj().T @ U  # Y^H W^-1 A  (c, 3 + c)
+        core = np.eye(c) + M[:, 3:]
+        Sa = Sa - U[:, 3:] @ np.linalg.solve(core, M[:, :3])
+    sv, sx = Sa[:, 0], Sa[:, 1]
+    qvx = np.vdot(v, sx)
+    qvv = float(np.real(np.vdot(v, sv)))
+    qxx = float(np.real(np.vdot(x, sx)))
+    sinr = float(np.abs(np.vdot(sv, s)) ** 2 / np.real(np.vdot(sv, sv)))
+    return qvx, qvv, qxx, sinr
+
+
+def _low_rank(entry: CachedCovariance, v, s, echoes, K: int, rank, rng):
+    """(SINR with the Beta loss, rank) of the projector of the module doc (unwhitened)."""
+    lam, U, _ = entry.eigen()
+    n = v.size
+    r0 = _cached_rank(entry, K) if rank == "auto" else int(rank)
+    n_cl = min(r0, n)
+    dirs = [U[:, n - 1 - i] for i in range(n_cl)]  # principal first
+    vals = list(lam[::-1][:n_cl])
+    spikes = []
+    for e in echoes:
+        Q = np.column_stack(dirs + [d for _, d in spikes])
+        y = e + entry.cholesky @ complex_normal(rng, (n,))  # the contaminated cell
+        ep = e - Q @ (Q.conj().T @ e)
+        yp = y - Q @ (Q.conj().T @ y)
+        theta = float(np.real(np.vdot(ep, ep))) / K
+        if theta <= 0:
+            continue
+        if rank == "auto" and asymptotic_rank(np.r_[np.ones(n - 1), 1.0 + theta], K) == 0:
+            continue  # below the rank estimate's threshold
+        spikes.append((1.0 + theta, yp / np.linalg.norm(yp)))
+    if rank == "auto":
+        keep = dirs + [d for _, d in spikes]
+    else:  # the r largest of the clutter eigenvalues and the spikes
+        pool = sorted(
+            zip(vals + [p for p, _ in spikes], dirs + [d for _, d in spikes], strict=True),
+            key=lambda t: -t[0],
+        )
+        keep = [d for _, d in pool[: int(rank)]]
+    keep = keep[: n - 2]
+    r = len(keep)
+    r_cl = sum(1 for d in keep[:n_cl] if any(d is x for x in dirs))
+    w = v.copy()
+    if keep:
+        Q, _ = np.linalg.qr(np.column_stack(keep))
+        w = v - Q @ (Q.conj().T @ v)
+    R = entry.covariance
+    sinr = float(np.abs(np.vdot(w, s)) ** 2 / np.real(np.vdot(w, R @ w)))
+    loss = rng.beta(max(K - r_cl + 1, 1), max(r_cl, 1e-12))
+    return sinr * loss, r
+
+
+def contaminated_draw(
+    entry: CachedCovariance,
+    *,
+    detector: str,
+    adaptive: str,
+    steering: np.ndarray,
+    echo: np.ndarray,
+    mean_signal: np.ndarray,
+    training_echoes: np.ndarray,
+    K: int,
+    rank,
+    fluctuation: float,
+    rng: np.random.Generator,
+) -> ContaminatedDraw:
+    """The statistic of ``detector`` and the SINR of the ``adaptive`` weights for one cell
+    under test (module doc). steering v (n,); echo : this CPI's echo in the cell under test
+    (n,) (with any other target of the same bin); mean_signal s (n,); training_echoes
+    (c, n) the echoes in c of the K training cells; rank : "auto" or an int (low rank);
+    fluctuation : this CPI's coherent power factor (the low-rank law's SINR scale);
+    adaptive None: the statistic only (``sinr`` NaN), for weights this module does not
+    model (loaded SMI)."""
+    if detector not in SHORTCUT_DETECTORS:
+        raise ValueError(f"contaminated_draw: unknown detector {detector!r}")
+    if adaptive is not None and adaptive not in CONTAMINATED_ADAPTIVE:
+        raise ValueError(
+            f"contaminated_draw: adaptive must be one of {CONTAMINATED_ADAPTIVE}, got {adaptive!r}"
+        )
+    n = steering.size
+    E = np.asarray(training_echoes, dtype=complex).reshape(-1, n)
+    c = E.shape[0]
+    stat, sinr = None, math.nan
+    rk = 0
+    if detector != "lr-anmf" or adaptive == "smi":
+        if K - c < n:
+            raise ValueError(f"contaminated_draw: SMI needs K - c >= n (K = {K}, c = {c}, n = {n})")
+        W = solve_triangular(
+            entry.cholesky,
+            np.column_stack([steering, echo, mean_signal, E.T]),
+            lower=True,
+            check_finite=False,
+        )
+        x = W[:, 1] + complex_normal(rng, (n,))
+        Y = W[:, 3:] + complex_normal(rng, (n, c))
+        qvx, qvv, qxx, sinr_smi = _smi_forms(W[:, 0], x, W[:, 2], Y, K, rng)
+        num = float(np.abs(qvx) ** 2)
+        if detector == "kelly":
+            stat = num / (qvv * (1.0 + qxx))
+        elif detector == "anmf":
+            stat = num / (qvv * qxx)
+        elif detector == "amf":
+            stat = K * num / qvv
+        if adaptive == "smi":
+            sinr = sinr_smi
+    if detector == "lr-anmf" or adaptive == "low-rank":
+        lr_sinr, rk = _low_rank(entry, steering, mean_signal, E, K, rank, rng)
+        if detector == "lr-anmf":
+            stat = float(
+                detector_statistic_draw(
+                    "lr-anmf", lr_sinr * fluctuation, n=n, K=K, rng=rng, rank=rk
+                )[0]
+            )
+        if adaptive == "low-rank":
+            sinr = lr_sinr
+    return ContaminatedDraw(float(stat), float(sinr), int(rk))
