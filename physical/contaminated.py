@@ -19,17 +19,23 @@ against O(K n^2 + n^3) for the data. With c = 0 this is the law of
 
 Low rank (the LR-ANMF and the low-rank weights): approximate, and checked against
 :func:`physical.process_window` by a two-sample test (tests/physical/test_contaminated.py).
-A contaminating echo adds e e^H / K to R_hat; its part e_perp outside the clutter subspace
-U_r of R_u is a spike of population eigenvalue 1 + |e_perp|^2 / K, which the rank
-estimate counts when its sample image passes the threshold (:func:`physical.asymptotic_rank`,
-the rule of ``rank = "auto"``); a fixed rank keeps the r largest of the clutter
-eigenvalues and the spikes. The processor projects out the kept directions (the
-clairvoyant subspace of :func:`physical.target_sinr`'s ``low-rank-beta`` with the
-contaminants' kept directions added), its SINR on the true R_u times the Beta(K - r + 1, r)
-loss of that method; the LR-ANMF statistic is the known-subspace law of
-:func:`physical.detector_statistic_draw` with that SINR and rank. A contaminant below the
-threshold is neglected (it tilts the estimated subspace slightly), as is a second target in
-the cell under test itself for the low-rank path (the SMI path adds its echo to x).
+The clutter subspace U_r of R_u (r = the rank rule's, as :func:`physical.target_sinr`'s
+``low-rank-beta``) is taken as known, its estimate costing the Beta(K - r + 1, r) loss of
+that method. Below it, R_hat's spectrum is that of the Schur complement S_22.1 / K of the
+complement coordinates (where R_u = diag(lambda)): the sample space of the clutter
+coordinates, a uniformly random r-dim subspace of C^K (their rows are Gaussian and
+independent of the complement's), is projected out, leaving a CW(K - r - c, diag(lambda))
+of the echo-free cells plus the c contaminated cells mixed by R^H R = (I - P)[cells, cells]
+(drawn: O(K r^2 + m^3), m = n - r). Its eigenvalues above the rank threshold
+(``rank = "auto"``; a fixed rank keeps the r largest of the clutter's and these) add their
+eigenvectors to the projected subspace. The weights' SINR is that of the projection on the
+true R_u times the loss; the LR-ANMF statistic is the known-subspace law of
+:func:`physical.detector_statistic_draw` with that SINR and rank. Neglected: the tilt of the
+estimated clutter subspace by a sub-threshold contaminant, and a second target in the cell
+under test itself (the SMI path adds its echo to x). Against process_window (NM = 128,
+K = 256, three 24-dB contaminants near the target's angle-Doppler, 60 trials): Pd 0.70 vs
+0.78, mean SINR loss 0.707 vs 0.654 (KS rejects: the neglected tilt), mean rank 23.37 vs
+23.25.
 """
 
 from __future__ import annotations
@@ -38,11 +44,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg import eigh, solve_triangular
 
+from .adaptive import rank_threshold
 from .covariance import CachedCovariance
 from .data import complex_normal
-from .epoch import _cached_rank, asymptotic_rank
+from .epoch import _cached_rank
 from .shortcut import SHORTCUT_DETECTORS, detector_statistic_draw
 
 CONTAMINATED_ADAPTIVE = ("smi", "low-rank")
@@ -91,43 +98,41 @@ def _smi_forms(v, x, s, Y, K: int, rng):
 
 
 def _low_rank(entry: CachedCovariance, v, s, echoes, K: int, rank, rng):
-    """(SINR with the Beta loss, rank) of the projector of the module doc (unwhitened)."""
+    """(SINR with the Beta loss, rank) of the low-rank processor (module doc), unwhitened."""
     lam, U, _ = entry.eigen()
     n = v.size
-    r0 = _cached_rank(entry, K) if rank == "auto" else int(rank)
-    n_cl = min(r0, n)
-    dirs = [U[:, n - 1 - i] for i in range(n_cl)]  # principal first
-    vals = list(lam[::-1][:n_cl])
-    spikes = []
-    for e in echoes:
-        Q = np.column_stack(dirs + [d for _, d in spikes])
-        y = e + entry.cholesky @ complex_normal(rng, (n,))  # the contaminated cell
-        ep = e - Q @ (Q.conj().T @ e)
-        yp = y - Q @ (Q.conj().T @ y)
-        theta = float(np.real(np.vdot(ep, ep))) / K
-        if theta <= 0:
-            continue
-        if rank == "auto" and asymptotic_rank(np.r_[np.ones(n - 1), 1.0 + theta], K) == 0:
-            continue  # below the rank estimate's threshold
-        spikes.append((1.0 + theta, yp / np.linalg.norm(yp)))
+    r0 = min(_cached_rank(entry, K) if rank == "auto" else int(rank), n - 2)
+    m = n - r0
+    Un, d = U[:, :m], np.sqrt(lam[:m])  # the complement: R_u = diag(lam) there
+    c = echoes.shape[0]
+    # Below the clutter, R_hat's spectrum is that of the Schur complement S_22.1 / K: the
+    # complement's data with the sample space of the clutter coordinates (a uniformly
+    # random r0-dim subspace of C^K, the clutter's rows being Gaussian) projected out.
+    # Its K - r0 - c echo-free dimensions give a Wishart; the c contaminated cells enter
+    # mixed by R^H R = (I - P)[cells, cells].
+    Gc = complex_normal(rng, (K, r0))
+    Gq, _ = np.linalg.qr(Gc)
+    Mc = np.eye(c) - Gq[:c] @ Gq[:c].conj().T  # the cells' block of I - P
+    Rm = np.linalg.cholesky(Mc).conj().T if c else np.zeros((0, 0))
+    T = d[:, None] * bartlett_wishart_factor(m, K - r0 - c, rng)
+    Y = Un.conj().T @ (Rm @ echoes).T + d[:, None] * complex_normal(rng, (m, c))
+    R_hat = (T @ T.conj().T + Y @ Y.conj().T) / K
     if rank == "auto":
-        keep = dirs + [d for _, d in spikes]
-    else:  # the r largest of the clutter eigenvalues and the spikes
-        pool = sorted(
-            zip(vals + [p for p, _ in spikes], dirs + [d for _, d in spikes], strict=True),
-            key=lambda t: -t[0],
-        )
-        keep = [d for _, d in pool[: int(rank)]]
-    keep = keep[: n - 2]
-    r = len(keep)
-    r_cl = sum(1 for d in keep[:n_cl] if any(d is x for x in dirs))
-    w = v.copy()
-    if keep:
-        Q, _ = np.linalg.qr(np.column_stack(keep))
-        w = v - Q @ (Q.conj().T @ v)
-    R = entry.covariance
-    sinr = float(np.abs(np.vdot(w, s)) ** 2 / np.real(np.vdot(w, R @ w)))
-    loss = rng.beta(max(K - r_cl + 1, 1), max(r_cl, 1e-12))
+        mu, V = eigh(R_hat, subset_by_value=(rank_threshold(n, K), np.inf), driver="evr")
+    else:  # a fixed rank: the r largest of the clutter and the complement's sample spikes
+        mu, V = eigh(R_hat, subset_by_index=(m - min(r0, m), m - 1), driver="evr")
+        vals = np.r_[lam[m:], mu]
+        top = np.argsort(vals)[::-1][: int(rank)]
+        n_sp = int(np.sum(top >= r0))
+        keep_cl = np.sort(top[top < r0])
+        mu, V = mu[mu.size - n_sp :], V[:, V.shape[1] - n_sp :]
+        r0 = keep_cl.size
+    spikes = Un @ V
+    r = min(r0 + spikes.shape[1], n - 2)
+    Q = np.column_stack([U[:, n - r0 :], spikes])[:, :r]
+    w = v - Q @ (Q.conj().T @ v)
+    sinr = float(np.abs(np.vdot(w, s)) ** 2 / np.real(np.vdot(w, entry.covariance @ w)))
+    loss = rng.beta(max(K - r0 + 1, 1), max(r0, 1e-12))  # the clutter subspace's estimate
     return sinr * loss, r
 
 
