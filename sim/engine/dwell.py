@@ -33,7 +33,15 @@ SINR |w^H s|^2 / (w^H R_u w) (mean RCS, true R_u) is the target's SINR and the M
     Kelly, ANMF and AMF; the known-subspace law with the estimated-subspace SINR for the
     LR-ANMF) against its closed-form threshold. Kelly's loss factor and the weights' RMB
     loss are drawn independently (their weak dependence through the training data is
-    neglected).
+    neglected). A target whose training cells (the full CPI's layout: ``guard_cells`` G
+    each side, then K/2 cells below and above, :func:`physical.training_window`) or own
+    bin hold other targets of the same dwell is drawn by
+    :func:`physical.contaminated_draw` instead: exact for Kelly, ANMF, AMF and the SMI
+    weights, approximate for the low-rank processor and the LR-ANMF (the loaded weights'
+    SINR keeps the target-free law). On the default scene (a six-fighter formation, all
+    in each other's training cells) the fraction of target-dwells detected, 44 epochs,
+    cheap vs full: Kelly 0.384 / 0.374, AMF 0.389 / 0.363, ANMF 0.383 / 0.385, LR-ANMF
+    0.520 / 0.535 (docs/physical.md).
 ``full`` (scenario ``run.fidelity = "full_cpi"``)
     :func:`physical.process_window`: a range window of K + 2G + 1 + 2 ``cpi_margin_bins``
     bins around each illuminated target (windows of close targets merged, so targets sit in
@@ -43,9 +51,9 @@ SINR |w^H s|^2 / (w^H R_u w) (mean RCS, true R_u) is the target's SINR and the M
     cells. Crossings in the margin bins are false alarms. ``keep_cpi_data`` keeps each
     window's data (``last_windows``) for checks.
 
-False alarms: a dwell tests (range cells in its window) * M range-Doppler cells; their
-number is Binomial(cells, Pfa) (the detectors are CFAR at Pfa), less the cells the full CPI
-processed, whose crossings are counted instead.
+False alarms: a dwell tests (range cells in its window; ``n_range_bins`` B for a scan
+dwell) * M range-Doppler cells; their number is Binomial(cells, Pfa) (the detectors are
+CFAR at Pfa), less the cells the full CPI processed, whose crossings are counted instead.
 
 Approximations, stated: the ring covariance is evaluated on a grid of ranges
 (``RING_SPACING_M`` of :mod:`sim.engine.radar`; the target uses its exact range) and a
