@@ -113,6 +113,31 @@ def engine_batching_gain(repeats: int, n: int) -> None:
     )
 
 
+def weights_subspace_gain(repeats: int, n: int) -> None:
+    """Full-CPI LR-ANMF epochs/s when the low-rank weights reuse process_cpi's subspace of
+    the target's bin (the same training cells) against their own eigh, interleaved."""
+    import physical.window as pw
+
+    own = pw._weights_sinr
+
+    def no_reuse(*a):
+        return own(*a[:8])  # drop the shared subspace: eigh of the target's R_hat
+
+    rates = {"shared subspace": [], "own eigh": []}
+    for _ in range(repeats):
+        for name in rates:
+            pw._weights_sinr = own if name == "shared subspace" else no_reuse
+            try:
+                rates[name].append(run("lr-anmf", "full", n, 2, log=False)["eps"])
+            finally:
+                pw._weights_sinr = own
+    a, b = (statistics.median(rates[k]) for k in rates)
+    print(
+        f"full lr-anmf, weights on process_cpi's subspace {a:.3f} epochs/s vs their own eigh "
+        f"{b:.3f} epochs/s: x{a / b:.2f} (runs {rates})"
+    )
+
+
 def solve_batching(repeats: int) -> tuple[float, float]:
     """One triangular solve per target against one call for 64 right-hand sides (NM = 128)."""
     rng = np.random.default_rng(0)
@@ -145,6 +170,7 @@ def main() -> None:
         f"{b * 1e3:.2f} ms, ratio {s / b:.1f}x"
     )
     engine_batching_gain(args.repeats, args.cheap_epochs)
+    weights_subspace_gain(args.repeats, args.full_epochs)
     for fid, n, warm in (("cheap", args.cheap_epochs, 150), ("full", args.full_epochs, 2)):
         rows = {d: [] for d in DETECTORS}
         for _ in range(args.repeats):  # interleaved across detectors

@@ -123,13 +123,17 @@ class Maps:
     statistics: dict[str, np.ndarray]
     sinr: dict[str, np.ndarray]
     ranks: np.ndarray
+    subspaces: list | None = None  # row i: the LR-ANMF's U (n, r), when kept
 
     @classmethod
-    def empty(cls, detectors: tuple[str, ...], n_bins: int, n_dopplers: int) -> Maps:
+    def empty(
+        cls, detectors: tuple[str, ...], n_bins: int, n_dopplers: int, *, keep: bool = False
+    ) -> Maps:
         return cls(
             statistics={d: np.empty((n_bins, n_dopplers)) for d in detectors},
             sinr={d: np.empty((n_bins, n_dopplers)) for d in detectors},
             ranks=np.zeros(n_bins, dtype=int),
+            subspaces=[None] * n_bins if keep else None,
         )
 
     def put_smi(self, i, qvx: np.ndarray, qvv: np.ndarray, qxx, K: int) -> None:
@@ -149,12 +153,15 @@ class Maps:
             if d != "lr-anmf":
                 self.sinr[d][i] = np.maximum(amf - 1.0, 0.0)
 
-    def put_lr(self, i: int, lr: np.ndarray, vx: np.ndarray, wRw: np.ndarray, rank: int) -> None:
+    def put_lr(self, i: int, lr: np.ndarray, vx: np.ndarray, wRw: np.ndarray, U) -> None:
         """Row i of the LR-ANMF: statistics lr (D,), SINR estimate |w^H x|^2 / (w^H R_hat w)
-        - 1 clipped at 0 (w = P v, so w^H x = v^H P x = vx), and the rank used."""
+        - 1 clipped at 0 (w = P v, so w^H x = v^H P x = vx), the subspace U (n, r) used
+        (kept when asked) and its rank."""
         self.statistics["lr-anmf"][i] = lr
         self.sinr["lr-anmf"][i] = np.maximum(np.abs(vx) ** 2 / wRw - 1.0, 0.0)
-        self.ranks[i] = rank
+        self.ranks[i] = U.shape[1]
+        if self.subspaces is not None:
+            self.subspaces[i] = U
 
 
 @dataclass(frozen=True)
@@ -213,7 +220,7 @@ def _plain_lr(x, V, R_hat, maps: Maps, i: int, proc: Processor) -> None:
     xx = np.real(np.vdot(x, x)) - np.sum(np.abs(ux) ** 2)
     W = V - uv @ U.T  # rows w_d = P v_d
     wRw = np.real(np.sum((W.conj() @ R_hat) * W, axis=1))
-    maps.put_lr(i, np.abs(vx) ** 2 / (vv * xx), vx, wRw, r)
+    maps.put_lr(i, np.abs(vx) ** 2 / (vv * xx), vx, wRw, U)
 
 
 # --- fast loop ----------------------------------------------------------------------------
@@ -332,7 +339,7 @@ def fast_loop(cb: CPIBins, proc: Processor, fs: FastSettings, maps: Maps) -> Cou
                 since = 0
                 forms = _lr_forms(sub, look)
                 SWb = S @ forms.Wb if forms.Wb is not None else None
-            maps.put_lr(i, forms.lr, forms.vx, forms.wRw(SWb, K), sub.U.shape[1])
+            maps.put_lr(i, forms.lr, forms.vx, forms.wRw(SWb, K), sub.U)
     return Counts(fallbacks, refactorisations, eigendecompositions)
 
 

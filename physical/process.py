@@ -75,7 +75,9 @@ class CPIResult:
     sinr_estimates[det] (B_t, D); ranks (B_t,) LR-ANMF ranks used; fallbacks : bins where
     the fast path's residual check failed and a full eigendecomposition replaced the
     tracked subspace; refactorisations : Cholesky factorisations (per bin in the plain
-    loop, per chunk in the fast path); eigendecompositions : full n x n eigh calls."""
+    loop, per chunk in the fast path); eigendecompositions : full n x n eigh calls;
+    subspaces : with ``keep_subspaces``, per bin under test the LR-ANMF's orthonormal
+    subspace U (NM, r) (else None)."""
 
     bins: np.ndarray
     dopplers: np.ndarray
@@ -87,6 +89,7 @@ class CPIResult:
     refactorisations: int = 0
     eigendecompositions: int = 0
     sinr_estimates: dict[str, np.ndarray] = field(default_factory=dict)
+    subspaces: tuple | None = None
 
 
 def process_cpi(
@@ -110,6 +113,7 @@ def process_cpi(
     refresh: int = 128,
     chunk: int = 32,
     max_change: int = 8,
+    keep_subspaces: bool = False,
 ) -> CPIResult:
     """Adaptive detection over a CPI (see the module docstring for the two paths).
 
@@ -121,7 +125,8 @@ def process_cpi(
     closed-form thresholds do not apply and ``thresholds`` must be given); pfa : for the
     closed-form thresholds; thresholds : overrides per detector. Fast-path settings (module
     doc): subspace_tol (angle bound, radians), krylov_blocks, refresh, chunk (bins), and
-    max_change (cells).
+    max_change (cells). keep_subspaces : return each bin's LR-ANMF subspace (e.g. for the
+    low-rank weights trained on the same cells).
 
     Steps: check the settings (:class:`physical._loops.Processor`, ``FastSettings``), the
     thresholds, lay out the bins under test with their training windows and looks
@@ -148,13 +153,15 @@ def process_cpi(
         spatial_freq=np.broadcast_to(np.asarray(spatial_freq, dtype=float), (B,)),
         dopplers=dop,
     )
-    maps = Maps.empty(proc.detectors, bins.size, dop.size)
+    maps = Maps.empty(proc.detectors, bins.size, dop.size, keep=keep_subspaces)
     counts = fast_loop(cb, proc, settings, maps) if fast else plain_loop(cb, proc, maps)
+    subspaces = None if maps.subspaces is None else tuple(maps.subspaces)
     return CPIResult(bins=bins, dopplers=dop, statistics=maps.statistics, thresholds=thr,
                      detections=_reports(cb, proc, maps, thr, pfa), ranks=maps.ranks,
                      fallbacks=counts.fallbacks, refactorisations=counts.refactorisations,
                      eigendecompositions=counts.eigendecompositions,
-                     sinr_estimates=maps.sinr)  # fmt: skip
+                     sinr_estimates=maps.sinr,
+                     subspaces=subspaces)  # fmt: skip
 
 
 # ANMF's and AMF's closed forms invert a quadrature by Brent's method (about 20 ms each):

@@ -135,6 +135,7 @@ def process_window(
     for t in targets:
         cut = np.arange(max(t.bin - margin, 0), min(t.bin + margin + 1, n_bins))
         given = None if detector == "lr-anmf" else {detector: thr_smi}
+        share = detector == "lr-anmf" and adaptive == "low-rank"
         res = process_cpi(
             data,
             n_elements=n_elements,
@@ -148,6 +149,7 @@ def process_window(
             rank=rank,
             pfa=pfa,
             thresholds=given,
+            keep_subspaces=share,
         )
         stats = res.statistics[detector][:, 0]
         if detector == "lr-anmf":
@@ -160,7 +162,8 @@ def process_window(
             thr = np.full(cut.size, res.thresholds[detector])
         cross = stats > thr
         at = int(np.nonzero(cut == t.bin)[0][0])
-        sinr, used = _weights_sinr(entry, data, t, K, guard_cells, adaptive, rank, loading)
+        U = res.subspaces[at] if share else None  # the same training cells' subspace
+        sinr, used = _weights_sinr(entry, data, t, K, guard_cells, adaptive, rank, loading, U)
         out.append(
             WindowOutcome(
                 cut,
@@ -177,8 +180,13 @@ def process_window(
     return out, data
 
 
-def _weights_sinr(entry, data, t: WindowTarget, K, G, adaptive, rank, loading):
-    """SINR |w^H s|^2 / (w^H R_u w) of the named processor trained on t's training cells."""
+def _weights_sinr(entry, data, t: WindowTarget, K, G, adaptive, rank, loading, U=None):
+    """SINR |w^H s|^2 / (w^H R_u w) of the named processor trained on t's training cells;
+    U : the LR-ANMF's subspace on those cells (process_cpi's), reused by the low rank."""
+    if U is not None:
+        w = low_rank_weights(None, t.steering, subspace=U)
+        val = float(adaptive_sinr(entry.covariance, w, t.mean_signal))
+        return (val if math.isfinite(val) else 0.0), int(U.shape[1])
     win = training_window(data.shape[0], t.bin, K=K, guard_cells=G)
     Z = data[win]
     used = 0

@@ -17,9 +17,7 @@ is looked for where the key acts:
 A key that acts elsewhere or only labels is listed in ``ELSEWHERE`` with its reason; a key
 in no list fails the test (declare where a new key acts). ``CONTEXT`` gives the settings a
 key needs to act (e.g. ``masking.n_starts`` with ``solver = multistart``), applied to the
-baseline and the change alike. ``AWAITING_ENGINE``: keys that do not reach the engine
-yet (issue 16.2); their tests are strict xfails and fail loudly once they take effect: then
-delete them from the set.
+baseline and the change alike.
 """
 
 from __future__ import annotations
@@ -49,7 +47,13 @@ MICRO = [
 ]
 #: the engine keys' exploration is shorter still (the least that n_states = 4 allows)
 ENGINE_MICRO = ["run.exploration_epochs=16"]
+#: the physics keys' (the least that n_states x actions allows)
+PHYSICS_MICRO = ["run.exploration_epochs=12"]
 SECTIONS = ("control", "run", "radar.processing", "adversary")
+#: the physics, environment and target sections: every key there acts on the engine (the
+#: exploration's fingerprint, as ``ENGINE``) unless listed in ``ELSEWHERE``; arrays of
+#: tables are walked through their first entry (``targets.0.rcs_class``)
+PHYSICS_SECTIONS = ("platform", "radar", "environment", "targets")
 
 ENGINE = {
     "control.n_states",
@@ -112,6 +116,9 @@ ELSEWHERE = {
     "adversary.dirichlet_prior": "read by mfrsim replay (estimator = 'bayes')",
     "adversary.sample_sizes": "read by mfrsim replay (error-vs-N curves)",
     "adversary.n_trials": "read by mfrsim replay (error-vs-N curves)",
+    "environment.clutter_regions.0.name": "labels the region (scenario file and docs)",
+    "environment.jammers.0.name": "labels the jammer (scenario file and docs)",
+    "targets.0.name": "labels the target (scenario file, docs; the run logs target ids)",
 }
 #: settings a key needs to act (applied to its baseline and its change)
 CONTEXT = {
@@ -125,6 +132,29 @@ CONTEXT = {
         "radar.processing.adaptive=loaded_smi",
         "radar.processing.diagonal_loading=1.0",
     ],
+    "environment.jammers.0.on_intervals_s": [
+        'environment.jammers.0.schedule="intervals"',
+        "environment.jammers.0.on_intervals_s=[[0.0, 5.0]]",
+    ],
+    "environment.clutter.icm_dc_to_ac": ['environment.clutter.icm="billingsley"'],
+    "environment.clutter.icm_shape_per_mps": ['environment.clutter.icm="billingsley"'],
+    # the first region (sea, ground range 0-20 km) stretched to 30 km (the second starting
+    # there), so its bounds cut through the targets' rings (the helicopter's, ~20 km)
+    **{
+        f"environment.clutter_regions.0.{k}": [
+            "environment.clutter_regions.0.range_max_m=30000.0",
+            "environment.clutter_regions.1.range_min_m=30000.0",
+        ]
+        for k in ("range_min_m", "azimuth_min_deg", "azimuth_max_deg")
+    },
+    # target 0 leaves the region in its first seconds (respawned or gone)
+    "targets.0.on_exit": [
+        "targets.0.position_m=[-29500.0, 30000.0, 5000.0]",
+        "targets.0.velocity_mps=[-250.0, 0.0, 0.0]",
+    ],
+    # the fast fidelity's laws are those of Gaussian clutter (sim.engine.dwell): the
+    # texture acts in the full CPI's data
+    "environment.clutter.texture_shape": ['run.fidelity="full_cpi"'],
 }
 #: candidate values where the generic rule cannot make one
 CANDIDATES = {
@@ -133,28 +163,56 @@ CANDIDATES = {
     "control.masking.pi_min": [0.01],
     # 3 changes nothing here (bin 2 has 2 visits: merged either way); 4 merges bin 0 too
     "run.min_pair_visits": [4],
-}
-#: keys that do not reach the fast fidelity's engine yet (issue 16.2): strict xfail, so the
-#: test fails loudly once they take effect (then delete them here). Every dwell's range
-#: window sets its false-alarm cells, so the full CPI's B (n_range_bins) is read only for a
-#: dwell without one, and the guard cells around the cell under test are not modelled by
-#: the fast fidelity's statistical shortcut. (The detector, the adaptive processor, its
-#: rank and the diagonal loading were here until branch `engine` was merged: they act now.)
-AWAITING_ENGINE = {
-    "radar.processing.guard_cells",
-    "radar.processing.n_range_bins",
+    # B sets a scan dwell's false-alarm opportunities B M (Binomial(B M, pfa) crossings):
+    # one bin more moves their mean by 1/B (1e-6 M per dwell), invisible in a short run;
+    # doubling B doubles them
+    "radar.processing.n_range_bins": [2048],
+    # arrays and optional keys the generic rule cannot vary (empty, or omitted)
+    "radar.array.gain_errors_db": [[0.5, -0.5, 0.3, -0.3, 0.2, -0.2, 0.1, -0.1]],
+    "radar.array.phase_errors_deg": [[3.0, -3.0, 2.0, -2.0, 1.0, -1.0, 0.5, -0.5]],
+    "environment.clutter.max_range_m": [60000.0],
+    "environment.clutter.texture_shape": [1.0],
+    "environment.jammers.0.on_intervals_s": [[[0.0, 50.0]]],
+    "targets.0.rcs_dbsm": [10.0],
+    "environment.clutter_regions.0.range_min_m": [25000.0],
+    "environment.clutter_regions.0.azimuth_min_deg": [0.0],
+    "environment.clutter_regions.0.azimuth_max_deg": [-30.0],
+    "environment.surveillance_x_m": [[-35000.0, 35000.0]],
+    "environment.surveillance_y_m": [[10000.0, 65000.0]],
+    "radar.scan_sector_deg": [[-50.0, 50.0]],
+    # the dwell holds M = 16 pulses at 3 kHz (>= 5.3 ms); 12 ms overloads the timeline
+    "radar.modes.fine_track.dwell_s": [0.008],
+    "targets.0.position_m": [[-8000.0, 32000.0, 5000.0]],
+    "targets.0.manoeuvres": [[{"start_s": 0.0, "duration_s": 30.0, "turn_rate_dps": 10.0}]],
 }
 
 
-def _leaves(cls: type, prefix: str) -> list[tuple[str, typing.Any, typing.Any]]:
-    """(dotted key, type, FieldSpec) of every spec'd key of ``cls`` (nested tables walked)."""
+def _table_array(tp) -> type | None:
+    """The table class of an array of tables ``tuple[Cls, ...]`` (else None)."""
+    if typing.get_origin(tp) is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis and is_spec_class(args[0]):
+            return args[0]
+    return None
+
+
+def _leaves(
+    cls: type, prefix: str, scn=None, skip: tuple[str, ...] = ()
+) -> list[tuple[str, typing.Any, typing.Any]]:
+    """(dotted key, type, FieldSpec) of every spec'd key of ``cls`` (nested tables walked;
+    an array of tables through its first entry when ``scn`` has one, else as one key)."""
     out = []
     th = hints(cls)
     for f in dataclasses.fields(cls):
         key = f"{prefix}.{f.name}"
+        if key in skip:
+            continue
         tp, _ = split_optional(th[f.name])
+        elem = _table_array(tp)
         if is_spec_class(tp) and f.name != "paper":
-            out += _leaves(tp, key)
+            out += _leaves(tp, key, scn, skip)
+        elif elem is not None and scn is not None and len(_value(scn, key)) > 0:
+            out += _leaves(elem, f"{key}.0", scn, skip)
         elif f.metadata.get(SPEC_KEY) is not None:
             out.append((key, th[f.name], f.metadata[SPEC_KEY]))
     return out
@@ -167,14 +225,29 @@ def _section_class(path: str) -> type:
     return cls
 
 
-KEYS = [leaf for sec in SECTIONS for leaf in _leaves(_section_class(sec), sec)]
-
-
 def _value(scn, key: str):
     obj = scn
     for name in key.split("."):
-        obj = getattr(obj, name)
+        obj = obj[int(name)] if name.isdigit() else getattr(obj, name)
     return obj
+
+
+KEYS = [leaf for sec in SECTIONS for leaf in _leaves(_section_class(sec), sec)]
+
+
+def _physics_keys() -> list[tuple[str, typing.Any, typing.Any]]:
+    scn = load_scenario(SCENARIO, overrides=MICRO)
+    out = []
+    for sec in PHYSICS_SECTIONS:
+        tp = _section_class(sec)
+        if _table_array(tp) is not None:
+            out += _leaves(_table_array(tp), f"{sec}.0", scn)
+        else:
+            out += _leaves(tp, sec, scn, skip=tuple(f"{s}" for s in SECTIONS))
+    return out
+
+
+PHYSICS_KEYS = _physics_keys()
 
 
 def _toml(v) -> str:
@@ -184,6 +257,8 @@ def _toml(v) -> str:
         return f'"{v}"'
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + "}"
     return repr(v)
 
 
@@ -288,8 +363,10 @@ def test_every_key_of_the_sections_is_declared():
     keys = {k for k, _, _ in KEYS}
     declared = ENGINE | ANALYSIS | OUTPUT | set(ELSEWHERE)
     assert keys - declared == set(), "declare where these keys act"
-    assert declared - keys - {"control.paper"} == set(), "stale declarations"
+    physics = {k for k, _, _ in PHYSICS_KEYS}
+    assert declared - keys - physics - {"control.paper"} == set(), "stale declarations"
     assert not (ENGINE & ANALYSIS or ENGINE & OUTPUT or ANALYSIS & OUTPUT)
+    assert not (physics & keys), "a key in two section lists"
 
 
 def _params(group: set[str]):
@@ -297,14 +374,7 @@ def _params(group: set[str]):
     for key, tp, fs in KEYS:
         if key not in group:
             continue
-        marks = []
-        if key in AWAITING_ENGINE:
-            marks.append(
-                pytest.mark.xfail(
-                    strict=True, reason="does not reach the fast fidelity's engine yet (16.2)"
-                )
-            )
-        out.append(pytest.param(key, tp, fs, id=key, marks=marks))
+        out.append(pytest.param(key, tp, fs, id=key))
     return out
 
 
@@ -312,6 +382,17 @@ def _params(group: set[str]):
 @pytest.mark.parametrize(("key", "tp", "fs"), _params(ENGINE))
 def test_engine_key_changes_the_exploration(key, tp, fs):
     base, change, v = _changed(key, tp, fs, tuple(ENGINE_MICRO))
+    base = tuple(base)
+    assert _engine_fingerprint((*base, change)) != _engine_fingerprint(base), f"{key} = {v!r}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("key", "tp", "fs"),
+    [pytest.param(k, tp, fs, id=k) for k, tp, fs in PHYSICS_KEYS if k not in ELSEWHERE],
+)
+def test_physics_key_changes_the_exploration(key, tp, fs):
+    base, change, v = _changed(key, tp, fs, tuple(PHYSICS_MICRO))
     base = tuple(base)
     assert _engine_fingerprint((*base, change)) != _engine_fingerprint(base), f"{key} = {v!r}"
 
