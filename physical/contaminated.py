@@ -119,6 +119,8 @@ def _low_rank(entry: CachedCovariance, v, s, echoes, K: int, rank, rng):
     R_hat = (T @ T.conj().T + Y @ Y.conj().T) / K
     if rank == "auto":
         mu, V = eigh(R_hat, subset_by_value=(rank_threshold(n, K), np.inf), driver="evr")
+    elif r0 == 0:  # a fixed rank of 0: no projection
+        mu, V = np.zeros(0), np.zeros((m, 0))
     else:  # a fixed rank: the r largest of the clutter and the complement's sample spikes
         mu, V = eigh(R_hat, subset_by_index=(m - min(r0, m), m - 1), driver="evr")
         vals = np.r_[lam[m:], mu]
