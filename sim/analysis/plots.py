@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.analysis.ground_plots import tracks_over_truth_figure, truth_scoring_figure
+from sim.analysis.truth import GroundHistory, score_tracks
 from sim.plotting import bin_labels, save, subplots
 
 
@@ -127,3 +129,15 @@ def _occupation(summary: dict, names: list[str], path: Path) -> Path:
     )
     ax.legend(fontsize=7, ncol=2)
     return save(fig, path)
+
+
+def plot_ground(h: GroundHistory, out_dir: str | Path) -> list[Path]:
+    """Write tracks_truth.png and ospa.png (:mod:`sim.analysis.ground_plots`, at the default
+    cut-off and order) into ``out_dir``; nothing when ``h`` holds no epoch."""
+    if h.n_epochs == 0:
+        return []
+    out = Path(out_dir)
+    return [
+        save(tracks_over_truth_figure(h), out / "tracks_truth.png"),
+        save(truth_scoring_figure(score_tracks(h)), out / "ospa.png"),
+    ]

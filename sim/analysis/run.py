@@ -42,7 +42,8 @@ from sim.analysis.checks import interval_warnings
 from sim.analysis.closed_loop import compare_realised, predict_closed_loop, trajectory_stats
 from sim.analysis.explore import Transitions, explore
 from sim.analysis.plans import action_effect, analyse_exploration
-from sim.analysis.plots import plot_run
+from sim.analysis.plots import plot_ground, plot_run
+from sim.analysis.truth import GroundHistory, score_tracks
 from sim.engine import Engine, EpochRecord, resolve_background
 from sim.engine.engine import FIDELITY
 from sim.intercept.listener import RunListener
@@ -200,7 +201,7 @@ def run_scenario(
     try:
         if recorder is not None:
             recorder.open()
-        summary = _pipeline(scenario, recorder, tm, progress, settings, epoch_options)
+        summary, ground = _pipeline(scenario, recorder, tm, progress, settings, epoch_options)
     except BaseException as exc:
         if recorder is not None:
             status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
@@ -212,6 +213,7 @@ def run_scenario(
         write_json(out / "summary.json", summary)
         if plots:
             plot_run(summary, out)
+            plot_ground(ground, out)
     tm.total_s = time.perf_counter() - t_start
     return summary, tm
 
@@ -324,6 +326,8 @@ def _pipeline(
             tv_P=real.tv_P,
         )
     realised, inside = compare_realised(real, pred, draws)
+    ground = GroundHistory.from_records([r for ph in records.values() for r in ph])
+    scoring = score_tracks(ground)
     warnings += interval_warnings(inside, realised, pred)
     tm.logging_s = lg.seconds
     tm.tracking_s = tracker.seconds
@@ -389,6 +393,11 @@ def _pipeline(
                 "P": view.estimate.P,
                 "n_samples": view.n_samples,
             },
+            "truth_scoring": {
+                "cutoff_m": scoring.cutoff_m,
+                "order": scoring.order,
+                "stats": scoring.stats(),
+            },
             "series": {
                 "sinr_db": {ph: [float(r.sinr_db) for r in records[ph]] for ph in records},
                 "action": {ph: [int(r.action) for r in records[ph]] for ph in records},
@@ -406,7 +415,7 @@ def _pipeline(
         )
     if recorder is not None:
         recorder.write("/run/summary", {"summary": summary}, time_s=t_end)
-    return summary
+    return summary, ground
 
 
 # ------------------------------------------------------------------------------ results API

@@ -27,6 +27,7 @@ from sim.cli.args import add_force_argument, count, seed
 from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
 from sim.progress import progress_bar
+from sim.replay.animate import MAX_FRAMES, animate_replay, frame_rows
 from sim.replay.plots import plot_replay
 from sim.replay.replay import ReplayError, replay_log, write_summary
 from sim.replay.tables import open_run_log
@@ -87,7 +88,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the adversary misreads an action with this probability "
         "(default adversary.action_confusion)",
     )
+    parser.add_argument(
+        "--ospa-cutoff-m",
+        type=float,
+        default=None,
+        metavar="M",
+        help="cut-off c of the OSPA/GOSPA scoring of the tracks against truth (m, default 2000)",
+    )
+    parser.add_argument(
+        "--ospa-order",
+        type=float,
+        default=None,
+        metavar="P",
+        help="order p of the OSPA/GOSPA scoring (default 2)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    parser.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write DIR/run.gif (run.mp4 if ffmpeg is found): platform, targets, "
+        "beams and tracks per epoch",
+    )
+    parser.add_argument(
+        "--animate-stride",
+        type=count(1),
+        default=None,
+        metavar="K",
+        help="animate every K-th epoch (default 1, thinned to --animate-max-frames)",
+    )
+    parser.add_argument(
+        "--animate-max-frames",
+        type=count(1),
+        default=MAX_FRAMES,
+        metavar="N",
+        help=f"at most N frames (default {MAX_FRAMES})",
+    )
     parser.add_argument(
         "--strict",
         action="store_true",
@@ -110,6 +145,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--sinr-noise-db {args.sinr_noise_db}: must be a number >= 0")
     if args.action_confusion is not None and not 0 <= args.action_confusion <= 1:
         raise InputError(f"--action-confusion {args.action_confusion}: must be in [0, 1]")
+    if args.ospa_cutoff_m is not None and not 0 < args.ospa_cutoff_m < float("inf"):
+        raise InputError(f"--ospa-cutoff-m {args.ospa_cutoff_m}: must be a finite number > 0")
+    if args.ospa_order is not None and not 1 <= args.ospa_order < float("inf"):
+        raise InputError(f"--ospa-order {args.ospa_order}: must be a finite number >= 1")
     stage = StagedOutput(args.out, force=args.force, inputs=[args.log], what="replay")
     try:
         res = _replay(args, stage.path)
@@ -137,7 +176,33 @@ def _replay(args: argparse.Namespace, out: Path):
         if not args.no_plots:
             plot_replay(res, out)
         bar.update(1)
+    if args.animate:
+        _animate(args, log, res, out)
     return res
+
+
+def _animate(args: argparse.Namespace, log, res, out: Path) -> None:
+    n = res.ground.n_epochs if res.ground is not None else None
+    with progress_bar(
+        None
+        if n is None
+        else frame_rows(n, stride=args.animate_stride, max_frames=args.animate_max_frames).size,
+        "replay: animation",
+        "frame",
+        enabled=not args.no_progress,
+        leave=False,
+    ) as bar:
+        try:
+            animate_replay(
+                log,
+                res,
+                out,
+                stride=args.animate_stride,
+                max_frames=args.animate_max_frames,
+                tick=lambda: bar.update(1),
+            )
+        except ValueError as exc:
+            raise InputError(f"{args.log}: {exc}") from None
 
 
 def _rebuild(args: argparse.Namespace, log):
@@ -150,6 +215,14 @@ def _rebuild(args: argparse.Namespace, log):
             min_pair_visits=args.min_pair_visits,
             sinr_noise_db=args.sinr_noise_db,
             action_confusion=args.action_confusion,
+            **{
+                k: v
+                for k, v in (
+                    ("ospa_cutoff_m", args.ospa_cutoff_m),
+                    ("ospa_order", args.ospa_order),
+                )
+                if v is not None
+            },
         )
     except ReplayError as exc:
         raise InputError(f"{args.log}: {exc}") from None
@@ -207,6 +280,15 @@ def _report(args: argparse.Namespace, res) -> int:
         )
     else:
         print(f"run summary check: {chk.get('reason')}")
+    ts = s.get("truth_scoring", {})
+    if ts.get("available"):
+        st = ts["stats"]
+        print(
+            f"tracks against truth (c = {ts['cutoff_m']:g} m, p = {ts['order']:g}, "
+            f"{st['n_epochs']} epochs): OSPA mean {st['ospa_m']['mean']:.0f} m, GOSPA mean "
+            f"{st['gospa_m']['mean']:.0f} m, completeness {st['completeness']:.2f}, "
+            f"{st['false_tracks_per_epoch']:.2f} false tracks per epoch"
+        )
     for m in s["missing"]:
         print(f"missing: {m}")
     for m in sp["losses"]:

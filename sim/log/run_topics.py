@@ -390,6 +390,7 @@ class EpochLogger:
                         "status": tr.status,
                         "state": tr.x.tolist(),
                         "covariance_diag": np.diag(tr.P).tolist(),
+                        "position_covariance_m2": tr.position_cov.tolist(),
                         "class": tr.most_likely_class,
                         "nis": tr.nis,
                     }

@@ -206,7 +206,7 @@ def _layer_topics() -> list[TopicSchema]:
         ),
         TopicSchema(
             "/tracking/tracks",
-            1,
+            2,
             _obj(
                 {
                     "epoch": _INT0,
@@ -217,6 +217,8 @@ def _layer_topics() -> list[TopicSchema]:
                                 "status": {"enum": ["tentative", "confirmed", "deleted"]},
                                 "state": _arr(_NUM),
                                 "covariance_diag": _arr(_NUM),
+                                # v2: the (x, y) block of P, for 1-sigma ellipses
+                                "position_covariance_m2": _arr(_arr(_NUM)),
                                 "class": {"type": ["string", "null"]},
                                 "nis": _NUM_OR_NULL,
                             },

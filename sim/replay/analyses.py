@@ -265,6 +265,12 @@ def check_run_summary(run_log: LoggedRun, summary: dict) -> dict[str, Any]:
                     ("plans", kind, "logdet", name),
                 )
             )
+    ts_run, ts_mine = run.get("truth_scoring"), mine.get("truth_scoring") or {}
+    if ts_run is not None and ts_mine.get("available"):  # runs before truth scoring lack it
+        if (ts_run["cutoff_m"], ts_run["order"]) == (ts_mine["cutoff_m"], ts_mine["order"]):
+            paths.append(
+                ("truth_scoring.stats", ("truth_scoring", "stats"), ("truth_scoring", "stats"))
+            )
     for name, p_mine, p_run in paths:
         a, b = _get(mine, p_mine), _get(run, p_run)
         checks[name] = {"replay": a, "run": b, "equal": a is not None and a == b}

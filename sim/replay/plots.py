@@ -10,7 +10,10 @@ realisation, and the first-order prediction from the inverse Fisher information 
 asymptotic approximation, not a bound: it is drawn solid only where every row the prediction
 sums over has enough expected visits, and capped at the largest possible summed TV),
 transitions.png (the empirical P_ij(u) with its credible intervals and counts),
-listener.png (the listening adversary, recomputed from the file: docs/intercept.md).
+listener.png (the listening adversary, recomputed from the file: docs/intercept.md),
+tracks_truth.png and ospa.png (tracks over truth in the ground plane, OSPA / GOSPA over
+time: :mod:`sim.analysis.ground_plots`, the figures of ``mfrsim run``; only when the log
+holds /truth/targets).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.analysis.ground_plots import tracks_over_truth_figure, truth_scoring_figure
 from sim.plotting import DPI, MIN_FONT_PT, bin_labels, subplots
 from sim.replay.replay import ReplayResult
 from sim.replay.tables import PHASES
@@ -42,6 +46,11 @@ def plot_replay(result: ReplayResult, out_dir: str | Path) -> list[Path]:
         block = result.summary["listening_adversary"]
         path = out / "listener.png"
         files.append(plot_listener(block, list(result.action_labels), path, result.span.describe()))
+    if result.ground is not None and result.scoring is not None:
+        files.append(
+            _save(tracks_over_truth_figure(result.ground), result, out / "tracks_truth.png")
+        )
+        files.append(_save(truth_scoring_figure(result.scoring), result, out / "ospa.png"))
     return files
 
 

@@ -25,7 +25,11 @@ network:
    empirical MDP under the masked plan) with the Cramér-Rao prediction (eq:CRB);
 7. a **check against the run's own summary** (/run/summary) where it was recovered;
 8. the **listening adversary** where the run had one (:mod:`sim.intercept.replay`: the
-   classification and the EM estimate recomputed from the file, docs/intercept.md).
+   classification and the EM estimate recomputed from the file, docs/intercept.md);
+9. **tracks against truth** (/truth/targets, /tracking/tracks): per epoch OSPA and GOSPA
+   with its localisation / missed / false parts of the confirmed tracks against the true
+   targets in the ground plane (:func:`sim.analysis.truth.score_tracks`, the run's own
+   step); skipped, with the reason in ``missing``, for a log without truth.
 
 :func:`replay_log` returns a :class:`ReplayResult`; its ``summary`` holds results only (no
 times, no paths) and depends only on the file's content and the settings, so one file
@@ -44,6 +48,14 @@ import numpy as np
 
 import adversary
 from sim.analysis.closed_loop import occupation
+from sim.analysis.truth import (
+    OSPA_CUTOFF_M,
+    OSPA_ORDER,
+    GroundHistory,
+    TruthScoring,
+    check_ospa_settings,
+    score_tracks,
+)
 from sim.errors import ReplayError
 from sim.intercept.replay import replay_listener
 from sim.jsonio import to_json, write_json
@@ -68,8 +80,9 @@ from sim.replay.tables import (
 )
 from sim.scenario.model import AdversarySection
 
-#: version 2: log det F under control.FISHER_FORMS' names (unchanged), NaN is null
-REPLAY_VERSION = 2
+#: version 2: log det F under control.FISHER_FORMS' names (unchanged), NaN is null;
+#: version 3: "truth_scoring" (OSPA/GOSPA of the tracks against /truth/targets)
+REPLAY_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -86,6 +99,9 @@ class ReplaySettings:
     bayes_level : credible level of the adversary's Bayesian intervals.
     sinr_noise_db, action_confusion : the misreading adversary (:mod:`sim.replay.observe`);
         None takes the scenario metadata's ``adversary`` values (0 = reads exactly).
+    ospa_cutoff_m, ospa_order : cut-off c (m, default
+        :data:`sim.analysis.truth.OSPA_CUTOFF_M` = 2 km) and order p (default 2) of the
+        OSPA/GOSPA scoring of the tracks against truth.
     """
 
     sample_sizes: tuple[int, ...] | None = None
@@ -95,8 +111,14 @@ class ReplaySettings:
     bayes_level: float = 0.95
     sinr_noise_db: float | None = None
     action_confusion: float | None = None
+    ospa_cutoff_m: float = OSPA_CUTOFF_M
+    ospa_order: float = OSPA_ORDER
 
     def __post_init__(self) -> None:
+        try:
+            check_ospa_settings(self.ospa_cutoff_m, self.ospa_order)
+        except ValueError as exc:
+            raise ValueError(f"ReplaySettings: {exc}") from None
         if self.sinr_noise_db is not None and not (0.0 <= self.sinr_noise_db < math.inf):
             raise ValueError(
                 f"ReplaySettings: sinr_noise_db {self.sinr_noise_db!r} must be a finite number >= 0"
@@ -138,6 +160,8 @@ class ReplayResult:
     trajectory : the adversary's Trajectory (closed loop) or None
     estimates : {"mle": Estimate, "bayes": Estimate}; curves : {component: ErrorCurve}
     observed_error : {"n": (K,), "policy": (K,), "P": (K,)} prefix TV sums ("uniform")
+    ground : truth and tracks per epoch in the ground plane (None without /truth/targets);
+    scoring : their OSPA/GOSPA per epoch (None without truth)
     """
 
     summary: dict[str, Any]
@@ -151,6 +175,8 @@ class ReplayResult:
     estimates: dict[str, adversary.Estimate] = field(default_factory=dict)
     curves: dict[str, adversary.ErrorCurve] = field(default_factory=dict)
     observed_error: dict[str, np.ndarray] | None = None
+    ground: GroundHistory | None = None
+    scoring: TruthScoring | None = None
 
 
 def replay_file(path: str | Path, **settings: Any) -> ReplayResult:
@@ -240,6 +266,7 @@ def _replay(log: RunLog, cfg: ReplaySettings) -> ReplayResult:
         adv_info["misreading"] = noisy
         estimates.update(noisy_est)
     curves, observed, curve_info = error_vs_n(run, traj, mdp, masked, adv_cfg, cfg, missing)
+    ground, scoring, truth_info = truth_scoring(log, epochs, cfg, missing)
 
     summary: dict[str, Any] = {
         "replay_version": REPLAY_VERSION,
@@ -274,6 +301,7 @@ def _replay(log: RunLog, cfg: ReplaySettings) -> ReplayResult:
         "adversary": adv_info,
         "error_vs_n": curve_info,
         "scene": run.scene.to_dict(),
+        "truth_scoring": truth_info,
     }
     listening = None
     if traj is not None and masked is not None:
@@ -302,7 +330,37 @@ def _replay(log: RunLog, cfg: ReplaySettings) -> ReplayResult:
         estimates=estimates,
         curves=curves,
         observed_error=observed,
+        ground=ground,
+        scoring=scoring,
     )
+
+
+def truth_scoring(log: RunLog, epochs, cfg: ReplaySettings, missing: list[str]):
+    """(ground history, scoring, JSON info) of the log's truth and tracks; (None, None,
+    {"available": False, "reason": ...}) for a log without them (the reason also goes
+    into ``missing``)."""
+    truth = log.records("/truth/targets")
+    reason = None
+    if not truth:
+        reason = (
+            "no /truth/targets message (a log written before truth was logged, or "
+            "run.log_topics left it out)"
+        )
+    elif not log.records("/tracking/tracks"):
+        reason = "no /tracking/tracks message"
+    ground = None
+    if reason is None:
+        phases = {int(k): ph for ph in PHASES for k in epochs[ph]["epoch"]}
+        ground = GroundHistory.from_messages(truth, log.records("/tracking/tracks"), phases)
+        if ground.n_epochs == 0:
+            reason = "no epoch has both /truth/targets and /tracking/tracks"
+    if reason is not None:
+        missing.append(f"truth scoring (OSPA/GOSPA) skipped: {reason}")
+        return None, None, {"available": False, "reason": reason}
+    sc = score_tracks(ground, cutoff_m=cfg.ospa_cutoff_m, order=cfg.ospa_order)
+    info = sc.to_dict()
+    info["position_covariance"] = "full" if ground.cov_full else "diagonal only (older log)"
+    return ground, sc, info
 
 
 def write_summary(result: ReplayResult, out_dir: str | Path) -> Path:
