@@ -57,7 +57,7 @@ def frame_rows(n_epochs: int, *, stride: int | None = None, max_frames: int = MA
     return rows[-max_frames:]
 
 
-def _history(log: RunLog, result: ReplayResult) -> GroundHistory:
+def animation_history(log: RunLog, result: ReplayResult) -> GroundHistory:
     """The replay's ground history, or (no truth in the log) one from the tracks and the
     platform positions of /control/epoch, with no true target."""
     if result.ground is not None:
@@ -118,7 +118,7 @@ def animate_replay(
 ) -> Path:
     """Write ``out_dir/run.gif`` (or ``run.mp4``, ``fmt`` default :func:`movie_format`) and
     return its path; ``tick()`` after every frame (a progress bar)."""
-    h = _history(log, result)
+    h = animation_history(log, result)
     rows = frame_rows(h.n_epochs, stride=stride, max_frames=max_frames)
     if rows.size == 0:
         raise ValueError("animate: the log holds no epoch with a track table to show")

@@ -357,6 +357,8 @@ def test_cli_writes_json_and_plots_same_bytes_no_paths(run_dir, tmp_path, capsys
         "plan.png",
         "adversary_error.png",
         "transitions.png",
+        "tracks_truth.png",
+        "ospa.png",
     }
     # a cut file: the console says up to which simulation time the outputs hold
     data = (out / "run.mcap").read_bytes()

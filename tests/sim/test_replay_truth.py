@@ -18,7 +18,7 @@ from sim.analysis.run import run_scenario
 from sim.cli.main import main
 from sim.log.recorder import Recorder
 from sim.log.run_topics import run_registry
-from sim.replay.animate import animate_replay, frame_rows
+from sim.replay.animate import animate_replay, animation_history, frame_rows
 from sim.replay.plots import plot_replay
 from sim.replay.replay import replay_file
 from sim.replay.tables import open_run_log
@@ -195,3 +195,39 @@ def test_frame_rows_keep_the_last_epoch_and_the_frame_cap():
     assert frame_rows(1000, max_frames=7).size <= 7
     with pytest.raises(ValueError, match="stride 0"):
         frame_rows(10, stride=0)
+
+
+def test_micro_run_log_without_truth_replays_strict_with_the_notice(micro, tmp_path, capsys):
+    """The micro run's log rewritten as an older mfrsim wrote it: no /truth/targets and
+    tracks without position_covariance_m2. It replays, --strict passes (nothing was lost),
+    truth scoring is skipped with the notice, and the animation falls back to the
+    covariance's diagonal."""
+    log = open_run_log(micro["out"] / "run.mcap")
+    old = tmp_path / "old.mcap"
+    meta = {k: v for k, v in log.metadata.items() if k not in ("mfrsim", "scenario", "run_end")}
+    with Recorder(old, registry=run_registry(), scenario_toml=log.scenario_toml,
+                  seed=log.seed, metadata=meta) as rec:  # fmt: skip
+        for m in log.messages:
+            if m.topic == "/truth/targets":
+                continue
+            data = m.data
+            if m.topic == "/tracking/tracks":
+                data = {**data, "tracks": [{k: v for k, v in t.items()
+                                            if k != "position_covariance_m2"}
+                                           for t in data["tracks"]]}  # fmt: skip
+            rec.write(m.topic, data, t_ns=m.log_time_ns)
+    out = tmp_path / "r"
+    args = ["replay", str(old), "--out", str(out), "--adversary-trials", "0", "--strict"]
+    assert main([*args, "--no-progress", "--animate", "--animate-max-frames", "3"]) == 0
+    text = capsys.readouterr().out
+    assert "run summary reproduced exactly" in text
+    assert "missing: truth scoring (OSPA/GOSPA) skipped: no /truth/targets message" in text
+    r = replay_file(old, n_trials=0)
+    assert "truth_scoring.stats" not in r.summary["run_summary_check"]["checks"]
+    with Image.open(out / "run.gif") as im:
+        assert im.n_frames == 3
+    h = animation_history(open_run_log(old), r)
+    assert h.n_epochs == sum(micro["summary"]["n_epochs"].values())
+    assert h.truth_xy.shape == (0, 2)
+    assert not h.cov_full and np.all(h.trk_cov[:, 0, 1] == 0.0)
+    assert np.all(np.isfinite(h.platform_xy))  # from /control/epoch's platform_position_m

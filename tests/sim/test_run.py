@@ -108,6 +108,8 @@ def test_cli_run_writes_outputs_and_rejects_bad_input(tmp_path, capsys):
         "transitions.png",
         "plans.png",
         "occupation.png",
+        "tracks_truth.png",
+        "ospa.png",
     }
     assert main(["run", "scenarios/test-small.toml", "--set", "run.epoch_s=-1"]) == 2
     # the flag is checked, then validated with the scenario like --set
