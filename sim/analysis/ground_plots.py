@@ -28,12 +28,42 @@ def _breaks(rows: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 def tracks_over_truth_figure(h: GroundHistory) -> Figure:
     """True trajectories (one colour per target), confirmed track histories (black,
-    broken where the track was not confirmed), the platform's path; axes in km."""
-    fig, ax = subplots(figsize=(8.0, 7.0))
+    broken where the track was not confirmed), the platform's path; axes in km. Left: the
+    ground plane of the global frame; right: the same relative to the platform (x - x_p,
+    y - y_p at each epoch), where a scene that flies with the platform stays readable."""
+    fig, axes = subplots(1, 2, figsize=(13.0, 6.4))
+    rel_truth = h.truth_xy - h.platform_xy[h.truth_row] if h.truth_row.size else h.truth_xy
+    rel_trk = h.trk_xy - h.platform_xy[h.trk_row] if h.trk_row.size else h.trk_xy
+    n_truth, n_trk = 0, 0
+    origin = np.zeros((min(h.n_epochs, 1), 2))
+    for ax, truth_xy, trk_xy, plat, frame in (
+        (axes[0], h.truth_xy, h.trk_xy, h.platform_xy, "ground plane, global frame"),
+        (axes[1], rel_truth, rel_trk, origin, "relative to the platform"),
+    ):
+        n_truth, n_trk = _draw_ground(ax, h, truth_xy, trk_xy, plat)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel(f"x (km, {frame})")
+        ax.set_ylabel("y (km)")
+    handles = [
+        Line2D([], [], color="C0", lw=1.6, marker="o", ms=4,
+               label=f"true trajectories ({n_truth} target ids; dot: last position)"),
+        Line2D([], [], color="k", lw=0.8, label=f"confirmed track histories ({n_trk} ids)"),
+        Line2D([], [], color="firebrick", lw=2.0, marker=">", label="platform path (now)"),
+    ]  # fmt: skip
+    axes[0].legend(handles=handles, fontsize=MIN_FONT_PT + 1, loc="best")  # one for both
+    t0, t1 = (h.t_s[0], h.t_s[-1]) if h.n_epochs else (0.0, 0.0)
+    axes[0].set_title(
+        f"tracks over truth, t = {t0:.0f}-{t1:.0f} s ({h.n_epochs} epochs)", fontsize=9
+    )
+    axes[1].set_title("the same in the frame moving with the platform (at the origin)", fontsize=9)
+    return fig
+
+
+def _draw_ground(ax, h: GroundHistory, truth_xy, trk_xy, plat) -> tuple[int, int]:
     n_truth = 0
     for i, tid in enumerate(np.unique(h.truth_id)):
         s = h.truth_id == tid
-        xy = _breaks(h.truth_row[s], h.truth_xy[s]) / 1e3
+        xy = _breaks(h.truth_row[s], truth_xy[s]) / 1e3
         ax.plot(xy[:, 0], xy[:, 1], "-", lw=1.6, color=f"C{i % 10}", alpha=0.7)
         ax.plot(xy[-1, 0], xy[-1, 1], "o", ms=4, color=f"C{i % 10}")
         n_truth += 1
@@ -41,26 +71,14 @@ def tracks_over_truth_figure(h: GroundHistory) -> Figure:
     n_trk = 0
     for tid in np.unique(h.trk_id[conf]):
         s = conf & (h.trk_id == tid)
-        xy = _breaks(h.trk_row[s], h.trk_xy[s]) / 1e3
+        xy = _breaks(h.trk_row[s], trk_xy[s]) / 1e3
         ax.plot(xy[:, 0], xy[:, 1], "-", lw=0.8, color="k")
         n_trk += 1
-    p = h.platform_xy / 1e3
+    p = plat / 1e3
     ax.plot(p[:, 0], p[:, 1], "-", color="firebrick", lw=2.0)
     if len(p):
         ax.plot(p[-1, 0], p[-1, 1], ">", color="firebrick", ms=8)
-    handles = [
-        Line2D([], [], color="C0", lw=1.6, marker="o", ms=4,
-               label=f"true trajectories ({n_truth} target ids; dot: last position)"),
-        Line2D([], [], color="k", lw=0.8, label=f"confirmed track histories ({n_trk} ids)"),
-        Line2D([], [], color="firebrick", lw=2.0, marker=">", label="platform path"),
-    ]  # fmt: skip
-    ax.legend(handles=handles, fontsize=MIN_FONT_PT + 1, loc="best")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (km, ground plane, global frame)")
-    ax.set_ylabel("y (km)")
-    t0, t1 = (h.t_s[0], h.t_s[-1]) if h.n_epochs else (0.0, 0.0)
-    ax.set_title(f"tracks over truth, t = {t0:.0f}-{t1:.0f} s ({h.n_epochs} epochs)", fontsize=9)
-    return fig
+    return n_truth, n_trk
 
 
 def truth_scoring_figure(sc: TruthScoring) -> Figure:

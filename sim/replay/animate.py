@@ -142,28 +142,49 @@ def animate_replay(
     return path
 
 
+def _extent(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower-left, upper-right) in km of the finite points of ``parts`` ((n, 2) m each)."""
+    pts = np.concatenate([p for p in parts if len(p)] or [np.zeros((1, 2))]) / 1e3
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if not len(pts):
+        return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    return pts.min(axis=0), pts.max(axis=0)
+
+
 class _Film:
     """One figure, redrawn per frame (fixed limits, so the view does not jump)."""
 
     def __init__(self, h: GroundHistory, beams, modes, labels, footer: str, *, has_truth: bool):
         self.h, self.beams, self.labels, self.has_truth = h, beams, labels, has_truth
         self.modes = modes
-        pts = [h.platform_xy, h.truth_xy, h.trk_xy[h.trk_confirmed]]
-        allp = np.concatenate([p for p in pts if len(p)]) / 1e3
-        allp = allp[np.all(np.isfinite(allp), axis=1)]
-        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        conf = h.trk_confirmed
+        glob = _extent([h.platform_xy, h.truth_xy, h.trk_xy[conf]])
+        rel = _extent(
+            [
+                np.zeros((1, 2)),
+                h.truth_xy - h.platform_xy[h.truth_row],
+                h.trk_xy[conf] - h.platform_xy[h.trk_row[conf]],
+            ]
+        )
+        # a fixed view, unless a window that moves with the platform is smaller (a scene
+        # that flies with the platform: the fixed view would span the whole flight)
+        area = lambda e: (e[1][0] - e[0][0]) * (e[1][1] - e[0][1])  # noqa: E731
+        self.follow = bool(np.all(np.isfinite(h.platform_xy))) and area(rel) < 0.5 * area(glob)
+        lo, hi = rel if self.follow else glob
         pad = 0.05 * max(hi - lo) + 1.0
-        self.lim = (lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad)
-        aspect = (self.lim[3] - self.lim[2]) / (self.lim[1] - self.lim[0])
-        self.fig, self.ax = subplots(figsize=(8.0, float(np.clip(6.4 * aspect + 1.4, 4.0, 9.0))))
-        self.reach_km = float(np.hypot(hi[0] - lo[0], hi[1] - lo[1]) + 2 * pad)
+        self.box = (lo - pad, hi + pad)
+        w, ht = hi - lo + 2 * pad
+        self.fig, self.ax = subplots(figsize=(10.0, float(np.clip(6.2 * ht / w + 1.2, 4.0, 9.0))))
+        self.reach_km = float(np.hypot(w, ht))
         self.footer = footer
         self.dynamic: list = []
         ax = self.ax
-        ax.set_xlim(self.lim[0], self.lim[1])
-        ax.set_ylim(self.lim[2], self.lim[3])
+        self._limits(np.zeros(2))
         ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("x (km, ground plane, global frame)")
+        ax.set_xlabel(
+            "x (km, ground plane, global frame"
+            + ("; the view follows the platform)" if self.follow else ")")
+        )
         ax.set_ylabel("y (km)")
         handles = [Patch(color=f"C{u}", alpha=0.35, label=f"beam: {lab}")
                    for u, lab in enumerate(labels)]  # fmt: skip
@@ -176,9 +197,18 @@ class _Film:
                    label="confirmed tracks, 1-σ position ellipse, trail"),
             Line2D([], [], color="0.5", ls=":", lw=0.8, label="tentative tracks (1-σ)"),
         ]  # fmt: skip
-        ax.legend(handles=handles, fontsize=MIN_FONT_PT, loc="upper right", framealpha=0.85)
+        ax.legend(handles=handles, fontsize=MIN_FONT_PT, loc="upper left",
+                  bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # fmt: skip
         self.fig.text(0.005, 0.005, footer, fontsize=MIN_FONT_PT, ha="left", va="bottom")
-        self.fig.tight_layout(rect=(0, 0.03, 1, 1))
+        # fixed margins: the title changes every frame, the legend sits right of the axes
+        self.fig.subplots_adjust(left=0.08, right=0.70, top=0.93, bottom=0.11)
+
+    def _limits(self, p_km: np.ndarray) -> None:
+        """The view: fixed, or the moving window around the platform at ``p_km``."""
+        lo, hi = self.box
+        off = p_km if self.follow else np.zeros(2)
+        self.ax.set_xlim(off[0] + lo[0], off[0] + hi[0])
+        self.ax.set_ylim(off[1] + lo[1], off[1] + hi[1])
 
     def _trail(self, ids, rows, xy, e, sel):
         segs = []
@@ -195,6 +225,8 @@ class _Film:
         self.dynamic = []
         add = self.dynamic.append
         p = h.platform_xy[e] / 1e3
+        if self.follow:
+            self._limits(p)
         wedges, colours = [], []
         for u, look, half in self.beams.get(int(h.epoch[e]), []):
             az = 90.0 - math.degrees(look)  # array azimuth from +y (to +x) -> CCW from +x
