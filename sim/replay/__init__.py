@@ -8,10 +8,12 @@
   misreading adversary;
 - :mod:`~sim.replay.replay`: :func:`replay_log`, the steps together;
 - :mod:`~sim.replay.observe`: the misreading adversary;
-- :mod:`~sim.replay.plots`: the replay's PNGs.
+- :mod:`~sim.replay.plots`: the replay's PNGs;
+- :mod:`~sim.replay.animate`: the animated view (``--animate``: run.gif or run.mp4).
 """
 
 from sim.errors import ReplayError as ReplayError
+from sim.replay.animate import animate_replay as animate_replay
 from sim.replay.replay import ReplayResult as ReplayResult
 from sim.replay.replay import ReplaySettings as ReplaySettings
 from sim.replay.replay import replay_file as replay_file
