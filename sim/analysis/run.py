@@ -43,7 +43,8 @@ from sim.analysis.checks import interval_warnings
 from sim.analysis.closed_loop import compare_realised, predict_closed_loop, trajectory_stats
 from sim.analysis.explore import Transitions, explore
 from sim.analysis.plans import action_effect, analyse_exploration
-from sim.analysis.plots import plot_run
+from sim.analysis.plots import plot_ground, plot_run
+from sim.analysis.truth import GroundHistory, score_tracks
 from sim.engine import Engine, EpochRecord, resolve_background
 from sim.engine.engine import FIDELITY
 from sim.intercept.listener import RunListener
@@ -206,7 +207,7 @@ def run_scenario(
     try:
         if recorder is not None:
             recorder.open()
-        summary = _pipeline(scenario, recorder, tm, progress, settings, epoch_options)
+        summary, ground = _pipeline(scenario, recorder, tm, progress, settings, epoch_options)
     except BaseException as exc:
         if recorder is not None:
             status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
@@ -218,6 +219,7 @@ def run_scenario(
         write_json(out / "summary.json", summary)
         if plots:
             plot_run(summary, out)
+            plot_ground(ground, out)
     tm.total_s = time.perf_counter() - t_start
     return summary, tm
 
@@ -344,6 +346,8 @@ def _pipeline(
         )
     fox.finish_adversary(eng.k - 1, t_end, cl[-1].next_bin)
     realised, inside = compare_realised(real, pred, draws)
+    ground = GroundHistory.from_records([r for ph in records.values() for r in ph])
+    scoring = score_tracks(ground)
     new_warnings = interval_warnings(inside, realised, pred)
     fox.log_analysis(t_end, {}, {}, new_warnings)
     warnings += new_warnings
@@ -424,6 +428,11 @@ def _pipeline(
                 "P": view.estimate.P,
                 "n_samples": view.n_samples,
             },
+            "truth_scoring": {
+                "cutoff_m": scoring.cutoff_m,
+                "order": scoring.order,
+                "stats": scoring.stats(),
+            },
             "series": {
                 "sinr_db": {ph: [float(r.sinr_db) for r in records[ph]] for ph in records},
                 "action": {ph: [int(r.action) for r in records[ph]] for ph in records},
@@ -446,7 +455,7 @@ def _pipeline(
         )
     if recorder is not None:
         recorder.write("/run/summary", {"summary": summary}, time_s=t_end)
-    return summary
+    return summary, ground
 
 
 # ------------------------------------------------------------------------------ results API
