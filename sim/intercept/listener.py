@@ -193,6 +193,30 @@ def listen_estimate(
     return est, err
 
 
+def error_curve(
+    states: np.ndarray,
+    modes: np.ndarray,
+    conf: adversary.Confusion,
+    label_states: np.ndarray,
+    label_actions: np.ndarray,
+    P: np.ndarray,
+    policy: np.ndarray,
+) -> dict[str, list]:
+    """The listener's (EM on its observed ``states``, ``modes`` through ``conf``) and the
+    label adversary's summed TV errors of mu and P at :func:`prefix_lengths` epochs."""
+    keys = ("n", "listener_tv_policy", "listener_tv_P", "label_tv_policy", "label_tv_P")
+    curve: dict[str, list] = {k: [] for k in keys}
+    for n in prefix_lengths(len(modes) - 1):
+        _, e = listen_estimate(states[: n + 1], modes[: n + 1], conf, P, policy)
+        lab = adversary_view(label_states[: n + 1], label_actions[: n + 1], P, policy)
+        curve["n"].append(n)
+        curve["listener_tv_policy"].append(e.policy.tv_sum)
+        curve["listener_tv_P"].append(e.P.tv_sum)
+        curve["label_tv_policy"].append(lab.error.policy.tv_sum)
+        curve["label_tv_P"].append(lab.error.P.tv_sum)
+    return curve
+
+
 def listen(
     training: ListenerTraining,
     items: list[tuple[Any, EpochIntercepts]],
@@ -208,16 +232,7 @@ def listen(
     true_states = np.asarray(label_states)[: len(items)]
     conf = training.confusion()
     est, err = listen_estimate(states, modes, conf, P, policy)
-    curve: dict[str, list] = {k: [] for k in ("n", "listener_tv_policy", "listener_tv_P",
-                                             "label_tv_policy", "label_tv_P")}  # fmt: skip
-    for n in prefix_lengths(len(items) - 1):
-        _, e = listen_estimate(states[: n + 1], modes[: n + 1], conf, P, policy)
-        lab = adversary_view(label_states[: n + 1], label_actions[: n + 1], P, policy)
-        curve["n"].append(n)
-        curve["listener_tv_policy"].append(e.policy.tv_sum)
-        curve["listener_tv_P"].append(e.P.tv_sum)
-        curve["label_tv_policy"].append(lab.error.policy.tv_sum)
-        curve["label_tv_P"].append(lab.error.P.tv_sum)
+    curve = error_curve(states, modes, conf, label_states, label_actions, P, policy)
     return {
         "training": training.to_dict(),
         "n_epochs": len(items),

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from sim.intercept.classify import ModeClassifier
-from sim.intercept.listener import listen_estimate, prefix_lengths
+from sim.intercept.listener import error_curve, listen_estimate
 from sim.intercept.topics import LISTENER_TOPICS
 
 
@@ -30,7 +30,6 @@ def replay_listener(
     closed_epochs : (n,) epoch indices of the closed loop; states, actions : the label
     adversary's (n+1,) trajectory; P (U, X, X), policy (X, U) : the radar's model."""
     from adversary import Confusion
-    from sim.analysis.closed_loop import adversary_view
 
     lst = log.records(LISTENER_TOPICS[2])
     cls_msgs = log.records(LISTENER_TOPICS[1])
@@ -51,16 +50,7 @@ def replay_listener(
     )
     P, policy = np.asarray(P, float), np.asarray(policy, float)
     est, err = listen_estimate(inferred, modes, conf, P, policy)
-    curve: dict[str, list] = {k: [] for k in ("n", "listener_tv_policy", "listener_tv_P",
-                                             "label_tv_policy", "label_tv_P")}  # fmt: skip
-    for n in prefix_lengths(len(cls_msgs) - 1):
-        _, e = listen_estimate(inferred[: n + 1], modes[: n + 1], conf, P, policy)
-        lab = adversary_view(states[: n + 1], actions[: n + 1], P, policy)
-        curve["n"].append(n)
-        curve["listener_tv_policy"].append(e.policy.tv_sum)
-        curve["listener_tv_P"].append(e.P.tv_sum)
-        curve["label_tv_policy"].append(lab.error.policy.tv_sum)
-        curve["label_tv_P"].append(lab.error.P.tv_sum)
+    curve = error_curve(inferred, modes, conf, states, actions, P, policy)
     U = P.shape[0]
     pos = {int(k): i for i, k in enumerate(closed_epochs)}
     true = np.array([actions[pos[m["epoch"]]] for m in cls_msgs if m["epoch"] in pos], dtype=int)

@@ -38,11 +38,8 @@ import numpy as np
 import adversary
 import control
 from sim.analysis.closed_loop import adversary_view
-from sim.analysis.explore import Transitions, explore
-from sim.analysis.plans import estimate_mdp, scenario_plans
-from sim.engine import Engine
+from sim.analysis.plans import scenario_plans
 from sim.intercept import listener_rngs, train_listener
-from sim.scenario.io import scenario_from_dict
 from sim.study.measures import finite
 
 LISTENER_QUANTITIES: tuple[str, ...] = (
@@ -104,21 +101,13 @@ def listener_quantities(emp, pi, training, n: int, rng) -> dict:
 
 def listener_point(scenario: dict, seed: int, analysis: dict) -> dict:
     """The listener point (module doc)."""
-    from sim.study.points import LISTENER_POINT
+    from sim.study.points import LISTENER_POINT, explore_point
 
     settings = LISTENER_POINT.settings(analysis)
     data = copy.deepcopy(scenario)
-    data.setdefault("run", {})["seed"] = int(seed) % (2**63)
     data.setdefault("adversary", {}).setdefault("receiver", {})["enabled"] = True
-    scn = scenario_from_dict(data, source="study point")
-    eng = Engine(scn)
-    warm = settings["warmup_epochs"]
-    recs = explore(eng, warmup_epochs=None if warm < 0 else warm)
-    c = scn.control
-    emp = estimate_mdp(
-        Transitions.from_records(recs), c, min_pair_visits=int(settings["min_pair_visits"])
-    )
-    masked = scenario_plans(emp, c)["masked"]
+    scn, eng, _, emp = explore_point(data, seed, settings)
+    masked = scenario_plans(emp, scn.control)["masked"]
     train_rng, _ = listener_rngs(scn.seed)
     training = train_listener(scn, {}, emp.bin_map, emp.n_states, train_rng)
     q = listener_quantities(

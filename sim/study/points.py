@@ -194,22 +194,32 @@ def _resolve_engine(scenario: dict) -> dict:
     return json.loads(json.dumps(plain))  # tuples -> lists: the canonical, hashable form
 
 
-def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
-    """The engine point (module doc): ``warmup_epochs`` (default 2 |U|, as ``mfrsim run``)
-    then ``run.exploration_epochs``; bins explored fewer than ``min_pair_visits`` times per
-    action merge into the nearest reachable one. The SINR of a state for the parametric
-    fit is its bin's representative SINR (``control.sinr_point``)."""
-    settings = ENGINE_POINT.settings(analysis)
+def explore_point(scenario: dict, seed: int, settings: dict):
+    """(scenario, engine, exploration records, empirical MDP) of one point: the scenario at
+    ``seed``, its ``warmup_epochs`` and exploration, states explored fewer than
+    ``min_pair_visits`` times per action merged (the engine and listener points share it)."""
     data = copy.deepcopy(scenario)
     data.setdefault("run", {})["seed"] = int(seed) % (2**63)
     scn = scenario_from_dict(data, source="study point")
     eng = Engine(scn)
     warm = settings["warmup_epochs"]
     recs = explore(eng, warmup_epochs=None if warm < 0 else warm)
-    c = scn.control
     emp = estimate_mdp(
-        Transitions.from_records(recs), c, min_pair_visits=int(settings["min_pair_visits"])
+        Transitions.from_records(recs),
+        scn.control,
+        min_pair_visits=int(settings["min_pair_visits"]),
     )
+    return scn, eng, recs, emp
+
+
+def engine_point(scenario: dict, seed: int, analysis: dict) -> dict:
+    """The engine point (module doc): ``warmup_epochs`` (default 2 |U|, as ``mfrsim run``)
+    then ``run.exploration_epochs``; bins explored fewer than ``min_pair_visits`` times per
+    action merge into the nearest reachable one. The SINR of a state for the parametric
+    fit is its bin's representative SINR (``control.sinr_point``)."""
+    settings = ENGINE_POINT.settings(analysis)
+    scn, eng, recs, emp = explore_point(scenario, seed, settings)
+    c = scn.control
     plans = scenario_plans(emp, c)
     grid = control.StateGrid(c.n_states, c.sinr_min_db, c.sinr_max_db)
     bin_sinr = grid.centres_db if c.sinr_point == "centre" else grid.edges_db[:-1]

@@ -258,7 +258,11 @@ warmup_epochs = 1
     visits = np.asarray(out["details"]["bin_visits"])
     assert visits.sum() == 24 and q["reachable_states"] == len(out["details"]["bins"])
     assert 1 <= q["reachable_states"] <= 4
-    assert q["masked_cost_ratio"] <= 1.2 + 1e-6  # test-small.toml: control.masking.budget 0.2
+    if q["reachable_states"] >= 2:  # test-small.toml: control.masking.budget 0.2
+        assert q["masked_cost_ratio"] <= 1.2 + 1e-6
+    else:  # with the training cells' contamination (cpi) this micro scene may detect nothing:
+        # one state, every plan costs nothing, and no ratio is defined
+        assert q["masked_cost_ratio"] is None
     # the engine point masks what `mfrsim run` masks: a structured P block with a floor is
     # accepted, without one the scenario's own rule refuses it and names the key
     floor = text.replace(
