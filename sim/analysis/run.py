@@ -44,6 +44,7 @@ from sim.analysis.closed_loop import compare_realised, predict_closed_loop, traj
 from sim.analysis.explore import Transitions, explore
 from sim.analysis.plans import action_effect, analyse_exploration
 from sim.analysis.plots import plot_run
+from sim.analysis.stap_plots import write_stap
 from sim.engine import Engine, EpochRecord, resolve_background
 from sim.engine.engine import FIDELITY
 from sim.intercept.listener import RunListener
@@ -218,6 +219,7 @@ def run_scenario(
         write_json(out / "summary.json", summary)
         if plots:
             plot_run(summary, out)
+            write_stap(scenario, out)  # sim.analysis.stap_plots: the first target's ring
     tm.total_s = time.perf_counter() - t_start
     return summary, tm
 

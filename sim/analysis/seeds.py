@@ -32,3 +32,13 @@ def replay_streams(seed: int) -> dict[str, np.random.Generator]:
     the first keeps the key that replay.json files of version 1 were made with."""
     keys = ([int(seed), REPLAY_ENTROPY], [int(seed), REPLAY_ENTROPY, 1])
     return {n: np.random.default_rng(k) for n, k in zip(REPLAY_STREAMS, keys, strict=True)}
+
+
+#: the STAP plots' Monte Carlo (training draws): SeedSequence([seed, STAP_ENTROPY]), keyed
+#: apart from the run's streams so that the plots never redraw a run's numbers
+STAP_ENTROPY = 0x73746170
+
+
+def stap_stream(seed: int) -> np.random.Generator:
+    """The generator of :func:`sim.analysis.stap_plots.write_stap` for a seed."""
+    return np.random.default_rng([int(seed), STAP_ENTROPY])

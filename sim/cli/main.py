@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "run": "run",
     "paper": "paper",
     "replay": "replay",
+    "stap": "stap",
 }
 
 __all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "InputError", "main"]

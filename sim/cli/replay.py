@@ -27,6 +27,7 @@ from sim.cli.args import add_force_argument, count, seed
 from sim.cli.outdir import StagedOutput
 from sim.errors import EXIT_FAILED, EXIT_OK, InputError  # noqa: E402
 from sim.progress import progress_bar
+from sim.replay.cpi_map import plot_detection_map
 from sim.replay.plots import plot_replay
 from sim.replay.replay import ReplayError, replay_log, write_summary
 from sim.replay.tables import open_run_log
@@ -136,6 +137,7 @@ def _replay(args: argparse.Namespace, out: Path):
         write_summary(res, out)
         if not args.no_plots:
             plot_replay(res, out)
+            plot_detection_map(log, out, footer=res.span.describe())  # full-CPI runs only
         bar.update(1)
     return res
 

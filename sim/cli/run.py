@@ -124,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
     emp = summary["empirical_mdp"]
     ins = summary["inside_predicted"]
     print(f"scenario {summary['scenario']!r} seed {summary['seed']} -> {out}")
+    print("outputs: " + ", ".join(sorted(p.name for p in Path(out).iterdir())))
     print(
         f"reachable SINR bins {sorted(set(emp['bins']))} of "
         f"{summary['state_grid']['n_bins']}; "

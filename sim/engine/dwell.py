@@ -88,6 +88,17 @@ FIDELITIES = ("cheap", "full")
 CHEAP_METHOD = {"smi": "smi-beta", "low-rank": "low-rank-beta", "loaded": "loaded-beta"}
 
 
+def active_jammers(state: SceneState) -> tuple[tuple[float, float], ...]:
+    """(azimuth (deg, to 0.1), JNR (dB)) of the jammers that are on: the covariance-bank key."""
+    return tuple(
+        (round(float(az), 1), float(jnr))
+        for az, jnr, on in zip(
+            state.jammer_azimuth_deg, state.jammer_jnr_db, state.jammer_on, strict=True
+        )
+        if on
+    )
+
+
 class DwellPhysics:
     """The physical layer as the engine uses it; one verb: :meth:`frame`.
 
@@ -165,6 +176,16 @@ class DwellPhysics:
         h = self.radar.scene.platform.altitude_m
         ground = math.sqrt(max(ring_m**2 - h**2, 0.0))
         return float(self.env.gamma_db_at(ground, math.degrees(look_rad)))
+
+    def ring_covariance(
+        self, mode: int, range_m: float, look_rad: float, state: SceneState
+    ) -> tuple[physical.Scene, physical.CachedCovariance]:
+        """The :class:`physical.Scene` and cached R_u that a dwell of ``mode`` looking at
+        array azimuth ``look_rad`` uses for the ring at slant ``range_m`` (the clutter
+        reflectivity under the look, the jammers that are on in ``state``)."""
+        jams = active_jammers(state)
+        cache = self._cache(mode, self._gamma_db(float(range_m), float(look_rad)), jams)
+        return cache.scene, cache.get(float(range_m), look_azimuth_deg=math.degrees(look_rad))
 
     # -------------------------------------------------------------------- beam grids
     def beam_grid(self, mode: int) -> np.ndarray:
@@ -259,13 +280,7 @@ class DwellPhysics:
         for k, w in enumerate(windows_m):
             if w is not None:
                 lit[k] &= (geom.range_m >= w[0]) & (geom.range_m <= w[1])
-        jams = tuple(
-            (round(float(az), 1), float(jnr))
-            for az, jnr, on in zip(
-                state.jammer_azimuth_deg, state.jammer_jnr_db, state.jammer_on, strict=True
-            )
-            if on
-        )
+        jams = active_jammers(state)
         dwell_idx, tgt = np.nonzero(lit)  # dwell-major
         out: list[list[TargetReturn]] = [[] for _ in range(D)]
         processed = np.zeros(D, dtype=np.int64)

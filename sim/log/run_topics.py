@@ -50,6 +50,7 @@ _LOGDETS = {"type": "object", "additionalProperties": {"type": ["number", "strin
 RUN_TOPICS = (
     "/physical/dwells",
     "/physical/detections",
+    "/physical/cpi",  # written in the full-CPI fidelity only
     "/tracking/tracks",
     "/control/epoch",
     "/truth/targets",

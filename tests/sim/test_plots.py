@@ -141,6 +141,7 @@ def test_bin_labels_name_the_db_edges_of_the_clipped_grid():
 def test_run_and_replay_figures_follow_the_conventions(run_and_replay):
     names = {p.rsplit("/", 1)[-1] for _, p, _ in run_and_replay}
     assert {"sinr.png", "transitions.png", "plans.png", "occupation.png"} <= names
+    assert {"stap_sinr_loss.png", "stap_spectrum.png"} <= names  # sim.analysis.stap_plots
     assert {"scene.png", "plan.png", "adversary_error.png"} <= names
     for fig, path, dpi in run_and_replay:
         assert problems(fig, dpi) == [], path
