@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.colors import TwoSlopeNorm
+from matplotlib.colors import Normalize
 
 from sim.log.reader import RunLog
 from sim.plotting import DPI, MIN_FONT_PT, subplots
@@ -133,6 +133,17 @@ def _busiest_dwell(cells: CPICells) -> np.ndarray:
     return np.flatnonzero(inv == best)
 
 
+def _offsets(cells: CPICells, idx: np.ndarray) -> np.ndarray:
+    """Each bin of ``idx`` relative to the middle bin of its cell (the target's bin: the
+    margin bins flank it)."""
+    out = np.empty(idx.size, dtype=np.int64)
+    for c in np.unique(cells.cell[idx]):
+        m = cells.cell[idx] == c
+        b = cells.bin[idx][m]
+        out[m] = b - b[b.size // 2]
+    return out
+
+
 def plot_detection_map(log: RunLog, out_dir: str | Path, *, footer: str | None = None):
     """Write ``detection_map.png`` into ``out_dir`` (module doc); None when the log has no
     ``/physical/cpi`` v2 cells. ``footer``: the replay's span line."""
@@ -143,11 +154,11 @@ def plot_detection_map(log: RunLog, out_dir: str | Path, *, footer: str | None =
     to_y = (lambda b: b * bin_m / 1e3) if bin_m else (lambda b: b.astype(float))  # noqa: E731
     y_label = "range (km)" if bin_m else "range bin (index, c/(2B) each)"
     fig, (ax, ax_d) = subplots(
-        1, 2, figsize=(12, 4.8), layout="constrained", gridspec_kw={"width_ratios": [1.5, 1]}
+        1, 2, figsize=(12, 5.6), layout="constrained", gridspec_kw={"width_ratios": [1.5, 1]}
     )
     ep, b, r = _epoch_map(cells)
-    lim = max(float(np.max(np.abs(r))), 1.0)
-    norm = TwoSlopeNorm(vcenter=0.0, vmin=min(float(r.min()), -1.0), vmax=max(float(r.max()), 1.0))
+    lim = min(max(float(np.max(np.abs(r))), 1.0), 30.0)  # symmetric: red above, blue below
+    norm = Normalize(vmin=-lim, vmax=lim)
     hit = r > 0
     sc = ax.scatter(ep, to_y(b), c=r, s=9, marker="s", cmap="RdBu_r", norm=norm, lw=0)
     ax.scatter(
@@ -176,33 +187,40 @@ def plot_detection_map(log: RunLog, out_dir: str | Path, *, footer: str | None =
     e0, d0 = int(cells.epoch[idx[0]]), int(cells.dwell[idx[0]])
     stat_db = 10.0 * np.log10(np.maximum(cells.statistic[idx], 1e-30))
     thr_db = 10.0 * np.log10(np.maximum(cells.threshold[idx], 1e-30))
+    rel = _offsets(cells, idx)
     for k, c in enumerate(np.unique(cells.cell[idx])):
         m = cells.cell[idx] == c
-        yy = to_y(cells.bin[idx][m])
+        off = rel[m]
+        centre = int(cells.bin[idx][m][off == 0][0])
         tid = int(cells.target[idx][m][0])
         state = "detected" if cells.detected[c] else "missed"
+        where = f"{to_y(np.array([centre]))[0]:.2f} km" if bin_m else f"bin {centre}"
         ax_d.plot(
-            yy,
+            off,
             stat_db[m],
             "o-",
             color=f"C{k % 10}",
             ms=4,
-            lw=0.8,
-            label=f"target {tid}: {state}, SINR {cells.sinr_db[c]:.1f} dB",
+            lw=0.9,
+            label=f"target {tid} at {where}: {state}, SINR {cells.sinr_db[c]:.1f} dB",
         )
         ax_d.plot(
-            yy,
+            off,
             thr_db[m],
             "_",
             color="k",
-            ms=12,
+            ms=14,
             mew=1.5,
             label="threshold (per bin)" if k == 0 else None,
         )
-    ax_d.set_xlabel(y_label)
+    size = f"{bin_m:.0f} m" if bin_m else "c/(2B)"
+    ax_d.set_xlabel(f"range bin from the target's bin (bins of {size})")
+    offs = [int(b) for b in np.unique(np.r_[0, rel])]
+    ax_d.set_xticks(offs)
+    ax_d.set_xlim(min(offs) - 0.5, max(offs) + 0.5)
     ax_d.set_ylabel(f"{cells.detector} statistic (dB)")
     ax_d.set_title(f"epoch {e0}, dwell {d0}: the dwell with the most tested bins", fontsize=8)
-    ax_d.legend(loc="best", fontsize=7)
+    ax_d.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=7, ncol=2, frameon=False)
     if footer:
         fig.text(0.005, 0.005, footer, fontsize=MIN_FONT_PT, ha="left", va="bottom")
     path = Path(out_dir) / "detection_map.png"
