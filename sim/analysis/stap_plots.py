@@ -115,8 +115,9 @@ def plot_sinr_loss(
             ls="-.",
             label=f"mainbeam clutter Doppler \u03c9_c = {view.clutter_doppler:.3f}",
         )
-    lo = float(np.min(_db(curves.optimal)))
-    ax.set_ylim(max(lo - 8.0, -80.0), 3.0)
+    means = [curves.optimal, curves.clairvoyant_low_rank, curves.low_rank.mean(axis=0)]
+    lo = float(min(np.min(_db(m)) for m in means))
+    ax.set_ylim(max(lo - 3.0, -80.0), 3.0)  # an exact null would be -inf: floor at -80 dB
     ax.set_xlim(d[0], d[-1])
     ax.axhline(0.0, color="0.85", lw=0.6, zorder=0)
     ax.set_xlabel("normalised Doppler \u03c9 = f_D / f_r (cycles/pulse)")

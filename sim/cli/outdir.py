@@ -1,6 +1,6 @@
 """Output folders of the commands: never overwritten silently, never half-written.
 
-One rule for ``run``, ``paper``, ``replay`` and ``mask`` (``--out DIR``; docs/cli.md):
+One rule for ``run``, ``paper``, ``replay``, ``mask`` and ``stap`` (``--out DIR``; docs/cli.md):
 
 * DIR missing or empty: the command writes there. DIR non-empty: refused (exit 2, before any
   work) unless ``--force``, which replaces DIR's contents — but only once the new output is
