@@ -108,7 +108,10 @@ def test_cli_run_writes_outputs_and_rejects_bad_input(tmp_path, capsys):
         "transitions.png",
         "plans.png",
         "occupation.png",
+        "stap_sinr_loss.png",
+        "stap_spectrum.png",
     }
+    assert (tmp_path / "stap.json").is_file()
     assert main(["run", "scenarios/test-small.toml", "--set", "run.epoch_s=-1"]) == 2
     # the flag is checked, then validated with the scenario like --set
     assert main(["run", "--background-search", "fine_track"]) == 2

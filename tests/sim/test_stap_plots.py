@@ -210,7 +210,9 @@ def test_cli_bad_input_exits_2_naming_the_flag(tmp_path, capsys, flags, named):
     assert not (tmp_path / "x").exists()
 
 
-@pytest.mark.parametrize("flags", [["--draws", "1"], ["--range-km", "abc"], ["--jammers", "x"]])
+@pytest.mark.parametrize(
+    "flags", [["--draws", "1"], ["--range-km", "abc"], ["--jammers", "x"], ["--seed", "-1"]]
+)
 def test_cli_unparsable_flags_exit_2(tmp_path, capsys, flags):
     with pytest.raises(SystemExit) as e:
         main(["stap", SMALL, "-o", str(tmp_path / "x"), *flags])
