@@ -8,10 +8,12 @@
   misreading adversary;
 - :mod:`~sim.replay.replay`: :func:`replay_log`, the steps together;
 - :mod:`~sim.replay.observe`: the misreading adversary;
-- :mod:`~sim.replay.plots`: the replay's PNGs.
+- :mod:`~sim.replay.plots`: the replay's PNGs;
+- :mod:`~sim.replay.cpi_map`: the per-range-bin detection map of a full-CPI run.
 """
 
 from sim.errors import ReplayError as ReplayError
+from sim.replay.cpi_map import plot_detection_map as plot_detection_map
 from sim.replay.replay import ReplayResult as ReplayResult
 from sim.replay.replay import ReplaySettings as ReplaySettings
 from sim.replay.replay import replay_file as replay_file
