@@ -10,10 +10,12 @@
 - :mod:`~sim.replay.observe`: the misreading adversary;
 - :mod:`~sim.replay.plots`: the replay's PNGs;
 - :mod:`~sim.replay.animate`: the animated view (``--animate``: run.gif or run.mp4).
+- :mod:`~sim.replay.cpi_map`: the per-range-bin detection map of a full-CPI run.
 """
 
 from sim.errors import ReplayError as ReplayError
 from sim.replay.animate import animate_replay as animate_replay
+from sim.replay.cpi_map import plot_detection_map as plot_detection_map
 from sim.replay.replay import ReplayResult as ReplayResult
 from sim.replay.replay import ReplaySettings as ReplaySettings
 from sim.replay.replay import replay_file as replay_file
