@@ -104,3 +104,29 @@ def test_a_cheap_run_has_no_map(tmp_path):
     log = load_log(path)
     assert "/physical/cpi" not in log.topics
     assert cpi_cells(log) is None and plot_detection_map(log, tmp_path) is None
+
+
+def test_foxglove_cpi_image_is_official_and_carries_the_engines_statistics(full_log):
+    """The full-CPI companion image (/foxglove/cpi, foxglove.RawImage 32FC1): valid against
+    Foxglove's official schema, one row per (dwell, target window) holding the engine's
+    statistic / (2 threshold), clipped to [0, 1]."""
+    import base64
+    import json
+
+    import jsonschema
+
+    from sim.log.foxglove import official_schema_bytes
+    from sim.log.foxglove_topics import CompanionLogger
+
+    _, records = full_log
+    res = next(r.result for r in records if any(d.cpi for d in r.result.dwells))
+    scn = load_scenario(SMALL, overrides=[*MICRO, 'run.fidelity="full_cpi"'])
+    msg = CompanionLogger(None, scn, ())._cpi_image(res)
+    jsonschema.validate(msg, json.loads(official_schema_bytes("RawImage")))
+    img = np.frombuffer(base64.b64decode(msg["data"]), "<f4").reshape(msg["height"], -1)
+    outcomes = [o for d in res.dwells for _, _, o in d.cpi]
+    assert img.shape == (len(outcomes), max(len(o.bins) for o in outcomes))
+    for row, o in zip(img, outcomes, strict=True):
+        want = np.clip(np.asarray(o.statistics) / (2 * np.asarray(o.thresholds)), 0, 1)
+        np.testing.assert_allclose(row[: len(want)], want, rtol=1e-6)
+        assert np.all(row[len(want) :] == 0)
