@@ -96,7 +96,7 @@ INT_ARGS = [
     (["replay", "x.mcap", "--out", "x", "--adversary-trials", "-1"], "--adversary-trials"),
     (["replay", "x.mcap", "--out", "x", "--adversary-samples", "0"], "--adversary-samples"),
     (["replay", "x.mcap", "--out", "x", "--min-pair-visits", "1"], "--min-pair-visits"),
-    (["study", "s.toml", "--out", "x", "--workers", "0"], "--workers"),
+    (["study", "s.toml", "--out", "x", "--workers", "-1"], "--workers"),
     (["study", "s.toml", "--out", "x", "--batch-size", "0"], "--batch-size"),
     (["run", "--seed", "1.5"], "--seed"),
 ]
