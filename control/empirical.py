@@ -211,7 +211,8 @@ def estimate_empirical_mdp(
         maximum-likelihood value on the transition counts
         (:func:`control.fit_dirichlet_concentration`);
         ``fallback_alpha`` is used instead when that fit is at a bound of its range (the
-        result's ``alpha_fit`` says so)
+        result's ``alpha_fit`` says so) or when one state is reachable (no fit: each row
+        has one cell, ``alpha_fit`` None)
     """
     bins_seq = np.asarray(bins_seq, dtype=int)
     actions = np.asarray(actions, dtype=int)
@@ -248,7 +249,9 @@ def estimate_empirical_mdp(
     counts = np.zeros((U, X, X))
     np.add.at(counts, (actions[:-1], states[:-1], states[1:]), 1)
     fit = None
-    if fitted:
+    if fitted and X < 2:  # one reachable state: each row has one cell, alpha is unidentified
+        alpha = fallback_alpha
+    elif fitted:
         fit = fit_dirichlet_concentration(counts)
         alpha = fallback_alpha if fit.at_bound else fit.alpha
     P, P_iv = dirichlet_posterior(counts, alpha, level=level)

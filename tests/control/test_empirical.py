@@ -176,6 +176,13 @@ def test_fitted_prior_falls_back_when_the_fit_is_at_a_bound():
     for bad in (True, "fit", 0.0):
         with pytest.raises(ValueError, match="alpha"):
             estimate_empirical_mdp(bins, acts, np.full(n, 10.0), np.full(n, 0.1), alpha=bad, **kw)
+    # one reachable state: every row is one cell, nothing to fit; P is 1 whatever alpha
+    one = estimate_empirical_mdp(
+        np.zeros(n + 1, int), acts, np.full(n, 10.0), np.full(n, 0.1), alpha="fitted",
+        fallback_alpha=0.7, **kw,
+    )  # fmt: skip
+    assert one.n_states == 1 and one.alpha_fit is None and one.alpha == 0.7
+    np.testing.assert_array_equal(one.P, 1.0)
 
 
 def test_markov_test_on_a_hand_computed_table():
