@@ -29,6 +29,7 @@ from .config import Scene as Scene
 from .config import WaveformConfig as WaveformConfig
 from .contaminated import ContaminatedDraw as ContaminatedDraw
 from .contaminated import bartlett_wishart_factor as bartlett_wishart_factor
+from .contaminated import cells_complement_factor as cells_complement_factor
 from .contaminated import contaminated_draw as contaminated_draw
 from .covariance import CachedCovariance as CachedCovariance
 from .covariance import ClutterPatches as ClutterPatches

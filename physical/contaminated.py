@@ -26,11 +26,19 @@ complement coordinates (where R_u = diag(lambda)): the sample space of the clutt
 coordinates, a uniformly random r-dim subspace of C^K (their rows are Gaussian and
 independent of the complement's), is projected out, leaving a CW(K - r - c, diag(lambda))
 of the echo-free cells plus the c contaminated cells mixed by R^H R = (I - P)[cells, cells]
-(drawn: O(K r^2 + m^3), m = n - r). Its eigenvalues above the rank threshold
-(``rank = "auto"``; a fixed rank keeps the r largest of the clutter's and these) add their
-eigenvectors to the projected subspace. The weights' SINR is that of the projection on the
-true R_u times the loss; the LR-ANMF statistic is the known-subspace law of
-:func:`physical.detector_statistic_draw` with that SINR and rank. Neglected: the tilt of the
+(O(m^3), m = n - r). That block is drawn in O(c^3), not from a K x r QR: with F a Haar
+c-frame of C^K, F = Z (Z^H Z)^-1/2 for Z ~ CN(0, I) (K, c), its law is that of
+F^H (I - P_0) F = (A + B)^-1/2 A (A + B)^-1/2, A = Z_a^H Z_a ~ CW_c(K - r, I) and
+B = Z_b^H Z_b ~ CW_c(r, I) independent (Z's first K - r and last r rows; A by Bartlett's
+factor, A = T_a T_a^H, so R = T_a^H (A + B)^-1/2), the complex matrix Beta(K - r, r). Only
+R^H R matters: R -> Q R (Q unitary) leaves the law of Y Y^H unchanged (the noise's rows are
+isotropic). With c = 0 nothing is projected. The eigenvalues of this R_hat above the rank
+threshold (``rank = "auto"``; a fixed rank keeps the r largest of the clutter's and these)
+add their eigenvectors to the projected subspace; when threshold x I - R_hat has a Cholesky
+factor, none is above it (Sylvester's inertia) and the eigendecomposition is skipped. The
+weights' SINR is that of the projection on the true R_u times the loss; the LR-ANMF
+statistic is the known-subspace law of :func:`physical.detector_statistic_draw` with that
+SINR and rank. Neglected: the tilt of the
 estimated clutter subspace by a sub-threshold contaminant, and a second target in the cell
 under test itself (the SMI path adds its echo to x). Against process_window (NM = 128,
 K = 256, three 24-dB contaminants near the target's angle-Doppler, 60 trials): Pd 0.70 vs
@@ -40,11 +48,14 @@ K = 256, three 24-dB contaminants near the target's angle-Doppler, 60 trials): P
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import eigh, solve_triangular
+from scipy.linalg.blas import zherk
+from scipy.linalg.lapack import zpotrf
 
 from .adaptive import rank_threshold
 from .covariance import CachedCovariance
@@ -71,9 +82,28 @@ def bartlett_wishart_factor(n: int, dof: int, rng: np.random.Generator) -> np.nd
     |T_ii|^2 ~ Gamma(dof - i, 1), T_ij ~ CN(0, 1) for i > j (Bartlett; needs dof >= n)."""
     if dof < n:
         raise ValueError(f"bartlett_wishart_factor: needs dof >= n (dof = {dof}, n = {n})")
-    T = np.tril(complex_normal(rng, (n, n)), -1)
+    T = np.zeros((n, n), dtype=complex)
+    T[_strict_lower(n)] = complex_normal(rng, (n * (n - 1) // 2,))
     T[np.diag_indices(n)] = np.sqrt(rng.gamma(dof - np.arange(n), 1.0))
     return T
+
+
+@functools.lru_cache(maxsize=64)
+def _strict_lower(n: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.tril_indices(n, -1)
+
+
+def cells_complement_factor(K: int, r: int, c: int, rng: np.random.Generator) -> np.ndarray:
+    """R (c, c) with R^H R distributed as the first c cells' block (I - P)[:c, :c] of
+    I - P, P the orthogonal projection onto a uniformly random r-dim subspace of C^K:
+    R = T_a^H (A + B)^-1/2, A = T_a T_a^H ~ CW_c(K - r, I) (Bartlett), B ~ CW_c(r, I)
+    (module doc). O(c^3 + r c) against the K x r QR's O(K r^2)."""
+    if c == 0:
+        return np.zeros((0, 0), dtype=complex)
+    Ta = bartlett_wishart_factor(c, K - r, rng)
+    Tb = bartlett_wishart_factor(c, r, rng) if r >= c else complex_normal(rng, (c, r))
+    s, Q = np.linalg.eigh(Ta @ Ta.conj().T + Tb @ Tb.conj().T)
+    return Ta.conj().T @ ((Q / np.sqrt(s)) @ Q.conj().T)
 
 
 def _smi_forms(v, x, s, Y, K: int, rng):
@@ -97,6 +127,13 @@ def _smi_forms(v, x, s, Y, K: int, rng):
     return qvx, qvv, qxx, sinr
 
 
+def _all_below(R: np.ndarray, thr: float) -> bool:
+    """Every eigenvalue of the Hermitian R (its upper triangle) is below thr: thr I - R has
+    a Cholesky factor."""
+    _, info = zpotrf(thr * np.eye(R.shape[0]) - R, lower=False, overwrite_a=True, clean=False)
+    return info == 0
+
+
 def _low_rank(entry: CachedCovariance, v, s, echoes, K: int, rank, rng):
     """(SINR with the Beta loss, rank) of the low-rank processor (module doc), unwhitened."""
     lam, U, _ = entry.eigen()
@@ -110,19 +147,22 @@ def _low_rank(entry: CachedCovariance, v, s, echoes, K: int, rank, rng):
     # random r0-dim subspace of C^K, the clutter's rows being Gaussian) projected out.
     # Its K - r0 - c echo-free dimensions give a Wishart; the c contaminated cells enter
     # mixed by R^H R = (I - P)[cells, cells].
-    Gc = complex_normal(rng, (K, r0))
-    Gq, _ = np.linalg.qr(Gc)
-    Mc = np.eye(c) - Gq[:c] @ Gq[:c].conj().T  # the cells' block of I - P
-    Rm = np.linalg.cholesky(Mc).conj().T if c else np.zeros((0, 0))
+    Rm = cells_complement_factor(K, r0, c, rng)
     T = d[:, None] * bartlett_wishart_factor(m, K - r0 - c, rng)
-    Y = Un.conj().T @ (Rm @ echoes).T + d[:, None] * complex_normal(rng, (m, c))
-    R_hat = (T @ T.conj().T + Y @ Y.conj().T) / K
+    if c:
+        Y = Un.conj().T @ (Rm @ echoes).T + d[:, None] * complex_normal(rng, (m, c))
+        T = np.column_stack([T, Y])
+    R_hat = zherk(1.0 / K, T)  # T T^H / K, upper triangle only (read with lower=False)
     if rank == "auto":
-        mu, V = eigh(R_hat, subset_by_value=(rank_threshold(n, K), np.inf), driver="evr")
+        thr = rank_threshold(n, K)
+        if _all_below(R_hat, thr):
+            mu, V = np.zeros(0), np.zeros((m, 0))
+        else:
+            mu, V = eigh(R_hat, lower=False, subset_by_value=(thr, np.inf), driver="evr")
     elif r0 == 0:  # a fixed rank of 0: no projection
         mu, V = np.zeros(0), np.zeros((m, 0))
     else:  # a fixed rank: the r largest of the clutter and the complement's sample spikes
-        mu, V = eigh(R_hat, subset_by_index=(m - min(r0, m), m - 1), driver="evr")
+        mu, V = eigh(R_hat, lower=False, subset_by_index=(m - min(r0, m), m - 1), driver="evr")
         vals = np.r_[lam[m:], mu]
         top = np.argsort(vals)[::-1][: int(rank)]
         n_sp = int(np.sum(top >= r0))

@@ -148,3 +148,51 @@ def test_bartlett_factor_has_the_wishart_law():
     assert kstest(q, gamma(dof - n + 1).cdf).pvalue > 1e-3
     with pytest.raises(ValueError, match="dof >= n"):
         ph.bartlett_wishart_factor(5, 4, rng)
+
+
+def _qr_block(K, r, c, rng):
+    """The reference: the cells' block of I - P from a K x r Gaussian's QR (P onto its span)."""
+    G = rng.standard_normal((K, r)) + 1j * rng.standard_normal((K, r))
+    Gq, _ = np.linalg.qr(G)
+    return np.eye(c) - Gq[:c] @ Gq[:c].conj().T
+
+
+def _functionals(M):
+    e = np.array([1.0, 1j, -0.5][: M.shape[0]])
+    return {
+        "m00": M[0, 0].real,
+        "re_m01": M[0, 1].real,
+        "abs2_m01": abs(M[0, 1]) ** 2,
+        "e^H M e": float(np.real(e.conj() @ M @ e)),
+        "det": float(np.linalg.det(M).real),
+    }
+
+
+@pytest.mark.parametrize("K, r, c", [(64, 10, 2), (40, 2, 3), (30, 0, 2)])
+def test_cells_complement_factor_has_the_law_of_the_qr_projection(K, r, c):
+    """R^H R (the O(c^3) draw) against the QR of a K x r Gaussian: a two-sample KS test per
+    functional (entries, a fixed quadratic form, the determinant) at p > 1e-3 (10 tests:
+    family-wise size <= 1 %), and both against the closed forms M_00 ~ Beta(K - r, r) and
+    det M ~ prod_i Beta(K - r - i, r), i < c (complex Wilks' Lambda); r = 0 gives I."""
+    from scipy.stats import beta
+
+    rng = np.random.default_rng(11)
+    if r == 0:  # nothing projected: I (to rounding)
+        assert np.allclose(_gram(ph.cells_complement_factor(K, r, c, rng)), np.eye(c))
+        return
+    n_draws = 3000
+    new = [_functionals(_gram(ph.cells_complement_factor(K, r, c, rng))) for _ in range(n_draws)]
+    ref = [_functionals(_qr_block(K, r, c, rng)) for _ in range(n_draws)]
+    for key in new[0]:
+        a, b = np.array([d[key] for d in new]), np.array([d[key] for d in ref])
+        assert ks_2samp(a, b).pvalue > 1e-3, key
+    for draws in (new, ref):
+        m00 = np.array([d["m00"] for d in draws])
+        assert kstest(m00, beta(K - r, r).cdf).pvalue > 1e-3
+        det = np.array([d["det"] for d in draws])
+        wilks = np.prod([rng.beta(K - r - i, r, size=20000) for i in range(c)], axis=0)
+        assert ks_2samp(det, wilks).pvalue > 1e-3
+
+
+def _gram(R):
+    return R.conj().T @ R
