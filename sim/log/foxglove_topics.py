@@ -7,11 +7,11 @@ Alongside the ``mfrsim.*`` topics (replay's source), ``mfrsim run`` writes (docs
   ground azimuth phi + crab, physical.config);
 * ``/foxglove/scene`` (``foxglove.SceneUpdate``, :mod:`sim.log.foxglove_scene`) every
   epoch: the platform, the true targets with 30 s velocity arrows, the confirmed /
-  tentative tracks as their 1-sigma position ellipses (the 2-D tracker's (x, y) block of ``Track.P``, on the ground) with
-  their last 12 positions as line strips and their ids, every dwell's beam as a wedge of
-  its half-power width coloured by mode, the jammers (red when on); and every
-  ``run.log_flush_every_epochs`` epochs the static surveillance region and terrain
-  regions (lifetime 0: they stay);
+  tentative tracks as their 1-sigma position ellipses (the 2-D tracker's (x, y) block of
+  ``Track.P``, on the ground) with their last 12 positions as line strips and their ids,
+  every dwell's beam as a wedge of its half-power width coloured by mode, the jammers (red
+  when on); and every ``run.log_flush_every_epochs`` epochs the static surveillance region
+  and terrain regions (lifetime 0: they stay);
 * ``/foxglove/angle_doppler`` (``foxglove.RawImage``, ``32FC1``), once at the first epoch
   per action mode: the MVDR angle-Doppler spectrum (:func:`physical.angle_doppler_spectrum`)
   of the interference covariance of the clutter ring at the middle of the surveillance
