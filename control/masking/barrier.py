@@ -39,9 +39,16 @@ from .common import DC, Polytope
 #: Newton's stopping tolerance: relative dual residual y (w + G^T nu) - 1 and the absolute
 #: constraint residual, both in the sup norm.
 NEWTON_TOL = 1e-12
+#: The dual residual y w - 1 + y G^T nu is a sum of terms that cancel; in floating point it
+#: cannot fall below ~eps times their size, so each entry's tolerance is at least
+#: ROUNDOFF_FACTOR eps (|y w| + 1 + y |G|^T |nu|) (module doc, "Stopping").
+ROUNDOFF_FACTOR = 16.0
 NEWTON_MAX_ITER = 100
 #: Relative excess of the budget an inactive-budget step may have (rounding).
 BUDGET_RTOL = 1e-12
+EPS = float(np.finfo(float).eps)
+#: Weight of the interior plan in the start of a step from a plan with zeros (y ~ 1 there).
+START_MIX = SCALE_FLOOR
 
 
 def barrier_applicable(dc: DC, mode: str, pi_min: float) -> bool:
@@ -61,6 +68,7 @@ def barrier_newton(
     feasible y0 avoids that (the caller's job, :meth:`BarrierCCPSolver._step`).
     """
     y = np.array(y0, dtype=float)
+    absG = np.abs(Gs)
 
     def residual(y, nu):
         return w - 1.0 / y + Gs.T @ nu, Gs @ y - h
@@ -78,7 +86,11 @@ def barrier_newton(
         nu = cho_solve(F, -Gs @ (d * w - y), check_finite=False)
         rd, rp = residual(y, nu)
         for k in range(NEWTON_MAX_ITER):
-            if np.max(np.abs(y * rd)) <= NEWTON_TOL and np.max(np.abs(rp)) <= NEWTON_TOL:
+            # per entry: the size of the terms that cancel in y rd = y w - 1 + y G^T nu
+            floor = ROUNDOFF_FACTOR * EPS * (np.abs(y * w) + 1.0 + y * (absG.T @ np.abs(nu)))
+            if np.all(np.abs(y * rd) <= np.maximum(NEWTON_TOL, floor)) and (
+                np.max(np.abs(rp)) <= NEWTON_TOL
+            ):
                 return y, nu, k
             if k:
                 F = factor(d)
@@ -117,7 +129,9 @@ class BarrierCCPSolver(CCPSolver):
     """The CCP of :class:`control.masking.ccp.CCPSolver` (budget mode) with every step
     solved by :func:`barrier_newton` (module doc); same ``run`` and ``objective``."""
 
-    def __init__(self, poly: Polytope, dc: DC, *, cost0: float, pi0: np.ndarray) -> None:
+    def __init__(
+        self, poly: Polytope, dc: DC, *, cost0: float, pi0: np.ndarray, interior: np.ndarray
+    ) -> None:
         if not barrier_applicable(dc, "budget", 0.0):
             raise ValueError(f"Newton CCP steps need b < 0 and a >= 0 (got a = {dc.a}, b = {dc.b})")
         self.poly, self.dc, self.cost0, self.mode, self.pi_min = poly, dc, cost0, "budget", 0.0
@@ -127,6 +141,8 @@ class BarrierCCPSolver(CCPSolver):
         self._beta: float | None = None
         self._active = False
         self._pi0 = np.asarray(pi0, dtype=float).ravel()  # ctil . pi0 = 0 < beta
+        # a plan > 0 in the polytope (the uniform policy's): mixed into a start with zeros
+        self._interior = np.asarray(interior, dtype=float).ravel()
 
     def _set_budget(self, budget_cost: float | None) -> None:
         self._beta = None if budget_cost is None else budget_cost / self.cost0 - 1.0
@@ -172,7 +188,14 @@ class BarrierCCPSolver(CCPSolver):
             out = self._solve(s, w, x_on, True)
             if out is not None:
                 return out[0], ok, out[1]
-        out = self._solve(s, w, s, False)
+        # a strictly feasible start: x_k itself when interior, else (a vertex such as pi0)
+        # mixed with the interior plan; from the infeasible s the boundary cut every step to
+        # ~1e-2 and 100 steps did not reach feasibility (state_mdp(50), the "pi0" start)
+        if np.all(x > 0):
+            x_free = x
+        else:
+            x_free = (1.0 - START_MIX) * x + START_MIX * self._interior
+        out = self._solve(s, w, x_free, False)
         if out is None:
             return None, "Newton step failed (budget-free step)", np.nan
         x_u = out[0]

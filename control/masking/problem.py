@@ -152,7 +152,11 @@ class MaskingProblem:
         fast = solver == "newton"
         if fast and barrier_applicable(self.dc, "budget", self.pi_min):
             self._budget_solver = BarrierCCPSolver(
-                self.poly, self.dc, cost0=self.cost0, pi0=self.pi0
+                self.poly,
+                self.dc,
+                cost0=self.cost0,
+                pi0=self.pi0,
+                interior=uniform_policy_plan(mdp),
             )
         elif fast and lp_applicable(self.dc, "budget", self.pi_min):
             self._budget_solver = LPCCPSolver(self.poly, self.dc, cost0=self.cost0, P=mdp.P)
