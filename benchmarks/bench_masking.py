@@ -27,6 +27,8 @@ SLSQP from N random starts (the paper-style baseline) against one cold default s
 budget, paired; best objectives compared. ``--old-repeats``: repeats of the Clarabel route
 at |X| >= 100 (default: ``--repeats``), where one of its solves takes minutes; the new
 route still runs ``--repeats`` times, and the paired ratio uses the pairs that exist.
+``--old-max-size N``: the Clarabel route only at |X| <= N (the summary then has NaN
+for it above N, and its growth exponent uses the sizes it ran).
 ``--starts N``: instead of the timings, which documented start wins (each alone, Newton
 route) on N random models per size at 0.05, 0.3 and 0.8 b_max.
 ``--quick``: sizes 10 and 50, 3 repeats, a 5-point front, no SLSQP.
@@ -65,35 +67,9 @@ def spread(v):
     return f"{np.median(v):8.3f} [{v.min():.3f}, {v.max():.3f}]"
 
 
-def state_mdp(X, rng, *, n_core=10, leak=1e-3):
-    """An MDP shaped like the data-chosen state's (issue 17, docs/state.md): X = n_core SINR
-    bins x L = X / n_core levels of a slow feature; under each action the next bin is drawn
-    from a Dirichlet(1) law on the 3 bins around a mean that the action and the level move,
-    and the level stays w.p. 0.95, else steps to a neighbour; every row mixed with
-    ``leak`` uniform (the posterior mean's mass off the observed support). Costs U(0, 1)."""
-    L = X // n_core
-    if L * n_core != X:
-        raise SystemExit(f"--structure state needs |X| a multiple of {n_core}, got {X}")
-    U = 4
-    Pb = np.zeros((U, n_core, L, n_core))
-    for u in range(U):
-        for i in range(n_core):
-            for lev in range(L):
-                m = int(
-                    np.clip(round(i + (u - 1.5) + 2.0 * (lev / max(L - 1, 1) - 0.5)), 0, n_core - 1)
-                )
-                js = np.arange(max(m - 1, 0), min(m + 2, n_core))
-                Pb[u, i, lev, js] = rng.dirichlet(np.ones(js.size))
-    Pl = np.zeros((L, L))
-    for lev in range(L):
-        nb = [v for v in (lev - 1, lev + 1) if 0 <= v < L]
-        Pl[lev, lev] = 0.95 if nb else 1.0
-        for v in nb:
-            Pl[lev, v] = 0.05 / len(nb)
-    # x = (bin i, level l) -> (bin j, level l'): Pb[u, i, l, j] * Pl[l, l']
-    P = np.einsum("uilj,lm->uiljm", Pb, Pl).reshape(U, X, X)
-    P = (1 - leak) * P + leak / X
-    return control.MDP(P, rng.uniform(size=(X, U)))
+def state_mdp(X, rng):
+    """The data-chosen state's MDP shape (:func:`control.feature_state_mdp`)."""
+    return control.feature_state_mdp(X, rng)
 
 
 def make_mdp(X, structure):
@@ -249,6 +225,13 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 50, 100, 200])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--old-repeats", type=int, default=None)
+    ap.add_argument(
+        "--old-max-size",
+        type=int,
+        default=None,
+        help="run the Clarabel route only up to this |X| (one of its solves takes minutes at "
+        "100 x 4 and more above)",
+    )
     ap.add_argument("--budget", type=float, default=0.2)
     ap.add_argument("--front-points", type=int, default=8)
     ap.add_argument("--slsqp-starts", type=int, default=0)
@@ -271,6 +254,8 @@ def main() -> None:
     rows = {}
     for X in args.sizes:
         old = args.repeats if X < 100 or args.old_repeats is None else args.old_repeats
+        if args.old_max_size is not None and X > args.old_max_size:
+            old = 0
         rows[X] = bench_size(
             X, budget=args.budget, repeats=args.repeats, old_repeats=old, structure=args.structure
         )
@@ -288,7 +273,9 @@ def main() -> None:
     if len(sizes) > 1:
         for route, key in (("clarabel", "t_old"), ("newton", "t_new")):
             t = np.array([rows[X][key] for X in args.sizes])
-            print(f"growth exponent of t with |X|, {route}: {growth(sizes, t)}")
+            ran = np.isfinite(t)
+            if ran.sum() > 1:
+                print(f"growth exponent of t with |X|, {route}: {growth(sizes[ran], t[ran])}")
     for X in [s for s in args.sizes if s <= 50] if args.front_points else []:
         bench_front(X, n_points=args.front_points, repeats=min(args.repeats, 3))
     if args.slsqp_starts:

@@ -113,3 +113,47 @@ def random_mdp(
     P /= P.sum(axis=2, keepdims=True)
     c = rng.uniform(size=(n_states, n_actions))
     return MDP(P, c, action_labels=labels)
+
+
+def feature_state_mdp(
+    n_states: int,
+    rng: np.random.Generator,
+    *,
+    n_core: int = 10,
+    n_actions: int = 4,
+    leak: float = 1e-3,
+) -> MDP:
+    """A random MDP shaped like a data-chosen feature state's (issue 17, docs/state.md).
+
+    X = n_core SINR bins x L = n_states / n_core levels of a slow feature, x = (bin, level)
+    in bin-major order. Under action u from (i, l) the next bin is Dirichlet(1) on the 3
+    bins around round(i + (u - (U - 1) / 2) + 2 (l / (L - 1) - 1/2)) (clipped), the level
+    stays w.p. 0.95, else steps to a neighbour; every row is mixed with ``leak`` uniform
+    (the posterior mean's mass off the observed support). Costs U(0, 1). Sparse and nearly
+    decomposable (the levels couple through 0.05 and the leak): the masking benchmark's
+    hard case (benchmarks/bench_masking.py --structure state).
+    """
+    L = n_states // n_core
+    if L < 1 or L * n_core != n_states:
+        raise ValueError(f"n_states = {n_states} must be a positive multiple of n_core = {n_core}")
+    if not 0.0 < leak < 1.0:
+        raise ValueError(f"leak = {leak!r} must be in (0, 1)")
+    U = n_actions
+    Pb = np.zeros((U, n_core, L, n_core))
+    for u in range(U):
+        for i in range(n_core):
+            for lev in range(L):
+                shift = (u - (U - 1) / 2) + 2.0 * (lev / max(L - 1, 1) - 0.5)
+                m = int(np.clip(round(i + shift), 0, n_core - 1))
+                js = np.arange(max(m - 1, 0), min(m + 2, n_core))
+                Pb[u, i, lev, js] = rng.dirichlet(np.ones(js.size))
+    Pl = np.zeros((L, L))
+    for lev in range(L):
+        nb = [v for v in (lev - 1, lev + 1) if 0 <= v < L]
+        Pl[lev, lev] = 0.95 if nb else 1.0
+        for v in nb:
+            Pl[lev, v] = 0.05 / len(nb)
+    # (bin i, level l) -> (bin j, level l'): Pb[u, i, l, j] * Pl[l, l']
+    P = np.einsum("uilj,lm->uiljm", Pb, Pl).reshape(U, n_states, n_states)
+    P = (1.0 - leak) * P + leak / n_states
+    return MDP(P, rng.uniform(size=(n_states, U)))

@@ -47,6 +47,10 @@ NEWTON_MAX_ITER = 100
 #: Relative excess of the budget an inactive-budget step may have (rounding).
 BUDGET_RTOL = 1e-12
 EPS = float(np.finfo(float).eps)
+#: Newton steps per point of the continuation of :func:`barrier_homotopy`, and its
+#: smallest step in tau (below it the step is reported failed).
+HOMOTOPY_INNER = 12
+HOMOTOPY_MIN_STEP = 1e-6
 #: Weight of the interior plan in the start of a step from a plan with zeros (y ~ 1 there).
 START_MIX = SCALE_FLOOR
 
@@ -58,7 +62,7 @@ def barrier_applicable(dc: DC, mode: str, pi_min: float) -> bool:
 
 
 def barrier_newton(
-    Gs: np.ndarray, h: np.ndarray, w: np.ndarray, y0: np.ndarray
+    Gs: np.ndarray, h: np.ndarray, w: np.ndarray, y0: np.ndarray, max_iter: int = NEWTON_MAX_ITER
 ) -> tuple[np.ndarray, np.ndarray, int] | None:
     """min w . y - sum log y s.t. Gs y = h, by infeasible-start Newton from y0 > 0.
 
@@ -85,7 +89,7 @@ def barrier_newton(
         F = factor(d)
         nu = cho_solve(F, -Gs @ (d * w - y), check_finite=False)
         rd, rp = residual(y, nu)
-        for k in range(NEWTON_MAX_ITER):
+        for k in range(max_iter):
             # per entry: the size of the terms that cancel in y rd = y w - 1 + y G^T nu
             floor = ROUNDOFF_FACTOR * EPS * (np.abs(y * w) + 1.0 + y * (absG.T @ np.abs(nu)))
             if np.all(np.abs(y * rd) <= np.maximum(NEWTON_TOL, floor)) and (
@@ -125,6 +129,46 @@ def barrier_newton(
     return None
 
 
+def barrier_homotopy(
+    Gs: np.ndarray, h: np.ndarray, w: np.ndarray, y0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """:func:`barrier_newton`, and where it fails from y0, continuation in the linear term.
+
+    y0 (Gs y0 = h, y0 > 0) is the exact minimiser of the same problem with the linear term
+    w0 = 1/y0 - Gs^T nu0 (nu0 the least-squares multipliers); w(tau) = w0 + tau (w - w0) is
+    followed from tau = 0 to 1, each point by at most HOMOTOPY_INNER Newton steps from the
+    previous one (tau's step halved when they do not converge, doubled when half of them
+    do). On sparse, nearly decomposable MDPs (``state_mdp(200)`` of bench_masking) a step
+    from a vertex-like start is far outside Newton's quadratic region: the damped phase
+    (boundary cuts of 1e-3) did not finish in 100 steps, while the continuation solved each
+    such step in 100-180 tau steps (~800 Newton steps). Returns (y, nu, Newton steps)."""
+    out = barrier_newton(Gs, h, w, y0)
+    if out is not None:
+        return out
+    y = np.array(y0, dtype=float)
+    d = y * y
+    try:
+        F = cho_factor(dsyrk(1.0, Gs * y, lower=1), lower=True, check_finite=False)
+    except LinAlgError:
+        return None
+    w0 = 1.0 / y - Gs.T @ cho_solve(F, -Gs @ (d * w - y), check_finite=False)
+    tau, dtau, total = 0.0, 1.0, 0
+    while dtau >= HOMOTOPY_MIN_STEP:
+        t_next = min(1.0, tau + dtau)
+        out = barrier_newton(Gs, h, w0 + t_next * (w - w0), y, max_iter=HOMOTOPY_INNER)
+        if out is None:
+            dtau *= 0.5
+            continue
+        y, nu, k = out
+        total += k
+        tau = t_next
+        if tau >= 1.0:
+            return y, nu, total
+        if k <= HOMOTOPY_INNER // 2:
+            dtau *= 2.0
+    return None
+
+
 class BarrierCCPSolver(CCPSolver):
     """The CCP of :class:`control.masking.ccp.CCPSolver` (budget mode) with every step
     solved by :func:`barrier_newton` (module doc); same ``run`` and ``objective``."""
@@ -160,9 +204,9 @@ class BarrierCCPSolver(CCPSolver):
         As = self._A * s
         if active:
             Gs = np.vstack([As, (self._ctil * s)[None]])
-            out = barrier_newton(Gs, np.append(self._h, self._beta), w, x_start / s)
+            out = barrier_homotopy(Gs, np.append(self._h, self._beta), w, x_start / s)
         else:
-            out = barrier_newton(As, self._h, w, x_start / s)
+            out = barrier_homotopy(As, self._h, w, x_start / s)
         if out is None:
             return None
         y, nu, _ = out

@@ -212,7 +212,13 @@ class MaskingProblem:
             grad = gL
             objective = L
         res, lam = kkt_residual(
-            self.poly, x, grad, budget_cost=bc, pi_min=self.pi_min, bvls_always=not self._structured
+            self.poly,
+            x,
+            grad,
+            budget_cost=bc,
+            pi_min=self.pi_min,
+            bvls_always=not self._structured,
+            barrier=self._structured and self.dc.b < 0 and self.pi_min == 0.0,
         )
         active = bc is not None and cost >= bc * (1 - ACTIVE_TOL)
         if budget is not None:

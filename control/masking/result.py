@@ -67,6 +67,7 @@ def kkt_residual(
     budget_cost: float | None,
     pi_min: float = 0.0,
     bvls_always: bool = False,
+    barrier: bool = False,
 ) -> tuple[float, float]:
     """Stationarity residual of min f s.t. x in Pi (and c0 . x <= budget_cost), x >= pi_min.
 
@@ -75,14 +76,20 @@ def kkt_residual(
     least squares and returns (||residual||_inf / max(1, ||grad||_inf), lambda).
     grad : (X*U,) gradient of the objective at x. bvls_always : BVLS even when no bound
     is at zero (the Clarabel route's, and today's, way; the same answer, slower).
+    barrier : the objective has a -log pi term and no floor (b < 0, pi_min = 0), so no bound
+    is active at a point where it is finite: no bound columns (on a sparse MDP an optimum has
+    entries below 1e-9, and BVLS over ~800 such columns took 200 s at 200 x 4); a zero entry
+    gives an infinite gradient and an infinite residual.
     """
+    if barrier and not np.all(np.isfinite(grad)):
+        return np.inf, np.nan
     cols = [poly.E.T, np.ones((poly.n, 1))]
     lo = [np.full(poly.n_states + 1, -np.inf)]
     active_budget = budget_cost is not None and poly.c @ x >= budget_cost * (1 - ACTIVE_TOL)
     if active_budget:
         cols.append(poly.c[:, None])
         lo.append(np.zeros(1))
-    at_bound = np.flatnonzero(x <= pi_min + 1e-9)
+    at_bound = np.flatnonzero(x <= pi_min + 1e-9) if not barrier else np.zeros(0, dtype=int)
     if at_bound.size:
         cols.append(-np.eye(poly.n)[:, at_bound])
         lo.append(np.zeros(at_bound.size))
