@@ -130,7 +130,7 @@ def barrier_newton(
 
 
 def barrier_homotopy(
-    Gs: np.ndarray, h: np.ndarray, w: np.ndarray, y0: np.ndarray
+    Gs: np.ndarray, h: np.ndarray, w: np.ndarray, y0: np.ndarray, *, newton_first: bool = True
 ) -> tuple[np.ndarray, np.ndarray, int] | None:
     """:func:`barrier_newton`, and where it fails from y0, continuation in the linear term.
 
@@ -141,8 +141,9 @@ def barrier_homotopy(
     do). On sparse, nearly decomposable MDPs (``state_mdp(200)`` of bench_masking) a step
     from a vertex-like start is far outside Newton's quadratic region: the damped phase
     (boundary cuts of 1e-3) did not finish in 100 steps, while the continuation solved each
-    such step in 100-180 tau steps (~800 Newton steps). Returns (y, nu, Newton steps)."""
-    out = barrier_newton(Gs, h, w, y0)
+    such step in 100-180 tau steps (~800 Newton steps). Returns (y, nu, Newton steps), or
+    None. ``newton_first=False`` goes straight to the continuation (tests)."""
+    out = barrier_newton(Gs, h, w, y0) if newton_first else None
     if out is not None:
         return out
     y = np.array(y0, dtype=float)
