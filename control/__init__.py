@@ -73,8 +73,8 @@ from .masking import masking_multistart as masking_multistart
 from .masking import max_entropy_plan as max_entropy_plan
 from .masking import transition_perturbation as transition_perturbation
 from .mdp import MDP as MDP
-from .mdp import random_mdp as random_mdp
 from .mdp import feature_state_mdp as feature_state_mdp
+from .mdp import random_mdp as random_mdp
 from .paper import PaperModelConfig as PaperModelConfig
 from .paper import paper_cost as paper_cost
 from .paper import paper_model as paper_model
