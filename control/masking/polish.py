@@ -20,9 +20,14 @@ Two linear algebras for the same Newton iteration (``structured``):
   In(K) = In(H) + In(-G H^-1 G^T), i.e. n_-(H) + n_+(G H^-1 G^T) = m with no zero eigenvalue.
   A block too close to singular (relative eigenvalue < BLOCK_SINGULAR_RTOL) falls back to
   the dense algebra.
+
+:func:`ccp_then_polish` is the driver of one start: CCP in growing chunks, the polish after
+each (used by :class:`control.masking.problem.MaskingProblem`).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 from scipy.linalg import lstsq, null_space
@@ -34,6 +39,11 @@ from .common import DC, Polytope
 BUDGET_FEAS_RTOL = 1e-12
 #: A Hessian block with |eigenvalue| below this times its largest is treated as singular.
 BLOCK_SINGULAR_RTOL = 1e-12
+#: Newton steps of the polish in the Newton route (the Clarabel route: 30). Measured on the
+#: 50x4 benchmark problem: every polish that succeeded took <= 9 steps, and 11 of the 24
+#: that failed ran all 30 (the CCP then continues).
+NEWTON_POLISH_ITER = 15
+FINAL_POLISH_ITER = 100
 
 
 def newton_polish(
@@ -223,3 +233,70 @@ def _newton_kkt(poly, dc, x, *, budget, gamma, cost0, max_iter, structured=False
     if not H.reduced_positive_definite(G):
         return None
     return x
+
+
+def ccp_then_polish(solver, x0, budget_cost, gamma, max_iter, *, cost0, structured):
+    """One start of a masking solve: ``solver`` (a :class:`control.masking.ccp.CCPSolver`
+    or a Newton-route subclass; its ``poly`` and ``dc`` are the problem's) from x0 (X*U,),
+    ``structured``: the Newton route's polish and its final long polish.
+
+    CCP in chunks of 4, 8, 16, ... steps (loose tolerance 1e-7); after each chunk,
+    when the answer is interior (b < 0), Newton on the KKT equations. Newton's point is
+    kept when it solves them, passes the second-order check (reduced Hessian positive
+    definite: a strict local minimum) and does not raise the objective by more than
+    1e-7 relative (the chunk's tolerance). If CCP
+    converges and Newton still fails, CCP continues to its tight tolerance (1e-9), and
+    in the Newton route one last polish of FINAL_POLISH_ITER steps follows.
+    Returns (CCPRun, x)."""
+    kw = {"budget_cost": budget_cost} if solver.mode == "budget" else {"gamma": gamma}
+    if solver.dc.b >= 0:
+        run = solver.run(x0, max_iter=max_iter, **kw)
+        return run, run.x
+    done, x, chunk = 0, x0, 4
+
+    def polish(run, n_iter):
+        """Newton's point from run.x, or None (not a strict local minimum, or higher)."""
+        xp = newton_polish(
+            solver.poly,
+            solver.dc,
+            run.x,
+            budget_cost=budget_cost,
+            gamma=gamma,
+            cost0=cost0,
+            structured=structured,
+            max_iter=n_iter,
+        )
+        # CCP's point may sit over the budget or off balance by the solver's tolerance,
+        # which lowers its objective by ~1e-9 relative: compare at CCP's tolerance
+        if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-7 * max(
+            1.0, abs(run.objective)
+        ):
+            return xp
+        return None
+
+    polished = "converged (CCP + Newton)"
+    while True:
+        run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
+        done += run.iterations
+        x = run.x
+        failed = run.status.startswith("subproblem")
+        xp = polish(run, NEWTON_POLISH_ITER if structured else 30)
+        if xp is not None:
+            return replace(run, converged=True, status=polished, iterations=done), xp
+        if failed:  # a CCP step failed and Newton could not finish from its last point
+            return replace(run, iterations=done), x
+        if run.converged or done >= max_iter:
+            break
+        chunk *= 2
+    if done >= max_iter:
+        return replace(run, iterations=done), x
+    more = solver.run(x, max_iter=max_iter - done, **kw)
+    if structured and not more.status.startswith("subproblem"):
+        # CCP stalls at a KKT residual of ~1e-6 where the concave part dominates; Newton
+        # from its final point, given FINAL_POLISH_ITER steps for a long damped phase
+        # (measured: 31-50 steps on the 50x4 front), ends it
+        xp = polish(more, FINAL_POLISH_ITER)
+        if xp is not None:
+            it = done + more.iterations
+            return replace(more, converged=True, status=polished, iterations=it), xp
+    return replace(more, iterations=done + more.iterations), more.x

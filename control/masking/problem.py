@@ -52,7 +52,7 @@ from .common import (
     uniform_policy_plan,
 )
 from .edges import edge_search, edge_search_gamma
-from .polish import newton_polish
+from .polish import ccp_then_polish
 from .result import ACTIVE_TOL, KKT_TOL, MaskingResult, kkt_residual
 
 #: Extra random CCP starts for a concave objective, and their fixed seed.
@@ -67,11 +67,6 @@ RANDOM_START_SEED = 20200407
 #: :mod:`control.masking.barrier`, and the block-structured KKT polish) and "clarabel" (the
 #: CCP steps as cvxpy + Clarabel exponential-cone programs and the dense polish).
 SOLVERS = ("newton", "clarabel")
-#: Newton steps of the polish in the Newton route (the Clarabel route: 30). Measured on the
-#: 50x4 benchmark problem: every polish that succeeded took <= 9 steps, and 11 of the 24
-#: that failed ran all 30 (the CCP then continues).
-NEWTON_POLISH_ITER = 15
-FINAL_POLISH_ITER = 100
 
 
 class MaskingProblem:
@@ -266,66 +261,16 @@ class MaskingProblem:
         )
 
     def _ccp_then_newton(self, solver, x0, budget_cost, gamma, max_iter):
-        """CCP in chunks of 4, 8, 16, ... steps (loose tolerance 1e-7); after each chunk,
-        when the answer is interior (b < 0), Newton on the KKT equations. Newton's point is
-        kept when it solves them, passes the second-order check (reduced Hessian positive
-        definite: a strict local minimum) and does not raise the objective by more than
-        1e-7 relative (the chunk's tolerance). If CCP
-        converges and Newton still fails, CCP continues to its tight tolerance (1e-9), and
-        in the Newton route one last polish of FINAL_POLISH_ITER steps follows.
-        Returns (CCPRun, x)."""
-        kw = {"budget_cost": budget_cost} if solver.mode == "budget" else {"gamma": gamma}
-        if self.dc.b >= 0:
-            run = solver.run(x0, max_iter=max_iter, **kw)
-            return run, run.x
-        done, x, chunk = 0, x0, 4
-
-        def polish(run, n_iter):
-            """Newton's point from run.x, or None (not a strict local minimum, or higher)."""
-            xp = newton_polish(
-                self.poly,
-                self.dc,
-                run.x,
-                budget_cost=budget_cost,
-                gamma=gamma,
-                cost0=self.cost0,
-                structured=self._structured,
-                max_iter=n_iter,
-            )
-            # CCP's point may sit over the budget or off balance by the solver's tolerance,
-            # which lowers its objective by ~1e-9 relative: compare at CCP's tolerance
-            if xp is not None and solver.objective(xp, gamma) <= run.objective + 1e-7 * max(
-                1.0, abs(run.objective)
-            ):
-                return xp
-            return None
-
-        polished = "converged (CCP + Newton)"
-        while True:
-            run = solver.run(x, max_iter=min(chunk, max_iter - done), rtol=1e-7, **kw)
-            done += run.iterations
-            x = run.x
-            failed = run.status.startswith("subproblem")
-            xp = polish(run, NEWTON_POLISH_ITER if self._structured else 30)
-            if xp is not None:
-                return replace(run, converged=True, status=polished, iterations=done), xp
-            if failed:  # a CCP step failed and Newton could not finish from its last point
-                return replace(run, iterations=done), x
-            if run.converged or done >= max_iter:
-                break
-            chunk *= 2
-        if done >= max_iter:
-            return replace(run, iterations=done), x
-        more = solver.run(x, max_iter=max_iter - done, **kw)
-        if self._structured and not more.status.startswith("subproblem"):
-            # CCP stalls at a KKT residual of ~1e-6 where the concave part dominates; Newton
-            # from its final point, given FINAL_POLISH_ITER steps for a long damped phase
-            # (measured: 31-50 steps on the 50x4 front), ends it
-            xp = polish(more, FINAL_POLISH_ITER)
-            if xp is not None:
-                it = done + more.iterations
-                return replace(more, converged=True, status=polished, iterations=it), xp
-        return replace(more, iterations=done + more.iterations), more.x
+        """One start: :func:`control.masking.polish.ccp_then_polish`. Returns (CCPRun, x)."""
+        return ccp_then_polish(
+            solver,
+            x0,
+            budget_cost,
+            gamma,
+            max_iter,
+            cost0=self.cost0,
+            structured=self._structured,
+        )
 
     def _starts_with(
         self,
