@@ -171,25 +171,30 @@ def estimate_em(
         if change < tol:
             converged = True
             break
-    est = estimate_from_counts(
-        xi,
-        n_states,
-        n_actions,
-        method="em",
-        info={"iterations": it, "log_likelihood": loglik_prev, "converged": converged, "tol": tol},
-    )
-    # the structured estimates are the EM fixed point; A is the structured A(mu, P)
+    info = {"iterations": it, "log_likelihood": loglik_prev, "converged": converged, "tol": tol}
+    return structured_estimate("em", observed.n_transitions, xi, mu, P, info)
+
+
+def structured_estimate(
+    method: str, n_transitions: int, xi: np.ndarray, mu: np.ndarray, P: np.ndarray, info: dict
+) -> Estimate:
+    """The :class:`Estimate` of an EM fixed point (:func:`estimate_em`, and
+    :func:`adversary.em_joint.estimate_em_joint`): mu (X, U) and P (U, X, X) as estimated, A
+    the structured A(mu, P) (eq:AugTrans), occupation and row counts from the expected
+    transition counts xi (n, n) of the last E-step."""
+    n_actions, n_states = P.shape[0], P.shape[1]
+    counts = estimate_from_counts(xi, n_states, n_actions, method=method, info=info)
     return Estimate(
-        method="em",
+        method=method,
         n_states=n_states,
         n_actions=n_actions,
-        n_transitions=observed.n_transitions,
+        n_transitions=n_transitions,
         transition_counts=xi,
         A=_structured_A(mu, P),
         P=P,
         policy=mu,
-        occupation=est.occupation,
-        A_row_counts=est.A_row_counts,
-        policy_row_counts=est.policy_row_counts,
-        info=est.info,
+        occupation=counts.occupation,
+        A_row_counts=counts.A_row_counts,
+        policy_row_counts=counts.policy_row_counts,
+        info=counts.info,
     )

@@ -40,8 +40,8 @@ from scipy.optimize import minimize
 
 from control import stationary_occupation
 
-from .em import _structured_A, posteriors
-from .estimate import Estimate, _normalise_rows, estimate_from_counts, marginal_counts
+from .em import _structured_A, posteriors, structured_estimate
+from .estimate import Estimate, _normalise_rows, marginal_counts
 from .trajectory import Trajectory, _check_stochastic
 
 
@@ -310,27 +310,14 @@ def estimate_em_joint(
     steps += more
     parts = model.unpack(theta)
     mu, P, Cs_hat = parts[0], parts[1], parts[2]
-    counts = estimate_from_counts(xi, X, U, method="em_joint")
-    est = Estimate(
-        method="em_joint",
-        n_states=X,
-        n_actions=U,
-        n_transitions=observed.n_transitions,
-        transition_counts=xi,
-        A=_structured_A(mu, P),
-        P=P,
-        policy=mu,
-        occupation=counts.occupation,
-        A_row_counts=counts.A_row_counts,
-        policy_row_counts=counts.policy_row_counts,
-        info={
-            "iterations": it,
-            "em_steps": steps,
-            "log_likelihood": loglik,
-            "converged": converged,
-            "tol": tol,
-        },
-    )
+    info = {
+        "iterations": it,
+        "em_steps": steps,
+        "log_likelihood": loglik,
+        "converged": converged,
+        "tol": tol,
+    }
+    est = structured_estimate("em_joint", observed.n_transitions, xi, mu, P, info)
     Ca_out = parts[3] if _estimate_actions else Ca
     return JointEstimate(est, Cs_hat, Ca_out, loglik, steps, it, converged)
 
