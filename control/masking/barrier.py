@@ -51,6 +51,10 @@ EPS = float(np.finfo(float).eps)
 #: smallest step in tau (below it the step is reported failed).
 HOMOTOPY_INNER = 12
 HOMOTOPY_MIN_STEP = 1e-6
+#: Squared Newton decrement at which an intermediate point of the continuation is accepted
+#: (inside the quadratic region; on the 200 x 4 step measured: 371 Newton steps instead of
+#: 1075 when every point was solved to NEWTON_TOL).
+HOMOTOPY_CENTRED = 0.0625
 #: Weight of the interior plan in the start of a step from a plan with zeros (y ~ 1 there).
 START_MIX = SCALE_FLOOR
 
@@ -62,7 +66,12 @@ def barrier_applicable(dc: DC, mode: str, pi_min: float) -> bool:
 
 
 def barrier_newton(
-    Gs: np.ndarray, h: np.ndarray, w: np.ndarray, y0: np.ndarray, max_iter: int = NEWTON_MAX_ITER
+    Gs: np.ndarray,
+    h: np.ndarray,
+    w: np.ndarray,
+    y0: np.ndarray,
+    max_iter: int = NEWTON_MAX_ITER,
+    centred: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int] | None:
     """min w . y - sum log y s.t. Gs y = h, by infeasible-start Newton from y0 > 0.
 
@@ -70,6 +79,8 @@ def barrier_newton(
     multipliers nu of Gs y = h (w - 1/y + Gs^T nu = 0), or None without convergence. From
     an infeasible y0 the steps can be cut short by the boundary y > 0 and crawl; a strictly
     feasible y0 avoids that (the caller's job, :meth:`BarrierCCPSolver._step`).
+    ``centred``: return after the first full feasible step whose squared Newton decrement
+    is below it (a point near the minimiser, for the continuation's intermediate points).
     """
     y = np.array(y0, dtype=float)
     absG = np.abs(Gs)
@@ -124,6 +135,8 @@ def barrier_newton(
                 return None
             y, nu, rd, rp = yn, nun, rdn, rpn
             d = y * y
+            if centred is not None and feasible and t == 1.0 and -slope < centred:
+                return y, nu, k + 1  # near enough to the minimiser (a path point)
     except LinAlgError:
         return None
     return None
@@ -141,8 +154,9 @@ def barrier_homotopy(
     do). On sparse, nearly decomposable MDPs (``state_mdp(200)`` of bench_masking) a step
     from a vertex-like start is far outside Newton's quadratic region: the damped phase
     (boundary cuts of 1e-3) did not finish in 100 steps, while the continuation solved each
-    such step in 100-180 tau steps (~800 Newton steps). Returns (y, nu, Newton steps), or
-    None. ``newton_first=False`` goes straight to the continuation (tests)."""
+    such step in 100-180 tau steps (~800 Newton steps; ~50 tau steps and ~370 Newton
+    steps with the intermediate points only centred, HOMOTOPY_CENTRED). Returns (y, nu,
+    Newton steps), or None. ``newton_first=False``: the continuation alone (tests)."""
     out = barrier_newton(Gs, h, w, y0) if newton_first else None
     if out is not None:
         return out
@@ -156,7 +170,11 @@ def barrier_homotopy(
     tau, dtau, total = 0.0, 1.0, 0
     while dtau >= HOMOTOPY_MIN_STEP:
         t_next = min(1.0, tau + dtau)
-        out = barrier_newton(Gs, h, w0 + t_next * (w - w0), y, max_iter=HOMOTOPY_INNER)
+        # intermediate points only near the path (decrement^2 < 1/16), the last one exact
+        centred = HOMOTOPY_CENTRED if t_next < 1.0 else None
+        out = barrier_newton(
+            Gs, h, w0 + t_next * (w - w0), y, max_iter=HOMOTOPY_INNER, centred=centred
+        )
         if out is None:
             dtau *= 0.5
             continue
