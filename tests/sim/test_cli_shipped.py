@@ -50,6 +50,7 @@ def test_the_list_of_shipped_files_is_the_one_this_module_covers():
         "array_pulses.toml",
         "clutter_cnr.toml",
         "cnr_training.toml",
+        "jammer_dof.toml",
         "jammer_duty.toml",
         "jammer_power.toml",
         "listener_range.toml",  # --quick runs in tests/sim/test_study_listener.py
@@ -103,6 +104,7 @@ def test_the_engine_study_runs_quick(tmp_path, capsys):
 ENGINE_STUDIES = [
     "training_support.toml",
     "jammer_power.toml",
+    "jammer_dof.toml",
     "clutter_cnr.toml",
     "jammer_duty.toml",
     "array_pulses.toml",
@@ -126,7 +128,20 @@ def test_the_issue_21_studies_run_quick_with_their_checks(name, tmp_path, capsys
         assert len(rmb["points"]) == 2 and rmb["text"] in printed
         for p in rmb["points"]:
             assert 0 < p["measured_loss"] < 1 and 0 < p["rmb_loss"] < 1
-    if name in ("jammer_power.toml", "jammer_duty.toml") and "jammer" in s["checks"]:
+    if name in ("jammer_power.toml", "jammer_dof.toml", "jammer_duty.toml") and (
+        "jammer" in s["checks"]
+    ):
         assert s["checks"]["jammer"]["text"] in printed
-    if name == "jammer_power.toml":
+    if name in ("jammer_power.toml", "jammer_dof.toml"):
         assert s["checks"]["jammer"]["holds"]
+    if name == "training_support.toml":
+        # the RMB check agrees within its CI at both quick points (the cheap fidelity draws
+        # the SMI loss from the RMB Beta law, so each 95 % interval covers 0 w.p. 0.95)
+        assert all(p["agrees"] for p in s["checks"]["rmb"]["points"]), s["checks"]["rmb"]
+    if name == "jammer_dof.toml":
+        # nine jammers exceed the 8 spatial degrees of freedom: 15 dB more JNR must cost SINR
+        # (the jammer covariance spans every look; the SINR falls for every seed)
+        (eff,) = [
+            e for e in s["effects"] if e["quantity"] == "sinr_mean_db" and e["kind"] == "first-last"
+        ]
+        assert eff["resolved"] and eff["delta"] < 0, eff
