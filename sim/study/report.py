@@ -337,6 +337,25 @@ def _param_unit(key: str, values: Sequence[Any], spec_units: dict[str, str]) -> 
     return "as in the scenario"
 
 
+def _axis_labels(
+    keys: Sequence[str], params: dict, short: dict[str, str], spec_units: dict[str, str]
+) -> tuple[list[str], str]:
+    """Tick labels and x label of one axis. Linked keys that take the same values in the
+    same unit (e.g. nine jammers' JNR) are written once, as "first ... last (n keys)"."""
+    classes: dict[tuple, list[str]] = {}
+    for k in keys:
+        unit = _param_unit(k, params[k], spec_units)
+        classes.setdefault((tuple(params[k]), unit), []).append(k)
+    fmt = lambda v: f"{v:g}" if _numeric([v]) else str(v)  # noqa: E731
+    ticks = ["/".join(fmt(vals[i]) for vals, _ in classes) for i in range(len(params[keys[0]]))]
+    names = [
+        short[ks[0]] if len(ks) == 1 else f"{short[ks[0]]} ... {short[ks[-1]]} ({len(ks)} keys)"
+        for ks in classes.values()
+    ]
+    xlabel = " / ".join(f"{n} ({unit})" for n, (_, unit) in zip(names, classes, strict=True))
+    return ticks, xlabel
+
+
 def _geometric(values: Sequence[float]) -> bool:
     """True for positive sweeps more evenly spaced in log than in linear (e.g. doubling)."""
     v = np.sort(np.asarray(values, dtype=float))
@@ -403,12 +422,7 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
         fig, axes = subplots(nrow, ncol, figsize=(4.4 * ncol, 3.3 * nrow), squeeze=False)
         numeric = _numeric(values)
         logx = numeric and _geometric(values)
-        ticks = [
-            "/".join(f"{params[k][i]:g}" if _numeric([params[k][i]]) else str(params[k][i])
-                     for k in keys)
-            for i in range(len(values))
-        ]  # fmt: skip
-        xlabel = " / ".join(f"{short[k]} ({_param_unit(k, params[k], spec_units)})" for k in keys)
+        ticks, xlabel = _axis_labels(keys, params, short, spec_units)
         for ax, q in zip(axes.ravel(), quantities, strict=False):
             info = quantity(q)
             ax.set_title(q + _dimension_note(q, summary["points"]), fontsize=9)

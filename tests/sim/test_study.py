@@ -304,3 +304,16 @@ def test_a_budget_beyond_b_max_gets_the_unconstrained_minimiser():
     assert info["budget_clipped_to_b_max"] and info["b_max"] < 5.0 and masked.converged
     prob = control.MaskingProblem(mdp, pi0)
     np.testing.assert_allclose(masked.pi, prob.unconstrained.pi, atol=1e-12)
+
+
+def test_axis_labels_write_linked_keys_with_equal_values_once():
+    from sim.study.report import _axis_labels
+
+    keys = [f"environment.jammers.{j}.jnr_db" for j in range(3)] + ["a.gamma_db"]
+    params = {k: [-20.0, -5.0] for k in keys[:3]} | {"a.gamma_db": [-40.0, -30.0]}
+    short = {k: k.split(".", 1)[1] for k in keys}
+    ticks, xlabel = _axis_labels(keys, params, short, {"environment.jammers.jnr_db": "dB"})
+    assert ticks == ["-20/-40", "-5/-30"]
+    assert xlabel == (
+        "jammers.0.jnr_db ... jammers.2.jnr_db (3 keys) (dB) / gamma_db (as in the scenario)"
+    )
