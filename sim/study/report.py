@@ -352,8 +352,9 @@ def _axis_labels(
         short[ks[0]] if len(ks) == 1 else f"{short[ks[0]]} ... {short[ks[-1]]} ({len(ks)} keys)"
         for ks in classes.values()
     ]
-    xlabel = " / ".join(f"{n} ({unit})" for n, (_, unit) in zip(names, classes, strict=True))
-    return ticks, xlabel
+    parts = [f"{n} ({unit})" for n, (_, unit) in zip(names, classes, strict=True)]
+    # one line per key when they would overflow the panel
+    return ticks, (" / " if sum(map(len, parts)) <= 60 else " /\n").join(parts)
 
 
 def _geometric(values: Sequence[float]) -> bool:

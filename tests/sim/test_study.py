@@ -315,5 +315,7 @@ def test_axis_labels_write_linked_keys_with_equal_values_once():
     ticks, xlabel = _axis_labels(keys, params, short, {"environment.jammers.jnr_db": "dB"})
     assert ticks == ["-20/-40", "-5/-30"]
     assert xlabel == (
-        "jammers.0.jnr_db ... jammers.2.jnr_db (3 keys) (dB) / gamma_db (as in the scenario)"
+        "jammers.0.jnr_db ... jammers.2.jnr_db (3 keys) (dB) /\ngamma_db (as in the scenario)"
     )
+    _, short_label = _axis_labels(keys[:1], params, short, {})
+    assert short_label == "jammers.0.jnr_db (as in the scenario)"
