@@ -260,9 +260,10 @@ warmup_epochs = 1
     assert 1 <= q["reachable_states"] <= 4
     if q["reachable_states"] >= 2:  # test-small.toml: control.masking.budget 0.2
         assert q["masked_cost_ratio"] <= 1.2 + 1e-6
-    else:  # with the training cells' contamination (cpi) this micro scene may detect nothing:
-        # one state, every plan costs nothing, and no ratio is defined
-        assert q["masked_cost_ratio"] is None
+    else:  # with the training cells' contamination this micro scene may have one state:
+        # if nothing is detected every plan costs nothing and no ratio is defined; if the
+        # one state has costs (tracks), the budget still binds
+        assert q["masked_cost_ratio"] is None or q["masked_cost_ratio"] <= 1.2 + 1e-6
     # the engine point masks what `mfrsim run` masks: a structured P block with a floor is
     # accepted, without one the scenario's own rule refuses it and names the key
     floor = text.replace(
