@@ -79,19 +79,53 @@ def c_rho(sinr_db: np.ndarray | float, chi: float) -> np.ndarray:
 
 
 def reachable_bins(
-    bin_visits: np.ndarray, n_actions: int, min_pair_visits: int
+    bin_visits: np.ndarray, n_actions: int, min_pair_visits: int, *, rule: str = "nearest"
 ) -> tuple[np.ndarray, np.ndarray]:
     """(reachable bin indices (X,), map bin -> effective state (n_bins,)).
 
     bin_visits : (n_bins,) visits of each SINR bin; n_actions : |U|.
-    Reachable: visited >= min_pair_visits * n_actions times. Other bins map to the nearest
-    reachable bin (ties to the lower one). Raises ValueError if no bin is reachable.
+    Reachable: visited >= min_pair_visits * n_actions times.
+    rule : how the other bins join the states. "nearest": each maps to the nearest
+    reachable bin (ties to the lower one). "adjacent": runs of adjacent bins are merged
+    into groups until every group has min_pair_visits * n_actions visits (repeatedly, the
+    least visited group short of it joins the less visited of its neighbours; ties to the
+    lower one), each group represented by its most visited bin — a state is then an
+    interval of the grid, never a far bin folded into a reachable one (with "nearest" a
+    no-detection epoch at 0 dB and a 12 dB epoch can share a state), and the grid's ends
+    keep states of their own when they hold the visits.
+    Raises ValueError if no bin is reachable ("nearest") or the bins together hold fewer
+    visits than one state needs ("adjacent").
     """
     bin_visits = np.asarray(bin_visits)
-    reach = np.flatnonzero(bin_visits >= min_pair_visits * n_actions)
+    need = min_pair_visits * n_actions
+    if rule == "adjacent":
+        if bin_visits.sum() < need:
+            raise ValueError(
+                f"the SINR bins hold {int(bin_visits.sum())} visits, fewer than "
+                f"min_pair_visits * |U| = {need} (visits per bin {bin_visits.tolist()}); run "
+                "a longer exploration"
+            )
+        groups = [[b] for b in range(bin_visits.size)]
+        while True:
+            tot = [int(bin_visits[g].sum()) for g in groups]
+            low = [i for i in range(len(groups)) if tot[i] < need]
+            if not low:
+                break
+            i = min(low, key=lambda i: (tot[i], i))
+            j = min((j for j in (i - 1, i + 1) if 0 <= j < len(groups)), key=lambda j: (tot[j], j))
+            a, b = min(i, j), max(i, j)
+            groups[a : b + 1] = [groups[a] + groups[b]]
+        bmap = np.zeros(bin_visits.size, dtype=int)
+        for k, g in enumerate(groups):
+            bmap[g] = k
+        reach = np.array([g[int(np.argmax(bin_visits[g]))] for g in groups])
+        return reach, bmap
+    if rule != "nearest":
+        raise ValueError(f"reachable_bins: rule = {rule!r} not 'nearest' or 'adjacent'")
+    reach = np.flatnonzero(bin_visits >= need)
     if reach.size == 0:
         raise ValueError(
-            f"no SINR bin was visited min_pair_visits * |U| = {min_pair_visits * n_actions} "
+            f"no SINR bin was visited min_pair_visits * |U| = {need} "
             f"times (visits per bin {bin_visits.tolist()}); run a longer exploration"
         )
     b = np.arange(bin_visits.size)

@@ -11,11 +11,15 @@ state x_k = (s_k, f_k) first-order Markov under the actions:
    rejects at ``alpha`` — the G test of P(x_{k+1} | x_k, u_k) against
    P(x_{k+1} | x_{k-1}, u_{k-1}, x_k, u_k), i.e. order 1 against order 2 and, jointly,
    the previous action (:func:`control.markov_order_test` with h_k = (x_{k-1}, u_{k-1})) —
-   add the candidate that most lowers the BIC of the *next SINR bin* given (x_k, u_k):
-   BIC = -2 sum_k log p_hat(s_{k+1} | x_k, u_k) + d log n, d = (J - 1) free probabilities
-   per observed (x, u) context (J the SINR bins observed). Every candidate predicts the same
-   data, so the scores compare across state spaces of different size. Stop when the test
-   passes, no candidate lowers the BIC, or ``max_features`` are in.
+   add the candidate that most lowers the blocked cross-validated deviance of the *next
+   SINR bin* given (x_k, u_k) (:func:`core_cv_deviance`; ``criterion = "bic"``: the BIC
+   -2 sum_k log p_hat(s_{k+1} | x_k, u_k) + d log n, d = (J - 1) per observed context).
+   Every candidate predicts the same data, so the scores compare across state spaces of
+   different size. Stop when the test passes, no candidate lowers the score, or
+   ``max_features`` are in. The BIC's d log n charges 7.6 per free probability at
+   n = 2000, far more than a 1 % test does (about 1 per dof plus 2.3 sd), so a BIC
+   selection stops while the test it serves still rejects; the CV deviance charges a
+   state only for what its sparser contexts lose on held-out data.
 2. **lumping** (:func:`lump_states`): within each SINR bin, merge feature levels whose rows
    are indistinguishable. For two states a, b the statistic is the G test of homogeneity of
    their next-state distributions into the current blocks, summed over the actions both
@@ -61,25 +65,28 @@ class Feature:
 @dataclass(frozen=True)
 class SelectionStep:
     """One round of the forward selection: the test of the state before it (``p_value``: the
-    one the decision used, bootstrap or asymptotic), the BIC of the
-    state before it (``bic_current``) and with each remaining candidate, and what was added
-    (None: the round stopped the selection, ``reason`` says why)."""
+    one the decision used, bootstrap or asymptotic), the ``criterion``'s score of the state
+    before it (``score_current``; lower is better) and with each remaining candidate
+    (``score``), and what was added (None: the round stopped the selection, ``reason`` says
+    why)."""
 
     features: tuple[str, ...]
     test: MarkovTest
     p_value: float
-    bic_current: float
-    bic: dict[str, float]
+    score_current: float
+    score: dict[str, float]
     added: str | None
     reason: str
+    criterion: str = "cv"
 
     def to_dict(self) -> dict:
         return {
             "features": list(self.features),
             "markov_test": self.test.to_dict(),
             "p_value": self.p_value,
-            "bic_current": self.bic_current,
-            "bic_with": dict(self.bic),
+            "criterion": self.criterion,
+            "score_current": self.score_current,
+            "score_with": dict(self.score),
             "added": self.added,
             "reason": self.reason,
         }
@@ -174,6 +181,38 @@ def core_bic(states: np.ndarray, actions: np.ndarray, core: np.ndarray, n_action
     return -2.0 * loglik + d * np.log(ctx.size)
 
 
+def core_cv_deviance(
+    states: np.ndarray,
+    actions: np.ndarray,
+    core: np.ndarray,
+    n_actions: int,
+    *,
+    n_folds: int = 5,
+    prior: float = 0.5,
+) -> float:
+    """Blocked cross-validated deviance of s_{k+1} given (x_k, u_k): -2 sum over the
+    transitions of log p(s_{k+1} | x_k, u_k), each predicted from the other ``n_folds`` - 1
+    contiguous blocks of the sequence (blocks keep the serial dependence inside the training
+    data) by the posterior mean under a symmetric Dirichlet(``prior``) on the J observed
+    bins (Jeffreys' 1/2 by default; an unseen context predicts uniformly). It charges a
+    state for the sparseness of its contexts on held-out data, not by the d log n of the
+    BIC (far harsher than a 1 % test at these lengths, so a BIC selection stops while the
+    test still rejects)."""
+    x, a, s = (np.asarray(v, dtype=int) for v in (states, actions, core))
+    if n_folds < 2 or x.size - 1 < n_folds:
+        raise ValueError(f"core_cv_deviance: n_folds = {n_folds!r} for {x.size - 1} transitions")
+    ctx = x[:-1] * n_actions + a[:-1]
+    _, ctx = np.unique(ctx, return_inverse=True)
+    _, nxt = np.unique(s[1:], return_inverse=True)
+    C, J = int(ctx.max()) + 1, int(nxt.max()) + 1
+    fold = np.arange(ctx.size) * n_folds // ctx.size
+    N = np.zeros((n_folds, C, J))
+    np.add.at(N, (fold, ctx, nxt), 1)
+    train = N.sum(axis=0)[None] - N  # (F, C, J): counts of every block but the held-out one
+    p = (train + prior) / (train.sum(axis=2, keepdims=True) + J * prior)
+    return -2.0 * float(np.sum(N * np.log(p)))
+
+
 def select_state(
     core: np.ndarray,
     actions: np.ndarray,
@@ -182,10 +221,11 @@ def select_state(
     candidates: Sequence[Feature],
     *,
     alpha: float = 0.01,
-    max_features: int = 2,
+    max_features: int = 3,
     lump_alpha: float = 0.05,
     rng: np.random.Generator | None = None,
     n_sims: int = 199,
+    criterion: str = "cv",
 ) -> StateDesign:
     """Forward selection of features, then lumping (module doc).
 
@@ -193,6 +233,8 @@ def select_state(
     candidates : the features to choose from, each aligned with ``core``.
     alpha : level of the Markov test; lump_alpha : merge two states while their homogeneity
     test's p-value is at least this.
+    criterion : "cv" (the default: :func:`core_cv_deviance`) or "bic" (:func:`core_bic`),
+    the score of the next SINR bin a candidate must lower to be added.
     rng : when given, every decision uses the parametric-bootstrap p-value
     (:func:`control.bootstrap_p_value`, ``n_sims`` sequences; the chi^2 approximation is
     liberal on the sparse tables of product states) and the final test's power is
@@ -226,6 +268,17 @@ def select_state(
             f"{alpha!r} (the smallest p-value is 1 / (n_sims + 1)); need n_sims >= "
             f"{int(np.ceil(2 / alpha)) - 1}"
         )
+    if criterion not in ("cv", "bic"):
+        raise ValueError(f"select_state: criterion = {criterion!r} not 'cv' or 'bic'")
+    if max_features < 0:
+        raise ValueError(f"select_state: max_features = {max_features!r} must be >= 0")
+    label = "CV deviance" if criterion == "cv" else "BIC"
+
+    def score(x: np.ndarray) -> float:
+        if criterion == "cv":
+            return core_cv_deviance(x, actions, core, n_actions)
+        return core_bic(x, actions, core, n_actions)
+
     chosen: list[str] = []
     steps: list[SelectionStep] = []
 
@@ -243,21 +296,22 @@ def select_state(
         x, nx = state_of(chosen)
         test = joint_test(x, actions, nx, n_actions)
         p = p_of(x, nx, test)
-        bic_now = core_bic(x, actions, core, n_actions)
+        now = score(x)
         rest = [n for n in by_name if n not in chosen]
-        bics = {n: core_bic(state_of([*chosen, n])[0], actions, core, n_actions) for n in rest}
+        scores = {n: score(state_of([*chosen, n])[0]) for n in rest}
         if p >= alpha:
             reason = f"Markov test passes (p = {p:.3g} >= {alpha:g})"
         elif len(chosen) >= max_features:
             reason = f"max_features = {max_features} reached; the test still rejects"
-        elif not rest or min(bics.values()) >= bic_now:
-            reason = "no candidate lowers the BIC; the test still rejects"
+        elif not rest or min(scores.values()) >= now:
+            reason = f"no candidate lowers the {label}; the test still rejects"
         else:
-            best = min(bics, key=bics.get)
-            steps.append(SelectionStep(tuple(chosen), test, p, bic_now, bics, best, "lowest BIC"))
+            best = min(scores, key=scores.get)
+            why = f"lowest {label}"
+            steps.append(SelectionStep(tuple(chosen), test, p, now, scores, best, why, criterion))
             chosen.append(best)
             continue
-        steps.append(SelectionStep(tuple(chosen), test, p, bic_now, bics, None, reason))
+        steps.append(SelectionStep(tuple(chosen), test, p, now, scores, None, reason, criterion))
         break
 
     return _finish(

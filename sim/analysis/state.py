@@ -34,6 +34,11 @@ SELECTION_ALPHA = 0.01
 LUMP_ALPHA = 0.05
 #: bootstrap sequences of every decision (resolves p = 0.005 < 1 %)
 N_SIMS = 199
+#: most features the selection adds while the test rejects
+MAX_FEATURES = 3
+#: how rarely visited SINR bins join the core states (control.reachable_bins): intervals
+#: of the grid, so the no-detection floor never shares a state with a far bin
+SINR_GROUPS = "adjacent"
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,7 +168,7 @@ def design_state(
     actions = np.asarray(actions, dtype=int)
     U = len(action_labels)
     reach, bin_map = control.reachable_bins(
-        np.bincount(bins[:-1], minlength=n_bins), U, min_pair_visits
+        np.bincount(bins[:-1], minlength=n_bins), U, min_pair_visits, rule=SINR_GROUPS
     )
     core = bin_map[bins]
     n_core = int(reach.size)
@@ -177,7 +182,7 @@ def design_state(
     kw = dict(alpha=SELECTION_ALPHA, rng=rng, n_sims=N_SIMS)
     if state_section.select == "auto":
         design = control.select_state(
-            core, actions, n_core, U, feats, lump_alpha=LUMP_ALPHA, max_features=2, **kw
+            core, actions, n_core, U, feats, lump_alpha=LUMP_ALPHA, max_features=MAX_FEATURES, **kw
         )
     else:
         design = control.fixed_state(core, actions, n_core, U, feats, **kw)

@@ -100,6 +100,30 @@ def test_reachable_bins_merge_rare_bins_into_the_nearest():
         reachable_bins(np.array([1, 2]), 2, 50)
 
 
+def test_reachable_bins_adjacent_rule_merges_runs_of_bins_into_intervals():
+    # 100 visits per state; the least visited group short of it joins its less visited
+    # neighbour: bin 5 (0) -> {4, 5} (100); bin 0 (1) -> {0, 1} (101); bin 3 (2) -> {2, 3}
+    # (5, its neighbours 3 and 100); {2, 3} -> {2, 3, 4, 5} (100 < 101)
+    v = np.array([1, 100, 3, 2, 100, 0])
+    reach, bmap = reachable_bins(v, 2, 50, rule="adjacent")
+    np.testing.assert_array_equal(bmap, [0, 0, 1, 1, 1, 1])
+    np.testing.assert_array_equal(reach, [1, 4])
+    for g in np.unique(bmap):
+        members = np.flatnonzero(bmap == g)
+        assert np.all(np.diff(members) == 1)  # an interval of the grid
+        assert v[members].sum() >= 100
+        assert reach[g] == members[np.argmax(v[members])]
+    assert reach.size == 2
+    # a grid whose every bin holds enough keeps every bin
+    reach, bmap = reachable_bins(np.full(5, 200), 4, 50, rule="adjacent")
+    np.testing.assert_array_equal(reach, np.arange(5))
+    np.testing.assert_array_equal(bmap, np.arange(5))
+    with pytest.raises(ValueError, match="longer exploration"):
+        reachable_bins(np.array([1, 2]), 2, 50, rule="adjacent")
+    with pytest.raises(ValueError, match="rule"):
+        reachable_bins(v, 2, 50, rule="x")
+
+
 def test_empirical_mdp_counts_posterior_and_costs_match_direct_computation():
     rng = np.random.default_rng(5)
     n, U, nb = 3000, 2, 4

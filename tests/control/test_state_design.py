@@ -20,7 +20,13 @@ from control.markov import (
     markov_power,
     simulate_conditional,
 )
-from control.state_design import Feature, core_bic, lump_states, select_state
+from control.state_design import (
+    Feature,
+    core_bic,
+    core_cv_deviance,
+    lump_states,
+    select_state,
+)
 
 N_CORE, N_ACT, N_EPOCHS = 4, 2, 3000
 
@@ -59,12 +65,13 @@ def test_the_sinr_bin_alone_is_second_order_and_range_makes_it_first_order():
     assert d.steps[0].test.p_value < 1e-6  # SINR-only state rejected
     assert d.features == ("range",)
     assert d.markov_ok and d.n_states <= N_CORE * 3
-    # the BIC picked range over the weaker memory of the previous bin (16 contexts more
-    # for less information) and over noise
-    first = d.steps[0].bic
-    assert first["range"] < d.steps[0].bic_current
+    # the CV deviance picked range over the weaker memory of the previous bin and over
+    # noise, and noise does not predict held-out bins better than no feature
+    first = d.steps[0].score
+    assert d.steps[0].criterion == "cv"
+    assert first["range"] < d.steps[0].score_current
     assert first["range"] < min(first["previous_bin"], first["noise"])
-    assert first["noise"] > d.steps[0].bic_current
+    assert first["noise"] > d.steps[0].score_current
     # the labels the design gives reproduce its own Markov test
     x = d.labels(s, {"range": z})
     assert (x >= 0).all() and x.max() == d.n_states - 1
@@ -128,6 +135,25 @@ def test_core_bic_against_a_direct_count():
     p = N / N.sum(axis=2, keepdims=True)
     ll = np.sum(N[N > 0] * np.log(p[N > 0]))
     assert core_bic(s, u, s, 2) == pytest.approx(-2 * ll + 6 * 2 * np.log(500))
+
+
+def test_core_cv_deviance_against_a_direct_leave_one_block_out_loop():
+    rng = np.random.default_rng(6)
+    s = rng.integers(3, size=401)
+    u = rng.integers(2, size=401)
+    x = np.concatenate([[0], s[:-1]]) * 3 + s  # a state finer than its SINR core
+    folds = np.array_split(np.arange(400), 4)
+    ref = 0.0
+    for held in folds:
+        train = np.setdiff1d(np.arange(400), held)
+        N = np.zeros((9, 2, 3))
+        np.add.at(N, (x[train], u[train], s[train + 1]), 1)
+        for k in held:
+            row = N[x[k], u[k]]
+            ref += np.log((row[s[k + 1]] + 0.5) / (row.sum() + 1.5))
+    assert core_cv_deviance(x, u, s, 2, n_folds=4) == pytest.approx(-2 * ref)
+    with pytest.raises(ValueError, match="n_folds"):
+        core_cv_deviance(x, u, s, 2, n_folds=1)
 
 
 def test_the_joint_test_is_the_markov_order_test_with_previous_state_and_action():
