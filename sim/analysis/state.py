@@ -5,7 +5,7 @@ The exploration runs on a state-free policy (round robin per SINR bin); on its d
 :func:`control.reachable_bins`, the core) times the features of ``[control.state]`` — as
 given (``select = "fixed"``, :func:`control.fixed_state`) or chosen among them
 (``select = "auto"``, :func:`control.select_state`: Markov tests at 1 % with bootstrap
-p-values, BIC, lumping). A lumped state where some action was tried fewer than
+p-values, blocked-CV deviance, lumping). A lumped state where some action was tried fewer than
 ``min_pair_visits`` times is merged into the most visited state of its SINR bin
 (repeatedly, the fewest tries first), so that every (state, action) pair of the MDP has
 ``min_pair_visits`` transitions (as the SINR-only MDP's reachable bins do); a product

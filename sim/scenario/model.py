@@ -147,7 +147,7 @@ class StateSection:
         "auto",
         doc="fixed: the state is the SINR bin x `features` as given ([] is the paper's "
         "SINR-only state); auto: chosen from the exploration data among `features` "
-        "(control.select_state: Markov tests at 1 %, BIC, lumping)",
+        "(control.select_state: Markov tests at 1 %, cross-validated deviance, lumping)",
         choices=("fixed", "auto"),
     )
     features: tuple[str, ...] = spec(
