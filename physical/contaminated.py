@@ -102,7 +102,10 @@ def cells_complement_factor(K: int, r: int, c: int, rng: np.random.Generator) ->
         return np.zeros((0, 0), dtype=complex)
     Ta = bartlett_wishart_factor(c, K - r, rng)
     Tb = bartlett_wishart_factor(c, r, rng) if r >= c else complex_normal(rng, (c, r))
-    s, Q = np.linalg.eigh(Ta @ Ta.conj().T + Tb @ Tb.conj().T)
+    S = Ta @ Ta.conj().T + Tb @ Tb.conj().T
+    if c == 1:  # (A + B)^-1/2 of a scalar
+        return Ta.conj().T / np.sqrt(S.real)
+    s, Q = np.linalg.eigh(S)
     return Ta.conj().T @ ((Q / np.sqrt(s)) @ Q.conj().T)
 
 

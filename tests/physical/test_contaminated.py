@@ -158,21 +158,22 @@ def _qr_block(K, r, c, rng):
 
 
 def _functionals(M):
-    e = np.array([1.0, 1j, -0.5][: M.shape[0]])
-    return {
-        "m00": M[0, 0].real,
-        "re_m01": M[0, 1].real,
-        "abs2_m01": abs(M[0, 1]) ** 2,
-        "e^H M e": float(np.real(e.conj() @ M @ e)),
-        "det": float(np.linalg.det(M).real),
-    }
+    f = {"m00": M[0, 0].real, "det": float(np.linalg.det(M).real)}
+    if M.shape[0] > 1:
+        e = np.array([1.0, 1j, -0.5][: M.shape[0]])
+        f |= {
+            "re_m01": M[0, 1].real,
+            "abs2_m01": abs(M[0, 1]) ** 2,
+            "e^H M e": float(np.real(e.conj() @ M @ e)),
+        }
+    return f
 
 
-@pytest.mark.parametrize("K, r, c", [(64, 10, 2), (40, 2, 3), (30, 0, 2)])
+@pytest.mark.parametrize("K, r, c", [(64, 10, 2), (40, 2, 3), (50, 7, 1), (30, 0, 2)])
 def test_cells_complement_factor_has_the_law_of_the_qr_projection(K, r, c):
     """R^H R (the O(c^3) draw) against the QR of a K x r Gaussian: a two-sample KS test per
-    functional (entries, a fixed quadratic form, the determinant) at p > 1e-3 (10 tests:
-    family-wise size <= 1 %), and both against the closed forms M_00 ~ Beta(K - r, r) and
+    functional (entries, a fixed quadratic form, the determinant) at p > 1e-3 (12 two-sample
+    tests: family-wise size <= 1.2 %), and both against the closed forms M_00 ~ Beta(K - r, r) and
     det M ~ prod_i Beta(K - r - i, r), i < c (complex Wilks' Lambda); r = 0 gives I."""
     from scipy.stats import beta
 
