@@ -250,12 +250,24 @@ class CachedCovariance:
         return eig
 
 
+#: entries shared by every CovarianceCache of the process, keyed (scene, ring, look): R_u is
+#: a function of these alone, and runs of one scene (a study's points, a test's key
+#: changes) meet the same rings; LRU, bounded in bytes (an entry is R_u, its Cholesky
+#: factor and, once used, U and U^H: 4 (NM)^2 complex, 1 MB at NM = 128)
+SHARED_MAX_BYTES = 512 * 2**20
+_shared: OrderedDict[tuple, CachedCovariance] = OrderedDict()
+_shared_bytes = [0]
+_scene_tokens: dict[Scene, int] = {}
+
+
 class CovarianceCache:
     """LRU cache of R_u keyed by range ring (bin index round(R / (c/2B))) and look azimuth.
 
     A miss costs one :func:`interference_covariance` (O((NM)^2 P)) and one Cholesky
-    (O((NM)^3 / 3)); a hit costs a dictionary look-up. The cached arrays are read-only.
-    ``hits`` and ``misses`` count the look-ups.
+    (O((NM)^3 / 3)), unless another cache of the process holds the same scene's entry
+    (up to ``SHARED_MAX_BYTES`` of entries are shared: the same read-only arrays); a hit costs a
+    dictionary look-up. The cached arrays are read-only. ``hits`` and ``misses`` count
+    this cache's look-ups.
     """
 
     def __init__(self, scene: Scene, *, maxsize: int = 512) -> None:
@@ -266,6 +278,7 @@ class CovarianceCache:
         self.hits = 0
         self.misses = 0
         self._store: OrderedDict[tuple[int, float], CachedCovariance] = OrderedDict()
+        self._token = _scene_tokens.setdefault(scene, len(_scene_tokens))
 
     def ring_index(self, range_m: float) -> int:
         """Range-bin index of ``range_m`` on the grid k c/(2B)."""
@@ -280,12 +293,20 @@ class CovarianceCache:
             self._store.move_to_end(key)
             return hit
         self.misses += 1
-        ring_range = key[0] * self.scene.waveform.range_resolution_m
-        r = interference_covariance(self.scene, ring_range, look_azimuth_deg=look_azimuth_deg)
-        chol = np.linalg.cholesky(r)
-        r.setflags(write=False)
-        chol.setflags(write=False)
-        entry = CachedCovariance(ring_range, r, chol)
+        entry = _shared.get((self._token, *key))
+        if entry is None:
+            ring_range = key[0] * self.scene.waveform.range_resolution_m
+            r = interference_covariance(self.scene, ring_range, look_azimuth_deg=look_azimuth_deg)
+            chol = np.linalg.cholesky(r)
+            r.setflags(write=False)
+            chol.setflags(write=False)
+            entry = CachedCovariance(ring_range, r, chol)
+            _shared[(self._token, *key)] = entry
+            _shared_bytes[0] += 4 * r.nbytes
+            while _shared_bytes[0] > SHARED_MAX_BYTES and len(_shared) > 1:
+                _shared_bytes[0] -= 4 * _shared.popitem(last=False)[1].covariance.nbytes
+        else:
+            _shared.move_to_end((self._token, *key))
         self._store[key] = entry
         if len(self._store) > self.maxsize:
             self._store.popitem(last=False)

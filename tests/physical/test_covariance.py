@@ -169,6 +169,21 @@ def test_covariance_cache_hits_by_range_ring():
     np.testing.assert_allclose(a.covariance, ph.interference_covariance(s, a.range_m), rtol=1e-12)
 
 
+def test_covariance_caches_of_equal_scenes_share_their_entries():
+    """A second cache of an equal scene reuses the first's entry (counted as its own miss);
+    another scene, or another look, does not; the shared entry is the computed R_u."""
+    s = scene_with_beta(1, n=4, m=4)
+    first, second = ph.CovarianceCache(s), ph.CovarianceCache(scene_with_beta(1, n=4, m=4))
+    a, b = first.get(31e3, look_azimuth_deg=2.0), second.get(31e3, look_azimuth_deg=2.0)
+    assert a is b and second.misses == 1 and second.hits == 0
+    other = ph.CovarianceCache(scene_with_beta(2, n=4, m=4)).get(31e3, look_azimuth_deg=2.0)
+    assert other is not a and not np.allclose(other.covariance, a.covariance)
+    assert second.get(31e3, look_azimuth_deg=3.0) is not a
+    np.testing.assert_array_equal(
+        b.covariance, ph.interference_covariance(s, b.range_m, look_azimuth_deg=2.0)
+    )
+
+
 def test_target_sinr_methods_are_consistent():
     s = scene_with_beta(1, n=4, m=4)
     kw = dict(range_m=30e3, azimuth_deg=5.0, radial_velocity_mps=15.0, rcs_m2=1.0)
