@@ -23,6 +23,10 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def summary():
+    # The full scene on purpose (one run shared by the six checks below): the claims are
+    # those docs/engine.md makes of scenarios/station.toml as shipped (>= 50 transitions
+    # behind every pair of its 2000 exploration epochs, its Markov test, its 1200-epoch
+    # closed loop inside the predicted intervals); a shorter run would test another scene.
     path = Path(__file__).parents[2] / "scenarios" / "station.toml"
     s, _ = run_scenario(load_scenario(path), None, log=False, plots=False)
     return s
@@ -67,7 +71,10 @@ def test_closed_loop_falls_inside_the_predicted_intervals(summary):
 def test_markov_test_rejects_the_moving_transit_scene():
     """The same test has the power to see hidden scene memory: on the transit scene
     (targets flying through the region, tracks updated by the action's dwells) it rejects
-    first-order dynamics (G = 400 on 141 dof, p ~ 1e-26, docs/engine.md)."""
+    first-order dynamics (docs/engine.md). 1500 exploration epochs, not 2000: the fewest
+    at which >= 3 SINR bins reach min_pair_visits x |U| = 200 visits (at 1200 one bin does
+    and the test is vacuous); there G = 252 on 46 dof, p ~ 3e-30 (2000: G = 454 on 144 dof,
+    p ~ 8e-34), 24 orders of magnitude inside the bound."""
     from pathlib import Path
 
     from control import estimate_empirical_mdp, markov_order_test
@@ -76,7 +83,7 @@ def test_markov_test_rejects_the_moving_transit_scene():
     scn = load_scenario(Path(__file__).parents[2] / "scenarios" / "engine.toml", seed=0)
     eng = Engine(scn, background="coarse_scan")
     eng.warm_up(2 * eng.n_actions)
-    ex = eng.explore(2000)
+    ex = eng.explore(1500)
     bins = np.array([r.state_bin for r in ex] + [ex[-1].next_bin])
     acts = np.array([r.action for r in ex] + [0])
     emp = estimate_empirical_mdp(
@@ -91,5 +98,6 @@ def test_markov_test_rejects_the_moving_transit_scene():
         chi=10.0,
         min_pair_visits=50,
     )
+    assert emp.n_states >= 3  # not the vacuous one-state test
     test = markov_order_test(emp.bin_map[bins], acts, emp.n_states, eng.n_actions)
     assert test.p_value < 1e-6
