@@ -249,7 +249,7 @@ def target_sinr(
             # in R_u's eigenbasis: w = P_perp v (low rank) or (R_u + delta I)^-1 v (loaded)
             cv, cs = Uh @ V[ii].T, Uh @ S[ii].T
             if method == "low-rank-beta":
-                f = np.r_[np.ones(n - r), np.zeros(r)][:, None]
+                f = (np.arange(n) < n - r).astype(float)[:, None]  # 1 below the clutter
             else:
                 f = 1.0 / (lam + loading)[:, None]
             num = np.abs(np.sum(f * cv.conj() * cs, axis=0)) ** 2
