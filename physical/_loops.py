@@ -85,7 +85,8 @@ class Processor:
 @dataclass(frozen=True)
 class FastSettings:
     """The fast path's settings (module doc of :mod:`physical.process`): subspace_tol
-    (angle bound, radians), krylov_blocks, refresh (bins), chunk (bins), max_change (cells)."""
+    (angle bound, radians), krylov_blocks, refresh (bins; 0: no tracking, a full
+    eigendecomposition per bin), chunk (bins), max_change (cells)."""
 
     subspace_tol: float
     krylov_blocks: int
@@ -95,9 +96,9 @@ class FastSettings:
 
     def __post_init__(self) -> None:
         for name in ("krylov_blocks", "refresh", "chunk", "max_change"):
-            val = getattr(self, name)
-            if int(val) != val or val < 1:
-                raise ValueError(f"process_cpi: {name} must be an integer >= 1, got {val!r}")
+            val, low = getattr(self, name), 0 if name == "refresh" else 1
+            if int(val) != val or val < low:
+                raise ValueError(f"process_cpi: {name} must be an integer >= {low}, got {val!r}")
         if not self.subspace_tol > 0:
             raise ValueError(f"process_cpi: subspace_tol must be > 0, got {self.subspace_tol!r}")
 

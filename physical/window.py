@@ -17,6 +17,11 @@ bin against the detector's threshold decides the detection, and crossings in the
 cells under test are false alarms. The weights of the named adaptive processor, trained on
 the same training cells as process_cpi's (:func:`physical.training_window`), give the
 target's SINR |w^H s|^2 / (w^H R_u w) for its mean-RCS signal s.
+
+process_cpi runs without subspace tracking (``refresh = 0``, a full eigendecomposition per
+bin): on the default scene (NM = 128, 3 bins per target) a tracking step (block Lanczos,
+an m ~ 55-75 eigh, the residual probes, ~2.3 ms) cost more than the full eigh (~2.0 ms)
+and 451 of 666 steps fell back to it anyway; x1.29 epochs/s (docs/engine.md).
 """
 
 from __future__ import annotations
@@ -150,6 +155,7 @@ def process_window(
             pfa=pfa,
             thresholds=given,
             keep_subspaces=share,
+            refresh=0,  # no tracking: at NM = 128 a step costs more than a full eigh
         )
         stats = res.statistics[detector][:, 0]
         if detector == "lr-anmf":

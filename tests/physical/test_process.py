@@ -78,8 +78,9 @@ def test_training_window_excludes_guard_cells_and_keeps_k_cells():
         ph.training_window(20, 10, K=20, guard_cells=2)
 
 
-@pytest.mark.parametrize("rank", ["auto", 12])
-def test_fast_path_gives_the_plain_loop_statistics(rank):
+@pytest.mark.parametrize("rank, refresh", [("auto", 16), (12, 16), ("auto", 0)])
+def test_fast_path_gives_the_plain_loop_statistics(rank, refresh):
+    """refresh = 0: no tracking (a full eigendecomposition per bin, S still updated)."""
     s = scene(4, 6)
     rng = np.random.default_rng(2)
     targets = (
@@ -89,11 +90,13 @@ def test_fast_path_gives_the_plain_loop_statistics(rank):
     cpi = ph.simulate_cpi(s, first_range_m=25e3, n_bins=160, rng=rng, targets=targets)
     kw = dict(
         n_elements=4, n_pulses=6, spatial_freq=0.0, training_cells=48, bins=np.arange(30, 130),
-        detectors=("lr-anmf", "anmf", "amf", "kelly"), rank=rank, refresh=16,
+        detectors=("lr-anmf", "anmf", "amf", "kelly"), rank=rank, refresh=refresh,
     )  # fmt: skip
     fast = ph.process_cpi(cpi.data, fast=True, **kw)
     plain = ph.process_cpi(cpi.data, fast=False, **kw)
     np.testing.assert_array_equal(fast.ranks, plain.ranks)
+    if refresh == 0:
+        assert fast.eigendecompositions == kw["bins"].size and fast.fallbacks == 0
     for d in kw["detectors"]:
         scale = np.max(plain.statistics[d]) if d == "amf" else 1.0
         assert np.max(np.abs(fast.statistics[d] - plain.statistics[d])) < 1e-9 * scale, d
