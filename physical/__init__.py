@@ -82,6 +82,9 @@ from .steering import main_lobe_halfwidth as main_lobe_halfwidth
 from .steering import radial_velocity_to_doppler as radial_velocity_to_doppler
 from .steering import spatial_frequency as spatial_frequency
 from .steering import steering_vector as steering_vector
+from .texture import TEXTURED_ADAPTIVE as TEXTURED_ADAPTIVE
+from .texture import textured_cells as textured_cells
+from .texture import textured_draw as textured_draw
 from .threshold import CalibratedThreshold as CalibratedThreshold
 from .threshold import cached_detection_threshold as cached_detection_threshold
 from .threshold import calibrate_threshold as calibrate_threshold
@@ -89,6 +92,7 @@ from .threshold import detection_threshold as detection_threshold
 from .threshold import false_alarm_probability as false_alarm_probability
 from .window import WindowOutcome as WindowOutcome
 from .window import WindowTarget as WindowTarget
+from .window import clutter_split as clutter_split
 from .window import process_window as process_window
 from .window import window_bins as window_bins
 

@@ -37,6 +37,7 @@ from .covariance import CachedCovariance, clutter_covariance
 from .data import complex_normal
 from .process import process_cpi, training_window
 from .sinr import adaptive_sinr
+from .texture import textured_cells
 from .threshold import cached_detection_threshold
 
 ADAPTIVE = ("smi", "loaded", "low-rank")
@@ -129,10 +130,8 @@ def process_window(
     if texture_shape is None:
         data = complex_normal(rng, (n_bins, n)) @ entry.cholesky.T  # rows ~ CN(0, R_u)
     else:
-        Fc, Ln = clutter_split(entry, scene, look_azimuth_deg)
-        tau = rng.gamma(texture_shape, 1.0 / texture_shape, n_bins)
-        clutter = complex_normal(rng, (n_bins, Fc.shape[1])) @ Fc.T
-        data = np.sqrt(tau)[:, None] * clutter + complex_normal(rng, (n_bins, n)) @ Ln.T
+        data = textured_cells(clutter_split(entry, scene, look_azimuth_deg), n_bins,
+                              texture_shape, rng)  # fmt: skip
     for t in targets:
         data[t.bin] += t.echo
     thr_smi = None if detector == "lr-anmf" else cached_detection_threshold(detector, pfa, n, K)

@@ -41,7 +41,11 @@ SINR |w^H s|^2 / (w^H R_u w) (mean RCS, true R_u) is the target's SINR and the M
     SINR keeps the target-free law). On the default scene (a six-fighter formation, all
     in each other's training cells) the fraction of target-dwells detected, 44 epochs,
     cheap vs full: Kelly 0.384 / 0.374, AMF 0.389 / 0.363, ANMF 0.383 / 0.385, LR-ANMF
-    0.520 / 0.535 (docs/physical.md).
+    0.520 / 0.535 (docs/physical.md). With a clutter texture
+    (``environment.clutter.texture_shape`` nu) every illuminated target is drawn by
+    :func:`physical.textured_draw`: its cell under test and K training cells with their
+    textures (and any other target's echo), the named detector and weights on them
+    (exact; O(K n^2 + n^3) per target instead of the Gaussian laws' O(n^2)).
 ``full`` (scenario ``run.fidelity = "full_cpi"``)
     :func:`physical.process_window`: a range window of K + 2G + 1 + 2 ``cpi_margin_bins``
     bins around each illuminated target (windows of close targets merged, so targets sit in
@@ -59,10 +63,9 @@ Approximations, stated: the ring covariance is evaluated on a grid of ranges
 (``RING_SPACING_M`` of :mod:`sim.engine.radar`; the target uses its exact range) and a
 full-CPI window uses one ring's R_u; looks are steered on a grid of 1/(4N) in spatial
 frequency (steering quantisation: the beam really points there); the clutter reflectivity
-of a ring is that of the region under the look direction; a clutter texture
-(``environment.clutter.texture_shape``) is drawn by the full CPI only (the cheap laws are
-those of Gaussian clutter); Swerling 2/4 (pulse-to-pulse) echoes are not proportional to the
-steering vector, so the cheap laws are approximations for them.
+of a ring is that of the region under the look direction; Swerling 2/4 (pulse-to-pulse)
+echoes are not proportional to the steering vector, so the cheap laws are approximations
+for them.
 
 The radar and its modes (:class:`RadarConfig`, :class:`ModeConfig`) are in
 :mod:`sim.engine.radar`, the targets' geometry and returns (:class:`TargetGeometry`,
@@ -401,20 +404,43 @@ class DwellPhysics:
         echo = (
             ts.signal.reshape(-1, m.n_pulses, r.n_elements) * ts.amplitudes[:, :, None]
         ).reshape(tgt.size, -1)
-        for q, (tr, same) in self._contaminants(geom, dwell_idx, tgt).items():
-            d = physical.contaminated_draw(
-                entries[q],
-                detector=r.detector,
-                adaptive=None if r.adaptive == "loaded" else r.adaptive,
-                steering=ts.steering[q],
-                echo=echo[q] + echo[same].sum(axis=0),
-                mean_signal=ts.signal[q],
-                training_echoes=echo[tr],
-                K=K,
-                rank=self.rank(mode),
-                fluctuation=float(g[q]),
-                rng=rng,
-            )
+        clutter = r.scene.clutter
+        texture = None if clutter is None else clutter.texture_shape
+        cont = self._contaminants(geom, dwell_idx, tgt)
+        if texture is not None:  # compound-Gaussian: every target's cells with textures
+            cont = {q: cont.get(q, ([], [])) for q in range(tgt.size)}
+        for q, (tr, same) in cont.items():
+            if texture is not None:
+                look = math.degrees(float(looks[dwell_idx[q]]))
+                d = physical.textured_draw(
+                    entries[q],
+                    physical.clutter_split(entries[q], self._banks[q], look),
+                    detector=r.detector,
+                    adaptive=r.adaptive,
+                    steering=ts.steering[q],
+                    echo=echo[q] + echo[same].sum(axis=0),
+                    mean_signal=ts.signal[q],
+                    training_echoes=echo[tr],
+                    K=K,
+                    rank=self.rank(mode),
+                    loading=r.loading,
+                    texture_shape=texture,
+                    rng=rng,
+                )
+            else:
+                d = physical.contaminated_draw(
+                    entries[q],
+                    detector=r.detector,
+                    adaptive=None if r.adaptive == "loaded" else r.adaptive,
+                    steering=ts.steering[q],
+                    echo=echo[q] + echo[same].sum(axis=0),
+                    mean_signal=ts.signal[q],
+                    training_echoes=echo[tr],
+                    K=K,
+                    rank=self.rank(mode),
+                    fluctuation=float(g[q]),
+                    rng=rng,
+                )
             stat[q] = d.statistic
             if r.detector == "lr-anmf":
                 ranks[q] = d.rank

@@ -173,9 +173,6 @@ CONTEXT = {
         "targets.0.position_m=[-29500.0, 30000.0, 5000.0]",
         "targets.0.velocity_mps=[-250.0, 0.0, 0.0]",
     ],
-    # the fast fidelity's laws are those of Gaussian clutter (sim.engine.dwell): the
-    # texture acts in the full CPI's data
-    "environment.clutter.texture_shape": ['run.fidelity="full_cpi"'],
 }
 _RX = ["adversary.receiver.enabled=true", "adversary.receiver.training_epochs=8"]
 CONTEXT.update({k: list(_RX) for k in LISTENER})
