@@ -26,6 +26,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.linalg import solve_triangular  # noqa: E402
 
+import physical  # noqa: E402
 from sim import load_scenario  # noqa: E402
 from sim.engine.engine import Engine  # noqa: E402
 from sim.log.recorder import Recorder  # noqa: E402
@@ -158,6 +159,84 @@ def solve_batching(repeats: int) -> tuple[float, float]:
     return statistics.median(single), statistics.median(batched)
 
 
+def engine_kernel_floor(repeats: int, n: int) -> None:
+    """The full-CPI LR-ANMF's process_cpi calls of ``n`` default-scene epochs, re-run
+    (the fast path as the engine calls it) against the replay of their BLAS/LAPACK calls
+    alone (benchmarks/_stap_floor.py: the kernel floor), paired and interleaved."""
+    import physical.window as pw
+    from _stap_floor import Operands, record, replay
+
+    scn = load_scenario("scenarios/default.toml")
+    eng = Engine(scn, fidelity="full")
+    eng.warm_up(4)
+    eng.explore(2)
+    calls, orig = [], pw.process_cpi
+
+    def capture(data, **kw):
+        calls.append((data, kw))
+        return orig(data, **kw)
+
+    pw.process_cpi = capture
+    try:
+        with record([]) as events:
+            eng.explore(n)
+    finally:
+        pw.process_cpi = orig
+    data, kw = calls[0]
+    K, G = kw["training_cells"], kw["guard_cells"]
+    bins = kw["bins"]
+    windows = [physical.training_window(data.shape[0], int(b), K=K, guard_cells=G) for b in bins]
+    V = physical.steering_vector(
+        kw["spatial_freq"], kw["dopplers"], n_elements=kw["n_elements"], n_pulses=kw["n_pulses"]
+    )
+    ops = Operands(data, windows[:2], bins, V, K=K, kmax=1, rmax=kw["rank"])
+    replay(events, ops)  # warm
+    fast, floor = [], []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        for d, k in calls:
+            orig(d, **k)
+        fast.append(time.process_time() - t0)
+        t0 = time.process_time()
+        replay(events, ops)
+        floor.append(time.process_time() - t0)
+    f, fl = statistics.median(fast), statistics.median(floor)
+    n_bins = sum(len(k["bins"]) for _, k in calls)
+    kinds = {}
+    for e in events:
+        kinds[e[0]] = kinds.get(e[0], 0) + 1
+    print(
+        f"full lr-anmf, the engine's process_cpi calls of {n} epochs ({len(calls)} calls, "
+        f"{n_bins} bins; steps {kinds}): fast path {f * 1e3 / n_bins:.2f} ms/bin, kernel floor "
+        f"{fl * 1e3 / n_bins:.2f} ms/bin, fast/floor x{f / fl:.2f} (medians of {repeats}; "
+        f"runs {[round(x, 2) for x in fast]} / {[round(x, 2) for x in floor]} s)"
+    )
+
+
+def tracking_gain(repeats: int, n: int) -> None:
+    """Full-CPI LR-ANMF epochs/s with process_window's process_cpi untracked (refresh = 0,
+    a full eigh per bin) against the subspace tracking of the fast path (refresh = 128)."""
+    import functools
+
+    import physical.window as pw
+
+    orig = pw.process_cpi
+    rates = {"untracked": [], "tracked": []}
+    for _ in range(repeats):
+        for name in rates:
+            if name == "tracked":
+                pw.process_cpi = functools.partial(orig, refresh=128)
+            try:
+                rates[name].append(run("lr-anmf", "full", n, 2, log=False)["eps"])
+            finally:
+                pw.process_cpi = orig
+    a, b = (statistics.median(rates[k]) for k in rates)
+    print(
+        f"full lr-anmf, no subspace tracking {a:.3f} epochs/s vs tracking {b:.3f} epochs/s: "
+        f"x{a / b:.2f} (runs {rates})"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -171,6 +250,8 @@ def main() -> None:
     )
     engine_batching_gain(args.repeats, args.cheap_epochs)
     weights_subspace_gain(args.repeats, args.full_epochs)
+    tracking_gain(args.repeats, args.full_epochs)
+    engine_kernel_floor(args.repeats, args.full_epochs)
     for fid, n, warm in (("cheap", args.cheap_epochs, 150), ("full", args.full_epochs, 2)):
         rows = {d: [] for d in DETECTORS}
         for _ in range(args.repeats):  # interleaved across detectors

@@ -135,39 +135,35 @@ def process_window(
     for t in targets:
         data[t.bin] += t.echo
     thr_smi = None if detector == "lr-anmf" else cached_detection_threshold(detector, pfa, n, K)
+    share = detector == "lr-anmf" and adaptive == "low-rank"
+    cuts = [np.arange(max(t.bin - margin, 0), min(t.bin + margin + 1, n_bins)) for t in targets]
+    common = dict(
+        n_elements=n_elements,
+        n_pulses=n_pulses,
+        training_cells=K,
+        guard_cells=guard_cells,
+        detectors=(detector,),
+        rank=rank,
+        pfa=pfa,
+        thresholds=None if detector == "lr-anmf" else {detector: thr_smi},
+        keep_subspaces=share,
+        refresh=0,  # no tracking: at NM = 128 a step costs more than a full eigh
+    )
     out = []
-    for t in targets:
-        cut = np.arange(max(t.bin - margin, 0), min(t.bin + margin + 1, n_bins))
-        given = None if detector == "lr-anmf" else {detector: thr_smi}
-        share = detector == "lr-anmf" and adaptive == "low-rank"
-        res = process_cpi(
-            data,
-            n_elements=n_elements,
-            n_pulses=n_pulses,
-            spatial_freq=t.spatial_freq,
-            training_cells=K,
-            guard_cells=guard_cells,
-            bins=cut,
-            dopplers=np.array([t.doppler]),
-            detectors=(detector,),
-            rank=rank,
-            pfa=pfa,
-            thresholds=given,
-            keep_subspaces=share,
-            refresh=0,  # no tracking: at NM = 128 a step costs more than a full eigh
-        )
-        stats = res.statistics[detector][:, 0]
+    for t, cut, (stats, res_ranks, U) in zip(
+        targets, cuts, _cut_statistics(data, targets, cuts, common, detector), strict=True
+    ):
         if detector == "lr-anmf":
-            ranks = np.minimum(res.ranks, n - 2).astype(int)
+            ranks = np.minimum(res_ranks, n - 2).astype(int)
             thr = np.array(
                 [cached_detection_threshold("lr-anmf", pfa, n, K, int(r)) for r in ranks]
             )
         else:
             ranks = np.zeros(cut.size, dtype=int)
-            thr = np.full(cut.size, res.thresholds[detector])
+            thr = np.full(cut.size, thr_smi)
         cross = stats > thr
         at = int(np.nonzero(cut == t.bin)[0][0])
-        U = res.subspaces[at] if share else None  # the same training cells' subspace
+        U = U[at] if share else None  # the same training cells' subspace
         sinr, used = _weights_sinr(entry, data, t, K, guard_cells, adaptive, rank, loading, U)
         out.append(
             WindowOutcome(
@@ -183,6 +179,50 @@ def process_window(
             )
         )
     return out, data
+
+
+def _cut_statistics(data, targets, cuts, common: dict, detector: str):
+    """Per target (statistics at its cut (c,), LR-ANMF ranks (c,), subspaces or None) from
+    process_cpi steered to the target (its spatial frequency, its Doppler). For the LR-ANMF,
+    targets whose cuts are disjoint go through one call: each bin under test steered to its target's
+    spatial frequency, every target's Doppler a hypothesis (its own column taken), and S
+    updated from bin to bin by the cells that change (``max_change`` K - 1: cheaper than a
+    new sum of K cells) — the same statistics as one call per target, with one training
+    sum and one call's set-up per window instead of per target (x1.10 epochs/s on the
+    default scene; the SMI detectors' chunked Woodbury gained nothing, x0.98)."""
+    allb = np.concatenate(cuts)
+    K = common["training_cells"]
+    if detector != "lr-anmf" or np.unique(allb).size < allb.size or len(targets) == 1:
+        return [
+            _one_call(data, [t], [c], common, detector)[0]
+            for t, c in zip(targets, cuts, strict=True)
+        ]
+    return _one_call(data, targets, cuts, dict(common, max_change=K - 1), detector)
+
+
+def _one_call(data, targets, cuts, kw: dict, detector: str):
+    """process_cpi on the union of the (disjoint) cuts (:func:`_cut_statistics`)."""
+    allb = np.concatenate(cuts)
+    order = np.argsort(allb, kind="stable")
+    sf = np.zeros(data.shape[0])
+    for t, c in zip(targets, cuts, strict=True):
+        sf[c] = t.spatial_freq
+    res = process_cpi(
+        data,
+        spatial_freq=sf,
+        bins=allb[order],
+        dopplers=np.array([t.doppler for t in targets]),
+        **kw,
+    )
+    pos = np.empty_like(order)
+    pos[order] = np.arange(order.size)  # row of each entry of allb in the call's bins
+    out, lo = [], 0
+    for j, c in enumerate(cuts):
+        rows = pos[lo : lo + c.size]
+        lo += c.size
+        U = None if res.subspaces is None else [res.subspaces[i] for i in rows]
+        out.append((res.statistics[detector][rows, j], res.ranks[rows], U))
+    return out
 
 
 def _weights_sinr(entry, data, t: WindowTarget, K, G, adaptive, rank, loading, U=None):

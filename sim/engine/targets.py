@@ -43,7 +43,7 @@ def target_geometry(state: SceneState, radar: RadarConfig) -> TargetGeometry:
         range_m=rng_m,
         azimuth_rad=az,
         elevation_rad=el,
-        spatial_freq=radar.spacing_wavelengths * los[:, 0],
+        spatial_freq=physical.spatial_frequency(radar.scene, az, el),  # (d/lambda) los_x
         range_rate_mps=rdot,
         global_azimuth_rad=np.arctan2(rel[:, 1], rel[:, 0]),
     )

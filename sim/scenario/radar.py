@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from physical import C_MPS, ArrayConfig, PlatformConfig, WaveformConfig
+from physical import C_MPS, ArrayConfig, PlatformConfig, Scene, WaveformConfig, beamwidth_rad
 from sim.scenario.fields import check, spec
 
 MODE_NAMES: tuple[str, ...] = ("fine_scan", "coarse_scan", "fine_track", "coarse_track")
@@ -90,8 +90,9 @@ class ArraySection:
 
     @property
     def beamwidth_deg(self) -> float:
-        """Broadside 3 dB beamwidth 0.886 / (N d/lambda) rad, in degrees (uniform taper)."""
-        return math.degrees(0.886 / (self.n_elements * self.spacing_wavelengths))
+        """Broadside 3 dB beamwidth of the full aperture (:func:`physical.beamwidth_rad`,
+        0.886 / (N d/lambda) rad for the uniform taper), in degrees."""
+        return math.degrees(beamwidth_rad(Scene(array=self.to_config()), 0.0))
 
     def to_config(self) -> ArrayConfig:
         """``physical.ArrayConfig``."""

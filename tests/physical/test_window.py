@@ -87,3 +87,35 @@ def test_outcome_is_process_cpis_and_the_weights_sinr():
     w = ph.smi_weights(ph.sample_covariance(data[win]), t.steering)
     assert o.sinr == pytest.approx(float(ph.adaptive_sinr(entry.covariance, w, t.mean_signal)))
     assert o.detected == bool(o.statistics[1] > o.thresholds[1])
+
+
+@pytest.mark.parametrize("positions", [(60, 68, 140), (60, 61, 140)])
+def test_lr_anmf_targets_of_one_window_get_process_cpis_statistics(positions):
+    """Targets with disjoint cuts go through one process_cpi call (S updated between them);
+    overlapping cuts (60, 61) one call each: either way each target's statistics, ranks
+    and weights' SINR are those of process_cpi's plain loop steered to it alone."""
+    s = _scene()
+    entry = ph.CovarianceCache(s).get(30e3, look_azimuth_deg=5.0)
+    targets = []
+    for j, b in enumerate(positions):
+        u, om = 0.05 + 0.02 * j, 0.2 - 0.1 * j
+        v = ph.steering_vector(u, om, n_elements=N, n_pulses=M)
+        targets.append(ph.WindowTarget(b, 3 * v, 3 * v, v, u, om))
+    kw = dict(n_elements=N, n_pulses=M, training_cells=32, guard_cells=2)
+    outs, data = ph.process_window(
+        entry, 200, targets, margin=1, detector="lr-anmf", adaptive="low-rank", rank="auto",
+        loading=0.0, pfa=1e-3, rng=np.random.default_rng(5), **kw,
+    )  # fmt: skip
+    for t, o in zip(targets, outs, strict=True):
+        ref = ph.process_cpi(
+            data, spatial_freq=t.spatial_freq, bins=o.bins, dopplers=np.array([t.doppler]),
+            detectors=("lr-anmf",), rank="auto", pfa=1e-3, fast=False, keep_subspaces=True,
+            **kw,
+        )  # fmt: skip
+        np.testing.assert_allclose(o.statistics, ref.statistics["lr-anmf"][:, 0], rtol=1e-9)
+        np.testing.assert_array_equal(o.ranks, ref.ranks)
+        U = ref.subspaces[list(o.bins).index(t.bin)]
+        w = ph.low_rank_weights(None, t.steering, subspace=U)
+        assert o.sinr == pytest.approx(
+            float(ph.adaptive_sinr(entry.covariance, w, t.mean_signal)), rel=1e-8
+        )
