@@ -4,6 +4,7 @@ fidelity's batched triangular solves against one solve per target (issue 22.4), 
 projected time of a full-CPI LR-ANMF exploration of the default scenario.
 
     python benchmarks/bench_engine.py [--full-epochs 6] [--repeats 3]
+    python benchmarks/bench_engine.py --measure-exploration   # ~20 min of CPU
 
 Scenario: scenarios/default.toml with ``radar.processing.detector`` set per row (adaptive
 low_rank for lr-anmf, smi for the SMI detectors). Layers: "physical" is the dwell physics
@@ -163,8 +164,9 @@ def engine_kernel_floor(repeats: int, n: int) -> None:
     """The full-CPI LR-ANMF's process_cpi calls of ``n`` default-scene epochs, re-run
     (the fast path as the engine calls it) against the replay of their BLAS/LAPACK calls
     alone (benchmarks/_stap_floor.py: the kernel floor), paired and interleaved."""
-    import physical.window as pw
     from _stap_floor import Operands, record, replay
+
+    import physical.window as pw
 
     scn = load_scenario("scenarios/default.toml")
     eng = Engine(scn, fidelity="full")
@@ -237,12 +239,38 @@ def tracking_gain(repeats: int, n: int) -> None:
     )
 
 
+def measured_exploration() -> None:
+    """The default scenario's warm-up and exploration (sim.analysis.explore, as `mfrsim
+    run` runs them, without logging) in the full-CPI fidelity with its LR-ANMF: CPU and
+    wall time."""
+    from sim.analysis.explore import explore
+
+    scn = load_scenario("scenarios/default.toml")
+    eng = Engine(scn, fidelity="full")
+    c0, w0 = time.process_time(), time.perf_counter()
+    recs = explore(eng)
+    c, w = time.process_time() - c0, time.perf_counter() - w0
+    print(
+        f"full-CPI LR-ANMF exploration of the default scenario, measured: warm-up "
+        f"{2 * eng.n_actions} + {len(recs)} epochs, CPU {c / 60:.1f} min, wall {w / 60:.1f} "
+        f"min ({len(recs) / c:.2f} epochs/s of CPU; 1-min load average {os.getloadavg()[0]:.1f})"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cheap-epochs", type=int, default=200)
     ap.add_argument("--full-epochs", type=int, default=4)
+    ap.add_argument(
+        "--measure-exploration",
+        action="store_true",
+        help="only run the full-CPI LR-ANMF exploration of the default scenario, timed",
+    )
     args = ap.parse_args()
+    if args.measure_exploration:
+        measured_exploration()
+        return
     s, b = solve_batching(args.repeats)
     print(
         f"triangular solves, 64 RHS at NM = 128: one per call {s * 1e3:.2f} ms, batched "
