@@ -173,37 +173,50 @@ def engine_kernel_floor(repeats: int, n: int) -> None:
     eng.warm_up(4)
     eng.explore(2)
     calls, orig = [], pw.process_cpi
+    events: list = []
 
     def capture(data, **kw):
-        calls.append((data, kw))
-        return orig(data, **kw)
+        lo = len(events)
+        out = orig(data, **kw)
+        calls.append((data, kw, lo, len(events)))  # this call's recorded steps
+        return out
 
     pw.process_cpi = capture
     try:
-        with record([]) as events:
+        with record(events):
             eng.explore(n)
     finally:
         pw.process_cpi = orig
-    data, kw = calls[0]
-    K, G = kw["training_cells"], kw["guard_cells"]
-    bins = kw["bins"]
-    windows = [physical.training_window(data.shape[0], int(b), K=K, guard_cells=G) for b in bins]
-    V = physical.steering_vector(
-        kw["spatial_freq"], kw["dopplers"], n_elements=kw["n_elements"], n_pulses=kw["n_pulses"]
-    )
-    ops = Operands(data, windows[:2], bins, V, K=K, kmax=1, rmax=kw["rank"])
-    replay(events, ops)  # warm
+    ops = {}  # operands per size NM (the modes' pulse counts differ), from its first call
+    for data, kw, _, _ in calls:
+        if data.shape[1] not in ops:
+            K, bins = kw["training_cells"], kw["bins"]
+            wins = [
+                physical.training_window(data.shape[0], int(b), K=K, guard_cells=kw["guard_cells"])
+                for b in bins[:2]
+            ]
+            sf = np.broadcast_to(np.asarray(kw["spatial_freq"], float), (data.shape[0],))
+            V = physical.steering_vector(
+                sf[bins[0]], kw["dopplers"], n_elements=kw["n_elements"], n_pulses=kw["n_pulses"]
+            )
+            ops[data.shape[1]] = Operands(data, wins, bins, V, K=K, kmax=1, rmax=kw["rank"])
+
+    def floor_run():
+        for data, _, lo, hi in calls:
+            replay(events[lo:hi], ops[data.shape[1]])
+
+    floor_run()  # warm
     fast, floor = [], []
     for _ in range(repeats):
         t0 = time.process_time()
-        for d, k in calls:
+        for d, k, _, _ in calls:
             orig(d, **k)
         fast.append(time.process_time() - t0)
         t0 = time.process_time()
-        replay(events, ops)
+        floor_run()
         floor.append(time.process_time() - t0)
     f, fl = statistics.median(fast), statistics.median(floor)
-    n_bins = sum(len(k["bins"]) for _, k in calls)
+    n_bins = sum(len(k["bins"]) for _, k, _, _ in calls)
     kinds = {}
     for e in events:
         kinds[e[0]] = kinds.get(e[0], 0) + 1
@@ -216,26 +229,43 @@ def engine_kernel_floor(repeats: int, n: int) -> None:
 
 
 def tracking_gain(repeats: int, n: int) -> None:
-    """Full-CPI LR-ANMF epochs/s with process_window's process_cpi untracked (refresh = 0,
-    a full eigh per bin) against the subspace tracking of the fast path (refresh = 128)."""
-    import functools
-
+    """The full-CPI LR-ANMF's process_cpi calls of ``n`` default-scene epochs (captured as
+    the engine makes them) re-run untracked (refresh = 0, a full eigh per bin: what
+    process_window uses) and with the fast path's subspace tracking (refresh = 128),
+    paired and interleaved; CPU seconds of all calls."""
     import physical.window as pw
 
-    orig = pw.process_cpi
-    rates = {"untracked": [], "tracked": []}
-    for _ in range(repeats):
-        for name in rates:
-            if name == "tracked":
-                pw.process_cpi = functools.partial(orig, refresh=128)
-            try:
-                rates[name].append(run("lr-anmf", "full", n, 2, log=False)["eps"])
-            finally:
-                pw.process_cpi = orig
-    a, b = (statistics.median(rates[k]) for k in rates)
+    scn = load_scenario("scenarios/default.toml")
+    eng = Engine(scn, fidelity="full")
+    eng.warm_up(4)
+    eng.explore(2)
+    calls, orig = [], pw.process_cpi
+
+    def capture(data, **kw):
+        calls.append((data, kw))
+        return orig(data, **kw)
+
+    pw.process_cpi = capture
+    try:
+        eng.explore(n)
+    finally:
+        pw.process_cpi = orig
+    t = {0: [], 128: []}
+    counts = None
+    for rep in range(repeats):
+        for r in (0, 128) if rep % 2 == 0 else (128, 0):
+            t0 = time.process_time()
+            out = [orig(d, **dict(k, refresh=r)) for d, k in calls]
+            t[r].append(time.process_time() - t0)
+            if r == 128:
+                counts = (sum(o.fallbacks for o in out), sum(o.eigendecompositions for o in out))
+    a, b = statistics.median(t[0]), statistics.median(t[128])
+    n_bins = sum(len(k["bins"]) for _, k in calls)
     print(
-        f"full lr-anmf, no subspace tracking {a:.3f} epochs/s vs tracking {b:.3f} epochs/s: "
-        f"x{a / b:.2f} (runs {rates})"
+        f"full lr-anmf, the engine's process_cpi calls of {n} epochs ({len(calls)} calls, "
+        f"{n_bins} bins): untracked {a:.2f} s vs tracked {b:.2f} s CPU, x{b / a:.2f} for "
+        f"untracked (tracked: {counts[0]} failed steps, {counts[1]} full eighs; runs "
+        f"{ {k: [round(x, 2) for x in v] for k, v in t.items()} })"
     )
 
 
