@@ -4,6 +4,7 @@ fidelity's batched triangular solves against one solve per target (issue 22.4), 
 projected time of a full-CPI LR-ANMF exploration of the default scenario.
 
     python benchmarks/bench_engine.py [--full-epochs 6] [--repeats 3]
+    python benchmarks/bench_engine.py --measure-exploration   # ~20 min of CPU
 
 Scenario: scenarios/default.toml with ``radar.processing.detector`` set per row (adaptive
 low_rank for lr-anmf, smi for the SMI detectors). Layers: "physical" is the dwell physics
@@ -26,6 +27,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.linalg import solve_triangular  # noqa: E402
 
+import physical  # noqa: E402
 from sim import load_scenario  # noqa: E402
 from sim.engine.engine import Engine  # noqa: E402
 from sim.log.recorder import Recorder  # noqa: E402
@@ -158,12 +160,147 @@ def solve_batching(repeats: int) -> tuple[float, float]:
     return statistics.median(single), statistics.median(batched)
 
 
+def engine_kernel_floor(repeats: int, n: int) -> None:
+    """The full-CPI LR-ANMF's process_cpi calls of ``n`` default-scene epochs, re-run
+    (the fast path as the engine calls it) against the replay of their BLAS/LAPACK calls
+    alone (benchmarks/_stap_floor.py: the kernel floor), paired and interleaved."""
+    from _stap_floor import Operands, record, replay
+
+    import physical.window as pw
+
+    scn = load_scenario("scenarios/default.toml")
+    eng = Engine(scn, fidelity="full")
+    eng.warm_up(4)
+    eng.explore(2)
+    calls, orig = [], pw.process_cpi
+    events: list = []
+
+    def capture(data, **kw):
+        lo = len(events)
+        out = orig(data, **kw)
+        calls.append((data, kw, lo, len(events)))  # this call's recorded steps
+        return out
+
+    pw.process_cpi = capture
+    try:
+        with record(events):
+            eng.explore(n)
+    finally:
+        pw.process_cpi = orig
+    ops = {}  # operands per size NM (the modes' pulse counts differ), from its first call
+    for data, kw, _, _ in calls:
+        if data.shape[1] not in ops:
+            K, bins = kw["training_cells"], kw["bins"]
+            wins = [
+                physical.training_window(data.shape[0], int(b), K=K, guard_cells=kw["guard_cells"])
+                for b in bins[:2]
+            ]
+            sf = np.broadcast_to(np.asarray(kw["spatial_freq"], float), (data.shape[0],))
+            V = physical.steering_vector(
+                sf[bins[0]], kw["dopplers"], n_elements=kw["n_elements"], n_pulses=kw["n_pulses"]
+            )
+            ops[data.shape[1]] = Operands(data, wins, bins, V, K=K, kmax=1, rmax=kw["rank"])
+
+    def floor_run():
+        for data, _, lo, hi in calls:
+            replay(events[lo:hi], ops[data.shape[1]])
+
+    floor_run()  # warm
+    fast, floor = [], []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        for d, k, _, _ in calls:
+            orig(d, **k)
+        fast.append(time.process_time() - t0)
+        t0 = time.process_time()
+        floor_run()
+        floor.append(time.process_time() - t0)
+    f, fl = statistics.median(fast), statistics.median(floor)
+    n_bins = sum(len(k["bins"]) for _, k, _, _ in calls)
+    kinds = {}
+    for e in events:
+        kinds[e[0]] = kinds.get(e[0], 0) + 1
+    print(
+        f"full lr-anmf, the engine's process_cpi calls of {n} epochs ({len(calls)} calls, "
+        f"{n_bins} bins; steps {kinds}): fast path {f * 1e3 / n_bins:.2f} ms/bin, kernel floor "
+        f"{fl * 1e3 / n_bins:.2f} ms/bin, fast/floor x{f / fl:.2f} (medians of {repeats}; "
+        f"runs {[round(x, 2) for x in fast]} / {[round(x, 2) for x in floor]} s)"
+    )
+
+
+def tracking_gain(repeats: int, n: int) -> None:
+    """The full-CPI LR-ANMF's process_cpi calls of ``n`` default-scene epochs (captured as
+    the engine makes them) re-run untracked (refresh = 0, a full eigh per bin: what
+    process_window uses) and with the fast path's subspace tracking (refresh = 128),
+    paired and interleaved; CPU seconds of all calls."""
+    import physical.window as pw
+
+    scn = load_scenario("scenarios/default.toml")
+    eng = Engine(scn, fidelity="full")
+    eng.warm_up(4)
+    eng.explore(2)
+    calls, orig = [], pw.process_cpi
+
+    def capture(data, **kw):
+        calls.append((data, kw))
+        return orig(data, **kw)
+
+    pw.process_cpi = capture
+    try:
+        eng.explore(n)
+    finally:
+        pw.process_cpi = orig
+    t = {0: [], 128: []}
+    counts = None
+    for rep in range(repeats):
+        for r in (0, 128) if rep % 2 == 0 else (128, 0):
+            t0 = time.process_time()
+            out = [orig(d, **dict(k, refresh=r)) for d, k in calls]
+            t[r].append(time.process_time() - t0)
+            if r == 128:
+                counts = (sum(o.fallbacks for o in out), sum(o.eigendecompositions for o in out))
+    a, b = statistics.median(t[0]), statistics.median(t[128])
+    n_bins = sum(len(k["bins"]) for _, k in calls)
+    print(
+        f"full lr-anmf, the engine's process_cpi calls of {n} epochs ({len(calls)} calls, "
+        f"{n_bins} bins): untracked {a:.2f} s vs tracked {b:.2f} s CPU, x{b / a:.2f} for "
+        f"untracked (tracked: {counts[0]} failed steps, {counts[1]} full eighs; runs "
+        f"{ {k: [round(x, 2) for x in v] for k, v in t.items()} })"
+    )
+
+
+def measured_exploration() -> None:
+    """The default scenario's warm-up and exploration (sim.analysis.explore, as `mfrsim
+    run` runs them, without logging) in the full-CPI fidelity with its LR-ANMF: CPU and
+    wall time."""
+    from sim.analysis.explore import explore
+
+    scn = load_scenario("scenarios/default.toml")
+    eng = Engine(scn, fidelity="full")
+    c0, w0 = time.process_time(), time.perf_counter()
+    recs = explore(eng)
+    c, w = time.process_time() - c0, time.perf_counter() - w0
+    print(
+        f"full-CPI LR-ANMF exploration of the default scenario, measured: warm-up "
+        f"{2 * eng.n_actions} + {len(recs)} epochs, CPU {c / 60:.1f} min, wall {w / 60:.1f} "
+        f"min ({len(recs) / c:.2f} epochs/s of CPU; 1-min load average {os.getloadavg()[0]:.1f})"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cheap-epochs", type=int, default=200)
     ap.add_argument("--full-epochs", type=int, default=4)
+    ap.add_argument(
+        "--measure-exploration",
+        action="store_true",
+        help="only run the full-CPI LR-ANMF exploration of the default scenario, timed",
+    )
     args = ap.parse_args()
+    if args.measure_exploration:
+        measured_exploration()
+        return
     s, b = solve_batching(args.repeats)
     print(
         f"triangular solves, 64 RHS at NM = 128: one per call {s * 1e3:.2f} ms, batched "
@@ -171,6 +308,8 @@ def main() -> None:
     )
     engine_batching_gain(args.repeats, args.cheap_epochs)
     weights_subspace_gain(args.repeats, args.full_epochs)
+    tracking_gain(args.repeats, args.full_epochs)
+    engine_kernel_floor(args.repeats, args.full_epochs)
     for fid, n, warm in (("cheap", args.cheap_epochs, 150), ("full", args.full_epochs, 2)):
         rows = {d: [] for d in DETECTORS}
         for _ in range(args.repeats):  # interleaved across detectors
