@@ -83,32 +83,48 @@ def reachable_bins(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(reachable bin indices (X,), map bin -> effective state (n_bins,)).
 
-    bin_visits : (n_bins,) visits of each SINR bin; n_actions : |U|.
+    bin_visits : (n_bins,) visits of each SINR bin, or (n_bins, n_actions) visits of each
+    (bin, action) pair; n_actions : |U|.
     Reachable: visited >= min_pair_visits * n_actions times.
     rule : how the other bins join the states. "nearest": each maps to the nearest
     reachable bin (ties to the lower one). "adjacent": runs of adjacent bins are merged
-    into groups until every group has min_pair_visits * n_actions visits (repeatedly, the
-    least visited group short of it joins the less visited of its neighbours; ties to the
-    lower one), each group represented by its most visited bin — a state is then an
-    interval of the grid, never a far bin folded into a reachable one (with "nearest" a
-    no-detection epoch at 0 dB and a 12 dB epoch can share a state), and the grid's ends
-    keep states of their own when they hold the visits.
+    into groups until every group has min_pair_visits * n_actions visits — with (bin,
+    action) counts, until every action was tried min_pair_visits times in every group (a
+    group's total does not guarantee it when a round robin restarts in each bin) —
+    (repeatedly, the least visited group short of it joins the less visited of its
+    neighbours; ties to the lower one), each group represented by its most visited bin — a
+    state is then an interval of the grid, never a far bin folded into a reachable one
+    (with "nearest" a no-detection epoch at 0 dB and a 12 dB epoch can share a state), and
+    the grid's ends keep states of their own when they hold the visits.
     Raises ValueError if no bin is reachable ("nearest") or the bins together hold fewer
     visits than one state needs ("adjacent").
     """
-    bin_visits = np.asarray(bin_visits)
+    counts = np.asarray(bin_visits)
+    bin_visits = counts.sum(axis=1) if counts.ndim == 2 else counts
     need = min_pair_visits * n_actions
     if rule == "adjacent":
-        if bin_visits.sum() < need:
+        if counts.ndim == 2:  # the group's fewest tries of an action, against min_pair_visits
+
+            def score(g: list[int]) -> int:
+                return int(counts[g].sum(axis=0).min())
+
+            need_g = min_pair_visits
+        else:
+
+            def score(g: list[int]) -> int:
+                return int(bin_visits[g].sum())
+
+            need_g = need
+        if score(list(range(bin_visits.size))) < need_g:
             raise ValueError(
-                f"the SINR bins hold {int(bin_visits.sum())} visits, fewer than "
-                f"min_pair_visits * |U| = {need} (visits per bin {bin_visits.tolist()}); run "
-                "a longer exploration"
+                f"the SINR bins hold {counts.tolist()} visits, fewer than one state needs "
+                f"(min_pair_visits = {min_pair_visits} of each of |U| = {n_actions} "
+                "actions); run a longer exploration"
             )
         groups = [[b] for b in range(bin_visits.size)]
         while True:
-            tot = [int(bin_visits[g].sum()) for g in groups]
-            low = [i for i in range(len(groups)) if tot[i] < need]
+            tot = [score(g) for g in groups]
+            low = [i for i in range(len(groups)) if tot[i] < need_g]
             if not low:
                 break
             i = min(low, key=lambda i: (tot[i], i))

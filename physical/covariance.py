@@ -21,6 +21,7 @@ ring and of its range-ambiguous rings ``R + k R_u``, Hadamard-multiplied by the 
 from __future__ import annotations
 
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -253,10 +254,15 @@ class CachedCovariance:
 #: entries shared by every CovarianceCache of the process, keyed (scene, ring, look): R_u is
 #: a function of these alone, and runs of one scene (a study's points, a test's key
 #: changes) meet the same rings; LRU, bounded in bytes (an entry is R_u, its Cholesky
-#: factor and, once used, U and U^H: 4 (NM)^2 complex, 1 MB at NM = 128)
+#: factor and, once used, U and U^H: 4 (NM)^2 complex, 1 MB at NM = 128). The bound is the
+#: shared store's: each cache's own LRU (``maxsize`` entries) may still hold entries the
+#: store evicted. An entry is computed at the look of the first miss; later looks that round
+#: to the same key (to 1e-9 deg) share it. A lock keeps the store consistent under threads
+#: (a Dask worker may run several).
 SHARED_MAX_BYTES = 512 * 2**20
 _shared: OrderedDict[tuple, CachedCovariance] = OrderedDict()
 _shared_bytes = [0]
+_shared_lock = threading.Lock()
 _scene_tokens: dict[Scene, int] = {}
 
 
@@ -293,7 +299,11 @@ class CovarianceCache:
             self._store.move_to_end(key)
             return hit
         self.misses += 1
-        entry = _shared.get((self._token, *key))
+        skey = (self._token, *key)
+        with _shared_lock:
+            entry = _shared.get(skey)
+            if entry is not None:
+                _shared.move_to_end(skey)
         if entry is None:
             ring_range = key[0] * self.scene.waveform.range_resolution_m
             r = interference_covariance(self.scene, ring_range, look_azimuth_deg=look_azimuth_deg)
@@ -301,12 +311,12 @@ class CovarianceCache:
             r.setflags(write=False)
             chol.setflags(write=False)
             entry = CachedCovariance(ring_range, r, chol)
-            _shared[(self._token, *key)] = entry
-            _shared_bytes[0] += 4 * r.nbytes
-            while _shared_bytes[0] > SHARED_MAX_BYTES and len(_shared) > 1:
-                _shared_bytes[0] -= 4 * _shared.popitem(last=False)[1].covariance.nbytes
-        else:
-            _shared.move_to_end((self._token, *key))
+            with _shared_lock:
+                if skey not in _shared:
+                    _shared[skey] = entry
+                    _shared_bytes[0] += 4 * r.nbytes
+                    while _shared_bytes[0] > SHARED_MAX_BYTES and len(_shared) > 1:
+                        _shared_bytes[0] -= 4 * _shared.popitem(last=False)[1].covariance.nbytes
         self._store[key] = entry
         if len(self._store) > self.maxsize:
             self._store.popitem(last=False)

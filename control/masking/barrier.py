@@ -41,7 +41,7 @@ from .common import DC, Polytope
 NEWTON_TOL = 1e-12
 #: The dual residual y w - 1 + y G^T nu is a sum of terms that cancel; in floating point it
 #: cannot fall below ~eps times their size, so each entry's tolerance is at least
-#: ROUNDOFF_FACTOR eps (|y w| + 1 + y |G|^T |nu|) (module doc, "Stopping").
+#: ROUNDOFF_FACTOR eps (|y w| + 1 + y |G|^T |nu|) (docs/masking.md, the sparse MDPs).
 ROUNDOFF_FACTOR = 16.0
 NEWTON_MAX_ITER = 100
 #: Relative excess of the budget an inactive-budget step may have (rounding).
@@ -154,8 +154,9 @@ def barrier_homotopy(
     do). On sparse, nearly decomposable MDPs (``state_mdp(200)`` of bench_masking) a step
     from a vertex-like start is far outside Newton's quadratic region: the damped phase
     (boundary cuts of 1e-3) did not finish in 100 steps, while the continuation solved each
-    such step in 100-180 tau steps (~800 Newton steps; ~50 tau steps and ~370 Newton
-    steps with the intermediate points only centred, HOMOTOPY_CENTRED). Returns (y, nu,
+    such step in 100-180 tau steps (~800-1075 Newton steps, 1075 on the traced hard step;
+    ~50 tau steps and 371 Newton steps on it with the intermediate points only centred,
+    HOMOTOPY_CENTRED). Returns (y, nu,
     Newton steps), or None. ``newton_first=False``: the continuation alone (tests)."""
     out = barrier_newton(Gs, h, w, y0) if newton_first else None
     if out is not None:

@@ -167,9 +167,9 @@ def design_state(
     bins = np.asarray(bins, dtype=int)
     actions = np.asarray(actions, dtype=int)
     U = len(action_labels)
-    reach, bin_map = control.reachable_bins(
-        np.bincount(bins[:-1], minlength=n_bins), U, min_pair_visits, rule=SINR_GROUPS
-    )
+    pair_visits = np.zeros((n_bins, U), dtype=int)  # every (group, action) gets its tries
+    np.add.at(pair_visits, (bins[:-1], actions[:-1]), 1)
+    reach, bin_map = control.reachable_bins(pair_visits, U, min_pair_visits, rule=SINR_GROUPS)
     core = bin_map[bins]
     n_core = int(reach.size)
     names = tuple(state_section.features)

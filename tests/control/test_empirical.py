@@ -266,3 +266,26 @@ def test_every_public_parameter_of_the_moved_functions_is_documented():
             if p != "self" and p not in doc
         ]
     assert not missing, missing
+
+
+def test_adjacent_groups_with_pair_counts_give_every_action_its_tries():
+    """A group's total of min_pair_visits * |U| does not give every action min_pair_visits
+    tries (a round robin restarts in each bin): bins 0 and 1 hold 200 visits but only 49 of
+    action 3. With the (bin, action) counts the group must take bin 2 as well."""
+    pairs = np.array([[26, 25, 25, 25], [25, 25, 25, 24], [60, 60, 60, 60]])
+    reach_tot, map_tot = reachable_bins(pairs.sum(axis=1), 4, 50, rule="adjacent")
+    assert map_tot.tolist() == [0, 0, 1]  # by totals: 200 visits, yet a pair with 49
+    reach, bmap = reachable_bins(pairs, 4, 50, rule="adjacent")
+    assert bmap.tolist() == [0, 0, 0] and reach.tolist() == [2]
+    rng = np.random.default_rng(7)
+    for _ in range(200):  # round-robin counts with random offsets: no pair short, ever
+        v = rng.integers(0, 160, size=8)
+        off = rng.integers(0, 4, size=8)
+        c = np.array(
+            [[(n + (a - o) % 4) // 4 for a in range(4)] for n, o in zip(v, off, strict=True)]
+        )
+        if c.sum(axis=0).min() < 50:  # not even one state: refused (tested above)
+            continue
+        _, m = reachable_bins(c, 4, 50, rule="adjacent")
+        for g in np.unique(m):
+            assert c[m == g].sum(axis=0).min() >= 50

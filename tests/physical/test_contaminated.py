@@ -172,9 +172,10 @@ def _functionals(M):
 @pytest.mark.parametrize("K, r, c", [(64, 10, 2), (40, 2, 3), (50, 7, 1), (30, 0, 2)])
 def test_cells_complement_factor_has_the_law_of_the_qr_projection(K, r, c):
     """R^H R (the O(c^3) draw) against the QR of a K x r Gaussian: a two-sample KS test per
-    functional (entries, a fixed quadratic form, the determinant) at p > 1e-3 (12 two-sample
-    tests: family-wise size <= 1.2 %), and both against the closed forms M_00 ~ Beta(K - r, r) and
-    det M ~ prod_i Beta(K - r - i, r), i < c (complex Wilks' Lambda); r = 0 gives I."""
+    functional (entries, a fixed quadratic form, the determinant), and both against the
+    closed forms M_00 ~ Beta(K - r, r) and det M ~ prod_i Beta(K - r - i, r), i < c (complex
+    Wilks' Lambda); every test at p > 1e-3 (30 tests over the three cases with r > 0:
+    family-wise size <= 3 %; seeded, so a pass is reproducible); r = 0 gives I."""
     from scipy.stats import beta
 
     rng = np.random.default_rng(11)
