@@ -46,19 +46,29 @@ def save(
     return path
 
 
-def bin_labels(grid: Mapping[str, Any], bins: Sequence[int]) -> list[str]:
-    """dB ranges of SINR state bins (``grid``: the summary's ``state_grid``, uniform bins over
+def bin_labels(
+    grid: Mapping[str, Any], bins: Sequence[int], bin_map: Sequence[int] | None = None
+) -> list[str]:
+    """dB ranges of SINR states (``grid``: the summary's ``state_grid``, uniform bins over
     [lo_db, hi_db], the outer two open as :class:`control.StateGrid` clips them):
-    e.g. ``"<7"``, ``"7-14"``, ``">=28"`` (all in dB)."""
+    e.g. ``"<7"``, ``"7-14"``, ``">=28"`` (all in dB). ``bins``: each state's SINR bin;
+    ``bin_map`` (the MDP's bin -> state): a state then spans every grid bin that maps to a
+    state of its SINR bin (rarer bins merged into it), not only its own bin."""
     n = int(grid["n_bins"])
     e = np.linspace(float(grid["lo_db"]), float(grid["hi_db"]), n + 1)
     out = []
     for b in bins:
         b = int(b)
-        if b == 0:
-            out.append(f"<{e[1]:g}")
-        elif b == n - 1:
-            out.append(f"\u2265{e[-2]:g}")
+        lo = hi = b
+        if bin_map is not None:
+            group = [k for k in range(n) if int(bins[int(bin_map[k])]) == b] or [b]
+            lo, hi = min(group), max(group)
+        if lo == 0 and hi == n - 1:
+            out.append("all")
+        elif lo == 0:
+            out.append(f"<{e[hi + 1]:g}")
+        elif hi == n - 1:
+            out.append(f"\u2265{e[lo]:g}")
         else:
-            out.append(f"{e[b]:g}\u2013{e[b + 1]:g}")
+            out.append(f"{e[lo]:g}\u2013{e[hi + 1]:g}")
     return out

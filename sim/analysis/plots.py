@@ -20,7 +20,7 @@ def plot_run(summary: dict, out_dir: str | Path) -> list[Path]:
 
     out = Path(out_dir)
     emp = summary["empirical_mdp"]
-    names = bin_labels(summary["state_grid"], emp["bins"])
+    names = bin_labels(summary["state_grid"], emp["bins"], emp.get("bin_map"))
     if len(set(emp["bins"])) < len(names):  # a state with features: several per bin
         names = [f"x{i}: {n}" for i, n in enumerate(names)]
     files = [

@@ -206,7 +206,7 @@ def _state_names(result: ReplayResult, n: int) -> list[str]:
     bins = result.mdp["bins"] if result.mdp is not None else range(n)
     if grid is None or len(bins) != n:
         return [str(b) for b in range(n)]
-    return bin_labels(grid, bins)
+    return bin_labels(grid, bins, None if result.mdp is None else result.mdp.get("bin_map"))
 
 
 def _adversary(result: ReplayResult, path: Path) -> Path:

@@ -136,6 +136,13 @@ def run_and_replay(tmp_path_factory):
 def test_bin_labels_name_the_db_edges_of_the_clipped_grid():
     grid = {"lo_db": 0.0, "hi_db": 35.0, "n_bins": 5}
     assert bin_labels(grid, [0, 1, 4]) == ["<7", "7\u201314", "\u226528"]
+    # with the MDP's bin -> state map a state names the bins merged into it: bins 0-2 ->
+    # the state of bin 2, bins 3-4 -> that of bin 3 (adjacent rule); a feature state's
+    # second state of bin 3 shares its interval
+    assert bin_labels(grid, [2, 3, 3], [0, 0, 0, 1, 1]) == ["<21", "\u226521", "\u226521"]
+    assert bin_labels(grid, [1, 3], [0, 0, 0, 1, 1]) == ["<21", "\u226521"]
+    assert bin_labels(grid, [1, 2, 3], [0, 0, 1, 2, 2]) == ["<14", "14\u201321", "\u226521"]
+    assert bin_labels(grid, [2], [0, 0, 0, 0, 0]) == ["all"]
 
 
 def test_run_and_replay_figures_follow_the_conventions(run_and_replay):
