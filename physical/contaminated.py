@@ -181,6 +181,15 @@ def _low_rank(entry: CachedCovariance, v, s, echoes, K: int, rank, rng):
     return sinr * loss, r
 
 
+def check_draw(fn: str, detector: str, adaptive: str | None, allowed: tuple[str, ...]) -> None:
+    """ValueError naming ``fn`` unless ``detector`` has a shortcut and ``adaptive`` is None
+    or one of ``allowed`` (the draws of this module and :mod:`physical.texture`)."""
+    if detector not in SHORTCUT_DETECTORS:
+        raise ValueError(f"{fn}: unknown detector {detector!r}")
+    if adaptive is not None and adaptive not in allowed:
+        raise ValueError(f"{fn}: adaptive must be one of {allowed}, got {adaptive!r}")
+
+
 def contaminated_draw(
     entry: CachedCovariance,
     *,
@@ -202,12 +211,7 @@ def contaminated_draw(
     fluctuation : this CPI's coherent power factor (the low-rank law's SINR scale);
     adaptive None: the statistic only (``sinr`` NaN), for weights this module does not
     model (loaded SMI)."""
-    if detector not in SHORTCUT_DETECTORS:
-        raise ValueError(f"contaminated_draw: unknown detector {detector!r}")
-    if adaptive is not None and adaptive not in CONTAMINATED_ADAPTIVE:
-        raise ValueError(
-            f"contaminated_draw: adaptive must be one of {CONTAMINATED_ADAPTIVE}, got {adaptive!r}"
-        )
+    check_draw("contaminated_draw", detector, adaptive, CONTAMINATED_ADAPTIVE)
     n = steering.size
     E = np.asarray(training_echoes, dtype=complex).reshape(-1, n)
     c = E.shape[0]

@@ -26,10 +26,9 @@ from __future__ import annotations
 import numpy as np
 
 from .adaptive import estimate_rank, low_rank_weights, sample_covariance, smi_weights
-from .contaminated import ContaminatedDraw
+from .contaminated import ContaminatedDraw, check_draw
 from .data import complex_normal
 from .detect import amf, anmf, kelly_glrt, lr_anmf
-from .shortcut import SHORTCUT_DETECTORS
 from .sinr import adaptive_sinr
 
 TEXTURED_ADAPTIVE = ("smi", "loaded", "low-rank")
@@ -69,12 +68,7 @@ def textured_draw(
     (n,); mean_signal s (n,); training_echoes (c, n) the echoes in c of the K training
     cells; rank : "auto" or an int (LR-ANMF, low-rank weights); loading : the loaded
     weights' diagonal load; adaptive None: the statistic only (``sinr`` NaN)."""
-    if detector not in SHORTCUT_DETECTORS:
-        raise ValueError(f"textured_draw: unknown detector {detector!r}")
-    if adaptive is not None and adaptive not in TEXTURED_ADAPTIVE:
-        raise ValueError(
-            f"textured_draw: adaptive must be one of {TEXTURED_ADAPTIVE}, got {adaptive!r}"
-        )
+    check_draw("textured_draw", detector, adaptive, TEXTURED_ADAPTIVE)
     n = steering.size
     E = np.asarray(training_echoes, dtype=complex).reshape(-1, n)
     if E.shape[0] > K:

@@ -410,36 +410,33 @@ class DwellPhysics:
         if texture is not None:  # compound-Gaussian: every target's cells with textures
             cont = {q: cont.get(q, ([], [])) for q in range(tgt.size)}
         for q, (tr, same) in cont.items():
+            cell = dict(
+                detector=r.detector,
+                steering=ts.steering[q],
+                echo=echo[q] + echo[same].sum(axis=0),
+                mean_signal=ts.signal[q],
+                training_echoes=echo[tr],
+                K=K,
+                rank=self.rank(mode),
+                rng=rng,
+            )
             if texture is not None:
                 look = math.degrees(float(looks[dwell_idx[q]]))
+                split = physical.clutter_split(entries[q], self._banks[q], look)
                 d = physical.textured_draw(
                     entries[q],
-                    physical.clutter_split(entries[q], self._banks[q], look),
-                    detector=r.detector,
+                    split,
                     adaptive=r.adaptive,
-                    steering=ts.steering[q],
-                    echo=echo[q] + echo[same].sum(axis=0),
-                    mean_signal=ts.signal[q],
-                    training_echoes=echo[tr],
-                    K=K,
-                    rank=self.rank(mode),
                     loading=r.loading,
                     texture_shape=texture,
-                    rng=rng,
+                    **cell,
                 )
-            else:
+            else:  # loaded SMI: the statistic only (no law of its weights' SINR here)
                 d = physical.contaminated_draw(
                     entries[q],
-                    detector=r.detector,
                     adaptive=None if r.adaptive == "loaded" else r.adaptive,
-                    steering=ts.steering[q],
-                    echo=echo[q] + echo[same].sum(axis=0),
-                    mean_signal=ts.signal[q],
-                    training_echoes=echo[tr],
-                    K=K,
-                    rank=self.rank(mode),
                     fluctuation=float(g[q]),
-                    rng=rng,
+                    **cell,
                 )
             stat[q] = d.statistic
             if r.detector == "lr-anmf":
