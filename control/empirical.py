@@ -103,18 +103,13 @@ def reachable_bins(
     bin_visits = counts.sum(axis=1) if counts.ndim == 2 else counts
     need = min_pair_visits * n_actions
     if rule == "adjacent":
-        if counts.ndim == 2:  # the group's fewest tries of an action, against min_pair_visits
+        # a group's fewest tries of an action against min_pair_visits (bin totals: one column)
+        cols = counts if counts.ndim == 2 else counts[:, None]
+        need_g = min_pair_visits if counts.ndim == 2 else need
 
-            def score(g: list[int]) -> int:
-                return int(counts[g].sum(axis=0).min())
+        def score(g: list[int]) -> int:
+            return int(cols[g].sum(axis=0).min())
 
-            need_g = min_pair_visits
-        else:
-
-            def score(g: list[int]) -> int:
-                return int(bin_visits[g].sum())
-
-            need_g = need
         if score(list(range(bin_visits.size))) < need_g:
             raise ValueError(
                 f"the SINR bins hold {counts.tolist()} visits, fewer than one state needs "
