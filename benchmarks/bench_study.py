@@ -5,9 +5,10 @@ Runs the same study (``--point paper-model``: the paper's model; ``--point engin
 engine point in the cheap fidelity on scenarios/studies/base/engine_smi.toml, cut to
 ``--epochs`` exploration epochs and 3 SINR states so a task takes a few hundred ms;
 N_TASKS tasks) as
-  * baseline: a plain in-process loop over the tasks (no executor, no store; run once
-    untimed first, so its one-time imports are not counted), which also times every task's
-    CPU (``time.process_time``),
+  * baseline: a plain in-process loop over the tasks (no executor, no store; its first
+    few tasks run once untimed first, so its one-time imports are not counted), which also
+    times every task's CPU (``time.process_time``; ``--no-baseline`` skips it and the
+    numbers taken from it),
   * the process pool with 1 and 2 workers (spawn start-up included),
   * a Dask LocalCluster with 2 single-threaded worker processes (start-up included),
 REPEATS times, paired and interleaved (every repeat runs every backend once, in turn), and
@@ -111,11 +112,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--batch-size", type=int, default=None, help="tasks per batch (default: auto)")
     ap.add_argument("--backends", nargs="+", choices=BACKENDS, default=list(BACKENDS))
+    ap.add_argument(
+        "--no-baseline",
+        action="store_true",
+        help="skip the in-process loop (and the per-task CPU numbers taken from it)",
+    )
     args = ap.parse_args()
     if args.repeats < 1:
         ap.error(f"--repeats must be >= 1, got {args.repeats}")
 
-    from sim.study.execute import _batches
     from sim.study.points import run_task
     from sim.study.runner import run_study
     from sim.study.spec import build_tasks, load_study
@@ -134,7 +139,7 @@ def main() -> None:
                 run_task(args.point, t.scenario, t.seed, t.analysis)
                 task_cpu[i] = time.process_time() - c0
 
-        runs = {"baseline (in-process loop)": baseline}
+        runs = {} if args.no_baseline else {"baseline (in-process loop)": baseline}
         ref: dict = {}
         counter = iter(range(10**6))
 
@@ -175,7 +180,12 @@ def main() -> None:
             runs[names[b]] = makers[b]
         # paired and interleaved: every repeat runs every backend once, in turn, so each
         # ratio is taken between runs made under the same load
-        baseline()  # untimed: the in-process loop's one-time imports and caches
+        # untimed: the in-process loop's one-time imports, on a few tasks only (a full pass
+        # would also fill the shared covariance store for every point, which the workers,
+        # each a fresh process, fill as they go)
+        if not args.no_baseline:
+            for t in tasks[: min(n, 4)]:
+                run_task(args.point, t.scenario, t.seed, t.analysis)
         times: dict[str, list[float]] = {name: [] for name in runs}
         cpus: dict[str, list[float]] = {name: [] for name in runs}
         cpu_sums: list[float] = []
@@ -194,36 +204,20 @@ def main() -> None:
                 f"{name:32s} median {np.median(v):8.2f} s  ({n / np.median(v):6.2f} points/s)"
                 f"  runs: {', '.join(f'{x:.2f}' for x in v)}"
             )
-        tc = np.median(cpu_sums)
         print(
             f"\n{n} tasks ({args.point}), {os.cpu_count()} CPUs (shared; 1-min load average "
             f"{min(loads):.1f} - {max(loads):.1f} during the runs), {args.repeats} paired "
             f"interleaved repeats; ratios: median [min - max] over repeats"
         )
-        print(
-            f"per-task CPU (in-process loop): median {1e3 * np.median(task_cpu):.0f} ms "
-            f"[{1e3 * task_cpu.min():.0f} - {1e3 * task_cpu.max():.0f}], sum {tc:.1f} s"
-        )
-        for name in list(runs)[1:]:
-            over = (np.median(cpus[name]) - tc) / n
-            print(
-                f"CPU overhead per task, {name:28s} {1e3 * over:+7.1f} ms "
-                f"(total CPU {np.median(cpus[name]):.1f} s)"
-            )
-        # what 2 workers could reach at best: the work split in two, or the longest batch
-        sizes = [len(b) for b in _batches(tasks, 2, args.batch_size)]
-        ends = np.cumsum([0, *sizes])
-        longest = max(task_cpu[a:b].sum() for a, b in zip(ends[:-1], ends[1:], strict=True))
-        print(
-            f"ideal 1 -> 2 worker speed-up from the task CPU times: "
-            f"{tc / max(tc / 2, longest):.2f}x ({len(sizes)} batches, longest {longest:.1f} s)"
-        )
-        b = wall["baseline (in-process loop)"]
+        for name in runs:
+            print(f"total CPU (this process + workers), {name:28s} {np.median(cpus[name]):7.1f} s")
+        if not args.no_baseline:
+            _from_the_loop(tasks, task_cpu, np.median(cpu_sums), cpus, args.batch_size)
         if "pool1" in args.backends and "pool2" in args.backends:
             p1, p2 = wall[names["pool1"]], wall[names["pool2"]]
             print(f"speed-up 1 -> 2 workers (pool):            {_ratio(p1, p2)}")
-        if "pool1" in args.backends:
-            p1 = wall[names["pool1"]]
+        if "pool1" in args.backends and not args.no_baseline:
+            p1, b = wall[names["pool1"]], wall["baseline (in-process loop)"]
             print(
                 f"pool (1 worker) vs in-process loop:        {_ratio(p1, b)} the time "
                 f"(start-up and store {np.median(p1 - b):+.2f} s)"
@@ -234,6 +228,30 @@ def main() -> None:
                 f"Dask LocalCluster vs pool, 2 workers:      {_ratio(dk, p2)} the time "
                 f"(overhead {np.median(dk - p2):+.2f} s)"
             )
+
+
+def _from_the_loop(tasks, task_cpu, tc, cpus, batch_size) -> None:
+    """Per-task CPU, each backend's CPU overhead per task and the ideal 1 -> 2 worker
+    speed-up, from the in-process loop's task times (tc: their sum)."""
+    from sim.study.execute import _batches
+
+    n = len(tasks)
+    print(
+        f"per-task CPU (in-process loop): median {1e3 * np.median(task_cpu):.0f} ms "
+        f"[{1e3 * task_cpu.min():.0f} - {1e3 * task_cpu.max():.0f}], sum {tc:.1f} s"
+    )
+    for name in list(cpus)[1:]:
+        print(
+            f"CPU overhead per task, {name:28s} {1e3 * (np.median(cpus[name]) - tc) / n:+7.1f} ms"
+        )
+    # what 2 workers could reach at best: the work split in two, or the longest batch
+    sizes = [len(b) for b in _batches(tasks, 2, batch_size)]
+    ends = np.cumsum([0, *sizes])
+    longest = max(task_cpu[a:b].sum() for a, b in zip(ends[:-1], ends[1:], strict=True))
+    print(
+        f"ideal 1 -> 2 worker speed-up from the task CPU times: "
+        f"{tc / max(tc / 2, longest):.2f}x ({len(sizes)} batches, longest {longest:.1f} s)"
+    )
 
 
 def _ratio(a: np.ndarray, b: np.ndarray) -> str:

@@ -202,10 +202,18 @@ class RunOutcome:
 
 
 def _batches(tasks: Sequence[Task], workers: int, batch_size: int | None) -> list[list[Task]]:
-    if not tasks:
-        return []
-    size = batch_size or max(1, min(16, math.ceil(len(tasks) / (4 * max(workers, 1)))))
-    return [list(tasks[i : i + size]) for i in range(0, len(tasks), size)]
+    """Consecutive batches: ``batch_size`` tasks each, or by default guided sizes
+    ceil(remaining / (4 workers)) capped at 16 — large batches while much work is left (one
+    submission per batch), smaller ones towards the end, so the workers finish together
+    (the last batches hold one task) instead of one waiting on a 16-task batch."""
+    if batch_size is not None:
+        return [list(tasks[i : i + batch_size]) for i in range(0, len(tasks), batch_size)]
+    out, i, w = [], 0, 4 * max(workers, 1)
+    while i < len(tasks):
+        size = max(1, min(16, math.ceil((len(tasks) - i) / w)))
+        out.append(list(tasks[i : i + size]))
+        i += size
+    return out
 
 
 def run_tasks(
@@ -334,8 +342,22 @@ def dask_client(address: str, workers: int):
             f"--dask needs the optional 'dask' extra (pip install 'mfrsim[dask]'): {exc}"
         ) from None
     if address == "local":
-        # dashboard_address=":0": any free port (None still binds 8787, and fails if taken)
-        with _children_single_blas_thread():  # the worker processes start here
+        import dask
+
+        # dashboard_address=":0": any free port (None still binds 8787, and fails if taken).
+        # The workers' statistical profiler (a stack sample every 10 ms) and GIL monitor are
+        # off: they cost CPU on every task and a study never reads them (the nannies pass
+        # this configuration to the worker processes they start).
+        quiet = {
+            "distributed.worker.profile.enabled": False,
+            "distributed.admin.system-monitor.gil.enabled": False,
+            "distributed.nanny.pre-spawn-environ": {
+                k: v
+                for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items()
+                if k != "MALLOC_TRIM_THRESHOLD_"
+            },
+        }
+        with _children_single_blas_thread(), dask.config.set(quiet):  # workers start here
             cluster = LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
             )
