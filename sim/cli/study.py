@@ -12,7 +12,7 @@ from sim.cli.args import count
 from sim.cli.outdir import check_study_dir
 from sim.errors import EXIT_FAILED, InputError
 from sim.study.execute import StudyRunError
-from sim.study.runner import run_study
+from sim.study.runner import replot_study, run_study
 from sim.study.spec import StudyFileError
 
 HELP = (
@@ -62,6 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="tasks per submitted batch (default: ~4 batches per worker)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument(
+        "--replot",
+        action="store_true",
+        help="compute nothing: rewrite results.csv, summary.json, the dataset and plots/ "
+        "of the finished study in --out from its points/ (with --quick: its quick variant)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--strict",
@@ -76,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
 
+    if args.replot:
+        return _replot(args)
     check_study_dir(args.out, force=args.force)
     if args.workers == 0 and args.dask:
         raise InputError("--workers 0 runs in this process and cannot be combined with --dask")
@@ -113,12 +121,58 @@ def run(args: argparse.Namespace) -> int:
             f"replication: {res.rounds} round(s), {rep['seeds_per_point']} seeds per point; "
             f"every target half-width reached: {rep['targets_reached']}"
         )
-    for line in res.summary["findings"]:
-        print(line)
-    for check in res.summary["checks"].values():
-        print(check["text"])
+    _print_findings(res.summary)
     for key, tb in list(o.failed.items())[:3]:
         print(f"task {key} failed:\n{tb}", file=sys.stderr)
     warnings = [ResultWarning(**w) for w in res.summary.get("warnings", [])]
     print_warnings("mfrsim study", warnings)
     return EXIT_FAILED if o.failed else exit_code(warnings, strict=args.strict)
+
+
+def _print_findings(summary: dict) -> None:
+    for line in summary["findings"]:
+        print(line)
+    for check in summary["checks"].values():
+        print(check["text"])
+
+
+def _replot(args: argparse.Namespace) -> int:
+    """--replot: the report of the study in --out from its stored points; nothing runs."""
+    clash = [f for f in ("force", "no_plots", "dask") if getattr(args, f)]
+    if clash:
+        flag = "--" + clash[0].replace("_", "-")
+        raise InputError(f"--replot computes nothing and writes the plots: drop {flag}")
+    try:
+        res = replot_study(args.file, args.out, quick=args.quick)
+    except StudyFileError as exc:
+        raise InputError(str(exc)) from None
+    except StudyRunError as exc:
+        raise InputError(str(exc)) from None
+    s = res.summary
+    print(
+        f"study {res.spec.name}: replotted {s['n_done']} of {s['n_tasks']} tasks "
+        f"({res.spec.seeds_per_point} seeds per point) from {args.out}/points; nothing computed"
+    )
+    print(f"wrote {args.out}/results.csv, summary.json, dataset.npz/.json, plots/")
+    warnings = [ResultWarning(**w) for w in s.get("warnings", [])]
+    if s["n_done"] < s["n_tasks"]:
+        warnings.append(
+            ResultWarning(
+                "replot.missing",
+                f"{s['n_tasks'] - s['n_done']} tasks have no stored result (not run, failed, "
+                "or stored under other swept values or seeds); the report leaves them out",
+            )
+        )
+    if res.matched_by_values:
+        warnings.append(
+            ResultWarning(
+                "replot.matched_by_values",
+                f"{res.matched_by_values} stored results were matched by their swept values "
+                "and seed, not by their key: the code or the study file changed what these "
+                "tasks resolve to since they ran; the report shows the stored results "
+                f"(code versions: {', '.join(s['code_fingerprints'])})",
+            )
+        )
+    _print_findings(s)
+    print_warnings("mfrsim study", warnings)
+    return exit_code(warnings, strict=args.strict)

@@ -61,6 +61,7 @@ from sim.errors import StudyFileError
 from sim.scenario.io import toml_problem
 from sim.study.measures import LEGACY_QUANTITIES
 from sim.study.points import POINT_FUNCTIONS
+from sim.study.questions import Question, parse_questions
 from sim.study.replication import Replication, parse_replication
 
 SWEEP_MODES = ("grid", "list")
@@ -76,7 +77,7 @@ _STUDY_KEYS = {
     "quantities",
     "common_random_numbers",
 }
-_TOP_KEYS = {"study", "sweep", "overrides", "analysis", "quick", "replication"}
+_TOP_KEYS = {"study", "sweep", "overrides", "analysis", "quick", "replication", "questions"}
 _QUICK_KEYS = {"seeds_per_point", "parameters", "overrides", "analysis"}
 
 
@@ -95,6 +96,8 @@ class StudySpec:
     common_random_numbers : replicate r uses the same seed at every point (opt-in), so
         the points differ by their parameters only and effects are paired differences.
     replication : the [replication] table (:class:`Replication`).
+    questions : the [[questions]] tables (:mod:`sim.study.questions`; empty: one figure
+        per swept axis with every quantity).
     """
 
     path: Path
@@ -114,6 +117,7 @@ class StudySpec:
     linked: tuple[tuple[str, ...], ...] = ()
     common_random_numbers: bool = False
     replication: Replication = field(default_factory=lambda: Replication())
+    questions: tuple[Question, ...] = ()
 
     @property
     def swept_keys(self) -> tuple[str, ...]:
@@ -275,7 +279,10 @@ def load_study(path: str | Path) -> StudySpec:
         if k in spec.overrides:
             raise _err(path, f"overrides.{k}", "is also swept in [sweep.parameters]")
     _check_analysis_sweep(spec, spec.parameters, "sweep.parameters")
-    return spec
+    questions = parse_questions(
+        path, raw.get("questions", []), q, _axes(spec, spec.parameters), spec.parameters
+    )
+    return replace(spec, questions=questions)
 
 
 def _check_analysis_sweep(spec: StudySpec, params: Mapping[str, tuple], where: str) -> None:
