@@ -184,12 +184,14 @@ def _fmt(v: Any) -> str:
     return f"{v:g}" if isinstance(v, int | float) and not isinstance(v, bool) else str(v)
 
 
-def effect_text(effect: dict | None, unit: str) -> str:
+def effect_text(effect: dict | None, unit: str, ends: tuple[str, str] | None = None) -> str:
     """The first-last effect as written on a figure: ``Δ a → b: +x ± h unit (n seeds,
-    95 %)`` or ``Δ a → b: not resolved at n seeds (+x ± h)``."""
+    95 %)`` or ``Δ a → b: not resolved at n seeds (+x ± h)``; ``ends``: how a and b are
+    written (the axis' tick labels; default: the first key's values)."""
     if effect is None or effect["delta"] is None:
         return "\u0394: no seed ran at both ends"
-    span = f"{_fmt(effect['start'][0])} \u2192 {_fmt(effect['end'][0])}"
+    a, b = ends or (_fmt(effect["start"][0]), _fmt(effect["end"][0]))
+    span = f"{a} \u2192 {b}"
     unit = "" if unit in _BARE or len(unit) > 12 else f" {unit}"
     n, half = effect["n"], effect["half_width"]
     if half is None:
@@ -310,7 +312,8 @@ def plot_question(
     panels = [list(p) for p in question["panels"]]
     ncol = min(3, len(panels))
     nrow = math.ceil(len(panels) / ncol)
-    legends = [_legend_entries(summary, keys, p, groups, others, short) for p in panels]
+    ends = (ticks[0], ticks[-1])
+    legends = [_legend_entries(summary, keys, p, groups, others, short, ends) for p in panels]
     rows = [max(_n_lines(e) for e in legends[r * ncol : (r + 1) * ncol]) for r in range(nrow)]
     ratios = [3.0 + 0.13 * r + 0.55 for r in rows]
     fig = Figure(figsize=(max(4.9 * ncol, 6.4), sum(ratios)), layout="constrained")
@@ -382,7 +385,13 @@ def plot_question(
 
 
 def _legend_entries(
-    summary: dict, axis: list[str], panel: list[str], groups: dict, others: list, short: dict
+    summary: dict,
+    axis: list[str],
+    panel: list[str],
+    groups: dict,
+    others: list,
+    short: dict,
+    ends: tuple[str, str],
 ) -> list[tuple[str, int]]:
     """(text, lines) per curve of the panel (measure x other values) and per check."""
     points = summary["points"]
@@ -393,7 +402,7 @@ def _legend_entries(
             group = dict(zip(others, g, strict=True))
             eff = _find_effect(summary, axis, q, pts[0]["params"])
             head = _label(q, panel, group, short, logy)
-            text = effect_text(eff, quantity(q).unit)
+            text = effect_text(eff, quantity(q).unit, ends)
             lines = textwrap.wrap(head, _WRAP) + textwrap.wrap(text, _WRAP)
             out.append(("\n".join(lines), len(lines)))
     for name, measures in CHECK_MEASURES.items():
