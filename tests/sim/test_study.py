@@ -308,7 +308,7 @@ def test_a_budget_beyond_b_max_gets_the_unconstrained_minimiser():
 
 
 def test_axis_labels_write_linked_keys_with_equal_values_once():
-    from sim.study.report import _axis_labels
+    from sim.study.figures import _axis_labels
 
     keys = [f"environment.jammers.{j}.jnr_db" for j in range(3)] + ["a.gamma_db"]
     params = {k: [-20.0, -5.0] for k in keys[:3]} | {"a.gamma_db": [-40.0, -30.0]}
