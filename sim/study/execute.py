@@ -18,8 +18,10 @@
 * **Dask distributed** (optional extra ``dask``): ``"local"`` starts a LocalCluster with
   ``workers`` single-threaded worker processes; any other string is a scheduler address; a
   ``distributed.Client`` may also be passed. dask is imported only here, lazily.
-* **Batches.** Tasks are grouped in batches (default: about four batches per worker, at most
-  16 tasks each) so per-task overhead stays small on both backends.
+* **Batches.** Tasks are grouped in batches (default: guided sizes, about a quarter of the
+  remaining work per worker, at most 16 tasks, of whole points where they fit: see
+  :func:`_batches`) so per-task overhead stays small on both backends, a point's
+  covariances are built by one worker, and the workers finish together.
 
 Results do not depend on the backend or the number of workers: a task's result is a pure
 function of its scenario and seed, and aggregation orders tasks by (point, replicate).
@@ -203,16 +205,38 @@ class RunOutcome:
 
 def _batches(tasks: Sequence[Task], workers: int, batch_size: int | None) -> list[list[Task]]:
     """Consecutive batches: ``batch_size`` tasks each, or by default guided sizes
-    ceil(remaining / (4 workers)) capped at 16 — large batches while much work is left (one
-    submission per batch), smaller ones towards the end, so the workers finish together
-    (the last batches hold one task) instead of one waiting on a 16-task batch."""
+    g = ceil(remaining / (4 workers)) capped at 16 made of whole points (a point's replicates
+    stay in one batch, so one worker builds the point's covariances once), large while much
+    work is left and smaller towards the end so the workers finish together; a point longer
+    than g is split into batches of g (at the end of a run: its last batches hold one task)."""
     if batch_size is not None:
         return [list(tasks[i : i + batch_size]) for i in range(0, len(tasks), batch_size)]
-    out, i, w = [], 0, 4 * max(workers, 1)
-    while i < len(tasks):
-        size = max(1, min(16, math.ceil((len(tasks) - i) / w)))
-        out.append(list(tasks[i : i + size]))
-        i += size
+    runs: list[list[Task]] = []
+    for t in tasks:  # consecutive tasks of one point
+        if runs and getattr(runs[-1][0], "point_index", None) == getattr(t, "point_index", 0):
+            runs[-1].append(t)
+        else:
+            runs.append([t])
+    out: list[list[Task]] = []
+    cur: list[Task] = []
+    left, w = len(tasks), 4 * max(workers, 1)
+    for run in runs:
+        while run:
+            g = max(1, min(16, math.ceil(left / w)))
+            if cur and len(cur) + len(run) > g:
+                out.append(cur)
+                left -= len(cur)
+                cur = []
+                continue
+            if len(run) > g:  # a point alone exceeds the guided size: split it
+                out.append(run[:g])
+                left -= g
+                run = run[g:]
+                continue
+            cur += run
+            run = []
+    if cur:
+        out.append(cur)
     return out
 
 

@@ -1,6 +1,7 @@
 """Batching of a study's tasks (sim.study.execute._batches) and the LocalCluster's settings."""
 
 import math
+from dataclasses import dataclass
 
 import pytest
 
@@ -21,6 +22,38 @@ def test_guided_batches_cover_the_tasks_in_order_and_shrink_to_one(n, workers):
     for s in sizes:
         assert s == max(1, min(16, math.ceil(left / (4 * workers))))
         left -= s
+
+
+@dataclass
+class _T:
+    point_index: int
+    replicate: int
+
+
+@pytest.mark.parametrize(
+    "points, seeds, workers", [(100, 10, 2), (7, 3, 2), (5, 40, 2), (30, 1, 4)]
+)
+def test_batches_keep_a_points_replicates_together_where_they_fit(points, seeds, workers):
+    tasks = [_T(p, r) for p in range(points) for r in range(seeds)]
+    batches = _batches(tasks, workers, None)
+    assert [t for b in batches for t in b] == tasks
+    left = len(tasks)
+    split = set()
+    for b in batches:
+        g = max(1, min(16, math.ceil(left / (4 * workers))))
+        assert len(b) <= max(g, 1)
+        pts = {t.point_index for t in b}
+        whole = all(
+            sum(t.point_index == p for t in tasks) == sum(t.point_index == p for t in b)
+            for p in pts
+        )
+        if not whole:  # a piece of one point, only where the point alone exceeds the size
+            assert len(pts) == 1 and seeds > g
+            split |= pts
+        left -= len(b)
+    assert [len(b) for b in batches][-1] == 1 or seeds == 1 or len(batches[-1]) == seeds
+    if (points, seeds) == (100, 10):  # only the tail's points are split
+        assert len(split) <= 8
 
 
 def test_a_given_batch_size_is_used_as_is():
