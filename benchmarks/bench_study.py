@@ -121,6 +121,7 @@ def main() -> None:
     if args.repeats < 1:
         ap.error(f"--repeats must be >= 1, got {args.repeats}")
 
+    import physical
     from sim.study.points import run_task
     from sim.study.runner import run_study
     from sim.study.spec import build_tasks, load_study
@@ -134,6 +135,8 @@ def main() -> None:
         task_cpu = np.zeros(n)
 
         def baseline() -> None:
+            # a cold covariance store in every repeat, as the pool's fresh workers have
+            physical.clear_shared_covariances()
             for i, t in enumerate(tasks):
                 c0 = time.process_time()
                 run_task(args.point, t.scenario, t.seed, t.analysis)
@@ -180,9 +183,9 @@ def main() -> None:
             runs[names[b]] = makers[b]
         # paired and interleaved: every repeat runs every backend once, in turn, so each
         # ratio is taken between runs made under the same load
-        # untimed: the in-process loop's one-time imports, on a few tasks only (a full pass
-        # would also fill the shared covariance store for every point, which the workers,
-        # each a fresh process, fill as they go)
+        # untimed: the in-process loop's one-time imports, on a few tasks (the loop empties
+        # the shared covariance store before each pass: the workers, fresh processes, fill
+        # theirs as they go)
         if not args.no_baseline:
             for t in tasks[: min(n, 4)]:
                 run_task(args.point, t.scenario, t.seed, t.analysis)

@@ -34,6 +34,7 @@ from .contaminated import contaminated_draw as contaminated_draw
 from .covariance import CachedCovariance as CachedCovariance
 from .covariance import ClutterPatches as ClutterPatches
 from .covariance import CovarianceCache as CovarianceCache
+from .covariance import clear_shared_covariances as clear_shared_covariances
 from .covariance import clutter_covariance as clutter_covariance
 from .covariance import clutter_patches as clutter_patches
 from .covariance import icm_taper as icm_taper

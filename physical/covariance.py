@@ -321,3 +321,11 @@ class CovarianceCache:
         if len(self._store) > self.maxsize:
             self._store.popitem(last=False)
         return entry
+
+
+def clear_shared_covariances() -> None:
+    """Empty this process's shared covariance store (a cold start, e.g. for each repeat of a
+    benchmark that compares a long-lived process with freshly started workers)."""
+    with _shared_lock:
+        _shared.clear()
+        _shared_bytes[0] = 0

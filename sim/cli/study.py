@@ -59,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=count(1),
         default=None,
         metavar="B",
-        help="tasks per submitted batch (default: ~4 batches per worker)",
+        help="tasks per submitted batch (default: guided sizes, whole points where they fit)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(

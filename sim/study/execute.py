@@ -18,10 +18,10 @@
 * **Dask distributed** (optional extra ``dask``): ``"local"`` starts a LocalCluster with
   ``workers`` single-threaded worker processes; any other string is a scheduler address; a
   ``distributed.Client`` may also be passed. dask is imported only here, lazily.
-* **Batches.** Tasks are grouped in batches (default: guided sizes, about a quarter of the
-  remaining work per worker, at most 16 tasks, of whole points where they fit: see
-  :func:`_batches`) so per-task overhead stays small on both backends, a point's
-  covariances are built by one worker, and the workers finish together.
+* **Batches.** Tasks are grouped in batches (default: guided self-scheduling, about a
+  quarter of the remaining work per worker, at most 16 tasks, of whole points when there are
+  enough points to balance: :func:`_batches`) so per-task overhead stays small on both
+  backends, a point's covariances are built by one worker, and the workers finish together.
 
 Results do not depend on the backend or the number of workers: a task's result is a pure
 function of its scenario and seed, and aggregation orders tasks by (point, replicate).
@@ -204,39 +204,40 @@ class RunOutcome:
 
 
 def _batches(tasks: Sequence[Task], workers: int, batch_size: int | None) -> list[list[Task]]:
-    """Consecutive batches: ``batch_size`` tasks each, or by default guided sizes
-    g = ceil(remaining / (4 workers)) capped at 16 made of whole points (a point's replicates
-    stay in one batch, so one worker builds the point's covariances once), large while much
-    work is left and smaller towards the end so the workers finish together; a point longer
-    than g is split into batches of g (at the end of a run: its last batches hold one task)."""
+    """Consecutive batches: ``batch_size`` tasks each, or by default guided self-scheduling
+    over units — ceil(remaining units / (4 workers)) units per batch, at most 16 tasks (one
+    unit may hold more only if it is a whole point of more than 16: then it is cut into
+    near-equal pieces of at most 16) — so batches are large while much work is left and small
+    at the end, and the workers finish together. A unit is a whole point (its replicates
+    in one batch: one worker builds the point's covariances once) when there are at least
+    4 points per worker to balance with, otherwise one task."""
     if batch_size is not None:
         return [list(tasks[i : i + batch_size]) for i in range(0, len(tasks), batch_size)]
-    runs: list[list[Task]] = []
-    for t in tasks:  # consecutive tasks of one point
-        if runs and getattr(runs[-1][0], "point_index", None) == getattr(t, "point_index", 0):
-            runs[-1].append(t)
+    w = 4 * max(workers, 1)
+    points: list[list[Task]] = []
+    for t in tasks:  # the consecutive tasks of each point
+        if points and points[-1][0].point_index == t.point_index:
+            points[-1].append(t)
         else:
-            runs.append([t])
+            points.append([t])
+    if len(points) >= w:
+        units = []
+        for run in points:
+            k = math.ceil(len(run) / 16)
+            edges = [round(i * len(run) / k) for i in range(k + 1)]
+            units += [run[a:b] for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    else:
+        units = [[t] for t in tasks]
     out: list[list[Task]] = []
-    cur: list[Task] = []
-    left, w = len(tasks), 4 * max(workers, 1)
-    for run in runs:
-        while run:
-            g = max(1, min(16, math.ceil(left / w)))
-            if cur and len(cur) + len(run) > g:
-                out.append(cur)
-                left -= len(cur)
-                cur = []
-                continue
-            if len(run) > g:  # a point alone exceeds the guided size: split it
-                out.append(run[:g])
-                left -= g
-                run = run[g:]
-                continue
-            cur += run
-            run = []
-    if cur:
-        out.append(cur)
+    i = 0
+    while i < len(units):
+        k = max(1, math.ceil((len(units) - i) / w))
+        batch: list[Task] = []
+        while k and i < len(units) and (not batch or len(batch) + len(units[i]) <= 16):
+            batch += units[i]
+            i += 1
+            k -= 1
+        out.append(batch)
     return out
 
 
@@ -369,9 +370,13 @@ def dask_client(address: str, workers: int):
         import dask
 
         # dashboard_address=":0": any free port (None still binds 8787, and fails if taken).
-        # The workers' statistical profiler (a stack sample every 10 ms) and GIL monitor are
-        # off: they cost CPU on every task and a study never reads them (the nannies pass
-        # this configuration to the worker processes they start).
+        # distributed's MALLOC_TRIM_THRESHOLD_=65536 is dropped from the workers'
+        # environment: it turns off glibc's adaptive mmap threshold, so every large array
+        # is a fresh mmap and page-faults (an engine task ran 35-50 % slower: 39.4 vs 25.4 s
+        # thread time on the same batches); the statistical profiler (a stack sample every
+        # 10 ms, ~8 % of a core measured) and the GIL monitor (active where gilknocker is
+        # installed) are off, as a study never reads them. The nannies pass this
+        # configuration to the worker processes they start.
         quiet = {
             "distributed.worker.profile.enabled": False,
             "distributed.admin.system-monitor.gil.enabled": False,

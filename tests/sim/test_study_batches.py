@@ -8,56 +8,66 @@ import pytest
 from sim.study.execute import _batches
 
 
-@pytest.mark.parametrize("n, workers", [(1, 1), (7, 2), (100, 2), (1000, 2), (1000, 8), (33, 1)])
-def test_guided_batches_cover_the_tasks_in_order_and_shrink_to_one(n, workers):
-    tasks = list(range(n))
-    batches = _batches(tasks, workers, None)
-    assert [t for b in batches for t in b] == tasks  # every task once, in order
-    sizes = [len(b) for b in batches]
-    assert max(sizes) <= 16
-    assert sizes == sorted(sizes, reverse=True)  # non-increasing
-    assert sizes[-1] == 1  # the run ends on one-task batches
-    # each batch is ceil(remaining / (4 workers)), capped at 16
-    left = n
-    for s in sizes:
-        assert s == max(1, min(16, math.ceil(left / (4 * workers))))
-        left -= s
-
-
 @dataclass
 class _T:
     point_index: int
     replicate: int
 
 
+def _tasks(points, seeds):
+    return [_T(p, r) for p in range(points) for r in range(seeds)]
+
+
 @pytest.mark.parametrize(
-    "points, seeds, workers", [(100, 10, 2), (7, 3, 2), (5, 40, 2), (30, 1, 4)]
+    "points, seeds, workers",
+    [
+        (1, 1, 1),
+        (7, 1, 2),
+        (100, 10, 2),
+        (1000, 1, 2),
+        (4, 4, 2),
+        (4, 6, 2),
+        (20, 40, 2),
+        (33, 3, 8),
+    ],
 )
-def test_batches_keep_a_points_replicates_together_where_they_fit(points, seeds, workers):
-    tasks = [_T(p, r) for p in range(points) for r in range(seeds)]
+def test_every_task_once_in_order_at_most_16_per_batch(points, seeds, workers):
+    tasks = _tasks(points, seeds)
     batches = _batches(tasks, workers, None)
     assert [t for b in batches for t in b] == tasks
-    left = len(tasks)
-    split = set()
-    for b in batches:
-        g = max(1, min(16, math.ceil(left / (4 * workers))))
-        assert len(b) <= max(g, 1)
-        pts = {t.point_index for t in b}
-        whole = all(
-            sum(t.point_index == p for t in tasks) == sum(t.point_index == p for t in b)
-            for p in pts
-        )
-        if not whole:  # a piece of one point, only where the point alone exceeds the size
-            assert len(pts) == 1 and seeds > g
-            split |= pts
-        left -= len(b)
-    assert [len(b) for b in batches][-1] == 1 or seeds == 1 or len(batches[-1]) == seeds
-    if (points, seeds) == (100, 10):  # only the tail's points are split
-        assert len(split) <= 8
+    assert max(len(b) for b in batches) <= 16
+
+
+def test_with_enough_points_a_batch_holds_whole_points():
+    # 100 points x 10 seeds on 2 workers: every batch is one whole point (two would be 20)
+    batches = _batches(_tasks(100, 10), 2, None)
+    assert len(batches) == 100
+    assert all({t.point_index for t in b} == {b[0].point_index} and len(b) == 10 for b in batches)
+    # 20 points x 40 seeds: each point cut into near-equal pieces of at most 16 (14, 13, 13)
+    batches = _batches(_tasks(20, 40), 2, None)
+    assert all(len({t.point_index for t in b}) == 1 for b in batches)
+    assert sorted({len(b) for b in batches}) == [13, 14]
+    # 30 points x 2 seeds: guided over points, shrinking to one point at the end
+    sizes = [len(b) // 2 for b in _batches(_tasks(30, 2), 2, None)]
+    left = 30
+    for s in sizes:
+        assert s == min(max(1, math.ceil(left / 8)), 8)
+        left -= s
+    assert sizes[-1] == 1
+
+
+def test_with_few_points_guided_batches_of_tasks_shrink_to_one():
+    # 4 points x 4 seeds on 2 workers: too few points to balance, so tasks are the units
+    sizes = [len(b) for b in _batches(_tasks(4, 4), 2, None)]
+    left = 16
+    for s in sizes:
+        assert s == max(1, math.ceil(left / 8))
+        left -= s
+    assert sizes == sorted(sizes, reverse=True) and sizes[-1] == 1
 
 
 def test_a_given_batch_size_is_used_as_is():
-    assert [len(b) for b in _batches(list(range(10)), 2, 4)] == [4, 4, 2]
+    assert [len(b) for b in _batches(_tasks(10, 1), 2, 4)] == [4, 4, 2]
     assert _batches([], 2, None) == []
 
 
