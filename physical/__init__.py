@@ -28,9 +28,11 @@ from .config import PlatformConfig as PlatformConfig
 from .config import Scene as Scene
 from .config import WaveformConfig as WaveformConfig
 from .contaminated import ContaminatedDraw as ContaminatedDraw
+from .contaminated import ContaminatedDraws as ContaminatedDraws
 from .contaminated import bartlett_wishart_factor as bartlett_wishart_factor
 from .contaminated import cells_complement_factor as cells_complement_factor
 from .contaminated import contaminated_draw as contaminated_draw
+from .contaminated import contaminated_draws as contaminated_draws
 from .covariance import CachedCovariance as CachedCovariance
 from .covariance import ClutterPatches as ClutterPatches
 from .covariance import CovarianceCache as CovarianceCache

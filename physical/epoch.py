@@ -3,7 +3,10 @@
 :func:`target_sinr` gives the optimal and the adaptive output SINR of T targets at given
 ranges, azimuths, radial velocities and RCS without simulating whole CPIs. Costs per
 target, with n = NM and R_u from a :class:`~physical.CovarianceCache` hit (a miss adds
-O(n^2 P + n^3/3)); the triangular solves of all targets that share an R_u are one call:
+O(n^2 P + n^3/3)); the work of all targets that share an R_u is one call (one triangular
+solve with its Cholesky factor, or for the low-rank and loaded methods one product with
+U^H of its eigendecomposition R_u = U diag(lam) U^H, in whose basis the optimal SINR is
+sum |U^H s|^2 / lam and the clairvoyant weights are diagonal):
 
 * ``method="optimal"``: clairvoyant weights R_u^{-1} v, O(n^2);
 * ``method="smi-beta"``: the optimal value times an SMI loss drawn from its exact
@@ -18,7 +21,7 @@ O(n^2 P + n^3/3)); the triangular solves of all targets that share an R_u are on
   finds on the large-K sample spectrum (each spike lambda > 1 + sqrt(c) seen at
   lambda (1 + c / (lambda - 1)), c = n/K). Calibrated against the data-level processor
   (tests/physical/test_shortcut.py): mean loss within 0.5 %, spread ~15 % narrower (the
-  estimated rank fluctuates by one). O(n r) per target plus one eigh per R_u (cached);
+  estimated rank fluctuates by one). O(n^2) per target plus one eigh per R_u (cached);
 * ``method="loaded-beta"``: the clairvoyant loaded weights (R_u + delta I)^{-1} v times the
   same Beta(K - r + 1, r) loss (loaded SMI converges like the eigencanceler, Carlson 1988;
   an approximation). Against the data-level loaded SMI (NM = 16, K = 32 and 64): the loss
@@ -40,7 +43,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import ztrtrs
 
 from .adaptive import (
     estimate_rank,
@@ -51,7 +54,7 @@ from .adaptive import (
 )
 from .config import Scene
 from .covariance import CachedCovariance, CovarianceCache, interference_covariance
-from .sinr import smi_loss_draw, swerling_amplitudes, target_snr
+from .sinr import projected_sinr, smi_loss_draw, swerling_amplitudes, target_snr
 from .steering import (
     element_errors,
     radial_velocity_to_doppler,
@@ -63,6 +66,8 @@ from .steering import (
 
 SINR_METHODS = ("optimal", "smi-beta", "low-rank-beta", "loaded-beta", "smi", "loaded", "low-rank")
 BETA_METHODS = ("smi-beta", "low-rank-beta", "loaded-beta")
+#: the methods computed in R_u's eigenbasis (clairvoyant low-rank and loaded weights)
+EIGEN_METHODS = ("low-rank-beta", "loaded-beta")
 
 
 @dataclass(frozen=True)
@@ -232,35 +237,14 @@ def target_sinr(
     groups: dict[int, list[int]] = {}
     for q, e in enumerate(entries):
         groups.setdefault(id(e), []).append(q)
-    for idx in groups.values():
-        e, ii = entries[idx[0]], np.asarray(idx)
-        # one triangular solve for every signal and steering vector sharing this R_u
-        Y = solve_triangular(
-            e.cholesky, np.concatenate([S[ii].T, V[ii].T], axis=1), lower=True, check_finite=False
+    if method in EIGEN_METHODS:  # in R_u's eigenbasis: one product per shared R_u
+        _eigenbasis_sinr(
+            entries, groups, V, S, method, training_cells, loading, rank, opt, adapt, ranks
         )
-        ys, yv = Y[:, : ii.size], Y[:, ii.size :]
-        opt[ii] = np.sum(np.abs(ys) ** 2, axis=0)
-        if method in ("optimal", "smi-beta"):  # w = R^-1 v: |v^H R^-1 s|^2 / v^H R^-1 v
-            adapt[ii] = np.abs(np.sum(yv.conj() * ys, axis=0)) ** 2 / np.sum(np.abs(yv) ** 2, 0)
-        elif method in ("low-rank-beta", "loaded-beta"):
-            lam, _, Uh = e.eigen()
-            r = _cached_rank(e, int(training_cells)) if rank is None else int(rank)
-            ranks[ii] = r
-            # in R_u's eigenbasis: w = P_perp v (low rank) or (R_u + delta I)^-1 v (loaded)
-            cv, cs = Uh @ V[ii].T, Uh @ S[ii].T
-            if method == "low-rank-beta":
-                f = (np.arange(n) < n - r).astype(float)[:, None]  # 1 below the clutter
-            else:
-                f = 1.0 / (lam + loading)[:, None]
-            num = np.abs(np.sum(f * cv.conj() * cs, axis=0)) ** 2
-            adapt[ii] = num / np.sum(lam[:, None] * np.abs(f * cv) ** 2, axis=0)
-        else:
-            for q in ii:
-                adapt[q], rq = _data_level(
-                    e, V[q], S[q], method, int(training_cells), loading, rank, rng
-                )
-                if ranks is not None:
-                    ranks[q] = rq
+    else:  # whitened by R_u's Cholesky factor: one triangular solve per shared R_u
+        _whitened_sinr(
+            entries, groups, V, S, method, training_cells, loading, rank, opt, adapt, ranks, rng
+        )
     if method == "smi-beta":
         adapt *= smi_loss_draw(n, int(training_cells), rng=rng, size=T)
     elif method in ("low-rank-beta", "loaded-beta"):
@@ -294,6 +278,52 @@ def target_sinr(
         V,
         S,
     )
+
+
+def _whitened_sinr(entries, groups, V, S, method, K, loading, rank, opt, adapt, ranks, rng):
+    """Optimal SINR |L^-1 s|^2 (R_u = L L^H) and the SMI / data-level methods' SINR, one
+    triangular solve for every signal and steering vector sharing an R_u. Fills opt, adapt
+    and ranks in place."""
+    for idx in groups.values():
+        e, ii = entries[idx[0]], np.asarray(idx)
+        # LAPACK directly: L is C-ordered, so L.T is L^T in Fortran order (no copy)
+        Y, info = ztrtrs(e.cholesky.T, np.concatenate([S[ii], V[ii]]).T, lower=0, trans=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"target_sinr: singular Cholesky factor (info {info})")
+        ys, yv = Y[:, : ii.size], Y[:, ii.size :]
+        opt[ii] = np.sum(np.abs(ys) ** 2, axis=0)
+        if method in ("optimal", "smi-beta"):  # w = R^-1 v: |v^H R^-1 s|^2 / v^H R^-1 v
+            adapt[ii] = np.abs(np.sum(yv.conj() * ys, axis=0)) ** 2 / np.sum(np.abs(yv) ** 2, 0)
+            continue
+        for q in ii:
+            adapt[q], rq = _data_level(e, V[q], S[q], method, int(K), loading, rank, rng)
+            if ranks is not None:
+                ranks[q] = rq
+
+
+def _eigenbasis_sinr(entries, groups, V, S, method, K, loading, rank, opt, adapt, ranks):
+    """Optimal and clairvoyant low-rank / loaded SINR in each R_u's eigenbasis, R_u = U diag(
+    lam) U^H: with c_v = U^H v, c_s = U^H s (one product per shared R_u for all its targets),
+    opt = sum |c_s|^2 / lam (= s^H R_u^-1 s), and w = U f(lam) c_v with f = 1 below the r
+    principal eigenvalues (low rank: w = P_perp v) or 1 / (lam + delta) (loaded), whose SINR
+    is |sum f conj(c_v) c_s|^2 / sum lam |f c_v|^2. Fills opt, adapt and ranks (T,) in place."""
+    T, n = V.shape
+    C = np.empty((2, T, n), dtype=complex)  # c_v, c_s per target
+    lam = np.empty((T, n))
+    VS = np.stack([V, S])
+    for idx in groups.values():
+        e = entries[idx[0]]
+        lam_e, _, Uh = e.eigen()
+        C[:, idx] = VS[:, idx] @ Uh.T  # rows v^T U^* : (U^H v)^T
+        lam[idx] = lam_e
+        ranks[idx] = _cached_rank(e, int(K)) if rank is None else int(rank)
+    cv, cs = C[0], C[1]
+    opt[:] = np.sum((cs.real**2 + cs.imag**2) / lam, axis=1)
+    if method == "low-rank-beta":
+        f = (np.arange(n)[None, :] < (n - ranks)[:, None]).astype(float)  # 1 below the clutter
+    else:
+        f = 1.0 / (lam + loading)
+    adapt[:] = projected_sinr(lam, f * cv, cs)
 
 
 def _data_level(e, v, s, method, K, loading, rank, rng) -> tuple[float, int]:

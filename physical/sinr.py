@@ -50,6 +50,13 @@ def adaptive_sinr(
     return target_power * num / den
 
 
+def projected_sinr(lam: np.ndarray, cw: np.ndarray, cs: np.ndarray) -> np.ndarray:
+    """SINR |w^H s|^2 / (w^H R_u w) of weights w = U c_w for the signal s = U c_s, in the
+    eigenbasis of R_u = U diag(lam) U^H: |c_w^H c_s|^2 / sum lam |c_w|^2. Rows (..., n)."""
+    num = np.abs(np.sum(cw.conj() * cs, axis=-1)) ** 2
+    return num / np.sum(lam * (cw.real**2 + cw.imag**2), axis=-1)
+
+
 def sinr_loss(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Clairvoyant SINR loss L = v^H R_u^{-1} v / (v^H v) (noise power 1): 1 in white
     noise, the notch at the clutter ridge (Ward eq. 95). (...,) float, linear."""

@@ -409,35 +409,45 @@ class DwellPhysics:
         cont = self._contaminants(geom, dwell_idx, tgt)
         if texture is not None:  # compound-Gaussian: every target's cells with textures
             cont = {q: cont.get(q, ([], [])) for q in range(tgt.size)}
-        for q, (tr, same) in cont.items():
-            cell = dict(
+        cells = {q: (echo[q] + echo[same].sum(axis=0), echo[tr]) for q, (tr, same) in cont.items()}
+        if texture is None and cells:  # one batched draw for the frame's contaminated cells
+            qs = list(cells)
+            d = physical.contaminated_draws(
+                [entries[q] for q in qs],
                 detector=r.detector,
+                adaptive=None if r.adaptive == "loaded" else r.adaptive,
+                steering=ts.steering[qs],
+                echo=np.array([cells[q][0] for q in qs]),
+                mean_signal=ts.signal[qs],
+                training_echoes=[cells[q][1] for q in qs],
+                K=K,
+                rank=self.rank(mode),
+                fluctuation=g[qs],
+                rng=rng,
+            )  # loaded SMI: the statistic only (no law of its weights' SINR here)
+            stat[qs] = d.statistic
+            if r.detector == "lr-anmf":
+                ranks[qs] = d.rank
+            fin = np.isfinite(d.sinr)
+            sinr[np.asarray(qs)[fin]] = d.sinr[fin]
+        for q, (x_q, e_q) in cells.items() if texture is not None else ():
+            look = math.degrees(float(looks[dwell_idx[q]]))
+            split = physical.clutter_split(entries[q], self._banks[q], look)
+            d = physical.textured_draw(
+                entries[q],
+                split,
+                detector=r.detector,
+                adaptive=r.adaptive,
+                loading=r.loading,
+                texture_shape=texture,
                 steering=ts.steering[q],
-                echo=echo[q] + echo[same].sum(axis=0),
+                echo=x_q,
                 mean_signal=ts.signal[q],
-                training_echoes=echo[tr],
+                training_echoes=e_q,
                 K=K,
                 rank=self.rank(mode),
                 rng=rng,
             )
-            if texture is not None:
-                look = math.degrees(float(looks[dwell_idx[q]]))
-                split = physical.clutter_split(entries[q], self._banks[q], look)
-                d = physical.textured_draw(
-                    entries[q],
-                    split,
-                    adaptive=r.adaptive,
-                    loading=r.loading,
-                    texture_shape=texture,
-                    **cell,
-                )
-            else:  # loaded SMI: the statistic only (no law of its weights' SINR here)
-                d = physical.contaminated_draw(
-                    entries[q],
-                    adaptive=None if r.adaptive == "loaded" else r.adaptive,
-                    fluctuation=float(g[q]),
-                    **cell,
-                )
             stat[q] = d.statistic
             if r.detector == "lr-anmf":
                 ranks[q] = d.rank

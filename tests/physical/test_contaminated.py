@@ -198,3 +198,93 @@ def test_cells_complement_factor_has_the_law_of_the_qr_projection(K, r, c):
 
 def _gram(R):
     return R.conj().T @ R
+
+
+@pytest.mark.parametrize("upper", [False, True])
+def test_bartlett_factor_orientations_have_the_wishart_law(upper):
+    """Both factors (lower, and the upper one the low-rank law multiplies with LAPACK's
+    triangular product) against closed forms of W = T T^H ~ CW_n(dof, I): the first and the
+    last diagonal entries ~ Gamma(dof), 1 / (e^H W^-1 e) ~ Gamma(dof - n + 1); KS p > 1e-3
+    (6 tests)."""
+    rng = np.random.default_rng(5)
+    n, dof = 6, 9
+    w00, wnn, q = [], [], []
+    for _ in range(2000):
+        T = ph.bartlett_wishart_factor(n, dof, rng, upper=upper)
+        tri = np.triu(T) if upper else np.tril(T)
+        assert np.array_equal(T, tri) and (T.flags.f_contiguous or not upper)
+        W = T @ T.conj().T
+        w00.append(W[0, 0].real)
+        wnn.append(W[-1, -1].real)
+        q.append(1.0 / np.linalg.inv(W)[2, 2].real)
+    assert kstest(w00, gamma(dof).cdf).pvalue > 1e-3
+    assert kstest(wnn, gamma(dof).cdf).pvalue > 1e-3
+    assert kstest(q, gamma(dof - n + 1).cdf).pvalue > 1e-3
+
+
+def _reference_low_rank(entry, v, s, E, K, rng):
+    """The low-rank law of the module doc drawn the direct way: the complement's K - r0 - c
+    echo-free cells as Gaussian data, the contaminated cells mixed by a square root of
+    (I - P)[cells, cells] from the QR of a K x r0 Gaussian, R_hat from the data, its
+    eigenvectors above the rank threshold, the weights' SINR on the true R_u (the
+    unwhitened formula) times the Beta(K - r0 + 1, r0) loss. Returns (SINR, rank)."""
+    from physical.adaptive import rank_threshold
+
+    lam, U, _ = entry.eigen()
+    n, c = v.size, E.shape[0]
+    r0 = min(ph.asymptotic_rank(lam, K), n - 2)
+    m = n - r0
+    Un, d = U[:, :m], np.sqrt(lam[:m])
+    M = _qr_block(K, r0, c, rng)
+    Rm = np.linalg.cholesky(M).conj().T  # Rm^H Rm = M
+    cn = lambda *shape: (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) / 2**0.5  # noqa: E731
+    X = np.column_stack(
+        [d[:, None] * cn(m, K - r0 - c), Un.conj().T @ (Rm @ E).T + d[:, None] * cn(m, c)]
+    )
+    mu, Vc = np.linalg.eigh(X @ X.conj().T / K)
+    spikes = Un @ Vc[:, mu > rank_threshold(n, K)]
+    r = min(r0 + spikes.shape[1], n - 2)
+    Q = np.column_stack([U[:, n - r0 :], spikes])[:, :r]
+    w = v - Q @ (Q.conj().T @ v)
+    sinr = abs(np.vdot(w, s)) ** 2 / np.vdot(w, entry.covariance @ w).real
+    return sinr * rng.beta(K - r0 + 1, r0), r
+
+
+@pytest.mark.parametrize("c, amp", [(1, 3.7), (2, 2.7)])
+def test_batched_low_rank_law_matches_the_direct_draw(c, amp):
+    """physical.contaminated_draws (all cells' draws together: upper Bartlett factors,
+    LAPACK's triangular product, the Cholesky inertia test) against the direct draw of the
+    same law (_reference_low_rank), 1500 cells a side at NM = 16, K = 32, contaminants near
+    the target's angle-Doppler at an amplitude per element that makes a sample spike about
+    as likely as not: the frequency of a spike (two-proportion |z| < 3.5), the rank's mean
+    (|z| < 3.5) and the SINR's law (KS p > 1e-3)."""
+    s = _scene()
+    entry = ph.CovarianceCache(s).get(30e3, look_azimuth_deg=5.0)
+    rng = np.random.default_rng(7)
+    t, _ = _targets(s, entry, rng, 0.5, 1.0, -20.0)
+    v, sig = t.steering[0], t.signal[0]
+    k = np.arange(NM)
+    E = amp * np.exp(2j * np.pi * (0.07 * k[None, :] + rng.uniform(0, 1, (c, 1))))
+    K, trials = 32, 1500
+    ref = [_reference_low_rank(entry, v, sig, E, K, rng) for _ in range(trials)]
+    d = ph.contaminated_draws(
+        [entry] * trials,
+        detector="lr-anmf",
+        adaptive="low-rank",
+        steering=np.tile(v, (trials, 1)),
+        echo=np.tile(sig, (trials, 1)),
+        mean_signal=np.tile(sig, (trials, 1)),
+        training_echoes=[E] * trials,
+        K=K,
+        rank="auto",
+        fluctuation=np.ones(trials),
+        rng=rng,
+    )
+    r0 = min(ph.asymptotic_rank(entry.eigen()[0], K), NM - 2)
+    ref_rank = np.array([r for _, r in ref])
+    spike_ref, spike_new = ref_rank > r0, d.rank > r0
+    assert 0.2 < spike_ref.mean() < 0.8, spike_ref.mean()  # the case has power
+    assert abs(two_proportion_z(spike_ref, spike_new)) < 3.5
+    se = math.sqrt((ref_rank.var() + d.rank.var()) / trials)
+    assert abs(ref_rank.mean() - d.rank.mean()) < 3.5 * se
+    assert ks_2samp([x for x, _ in ref], d.sinr).pvalue > 1e-3
