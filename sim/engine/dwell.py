@@ -11,7 +11,8 @@ with the beam steered to the look, the jammers that are on, unit noise) and its 
 factor are cached per (ring, look) in a :class:`physical.CovarianceCache`. A target is
 illuminated when it is inside the transmit main lobe |vartheta - vartheta_L| <
 :func:`physical.main_lobe_halfwidth` and the range window. For the illuminated targets
-:func:`physical.target_sinr` (vectorised, one triangular solve per shared R_u) gives the
+:func:`physical.target_sinr` (vectorised; one triangular solve, or for the low-rank and
+loaded shortcuts one product with R_u's eigenvectors, per shared R_u) gives the
 radar-equation SNR (:func:`physical.target_snr`, the two-way pattern of
 :func:`physical.pattern_gain`), the optimal SINR with the processor steered to the target's
 spatial frequency and Doppler (a receive beam and Doppler filter on the target: no
@@ -36,12 +37,13 @@ SINR |w^H s|^2 / (w^H R_u w) (mean RCS, true R_u) is the target's SINR and the M
     neglected). A target whose training cells (the full CPI's layout: ``guard_cells`` G
     each side, then K/2 cells below and above, :func:`physical.training_window`) or own
     bin hold other targets of the same dwell is drawn by
-    :func:`physical.contaminated_draw` instead: exact for Kelly, ANMF, AMF and the SMI
-    weights, approximate for the low-rank processor and the LR-ANMF (the loaded weights'
-    SINR keeps the target-free law). On the default scene (a six-fighter formation, all
-    in each other's training cells) the fraction of target-dwells detected, 44 epochs,
-    cheap vs full: Kelly 0.384 / 0.374, AMF 0.389 / 0.363, ANMF 0.383 / 0.385, LR-ANMF
-    0.520 / 0.535 (docs/physical.md). With a clutter texture
+    :func:`physical.contaminated_draws` instead (one call for the frame's such cells):
+    exact for Kelly, ANMF, AMF and the SMI weights, approximate for the low-rank processor
+    and the LR-ANMF (the loaded weights' SINR keeps the target-free law). On the default
+    scene (a six-fighter formation, all in each other's training cells) the fraction of
+    target-dwells detected, 44 epochs, cheap vs full: Kelly 0.384 / 0.374, AMF 0.389 /
+    0.363, ANMF 0.383 / 0.385, LR-ANMF 0.520 / 0.535 (docs/physical.md). With a clutter
+    texture
     (``environment.clutter.texture_shape`` nu) every illuminated target is drawn by
     :func:`physical.textured_draw`: its cell under test and K training cells with their
     textures (and any other target's echo), the named detector and weights on them
