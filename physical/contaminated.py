@@ -167,6 +167,8 @@ def _low_rank_draws(entries, V, S, echoes, K: int, rank, rng):
     """(SINR with the Beta loss, rank) (Q,) of the low-rank processor for Q cells (module
     doc), in each R_u's eigenbasis. The random draws of all cells are made together."""
     Q, n = V.shape
+    if Q == 0:
+        return np.zeros(0), np.zeros(0, dtype=int)
     eig = [e.eigen() for e in entries]
     r0 = np.array(
         [min(_cached_rank(e, K) if rank == "auto" else int(rank), n - 2) for e in entries]
