@@ -87,30 +87,33 @@ def run(detector: str, fidelity: str, n: int, warm: int, log: bool) -> dict:
     return {"eps": n / dt, **{k: v / dt for k, v in acc.items()}}
 
 
-def _one_rhs_per_call(L, B, **kw):
-    """The unbatched baseline: one solve_triangular call per right-hand side."""
-    B = np.asarray(B)
-    if B.ndim == 1:
-        return solve_triangular(L, B, **kw)
-    return np.stack([solve_triangular(L, B[:, j], **kw) for j in range(B.shape[1])], axis=1)
+def _one_rhs_per_call(a, b, **kw):
+    """The unbatched baseline of physical.epoch's LAPACK call: one trtrs per right-hand side."""
+    from scipy.linalg.lapack import ztrtrs
+
+    b = np.asarray(b)
+    cols = [ztrtrs(a, b[:, j], **kw) for j in range(b.shape[1])]
+    return np.stack([x for x, _ in cols], axis=1), max(info for _, info in cols)
 
 
 def engine_batching_gain(repeats: int, n: int) -> None:
-    """Cheap-fidelity epochs/s with physical.target_sinr's batched solves against one
-    solve per target (same results), interleaved."""
+    """Cheap-fidelity Kelly epochs/s (SMI shortcut: physical.target_sinr's triangular solves)
+    with one solve per shared R_u against one solve per target (same results), interleaved.
+    (The low-rank shortcut has no triangular solve: one product with U^H per shared R_u.)"""
     import physical.epoch as pe
 
+    own = pe.ztrtrs
     rates = {"batched": [], "one per target": []}
     for _ in range(repeats):
         for name in rates:
-            pe.solve_triangular = solve_triangular if name == "batched" else _one_rhs_per_call
+            pe.ztrtrs = own if name == "batched" else _one_rhs_per_call
             try:
-                rates[name].append(run("lr-anmf", "cheap", n, 150, log=False)["eps"])
+                rates[name].append(run("kelly", "cheap", n, 150, log=False)["eps"])
             finally:
-                pe.solve_triangular = solve_triangular
+                pe.ztrtrs = own
     b, o = (statistics.median(rates[k]) for k in ("batched", "one per target"))
     print(
-        f"cheap lr-anmf, batched solves {b:.1f} epochs/s vs one solve per target {o:.1f} "
+        f"cheap kelly, batched solves {b:.1f} epochs/s vs one solve per target {o:.1f} "
         f"epochs/s: x{b / o:.2f} (runs {rates})"
     )
 
