@@ -2,6 +2,7 @@
 
     python benchmarks/eval_state.py [--scenarios scenarios/default.toml scenarios/engine.toml]
                                     [--seeds 0 1 ... 9] [--jobs 2] [--json out.json]
+                                    [--set run.exploration='"balanced"' ...]
 
 For each scenario and seed, one whole ``mfrsim run`` pipeline (``run_scenario``, no log, no
 plots): the exploration on the state-free round-robin policy, the state of
@@ -32,16 +33,19 @@ QUANTITIES = ("cost", "occupation_tv", "adversary_tv_policy", "adversary_tv_P")
 ALPHA = 0.01
 
 
-def one(path: str, seed: int) -> dict:
+def one(path: str, seed: int, overrides: tuple[str, ...] = ()) -> dict:
     from sim import load_scenario
     from sim.analysis.run import run_scenario
 
     t = time.process_time()
-    s, _ = run_scenario(load_scenario(path, seed=seed), None, log=False, plots=False)
+    scn = load_scenario(path, seed=seed, overrides=list(overrides))
+    s, _ = run_scenario(scn, None, log=False, plots=False)
     st = s["state"]
     return {
         "scenario": path,
         "seed": seed,
+        "overrides": list(overrides),
+        "n_exploration": s["n_epochs"]["exploration"],
         "cpu_s": time.process_time() - t,
         "features": st["features"],
         "n_states": st["n_states"],
@@ -123,6 +127,13 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", default=None, help="write the rows here")
     ap.add_argument(
+        "--set",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario overrides of every run (as mfrsim run --set)",
+    )
+    ap.add_argument(
         "--rows",
         nargs="+",
         default=None,
@@ -139,7 +150,7 @@ def main() -> None:
     jobs = [(p, s) for p in a.scenarios for s in a.seeds]
     rows = []
     with ProcessPoolExecutor(a.jobs) as ex:
-        futs = [ex.submit(one, p, s) for p, s in jobs]
+        futs = [ex.submit(one, p, s, tuple(a.set)) for p, s in jobs]
         for f in as_completed(futs):
             rows.append(f.result())
             print(json.dumps(rows[-1]), flush=True)

@@ -91,6 +91,7 @@ from .plan import stationary_occupation as stationary_occupation
 from .state_design import Feature as Feature
 from .state_design import StateDesign as StateDesign
 from .state_design import fixed_state as fixed_state
+from .state_design import homogeneity_p as homogeneity_p
 from .state_design import lump_states as lump_states
 from .state_design import select_state as select_state
 from .support_prior import PriorComparison as PriorComparison

@@ -429,6 +429,13 @@ def _p_value(G: float, dof: int) -> float:
     return float(stats.chi2.sf(G, dof)) if dof > 0 else 1.0
 
 
+def homogeneity_p(Na: np.ndarray, Nb: np.ndarray) -> float:
+    """p-value of the G test "rows a and b have the same next-state law" (the lumpability
+    test of :func:`lump_states`), summed over the actions both were tried under; Na, Nb:
+    (U, B) next-state counts of the two rows (1.0 when no action gives a comparison)."""
+    return _p_value(*_homogeneity(np.asarray(Na, dtype=float), np.asarray(Nb, dtype=float)))
+
+
 def lump_states(
     states: np.ndarray,
     actions: np.ndarray,

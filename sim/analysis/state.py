@@ -6,10 +6,13 @@ The exploration runs on a state-free policy (round robin per SINR bin); on its d
 given (``select = "fixed"``, :func:`control.fixed_state`) or chosen among them
 (``select = "auto"``, :func:`control.select_state`: Markov tests at 1 % with bootstrap
 p-values, blocked-CV deviance, lumping). A lumped state where some action was tried fewer than
-``min_pair_visits`` times is merged into the most visited state of its SINR bin
-(repeatedly, the fewest tries first), so that every (state, action) pair of the MDP has
-``min_pair_visits`` transitions (as the SINR-only MDP's reachable bins do); a product
-state the exploration never showed maps to that same most-visited state.
+``min_pair_visits`` times is merged (repeatedly, the fewest tries first) with the most
+alike of its partners by the lumpability test — another state of its SINR core state, or
+one that holds its feature level in an adjacent core (:func:`_merge_rectangles`: states
+are then rectangles, SINR interval x feature level, and a rare level keeps states of its
+own) — so that every (state, action) pair of the MDP has ``min_pair_visits`` transitions
+(as the SINR-only MDP's reachable bins do); a product state the exploration never showed
+maps to the state holding most of its core's visits.
 
 :class:`StateMap` is the result: epoch records -> states, in bulk for the exploration and
 the closed loop (:meth:`StateMap.states`) and online for the engine's closed loop
@@ -49,9 +52,12 @@ class StateMap:
     cuts : how raw features become levels (None: no feature); bin_map : SINR grid bin ->
     core state; table : product state of (core, levels of ``design.features``) -> state;
     state_bin : (X,) the grid bin that represents each state (the reachable bin of its
-    core); state_core : (X,) its core state; visits : (X,) its exploration visits;
-    markov : the final state's tests (``order``, ``previous_action``: asymptotic G tests;
-    ``bootstrap_p``: the parametric-bootstrap p of the joint test).
+    core); state_core : (X,) its core state (a state may span adjacent cores at one
+    feature level, :func:`_merge_rectangles`: the core holding most of its visits);
+    visits : (X,) its exploration visits; markov : the final state's tests (``order``,
+    ``previous_action``: asymptotic G tests; ``bootstrap_p``: the parametric-bootstrap p of
+    the joint test); core_state : (n_core,) the state holding most of each core's visits
+    (the SINR-only projection; unseen products of a core map to it).
     """
 
     select: str
@@ -63,6 +69,7 @@ class StateMap:
     state_core: np.ndarray
     visits: np.ndarray
     markov: dict[str, Any]
+    core_state: np.ndarray
 
     @property
     def n_states(self) -> int:
@@ -97,12 +104,8 @@ class StateMap:
 
     @property
     def biggest(self) -> np.ndarray:
-        """(n_core,) the most visited state of each core (SINR) state."""
-        out = np.zeros(int(self.state_core.max()) + 1, dtype=int)
-        for c in range(out.size):
-            own = np.flatnonzero(self.state_core == c)
-            out[c] = own[np.argmax(self.visits[own])]
-        return out
+        """(n_core,) the state holding most of each core (SINR) state's visits."""
+        return self.core_state
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -116,38 +119,78 @@ class StateMap:
             "visits": self.visits.tolist(),
             "table": self.table.tolist(),
             "core_bin_map": self.bin_map.tolist(),
+            "core_state": self.core_state.tolist(),
             "cuts": None if self.cuts is None else self.cuts.to_dict(),
             "design": self.design.to_dict(),
         }
 
 
-def _merge_rare(
-    lumped: np.ndarray, actions: np.ndarray, core_of: np.ndarray, n_actions: int, threshold: int
+def _merge_rectangles(
+    x: np.ndarray,
+    actions: np.ndarray,
+    lump: np.ndarray,
+    n_core: int,
+    n_actions: int,
+    threshold: int,
 ) -> np.ndarray:
-    """(B,) lumped state -> final state: a state where some action was tried fewer than
-    ``threshold`` times is merged into the most visited state of its core (the one with the
-    fewest tries first), while its core has two."""
-    B = core_of.size
-    pairs = np.zeros((B, n_actions), dtype=int)
-    np.add.at(pairs, (lumped, actions), 1)
-    to = np.arange(B)
-    alive = pairs.sum(axis=1) > 0
+    """(B,) lumped state -> final state, so that every (final state, action) pair was tried
+    ``threshold`` times in the transitions of ``x`` (lumped states x_0..x_n; ``lump`` the
+    product state (core, levels) -> lumped state of :class:`control.StateDesign`).
+
+    While some state is short, the one with the fewest tries (then the fewest visits)
+    merges with the partner whose next-state law is most alike (largest p of the
+    homogeneity G test into the current states, summed over the actions:
+    :func:`control.homogeneity_p`, the lumpability test of :func:`control.lump_states`).
+    The partners are the states of its own SINR core state (a feature level folded away)
+    and the states that hold one of its feature levels in an adjacent core state (a
+    rectangle: SINR interval x level), so a rare level keeps states of its own over a
+    wider SINR interval instead of being folded into its bin's biggest state. -1: a
+    lumped state with no transition (the caller maps it). Final states are numbered by
+    their lowest core, then their first lumped state."""
+    B = int(lump.max()) + 1
+    width = lump.size // n_core
+    cells = [set() for _ in range(B)]  # (core, level code) of each lumped state's products
+    for p in np.flatnonzero(lump >= 0):
+        cells[lump[p]].add((int(p // width), int(p % width)))
+    group = np.arange(B)
+    src, nxt, a = x[:-1], x[1:], np.asarray(actions[:-1], dtype=int)
+    alive = np.bincount(src, minlength=B) > 0
     while True:
-        rare = [b for b in np.flatnonzero(alive) if pairs[b].min() < threshold]
-        rare = [b for b in rare if np.sum(alive & (core_of == core_of[b])) > 1]
-        if not rare:
+        G = int(group.max()) + 1
+        N = np.zeros((G, n_actions, G))
+        np.add.at(N, (group[src], a, group[nxt]), 1)
+        pairs = N.sum(axis=2)
+        live = [g for g in range(G) if pairs[g].sum() > 0]
+        short = [g for g in live if pairs[g].min() < threshold]
+        if not short or len(live) < 2:
             break
-        b = min(rare, key=lambda i: (pairs[i].min(), pairs[i].sum(), i))
-        peers = np.flatnonzero(alive & (core_of == core_of[b]) & (np.arange(B) != b))
-        big = peers[np.argmax(pairs[peers].sum(axis=1))]
-        pairs[big] += pairs[b]
-        pairs[b], alive[b] = 0, False
-        to[to == b] = big
-    keep = np.flatnonzero(alive)
-    keep = keep[np.lexsort((keep, core_of[keep]))]  # SINR bin first, then block order
-    relabel = np.full(B, -1)
-    relabel[keep] = np.arange(keep.size)
-    return relabel[to]
+        g = min(short, key=lambda i: (pairs[i].min(), pairs[i].sum(), i))
+        mine = set().union(*(cells[b] for b in np.flatnonzero(group == g)))
+        cores = {c for c, _ in mine}
+        near = {(c + d, lv) for c, lv in mine for d in (-1, 1)}
+
+        theirs = {h: set().union(*(cells[b] for b in np.flatnonzero(group == h))) for h in live}
+        cand = [
+            h
+            for h in live
+            if h != g and (any(c in cores for c, _ in theirs[h]) or theirs[h] & near)
+        ]
+        if not cand:
+            break
+        best = max(cand, key=lambda h: (control.homogeneity_p(N[g], N[h]), pairs[h].sum()))
+        lo, hi = min(g, best), max(g, best)
+        group[group == hi] = lo
+        group[group > hi] -= 1
+    low_core = [
+        min(c for b in np.flatnonzero(group == k) for c, _ in cells[b])
+        for k in range(int(group.max()) + 1)
+    ]
+    used = sorted(set(group[alive].tolist()), key=lambda k: (low_core[k], k))
+    relabel = np.full(int(group.max()) + 1, -1)
+    relabel[used] = np.arange(len(used))
+    out = relabel[group]
+    out[~alive] = -1
+    return out
 
 
 def design_state(
@@ -188,27 +231,25 @@ def design_state(
         design = control.fixed_state(core, actions, n_core, U, feats, **kw)
     chosen = {f.name: f.labels for f in feats if f.name in design.features}
     lumped = design.labels(core, chosen)
-    to_final = _merge_rare(lumped[:-1], actions[:-1], design.core_of_state(), U, min_pair_visits)
+    to_final = _merge_rectangles(lumped, actions, design.lump, n_core, U, min_pair_visits)
     # the last state enters no transition: a block seen only there joins its core's biggest
     table = np.full(design.lump.size, -1)
     seen = design.lump >= 0
     table[seen] = to_final[design.lump[seen]]
-    states = table[design.product(core, chosen)]
-    X = int(states[:-1].max()) + 1
-    visits = np.bincount(states[:-1], minlength=X)
+    prod = design.product(core, chosen)
+    X = int(table.max()) + 1
     width = design.lump.size // n_core
-    core_of_state = np.full(X, -1)
-    for p in np.flatnonzero(table >= 0):
-        core_of_state[table[p]] = p // width
-    for c in range(n_core):  # unseen products (and blocks merged away): the core's biggest
-        own = np.flatnonzero(core_of_state == c)
-        big = own[np.argmax(visits[own])]
-        rows = slice(c * width, (c + 1) * width)
-        blk = table[rows]
-        blk[blk < 0] = big
-        table[rows] = blk
-    states = table[design.product(core, chosen)]
-    state_bin = np.array([reach[c] for c in core_of_state])
+    held = np.zeros((n_core, X), dtype=int)  # exploration visits of (core, final state)
+    ok = table[prod[:-1]] >= 0
+    np.add.at(held, (core[:-1][ok], table[prod[:-1]][ok]), 1)
+    core_state = held.argmax(axis=1)  # the state holding most of each core's visits
+    for c in range(n_core):  # unseen products (and blocks with no transition)
+        blk = table[c * width : (c + 1) * width]
+        blk[blk < 0] = core_state[c]
+    states = table[prod]
+    visits = np.bincount(states[:-1], minlength=X)
+    core_of_state = held.argmax(axis=0)  # the core holding most of each state's visits
+    state_bin = reach[core_of_state]
     prev_u = np.concatenate([[0], actions[:-1]])
     tests = {
         "order": control.markov_order_test(states, actions, X, U),
@@ -231,5 +272,14 @@ def design_state(
         "alpha": SELECTION_ALPHA,
     }
     return StateMap(
-        state_section.select, design, cuts, bin_map, table, state_bin, core_of_state, visits, markov
+        state_section.select,
+        design,
+        cuts,
+        bin_map,
+        table,
+        state_bin,
+        core_of_state,
+        visits,
+        markov,
+        core_state,
     )

@@ -8,7 +8,8 @@ that follows the epochs; the engine never draws from them). One verb per phase:
 
 * :meth:`Engine.explore` — every action tried in every visited state: round robin over
   the actions separately in each SINR bin (scenario ``run.exploration = "round_robin"``) or
-  uniformly at random (``"uniform"``);
+  uniformly at random (``"uniform"``), or balanced in each cell (SINR bin, previous action)
+  (``"balanced"``);
 * :meth:`Engine.closed_loop` — actions drawn from a plan mu(u|i) on the empirical MDP's
   states.
 
@@ -46,6 +47,8 @@ FIDELITY = {"fast": "cheap", "full_cpi": "full"}
 ADAPTIVE = {"low_rank": "low-rank", "smi": "smi", "loaded_smi": "loaded"}
 #: generators spawned from the run seed, in this order (sim.analysis.seeds)
 SUBSYSTEMS = RUN_STREAMS
+#: the exploration's action rules (scenario run.exploration)
+EXPLORATION_RULES = ("round_robin", "uniform", "balanced")
 
 
 def radar_from_scenario(scn) -> tuple[RadarConfig, tuple[ModeConfig, ...]]:
@@ -235,19 +238,27 @@ class Engine:
         progress: Callable[[], None] | None = None,
     ) -> list[EpochRecord]:
         """``n_epochs`` exploration epochs (module doc). Round robin: the next untried
-        action of the current bin, starting at a random offset per bin."""
-        if rule not in ("round_robin", "uniform"):
-            raise ValueError(f"explore: rule = {rule!r} not 'round_robin' or 'uniform'")
+        action of the current bin, starting at a random offset per bin. Balanced: an action
+        least tried so far in the current cell (SINR bin, previous action), ties drawn at
+        random — every action as often in each cell, so the states that carry the previous
+        action's imprint (docs/state.md) get their tries of every action."""
+        if rule not in EXPLORATION_RULES:
+            raise ValueError(f"explore: rule = {rule!r} not one of {EXPLORATION_RULES}")
         if self.state_bin is None:
             self.warm_up(1)
         rng = self.rng["policy"]
         nxt = rng.integers(self.n_actions, size=self.grid.n_bins)
+        tries = np.zeros((self.grid.n_bins, self.n_actions, self.n_actions), dtype=int)
         out = []
         for _ in range(n_epochs):
             i = self.state_bin
             if rule == "round_robin":
                 u = int(nxt[i])
                 nxt[i] = (u + 1) % self.n_actions
+            elif rule == "balanced":
+                row = tries[i, self.last.action if self.last is not None else 0]
+                u = int(rng.choice(np.flatnonzero(row == row.min())))
+                row[u] += 1
             else:
                 u = int(rng.integers(self.n_actions))
             out.append(self.step(u, "exploration"))

@@ -529,7 +529,10 @@ class RunSection:
         le=10_000_000,
     )
     exploration: str = spec(
-        "round_robin", doc="action choice while exploring", choices=("round_robin", "uniform")
+        "round_robin",
+        doc="action choice while exploring: round robin in each SINR bin, uniform at random, "
+        "or balanced (an action least tried in the cell of SINR bin and previous action)",
+        choices=("round_robin", "uniform", "balanced"),
     )
     fidelity: str = spec(
         "fast",

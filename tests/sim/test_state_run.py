@@ -5,7 +5,7 @@ closed loop's controller acts on the same states the summary reports (a spy on
 StateMap.state_after), every (state, action) pair of the MDP has its min_pair_visits
 transitions, the MDP's counts are the counts of the reported state sequence, and the state,
 its tests and the prior comparison are in summary.json and in the log's /run/summary.
-The merging of rare states and the loud warning of a rejected state are checked on
+The rectangle merging of rare states and the loud warning of a rejected state are checked on
 synthetic sequences with a known answer."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pytest
 from sim import load_scenario
 from sim.analysis.checks import state_warnings
 from sim.analysis.run import run_scenario
-from sim.analysis.state import StateMap, _merge_rare, design_state
+from sim.analysis.state import StateMap, _merge_rectangles, design_state
 from sim.log.reader import load_log
 from sim.scenario.fields import ConfigError
 from sim.scenario.model import StateSection
@@ -115,15 +115,54 @@ def test_a_rejected_fixed_state_is_reported_loudly():
     assert w.code == "state_not_markov" and not w.fails and "not Markov" in w.message
 
 
-def test_rare_states_merge_into_their_bins_biggest_until_every_pair_has_its_visits():
-    # blocks 0, 1 in core 0; 2, 3, 4 in core 1; actions 0/1
+def _rectangle_chain(rng, n=6000):
+    """Cores 0-2 x a level l (kept w.p. 0.9); the next core's law depends on (core, l) only
+    through l at core 2 and not at all at cores 0-1, so (core 1, l) and (core 2, l) differ
+    and (core 0, l = 1), visited rarely, is like (core 1, l = 1), not like (core 0, l = 0)."""
+    law = {  # (core, level) -> next-core law
+        (0, 0): [0.2, 0.6, 0.2],
+        (1, 0): [0.2, 0.6, 0.2],
+        (2, 0): [0.1, 0.3, 0.6],
+        (0, 1): [0.05, 0.15, 0.8],
+        (1, 1): [0.05, 0.15, 0.8],
+        (2, 1): [0.05, 0.15, 0.8],
+    }
+    c, lv = np.zeros(n + 1, dtype=int), np.zeros(n + 1, dtype=int)
+    c[0] = 1
+    for k in range(n):
+        lv[k + 1] = lv[k] if rng.random() < 0.9 else 1 - lv[k]
+        c[k + 1] = rng.choice(3, p=law[(int(c[k]), int(lv[k + 1]))])
+    return c, lv
+
+
+def test_a_rare_state_joins_the_alike_state_of_its_level_in_the_adjacent_bin():
+    rng = np.random.default_rng(5)
+    core, lv = _rectangle_chain(rng)
+    acts = rng.integers(2, size=core.size)
+    lump = np.arange(6)  # product (core, level) = 2 core + level, every one its own state
+    x = lump[2 * core + lv]
+    pairs = np.zeros((6, 2), dtype=int)
+    np.add.at(pairs, (x[:-1], acts[:-1]), 1)
+    threshold = int(pairs[1].min()) + 1  # (core 0, level 1) alone is short
+    assert np.all(np.delete(pairs, 1, axis=0) >= threshold)
+    to = _merge_rectangles(x, acts, lump, 3, 2, threshold)
+    # (0, 1) merged into (1, 1): a rectangle over cores 0-1 at level 1; level 0 kept apart
+    assert to[1] == to[3] and len(set(to.tolist())) == 5
+    assert to[0] != to[1] and to[2] != to[3]
+    final = np.zeros((5, 2), dtype=int)
+    np.add.at(final, (to[x[:-1]], acts[:-1]), 1)
+    assert final.min() >= threshold
+
+
+def test_rare_states_merge_until_every_pair_has_its_visits():
+    # blocks 0, 1 in core 0; 2, 3, 4 in core 1 (one product each); actions 0/1
     lumped = np.array([0] * 40 + [1] * 6 + [2] * 30 + [3] * 3 + [4] * 12)
     acts = np.arange(lumped.size) % 2
-    to = _merge_rare(lumped, acts, np.array([0, 0, 1, 1, 1]), 2, threshold=5)
-    assert to.tolist() == [0, 0, 1, 1, 2]  # block 3 (1-2 tries) merged into 2; 1 into 0
-    pairs = np.zeros((3, 2))
-    np.add.at(pairs, (to[lumped], acts), 1)
-    assert pairs.min() >= 5
+    lump = np.array([0, 1, 2, 3, 4, -1])  # 2 cores x 3 levels
+    to = _merge_rectangles(lumped, acts, lump, 2, 2, threshold=5)
+    pairs = np.zeros((int(to.max()) + 1, 2))
+    np.add.at(pairs, (to[lumped[:-1]], acts[:-1]), 1)
+    assert pairs.min() >= 5 and to.max() + 1 < 5
 
 
 def test_auto_needs_a_candidate():
