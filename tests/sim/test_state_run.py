@@ -183,3 +183,21 @@ def test_replay_observes_the_state_the_radar_used(micro):
     assert r.summary["markov_test"]["equal"] is True
     assert r.summary["state"]["table"] == s["state"]["table"]
     assert r.summary["run_summary_check"]["all_equal"] is True
+
+
+def test_balanced_exploration_tries_the_actions_alike_in_every_cell():
+    from sim.engine import Engine
+
+    scn = load_scenario("scenarios/test-small.toml", overrides=["control.n_states=3"])
+    eng = Engine(scn)
+    warm = eng.warm_up(4)
+    recs = eng.explore(120, rule="balanced")
+    U = eng.n_actions
+    tries = np.zeros((3, U, U), dtype=int)  # (SINR bin, previous action, action)
+    prev = warm[-1].action
+    for r in recs:
+        tries[r.state_bin, prev, r.action] += 1
+        prev = r.action
+    seen = tries.sum(axis=2) > 0
+    spread = tries.max(axis=2) - tries.min(axis=2)
+    assert seen.sum() >= 4 and np.all(spread[seen] <= 1)
