@@ -141,10 +141,12 @@ def _merge_rectangles(
     merges with the partner whose next-state law is most alike (largest p of the
     homogeneity G test into the current states, summed over the actions:
     :func:`control.homogeneity_p`, the lumpability test of :func:`control.lump_states`).
-    The partners are the states of its own SINR core state (a feature level folded away)
-    and the states that hold one of its feature levels in an adjacent core state (a
-    rectangle: SINR interval x level), so a rare level keeps states of its own over a
-    wider SINR interval instead of being folded into its bin's biggest state. -1: a
+    The partners are the states that hold one of its feature levels in an adjacent core
+    state (a rectangle: SINR interval x level, as :func:`control.reachable_bins` joins
+    adjacent SINR bins), so a rare level keeps states of its own over a wider SINR
+    interval instead of being folded into its bin's biggest state; only where its level
+    has no other state left, the states of its own SINR core state (the level folded
+    away). -1: a
     lumped state with no transition (the caller maps it). Final states are numbered by
     their lowest core, then their first lumped state."""
     B = int(lump.max()) + 1
@@ -170,11 +172,9 @@ def _merge_rectangles(
         near = {(c + d, lv) for c, lv in mine for d in (-1, 1)}
 
         theirs = {h: set().union(*(cells[b] for b in np.flatnonzero(group == h))) for h in live}
-        cand = [
-            h
-            for h in live
-            if h != g and (any(c in cores for c, _ in theirs[h]) or theirs[h] & near)
-        ]
+        rect = [h for h in live if h != g and theirs[h] & near]
+        fold = [h for h in live if h != g and any(c in cores for c, _ in theirs[h])]
+        cand = rect or fold  # a level is folded away only where it holds no neighbour
         if not cand:
             break
         best = max(cand, key=lambda h: (control.homogeneity_p(N[g], N[h]), pairs[h].sum()))

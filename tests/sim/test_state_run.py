@@ -155,14 +155,17 @@ def test_a_rare_state_joins_the_alike_state_of_its_level_in_the_adjacent_bin():
 
 
 def test_rare_states_merge_until_every_pair_has_its_visits():
-    # blocks 0, 1 in core 0; 2, 3, 4 in core 1 (one product each); actions 0/1
+    # core 0: blocks 0 (level 0), 1 (level 1); core 1: blocks 2, 3, 4 (levels 0, 1, 2)
     lumped = np.array([0] * 40 + [1] * 6 + [2] * 30 + [3] * 3 + [4] * 12)
     acts = np.arange(lumped.size) % 2
-    lump = np.array([0, 1, 2, 3, 4, -1])  # 2 cores x 3 levels
+    lump = np.array([0, 1, -1, 2, 3, 4])  # 2 cores x 3 levels
     to = _merge_rectangles(lumped, acts, lump, 2, 2, threshold=5)
+    # block 3 (1-2 tries) joins block 1, level 1 in the adjacent core (a rectangle); still
+    # short and no level-1 state left, it is folded into a state of its cores (block 4)
+    assert to.tolist() == [0, 1, 2, 1, 1]
     pairs = np.zeros((int(to.max()) + 1, 2))
     np.add.at(pairs, (to[lumped[:-1]], acts[:-1]), 1)
-    assert pairs.min() >= 5 and to.max() + 1 < 5
+    assert pairs.min() >= 5
 
 
 def test_auto_needs_a_candidate():
