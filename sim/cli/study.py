@@ -68,6 +68,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="compute nothing: rewrite results.csv, summary.json, the dataset and plots/ "
         "of the finished study in --out from its points/ (with --quick: its quick variant)",
     )
+    parser.add_argument(
+        "--partial",
+        action="store_true",
+        help="with --replot: write the report even when fewer than half of the study's tasks "
+        "have a stored result (by default refused)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--strict",
@@ -84,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.replot:
         return _replot(args)
+    if args.partial:
+        raise InputError("--partial only applies to --replot")
     check_study_dir(args.out, force=args.force)
     if args.workers == 0 and args.dask:
         raise InputError("--workers 0 runs in this process and cannot be combined with --dask")
@@ -143,7 +151,7 @@ def _replot(args: argparse.Namespace) -> int:
         flag = "--" + clash[0].replace("_", "-")
         raise InputError(f"--replot computes nothing and writes the plots: drop {flag}")
     try:
-        res = replot_study(args.file, args.out, quick=args.quick)
+        res = replot_study(args.file, args.out, quick=args.quick, partial=args.partial)
     except StudyFileError as exc:
         raise InputError(str(exc)) from None
     except StudyRunError as exc:

@@ -136,7 +136,11 @@ def _values_key(params: Any, seed: int) -> str:
 
 
 def replot_study(
-    study: StudySpec | str | Path, out_dir: str | Path, *, quick: bool = False
+    study: StudySpec | str | Path,
+    out_dir: str | Path,
+    *,
+    quick: bool = False,
+    partial: bool = False,
 ) -> StudyResult:
     """Rewrite a finished study's report (results.csv, summary.json, dataset, plots) from
     the records in DIR/points, computing nothing.
@@ -147,6 +151,10 @@ def replot_study(
     e.g. a scenario key added since) takes the stored record with the same swept values and
     seed, counted in ``matched_by_values``. Tasks with no record are left out of the report
     (``n_done`` < ``n_tasks``), as for a study still running.
+
+    Refused (:class:`StudyRunError`, before anything is written) when no stored record
+    matches the study (another study's folder, another sweep) and, unless ``partial``, when
+    fewer than half of the tasks match; the replot's warnings go into ``summary["warnings"]``.
     """
     spec = study if isinstance(study, StudySpec) else load_study(study)
     if quick:
@@ -173,9 +181,32 @@ def replot_study(
     spec = replace(spec, seeds_per_point=seeds)
     tasks = [t for t in tasks if t.replicate < seeds]
     records = {t.key: records[t.key] for t in tasks if t.key in records}
+    _check_coverage(spec, out, len(records), len(tasks), quick=quick, partial=partial)
     outcome = RunOutcome(records=records, computed=0, reused=len(records), failed={})
     summary = write_outputs(out, spec, tasks, records, {}, plots=True)
     write_dataset(out, spec, tasks, records)
     return StudyResult(
         spec=spec, summary=summary, outcome=outcome, out_dir=out, matched_by_values=matched
     )
+
+
+def _check_coverage(
+    spec: StudySpec, out: Path, matched: int, n_tasks: int, *, quick: bool, partial: bool
+) -> None:
+    """Refuse a replot that would rewrite the report of another study (nothing matched) or
+    of a small part of this one (fewer than half of the tasks, unless ``partial``)."""
+    if matched == 0 or (2 * matched < n_tasks and not partial):
+        variant = " --quick" if quick else ""
+        what = (
+            f"{matched} of {n_tasks} tasks of study {spec.name!r} ({spec.path.name}{variant}) "
+            f"match a stored record in {out / 'points'}"
+        )
+        if matched == 0:
+            raise StudyRunError(
+                f"--replot: {what}: the folder holds another study, sweep, seeds or variant; "
+                "nothing written"
+            )
+        raise StudyRunError(
+            f"--replot: only {what} (fewer than half); nothing written; pass --partial to "
+            "write the report of the matched tasks"
+        )

@@ -351,3 +351,33 @@ def test_replot_refuses_a_folder_without_points_and_clashing_flags(tmp_path, cap
     for flag in ("--force", "--no-plots"):
         assert main(["study", study, "--out", str(tmp_path), "--replot", flag]) == 2
         assert f"drop {flag}" in capsys.readouterr().err
+
+
+def test_replot_refuses_a_study_that_matches_no_or_few_stored_records(tmp_path, capsys):
+    study = _write(tmp_path, SYNTH + "[quick]\nseeds_per_point = 2\n")
+    out = tmp_path / "out"
+    base = ["study", "--quick", "--out", str(out), "--workers", "0", "--no-progress"]
+    assert main([base[0], str(study), *base[1:]]) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    # another swept key: no record matches; nothing is written, the plots stay
+    other = _write(tmp_path, SYNTH.replace("synthetic.x", "synthetic.effect").replace(
+        '"synthetic.effect" = 0.5', '"synthetic.x" = 0.0'), "other.toml")  # fmt: skip
+    capsys.readouterr()
+    assert main([base[0], str(other), *base[1:], "--replot"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        f"0 of 4 tasks of study 'other' (other.toml --quick) match a stored record in {out}" in err
+    )
+    after = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    assert after == before
+    # 3 of 8 records left: refused unless --partial
+    for p in sorted((out / "points").glob("*.json"))[3:]:
+        p.unlink()
+    assert main([base[0], str(study), *base[1:], "--replot"]) == 2
+    assert (
+        "only 3 of 8 tasks" in capsys.readouterr().err
+        and (out / "summary.json").read_bytes() == before[Path("summary.json")]
+    )
+    assert main([base[0], str(study), *base[1:], "--replot", "--partial"]) == 0
+    assert json.loads((out / "summary.json").read_text())["n_done"] == 3
+    assert main([base[0], str(study), *base[1:], "--partial"]) == 2
