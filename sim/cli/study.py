@@ -12,7 +12,8 @@ from sim.cli.args import count
 from sim.cli.outdir import check_study_dir
 from sim.errors import EXIT_FAILED, InputError
 from sim.study.execute import StudyRunError
-from sim.study.runner import replot_study, run_study
+from sim.study.replot import replot_study
+from sim.study.runner import run_study
 from sim.study.spec import StudyFileError
 
 HELP = (
@@ -163,24 +164,6 @@ def _replot(args: argparse.Namespace) -> int:
     )
     print(f"wrote {args.out}/results.csv, summary.json, dataset.npz/.json, plots/")
     warnings = [ResultWarning(**w) for w in s.get("warnings", [])]
-    if s["n_done"] < s["n_tasks"]:
-        warnings.append(
-            ResultWarning(
-                "replot.missing",
-                f"{s['n_tasks'] - s['n_done']} tasks have no stored result (not run, failed, "
-                "or stored under other swept values or seeds); the report leaves them out",
-            )
-        )
-    if res.matched_by_values:
-        warnings.append(
-            ResultWarning(
-                "replot.matched_by_values",
-                f"{res.matched_by_values} stored results were matched by their swept values "
-                "and seed, not by their key: the code or the study file changed what these "
-                "tasks resolve to since they ran; the report shows the stored results "
-                f"(code versions: {', '.join(s['code_fingerprints'])})",
-            )
-        )
     _print_findings(s)
     print_warnings("mfrsim study", warnings)
     return exit_code(warnings, strict=args.strict)

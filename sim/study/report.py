@@ -207,6 +207,8 @@ def aggregate(
         "n_tasks": len(tasks),
         "n_done": sum(t.key in records for t in tasks),
         "n_failed": sum(t.key in failed for t in tasks),
+        # their keys, so a --replot keeps them failed (their tracebacks went to stderr)
+        "failed_tasks": sorted(t.key for t in tasks if t.key in failed),
         "points": points,
         "warnings": [w.to_dict() for w in fit_warnings(points)],
         **effects_summary(spec, tasks, records),
@@ -304,11 +306,14 @@ def write_outputs(
     failed: dict[str, str] | None = None,
     *,
     plots: bool = True,
+    extra_warnings: Sequence[ResultWarning] = (),
 ) -> dict:
     """Write DIR/results.csv, DIR/summary.json and DIR/plots/*.png (replacing the PNGs
-    there); return the summary."""
+    there); return the summary. ``extra_warnings``: the caller's (e.g. --replot's), recorded in
+    ``summary["warnings"]`` after the report's own."""
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = aggregate(spec, tasks, records, failed)
+    summary["warnings"] += [w.to_dict() for w in extra_warnings]
     (out_dir / "results.csv").write_text(results_csv(spec, tasks, records))
     write_json(out_dir / "summary.json", summary)
     if plots:

@@ -98,6 +98,7 @@ class StudySpec:
     replication : the [replication] table (:class:`Replication`).
     questions : the [[questions]] tables (:mod:`sim.study.questions`; empty: one figure
         per swept axis with every quantity).
+    variant : "full", or "quick" (:func:`quick_spec`; :mod:`sim.study.variants`).
     """
 
     path: Path
@@ -118,6 +119,8 @@ class StudySpec:
     common_random_numbers: bool = False
     replication: Replication = field(default_factory=lambda: Replication())
     questions: tuple[Question, ...] = ()
+    #: "full", or "quick" for :func:`quick_spec`'s variant
+    variant: str = "full"
 
     @property
     def swept_keys(self) -> tuple[str, ...]:
@@ -382,6 +385,7 @@ def quick_spec(spec: StudySpec) -> StudySpec:
         analysis=analysis,
         seeds_per_point=spp,
         replication=rep,
+        variant="quick",
     )
 
 

@@ -285,6 +285,18 @@ def _files(d: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
 
 
+def _salt_keys(monkeypatch, salt: str):
+    """Every task key changes, as after a code change that alters the resolved scenarios."""
+    from sim.study import spec as spec_module
+
+    real = spec_module.task_key
+
+    def salted(point, analysis, scenario, seed):
+        return real(point, {**analysis, "_salt": salt}, scenario, seed)
+
+    monkeypatch.setattr(spec_module, "task_key", salted)
+
+
 def _no_compute(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("a task was computed")
@@ -316,18 +328,26 @@ def test_replot_rewrites_the_report_of_a_quick_study_without_computing(
     assert _files(out / "points") == points  # the results stay
     assert {n: (out / n).read_bytes() for n in report} == report  # the same report, byte for byte
     assert sorted(p.name for p in (out / "plots").iterdir()) == ["x_on_y.png"]  # stale one gone
-    # a changed study file (an override: every task key changes) still re-plots the stored
-    # results, matched by swept values and seed, and says so
-    changed = _write(tmp_path, study.read_text().replace('effect" = 0.5', 'effect" = 0.7'))
-    assert main(["study", str(changed), "--quick", "--out", str(out), "--replot"]) == 0
+    # the code changed what every task resolves to (its key): the stored results are matched
+    # by swept values and seed within their variant, and the report says so
+    _salt_keys(monkeypatch, "code changed")
+    assert main(["study", str(study), "--quick", "--out", str(out), "--replot"]) == 0
     err = capsys.readouterr().err
     assert "WARNING [replot.matched_by_values]: 8 stored results were matched" in err
-    assert main(["study", str(changed), "--quick", "--out", str(out), "--replot", "--strict"]) == 1
+    codes = [w["code"] for w in json.loads((out / "summary.json").read_text())["warnings"]]
+    assert codes == ["replot.matched_by_values"]  # in the written report too
+    assert main(["study", str(study), "--quick", "--out", str(out), "--replot", "--strict"]) == 1
+    # an edited override is another variant: nothing matches, nothing is written
+    text = study.read_text().replace('effect" = 0.5', 'effect" = 0.7')
+    changed = _write(tmp_path, text, "changed.toml")
+    assert main(["study", str(changed), "--quick", "--out", str(out), "--replot"]) == 2
+    monkeypatch.undo()
+    _no_compute(monkeypatch)
     # a missing point file: left out of the report, with a warning
     next((out / "points").glob("*.json")).unlink()
     capsys.readouterr()
     assert main(["study", str(study), "--quick", "--out", str(out), "--replot"]) == 0
-    assert "WARNING [replot.missing]: 1 tasks have no stored result" in capsys.readouterr().err
+    assert "WARNING [replot.missing]: 1 of 8 tasks have no stored result" in capsys.readouterr().err
     assert json.loads((out / "summary.json").read_text())["n_done"] == 7
 
 
@@ -381,3 +401,56 @@ def test_replot_refuses_a_study_that_matches_no_or_few_stored_records(tmp_path, 
     assert main([base[0], str(study), *base[1:], "--replot", "--partial"]) == 0
     assert json.loads((out / "summary.json").read_text())["n_done"] == 3
     assert main([base[0], str(study), *base[1:], "--partial"]) == 2
+
+
+def test_replot_matches_by_values_only_within_the_variant_and_warns_on_collisions(
+    tmp_path, monkeypatch, capsys
+):
+    # the quick variant changes an override: its records share swept values and (common
+    # random numbers) seeds with the full study's tasks, but are not the full study's results
+    quick = '[quick]\nseeds_per_point = 2\noverrides = { "synthetic.effect" = 0.9 }\n'
+    study = _write(tmp_path, SYNTH + quick)
+    out = tmp_path / "out"
+    argv = ["study", str(study), "--out", str(out), "--workers", "0", "--no-progress"]
+    assert main([*argv, "--quick"]) == 0
+    capsys.readouterr()
+    assert main([*argv, "--replot"]) == 2  # the full study: no record of its variant
+    assert "0 of 12 tasks of study 'study' (study.toml) match" in capsys.readouterr().err
+    # the same variant recomputed after a code change: two records per (values, seed)
+    _salt_keys(monkeypatch, "v2")
+    assert main([*argv, "--quick"]) == 0
+    monkeypatch.undo()
+    _salt_keys(monkeypatch, "v3")
+    capsys.readouterr()
+    assert main([*argv, "--quick", "--replot"]) == 0
+    warnings = json.loads((out / "summary.json").read_text())["warnings"]
+    assert [w["code"] for w in warnings] == ["replot.matched_by_values", "replot.collision"]
+    assert warnings[1]["message"].startswith("8 stored results share their swept values")
+    # a folder from before variants.json: the previous summary's variant is taken
+    (out / "variants.json").unlink()
+    assert main([*argv, "--quick", "--replot"]) == 0
+    assert "8 of them carry no variant" in capsys.readouterr().err
+    monkeypatch.undo()
+    assert main([*argv, "--replot"]) == 2  # the previous summary is the quick variant's
+
+
+def test_replot_keeps_the_failed_tasks_of_the_run(tmp_path, monkeypatch):
+    from sim.study import execute
+
+    real = execute.run_task
+
+    def flaky(point, scenario, seed, analysis):
+        if scenario["synthetic"]["x"] == 1.0 and scenario["synthetic"]["w_offset"] == 4.0:
+            raise RuntimeError("this point fails")
+        return real(point, scenario, seed, analysis)
+
+    monkeypatch.setattr(execute, "run_task", flaky)
+    spec = load_study(_write(tmp_path, SYNTH))
+    res = run_study(spec, tmp_path / "o", workers=0)
+    assert res.summary["n_failed"] == 2 and len(res.summary["failed_tasks"]) == 2
+    monkeypatch.undo()
+    _no_compute(monkeypatch)
+    again = replot_study(spec, tmp_path / "o")
+    assert again.summary["n_failed"] == 2 and again.summary["n_done"] == 10
+    assert again.summary["failed_tasks"] == res.summary["failed_tasks"]
+    assert again.summary["warnings"] == []  # failed, not missing
