@@ -32,6 +32,7 @@ from sim.plotting import save, subplots
 from sim.scenario import Scenario, units
 from sim.study.quantities import quantity
 from sim.study.questions import default_questions
+from sim.study.spec import sweep_groups
 
 #: a positive measure whose means span at least this ratio is drawn on a log y axis
 LOG_Y_SPAN = 1e3
@@ -65,20 +66,10 @@ def _short_names(keys: Sequence[str]) -> dict[str, str]:
 
 
 def sweep_axes(summary: dict) -> list[list[str]]:
-    """The swept keys drawn as one x axis each: a key alone, or a linked group (its keys
-    move together), or every key in ``list`` mode; in the order of ``parameters``."""
-    params = list(summary["parameters"])
-    if summary["sweep_mode"] == "list":
-        return [params]
-    linked = [list(g) for g in summary.get("linked", [])]
-    axes, seen = [], set()
-    for k in params:
-        if k in seen:
-            continue
-        group = next((g for g in linked if k in g), [k])
-        axes.append(group)
-        seen.update(group)
-    return axes
+    """The swept keys drawn as one x axis each (:func:`sim.study.spec.sweep_groups` of the
+    summary's sweep): a key alone, or a linked group, or every key in ``list`` mode."""
+    groups = sweep_groups(summary["sweep_mode"], summary.get("linked", []), summary["parameters"])
+    return [list(g) for g in groups]
 
 
 def _param_unit(key: str, values: Sequence[Any], spec_units: dict[str, str]) -> str:

@@ -116,7 +116,7 @@ def parse_questions(
             )
         if name in {q.name for q in out}:
             raise _err(path, f"{where}.name", f"{name!r} names an earlier question too")
-        axis = _axis(path, where, table.get("axis"), axes, swept)
+        axis = _axis(path, where, table.get("axis"), axes, swept, parameters)
         panels = _panels(path, where, table.get("measures"), quantities)
         x_scale = table.get("x_scale", "auto")
         if x_scale not in X_SCALES:
@@ -139,6 +139,7 @@ def _axis(
     key: Any,
     axes: Sequence[Sequence[str]],
     swept: list[tuple[str, ...]],
+    parameters: dict[str, tuple],
 ) -> tuple[str, ...]:
     if key is None:
         if len(swept) == 1:
@@ -149,6 +150,13 @@ def _axis(
     if group is None:
         keys = [k for a in axes for k in a]
         raise _err(path, f"{where}.axis", f"{key!r} is not a swept key; swept: {keys}")
+    if group not in swept:  # only a --quick variant may leave an axis one value
+        raise _err(
+            path,
+            f"{where}.axis",
+            f"{key!r} takes one value {list(parameters[group[0]])} in the sweep: nothing to "
+            "draw against; sweep it over two values or more",
+        )
     return group
 
 

@@ -50,7 +50,7 @@ import hashlib
 import itertools
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -389,18 +389,26 @@ def quick_spec(spec: StudySpec) -> StudySpec:
     )
 
 
-def _axes(spec: StudySpec, params: Mapping[str, tuple]) -> list[tuple[str, ...]]:
-    """Groups of keys varied together: list mode one group; grid mode each linked group and
-    each other key on its own, in file order."""
-    if spec.sweep_mode == "list":
-        return [tuple(params)] if params else []
-    in_group = {k: g for g in spec.linked for k in g}
+def sweep_groups(
+    mode: str, linked: Sequence[Sequence[str]], keys: Iterable[str]
+) -> list[tuple[str, ...]]:
+    """Groups of keys varied together, each drawn as one axis: list mode one group (none
+    for an empty sweep); grid mode each linked group and each other key on its own, in the
+    order of ``keys``."""
+    keys = list(keys)
+    if mode == "list":
+        return [tuple(keys)] if keys else []
+    in_group = {k: tuple(g) for g in linked for k in g}
     axes: list[tuple[str, ...]] = []
-    for k in params:
+    for k in keys:
         g = in_group.get(k, (k,))
         if g not in axes:
             axes.append(g)
     return axes
+
+
+def _axes(spec: StudySpec, params: Mapping[str, tuple]) -> list[tuple[str, ...]]:
+    return sweep_groups(spec.sweep_mode, spec.linked, params)
 
 
 def point_parameters(spec: StudySpec) -> list[dict[str, Any]]:

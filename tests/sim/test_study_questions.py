@@ -21,10 +21,10 @@ from scipy import stats
 from sim.cli.main import main
 from sim.errors import StudyFileError
 from sim.study import replot_study, run_study
-from sim.study.figures import effect_text, plot_question, plot_summary
+from sim.study.figures import effect_text, plot_question, plot_summary, sweep_axes
 from sim.study.quantities import quantity
 from sim.study.report import _geometric_stats
-from sim.study.spec import load_study
+from sim.study.spec import load_study, quick_spec, sweep_groups
 from tests.sim.test_plots import problems, saved_figures
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -107,6 +107,47 @@ BAD = [
     (Q + 'name = "fit_parameters"\n', r"questions\[0\].name: must be a file stem"),
     ((Q + 'name = "a"\n') * 2, r"questions\[1\].name: 'a' names an earlier question"),
 ]
+
+
+def test_a_stated_axis_must_take_two_values_except_in_the_quick_variant(tmp_path):
+    one = SYNTH.replace('"synthetic.x" = [0.0, 1.0]', '"synthetic.x" = [1.0]')
+    with pytest.raises(StudyFileError, match=r"study study.toml: questions\[0\].axis: "
+                       r"'synthetic.x' takes one value \[1.0\] in the sweep"):  # fmt: skip
+        load_study(_write(tmp_path, one + Q))
+    # a [quick] table may leave the axis one value: that variant gets no figure for it
+    quick = '[quick.parameters]\n"synthetic.x" = [1.0]\n'
+    spec = quick_spec(load_study(_write(tmp_path, SYNTH + Q + 'name = "x_on_y"\n' + quick)))
+    res = run_study(spec, tmp_path / "o", workers=0)
+    assert res.summary["questions"][0]["axis"] == ["synthetic.x"]
+    assert not (tmp_path / "o" / "plots" / "x_on_y.png").exists()
+
+
+def test_an_empty_sweep_in_either_mode_is_one_point_without_an_axis(tmp_path):
+    empty = SYNTH[: SYNTH.index("[sweep.parameters]")] + "[sweep]\nmode = 'list'\n"
+    empty += "[sweep.parameters]\n"
+    for mode in ("list", "grid"):
+        spec = load_study(_write(tmp_path, empty.replace("'list'", f"'{mode}'")))
+        assert sweep_groups(spec.sweep_mode, spec.linked, spec.parameters) == []
+        res = run_study(spec, tmp_path / mode, workers=0)  # crashed (IndexError) in list mode
+        assert res.summary["n_done"] == 2 and res.summary["questions"] == []
+        assert sweep_axes(res.summary) == []
+    with pytest.raises(StudyFileError, match=r"questions\[0\].axis: 'synthetic.x' is not a"):
+        load_study(_write(tmp_path, empty + Q))
+
+
+def test_sweep_axes_of_a_summary_are_the_specs_groups(tmp_path):
+    linked = (
+        '[[sweep.linked]]\n"synthetic.effect" = [0.1, 0.2]\n"synthetic.noise_sd" = [0.1, 0.3]\n'
+    )
+    spec = load_study(
+        _write(tmp_path, SYNTH.replace('[overrides]\n"synthetic.effect" = 0.5\n', "") + linked)
+    )
+    summary = run_study(spec, tmp_path / "o", workers=0, plots=False).summary
+    assert sweep_axes(summary) == [
+        ["synthetic.x"],
+        ["synthetic.w_offset"],
+        ["synthetic.effect", "synthetic.noise_sd"],
+    ]
 
 
 @pytest.mark.parametrize(("extra", "match"), BAD)
