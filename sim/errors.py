@@ -11,6 +11,8 @@ Exit codes (all subcommands):
 
 from __future__ import annotations
 
+from pathlib import Path
+
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
@@ -24,6 +26,11 @@ class ReplayError(ValueError):
 
 class StudyFileError(ValueError):
     """A study file is malformed; the message names the file, the key and the bad value."""
+
+
+def study_file_error(path: Path, key: str, msg: str) -> StudyFileError:
+    """``study <file>: <key>: <msg>``, the form of every study-file error."""
+    return StudyFileError(f"study {path.name}: {key}: {msg}")
 
 
 class StudyRunError(RuntimeError):

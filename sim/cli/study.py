@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
         type=count(0),
-        default=os.cpu_count() or 1,
+        default=None,  # the number of CPUs; None tells --replot it was not given
         metavar="N",
         help="worker processes (default: number of CPUs; 0: run in this process, no pool)",
     )
@@ -94,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     if args.partial:
         raise InputError("--partial only applies to --replot")
     check_study_dir(args.out, force=args.force)
+    if args.workers is None:
+        args.workers = os.cpu_count() or 1
     if args.workers == 0 and args.dask:
         raise InputError("--workers 0 runs in this process and cannot be combined with --dask")
     t0 = time.perf_counter()
@@ -147,7 +149,8 @@ def _print_findings(summary: dict) -> None:
 
 def _replot(args: argparse.Namespace) -> int:
     """--replot: the report of the study in --out from its stored points; nothing runs."""
-    clash = [f for f in ("force", "no_plots", "dask") if getattr(args, f)]
+    given = ("force", "no_plots", "dask", "workers", "batch_size")
+    clash = [f for f in given if getattr(args, f) not in (None, False)]
     if clash:
         flag = "--" + clash[0].replace("_", "-")
         raise InputError(f"--replot computes nothing and writes the plots: drop {flag}")

@@ -49,16 +49,20 @@ def rmb_check(
         return None
     ok = sum(r["agrees"] for r in rows)
     worst = max(rows, key=lambda r: abs(r["gap"]))
+    short = (
+        f"RMB check: the measured mean SMI loss agrees with (K+2-NM)/(K+1) within its "
+        f"{100 * level:g} % CI at {ok} of {len(rows)} points"
+    )
     return {
         "law": "mean SMI loss = (K + 2 - NM) / (K + 1) (Reed-Mallett-Brennan)",
         "level": level,
         "points": rows,
         "all_agree": ok == len(rows),
+        # the figures' legend line; "text" adds the largest gap (the findings, the CLI)
+        "short_text": short,
         "text": (
-            f"RMB check: the measured mean SMI loss agrees with (K+2-NM)/(K+1) within its "
-            f"{100 * level:g} % CI at {ok} of {len(rows)} points (largest gap "
-            f"{worst['gap']:+.2e} at point {worst['index']}, measured {worst['measured_loss']:.4f} "
-            f"vs {worst['rmb_loss']:.4f})"
+            f"{short} (largest gap {worst['gap']:+.2e} at point {worst['index']}, measured "
+            f"{worst['measured_loss']:.4f} vs {worst['rmb_loss']:.4f})"
         ),
     }
 
@@ -81,15 +85,21 @@ def jammer_check(
         return None
     rises = [e for e in steps if e.resolved and e.delta > 0]
     highest = max(steps, key=lambda e: e.delta + (e.half_width or 0.0))
+    short = (
+        f"jammer check: {len(rises)} of {len(steps)} paired JNR steps resolve a rise of the "
+        f"in-beam SINR ({100 * level:g} %)"
+    )
     return {
         "law": "more jammer power never raises the SINR of a target inside the jammer's beam",
         "level": level,
+        # the axes the check ran along: its line goes on those figures only
+        "axes": [list(a) for a in jnr_axes],
         "steps": [e.to_dict() for e in steps],
         "violations": len(rises),
         "holds": not rises,
+        "short_text": short,
         "text": (
-            f"jammer check: {len(steps)} paired JNR steps, {len(rises)} resolve a rise of "
-            f"the in-beam SINR (largest step {highest.delta:+.3g} \u00b1 "
+            f"{short} (largest step {highest.delta:+.3g} \u00b1 "
             f"{highest.half_width or float('nan'):.3g} dB)"
         ),
     }

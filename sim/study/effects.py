@@ -62,19 +62,13 @@ class Effect:
         return self.half_width is not None and self.half_width <= self.target
 
     def text(self) -> str:
-        """``effect of X (a -> b) on Y: delta +- h (n seeds, 95 %)`` or ``not resolved``."""
+        """``effect of X (a -> b) on Y: ``, then :func:`estimate_text`."""
         name = "/".join(self.axis)
         span = "/".join(f"{v:g}" if isinstance(v, float) else str(v) for v in self.start)
         span += " -> " + "/".join(f"{v:g}" if isinstance(v, float) else str(v) for v in self.end)
         at = "".join(f", {k} = {v}" for k, v in self.others)
-        head = f"effect of {name} ({span}{at}) on {self.quantity}"
-        lvl = f"{100 * self.level:g} %"
-        if self.half_width is None:
-            return f"{head}: not resolved at {self.n} seeds (no interval)"
-        est = f"{self.delta:+.4g} \u00b1 {self.half_width:.3g}"
-        if self.resolved:
-            return f"{head}: {est} ({self.n} seeds, {lvl})"
-        return f"{head}: not resolved at {self.n} seeds ({est}, {lvl})"
+        est = estimate_text(self.delta, self.half_width, self.n, self.level, self.resolved)
+        return f"effect of {name} ({span}{at}) on {self.quantity}: {est}"
 
     def to_dict(self) -> dict:
         return {
@@ -96,6 +90,41 @@ class Effect:
             "target_reached": self.target_reached,
             "text": self.text(),
         }
+
+
+def plus_minus(delta: float, half: float) -> str:
+    """``+5.10 \u00b1 0.43``: the estimate to the half-width's second significant digit."""
+    if half == 0:
+        return f"{delta:+.3g} \u00b1 0"
+    if half < 1e-4 or abs(delta) >= 1e5:
+        return f"{delta:+.2e} \u00b1 {half:.2e}"
+    digits = max(0, 1 - math.floor(math.log10(half)))
+    return f"{delta:+.{digits}f} \u00b1 {half:.{digits}f}"
+
+
+def estimate_text(
+    delta: float | None,
+    half_width: float | None,
+    n: int,
+    level: float,
+    resolved: bool,
+    unit: str = "",
+) -> str:
+    """An effect's estimate in words, the one wording of the findings and the figures:
+    ``+5.10 \u00b1 0.43 dB (6 seeds, 95 %)`` when resolved, else ``not resolved at 6 seeds
+    (+0.0020 \u00b1 0.0052, 95 %)``; one pair: ``not resolved at 1 seed (+0.002 dB, no
+    interval)``; no pair: ``no seed ran at both ends``."""
+    if delta is None:
+        return "no seed ran at both ends"
+    seeds = f"{n} seed{'' if n == 1 else 's'}"
+    u = f" {unit}" if unit else ""
+    if half_width is None:
+        return f"not resolved at {seeds} ({delta:+.3g}{u}, no interval)"
+    est = f"{plus_minus(delta, half_width)}{u}"
+    lvl = f"{100 * level:g} %"
+    if resolved:
+        return f"{est} ({seeds}, {lvl})"
+    return f"not resolved at {seeds} ({est}, {lvl})"
 
 
 def paired_interval(d: Sequence[float], level: float) -> tuple[float | None, float | None]:

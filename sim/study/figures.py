@@ -7,9 +7,10 @@ at n seeds") with the study's physical checks in the panel's legend; and the fit
 parameters of the paper's model (``fit_parameters.png``).
 
 Scales: log x where the question says so or, by default, where the sweep is more evenly
-spaced in log than in linear (doubling training cells); log y for p-values and for positive
-measures whose means span three decades or more, then with the geometric mean and its
-interval (the t-interval of log10 over seeds) instead of the arithmetic one.
+spaced in log than in linear (doubling training cells); log y for p-values (``Quantity.log``),
+drawn with the geometric mean and its interval (the t-interval of log10 over seeds), and for
+positive measures whose means span three decades or more, drawn with the arithmetic mean
+and interval (the band's part at or below 0 left out).
 
 Everything is drawn from the summary (``summary.json``), so a finished study can be
 re-plotted without its points (``mfrsim study FILE --out DIR --replot``).
@@ -30,13 +31,15 @@ from matplotlib.figure import Figure
 
 from sim.plotting import save, subplots
 from sim.scenario import Scenario, units
+from sim.study.effects import estimate_text
 from sim.study.quantities import quantity
 from sim.study.questions import default_questions
 from sim.study.spec import sweep_groups
 
 #: a positive measure whose means span at least this ratio is drawn on a log y axis
 LOG_Y_SPAN = 1e3
-#: which check of summary["checks"] belongs on the panel of which measures
+#: which check of summary["checks"] belongs on the panel of which measures (a check with
+#: ``axes`` only on the figures of those axes)
 CHECK_MEASURES = {
     "rmb": ("smi_loss_mean", "smi_loss_rmb", "smi_loss_gap"),
     "jammer": ("jammer_beam_sinr_db",),
@@ -161,38 +164,24 @@ def plot_summary(summary: dict, plot_dir: Path) -> list[Path]:
     return written + ([fit] if fit is not None else [])
 
 
-def _pm(delta: float, half: float) -> str:
-    """``+5.10 ± 0.43``: the estimate to the half-width's second significant digit."""
-    if half == 0:
-        return f"{delta:+.3g} \u00b1 0"
-    if half < 1e-4 or abs(delta) >= 1e5:
-        return f"{delta:+.2e} \u00b1 {half:.2e}"
-    digits = max(0, 1 - math.floor(math.log10(half)))
-    return f"{delta:+.{digits}f} \u00b1 {half:.{digits}f}"
-
-
 def _fmt(v: Any) -> str:
     return f"{v:g}" if isinstance(v, int | float) and not isinstance(v, bool) else str(v)
 
 
 def effect_text(effect: dict | None, unit: str, ends: tuple[str, str] | None = None) -> str:
-    """The first-last effect as written on a figure: ``Δ a → b: +x ± h unit (n seeds,
-    95 %)`` or ``Δ a → b: not resolved at n seeds (+x ± h)``; ``ends``: how a and b are
-    written (the axis' tick labels; default: the first key's values)."""
+    """The first-last effect as written on a figure: ``\u0394 a \u2192 b: `` and the
+    findings' wording (:func:`sim.study.effects.estimate_text`) with the measure's unit;
+    ``ends``: how a and b are written (the axis' tick labels; default: the first key's
+    values)."""
     if effect is None or effect["delta"] is None:
         return "\u0394: no seed ran at both ends"
     a, b = ends or (_fmt(effect["start"][0]), _fmt(effect["end"][0]))
-    span = f"{a} \u2192 {b}"
-    unit = "" if unit in _BARE or len(unit) > 12 else f" {unit}"
-    n, half = effect["n"], effect["half_width"]
-    if half is None:
-        return f"\u0394 {span}: {effect['delta']:+.3g}{unit} (1 seed: no interval)"
-    if effect["resolved"]:
-        return (
-            f"\u0394 {span}: {_pm(effect['delta'], half)}{unit} "
-            f"({n} seeds, {100 * effect['level']:g} %)"
-        )
-    return f"\u0394 {span}: not resolved at {n} seeds ({_pm(effect['delta'], half)})"
+    unit = "" if unit in _BARE or len(unit) > 12 else unit
+    est = estimate_text(
+        effect["delta"], effect["half_width"], effect["n"], effect["level"],
+        effect["resolved"], unit,
+    )  # fmt: skip
+    return f"\u0394 {a} \u2192 {b}: {est}"
 
 
 def _find_effect(summary: dict, axis: Sequence[str], q: str, params: dict) -> dict | None:
@@ -206,19 +195,6 @@ def _find_effect(summary: dict, axis: Sequence[str], q: str, params: dict) -> di
         ):
             return e
     return None
-
-
-def check_text(name: str, check: dict) -> str:
-    """A physical check of the summary in one line for the panel of its measures."""
-    lvl = f"{100 * check['level']:g} %"
-    if name == "rmb":
-        ok = sum(p["agrees"] for p in check["points"])
-        n = len(check["points"])
-        return f"RMB law (K+2\u2212NM)/(K+1): agrees within its {lvl} CI at {ok} of {n} points"
-    return (
-        f"jammer check: {check['violations']} of {len(check['steps'])} paired JNR steps "
-        f"resolve a rise of the in-beam SINR ({lvl})"
-    )
 
 
 def _log_y(panel: Sequence[str], points: Sequence[dict]) -> bool:
@@ -398,9 +374,12 @@ def _legend_entries(
             out.append(("\n".join(lines), len(lines)))
     for name, measures in CHECK_MEASURES.items():
         check = summary.get("checks", {}).get(name)
-        if check is not None and any(q in measures for q in panel):
-            lines = textwrap.wrap(check_text(name, check), _WRAP)
-            out.append(("\n".join(lines), len(lines)))
+        if check is None or not any(q in measures for q in panel):
+            continue
+        if "axes" in check and list(axis) not in [list(a) for a in check["axes"]]:
+            continue  # the check ran along another axis (the jammer's JNR)
+        lines = textwrap.wrap(check.get("short_text", check["text"]), _WRAP)
+        out.append(("\n".join(lines), len(lines)))
     return out
 
 

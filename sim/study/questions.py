@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sim.errors import StudyFileError
+from sim.errors import study_file_error as _err
 from sim.study.quantities import quantity
 
 X_SCALES = ("auto", "linear", "log")
@@ -60,10 +60,6 @@ class Question:
             "x_scale": self.x_scale,
             "stated": self.stated,
         }
-
-
-def _err(path: Path, key: str, msg: str) -> StudyFileError:
-    return StudyFileError(f"study {path.name}: {key}: {msg}")
 
 
 def default_questions(axes: Sequence[Sequence[str]], quantities: Sequence[str]) -> list[Question]:

@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from sim.errors import StudyFileError
+from sim.errors import study_file_error as _err
 from sim.scenario.io import toml_problem
 from sim.study.measures import LEGACY_QUANTITIES
 from sim.study.points import POINT_FUNCTIONS
@@ -142,10 +143,6 @@ class Task:
     seed: int
     key: str
     analysis: dict = field(default_factory=dict)
-
-
-def _err(path: Path, key: str, msg: str) -> StudyFileError:
-    return StudyFileError(f"study {path.name}: {key}: {msg}")
 
 
 def _is_scalar(v: Any) -> bool:

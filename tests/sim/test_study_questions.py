@@ -21,7 +21,15 @@ from scipy import stats
 from sim.cli.main import main
 from sim.errors import StudyFileError
 from sim.study import replot_study, run_study
-from sim.study.figures import effect_text, plot_question, plot_summary, sweep_axes
+from sim.study.effects import Effect
+from sim.study.figures import (
+    _legend_entries,
+    _short_names,
+    effect_text,
+    plot_question,
+    plot_summary,
+    sweep_axes,
+)
 from sim.study.quantities import quantity
 from sim.study.report import _geometric_stats
 from sim.study.spec import load_study, quick_spec, sweep_groups
@@ -233,7 +241,9 @@ def _summary(questions):
             _effect("sinr_mean_db", 64, 512, -20.0, 0.2, 0.5),
             _effect("smi_loss_mean", 64, 512, -30.0, 0.0, 0.01),
         ],
-        "checks": {"rmb": {"level": 0.95, "points": [{"agrees": True}, {"agrees": False}]}},
+        "checks": {"rmb": {"level": 0.95, "points": [{"agrees": True}, {"agrees": False}],
+                           "short_text": "RMB check: agrees at 1 of 2 points",
+                           "text": "RMB check: agrees at 1 of 2 points (largest gap 0.1)"}},
     }  # fmt: skip
 
 
@@ -283,17 +293,34 @@ def test_one_figure_per_question_with_its_panels_scales_and_clipped_bands(tmp_pa
     legend = _legend(sinr[0])
     assert legend[0] == "gamma_db = -30\n\u0394 64 \u2192 512: +3.00 \u00b1 0.43 dB (3 seeds, 95 %)"
     assert (
-        legend[1]
-        == "gamma_db = -20\n\u0394 64 \u2192 512: not resolved at 3 seeds (+0.20 \u00b1 0.50)"
+        legend[1] == "gamma_db = -20\n\u0394 64 \u2192 512: not resolved at 3 seeds "
+        "(+0.20 \u00b1 0.50 dB, 95 %)"
     )
     # the RMB check is written on the SMI-loss panel, and only there
     rmb = " ".join(_legend(sinr[2])).replace("\n", " ")
-    assert "RMB law (K+2\u2212NM)/(K+1): agrees within its 95 % CI at 1 of 2 points" in rmb
+    assert "RMB check: agrees at 1 of 2 points" in rmb and "largest gap" not in rmb
     assert not any("RMB" in t for t in legend)
     assert "no seed ran at both ends" in _legend(sinr[1])[0]  # no effect in the summary
     # the gamma axis is linear (two values) and has one line per training-cell value
     assert figs["by_gamma"].axes[0].get_xscale() == "linear"
     assert len(figs["by_gamma"].axes[0].get_lines()) == len(CELLS)
+
+
+def test_the_jammer_check_goes_on_the_figures_of_its_axis_only():
+    s = _summary([])
+    gamma = "environment.clutter_regions.0.gamma_db"
+    s["checks"]["jammer"] = {"axes": [[gamma]], "short_text": "jammer check: 0 of 1", "text": "x"}
+    for pt in s["points"]:
+        pt["quantities"]["jammer_beam_sinr_db"] = _st(1.0, 0.1)
+    short = _short_names(list(s["parameters"]))
+
+    def texts(axis):
+        entries = _legend_entries(s, [axis], ["jammer_beam_sinr_db"], {(): s["points"]}, [],
+                                  short, ("a", "b"))  # fmt: skip
+        return [t for t, _ in entries]
+
+    assert "jammer check: 0 of 1" in texts(gamma)
+    assert not any("jammer" in t for t in texts("radar.processing.training_cells"))
 
 
 def test_an_axis_with_one_value_gets_no_figure(tmp_path):
@@ -308,10 +335,16 @@ def test_effect_text_and_the_geometric_interval():
     assert effect_text(e, "dB") == "\u0394 144 \u2192 512: +5.10 \u00b1 0.43 dB (6 seeds, 95 %)"
     e |= {"delta": 0.002, "half_width": 0.0052, "resolved": False}
     assert effect_text(e, "mean TV over rows") == (
-        "\u0394 144 \u2192 512: not resolved at 6 seeds (+0.0020 \u00b1 0.0052)"
+        "\u0394 144 \u2192 512: not resolved at 6 seeds (+0.0020 \u00b1 0.0052, 95 %)"
     )
     e |= {"half_width": None, "n": 1}
-    assert effect_text(e, "dB") == "\u0394 144 \u2192 512: +0.002 dB (1 seed: no interval)"
+    once = "\u0394 144 \u2192 512: not resolved at 1 seed (+0.002 dB, no interval)"
+    assert effect_text(e, "dB") == once
+    # the findings say the same of the same effect (one wording)
+    eff = Effect(("k",), "first-last", (144,), (512,), (), "y", 1, 0.002, None, 0.95)
+    assert eff.text() == "effect of k (144 -> 512) on y: " + once.split(": ", 1)[1].replace(
+        " dB", ""
+    )
     # log10 values -3 and -5: geometric mean 1e-4, interval 10^(-4 +- t_{0.975,1} * 1)
     g = _geometric_stats([1e-3, 1e-5, None, 0.0])
     t = stats.t.ppf(0.975, 1)
@@ -336,6 +369,12 @@ def _salt_keys(monkeypatch, salt: str):
         return real(point, {**analysis, "_salt": salt}, scenario, seed)
 
     monkeypatch.setattr(spec_module, "task_key", salted)
+
+
+def _replot(argv: list[str]) -> int:
+    """``main(argv)`` without ``--workers N`` (refused with --replot)."""
+    i = argv.index("--workers") if "--workers" in argv else None
+    return main(argv if i is None else argv[:i] + argv[i + 2 :])
 
 
 def _no_compute(monkeypatch):
@@ -363,7 +402,7 @@ def test_replot_rewrites_the_report_of_a_quick_study_without_computing(
     (out / "plots" / "stale.png").write_bytes(b"old figure")
     capsys.readouterr()
     _no_compute(monkeypatch)
-    assert main([*argv, "--replot"]) == 0
+    assert _replot([*argv, "--replot"]) == 0
     printed = capsys.readouterr().out
     assert "replotted 8 of 8 tasks (2 seeds per point)" in printed and "nothing computed" in printed
     assert _files(out / "points") == points  # the results stay
@@ -409,9 +448,9 @@ def test_replot_refuses_a_folder_without_points_and_clashing_flags(tmp_path, cap
     study = str(_write(tmp_path, SYNTH))
     assert main(["study", study, "--out", str(tmp_path / "empty"), "--replot"]) == 2
     assert "holds no study results (no points/)" in capsys.readouterr().err
-    for flag in ("--force", "--no-plots"):
-        assert main(["study", study, "--out", str(tmp_path), "--replot", flag]) == 2
-        assert f"drop {flag}" in capsys.readouterr().err
+    for flag in (["--force"], ["--no-plots"], ["--workers", "2"], ["--batch-size", "3"]):
+        assert main(["study", study, "--out", str(tmp_path), "--replot", *flag]) == 2
+        assert f"drop {flag[0]}" in capsys.readouterr().err
 
 
 def test_replot_refuses_a_study_that_matches_no_or_few_stored_records(tmp_path, capsys):
@@ -424,7 +463,7 @@ def test_replot_refuses_a_study_that_matches_no_or_few_stored_records(tmp_path, 
     other = _write(tmp_path, SYNTH.replace("synthetic.x", "synthetic.effect").replace(
         '"synthetic.effect" = 0.5', '"synthetic.x" = 0.0'), "other.toml")  # fmt: skip
     capsys.readouterr()
-    assert main([base[0], str(other), *base[1:], "--replot"]) == 2
+    assert _replot([base[0], str(other), *base[1:], "--replot"]) == 2
     err = capsys.readouterr().err
     assert (
         f"0 of 4 tasks of study 'other' (other.toml --quick) match a stored record in {out}" in err
@@ -434,12 +473,12 @@ def test_replot_refuses_a_study_that_matches_no_or_few_stored_records(tmp_path, 
     # 3 of 8 records left: refused unless --partial
     for p in sorted((out / "points").glob("*.json"))[3:]:
         p.unlink()
-    assert main([base[0], str(study), *base[1:], "--replot"]) == 2
+    assert _replot([base[0], str(study), *base[1:], "--replot"]) == 2
     assert (
         "only 3 of 8 tasks" in capsys.readouterr().err
         and (out / "summary.json").read_bytes() == before[Path("summary.json")]
     )
-    assert main([base[0], str(study), *base[1:], "--replot", "--partial"]) == 0
+    assert _replot([base[0], str(study), *base[1:], "--replot", "--partial"]) == 0
     assert json.loads((out / "summary.json").read_text())["n_done"] == 3
     assert main([base[0], str(study), *base[1:], "--partial"]) == 2
 
@@ -455,7 +494,7 @@ def test_replot_matches_by_values_only_within_the_variant_and_warns_on_collision
     argv = ["study", str(study), "--out", str(out), "--workers", "0", "--no-progress"]
     assert main([*argv, "--quick"]) == 0
     capsys.readouterr()
-    assert main([*argv, "--replot"]) == 2  # the full study: no record of its variant
+    assert _replot([*argv, "--replot"]) == 2  # the full study: no record of its variant
     assert "0 of 12 tasks of study 'study' (study.toml) match" in capsys.readouterr().err
     # the same variant recomputed after a code change: two records per (values, seed)
     _salt_keys(monkeypatch, "v2")
@@ -463,16 +502,16 @@ def test_replot_matches_by_values_only_within_the_variant_and_warns_on_collision
     monkeypatch.undo()
     _salt_keys(monkeypatch, "v3")
     capsys.readouterr()
-    assert main([*argv, "--quick", "--replot"]) == 0
+    assert _replot([*argv, "--quick", "--replot"]) == 0
     warnings = json.loads((out / "summary.json").read_text())["warnings"]
     assert [w["code"] for w in warnings] == ["replot.matched_by_values", "replot.collision"]
     assert warnings[1]["message"].startswith("8 stored results share their swept values")
     # a folder from before variants.json: the previous summary's variant is taken
     (out / "variants.json").unlink()
-    assert main([*argv, "--quick", "--replot"]) == 0
+    assert _replot([*argv, "--quick", "--replot"]) == 0
     assert "8 of them carry no variant" in capsys.readouterr().err
     monkeypatch.undo()
-    assert main([*argv, "--replot"]) == 2  # the previous summary is the quick variant's
+    assert _replot([*argv, "--replot"]) == 2  # the previous summary is the quick variant's
 
 
 def test_replot_keeps_the_failed_tasks_of_the_run(tmp_path, monkeypatch):
