@@ -12,7 +12,8 @@ from sim.cli.args import count
 from sim.cli.outdir import check_study_dir
 from sim.errors import EXIT_FAILED, InputError
 from sim.study.execute import StudyRunError
-from sim.study.runner import replot_study, run_study
+from sim.study.replot import replot_study
+from sim.study.runner import run_study
 from sim.study.spec import StudyFileError
 
 HELP = (
@@ -38,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
         type=count(0),
-        default=os.cpu_count() or 1,
+        default=None,  # the number of CPUs; None tells --replot it was not given
         metavar="N",
         help="worker processes (default: number of CPUs; 0: run in this process, no pool)",
     )
@@ -68,6 +69,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="compute nothing: rewrite results.csv, summary.json, the dataset and plots/ "
         "of the finished study in --out from its points/ (with --quick: its quick variant)",
     )
+    parser.add_argument(
+        "--partial",
+        action="store_true",
+        help="with --replot: write the report even when fewer than half of the study's tasks "
+        "have a stored result (by default refused)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--strict",
@@ -84,7 +91,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.replot:
         return _replot(args)
+    if args.partial:
+        raise InputError("--partial only applies to --replot")
     check_study_dir(args.out, force=args.force)
+    if args.workers is None:
+        args.workers = os.cpu_count() or 1
     if args.workers == 0 and args.dask:
         raise InputError("--workers 0 runs in this process and cannot be combined with --dask")
     t0 = time.perf_counter()
@@ -138,12 +149,13 @@ def _print_findings(summary: dict) -> None:
 
 def _replot(args: argparse.Namespace) -> int:
     """--replot: the report of the study in --out from its stored points; nothing runs."""
-    clash = [f for f in ("force", "no_plots", "dask") if getattr(args, f)]
+    given = ("force", "no_plots", "dask", "workers", "batch_size")
+    clash = [f for f in given if getattr(args, f) not in (None, False)]
     if clash:
         flag = "--" + clash[0].replace("_", "-")
         raise InputError(f"--replot computes nothing and writes the plots: drop {flag}")
     try:
-        res = replot_study(args.file, args.out, quick=args.quick)
+        res = replot_study(args.file, args.out, quick=args.quick, partial=args.partial)
     except StudyFileError as exc:
         raise InputError(str(exc)) from None
     except StudyRunError as exc:
@@ -155,24 +167,6 @@ def _replot(args: argparse.Namespace) -> int:
     )
     print(f"wrote {args.out}/results.csv, summary.json, dataset.npz/.json, plots/")
     warnings = [ResultWarning(**w) for w in s.get("warnings", [])]
-    if s["n_done"] < s["n_tasks"]:
-        warnings.append(
-            ResultWarning(
-                "replot.missing",
-                f"{s['n_tasks'] - s['n_done']} tasks have no stored result (not run, failed, "
-                "or stored under other swept values or seeds); the report leaves them out",
-            )
-        )
-    if res.matched_by_values:
-        warnings.append(
-            ResultWarning(
-                "replot.matched_by_values",
-                f"{res.matched_by_values} stored results were matched by their swept values "
-                "and seed, not by their key: the code or the study file changed what these "
-                "tasks resolve to since they ran; the report shows the stored results "
-                f"(code versions: {', '.join(s['code_fingerprints'])})",
-            )
-        )
     _print_findings(s)
     print_warnings("mfrsim study", warnings)
     return exit_code(warnings, strict=args.strict)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sim.errors import StudyFileError
+from sim.errors import study_file_error as _err
 from sim.study.quantities import quantity
 
 X_SCALES = ("auto", "linear", "log")
@@ -60,10 +60,6 @@ class Question:
             "x_scale": self.x_scale,
             "stated": self.stated,
         }
-
-
-def _err(path: Path, key: str, msg: str) -> StudyFileError:
-    return StudyFileError(f"study {path.name}: {key}: {msg}")
 
 
 def default_questions(axes: Sequence[Sequence[str]], quantities: Sequence[str]) -> list[Question]:
@@ -116,7 +112,7 @@ def parse_questions(
             )
         if name in {q.name for q in out}:
             raise _err(path, f"{where}.name", f"{name!r} names an earlier question too")
-        axis = _axis(path, where, table.get("axis"), axes, swept)
+        axis = _axis(path, where, table.get("axis"), axes, swept, parameters)
         panels = _panels(path, where, table.get("measures"), quantities)
         x_scale = table.get("x_scale", "auto")
         if x_scale not in X_SCALES:
@@ -139,6 +135,7 @@ def _axis(
     key: Any,
     axes: Sequence[Sequence[str]],
     swept: list[tuple[str, ...]],
+    parameters: dict[str, tuple],
 ) -> tuple[str, ...]:
     if key is None:
         if len(swept) == 1:
@@ -149,6 +146,13 @@ def _axis(
     if group is None:
         keys = [k for a in axes for k in a]
         raise _err(path, f"{where}.axis", f"{key!r} is not a swept key; swept: {keys}")
+    if group not in swept:  # only a --quick variant may leave an axis one value
+        raise _err(
+            path,
+            f"{where}.axis",
+            f"{key!r} takes one value {list(parameters[group[0]])} in the sweep: nothing to "
+            "draw against; sweep it over two values or more",
+        )
     return group
 
 

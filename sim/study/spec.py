@@ -50,7 +50,7 @@ import hashlib
 import itertools
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from sim.errors import StudyFileError
+from sim.errors import study_file_error as _err
 from sim.scenario.io import toml_problem
 from sim.study.measures import LEGACY_QUANTITIES
 from sim.study.points import POINT_FUNCTIONS
@@ -98,6 +99,7 @@ class StudySpec:
     replication : the [replication] table (:class:`Replication`).
     questions : the [[questions]] tables (:mod:`sim.study.questions`; empty: one figure
         per swept axis with every quantity).
+    variant : "full", or "quick" (:func:`quick_spec`; :mod:`sim.study.variants`).
     """
 
     path: Path
@@ -118,6 +120,8 @@ class StudySpec:
     common_random_numbers: bool = False
     replication: Replication = field(default_factory=lambda: Replication())
     questions: tuple[Question, ...] = ()
+    #: "full", or "quick" for :func:`quick_spec`'s variant
+    variant: str = "full"
 
     @property
     def swept_keys(self) -> tuple[str, ...]:
@@ -139,10 +143,6 @@ class Task:
     seed: int
     key: str
     analysis: dict = field(default_factory=dict)
-
-
-def _err(path: Path, key: str, msg: str) -> StudyFileError:
-    return StudyFileError(f"study {path.name}: {key}: {msg}")
 
 
 def _is_scalar(v: Any) -> bool:
@@ -382,21 +382,30 @@ def quick_spec(spec: StudySpec) -> StudySpec:
         analysis=analysis,
         seeds_per_point=spp,
         replication=rep,
+        variant="quick",
     )
 
 
-def _axes(spec: StudySpec, params: Mapping[str, tuple]) -> list[tuple[str, ...]]:
-    """Groups of keys varied together: list mode one group; grid mode each linked group and
-    each other key on its own, in file order."""
-    if spec.sweep_mode == "list":
-        return [tuple(params)] if params else []
-    in_group = {k: g for g in spec.linked for k in g}
+def sweep_groups(
+    mode: str, linked: Sequence[Sequence[str]], keys: Iterable[str]
+) -> list[tuple[str, ...]]:
+    """Groups of keys varied together, each drawn as one axis: list mode one group (none
+    for an empty sweep); grid mode each linked group and each other key on its own, in the
+    order of ``keys``."""
+    keys = list(keys)
+    if mode == "list":
+        return [tuple(keys)] if keys else []
+    in_group = {k: tuple(g) for g in linked for k in g}
     axes: list[tuple[str, ...]] = []
-    for k in params:
+    for k in keys:
         g = in_group.get(k, (k,))
         if g not in axes:
             axes.append(g)
     return axes
+
+
+def _axes(spec: StudySpec, params: Mapping[str, tuple]) -> list[tuple[str, ...]]:
+    return sweep_groups(spec.sweep_mode, spec.linked, params)
 
 
 def point_parameters(spec: StudySpec) -> list[dict[str, Any]]:
