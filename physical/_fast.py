@@ -41,7 +41,16 @@ from typing import Literal
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.linalg.blas import zherk, ztrsm
-from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr, zunmqr
+from scipy.linalg.lapack import (
+    dstein,
+    dsterf,
+    dstevd,
+    zgeqrf,
+    zhetrd,
+    zpotrf,
+    zungqr,
+    zunmqr,
+)
 
 from .adaptive import estimate_rank, marchenko_pastur_edge
 
@@ -179,28 +188,56 @@ def _eigh_top(H, *, rank, K, n, keep):
     """Eigenvalues (m,) descending and the eigenvectors (m, r') of the r' leading ones of
     the Hermitian H (lower triangle, F-ordered, overwritten), r' = :func:`lr_rank` of the
     eigenvalues (None when r' > keep or r' = m). Same algebra as zheevd, less work: the
-    tridiagonal reduction (zhetrd), the real tridiagonal eigendecomposition by divide and
-    conquer (dstevd), and the Householder reflectors applied to only the r' vectors needed
-    (zunmqr; zheevd's complex zstedc and back-transformation of all m vectors cost about
-    twice as much at m ~ 80, and forming the reflectors' product by zungqr 15-25 % more)."""
+    tridiagonal reduction (zhetrd), the tridiagonal eigenvalues alone (dsterf, QR without
+    vectors), the r' leading tridiagonal eigenvectors by inverse iteration
+    (:func:`_tridiagonal_top`), and the Householder reflectors applied to those r' vectors
+    only (zunmqr; zheevd's complex zstedc and back-transformation of all m vectors cost
+    about twice as much at m ~ 80, and forming the reflectors' product by zungqr 15-25 %
+    more)."""
     m = H.shape[0]
     qr, d, e, tau, info = zhetrd(H, lower=1, lwork=32 * m, overwrite_a=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"zhetrd failed with info = {info}")
-    w, z, info = dstevd(d, e, compute_v=1, overwrite_d=1, overwrite_e=1)
+    w, info = dsterf(d, e)
     if info != 0:
-        raise np.linalg.LinAlgError(f"dstevd failed with info = {info}")
+        raise np.linalg.LinAlgError(f"dsterf failed with info = {info}")
     ev = w[::-1]
     rr = lr_rank(ev / K, rank=rank, K=K, n=n)
     if rr > keep or rr >= m:
         return ev, None
     Y = np.empty((m, rr), dtype=complex, order="F")
-    Y[:] = z[:, m - rr :][:, ::-1]  # descending
     if rr:  # H = Qt T Qt^H, Qt = diag(1, Qs), Qs the reflectors of zhetrd(lower) below row 0
+        Y[:] = _tridiagonal_top(d, e, w, rr)
         Y[1:], _, info = zunmqr("L", "N", qr[1:, :-1], tau, Y[1:], lwork=32 * rr)
         if info != 0:
             raise np.linalg.LinAlgError(f"zunmqr failed with info = {info}")
     return ev, Y
+
+
+def _tridiagonal_top(d, e, w, rr):
+    """Eigenvectors (m, rr), descending, of the rr largest eigenvalues of the real symmetric
+    tridiagonal T (diagonal d, off-diagonal e, eigenvalues w ascending) by inverse iteration
+    (dstein, reorthogonalised within clusters): ~0.5 of dstevd's ~0.8 ms with all m = 128
+    vectors (divide and conquer). T taken as one block: where it splits (an |e_i| at
+    rounding level) or dstein does not converge, dstevd with all vectors instead."""
+    m = d.size
+    if np.any(np.abs(e) <= _EPS * (np.abs(d[:-1]) + np.abs(d[1:]))):
+        return _tridiagonal_all(d, e)[:, m - rr :][:, ::-1]
+    iblock = np.ones(m, dtype=np.int32)
+    isplit = np.zeros(m, dtype=np.int32)
+    isplit[0] = m
+    z, info = dstein(d, e, w[m - rr :], iblock, isplit)
+    if info != 0:
+        return _tridiagonal_all(d, e)[:, m - rr :][:, ::-1]
+    return z[:, ::-1]
+
+
+def _tridiagonal_all(d, e):
+    """All eigenvectors (m, m), ascending, of the tridiagonal (d, e) by divide and conquer."""
+    _, z, info = dstevd(d, e, compute_v=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dstevd failed with info = {info}")
+    return z
 
 
 def _lanczos(S, U, theta, A, c, *, blocks):

@@ -234,9 +234,10 @@ def test_fast_path_with_loading_and_strided_bins_matches_the_plain_loop():
 
 
 def test_eigh_top_matches_a_full_hermitian_eigendecomposition():
-    """The tracker's Rayleigh-Ritz eigensolver (zhetrd + real divide and conquer +
-    back-transformation of the leading vectors only) against numpy's eigh: eigenvalues to
-    rounding, the leading eigenvectors spanning the same subspace, the rank rule applied."""
+    """The tracker's Rayleigh-Ritz eigensolver (zhetrd + tridiagonal eigenvalues + inverse
+    iteration and back-transformation of the leading vectors only) against numpy's eigh:
+    eigenvalues to rounding, the leading eigenvectors spanning the same subspace, the rank
+    rule applied."""
     rng = np.random.default_rng(3)
     m, r = 60, 20
     X = rng.standard_normal((m, m)) + 1j * rng.standard_normal((m, m))
@@ -250,10 +251,48 @@ def test_eigh_top_matches_a_full_hermitian_eigendecomposition():
     assert Y.shape == (m, r)
     np.testing.assert_allclose(Y.conj().T @ Y, np.eye(r), atol=1e-13)
     Er = E[:, m - r :]
-    assert np.linalg.norm(Y - Er @ (Er.conj().T @ Y)) < 1e-12  # same subspace (gap 5x)
+    # same subspace, to the rounding floor of any backward-stable eigensolver: angles
+    # ~ eps ||H|| / gap (gap = 10 - 2 between the r-th and the (r+1)-th eigenvalue)
+    floor = np.finfo(float).eps * lam.max() / 8.0
+    assert np.linalg.norm(Y - Er @ (Er.conj().T @ Y)) < 10 * floor
     np.testing.assert_allclose(H @ Y, Y * ev[:r], atol=1e-9 * lam.max())
     # rank above the allowed growth: refused
     assert _eigh_top(np.asfortranarray(np.tril(H)), rank=r, K=1, n=m, keep=r - 1)[1] is None
+
+
+@pytest.mark.parametrize("case", ["one block", "splits", "clustered"])
+def test_tridiagonal_top_vectors_match_divide_and_conquer(case):
+    """The r leading tridiagonal eigenvectors by inverse iteration (dstein, one block) against
+    dstevd's (all vectors): the same vectors up to sign, orthonormal; a T that splits (an
+    off-diagonal 0) and a cluster of equal leading eigenvalues (dstein reorthogonalises
+    within it; the subspace is what is unique) included."""
+    from scipy.linalg.lapack import dsterf, dstevd
+
+    from physical._fast import _tridiagonal_top
+
+    rng = np.random.default_rng(11)
+    m, r = 90, 12
+    d, e = rng.uniform(-1.0, 1.0, m), rng.uniform(0.1, 1.0, m - 1)
+    d[m - r :] += np.geomspace(1e4, 20.0, r)  # a clutter-like top of the spectrum
+    if case == "splits":
+        e[40] = 0.0
+    if case == "clustered":  # T = Q diag(lam) Q^T with a 4-fold top eigenvalue, tridiagonalised
+        lam = np.concatenate([rng.uniform(0.0, 1.0, m - r), np.geomspace(1e4, 20.0, r)])
+        lam[-4:] = 1e4
+        Q, _ = np.linalg.qr(rng.standard_normal((m, m)))
+        from scipy.linalg import hessenberg
+
+        Tm = hessenberg((Q * lam) @ Q.T)
+        d, e = np.diag(Tm).copy(), np.diag(Tm, -1).copy()
+    w, _ = dsterf(d, e)
+    _, Z, _ = dstevd(d, e, compute_v=1)
+    Y = _tridiagonal_top(d, e, w, r)
+    Zr = Z[:, m - r :][:, ::-1]
+    np.testing.assert_allclose(Y.T @ Y, np.eye(r), atol=1e-12)
+    floor = np.finfo(float).eps * 1e4 / 10.0  # eps ||T|| / gap
+    assert np.linalg.norm(Y - Zr @ (Zr.T @ Y)) < 10 * floor * r
+    if case != "clustered":  # distinct eigenvalues: each vector up to its sign
+        np.testing.assert_allclose(np.abs(np.sum(Y * Zr, axis=0)), 1.0, atol=1e-10)
 
 
 @pytest.mark.parametrize("case", ["plain", "nearly_in_span", "ill_conditioned"])
