@@ -84,6 +84,7 @@ import numpy as np
 import physical
 from physical import CovarianceCache
 from physical import JammerConfig as PhysJammer
+from sim.engine.cpi_pool import WindowJob, run_jobs
 from sim.engine.radar import ModeConfig, RadarConfig
 from sim.engine.scene import SceneState
 from sim.engine.targets import TargetGeometry, TargetReturn
@@ -143,6 +144,8 @@ class DwellPhysics:
         self.cache_hits = 0
         self.cache_misses = 0
         self.keep_cpi_data = False
+        #: processes sharing the full CPI's windows (sim.engine.cpi_pool; run.workers)
+        self.workers = 1
         self.last_windows: list[tuple[np.ndarray, list]] = []
 
     def rank(self, mode: int) -> int | str:
@@ -493,6 +496,10 @@ class DwellPhysics:
         texture = None if clutter is None else clutter.texture_shape
         banks = self._banks
         self.last_windows = []
+        # one entropy per frame from the physics stream; each window's generator spawned
+        # from it by (dwell, window): the same draws whatever the number of workers
+        entropy = int(rng.integers(2**63))
+        jobs, placed = [], []
         for k in range(D):
             qs = sorted(np.nonzero(dwell_idx == k)[0], key=lambda q: bin_of[q])
             groups: list[list[int]] = []
@@ -501,7 +508,7 @@ class DwellPhysics:
                     groups[-1].append(q)
                 else:
                     groups.append([q])
-            for grp in groups:
+            for g, grp in enumerate(groups):
                 first = int(bin_of[grp[0]]) - half
                 n_bins = int(bin_of[grp[-1]]) - first + half + 1
                 wts = [
@@ -516,10 +523,7 @@ class DwellPhysics:
                     for q in grp
                 ]
                 q0 = grp[0]
-                res, data = physical.process_window(
-                    entries[q0],
-                    n_bins,
-                    wts,
+                kw = dict(
                     n_elements=n_el,
                     n_pulses=m.n_pulses,
                     training_cells=K,
@@ -530,25 +534,33 @@ class DwellPhysics:
                     rank=rank,
                     loading=r.loading,
                     pfa=r.pfa,
-                    rng=rng,
                     texture_shape=texture,
-                    scene=banks[q0],
                     look_azimuth_deg=math.degrees(float(looks[dwell_idx[q0]])),
                 )
-                if self.keep_cpi_data:
-                    self.last_windows.append(
-                        (
-                            data,
-                            [
-                                (int(state.target_id[tgt[q]]), o)
-                                for q, o in zip(grp, res, strict=True)
-                            ],
-                        )
+                jobs.append(
+                    WindowJob(
+                        entries[q0],
+                        n_bins,
+                        wts,
+                        kw,
+                        (entropy, (k, g)),
+                        scene=None if texture is None else banks[q0],
+                        keep_data=self.keep_cpi_data,
                     )
-                for q, o in zip(grp, res, strict=True):
-                    outcome[q] = (o, first)
-                    processed[k] += o.bins.size
-                    fa_extra[k] += o.n_false_alarms
+                )
+                placed.append((k, grp, first))
+        for (k, grp, first), (res, data) in zip(placed, run_jobs(jobs, self.workers), strict=True):
+            if self.keep_cpi_data:
+                self.last_windows.append(
+                    (
+                        data,
+                        [(int(state.target_id[tgt[q]]), o) for q, o in zip(grp, res, strict=True)],
+                    )
+                )
+            for q, o in zip(grp, res, strict=True):
+                outcome[q] = (o, first)
+                processed[k] += o.bins.size
+                fa_extra[k] += o.n_false_alarms
         rets = [
             TargetReturn(
                 int(state.target_id[t]),

@@ -34,6 +34,7 @@ import control
 import physical
 import tracking
 from sim.analysis.seeds import RUN_STREAMS, streams
+from sim.engine.cpi_pool import resolve_workers
 from sim.engine.dwell import DwellPhysics
 from sim.engine.epoch import EpochRunner
 from sim.engine.epoch_types import EpochConfig, EpochResult
@@ -175,6 +176,7 @@ class Engine:
             **opts,
         )
         self.physics = DwellPhysics(self.radar, self.modes, scenario.environment)
+        self.physics.workers = resolve_workers(scenario.run.workers)
         self.scene = MovingScene(scenario, self.rng["scene"])
         self.tracker = tracking.Tracker() if tracker is None else tracker
         self.runner = EpochRunner(self.physics, self.epoch_config, self.tracker)

@@ -539,6 +539,14 @@ class RunSection:
         "logged)",
         choices=("fast", "full_cpi"),
     )
+    workers: int = spec(
+        0,
+        doc="processes that share the full CPI's range windows of each frame (fidelity "
+        "full_cpi; the fast fidelity runs in one): 0 one per CPU (1 inside a study's worker "
+        "processes), 1 this process alone; the same results for any number",
+        ge=0,
+        le=256,
+    )
     background_search: str = spec(
         "fine_scan",
         doc="scan action run as a background search raster in every epoch (its detections "

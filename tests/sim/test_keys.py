@@ -130,6 +130,8 @@ ELSEWHERE = {
     "mfrsim run's cost is C_rho of each epoch's measured SINR, not of a bin's",
     "control.paper": "the paper model's constants, read by mfrsim plan / mask / study",
     "run.output_dir": "the default --out of the mfrsim run command (sim/cli/run.py)",
+    "run.workers": "processes sharing the full CPI's windows: the same results for any "
+    "number, by design (tests/sim/test_cpi_pool.py checks 1 and 2 workers agree)",
     "adversary.sinr_noise_db": "read by mfrsim replay (the adversary's view of a logged run)",
     "adversary.action_confusion": "read by mfrsim replay",
     "adversary.estimator": "read by mfrsim replay",

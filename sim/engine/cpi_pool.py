@@ -1,0 +1,307 @@
+r"""The full CPI's range windows of one frame, processed on several cores (scenario
+``run.workers``).
+
+The windows of a frame (:meth:`sim.engine.dwell.DwellPhysics.frame`, fidelity "full") are
+independent given their random numbers: each :class:`WindowJob` carries its own seed (a
+``np.random.SeedSequence`` entropy drawn once per frame from the physics stream, spawn key
+(dwell, window)), so a run gives the same results whatever the number of workers. With
+``workers`` = W > 1 a persistent pool of W - 1 spawned processes (started on first use,
+one per process and size, closed at exit) takes a share of the jobs while this process
+runs the rest; shares by greedy longest-processing-time on the jobs' estimated costs
+(:func:`job_cost`), one message each way per worker and frame.
+
+The covariance entries (R_u and its Cholesky factor, 0.5 MB at NM = 128) are sent to a
+worker once: each worker keeps its own store of up to :data:`WORKER_STORE` entries, LRU,
+and the parent mirrors each worker's store (the same operations in the same order), so it
+knows which entries a worker holds. A worker ends when its parent's end of the pipe closes
+(the parent exited or was killed) or at the parent's exit (atexit).
+"""
+
+from __future__ import annotations
+
+import atexit
+import heapq
+import itertools
+import multiprocessing as mp
+import os
+import threading
+import time
+import traceback
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import physical
+
+#: covariance entries a worker keeps (about 0.5-1 MB each at NM = 128)
+WORKER_STORE = 256
+_serials = itertools.count()
+
+
+@dataclass(frozen=True, eq=False)
+class WindowJob:
+    """One :func:`physical.process_window` call: the covariance ``entry``, ``n_bins``,
+    ``targets``, the keyword arguments ``kw`` (without ``rng`` and ``scene``), the ``scene``
+    of the ring (only with a clutter texture, else None), ``seed`` (entropy, spawn key) of
+    its generator and ``keep_data`` (return the window's data)."""
+
+    entry: physical.CachedCovariance
+    n_bins: int
+    targets: list
+    kw: dict
+    seed: tuple[int, tuple[int, ...]]
+    scene: object = None
+    keep_data: bool = False
+
+
+def job_rng(seed: tuple[int, tuple[int, ...]]) -> np.random.Generator:
+    """The generator of a job's seed (entropy, spawn key)."""
+    entropy, key = seed
+    return np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=key))
+
+
+def run_job(job: WindowJob, entry: physical.CachedCovariance | None = None):
+    """(outcomes, data or None) of one job, on ``entry`` (default the job's)."""
+    out, data = physical.process_window(
+        job.entry if entry is None else entry,
+        job.n_bins,
+        job.targets,
+        rng=job_rng(job.seed),
+        scene=job.scene,
+        **job.kw,
+    )
+    return out, (data if job.keep_data else None)
+
+
+def job_cost(job: WindowJob) -> float:
+    """Estimated CPU cost (ms at NM = 128): ~3.5 per bin under test (the eigendecomposition
+    or the SMI solve, the statistics) and ~1.5 per 256 bins drawn (measured, the default
+    scene)."""
+    margin = job.kw["margin"]
+    return 3.5 * (2 * margin + 1) * len(job.targets) + 1.5 * job.n_bins / 256
+
+
+def resolve_workers(workers: int) -> int:
+    """The number of processes of ``run.workers`` (0: one per CPU this process may use,
+    1 in a worker process of a study or of this pool, whose parent already shares the
+    CPUs)."""
+    if workers < 0:
+        raise ValueError(f"run.workers must be >= 0, got {workers!r}")
+    if workers:
+        return int(workers)
+    if mp.parent_process() is not None:
+        return 1
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no sched_getaffinity (macOS, Windows)
+        return max(1, os.cpu_count() or 1)
+
+
+def run_jobs(jobs: list[WindowJob], workers: int) -> list[tuple[list, np.ndarray | None]]:
+    """The results of ``jobs`` in order: in this process (``workers`` <= 1 or a single
+    job), else shared with the persistent pool of ``workers`` - 1 processes."""
+    if workers <= 1 or len(jobs) < 2:
+        return [run_job(j) for j in jobs]
+    return _pool(workers).run(jobs)
+
+
+# --------------------------------------------------------------------------- the pool
+_pools: dict[int, WindowPool] = {}
+_pools_lock = threading.Lock()
+
+
+def _pool(workers: int) -> WindowPool:
+    with _pools_lock:
+        pool = _pools.get(workers)
+        if pool is None or not pool.alive():
+            pool = _pools[workers] = WindowPool(workers - 1)
+        return pool
+
+
+def pool_stats(workers: int) -> dict | None:
+    """The pool of ``workers`` processes' counters (:attr:`WindowPool.stats`), or None."""
+    pool = _pools.get(workers)
+    return None if pool is None else dict(pool.stats)
+
+
+def close_pools() -> None:
+    """Stop every pool's workers (registered at exit)."""
+    with _pools_lock:
+        for pool in _pools.values():
+            pool.close()
+        _pools.clear()
+
+
+atexit.register(close_pools)
+
+
+@dataclass(eq=False)
+class _Worker:
+    process: mp.process.BaseProcess
+    conn: object
+    #: the parent's mirror of the worker's store: serials, LRU order
+    held: OrderedDict = field(default_factory=OrderedDict)
+
+
+class WindowPool:
+    """``n_children`` spawned worker processes, each with its own covariance store; this
+    process takes a share of every batch too (module doc)."""
+
+    def __init__(self, n_children: int) -> None:
+        ctx = mp.get_context("spawn")
+        self._lock = threading.Lock()
+        self._workers = []
+        daemon = not mp.current_process().daemon  # a daemon may not have daemonic children
+        for _ in range(n_children):
+            mine, theirs = ctx.Pipe()
+            p = ctx.Process(target=_worker_main, args=(theirs,), daemon=daemon)
+            p.start()
+            theirs.close()
+            self._workers.append(_Worker(p, mine))
+        #: batches, jobs run here / in the workers, CPU s of the jobs here / in the
+        #: workers (their own clocks), wall s sending (pickling) and waiting for the replies
+        self.stats = dict.fromkeys(
+            ("batches", "jobs_here", "jobs_there", "cpu_here_s", "cpu_there_s", "send_s", "wait_s"),
+            0,
+        )
+
+    def alive(self) -> bool:
+        return all(w.process.is_alive() for w in self._workers)
+
+    def run(self, jobs: list[WindowJob]) -> list[tuple[list, np.ndarray | None]]:
+        """Results of ``jobs`` in order; share 0 runs here, share k on worker k - 1."""
+        with self._lock:
+            ts = time.perf_counter()
+            shares = _shares(jobs, len(self._workers) + 1)
+            for w, share in zip(self._workers, shares[1:], strict=True):
+                try:
+                    w.conn.send([(_wire(jobs[i], w.held), i) for i in share])
+                except OSError as exc:  # BrokenPipeError: the worker never started or died
+                    self.close()
+                    raise RuntimeError(_DIED.format(exc=exc)) from exc
+            t0, c0 = time.perf_counter(), time.process_time()
+            results: list = [None] * len(jobs)
+            failed = None
+            try:
+                for i in shares[0]:
+                    results[i] = run_job(jobs[i])
+            except Exception as exc:  # noqa: BLE001 - raised below, once the workers replied
+                failed = exc
+            t1, c1 = time.perf_counter(), time.process_time()
+            replies = []
+            for w in self._workers:  # every reply read, so that the pipes stay in step
+                try:
+                    replies.append(w.conn.recv())
+                except (EOFError, OSError) as exc:
+                    replies.append(("error", _DIED.format(exc=exc), 0.0))
+            if failed is not None:
+                if any(r[0] != "ok" for r in replies):
+                    self.close()
+                raise failed
+            st = self.stats
+            st["batches"] += 1
+            st["jobs_here"] += len(shares[0])
+            st["jobs_there"] += len(jobs) - len(shares[0])
+            st["cpu_here_s"] += c1 - c0
+            st["wait_s"] += time.perf_counter() - t1
+            st["send_s"] += t0 - ts
+            st["cpu_there_s"] += sum(r[2] for r in replies)
+            for (status, payload, _), share in zip(replies, shares[1:], strict=True):
+                if status != "ok":  # a worker's store may now differ from its mirror
+                    self.close()
+                    raise RuntimeError(f"a full-CPI window worker failed:\n{payload}")
+                for i, res in zip(share, payload, strict=True):
+                    results[i] = res
+            return results
+
+    def close(self) -> None:
+        for w in self._workers:
+            try:
+                w.conn.send(None)
+                w.conn.close()
+            except (OSError, BrokenPipeError):
+                pass
+        for w in self._workers:
+            w.process.join(timeout=5)
+            if w.process.is_alive():
+                w.process.terminate()
+        self._workers = []
+
+
+_DIED = (
+    "a full-CPI window worker process ended ({exc!r}): its traceback is on stderr. A "
+    "script that runs the engine with run.workers != 1 needs the `if __name__ == "
+    "'__main__':` guard (the workers are spawned and import the main module); or set "
+    "run.workers = 1"
+)
+
+
+def _shares(jobs: list[WindowJob], n: int) -> list[list[int]]:
+    """Job indices per share (n shares), greedy longest-processing-time on job_cost."""
+    heap = [(0.0, k) for k in range(n)]
+    out: list[list[int]] = [[] for _ in range(n)]
+    for i in sorted(range(len(jobs)), key=lambda i: -job_cost(jobs[i])):
+        load, k = heapq.heappop(heap)
+        out[k].append(i)
+        heapq.heappush(heap, (load + job_cost(jobs[i]), k))
+    return [sorted(s) for s in out]
+
+
+def _serial(entry: physical.CachedCovariance) -> int:
+    s = entry.__dict__.get("_pool_serial")
+    if s is None:
+        s = next(_serials)
+        object.__setattr__(entry, "_pool_serial", s)
+    return s
+
+
+def _touch(store: OrderedDict, key, value) -> bool:
+    """LRU update of a store (the worker's, or the parent's mirror of it, with the same
+    calls in the same order): True when ``key`` was held."""
+    held = key in store
+    if held:
+        store.move_to_end(key)
+    else:
+        store[key] = value
+        if len(store) > WORKER_STORE:
+            store.popitem(last=False)
+    return held
+
+
+def _wire(job: WindowJob, held: OrderedDict):
+    """(job without its entry, serial, the entry's arrays or None when the worker has it)."""
+    s = _serial(job.entry)
+    e = job.entry
+    arrays = None if _touch(held, s, True) else (e.range_m, e.covariance, e.cholesky)
+    return _bare(job), s, arrays
+
+
+def _bare(job: WindowJob) -> WindowJob:
+    return WindowJob(None, job.n_bins, job.targets, job.kw, job.seed, job.scene, job.keep_data)
+
+
+def _worker_main(conn) -> None:
+    """A worker's loop: batches of (job, serial, arrays) until None or the pipe closes."""
+    store: OrderedDict = OrderedDict()
+    while True:
+        try:
+            batch = conn.recv()
+        except (EOFError, OSError):
+            return
+        if batch is None:
+            return
+        try:
+            c0 = time.process_time()
+            out = []
+            for (job, serial, arrays), _ in batch:
+                if arrays is not None:
+                    entry = physical.CachedCovariance(*arrays)
+                    _touch(store, serial, entry)
+                else:
+                    entry = store[serial]
+                    _touch(store, serial, entry)
+                out.append(run_job(job, entry))
+            conn.send(("ok", out, time.process_time() - c0))
+        except Exception:  # noqa: BLE001 - reported to the parent, which raises
+            conn.send(("error", traceback.format_exc(), 0.0))
