@@ -16,7 +16,7 @@ from functools import cached_property
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
-from scipy.linalg.blas import zgemm
+from scipy.linalg.blas import zgemm, zherk
 
 from ._fast import SMIChunk, _eigh_top, noise_edge, smi_chunk, subspace_residual, track_subspace
 from .adaptive import estimate_rank
@@ -382,12 +382,14 @@ def _training_sum(cb: CPIBins, proc: Processor, win, base: SMIChunk | None) -> n
     if base is not None:
         Ze = cb.data[win[~np.isin(win, base.common, assume_unique=True)]]
         S = base.S_C + Ze.T @ Ze.conj()
-    else:
-        Z = cb.data[win]
-        S = Z.T @ Z.conj()
-        if proc.loading:
-            S[np.diag_indices(proc.n)] += proc.training_cells * proc.loading
-    return 0.5 * (S + S.conj().T)
+        return 0.5 * (S + S.conj().T)
+    # Z^T conj(Z) by zherk (lower triangle, half a general product's flops), the upper
+    # triangle its conjugate: Hermitian by construction
+    Sl = zherk(1.0, cb.data[win].T, lower=1)
+    S = np.add(Sl, np.tril(Sl, -1).conj().T, order="C")  # C-ordered: _add_cells needs S.T F
+    if proc.loading:
+        S[np.diag_indices(proc.n)] += proc.training_cells * proc.loading
+    return S
 
 
 def _add_cells(S: np.ndarray, SV: np.ndarray | None, change: _Change, V: np.ndarray) -> None:

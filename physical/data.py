@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg.blas import ztrmm
 
 from ._checks import as_covariance
 from .config import Scene
@@ -35,7 +36,11 @@ def gaussian_snapshots(
     if cholesky is None:
         R = as_covariance(R, "gaussian_snapshots: R")
         cholesky = np.linalg.cholesky(R)
-    return complex_normal(rng, (n_snapshots, cholesky.shape[0])) @ cholesky.T
+    W = complex_normal(rng, (n_snapshots, cholesky.shape[0]))
+    # rows L w: (L W^T)^T by a triangular product (half a general product's flops), in place
+    # on the F-ordered view W^T of W, with L as (L^T)^T (L^T: L's F-ordered view, no copy)
+    Lt = np.asarray(cholesky).T
+    return ztrmm(1.0, Lt, W.T, lower=0, trans_a=1, overwrite_b=1).T
 
 
 @dataclass(frozen=True)

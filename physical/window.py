@@ -34,7 +34,7 @@ from scipy.linalg import eigh
 
 from .adaptive import low_rank_weights, rank_threshold, sample_covariance, smi_weights
 from .covariance import CachedCovariance, clutter_covariance
-from .data import complex_normal
+from .data import gaussian_snapshots
 from .process import process_cpi, training_window
 from .sinr import adaptive_sinr
 from .texture import textured_cells
@@ -128,7 +128,7 @@ def process_window(
     n = n_elements * n_pulses
     K = training_cells
     if texture_shape is None:
-        data = complex_normal(rng, (n_bins, n)) @ entry.cholesky.T  # rows ~ CN(0, R_u)
+        data = gaussian_snapshots(None, n_bins, rng=rng, cholesky=entry.cholesky)
     else:
         data = textured_cells(clutter_split(entry, scene, look_azimuth_deg), n_bins,
                               texture_shape, rng)  # fmt: skip
