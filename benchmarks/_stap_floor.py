@@ -11,21 +11,22 @@ from the run itself (:func:`record`, wrapping the fast loop's steps) and replaye
   size u): ``zherk`` (S_C, n x c), ``zpotrf`` (n), one triangular solve of L + D + u
   right-hand sides, the Grams [Me, 0]^H [Me, 0 | Mx | Mv] ((u+1) x n x (u+1+L+D)), the
   batched Cholesky of the L cores (e x e), and L ``ztrsm`` (e x (1 + D));
-* S at a chunk start: S_C + Z_e Z_e^H (n x e x n; n x K x n without the SMI path's S_C)
+* S at a chunk start: S_C + Z_e Z_e^H (n x e x n; ``zherk`` n x K without the SMI path's S_C)
   and S V^T (n x n x D);
 * S between bins: ``zgemm`` S += A c A^H (n x a x n) and S V^T += (A c)(A^H V^T);
 * a tracking step with rank r, a cells, k blocks, r' Ritz vectors kept: U^H A (r x n x a),
   the first block's CGS2 (2 x [Q^H W, W - Q C] on r columns) and Householder QR (``zgeqrf``,
   ``zungqr``, n x a); per block S K_j (n x n x a), [U, K_0..K_j]^H W (hi x n x a), and for
   all but the last W - Q C (n x hi x a), the Gram W^H W (a x n x a), ``zpotrf`` (a x a) and
-  ``ztrsm`` (n x a); the eigenproblem of H (m = r + a k): ``zhetrd``, ``dstevd``,
-  ``zunmqr`` (m x r'); the Ritz vectors Q Y (n x m x r');
+  ``ztrsm`` (n x a); the eigenproblem of H (m = r + a k): ``zhetrd``, ``dsterf``,
+  ``dstein`` (r' vectors), ``zunmqr`` (m x r'); the Ritz vectors Q Y (n x m x r');
 * the residual check: U g (n x r x 4), S [U g, P v_bad] (n x n x (4 + n_bad)), U (Theta g);
 * the statistics: U^H [V^T, x, S V^T] (r x n x (2D + 1)), V^* x (D x n), P v_bad
   (n x r x n_bad), and S P v_bad after a full eigendecomposition;
-* a full eigendecomposition: ``zhetrd`` + ``dstevd`` + ``zunmqr`` (n, r' vectors).
+* a full eigendecomposition: ``zhetrd`` + ``dsterf`` + ``dstein`` + ``zunmqr`` (n, r'
+  vectors).
 
-The eigenproblems are replayed on the run's own matrices (the divide and conquer's cost
+The eigenproblems are replayed on the run's own matrices (the tridiagonal solvers' cost
 depends on the spectrum): S of the first bin under test, and the Rayleigh-Ritz H of a real
 tracking step there (the leading (r + a k) block of a deep block Lanczos H is the H of k
 blocks). What the floor leaves out is what a compiled driver could remove: the elementwise
@@ -39,7 +40,7 @@ import contextlib
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.linalg.blas import zgemm, zherk, ztrsm
-from scipy.linalg.lapack import dstevd, zgeqrf, zhetrd, zpotrf, zungqr, zunmqr
+from scipy.linalg.lapack import dstein, dsterf, zgeqrf, zhetrd, zpotrf, zungqr, zunmqr
 
 from physical import _fast, _loops
 
@@ -80,7 +81,7 @@ def record(events: list):
 
     def _training_sum(cb, proc, win, base):
         e = win.size if base is None else int(np.sum(~np.isin(win, base.common)))
-        events.append(("sum", e))
+        events.append(("sum", e, base is None))
         return orig["_training_sum"](cb, proc, win, base)
 
     def _add_cells(S, SV, change, V):
@@ -146,11 +147,18 @@ class Operands:
 
 
 def _eig(Hl, rr):
-    """zhetrd + dstevd + zunmqr on rr vectors (the fast path's _eigh_top, calls only)."""
+    """zhetrd + dsterf + dstein (rr vectors) + zunmqr on rr vectors (the fast path's
+    _eigh_top, calls only)."""
     m = Hl.shape[0]
     qr, d, e, tau, _ = zhetrd(Hl, lower=1, lwork=32 * m, overwrite_a=1)
-    _, z, _ = dstevd(d, e, compute_v=1, overwrite_d=1, overwrite_e=1)
-    Y = np.asfortranarray(z[:, m - rr :], dtype=complex)
+    w, _ = dsterf(d, e)
+    if not rr:
+        return np.zeros((m, 0), complex)
+    one = np.ones(m, dtype=np.int32)
+    split = np.zeros(m, dtype=np.int32)
+    split[0] = m
+    z, _ = dstein(d, e, w[m - rr :], one, split)
+    Y = np.asfortranarray(z, dtype=complex)
     if rr:
         Y[1:], _, _ = zunmqr("L", "N", qr[1:, :-1], tau, Y[1:], lwork=32 * rr)
     return Y
@@ -178,7 +186,10 @@ def replay(events, ops: Operands) -> None:
                     ztrsm(1.0, Lb[i], rhs, lower=1)
         elif kind == "sum":
             Ze = data[: ev[1]]
-            Ze.T @ Ze.conj()
+            if ev[2]:  # from scratch: zherk (the lower triangle)
+                zherk(1.0, Ze.T, lower=1)
+            else:
+                Ze.T @ Ze.conj()
             S @ VT
         elif kind == "update":
             A = ops.A[:, : ev[1]]

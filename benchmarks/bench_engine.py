@@ -4,15 +4,17 @@ fidelity's batched triangular solves against one solve per target (issue 22.4), 
 projected time of a full-CPI LR-ANMF exploration of the default scenario.
 
     python benchmarks/bench_engine.py [--full-epochs 6] [--repeats 3]
-    python benchmarks/bench_engine.py --measure-exploration   # ~20 min of CPU
+    python benchmarks/bench_engine.py --measure-exploration [--workers W]  # ~10-20 min
 
 Scenario: scenarios/default.toml with ``radar.processing.detector`` set per row (adaptive
 low_rank for lr-anmf, smi for the SMI detectors). Layers: "physical" is the dwell physics
 (DwellPhysics.frame), "tracking" the tracker's step, "control" the rest of the epoch
 (planning the dwells, measurements, the state), "logging" the run-log observer. Epochs/s
-from ``time.process_time`` after a warm-up that fills the covariance cache; medians of
-``--repeats`` runs, interleaved across detectors. The machine is shared (2 cores, 9 agents):
-quote the ratios.
+from ``time.process_time`` (this process's CPU) and of wall time after a warm-up that fills
+the covariance cache; medians of ``--repeats`` runs, interleaved across detectors; the full
+CPI with 1 and 2 workers (``run.workers``: the windows of a frame shared with a process
+pool, sim.engine.cpi_pool), whose gain is in wall time only. The machine is shared (2
+cores, 9 agents): quote the ratios.
 """
 
 import os
@@ -49,13 +51,16 @@ def _wrap(obj, name, acc, key):
     setattr(obj, name, wrapped)
 
 
-def run(detector: str, fidelity: str, n: int, warm: int, log: bool) -> dict:
-    """epochs/s and per-layer shares of ``n`` exploration epochs after ``warm``."""
+def run(detector: str, fidelity: str, n: int, warm: int, log: bool, workers: int = 1) -> dict:
+    """epochs/s (of this process's CPU: "eps"; of wall time: "eps_wall") and per-layer
+    shares (of this process's CPU) of ``n`` exploration epochs after ``warm``, with
+    ``run.workers = workers`` (the full CPI's windows on that many processes)."""
     scn = load_scenario(
         "scenarios/default.toml",
         overrides=[
             f'radar.processing.detector="{detector}"',
             f'radar.processing.adaptive="{DETECTORS[detector]}"',
+            f"run.workers={workers}",
         ],
     )
     acc = {"physical": 0.0, "tracking": 0.0, "logging": 0.0}
@@ -78,13 +83,13 @@ def run(detector: str, fidelity: str, n: int, warm: int, log: bool) -> dict:
         eng.explore(warm)
         for k in acc:
             acc[k] = 0.0
-        t0 = time.process_time()
+        t0, w0 = time.process_time(), time.perf_counter()
         eng.explore(n)
-        dt = time.process_time() - t0
+        dt, dw = time.process_time() - t0, time.perf_counter() - w0
         if rec is not None:
             rec.close()
     acc["control"] = dt - sum(acc.values())
-    return {"eps": n / dt, **{k: v / dt for k, v in acc.items()}}
+    return {"eps": n / dt, "eps_wall": n / dw, **{k: v / dt for k, v in acc.items()}}
 
 
 def _one_rhs_per_call(a, b, **kw):
@@ -272,22 +277,63 @@ def tracking_gain(repeats: int, n: int) -> None:
     )
 
 
-def measured_exploration() -> None:
+def measured_exploration(workers: int | None) -> None:
     """The default scenario's warm-up and exploration (sim.analysis.explore, as `mfrsim
     run` runs them, without logging) in the full-CPI fidelity with its LR-ANMF: CPU and
-    wall time."""
+    wall time; ``workers`` None: the scenario's ``run.workers``."""
     from sim.analysis.explore import explore
+    from sim.engine.cpi_pool import pool_stats
 
-    scn = load_scenario("scenarios/default.toml")
-    eng = Engine(scn, fidelity="full")
+    over = [] if workers is None else [f"run.workers={workers}"]
+    scn = load_scenario("scenarios/default.toml", overrides=over)
+    load0 = os.getloadavg()
     c0, w0 = time.process_time(), time.perf_counter()
+    eng = Engine(scn, fidelity="full")  # the pool (if any) starts in the warm-up: timed
     recs = explore(eng)
     c, w = time.process_time() - c0, time.perf_counter() - w0
+    st = pool_stats(eng.physics.workers) or {}
+    there = st.get("cpu_there_s", 0.0)
     print(
         f"full-CPI LR-ANMF exploration of the default scenario, measured: warm-up "
-        f"{2 * eng.n_actions} + {len(recs)} epochs, CPU {c / 60:.1f} min, wall {w / 60:.1f} "
-        f"min ({len(recs) / c:.2f} epochs/s of CPU; 1-min load average {os.getloadavg()[0]:.1f})"
+        f"{2 * eng.n_actions} + {len(recs)} epochs, {eng.physics.workers} worker(s), wall "
+        f"{w / 60:.1f} min ({len(recs) / w:.2f} epochs/s), CPU {c / 60:.1f} min here + "
+        f"{there / 60:.1f} min in the pool; load average (1, 5, 15 min) before "
+        f"{tuple(round(x, 1) for x in load0)}, after "
+        f"{tuple(round(x, 1) for x in os.getloadavg())}"
     )
+    if st:
+        print(f"      pool: {_pool_line(st)}")
+
+
+def _pool_line(st: dict) -> str:
+    b = max(st["batches"], 1)
+    return (
+        f"{st['batches']} frames, windows here / in the worker {st['jobs_here']} / "
+        f"{st['jobs_there']}, their CPU {st['cpu_here_s']:.1f} / {st['cpu_there_s']:.1f} s; "
+        f"per frame {1e3 * st['send_s'] / b:.1f} ms sending (pickling), "
+        f"{1e3 * st['wait_s'] / b:.1f} ms waiting for the worker"
+    )
+
+
+def workers_gain(repeats: int, n: int) -> None:
+    """Full-CPI LR-ANMF wall-time epochs/s with 1 and 2 workers, interleaved, and the pool's
+    overhead (pickling, waiting) per frame."""
+    from sim.engine.cpi_pool import pool_stats
+
+    rates = {1: [], 2: []}
+    s0 = pool_stats(2)
+    for rep in range(repeats):
+        for w in (1, 2) if rep % 2 == 0 else (2, 1):
+            rates[w].append(run("lr-anmf", "full", n, 2, log=False, workers=w)["eps_wall"])
+    s1 = pool_stats(2)
+    a, b = (statistics.median(rates[k]) for k in (1, 2))
+    print(
+        f"full lr-anmf, wall time: 1 worker {a:.3f} epochs/s, 2 workers {b:.3f} epochs/s, "
+        f"x{b / a:.2f} (runs {rates}; 1-min load average {os.getloadavg()[0]:.1f})"
+    )
+    if s1:
+        d = {k: s1[k] - (s0 or {}).get(k, 0) for k in s1}
+        print(f"      pool: {_pool_line(d)}")
 
 
 def main() -> None:
@@ -300,9 +346,15 @@ def main() -> None:
         action="store_true",
         help="only run the full-CPI LR-ANMF exploration of the default scenario, timed",
     )
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="run.workers of --measure-exploration (default: the scenario's)",
+    )
     args = ap.parse_args()
     if args.measure_exploration:
-        measured_exploration()
+        measured_exploration(args.workers)
         return
     s, b = solve_batching(args.repeats)
     print(
@@ -313,16 +365,21 @@ def main() -> None:
     weights_subspace_gain(args.repeats, args.full_epochs)
     tracking_gain(args.repeats, args.full_epochs)
     engine_kernel_floor(args.repeats, args.full_epochs)
-    for fid, n, warm in (("cheap", args.cheap_epochs, 150), ("full", args.full_epochs, 2)):
+    workers_gain(args.repeats, args.full_epochs)
+    # the cheap fidelity runs in one process (run.workers acts on the full CPI's windows)
+    cases = [("cheap", args.cheap_epochs, 150, 1)]
+    cases += [("full", args.full_epochs, 2, w) for w in (1, 2)]
+    for fid, n, warm, w in cases:
         rows = {d: [] for d in DETECTORS}
         for _ in range(args.repeats):  # interleaved across detectors
             for det in DETECTORS:
-                rows[det].append(run(det, fid, n, warm, log=True))
+                rows[det].append(run(det, fid, n, warm, log=True, workers=w))
         for det, rs in rows.items():
             eps = [r["eps"] for r in rs]
             med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
             print(
-                f"{fid:5s} {det:7s}: {med['eps']:8.2f} epochs/s (runs "
+                f"{fid:5s} {det:7s} {w} worker(s): {med['eps']:8.2f} epochs/s of this "
+                f"process's CPU, {med['eps_wall']:8.2f} of wall time (runs "
                 f"{[round(x, 2) for x in eps]}); physical {med['physical']:.0%}, tracking "
                 f"{med['tracking']:.0%}, control {med['control']:.0%}, logging "
                 f"{med['logging']:.0%}"
@@ -330,8 +387,9 @@ def main() -> None:
             if fid == "full" and det == "lr-anmf":
                 n_ex = load_scenario("scenarios/default.toml").run.exploration_epochs
                 print(
-                    f"      full-CPI LR-ANMF exploration of the default ({n_ex} epochs): "
-                    f"{n_ex / med['eps'] / 60:.0f} min projected (target: < 10 min)"
+                    f"      full-CPI LR-ANMF exploration of the default ({n_ex} epochs), "
+                    f"{w} worker(s): {n_ex / med['eps_wall'] / 60:.0f} min of wall time "
+                    f"projected (target: < 10 min)"
                 )
 
 

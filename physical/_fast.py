@@ -188,40 +188,54 @@ def _eigh_top(H, *, rank, K, n, keep):
     """Eigenvalues (m,) descending and the eigenvectors (m, r') of the r' leading ones of
     the Hermitian H (lower triangle, F-ordered, overwritten), r' = :func:`lr_rank` of the
     eigenvalues (None when r' > keep or r' = m). Same algebra as zheevd, less work: the
-    tridiagonal reduction (zhetrd), the tridiagonal eigenvalues alone (dsterf, QR without
-    vectors), the r' leading tridiagonal eigenvectors by inverse iteration
-    (:func:`_tridiagonal_top`), and the Householder reflectors applied to those r' vectors
-    only (zunmqr; zheevd's complex zstedc and back-transformation of all m vectors cost
-    about twice as much at m ~ 80, and forming the reflectors' product by zungqr 15-25 %
-    more)."""
+    tridiagonal reduction (zhetrd), the tridiagonal eigenproblem in real arithmetic, and the
+    Householder reflectors applied to only the r' vectors needed (zunmqr; zheevd's complex
+    zstedc and back-transformation of all m vectors cost about twice as much at m ~ 80, and
+    forming the reflectors' product by zungqr 15-25 % more). The tridiagonal step: for a
+    full eigendecomposition (m = n, r' a small part of m) its eigenvalues alone (dsterf)
+    and the r' leading vectors by inverse iteration (:func:`_tridiagonal_top`); for a
+    Rayleigh-Ritz H (m < n, r' most of m) divide and conquer with all vectors (dstevd)."""
     m = H.shape[0]
     qr, d, e, tau, info = zhetrd(H, lower=1, lwork=32 * m, overwrite_a=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"zhetrd failed with info = {info}")
-    w, info = dsterf(d, e)
+    z = None
+    if m < n:
+        w, z, info = dstevd(d, e, compute_v=1)
+        name = "dstevd"
+    else:
+        w, info = dsterf(d, e)
+        name = "dsterf"
     if info != 0:
-        raise np.linalg.LinAlgError(f"dsterf failed with info = {info}")
+        raise np.linalg.LinAlgError(f"{name} failed with info = {info}")
     ev = w[::-1]
     rr = lr_rank(ev / K, rank=rank, K=K, n=n)
     if rr > keep or rr >= m:
         return ev, None
     Y = np.empty((m, rr), dtype=complex, order="F")
     if rr:  # H = Qt T Qt^H, Qt = diag(1, Qs), Qs the reflectors of zhetrd(lower) below row 0
-        Y[:] = _tridiagonal_top(d, e, w, rr)
+        Y[:] = z[:, m - rr :][:, ::-1] if z is not None else _tridiagonal_top(d, e, w, rr)
         Y[1:], _, info = zunmqr("L", "N", qr[1:, :-1], tau, Y[1:], lwork=32 * rr)
         if info != 0:
             raise np.linalg.LinAlgError(f"zunmqr failed with info = {info}")
     return ev, Y
 
 
+#: r'/m above which dstevd (all m vectors, ~40 ns m^2) beats dstein (~90 ns m per vector)
+#: for the leading r' tridiagonal eigenvectors (measured at m = 60-128, one thread)
+INVERSE_ITERATION_MAX_SHARE = 0.45
+
+
 def _tridiagonal_top(d, e, w, rr):
     """Eigenvectors (m, rr), descending, of the rr largest eigenvalues of the real symmetric
     tridiagonal T (diagonal d, off-diagonal e, eigenvalues w ascending) by inverse iteration
-    (dstein, reorthogonalised within clusters): ~0.5 of dstevd's ~0.8 ms with all m = 128
-    vectors (divide and conquer). T taken as one block: where it splits (an |e_i| at
-    rounding level) or dstein does not converge, dstevd with all vectors instead."""
+    (dstein, reorthogonalised within clusters): at m = 128, r' = 17, 0.18 ms + dsterf's
+    0.22 ms against dstevd's 0.64 ms for all vectors. T taken as one block: where it splits
+    (an |e_i| at rounding level), dstein does not converge, or r' is over
+    INVERSE_ITERATION_MAX_SHARE of m, dstevd with all vectors instead."""
     m = d.size
-    if np.any(np.abs(e) <= _EPS * (np.abs(d[:-1]) + np.abs(d[1:]))):
+    split = np.any(np.abs(e) <= _EPS * (np.abs(d[:-1]) + np.abs(d[1:])))
+    if split or rr > INVERSE_ITERATION_MAX_SHARE * m:
         return _tridiagonal_all(d, e)[:, m - rr :][:, ::-1]
     iblock = np.ones(m, dtype=np.int32)
     isplit = np.zeros(m, dtype=np.int32)

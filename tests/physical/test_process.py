@@ -233,7 +233,8 @@ def test_fast_path_with_loading_and_strided_bins_matches_the_plain_loop():
     assert _max_diff(fast, plain) < 1e-9
 
 
-def test_eigh_top_matches_a_full_hermitian_eigendecomposition():
+@pytest.mark.parametrize("extra", [0, 10], ids=["full (inverse iteration)", "ritz (dstevd)"])
+def test_eigh_top_matches_a_full_hermitian_eigendecomposition(extra):
     """The tracker's Rayleigh-Ritz eigensolver (zhetrd + tridiagonal eigenvalues + inverse
     iteration and back-transformation of the leading vectors only) against numpy's eigh:
     eigenvalues to rounding, the leading eigenvectors spanning the same subspace, the rank
@@ -246,7 +247,8 @@ def test_eigh_top_matches_a_full_hermitian_eigendecomposition():
     H = (Qr * lam) @ Qr.conj().T
     H = 0.5 * (H + H.conj().T)
     ev_ref, E = np.linalg.eigh(H)
-    ev, Y = _eigh_top(np.asfortranarray(np.tril(H)), rank=r, K=1, n=m, keep=r)
+    # n = m: a full eigendecomposition; n > m: a Rayleigh-Ritz H (the tridiagonal by dstevd)
+    ev, Y = _eigh_top(np.asfortranarray(np.tril(H)), rank=r, K=1, n=m + extra, keep=r)
     np.testing.assert_allclose(ev, ev_ref[::-1], rtol=0, atol=1e-9 * lam.max())
     assert Y.shape == (m, r)
     np.testing.assert_allclose(Y.conj().T @ Y, np.eye(r), atol=1e-13)
@@ -257,23 +259,25 @@ def test_eigh_top_matches_a_full_hermitian_eigendecomposition():
     assert np.linalg.norm(Y - Er @ (Er.conj().T @ Y)) < 10 * floor
     np.testing.assert_allclose(H @ Y, Y * ev[:r], atol=1e-9 * lam.max())
     # rank above the allowed growth: refused
-    assert _eigh_top(np.asfortranarray(np.tril(H)), rank=r, K=1, n=m, keep=r - 1)[1] is None
+    assert _eigh_top(np.asfortranarray(np.tril(H)), rank=r, K=1, n=m + extra, keep=r - 1)[1] is None
 
 
-@pytest.mark.parametrize("case", ["one block", "splits", "clustered"])
+@pytest.mark.parametrize("case", ["one block", "splits", "clustered", "most vectors"])
 def test_tridiagonal_top_vectors_match_divide_and_conquer(case):
     """The r leading tridiagonal eigenvectors by inverse iteration (dstein, one block) against
     dstevd's (all vectors): the same vectors up to sign, orthonormal; a T that splits (an
     off-diagonal 0) and a cluster of equal leading eigenvalues (dstein reorthogonalises
-    within it; the subspace is what is unique) included."""
+    within it; the subspace is what is unique) and r over INVERSE_ITERATION_MAX_SHARE of m
+    (dstevd instead) included."""
     from scipy.linalg.lapack import dsterf, dstevd
 
     from physical._fast import _tridiagonal_top
 
     rng = np.random.default_rng(11)
-    m, r = 90, 12
+    m, r = 90, 60 if case == "most vectors" else 12  # 60 of 90: dstevd's share
     d, e = rng.uniform(-1.0, 1.0, m), rng.uniform(0.1, 1.0, m - 1)
     d[m - r :] += np.geomspace(1e4, 20.0, r)  # a clutter-like top of the spectrum
+    d[m - r :] += 30.0 * np.arange(r)  # distinct (no cluster below rounding)
     if case == "splits":
         e[40] = 0.0
     if case == "clustered":  # T = Q diag(lam) Q^T with a 4-fold top eigenvalue, tridiagonalised
