@@ -308,6 +308,7 @@ def measured_exploration(workers: int | None) -> None:
 def _pool_line(st: dict) -> str:
     b = max(st["batches"], 1)
     return (
+        f"started in {st.get('start_s', 0.0):.1f} s; "
         f"{st['batches']} frames, windows here / in the worker {st['jobs_here']} / "
         f"{st['jobs_there']}, their CPU {st['cpu_here_s']:.1f} / {st['cpu_there_s']:.1f} s; "
         f"per frame {1e3 * st['send_s'] / b:.1f} ms sending (pickling), "

@@ -8,7 +8,9 @@ independent given their random numbers: each :class:`WindowJob` carries its own 
 ``workers`` = W > 1 a persistent pool of W - 1 spawned processes (started on first use,
 one per process and size, closed at exit) takes a share of the jobs while this process
 runs the rest; shares by greedy longest-processing-time on the jobs' estimated costs
-(:func:`job_cost`), one message each way per worker and frame.
+(:func:`job_cost`), one message each way per worker and frame (pickled here, written by a
+thread so that this process starts on its share at once). A worker says "ready" once it
+has imported the project, before the first frame.
 
 The covariance entries (R_u and its Cholesky factor, 0.5 MB at NM = 128) are sent to a
 worker once: each worker keeps its own store of up to :data:`WORKER_STORE` entries, LRU,
@@ -29,6 +31,7 @@ import time
 import traceback
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from multiprocessing.reduction import ForkingPickler
 
 import numpy as np
 
@@ -153,18 +156,28 @@ class WindowPool:
         self._lock = threading.Lock()
         self._workers = []
         daemon = not mp.current_process().daemon  # a daemon may not have daemonic children
+        t0 = time.perf_counter()
         for _ in range(n_children):
             mine, theirs = ctx.Pipe()
             p = ctx.Process(target=_worker_main, args=(theirs,), daemon=daemon)
             p.start()
             theirs.close()
             self._workers.append(_Worker(p, mine))
-        #: batches, jobs run here / in the workers, CPU s of the jobs here / in the
-        #: workers (their own clocks), wall s sending (pickling) and waiting for the replies
+        for w in self._workers:  # each says "ready" once imported (or its pipe closes)
+            try:
+                w.conn.recv()
+            except (EOFError, OSError) as exc:
+                self.close()
+                raise RuntimeError(_DIED.format(exc=exc)) from exc
+        start_s = time.perf_counter() - t0
+        #: wall s to start the workers; batches, jobs run here / in the workers, CPU s of
+        #: the jobs here / in the workers (their own clocks), wall s pickling the batches
+        #: and waiting for the replies once this process's share was done
         self.stats = dict.fromkeys(
             ("batches", "jobs_here", "jobs_there", "cpu_here_s", "cpu_there_s", "send_s", "wait_s"),
             0,
         )
+        self.stats["start_s"] = start_s
 
     def alive(self) -> bool:
         return all(w.process.is_alive() for w in self._workers)
@@ -174,12 +187,13 @@ class WindowPool:
         with self._lock:
             ts = time.perf_counter()
             shares = _shares(jobs, len(self._workers) + 1)
+            # pickled here, written by a thread (the write waits for the worker to read,
+            # and releases the GIL): this process starts on its share at once
+            writers = []
             for w, share in zip(self._workers, shares[1:], strict=True):
-                try:
-                    w.conn.send([(_wire(jobs[i], w.held), i) for i in share])
-                except OSError as exc:  # BrokenPipeError: the worker never started or died
-                    self.close()
-                    raise RuntimeError(_DIED.format(exc=exc)) from exc
+                buf = _pickle([(_wire(jobs[i], w.held), i) for i in share])
+                writers.append(threading.Thread(target=_send, args=(w.conn, buf), daemon=True))
+                writers[-1].start()
             t0, c0 = time.perf_counter(), time.process_time()
             results: list = [None] * len(jobs)
             failed = None
@@ -189,6 +203,8 @@ class WindowPool:
             except Exception as exc:  # noqa: BLE001 - raised below, once the workers replied
                 failed = exc
             t1, c1 = time.perf_counter(), time.process_time()
+            for t in writers:
+                t.join()
             replies = []
             for w in self._workers:  # every reply read, so that the pipes stay in step
                 try:
@@ -248,6 +264,18 @@ def _shares(jobs: list[WindowJob], n: int) -> list[list[int]]:
     return [sorted(s) for s in out]
 
 
+def _pickle(obj) -> bytes:
+    return ForkingPickler.dumps(obj)
+
+
+def _send(conn, buf: bytes) -> None:
+    """Write one pickled message; a broken pipe shows as the worker's missing reply."""
+    try:
+        conn.send_bytes(buf)
+    except OSError:
+        pass
+
+
 def _serial(entry: physical.CachedCovariance) -> int:
     s = entry.__dict__.get("_pool_serial")
     if s is None:
@@ -284,6 +312,7 @@ def _bare(job: WindowJob) -> WindowJob:
 def _worker_main(conn) -> None:
     """A worker's loop: batches of (job, serial, arrays) until None or the pipe closes."""
     store: OrderedDict = OrderedDict()
+    conn.send("ready")
     while True:
         try:
             batch = conn.recv()
