@@ -6,23 +6,25 @@ independent given their random numbers: each :class:`WindowJob` carries its own 
 ``np.random.SeedSequence`` entropy drawn once per frame from the physics stream, spawn key
 (dwell, window)), so a run gives the same results whatever the number of workers. With
 ``workers`` = W > 1 a persistent pool of W - 1 spawned processes (started on first use,
-one per process and size, closed at exit) takes a share of the jobs while this process
-runs the rest; shares by greedy longest-processing-time on the jobs' estimated costs
-(:func:`job_cost`), one message each way per worker and frame (pickled here, written by a
-thread so that this process starts on its share at once). A worker says "ready" once it
-has imported the project, before the first frame.
+one per process and size, closed at exit) shares the jobs with this process dynamically:
+a feeder thread per worker sends it a chunk of jobs from the front of the frame's list
+(costliest first, :func:`_order`) and the next as soon as the reply is in, chunks
+shrinking with the work left (guided self-scheduling on :func:`job_cost`), while this
+process runs jobs one at a time from the back, until every job is taken; so neither side
+idles for long whatever the load of the cores, and results are stored by job index. A
+worker says "ready" once it has imported the project, before the first frame.
 
 The covariance entries (R_u and its Cholesky factor, 0.5 MB at NM = 128) are sent to a
 worker once: each worker keeps its own store of up to :data:`WORKER_STORE` entries, LRU,
-and the parent mirrors each worker's store (the same operations in the same order), so it
-knows which entries a worker holds. A worker ends when its parent's end of the pipe closes
+and the parent mirrors each worker's store (the same operations in the same order: only the
+worker's feeder wires its jobs, in the order it sends them), so it knows which entries a
+worker holds. A worker ends when its parent's end of the pipe closes
 (the parent exited or was killed) or at the parent's exit (atexit).
 """
 
 from __future__ import annotations
 
 import atexit
-import heapq
 import itertools
 import multiprocessing as mp
 import os
@@ -149,9 +151,10 @@ class _Worker:
 
 class WindowPool:
     """``n_children`` spawned worker processes, each with its own covariance store; this
-    process takes a share of every batch too (module doc)."""
+    process runs windows too (module doc). ``worker_delay_s`` is slept before each job in
+    the workers (tests: a slow worker, so that the assignment changes)."""
 
-    def __init__(self, n_children: int) -> None:
+    def __init__(self, n_children: int, worker_delay_s: float = 0.0) -> None:
         ctx = mp.get_context("spawn")
         self._lock = threading.Lock()
         self._workers = []
@@ -159,7 +162,9 @@ class WindowPool:
         t0 = time.perf_counter()
         for _ in range(n_children):
             mine, theirs = ctx.Pipe()
-            p = ctx.Process(target=_worker_main, args=(theirs,), daemon=daemon)
+            p = ctx.Process(
+                target=_worker_main, args=(theirs, float(worker_delay_s)), daemon=daemon
+            )
             p.start()
             theirs.close()
             self._workers.append(_Worker(p, mine))
@@ -170,66 +175,107 @@ class WindowPool:
                 self.close()
                 raise RuntimeError(_DIED.format(exc=exc)) from exc
         start_s = time.perf_counter() - t0
-        #: wall s to start the workers; batches, jobs run here / in the workers, CPU s of
-        #: the jobs here / in the workers (their own clocks), wall s pickling the batches
-        #: and waiting for the replies once this process's share was done
+        #: wall s to start the workers; batches (frames), chunks sent, jobs run here / in
+        #: the workers, CPU s of the jobs here / in the workers (their own clocks), wall s
+        #: pickling the chunks (in the feeder threads) and waiting for the workers' last
+        #: chunks once no job was left for this process
         self.stats = dict.fromkeys(
-            ("batches", "jobs_here", "jobs_there", "cpu_here_s", "cpu_there_s", "send_s", "wait_s"),
+            (
+                "batches",
+                "chunks",
+                "jobs_here",
+                "jobs_there",
+                "cpu_here_s",
+                "cpu_there_s",
+                "send_s",
+                "wait_s",
+            ),
             0,
         )
         self.stats["start_s"] = start_s
+        #: who ran each job of the last batch: 0 this process, k worker k - 1
+        self.last_assignment: list[int] = []
 
     def alive(self) -> bool:
         return all(w.process.is_alive() for w in self._workers)
 
     def run(self, jobs: list[WindowJob]) -> list[tuple[list, np.ndarray | None]]:
-        """Results of ``jobs`` in order; share 0 runs here, share k on worker k - 1."""
+        """Results of ``jobs`` in order. Dynamic: one feeder thread per worker sends it a
+        chunk of jobs from the front of the frame's list, and the next as soon as its reply
+        is in (chunks shrink with the work left, :func:`_chunk`), while this process runs
+        jobs one at a time from the back, until every job is taken."""
         with self._lock:
-            ts = time.perf_counter()
-            shares = _shares(jobs, len(self._workers) + 1)
-            # pickled here, written by a thread (the write waits for the worker to read,
-            # and releases the GIL): this process starts on its share at once
-            writers = []
-            for w, share in zip(self._workers, shares[1:], strict=True):
-                buf = _pickle([(_wire(jobs[i], w.held), i) for i in share])
-                writers.append(threading.Thread(target=_send, args=(w.conn, buf), daemon=True))
-                writers[-1].start()
-            t0, c0 = time.perf_counter(), time.process_time()
-            results: list = [None] * len(jobs)
+            state = _Batch(jobs, len(self._workers) + 1)
+            feeders = [
+                threading.Thread(target=self._feed, args=(k, w, state), daemon=True)
+                for k, w in enumerate(self._workers, start=1)
+            ]
+            for t in feeders:
+                t.start()
+            c0 = time.process_time()
             failed = None
-            try:
-                for i in shares[0]:
-                    results[i] = run_job(jobs[i])
-            except Exception as exc:  # noqa: BLE001 - raised below, once the workers replied
-                failed = exc
-            t1, c1 = time.perf_counter(), time.process_time()
-            for t in writers:
-                t.join()
-            replies = []
-            for w in self._workers:  # every reply read, so that the pipes stay in step
+            n_here = 0
+            while True:
+                i = state.take_back()
+                if i is None:
+                    break
                 try:
-                    replies.append(w.conn.recv())
-                except (EOFError, OSError) as exc:
-                    replies.append(("error", _DIED.format(exc=exc), 0.0))
-            if failed is not None:
-                if any(r[0] != "ok" for r in replies):
-                    self.close()
-                raise failed
+                    state.results[i] = run_job(jobs[i])
+                    state.who[i] = 0
+                    n_here += 1
+                except Exception as exc:  # noqa: BLE001 - raised once the workers replied
+                    failed = exc
+                    state.stop()
+                    break
+            t1, c1 = time.perf_counter(), time.process_time()
+            for t in feeders:
+                t.join()
             st = self.stats
             st["batches"] += 1
-            st["jobs_here"] += len(shares[0])
-            st["jobs_there"] += len(jobs) - len(shares[0])
+            st["chunks"] += state.chunks
+            st["jobs_here"] += n_here
+            st["jobs_there"] += state.jobs_there
             st["cpu_here_s"] += c1 - c0
             st["wait_s"] += time.perf_counter() - t1
-            st["send_s"] += t0 - ts
-            st["cpu_there_s"] += sum(r[2] for r in replies)
-            for (status, payload, _), share in zip(replies, shares[1:], strict=True):
-                if status != "ok":  # a worker's store may now differ from its mirror
-                    self.close()
-                    raise RuntimeError(f"a full-CPI window worker failed:\n{payload}")
-                for i, res in zip(share, payload, strict=True):
-                    results[i] = res
-            return results
+            st["send_s"] += state.send_s
+            st["cpu_there_s"] += state.cpu_there_s
+            self.last_assignment = list(state.who)
+            if state.error is not None:  # a worker's store may now differ from its mirror
+                self.close()
+                raise RuntimeError(f"a full-CPI window worker failed:\n{state.error}")
+            if failed is not None:
+                raise failed
+            return state.results
+
+    @staticmethod
+    def _feed(k: int, w: _Worker, state: _Batch) -> None:
+        """Worker k's feeder: chunk, reply, next chunk, until no job is left. Only this
+        thread wires jobs for worker k, in the order it sends them: the mirror of the
+        worker's store sees the worker's operations in the worker's order."""
+        while True:
+            chunk = state.take_front()
+            if not chunk:
+                return
+            ts = time.perf_counter()
+            buf = _pickle([(_wire(state.jobs[i], w.held), i) for i in chunk])
+            send_s = time.perf_counter() - ts
+            try:
+                w.conn.send_bytes(buf)
+                status, payload, cpu = w.conn.recv()
+            except (EOFError, OSError) as exc:
+                status, payload, cpu = "error", _DIED.format(exc=exc), 0.0
+            with state.lock:
+                state.chunks += 1
+                state.send_s += send_s
+                state.cpu_there_s += cpu
+                if status != "ok":
+                    state.error = payload
+                    state.lo = state.hi  # nothing more is handed out
+                    return
+                for i, res in zip(chunk, payload, strict=True):
+                    state.results[i] = res
+                    state.who[i] = k
+                state.jobs_there += len(chunk)
 
     def close(self) -> None:
         for w in self._workers:
@@ -253,15 +299,60 @@ _DIED = (
 )
 
 
-def _shares(jobs: list[WindowJob], n: int) -> list[list[int]]:
-    """Job indices per share (n shares), greedy longest-processing-time on job_cost."""
-    heap = [(0.0, k) for k in range(n)]
-    out: list[list[int]] = [[] for _ in range(n)]
-    for i in sorted(range(len(jobs)), key=lambda i: -job_cost(jobs[i])):
-        load, k = heapq.heappop(heap)
-        out[k].append(i)
-        heapq.heappush(heap, (load + job_cost(jobs[i]), k))
-    return [sorted(s) for s in out]
+def _order(jobs: list[WindowJob]) -> list[int]:
+    """Job indices with the costliest (:func:`job_cost`) at both ends and the cheapest in
+    the middle: the workers take from the front, this process from the back, so the last
+    jobs taken (where the two meet, and either side may wait for the other) are the
+    cheapest."""
+    desc = sorted(range(len(jobs)), key=lambda i: -job_cost(jobs[i]))
+    return desc[0::2] + desc[1::2][::-1]
+
+
+#: a chunk's cost is the unassigned cost / (CHUNK_SPLIT x processes), at least one job
+CHUNK_SPLIT = 2
+
+
+class _Batch:
+    """One frame's jobs being taken from both ends of :func:`_order` (under ``lock``)."""
+
+    def __init__(self, jobs: list[WindowJob], n_procs: int) -> None:
+        self.jobs = jobs
+        self.order = _order(jobs)
+        self.cost = [job_cost(j) for j in jobs]
+        self.left = sum(self.cost)  # unassigned cost
+        self.n_procs = n_procs
+        self.lo, self.hi = 0, len(jobs)
+        self.lock = threading.Lock()
+        self.results: list = [None] * len(jobs)
+        self.who = [-1] * len(jobs)
+        self.chunks = self.jobs_there = 0
+        self.send_s = self.cpu_there_s = 0.0
+        self.error = None
+
+    def take_back(self) -> int | None:
+        with self.lock:
+            if self.lo >= self.hi:
+                return None
+            self.hi -= 1
+            i = self.order[self.hi]
+            self.left -= self.cost[i]
+            return i
+
+    def take_front(self) -> list[int]:
+        with self.lock:
+            target = self.left / (CHUNK_SPLIT * self.n_procs)
+            out, c = [], 0.0
+            while self.lo < self.hi and (not out or c + self.cost[self.order[self.lo]] <= target):
+                i = self.order[self.lo]
+                out.append(i)
+                c += self.cost[i]
+                self.lo += 1
+            self.left -= c
+            return out
+
+    def stop(self) -> None:
+        with self.lock:
+            self.lo = self.hi
 
 
 def _pickle(obj) -> bytes:
@@ -309,8 +400,9 @@ def _bare(job: WindowJob) -> WindowJob:
     return WindowJob(None, job.n_bins, job.targets, job.kw, job.seed, job.scene, job.keep_data)
 
 
-def _worker_main(conn) -> None:
-    """A worker's loop: batches of (job, serial, arrays) until None or the pipe closes."""
+def _worker_main(conn, delay_s: float = 0.0) -> None:
+    """A worker's loop: chunks of (job, serial, arrays) until None or the pipe closes;
+    ``delay_s`` slept before each job (tests)."""
     store: OrderedDict = OrderedDict()
     conn.send("ready")
     while True:
@@ -330,6 +422,8 @@ def _worker_main(conn) -> None:
                 else:
                     entry = store[serial]
                     _touch(store, serial, entry)
+                if delay_s:
+                    time.sleep(delay_s)
                 out.append(run_job(job, entry))
             conn.send(("ok", out, time.process_time() - c0))
         except Exception:  # noqa: BLE001 - reported to the parent, which raises

@@ -1,6 +1,7 @@
 """The full CPI's windows on several processes (sim.engine.cpi_pool, scenario ``run.workers``):
-the same seed gives the same run whatever the number of workers; the shares cover every
-window once; a worker's failure is raised in the parent with its traceback."""
+the same seed gives the same run whatever the number of workers; the two ends of a frame's
+list take every window once; a slow worker gets fewer windows and the same results; a
+worker's failure is raised in the parent with its traceback."""
 
 from __future__ import annotations
 
@@ -10,7 +11,16 @@ import pytest
 import physical
 from sim import load_scenario
 from sim.engine import Engine
-from sim.engine.cpi_pool import WindowJob, _shares, job_cost, pool_stats, resolve_workers, run_jobs
+from sim.engine.cpi_pool import (
+    WindowJob,
+    WindowPool,
+    _Batch,
+    _order,
+    job_cost,
+    pool_stats,
+    resolve_workers,
+    run_jobs,
+)
 
 SMALL = "scenarios/test-small.toml"
 
@@ -87,12 +97,52 @@ def _jobs(n: int, rng) -> list[WindowJob]:
     return jobs
 
 
-def test_shares_cover_every_job_once_and_balance_the_cost():
-    jobs = _jobs(7, np.random.default_rng(0))
-    shares = _shares(jobs, 2)
-    assert sorted(i for s in shares for i in s) == list(range(7))
-    loads = [sum(job_cost(jobs[i]) for i in s) for s in shares]
-    assert abs(loads[0] - loads[1]) <= max(job_cost(j) for j in jobs)
+def test_both_ends_take_every_job_once_costliest_first():
+    """Chunks from the front and single jobs from the back cover every job once; the
+    costliest jobs sit at the ends of the order, the cheapest in the middle; chunks shrink
+    with the work left and hold at least one job."""
+    jobs = _jobs(9, np.random.default_rng(0))
+    order = _order(jobs)
+    cost = [job_cost(jobs[i]) for i in order]
+    assert sorted(order) == list(range(9))
+    assert min(cost[0], cost[-1]) == max(cost)
+    assert cost[len(cost) // 2] == min(cost)
+    b = _Batch(jobs, 2)
+    taken, sizes = [], []
+    while True:
+        front = b.take_front()
+        back = b.take_back()
+        if not front and back is None:
+            break
+        sizes.append(len(front))
+        taken += front + ([] if back is None else [back])
+    assert sorted(taken) == list(range(9))
+    assert all(s >= 1 for s in sizes[:-1]) and sizes == sorted(sizes, reverse=True)
+    assert abs(b.left) < 1e-9
+
+
+def test_a_slow_worker_changes_the_assignment_not_the_results():
+    """A worker slowed by 0.2 s per job takes fewer of 8 jobs than a normal one (this
+    process takes the rest from the back while it works); the results are the in-process
+    ones in both cases, in job order."""
+    jobs = _jobs(8, np.random.default_rng(3))
+    here = run_jobs(jobs, 1)
+    got = {}
+    for delay in (0.0, 0.2):
+        pool = WindowPool(1, worker_delay_s=delay)
+        try:
+            pool.run(jobs)  # the entry sent in the first batch; the second finds it held
+            res = pool.run(jobs)
+            got[delay] = list(pool.last_assignment)
+        finally:
+            pool.close()
+        for (a, _), (b, _) in zip(here, res, strict=True):
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(x.statistics, y.statistics)
+                assert (x.sinr, x.rank, x.detected) == (y.sinr, y.rank, y.detected)
+    assert all(k in (0, 1) for a in got.values() for k in a)
+    assert got[0.2].count(1) < got[0.0].count(1)
+    assert got[0.2].count(0) > 0 and got[0.2].count(1) >= 1  # the first chunk went out
 
 
 def test_pool_results_equal_in_process_results_and_entries_are_sent_once():
