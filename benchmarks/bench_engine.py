@@ -309,10 +309,12 @@ def _pool_line(st: dict) -> str:
     b = max(st["batches"], 1)
     return (
         f"started in {st.get('start_s', 0.0):.1f} s; "
-        f"{st['batches']} frames, windows here / in the worker {st['jobs_here']} / "
+        f"{st['batches']} frames ({st.get('chunks', 0)} chunks sent), windows here / in the "
+        f"worker {st['jobs_here']} / "
         f"{st['jobs_there']}, their CPU {st['cpu_here_s']:.1f} / {st['cpu_there_s']:.1f} s; "
         f"per frame {1e3 * st['send_s'] / b:.1f} ms sending (pickling), "
-        f"{1e3 * st['wait_s'] / b:.1f} ms waiting for the worker"
+        f"{1e3 * st['wait_s'] / b:.1f} ms waiting for the worker once no window was left"
+        f" ({100 * st['wait_s'] / max(st.get('run_s', 0.0), 1e-9):.1f} % of the frames' wall)"
     )
 
 

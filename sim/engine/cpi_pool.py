@@ -177,11 +177,12 @@ class WindowPool:
         start_s = time.perf_counter() - t0
         #: wall s to start the workers; batches (frames), chunks sent, jobs run here / in
         #: the workers, CPU s of the jobs here / in the workers (their own clocks), wall s
-        #: pickling the chunks (in the feeder threads) and waiting for the workers' last
-        #: chunks once no job was left for this process
+        #: pickling the chunks (in the feeder threads), waiting for the workers' last
+        #: chunks once no job was left for this process, and in the batches in all
         self.stats = dict.fromkeys(
             (
                 "batches",
+                "run_s",
                 "chunks",
                 "jobs_here",
                 "jobs_there",
@@ -205,6 +206,7 @@ class WindowPool:
         is in (chunks shrink with the work left, :func:`_chunk`), while this process runs
         jobs one at a time from the back, until every job is taken."""
         with self._lock:
+            t0 = time.perf_counter()
             state = _Batch(jobs, len(self._workers) + 1)
             feeders = [
                 threading.Thread(target=self._feed, args=(k, w, state), daemon=True)
@@ -236,7 +238,9 @@ class WindowPool:
             st["jobs_here"] += n_here
             st["jobs_there"] += state.jobs_there
             st["cpu_here_s"] += c1 - c0
-            st["wait_s"] += time.perf_counter() - t1
+            t2 = time.perf_counter()
+            st["wait_s"] += t2 - t1
+            st["run_s"] += t2 - t0
             st["send_s"] += state.send_s
             st["cpu_there_s"] += state.cpu_there_s
             self.last_assignment = list(state.who)

@@ -5,6 +5,8 @@ worker's failure is raised in the parent with its traceback."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -121,28 +123,42 @@ def test_both_ends_take_every_job_once_costliest_first():
     assert abs(b.left) < 1e-9
 
 
-def test_a_slow_worker_changes_the_assignment_not_the_results():
-    """A worker slowed by 0.2 s per job takes fewer of 8 jobs than a normal one (this
-    process takes the rest from the back while it works); the results are the in-process
-    ones in both cases, in job order."""
+def _slowed(fn, delay_s: float):
+    def slow(job):
+        time.sleep(delay_s)
+        return fn(job)
+
+    return slow
+
+
+def test_a_slow_worker_changes_the_assignment_not_the_results(monkeypatch):
+    """A worker slowed by 0.3 s a job runs only its first chunk or two of 8 jobs (this
+    process takes the rest from the back); with this process slowed by 1 s a job instead, the
+    worker takes most of them. The results are the in-process ones in both cases."""
+    import sim.engine.cpi_pool as cp
+
     jobs = _jobs(8, np.random.default_rng(3))
     here = run_jobs(jobs, 1)
     got = {}
-    for delay in (0.0, 0.2):
-        pool = WindowPool(1, worker_delay_s=delay)
+    for case in ("slow worker", "slow parent"):
+        pool = WindowPool(1, worker_delay_s=0.3 if case == "slow worker" else 0.0)
         try:
             pool.run(jobs)  # the entry sent in the first batch; the second finds it held
+            if case == "slow parent":
+                monkeypatch.setattr(cp, "run_job", _slowed(cp.run_job, 1.0))
             res = pool.run(jobs)
-            got[delay] = list(pool.last_assignment)
+            got[case] = list(pool.last_assignment)
         finally:
+            monkeypatch.undo()
             pool.close()
         for (a, _), (b, _) in zip(here, res, strict=True):
             for x, y in zip(a, b, strict=True):
                 np.testing.assert_array_equal(x.statistics, y.statistics)
                 assert (x.sinr, x.rank, x.detected) == (y.sinr, y.rank, y.detected)
-    assert all(k in (0, 1) for a in got.values() for k in a)
-    assert got[0.2].count(1) < got[0.0].count(1)
-    assert got[0.2].count(0) > 0 and got[0.2].count(1) >= 1  # the first chunk went out
+    # 8 jobs take ~0.1-0.5 s here (loaded machine): the slow worker's chunks are few and
+    # short, the slow parent runs 1 or 2 of its 1-s jobs while the worker runs the rest
+    assert 1 <= got["slow worker"].count(1) <= 3
+    assert got["slow parent"].count(1) >= 6
 
 
 def test_pool_results_equal_in_process_results_and_entries_are_sent_once():
