@@ -157,13 +157,19 @@ def _merge_rectangles(
     group = np.arange(B)
     src, nxt, a = x[:-1], x[1:], np.asarray(actions[:-1], dtype=int)
     alive = np.bincount(src, minlength=B) > 0
+    stuck: set[frozenset] = set()  # short states with no partner: skipped, not the end
     while True:
         G = int(group.max()) + 1
         N = np.zeros((G, n_actions, G))
         np.add.at(N, (group[src], a, group[nxt]), 1)
         pairs = N.sum(axis=2)
         live = [g for g in range(G) if pairs[g].sum() > 0]
-        short = [g for g in live if pairs[g].min() < threshold]
+        short = [
+            g
+            for g in live
+            if pairs[g].min() < threshold
+            and frozenset(np.flatnonzero(group == g).tolist()) not in stuck
+        ]
         if not short or len(live) < 2:
             break
         g = min(short, key=lambda i: (pairs[i].min(), pairs[i].sum(), i))
@@ -176,7 +182,8 @@ def _merge_rectangles(
         fold = [h for h in live if h != g and any(c in cores for c, _ in theirs[h])]
         cand = rect or fold  # a level is folded away only where it holds no neighbour
         if not cand:
-            break
+            stuck.add(frozenset(np.flatnonzero(group == g).tolist()))
+            continue
         best = max(cand, key=lambda h: (control.homogeneity_p(N[g], N[h]), pairs[h].sum()))
         lo, hi = min(g, best), max(g, best)
         group[group == hi] = lo

@@ -28,6 +28,7 @@ import atexit
 import itertools
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 import traceback
@@ -90,9 +91,11 @@ def job_cost(job: WindowJob) -> float:
 def resolve_workers(workers: int) -> int:
     """The number of processes of ``run.workers`` (0: one per CPU this process may use,
     1 in a worker process of a study or of this pool, whose parent already shares the
-    CPUs)."""
+    CPUs; always 1 in a daemonic process, e.g. a Dask worker, which may not start any)."""
     if workers < 0:
         raise ValueError(f"run.workers must be >= 0, got {workers!r}")
+    if mp.current_process().daemon:  # e.g. a Dask worker: a daemon may not start processes
+        return 1
     if workers:
         return int(workers)
     if mp.parent_process() is not None:
@@ -120,6 +123,8 @@ def _pool(workers: int) -> WindowPool:
     with _pools_lock:
         pool = _pools.get(workers)
         if pool is None or not pool.alive():
+            if pool is not None:  # one worker died: end the others before replacing it
+                pool.close()
             pool = _pools[workers] = WindowPool(workers - 1)
         return pool
 
@@ -158,7 +163,8 @@ class WindowPool:
         ctx = mp.get_context("spawn")
         self._lock = threading.Lock()
         self._workers = []
-        daemon = not mp.current_process().daemon  # a daemon may not have daemonic children
+        self._closed = False
+        daemon = True
         t0 = time.perf_counter()
         for _ in range(n_children):
             mine, theirs = ctx.Pipe()
@@ -198,7 +204,7 @@ class WindowPool:
         self.last_assignment: list[int] = []
 
     def alive(self) -> bool:
-        return all(w.process.is_alive() for w in self._workers)
+        return not self._closed and all(w.process.is_alive() for w in self._workers)
 
     def run(self, jobs: list[WindowJob]) -> list[tuple[list, np.ndarray | None]]:
         """Results of ``jobs`` in order. Dynamic: one feeder thread per worker sends it a
@@ -217,18 +223,25 @@ class WindowPool:
             c0 = time.process_time()
             failed = None
             n_here = 0
-            while True:
-                i = state.take_back()
-                if i is None:
-                    break
-                try:
-                    state.results[i] = run_job(jobs[i])
-                    state.who[i] = 0
-                    n_here += 1
-                except Exception as exc:  # noqa: BLE001 - raised once the workers replied
-                    failed = exc
-                    state.stop()
-                    break
+            try:
+                while True:
+                    i = state.take_back()
+                    if i is None:
+                        break
+                    try:
+                        state.results[i] = run_job(jobs[i])
+                        state.who[i] = 0
+                        n_here += 1
+                    except Exception as exc:  # noqa: BLE001 - raised once the workers replied
+                        failed = exc
+                        state.stop()
+                        break
+            except BaseException:  # e.g. KeyboardInterrupt: no feeder may outlive this call
+                state.stop()
+                for t in feeders:
+                    t.join()
+                self.close()
+                raise
             t1, c1 = time.perf_counter(), time.process_time()
             for t in feeders:
                 t.join()
@@ -261,7 +274,13 @@ class WindowPool:
             if not chunk:
                 return
             ts = time.perf_counter()
-            buf = _pickle([(_wire(state.jobs[i], w.held), i) for i in chunk])
+            try:
+                buf = _pickle([(_wire(state.jobs[i], w.held), i) for i in chunk])
+            except BaseException:  # noqa: BLE001 - reported by run(), which closes the pool
+                with state.lock:
+                    state.error = traceback.format_exc()
+                    state.lo = state.hi
+                return
             send_s = time.perf_counter() - ts
             try:
                 w.conn.send_bytes(buf)
@@ -293,6 +312,7 @@ class WindowPool:
             if w.process.is_alive():
                 w.process.terminate()
         self._workers = []
+        self._closed = True
 
 
 _DIED = (
@@ -407,6 +427,8 @@ def _bare(job: WindowJob) -> WindowJob:
 def _worker_main(conn, delay_s: float = 0.0) -> None:
     """A worker's loop: chunks of (job, serial, arrays) until None or the pipe closes;
     ``delay_s`` slept before each job (tests)."""
+    # Ctrl-C reaches the whole process group: the parent handles it and closes the pipe
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     store: OrderedDict = OrderedDict()
     conn.send("ready")
     while True:
