@@ -13,6 +13,7 @@ import socket
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from mcap.writer import Writer
 
 import adversary
@@ -398,8 +399,13 @@ def test_a_damaged_chunk_loses_that_chunk_only(run_dir, tmp_path):
     out, _ = run_dir
     data = bytearray((out / "run.mcap").read_bytes())
     whole = load_log(out / "run.mcap")
-    mid = len(data) // 2
-    data[mid] ^= 0xFF  # one flipped byte inside a chunk
+    with open(out / "run.mcap", "rb") as fh:  # the middle chunk of the log, from its index
+        chunks = sorted(
+            make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
+    c = chunks[len(chunks) // 2]
+    mid = c.chunk_start_offset + c.chunk_length // 2
+    data[mid] ^= 0xFF  # one flipped byte inside that chunk's compressed records
     f = tmp_path / "flipped.mcap"
     f.write_bytes(bytes(data))
     res = replay_file(f, n_trials=0, min_pair_visits=MIN_PAIR_VISITS)
