@@ -62,7 +62,7 @@ from .covariance import CachedCovariance
 from .data import complex_normal
 from .epoch import _cached_rank
 from .shortcut import SHORTCUT_DETECTORS, detector_statistic_draw
-from .sinr import projected_sinr
+from .sinr import low_rank_loss_draw, projected_sinr
 
 CONTAMINATED_ADAPTIVE = ("smi", "low-rank")
 
@@ -218,7 +218,7 @@ def _low_rank_draws(entries, V, S, echoes, K: int, rank, rng):
         cw[:mq] -= Vs @ (Vs.conj().T @ cw[:mq])
         sinr[q] = projected_sinr(lam, cw, C[:, 1])
         ranks[q], kept[q] = r, keep
-    loss = rng.beta(np.maximum(K - kept + 1, 1), np.maximum(kept, 1e-12))  # the subspace's
+    loss = low_rank_loss_draw(K, kept, rng=rng)  # the subspace's
     return sinr * loss, ranks
 
 

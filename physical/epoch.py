@@ -54,7 +54,13 @@ from .adaptive import (
 )
 from .config import Scene
 from .covariance import CachedCovariance, CovarianceCache, interference_covariance
-from .sinr import projected_sinr, smi_loss_draw, swerling_amplitudes, target_snr
+from .sinr import (
+    low_rank_loss_draw,
+    projected_sinr,
+    smi_loss_draw,
+    swerling_amplitudes,
+    target_snr,
+)
 from .steering import (
     element_errors,
     radial_velocity_to_doppler,
@@ -248,8 +254,7 @@ def target_sinr(
     if method == "smi-beta":
         adapt *= smi_loss_draw(n, int(training_cells), rng=rng, size=T)
     elif method in ("low-rank-beta", "loaded-beta"):
-        K = int(training_cells)
-        adapt *= rng.beta(np.maximum(K - ranks + 1, 1), np.maximum(ranks, 1e-12))
+        adapt *= low_rank_loss_draw(int(training_cells), ranks, rng=rng)
     out = TargetSINR(
         snr=snr,
         optimal_sinr=opt,

@@ -82,6 +82,14 @@ def smi_loss_draw(n: int, K: int, *, rng: np.random.Generator, size=None) -> np.
     return rng.beta(K - n + 2, n - 1, size=size)
 
 
+def low_rank_loss_draw(K: int, ranks, *, rng: np.random.Generator) -> np.ndarray:
+    """Draw the loss of low-rank (eigencanceller / loaded) weights trained on K target-free
+    cells with ``ranks`` interference dimensions removed: Beta(K - r + 1, r) per entry (the
+    cheap fidelity's shortcut law; r = 0 gives no loss)."""
+    r = np.asarray(ranks)
+    return rng.beta(np.maximum(K - r + 1, 1), np.maximum(r, 1e-12))
+
+
 def target_snr(
     scene: Scene,
     *,
